@@ -1,0 +1,494 @@
+"""Equilibrium of the coiled rope under load and temperature (Sec. 3.6, Eqs. 49-58).
+
+Unknowns x = (eps_r, theta_c, R_c): rope centreline strain, coil angle and coil radius.
+Residuals (all dimensionless):
+
+* r1 = (F_T - F sin th) / K11                                   (Eq. 56a)
+* r2 = (M_T cos th - M_B sin th - F R) / (K22 k0)               (Eqs. 56b, 56c with M_c eliminated)
+* r3 = (1 + eps) cos th / (R k0) - 1   rotation-fixed ends: coil turns conserved (closure 13)
+  r3 = (M_B cos th + M_T sin th) / (K22 k0)   torque-free ends: M_c = 0
+
+with the section resultants of Eq. (55) made linear by :mod:`section` constants. The residual
+and its analytic Jacobian are written once with arithmetic and ``xp.sin``/``xp.cos`` only, so
+the same code runs on floats (``math``), arrays (``numpy``) and symbols (``casadi``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import CoilContactError, ConvergenceError, OverloadError
+from .parameters import Params
+from .section import SectionConstants, rope_thermal_rates, rope_thermal_strains, section_constants
+
+#: Newton stops when every scaled residual is below this; results are guaranteed below
+#: :data:`RESIDUAL_GUARANTEE` or a :class:`ConvergenceError` is raised.
+NEWTON_TOL = 1e-13
+RESIDUAL_GUARANTEE = 1e-10
+MAX_ITER = 40
+#: Valid temperature range of the material law (Table 1's CTE fit) [K].
+T_MIN, T_MAX = 233.15, 453.15
+
+
+# ---------------------------------------------------------------------------------------------
+# Residual and Jacobian (one source of truth for float, NumPy and CasADi)
+# ---------------------------------------------------------------------------------------------
+
+
+def section_resultants(c: SectionConstants, eps, th, R, eth, tth, e2, xp=math):
+    """Rope section resultants (F_T [N], M_B [N m], M_T [N m]) of Eq. (55), with closures.
+
+    ``eth``, ``tth``, ``e2`` are the rope thermal strains of
+    :func:`section.rope_thermal_strains`.
+    """
+    s, co = xp.sin(th), xp.cos(th)
+    kap = co * co / R
+    tau = s * co / R
+    dk = kap - c.kap0                         # Eq. 57
+    dt = tau - c.tau0                         # Eq. 57
+    em = eps - eth
+    b = dk + c.kap0 * (e2 - c.nu * em)        # Delta kappa + kappa0 u/r (Eq. 52, closure 10)
+    FT = c.K11 * (em + c.c1 * b) + c.K12 * (dt - tth)
+    MB = c.B * c.c2 * b
+    MT = c.K21 * em + c.K22 * (c.c3 * dt - tth)
+    return FT, MB, MT
+
+
+def residual_jacobian(c: SectionConstants, eps, th, R, F, eth, tth, e2, xp=math):
+    """Scaled residuals (r1, r2, r3) and their Jacobian rows with respect to (eps, th, R).
+
+    Returns ``(r, J, dr_dF)`` where ``r`` is a 3-tuple, ``J`` a 3-tuple of 3-tuples and
+    ``dr_dF`` the 3-tuple of partial derivatives with respect to the load F [1/N].
+    """
+    s, co = xp.sin(th), xp.cos(th)
+    iR = 1.0 / R
+    kap = co * co * iR
+    tau = s * co * iR
+    dk = kap - c.kap0
+    dt = tau - c.tau0
+    em = eps - eth
+    b = dk + c.kap0 * (e2 - c.nu * em)
+    FT = c.K11 * (em + c.c1 * b) + c.K12 * (dt - tth)
+    MB = c.B * c.c2 * b
+    MT = c.K21 * em + c.K22 * (c.c3 * dt - tth)
+    # derivatives of curvature and torsion
+    dk_dth = -2.0 * s * co * iR
+    dk_dR = -kap * iR
+    dt_dth = (co * co - s * s) * iR
+    dt_dR = -tau * iR
+    db_de = -c.kap0 * c.nu
+    Bc2 = c.B * c.c2
+    dFT = (c.K11 * (1.0 + c.c1 * db_de), c.K11 * c.c1 * dk_dth + c.K12 * dt_dth,
+           c.K11 * c.c1 * dk_dR + c.K12 * dt_dR)
+    dMB = (Bc2 * db_de, Bc2 * dk_dth, Bc2 * dk_dR)
+    dMT = (c.K21, c.K22 * c.c3 * dt_dth, c.K22 * c.c3 * dt_dR)
+    sF = 1.0 / c.K11
+    sM = 1.0 / (c.K22 * c.k0)
+    r1 = (FT - F * s) * sF
+    r2 = (MT * co - MB * s - F * R) * sM
+    J1 = (dFT[0] * sF, (dFT[1] - F * co) * sF, dFT[2] * sF)
+    J2 = ((dMT[0] * co - dMB[0] * s) * sM,
+          (dMT[1] * co - MT * s - dMB[1] * s - MB * co) * sM,
+          (dMT[2] * co - dMB[2] * s - F) * sM)
+    if c.torque_free:
+        r3 = (MB * co + MT * s) * sM
+        J3 = ((dMB[0] * co + dMT[0] * s) * sM,
+              (dMB[1] * co - MB * s + dMT[1] * s + MT * co) * sM,
+              (dMB[2] * co + dMT[2] * s) * sM)
+    else:
+        q = 1.0 / (R * c.k0)
+        r3 = (1.0 + eps) * co * q - 1.0
+        J3 = (co * q, -(1.0 + eps) * s * q, -(1.0 + eps) * co * q * iR)
+    dr_dF = (-s * sF, -R * sM, 0.0 * s)
+    return (r1, r2, r3), (J1, J2, J3), dr_dF
+
+
+def residual_temperature_derivative(c: SectionConstants, eps, th, R, T, xp=math):
+    """Partial derivatives of (r1, r2, r3) with respect to temperature [1/K]."""
+    deth, dtth, de2 = rope_thermal_rates(c, T)
+    s, co = xp.sin(th), xp.cos(th)
+    db = c.kap0 * (de2 + c.nu * deth)
+    dFT = c.K11 * (-deth + c.c1 * db) - c.K12 * dtth
+    dMB = c.B * c.c2 * db
+    dMT = -c.K21 * deth - c.K22 * dtth
+    sM = 1.0 / (c.K22 * c.k0)
+    r3 = (dMB * co + dMT * s) * sM if c.torque_free else 0.0 * s
+    return dFT / c.K11, (dMT * co - dMB * s) * sM, r3
+
+
+def solve3(J, r):
+    """Solve J dx = r for a 3x3 system by Cramer's rule (floats, arrays or symbols)."""
+    (a, b, cc), (d, e, f), (g, h, i) = J
+    A = e * i - f * h
+    B = f * g - d * i
+    C = d * h - e * g
+    det = a * A + b * B + cc * C
+    r1, r2, r3 = r
+    x1 = (r1 * A + b * (f * r3 - r2 * i) + cc * (r2 * h - e * r3)) / det
+    x2 = (a * (r2 * i - f * r3) + r1 * B + cc * (d * r3 - r2 * g)) / det
+    x3 = (a * (e * r3 - r2 * h) + b * (r2 * g - d * r3) + r1 * C) / det
+    return x1, x2, x3
+
+
+# ---------------------------------------------------------------------------------------------
+# Results
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class CoilState:
+    """Equilibrium of the coiled muscle (SI units).
+
+    ``contraction`` is (fabricated length - length) / fabricated length, positive when shorter;
+    ``actuation_strain`` is (L(T_ref, F) - L(T, F)) / L(T_ref, F) at the same load.
+    ``stiffness`` is the tangent axial stiffness dF/dL of the whole coil [N/m].
+    """
+
+    temperature: float       # [K]
+    load: float              # axial force F_c [N]
+    length: float            # coil length L [m]
+    contraction: float       # [1]
+    actuation_strain: float  # [1]
+    coil_radius: float       # R_c [m]
+    coil_angle: float        # theta_c [rad]
+    rope_strain: float       # eps_r [1]
+    recovery_torque: float   # M_T^{r-c} [N m] (Eq. 55c)
+    bending_moment: float    # M_B^{r-c} [N m] (Eq. 55b)
+    end_torque: float        # M_c [N m]: reaction of rotation-fixed ends, 0 if torque-free
+    stiffness: float         # dF/dL [N/m]
+    residual: float          # max |scaled residual| [1]
+    iterations: int
+    reference_length: float  # L(T_ref, F) [m]
+
+    @property
+    def x(self) -> tuple[float, float, float]:
+        """The unknowns (eps_r, theta_c, R_c), usable as a warm start."""
+        return (self.rope_strain, self.coil_angle, self.coil_radius)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scalar isotonic solve
+# ---------------------------------------------------------------------------------------------
+
+
+def _check_inputs(temperature: float, load: float, name_load: str = "load") -> None:
+    if not (isinstance(temperature, (int, float, np.floating, np.integer))
+            and math.isfinite(temperature) and T_MIN <= temperature <= T_MAX):
+        raise ValueError(f"temperature = {temperature!r} K is out of range; allowed: "
+                         f"[{T_MIN}, {T_MAX}] K (validity of the Table 1 CTE law)")
+    if not (isinstance(load, (int, float, np.floating, np.integer)) and math.isfinite(load)
+            and load >= 0.0):
+        raise ValueError(f"{name_load} = {load!r} N is out of range; allowed: [0, inf) N "
+                         "(a hanging load pulls)")
+
+
+def _newton(c: SectionConstants, T: float, F: float, x0: tuple[float, float, float]):
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    eps, th, R = x0
+    half_pi = 0.5 * math.pi
+    res = math.inf
+    for it in range(1, MAX_ITER + 1):
+        r, J, _ = residual_jacobian(c, eps, th, R, F, eth, tth, e2)
+        res = max(abs(r[0]), abs(r[1]), abs(r[2]))
+        if res <= NEWTON_TOL:
+            return (eps, th, R), res, it - 1, (r, J)
+        dx = solve3(J, r)
+        lam = 1.0
+        # keep the angle inside (0, pi/2) and the radius positive
+        for _ in range(30):
+            th_n = th - lam * dx[1]
+            R_n = R - lam * dx[2]
+            if 0.0 < th_n < half_pi and R_n > 0.0 and math.isfinite(th_n + R_n + dx[0]):
+                break
+            lam *= 0.5
+        else:
+            break
+        # backtracking on the residual norm
+        for _ in range(20):
+            e_n, th_n, R_n = eps - lam * dx[0], th - lam * dx[1], R - lam * dx[2]
+            rn, _, _ = residual_jacobian(c, e_n, th_n, R_n, F, eth, tth, e2)
+            if max(abs(rn[0]), abs(rn[1]), abs(rn[2])) < res or lam < 1e-6:
+                break
+            lam *= 0.5
+        eps, th, R = e_n, th_n, R_n
+    r, J, _ = residual_jacobian(c, eps, th, R, F, eth, tth, e2)
+    res = max(abs(r[0]), abs(r[1]), abs(r[2]))
+    return (eps, th, R), res, MAX_ITER, (r, J)
+
+
+def _reference_x(p: Params) -> tuple[float, float, float]:
+    return (0.0, p.coil_angle, p.coil_radius)
+
+
+def _solve_isotonic(p: Params, c: SectionConstants, T: float, F: float, guess=None):
+    x0 = guess if guess is not None else _reference_x(p)
+    x, res, it, rj = _newton(c, T, F, x0)
+    if res > RESIDUAL_GUARANTEE and guess is not None:
+        x, res, it, rj = _newton(c, T, F, _reference_x(p))
+    if res > RESIDUAL_GUARANTEE:
+        # continuation in load and temperature from the stress-free state
+        x = _reference_x(p)
+        for k in range(1, 21):
+            f = k / 20.0
+            x, res, it, rj = _newton(c, c.T_ref + f * (T - c.T_ref), f * F, x)
+            if res > RESIDUAL_GUARANTEE:
+                break
+    return x, res, it, rj
+
+
+def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x, res: float):
+    eps, th, R = x
+    msg = (f"coil equilibrium did not converge at temperature = {T:.6g} K, load = {F:.6g} N: "
+           f"scaled residual {res:.3g} > {RESIDUAL_GUARANTEE:g}")
+    if th > 0.45 * math.pi or abs(eps) > c.strain_limit:
+        raise OverloadError(msg + "; the coil is pulled straight (load beyond capacity)",
+                            T, F, res)
+    raise ConvergenceError(msg, T, F, res)
+
+
+def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic"):
+    eps, th, R = x
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    s, co = math.sin(th), math.cos(th)
+    dk = co * co / R - c.kap0
+    dt = s * co / R - c.tau0
+    em = eps - eth
+    b = dk + c.kap0 * (e2 - c.nu * em)
+    surface = max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * dt - tth))
+    what = f"temperature = {T:.6g} K, load = {F:.6g} N"
+    if surface > c.strain_limit:
+        raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
+                            f"{c.strain_limit:g}; the muscle cannot carry this load", T, F, res,
+                            mode)
+    if math.tan(th) * math.pi * R < c.a:
+        raise CoilContactError(f"{what}: adjacent coil turns touch (coil angle "
+                               f"{math.degrees(th):.4g} deg < contact angle "
+                               f"{math.degrees(math.atan(c.a / (math.pi * R))):.4g} deg)",
+                               T, F, res, mode)
+
+
+def _length(c: SectionConstants, x) -> float:
+    return c.length_rope * (1.0 + x[0]) * math.sin(x[1])
+
+
+def _dlength(c: SectionConstants, x, dx) -> float:
+    return c.length_rope * (dx[0] * math.sin(x[1]) + (1.0 + x[0]) * math.cos(x[1]) * dx[1])
+
+
+def _stiffness(c: SectionConstants, x, F: float, T: float, J) -> float:
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    _, _, drdF = residual_jacobian(c, x[0], x[1], x[2], F, eth, tth, e2)
+    dx = solve3(J, drdF)                                      # dx/dF = -J^-1 dr/dF
+    dLdF = -_dlength(c, x, dx)
+    return 1.0 / dLdF
+
+
+def _outputs(c: SectionConstants, T: float, F: float, x):
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    FT, MB, MT = section_resultants(c, x[0], x[1], x[2], eth, tth, e2)
+    Mc = MB * math.cos(x[1]) + MT * math.sin(x[1])
+    return MB, MT, Mc
+
+
+def _reference_length(p: Params, c: SectionConstants, F: float) -> float:
+    cache = p.__dict__.setdefault("_ref_length_cache", {})
+    L = cache.get(F)
+    if L is None:
+        x, res, _, _ = _solve_isotonic(p, c, c.T_ref, F)
+        if res > RESIDUAL_GUARANTEE:
+            _classify_failure(p, c, c.T_ref, F, x, res)
+        _check_state(c, c.T_ref, F, x, res)
+        L = _length(c, x)
+        if len(cache) > 256:
+            cache.clear()
+        cache[F] = L
+    return L
+
+
+def coil_equilibrium(p: Params, temperature: float, load: float,
+                     guess: CoilState | tuple[float, float, float] | None = None) -> CoilState:
+    """Isotonic equilibrium: the coil at ``temperature`` [K] carrying ``load`` [N].
+
+    Parameters
+    ----------
+    p : Params
+        Parameter set.
+    temperature : float
+        Muscle temperature [K], in [233.15, 453.15].
+    load : float
+        Hanging load [N], >= 0.
+    guess : CoilState or (eps_r, theta_c, R_c), optional
+        Warm start (a previous solution); the stress-free state is used otherwise.
+
+    Returns
+    -------
+    CoilState
+
+    Raises
+    ------
+    ValueError
+        Inputs out of range.
+    OverloadError, CoilContactError, ConvergenceError
+        The physical failures, each carrying temperature, load and residual.
+    """
+    _check_inputs(temperature, load)
+    T, F = float(temperature), float(load)
+    c = section_constants(p)
+    g = guess.x if isinstance(guess, CoilState) else guess
+    x, res, it, (r, J) = _solve_isotonic(p, c, T, F, g)
+    if res > RESIDUAL_GUARANTEE:
+        _classify_failure(p, c, T, F, x, res)
+    _check_state(c, T, F, x, res)
+    L = _length(c, x)
+    Lref = _reference_length(p, c, F)
+    MB, MT, Mc = _outputs(c, T, F, x)
+    return CoilState(T, F, L, (c.L0 - L) / c.L0, (Lref - L) / Lref, x[2], x[1], x[0], MT, MB,
+                     0.0 if c.torque_free else Mc, _stiffness(c, x, F, T, J), res, it, Lref)
+
+
+def coil_sensitivity(p: Params, state: CoilState) -> tuple[float, float]:
+    """(dL/dT [m/K], dL/dF [m/N]) at an equilibrium, by implicit differentiation."""
+    c = section_constants(p)
+    x, T, F = state.x, state.temperature, state.load
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    _, J, drdF = residual_jacobian(c, x[0], x[1], x[2], F, eth, tth, e2)
+    drdT = residual_temperature_derivative(c, x[0], x[1], x[2], T)
+    return -_dlength(c, x, solve3(J, drdT)), -_dlength(c, x, solve3(J, drdF))
+
+
+# ---------------------------------------------------------------------------------------------
+# Isometric solve (length prescribed, force out)
+# ---------------------------------------------------------------------------------------------
+
+
+def coil_isometric(p: Params, temperature: float, length: float,
+                   guess: CoilState | None = None) -> CoilState:
+    """Isometric equilibrium: the axial force [N] needed to hold the coil at ``length`` [m].
+
+    Unknowns (eps_r, theta_c, R_c, F); the fourth residual is (l (1+eps) sin th - L)/L_c0.
+    A negative ``load`` in the result means the coil is pushed (compression).
+    """
+    if not (isinstance(length, (int, float, np.floating, np.integer)) and math.isfinite(length)
+            and length > 0.0):
+        raise ValueError(f"length = {length!r} m is out of range; allowed: (0, inf) m")
+    _check_inputs(temperature, 0.0)
+    T, Ls = float(temperature), float(length)
+    c = section_constants(p)
+    if Ls >= c.length_rope:
+        raise OverloadError(f"length = {Ls:.6g} m is not below the rope length "
+                            f"{c.length_rope:.6g} m: the coil cannot be stretched straight",
+                            T, Ls, mode="isometric")
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    if guess is not None:
+        eps, th, R, F = guess.rope_strain, guess.coil_angle, guess.coil_radius, guess.load
+    else:
+        eps, th, R = _reference_x(p)
+        F = 0.0
+        th = math.asin(min(0.999, Ls / c.length_rope))
+    res = math.inf
+    it = 0
+    for it in range(MAX_ITER + 1):
+        r, J, drdF = residual_jacobian(c, eps, th, R, F, eth, tth, e2)
+        r4 = (c.length_rope * (1.0 + eps) * math.sin(th) - Ls) / c.L0
+        res = max(abs(r[0]), abs(r[1]), abs(r[2]), abs(r4))
+        if res <= NEWTON_TOL:
+            break
+        M = np.array([[*J[0], drdF[0]], [*J[1], drdF[1]], [*J[2], drdF[2]],
+                      [c.length_rope * math.sin(th) / c.L0,
+                       c.length_rope * (1.0 + eps) * math.cos(th) / c.L0, 0.0, 0.0]])
+        dx = np.linalg.solve(M, np.array([r[0], r[1], r[2], r4]))
+        lam = 1.0
+        while lam > 1e-6 and not (0.0 < th - lam * dx[1] < 0.5 * math.pi and R - lam * dx[2] > 0):
+            lam *= 0.5
+        eps, th, R, F = eps - lam * dx[0], th - lam * dx[1], R - lam * dx[2], F - lam * dx[3]
+    if not res <= RESIDUAL_GUARANTEE:
+        raise ConvergenceError(f"isometric coil equilibrium did not converge at temperature = "
+                               f"{T:.6g} K, length = {Ls:.6g} m: residual {res:.3g}", T, Ls,
+                               res, mode="isometric")
+    x = (eps, th, R)
+    _check_state(c, T, F, x, res, mode="isometric")
+    MB, MT, Mc = _outputs(c, T, F, x)
+    k = _stiffness(c, x, F, T, J)
+    Lref = _reference_length(p, c, F) if F >= 0.0 else float("nan")
+    act = (Lref - Ls) / Lref if F >= 0.0 else 0.0
+    return CoilState(T, F, Ls, (c.L0 - Ls) / c.L0, act, R, th, eps, MT, MB,
+                     0.0 if c.torque_free else Mc, k, res, it,
+                     Lref if F >= 0.0 else Ls)
+
+
+# ---------------------------------------------------------------------------------------------
+# Vectorised isotonic solve
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CoilBatch:
+    """Vectorised isotonic equilibria (arrays broadcast from temperature and load)."""
+
+    temperature: np.ndarray
+    load: np.ndarray
+    length: np.ndarray
+    contraction: np.ndarray
+    coil_angle: np.ndarray
+    coil_radius: np.ndarray
+    rope_strain: np.ndarray
+    residual: np.ndarray
+
+
+def coil_equilibrium_batch(p: Params, temperature, load, iterations: int = 6,
+                           chunk: int = 16384) -> CoilBatch:
+    """Isotonic equilibria for arrays of temperature [K] and load [N] (broadcast).
+
+    A fixed number of undamped Newton steps from the stress-free state, in cache-sized chunks;
+    points whose residual is still above the guarantee are re-solved by the scalar path, which
+    raises the library's errors. No NaN is returned.
+    """
+    T, F = np.broadcast_arrays(np.asarray(temperature, dtype=float),
+                               np.asarray(load, dtype=float))
+    shape = T.shape
+    T, F = T.ravel(), F.ravel()
+    if T.size and not (np.all(np.isfinite(T)) and T.min() >= T_MIN and T.max() <= T_MAX):
+        bad = T[~(np.isfinite(T) & (T >= T_MIN) & (T <= T_MAX))][0]
+        raise ValueError(f"temperature = {bad!r} K is out of range; allowed: [{T_MIN}, {T_MAX}] K")
+    if F.size and not (np.all(np.isfinite(F)) and F.min() >= 0.0):
+        bad = F[~(np.isfinite(F) & (F >= 0.0))][0]
+        raise ValueError(f"load = {bad!r} N is out of range; allowed: [0, inf) N")
+    c = section_constants(p)
+    out = np.empty((4, T.size))
+    for lo in range(0, T.size, chunk):
+        t, f = T[lo:lo + chunk], F[lo:lo + chunk]
+        eth, tth, e2 = rope_thermal_strains(c, t)
+        eps = np.zeros_like(t)
+        th = np.full_like(t, p.coil_angle)
+        R = np.full_like(t, p.coil_radius)
+        for _ in range(iterations):
+            r, J, _ = residual_jacobian(c, eps, th, R, f, eth, tth, e2, xp=np)
+            dx = solve3(J, r)
+            eps, th, R = eps - dx[0], th - dx[1], R - dx[2]
+        r, _, _ = residual_jacobian(c, eps, th, R, f, eth, tth, e2, xp=np)
+        res = np.maximum(np.maximum(np.abs(r[0]), np.abs(r[1])), np.abs(r[2]))
+        out[0, lo:lo + chunk], out[1, lo:lo + chunk] = eps, th
+        out[2, lo:lo + chunk], out[3, lo:lo + chunk] = R, res
+    bad = ~(out[3] <= RESIDUAL_GUARANTEE) | ~(out[1] > 0) | ~(out[1] < 0.5 * np.pi) | ~(out[2] > 0)
+    for i in np.flatnonzero(bad):
+        s = coil_equilibrium(p, float(T[i]), float(F[i]))
+        out[:, i] = (s.rope_strain, s.coil_angle, s.coil_radius, s.residual)
+    # physical checks on the converged points (contact, strain limit) as in the scalar path
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    eps, th, R = out[0], out[1], out[2]
+    s_, co = np.sin(th), np.cos(th)
+    em = eps - eth
+    b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
+    surface = np.maximum(np.abs(em) + c.a * np.abs(b),
+                         c.a * np.abs(c.c3 * (s_ * co / R - c.tau0) - tth))
+    viol = (surface > c.strain_limit) | (np.tan(th) * np.pi * R < c.a)
+    if np.any(viol):
+        i = int(np.flatnonzero(viol)[0])
+        coil_equilibrium(p, float(T[i]), float(F[i]))   # raises the specific error
+    L = c.length_rope * (1.0 + eps) * s_
+    return CoilBatch(T.reshape(shape), F.reshape(shape), L.reshape(shape),
+                     ((c.L0 - L) / c.L0).reshape(shape), th.reshape(shape), R.reshape(shape),
+                     eps.reshape(shape), out[3].reshape(shape))

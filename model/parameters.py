@@ -1,0 +1,277 @@
+"""The immutable parameter set of a TCP muscle, in SI units.
+
+One frozen dataclass holds material (Table 1), hierarchy, coil, thermal and closure options.
+Each field carries its unit, description and allowed range as metadata; the same table drives
+validation here, the FMU's variable list and the documentation, so a range is written once.
+
+Angles are in radians. Helix angles (filament, bundle, coil) are measured from the
+cross-sectional plane, so a straight fibre has 90 deg (paper Eqs. 10, 21, 25, 44, 49).
+The bias angle is measured from the rope axis (Appendix C).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+# ---------------------------------------------------------------------------------------------
+# Field metadata helpers
+# ---------------------------------------------------------------------------------------------
+
+
+def _p(default: Any, unit: str, description: str, lo: float | None = None,
+       hi: float | None = None, lo_open: bool = True, hi_open: bool = True,
+       choices: tuple | None = None, kind: str = "tunable", group: str = "") -> Any:
+    """A dataclass field with physics metadata.
+
+    ``kind`` is ``"structural"`` (fixed after FMU initialisation: integers, signs, options) or
+    ``"tunable"``.
+    """
+    return field(default=default, metadata=dict(unit=unit, description=description, lo=lo, hi=hi,
+                                                lo_open=lo_open, hi_open=hi_open, choices=choices,
+                                                kind=kind, group=group))
+
+
+_DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class Params:
+    """Parameters of a (hierarchical) twisted-and-coiled polymer muscle, SI units.
+
+    Build one with :mod:`tcp_muscle.model.presets` or directly; every out-of-range value
+    raises ``ValueError`` naming the parameter, its value and the allowed range. Use
+    :meth:`replace` to derive a variant (validated again).
+    """
+
+    # --- structure ---
+    structure: str = _p("hierarchical", "", "rope structure: 'hierarchical' (n bundles of m "
+                        "filaments) or 'monofilament' (one solid fibre)",
+                        choices=("hierarchical", "monofilament"), kind="structural",
+                        group="hierarchy")
+    n_bundles: int = _p(3, "", "number n of bundles in the rope (1 for a monofilament)",
+                        kind="structural", group="hierarchy")
+    m_filaments: int = _p(3, "", "number m of filaments in a bundle (1 for a monofilament)",
+                          kind="structural", group="hierarchy")
+    filament_radius: float = _p(0.15e-3, "m", "filament radius r_f0 (the fibre radius for a "
+                                "monofilament)", lo=0.0, hi=0.05, group="hierarchy")
+    filament_angle: float = _p(75 * _DEG, "rad", "filament helix angle theta_f0 in the bundle, "
+                               "from the cross-sectional plane", lo=0.0, hi=math.pi / 2,
+                               group="hierarchy")
+    bundle_angle: float = _p(75 * _DEG, "rad", "bundle helix angle theta_b0 in the rope, from "
+                             "the cross-sectional plane", lo=0.0, hi=math.pi / 2,
+                             group="hierarchy")
+    eta_f: int = _p(1, "", "handedness eta_f of the filament-in-bundle helix relative to the "
+                    "coil (+1 same sense, -1 opposite)", choices=(1, -1), kind="structural",
+                    group="hierarchy")
+    eta_b: int = _p(1, "", "handedness eta_b of the bundle-in-rope helix relative to the coil "
+                    "(+1 same sense, -1 opposite)", choices=(1, -1), kind="structural",
+                    group="hierarchy")
+
+    # --- coil ---
+    coil_radius: float = _p(1.28e-3, "m", "coil (centreline) radius R_c0 at fabrication",
+                            lo=0.0, hi=1.0, group="coil")
+    coil_angle: float = _p(20 * _DEG, "rad", "coil helix (pitch) angle theta_c0 at fabrication, "
+                           "from the cross-sectional plane", lo=0.0, hi=math.pi / 2,
+                           group="coil")
+    bias_angle: float = _p(45 * _DEG, "rad", "bias angle phi of the fibrils at the rope surface, "
+                           "from the rope axis (Appendix C)", lo=0.0, hi=math.pi / 2,
+                           group="coil")
+    coil_length: float = _p(0.1, "m", "fabricated (unloaded, reference-temperature) coil "
+                            "length L_c0", lo=0.0, hi=100.0, group="coil")
+    coil_chirality: int = _p(1, "", "+1 homochiral (coil and fibril twist of the same hand: "
+                             "contracts on heating), -1 heterochiral (extends)",
+                             choices=(1, -1), kind="structural", group="coil")
+    end_condition: str = _p("rotation_fixed", "", "coil ends: 'rotation_fixed' (end torque is a "
+                            "reaction, coil turns conserved) or 'torque_free'",
+                            choices=("rotation_fixed", "torque_free"), kind="structural",
+                            group="coil")
+
+    # --- material (Table 1) ---
+    E1: float = _p(2.351e9, "Pa", "axial Young's modulus E_1 of nylon", lo=0.0, hi=1e12,
+                   group="material")
+    E2: float = _p(1.893e9, "Pa", "transverse Young's modulus E_2 = E_3", lo=0.0, hi=1e12,
+                   group="material")
+    G12: float = _p(0.653e9, "Pa", "in-plane shear modulus G_12 = G_13", lo=0.0, hi=1e12,
+                    group="material")
+    G23: float = _p(0.760e9, "Pa", "out-of-plane shear modulus G_23 (Table 1 as printed)",
+                    lo=0.0, hi=1e12, group="material")
+    nu12: float = _p(0.374, "1", "axial Poisson's ratio nu_12 = nu_13", lo=-1.0, hi=0.5,
+                     group="material")
+    nu23: float = _p(0.45, "1", "transverse Poisson's ratio nu_23", lo=-1.0, hi=1.0,
+                     group="material")
+    alpha1_0: float = _p(-101e-6, "1/K", "axial CTE alpha_1 at 0 degC (Table 1: "
+                         "alpha_1 = (-5.4 T[degC] - 101) 1e-6 /K)", lo=-1e-2, hi=1e-2,
+                         lo_open=False, hi_open=False, group="material")
+    alpha1_slope: float = _p(-5.4e-6, "1/K^2", "slope d(alpha_1)/dT of the axial CTE",
+                             lo=-1e-3, hi=1e-3, lo_open=False, hi_open=False, group="material")
+    alpha2: float = _p(2.08e-4, "1/K", "radial (transverse) CTE alpha_2", lo=-1e-2, hi=1e-2,
+                       lo_open=False, hi_open=False, group="material")
+
+    # --- thermal (lumped capacitance; not in the paper) ---
+    density: float = _p(1140.0, "kg/m3", "nylon density", lo=0.0, hi=1e5, group="thermal")
+    specific_heat: float = _p(1700.0, "J/(kg.K)", "nylon specific heat", lo=0.0, hi=1e5,
+                              group="thermal")
+    h_conv: float = _p(25.0, "W/(m2.K)", "convection coefficient to ambient", lo=0.0, hi=1e5,
+                       group="thermal")
+    surface_factor: float = _p(1.0, "1", "wetted surface / rope envelope surface", lo=0.0,
+                               hi=100.0, group="thermal")
+    T_ref: float = _p(298.15, "K", "reference temperature: fabricated geometry stress free",
+                      lo=200.0, hi=400.0, lo_open=False, hi_open=False, group="thermal")
+
+    # --- closures (docs/model.md) ---
+    bending: str = _p("solid", "", "rope bending stiffness: 'solid' (Eq. 55 literal, envelope "
+                      "section with E_r_eff) or 'wire_rope' (Eq. 38 one level up)",
+                      choices=("solid", "wire_rope"), kind="structural", group="closure")
+    symmetrize_rope: bool = _p(False, "", "use the symmetric part of the rope tangent stiffness "
+                               "(closure 7)", choices=(False, True), kind="structural",
+                               group="closure")
+    rope_coupling: bool = _p(False, "", "keep the rope's extension-twist coupling in the coil "
+                             "section resultants (Eq. 55 has none)", choices=(False, True), kind="structural",
+                             group="closure")
+    thermal_torsion_efficiency: float = _p(1.0, "1", "scale on the thermal shear strain that "
+                                           "drives untwisting (closure 9)", lo=0.0, hi=10.0,
+                                           lo_open=False, group="closure")
+    strain_limit: float = _p(0.1, "1", "largest rope surface strain before the load counts as "
+                             "one the muscle cannot carry", lo=0.0, hi=1.0, group="closure")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    # convenience -------------------------------------------------------------------------
+    def replace(self, **changes: Any) -> Params:
+        """Return a validated copy with ``changes`` applied."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def to_json(self, path: str | None = None) -> str:
+        text = json.dumps(self.to_dict(), indent=2, sort_keys=True)
+        if path is not None:
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+        return text
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Params:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+    @classmethod
+    def from_json(cls, path: str) -> Params:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+        if isinstance(data, dict) and "params" in data and isinstance(data["params"], dict):
+            data = data["params"]
+        return cls.from_dict(data)
+
+
+def parameter_table() -> list[dict[str, Any]]:
+    """Metadata of every parameter: name, default, unit, description, range, kind, group."""
+    rows = []
+    for f in fields(Params):
+        md = dict(f.metadata)
+        rows.append(dict(name=f.name, default=f.default if f.default is not MISSING else None,
+                         **md))
+    return rows
+
+
+def _range_text(md: dict) -> str:
+    if md["choices"] is not None:
+        return "one of " + ", ".join(repr(c) for c in md["choices"])
+    lo, hi = md["lo"], md["hi"]
+    left = "(" if md["lo_open"] else "["
+    right = ")" if md["hi_open"] else "]"
+    return f"{left}{lo:g}, {hi:g}{right} {md['unit']}".rstrip()
+
+
+def _fail(name: str, value: Any, allowed: str) -> None:
+    raise ValueError(f"parameter '{name}' = {value!r} is out of range; allowed: {allowed}")
+
+
+def validate(p: Params) -> None:
+    """Check every field; raise ``ValueError`` naming parameter, value and allowed range."""
+    for f in fields(Params):
+        v = getattr(p, f.name)
+        md = f.metadata
+        if md["choices"] is not None:
+            ok = any(v is c or (type(v) is type(c) and v == c) for c in md["choices"])
+            if not ok and isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+                ok = int(v) in [c for c in md["choices"] if not isinstance(c, bool)
+                                and isinstance(c, int)]
+            if not ok:
+                _fail(f.name, v, _range_text(md))
+            continue
+        if f.name in ("n_bundles", "m_filaments"):
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            _fail(f.name, v, "a real number in " + _range_text(md))
+        x = float(v)
+        if not math.isfinite(x):
+            _fail(f.name, v, _range_text(md))
+        lo, hi = md["lo"], md["hi"]
+        if lo is not None and (x < lo or (md["lo_open"] and x == lo)):
+            _fail(f.name, v, _range_text(md))
+        if hi is not None and (x > hi or (md["hi_open"] and x == hi)):
+            _fail(f.name, v, _range_text(md))
+
+    for name in ("n_bundles", "m_filaments"):
+        v = getattr(p, name)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            _fail(name, v, "an integer >= 2 (hierarchical) or 1 (monofilament)")
+        if p.structure == "hierarchical" and not 2 <= int(v) <= 64:
+            _fail(name, v, "an integer in [2, 64] for a hierarchical rope")
+        if p.structure == "monofilament" and int(v) != 1:
+            _fail(name, v, "1 for a monofilament")
+
+    # elastic constants: the transversely isotropic compliance must be positive definite
+    from .anisotropy import stiffness_local  # local import: anisotropy imports nothing from here
+
+    Q = stiffness_local(p.E1, p.E2, p.G12, p.G23, p.nu12, p.nu23)
+    eig = np.linalg.eigvalsh(0.5 * (Q + Q.T))
+    if not np.all(np.isfinite(eig)) or eig.min() <= 0.0:
+        raise ValueError(
+            "parameters 'E1', 'E2', 'G12', 'G23', 'nu12', 'nu23' = "
+            f"({p.E1:g}, {p.E2:g}, {p.G12:g}, {p.G23:g}, {p.nu12:g}, {p.nu23:g}) do not give a "
+            "positive definite stiffness; allowed: nu23 in (-1, 1) and "
+            "1 - nu23 - 2 nu12^2 E2/E1 > 0")
+
+    # geometry: the coil turns must not intersect at fabrication
+    a = rope_envelope_radius(p)
+    if p.coil_radius <= a:
+        _fail("coil_radius", p.coil_radius,
+              f"> rope envelope radius {a:.6g} m (the rope would cross the coil axis)")
+    tmin = a / (math.pi * p.coil_radius)
+    if math.tan(p.coil_angle) < tmin:
+        _fail("coil_angle", p.coil_angle,
+              f">= atan(a/(pi R_c0)) = {math.atan(tmin):.6g} rad "
+              f"({math.degrees(math.atan(tmin)):.4g} deg): adjacent turns would intersect")
+
+
+def bundle_reference_radius(p: Params) -> float:
+    """r_b0: helix radius of the filaments in a bundle (closure 2: touching on a ring)."""
+    if p.structure == "monofilament":
+        return 0.0
+    return p.filament_radius / math.sin(math.pi / p.m_filaments)
+
+
+def rope_reference_radius(p: Params) -> float:
+    """r_r0: helix radius of the bundle centrelines (closure 2: envelopes r_b0 + r_f0 touch)."""
+    if p.structure == "monofilament":
+        return 0.0
+    return (bundle_reference_radius(p) + p.filament_radius) / math.sin(math.pi / p.n_bundles)
+
+
+def rope_envelope_radius(p: Params) -> float:
+    """a: radius of the rope's envelope section (the radius used in Eqs. 55 and 62)."""
+    if p.structure == "monofilament":
+        return p.filament_radius
+    return rope_reference_radius(p) + bundle_reference_radius(p) + p.filament_radius

@@ -1,0 +1,3 @@
+"""tcp-muscle: hierarchical twisted-and-coiled polymer muscle model, FMU and controllers."""
+
+__version__ = "0.1.0"

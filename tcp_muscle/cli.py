@@ -1,0 +1,96 @@
+"""The ``tcp-muscle`` command line. Subcommands are registered from the project's modules;
+bad arguments give a one-line error and exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _params_from(args: argparse.Namespace):
+    from tcp_muscle.model import Params, presets
+
+    if getattr(args, "params", None):
+        return Params.from_json(args.params)
+    return presets.get(getattr(args, "preset", "paper_3x3"))
+
+
+def _cmd_equilibrium(args: argparse.Namespace) -> int:
+    from tcp_muscle.model import coil_equilibrium
+
+    p = _params_from(args)
+    s = coil_equilibrium(p, args.temperature, args.load)
+    out = {k: getattr(s, k) for k in s.__slots__}
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    p = _params_from(args)
+    text = p.to_json(args.out)
+    if not args.out:
+        print(text)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="tcp-muscle", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--preset", default="paper_3x3",
+                        help="parameter preset: paper_3x3, fem_single_fiber, monofilament")
+        sp.add_argument("--params", help="parameter JSON file (overrides --preset)")
+
+    sp = sub.add_parser("equilibrium", help="isotonic coil equilibrium at T [K] and load [N]")
+    common(sp)
+    sp.add_argument("--temperature", type=float, required=True, help="temperature [K]")
+    sp.add_argument("--load", type=float, required=True, help="hanging load [N]")
+    sp.set_defaults(func=_cmd_equilibrium)
+
+    sp = sub.add_parser("params", help="print or write a preset's parameters as JSON")
+    common(sp)
+    sp.add_argument("--out", help="output JSON file")
+    sp.set_defaults(func=_cmd_params)
+
+    for register in _extensions():
+        register(sub, common)
+    return ap
+
+
+def _extensions():
+    """Subcommands contributed by other modules (each a ``register(sub, common)``)."""
+    regs = []
+    import importlib
+
+    for mod in ("tcp_muscle.fmu_build.cli", "tcp_muscle.controllers.cli", "tcp_muscle.demo"):
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError as e:
+            if e.name != mod:
+                raise
+            continue
+        regs.append(m.register)
+    return regs
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError, OSError) as e:
+        print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # model failures (TCPModelError) and others: one line, no traceback
+        from tcp_muscle.model import TCPModelError
+
+        if isinstance(e, TCPModelError):
+            print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
+            return 2
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())
