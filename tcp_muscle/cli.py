@@ -64,7 +64,9 @@ def _extensions():
     regs = []
     import importlib
 
-    for mod in ("tcp_muscle.fmu_build.cli", "tcp_muscle.controllers.cli", "tcp_muscle.demo"):
+    for mod in ("tcp_muscle.fmu_build.cli", "tcp_muscle.controllers.cli_step",
+                "tcp_muscle.controllers.cli_track", "tcp_muscle.demo", "tcp_muscle.bench",
+                "tcp_muscle.reproduce"):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as e:
