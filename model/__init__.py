@@ -10,7 +10,8 @@ from .coil import (
     coil_sensitivity,
 )
 from .errors import CoilContactError, ConvergenceError, OverloadError, TCPModelError
-from .hierarchy import bundle_resultants, rope_resultants, rope_response, rope_tangent_stiffness
+from .hierarchy import bundle_resultants, rope_response, rope_resultants, rope_tangent_stiffness
+from .metrics import ActuationMetrics, actuation_metrics
 from .parameters import Params, parameter_table
 from .section import section_constants
 
@@ -19,4 +20,5 @@ __all__ = [
     "coil_isometric", "coil_sensitivity", "CoilState", "CoilBatch", "rope_response",
     "rope_resultants", "bundle_resultants", "rope_tangent_stiffness", "section_constants",
     "TCPModelError", "ConvergenceError", "CoilContactError", "OverloadError",
+    "actuation_metrics", "ActuationMetrics",
 ]

@@ -249,7 +249,8 @@ def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x, res
     raise ConvergenceError(msg, T, F, res)
 
 
-def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic"):
+def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
+                 strain: bool = True):
     eps, th, R = x
     eth, tth, e2 = rope_thermal_strains(c, T)
     s, co = math.sin(th), math.cos(th)
@@ -259,7 +260,7 @@ def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: s
     b = dk + c.kap0 * (e2 - c.nu * em)
     surface = max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * dt - tth))
     what = f"temperature = {T:.6g} K, load = {F:.6g} N"
-    if surface > c.strain_limit:
+    if strain and surface > c.strain_limit:
         raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
                             f"{c.strain_limit:g}; the muscle cannot carry this load", T, F, res,
                             mode)
@@ -268,6 +269,17 @@ def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: s
                                f"{math.degrees(th):.4g} deg < contact angle "
                                f"{math.degrees(math.atan(c.a / (math.pi * R))):.4g} deg)",
                                T, F, res, mode)
+
+
+def surface_strain(p: Params, state: CoilState) -> float:
+    """Largest rope surface strain of an equilibrium [1] (compared with ``strain_limit``)."""
+    c = section_constants(p)
+    eth, tth, e2 = rope_thermal_strains(c, state.temperature)
+    eps, th, R = state.x
+    s, co = math.sin(th), math.cos(th)
+    em = eps - eth
+    b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
+    return max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth))
 
 
 def _length(c: SectionConstants, x) -> float:
@@ -365,11 +377,13 @@ def coil_sensitivity(p: Params, state: CoilState) -> tuple[float, float]:
 
 
 def coil_isometric(p: Params, temperature: float, length: float,
-                   guess: CoilState | None = None) -> CoilState:
+                   guess: CoilState | None = None, check_strain: bool = True) -> CoilState:
     """Isometric equilibrium: the axial force [N] needed to hold the coil at ``length`` [m].
 
     Unknowns (eps_r, theta_c, R_c, F); the fourth residual is (l (1+eps) sin th - L)/L_c0.
     A negative ``load`` in the result means the coil is pushed (compression).
+    ``check_strain=False`` skips the strain-limit check (used for blocked-force metrics,
+    which report whether the limit held); contact and convergence are always checked.
     """
     if not (isinstance(length, (int, float, np.floating, np.integer)) and math.isfinite(length)
             and length > 0.0):
@@ -390,7 +404,7 @@ def coil_isometric(p: Params, temperature: float, length: float,
         th = math.asin(min(0.999, Ls / c.length_rope))
     res = math.inf
     it = 0
-    for it in range(MAX_ITER + 1):
+    for it in range(MAX_ITER + 1):  # noqa: B007 (it is reported)
         r, J, drdF = residual_jacobian(c, eps, th, R, F, eth, tth, e2)
         r4 = (c.length_rope * (1.0 + eps) * math.sin(th) - Ls) / c.L0
         res = max(abs(r[0]), abs(r[1]), abs(r[2]), abs(r4))
@@ -403,13 +417,14 @@ def coil_isometric(p: Params, temperature: float, length: float,
         lam = 1.0
         while lam > 1e-6 and not (0.0 < th - lam * dx[1] < 0.5 * math.pi and R - lam * dx[2] > 0):
             lam *= 0.5
-        eps, th, R, F = eps - lam * dx[0], th - lam * dx[1], R - lam * dx[2], F - lam * dx[3]
+        eps, th, R, F = (float(eps - lam * dx[0]), float(th - lam * dx[1]),
+                         float(R - lam * dx[2]), float(F - lam * dx[3]))
     if not res <= RESIDUAL_GUARANTEE:
         raise ConvergenceError(f"isometric coil equilibrium did not converge at temperature = "
                                f"{T:.6g} K, length = {Ls:.6g} m: residual {res:.3g}", T, Ls,
                                res, mode="isometric")
     x = (eps, th, R)
-    _check_state(c, T, F, x, res, mode="isometric")
+    _check_state(c, T, F, x, res, mode="isometric", strain=check_strain)
     MB, MT, Mc = _outputs(c, T, F, x)
     k = _stiffness(c, x, F, T, J)
     Lref = _reference_length(p, c, F) if F >= 0.0 else float("nan")

@@ -19,8 +19,8 @@ class TCPModelError(RuntimeError):
         Largest scaled residual reached (dimensionless), ``nan`` if not evaluated.
     """
 
-    def __init__(self, message: str, temperature: float, load: float, residual: float = float("nan"),
-                 mode: str = "isotonic"):
+    def __init__(self, message: str, temperature: float, load: float,
+                 residual: float = float("nan"), mode: str = "isotonic"):
         super().__init__(message)
         self.temperature = float(temperature)
         self.load = float(load)

@@ -46,7 +46,8 @@ def secondary_helix_point(R: float, pitch: float, r: float, beta0: float, dbeta_
     for i, a in enumerate(alpha.ravel()):
         T, N, B = helix_frame(R, pitch, a)
         beta = beta0 + dbeta_dalpha * a
-        out.reshape(-1, 3)[i] = helix_point(R, pitch, a) + r * np.cos(beta) * N + r * np.sin(beta) * B
+        out.reshape(-1, 3)[i] = (helix_point(R, pitch, a) + r * np.cos(beta) * N
+                                 + r * np.sin(beta) * B)
     return out
 
 

@@ -131,8 +131,8 @@ class Params:
                                "(closure 7)", choices=(False, True), kind="structural",
                                group="closure")
     rope_coupling: bool = _p(False, "", "keep the rope's extension-twist coupling in the coil "
-                             "section resultants (Eq. 55 has none)", choices=(False, True), kind="structural",
-                             group="closure")
+                             "section resultants (Eq. 55 has none)", choices=(False, True),
+                             kind="structural", group="closure")
     thermal_torsion_efficiency: float = _p(1.0, "1", "scale on the thermal shear strain that "
                                            "drives untwisting (closure 9)", lo=0.0, hi=10.0,
                                            lo_open=False, group="closure")

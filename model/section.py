@@ -102,7 +102,7 @@ def section_constants(p: Params) -> SectionConstants:
 def _compute(p: Params) -> SectionConstants:
     a = rope_envelope_radius(p)
     A = math.pi * a * a
-    I = math.pi * a**4 / 4.0
+    I = math.pi * a**4 / 4.0  # noqa: E741 (second moment of area)
     J = math.pi * a**4 / 2.0
     R0, th0 = p.coil_radius, p.coil_angle
     kap0 = math.cos(th0) ** 2 / R0

@@ -22,7 +22,8 @@ def material_volume(p: Params) -> float:
     rope_length = p.coil_length / math.sin(p.coil_angle)
     area = math.pi * p.filament_radius**2
     if p.structure == "hierarchical":
-        area *= p.n_bundles * p.m_filaments / (math.sin(p.filament_angle) * math.sin(p.bundle_angle))
+        area *= p.n_bundles * p.m_filaments / (math.sin(p.filament_angle)
+                                               * math.sin(p.bundle_angle))
     return area * rope_length
 
 
