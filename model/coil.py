@@ -63,6 +63,11 @@ def residual_jacobian(c: SectionConstants, eps, th, R, F, eth, tth, e2, xp=math)
     Returns ``(r, J, dr_dF)`` where ``r`` is a 3-tuple, ``J`` a 3-tuple of 3-tuples and
     ``dr_dF`` the 3-tuple of partial derivatives with respect to the load F [1/N].
     """
+    return _residual_full(c, eps, th, R, F, eth, tth, e2, xp)[:3]
+
+
+def _residual_full(c: SectionConstants, eps, th, R, F, eth, tth, e2, xp=math):
+    """:func:`residual_jacobian` plus the section moments (M_B, M_T) it computed on the way."""
     s, co = xp.sin(th), xp.cos(th)
     iR = 1.0 / R
     kap = co * co * iR
@@ -103,7 +108,7 @@ def residual_jacobian(c: SectionConstants, eps, th, R, F, eth, tth, e2, xp=math)
         r3 = (1.0 + eps) * co * q - 1.0
         J3 = (co * q, -(1.0 + eps) * s * q, -(1.0 + eps) * co * q * iR)
     dr_dF = (-s * sF, -R * sM, 0.0 * s)
-    return (r1, r2, r3), (J1, J2, J3), dr_dF
+    return (r1, r2, r3), (J1, J2, J3), dr_dF, MB, MT
 
 
 def residual_temperature_derivative(c: SectionConstants, eps, th, R, T, xp=math):
@@ -186,37 +191,36 @@ def _check_inputs(temperature: float, load: float, name_load: str = "load") -> N
 
 
 def _newton(c: SectionConstants, T: float, F: float, x0: tuple[float, float, float]):
+    """Damped Newton from ``x0``; returns (x, residual, iterations, full evaluation at x)."""
     eth, tth, e2 = rope_thermal_strains(c, T)
     eps, th, R = x0
     half_pi = 0.5 * math.pi
-    res = math.inf
-    for it in range(1, MAX_ITER + 1):
-        r, J, _ = residual_jacobian(c, eps, th, R, F, eth, tth, e2)
-        res = max(abs(r[0]), abs(r[1]), abs(r[2]))
-        if res <= NEWTON_TOL:
-            return (eps, th, R), res, it - 1, (r, J)
-        dx = solve3(J, r)
-        lam = 1.0
-        # keep the angle inside (0, pi/2) and the radius positive
-        for _ in range(30):
-            th_n = th - lam * dx[1]
-            R_n = R - lam * dx[2]
-            if 0.0 < th_n < half_pi and R_n > 0.0 and math.isfinite(th_n + R_n + dx[0]):
-                break
-            lam *= 0.5
-        else:
-            break
-        # backtracking on the residual norm
-        for _ in range(20):
-            e_n, th_n, R_n = eps - lam * dx[0], th - lam * dx[1], R - lam * dx[2]
-            rn, _, _ = residual_jacobian(c, e_n, th_n, R_n, F, eth, tth, e2)
-            if max(abs(rn[0]), abs(rn[1]), abs(rn[2])) < res or lam < 1e-6:
-                break
-            lam *= 0.5
-        eps, th, R = e_n, th_n, R_n
-    r, J, _ = residual_jacobian(c, eps, th, R, F, eth, tth, e2)
+    ev = _residual_full(c, eps, th, R, F, eth, tth, e2)
+    r = ev[0]
     res = max(abs(r[0]), abs(r[1]), abs(r[2]))
-    return (eps, th, R), res, MAX_ITER, (r, J)
+    for it in range(MAX_ITER):
+        if res <= NEWTON_TOL:
+            return (eps, th, R), res, it, ev
+        dx = solve3(ev[1], r)
+        if not math.isfinite(dx[0] + dx[1] + dx[2]):
+            break
+        lam = 1.0
+        while not (0.0 < th - lam * dx[1] < half_pi and R - lam * dx[2] > 0.0):
+            lam *= 0.5          # keep the angle inside (0, pi/2) and the radius positive
+            if lam < 1e-9:
+                break
+        for _ in range(30):     # backtracking on the largest scaled residual
+            e_n, th_n, R_n = eps - lam * dx[0], th - lam * dx[1], R - lam * dx[2]
+            ev_n = _residual_full(c, e_n, th_n, R_n, F, eth, tth, e2)
+            rn = ev_n[0]
+            res_n = max(abs(rn[0]), abs(rn[1]), abs(rn[2]))
+            if res_n < res or lam < 1e-6:
+                break
+            lam *= 0.5
+        if not math.isfinite(res_n):
+            break
+        eps, th, R, ev, r, res = e_n, th_n, R_n, ev_n, rn, res_n
+    return (eps, th, R), res, MAX_ITER, ev
 
 
 def _reference_x(p: Params) -> tuple[float, float, float]:
@@ -290,19 +294,10 @@ def _dlength(c: SectionConstants, x, dx) -> float:
     return c.length_rope * (dx[0] * math.sin(x[1]) + (1.0 + x[0]) * math.cos(x[1]) * dx[1])
 
 
-def _stiffness(c: SectionConstants, x, F: float, T: float, J) -> float:
-    eth, tth, e2 = rope_thermal_strains(c, T)
-    _, _, drdF = residual_jacobian(c, x[0], x[1], x[2], F, eth, tth, e2)
-    dx = solve3(J, drdF)                                      # dx/dF = -J^-1 dr/dF
-    dLdF = -_dlength(c, x, dx)
-    return 1.0 / dLdF
-
-
-def _outputs(c: SectionConstants, T: float, F: float, x):
-    eth, tth, e2 = rope_thermal_strains(c, T)
-    FT, MB, MT = section_resultants(c, x[0], x[1], x[2], eth, tth, e2)
-    Mc = MB * math.cos(x[1]) + MT * math.sin(x[1])
-    return MB, MT, Mc
+def _stiffness(c: SectionConstants, x, ev) -> float:
+    """Tangent dF/dL [N/m] from the Jacobian at the solution (implicit differentiation)."""
+    dx = solve3(ev[1], ev[2])                                 # dx/dF = -J^-1 dr/dF
+    return -1.0 / _dlength(c, x, dx)
 
 
 def _reference_length(p: Params, c: SectionConstants, F: float) -> float:
@@ -350,15 +345,16 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
     T, F = float(temperature), float(load)
     c = section_constants(p)
     g = guess.x if isinstance(guess, CoilState) else guess
-    x, res, it, (r, J) = _solve_isotonic(p, c, T, F, g)
+    x, res, it, ev = _solve_isotonic(p, c, T, F, g)
     if res > RESIDUAL_GUARANTEE:
         _classify_failure(p, c, T, F, x, res)
     _check_state(c, T, F, x, res)
     L = _length(c, x)
     Lref = _reference_length(p, c, F)
-    MB, MT, Mc = _outputs(c, T, F, x)
+    MB, MT = ev[3], ev[4]
+    Mc = 0.0 if c.torque_free else MB * math.cos(x[1]) + MT * math.sin(x[1])
     return CoilState(T, F, L, (c.L0 - L) / c.L0, (Lref - L) / Lref, x[2], x[1], x[0], MT, MB,
-                     0.0 if c.torque_free else Mc, _stiffness(c, x, F, T, J), res, it, Lref)
+                     Mc, _stiffness(c, x, ev), res, it, Lref)
 
 
 def coil_sensitivity(p: Params, state: CoilState) -> tuple[float, float]:
@@ -425,8 +421,10 @@ def coil_isometric(p: Params, temperature: float, length: float,
                                res, mode="isometric")
     x = (eps, th, R)
     _check_state(c, T, F, x, res, mode="isometric", strain=check_strain)
-    MB, MT, Mc = _outputs(c, T, F, x)
-    k = _stiffness(c, x, F, T, J)
+    ev = _residual_full(c, eps, th, R, F, eth, tth, e2)
+    MB, MT = ev[3], ev[4]
+    Mc = MB * math.cos(th) + MT * math.sin(th)
+    k = _stiffness(c, x, ev)
     Lref = _reference_length(p, c, F) if F >= 0.0 else float("nan")
     act = (Lref - Ls) / Lref if F >= 0.0 else 0.0
     return CoilState(T, F, Ls, (c.L0 - Ls) / c.L0, act, R, th, eps, MT, MB,
@@ -453,8 +451,8 @@ class CoilBatch:
     residual: np.ndarray
 
 
-def coil_equilibrium_batch(p: Params, temperature, load, iterations: int = 6,
-                           chunk: int = 16384) -> CoilBatch:
+def coil_equilibrium_batch(p: Params, temperature, load, iterations: int = 5,
+                           chunk: int = 8192) -> CoilBatch:
     """Isotonic equilibria for arrays of temperature [K] and load [N] (broadcast).
 
     A fixed number of undamped Newton steps from the stress-free state, in cache-sized chunks;
