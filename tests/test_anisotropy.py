@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+
 from tcp_muscle.model import anisotropy as an
 
 MATERIALS = [

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from tcp_muscle.model import helix as hx
 
 # (R, pitch): right-handed, left-handed (negative pitch), steep and flat helices

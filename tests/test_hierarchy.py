@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from tcp_muscle.model import hierarchy as h
 from tcp_muscle.model import presets
 from tcp_muscle.model.parameters import bundle_reference_radius, rope_reference_radius
