@@ -1,0 +1,252 @@
+"""Crash-safe, C-host-loadable rebuild of the pythonfmu3 export binary.
+
+pythonfmu3 0.3.4 ships a Linux binary that is not linked against libpython (a
+non-Python host cannot load it) and that segfaults when the slave's Python code
+raises.  This module compiles the C++ sources shipped inside the pythonfmu3
+wheel with ``patches/pythonfmu3-0.3.4-crash-safe.patch`` applied, links the
+result against the running interpreter's shared libpython, and installs it into
+built FMUs together with a record of the Python environment
+(``resources/tcp_muscle_python.json``).  See ``docs/fmu-native.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import site
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+__all__ = ["ENV_FILE", "build_binary", "environment_record", "install_binary"]
+
+#: Name of the environment file written into an FMU's ``resources/``.
+ENV_FILE = "tcp_muscle_python.json"
+
+PATCH = Path(__file__).with_name("patches") / "pythonfmu3-0.3.4-crash-safe.patch"
+_SOURCES = ("cppfmu/cppfmu_cs.cpp", "cppfmu/fmi_functions.cpp", "pythonfmu/PySlaveInstance.cpp")
+_CXXFLAGS = ("-std=c++17", "-O2", "-fPIC", "-w")
+_BUILD_REVISION = "1"  # bump when the compile/link recipe below changes
+
+
+def _upstream_src() -> Path:
+    import pythonfmu3
+
+    src = Path(pythonfmu3.__file__).parent / "pythonfmu-export" / "src"
+    if not src.is_dir():
+        raise RuntimeError(f"pythonfmu3 export sources not found at {src}")
+    return src
+
+
+def _libpython() -> tuple[str, str]:
+    """Return ``(libdir, link name)`` of the running interpreter's shared libpython.
+
+    Raises
+    ------
+    RuntimeError
+        If only a static libpython exists (Python built without ``--enable-shared``).
+    """
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    ver = sysconfig.get_config_var("LDVERSION") or sysconfig.get_python_version()
+    name = f"libpython{ver}.so"
+    if not (Path(libdir) / name).exists():
+        raise RuntimeError(
+            f"no shared {name} in {libdir!r} (LDLIBRARY="
+            f"{sysconfig.get_config_var('LDLIBRARY')!r}). A C host needs a shared libpython: "
+            "use a Python built with --enable-shared (pyenv: "
+            "PYTHON_CONFIGURE_OPTS=--enable-shared pyenv install 3.11) or the distribution's "
+            "libpython3.11 package."
+        )
+    return libdir, f"python{ver}"
+
+
+def apply_patch(src_dir: Path, patch: Path = PATCH) -> None:
+    """Apply a unified diff (``diff -ruN a b`` form) in place, without fuzz.
+
+    Parameters
+    ----------
+    src_dir : Path
+        Directory the diff's ``a/``/``b/`` paths are relative to.
+    patch : Path
+        The patch file.
+
+    Raises
+    ------
+    RuntimeError
+        If a hunk's context does not match the sources exactly.
+    """
+    files = re.split(r"(?m)^diff .*\n", patch.read_text())
+    for chunk in filter(str.strip, files):
+        lines = chunk.splitlines(keepends=True)
+        target = src_dir / lines[1][4:].strip().split("/", 1)[1]
+        old = target.read_text().splitlines(keepends=True) if target.exists() else []
+        out: list[str] = []
+        pos = 0
+        i = 2
+        while i < len(lines):
+            m = re.match(r"@@ -(\d+)(?:,(\d+))? \+\d+(?:,\d+)? @@", lines[i])
+            if not m:
+                raise RuntimeError(f"bad hunk header in {patch}: {lines[i]!r}")
+            start = int(m.group(1)) - (0 if m.group(2) == "0" else 1)
+            out += old[pos:start]
+            pos = start
+            i += 1
+            while i < len(lines) and not lines[i].startswith("@@"):
+                tag, text = lines[i][0], lines[i][1:]
+                if tag in " -":
+                    if pos >= len(old) or old[pos] != text:
+                        where = f"{target} near line {pos + 1}"
+                        raise RuntimeError(f"{patch.name} does not apply to {where}")
+                    pos += 1
+                if tag in " +":
+                    out.append(text)
+                i += 1
+        out += old[pos:]
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text("".join(out))
+
+
+def _cache_key(src: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(p for p in src.rglob("*") if p.is_file()):
+        h.update(f.relative_to(src).as_posix().encode() + b"\0" + f.read_bytes())
+    h.update(PATCH.read_bytes())
+    h.update(f"{sys.version}|{sys.base_prefix}|{_CXXFLAGS}|{_BUILD_REVISION}".encode())
+    return h.hexdigest()[:16]
+
+
+def build_binary(build_dir: Path | None = None) -> Path:
+    """Compile the patched pythonfmu3 binary, or return the cached one.
+
+    Parameters
+    ----------
+    build_dir : Path, optional
+        Cache directory; default ``$XDG_CACHE_HOME/tcp_muscle/native`` (``~/.cache/...``).
+        A build is reused when the hash of the upstream sources, the patch and the
+        Python version is unchanged.
+
+    Returns
+    -------
+    Path
+        The patched shared library, linked against this interpreter's libpython.
+
+    Raises
+    ------
+    RuntimeError
+        If libpython is not available as a shared library or compilation fails.
+    """
+    src = _upstream_src()
+    if build_dir is None:
+        cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        build_dir = cache / "tcp_muscle" / "native"
+    build_dir = Path(build_dir)
+    out = build_dir / f"pythonfmu3-tcp-{_cache_key(src)}.so"
+    if out.exists():
+        return out
+    libdir, libname = _libpython()
+    build_dir.mkdir(parents=True, exist_ok=True)
+    cxx = os.environ.get("CXX", "c++")
+    include = sysconfig.get_paths()["include"]
+    with tempfile.TemporaryDirectory(dir=build_dir) as tmp:
+        work = Path(tmp) / "src"
+        shutil.copytree(src, work)
+        apply_patch(work)
+
+        def compile_one(rel: str) -> Path:
+            obj = Path(tmp) / (Path(rel).stem + ".o")
+            _run(
+                [
+                    cxx,
+                    *_CXXFLAGS,
+                    f"-I{work}",
+                    f"-I{include}",
+                    "-c",
+                    str(work / rel),
+                    "-o",
+                    str(obj),
+                ]
+            )
+            return obj
+
+        with ThreadPoolExecutor(len(_SOURCES)) as pool:
+            objs = list(pool.map(compile_one, _SOURCES))
+        lib = Path(tmp) / "out.so"
+        _run(
+            [
+                cxx,
+                "-shared",
+                "-o",
+                str(lib),
+                *map(str, objs),
+                f"-L{libdir}",
+                f"-l{libname}",
+                f"-Wl,-rpath,{libdir}",
+                "-ldl",
+                "-lpthread",
+                "-Wl,--no-undefined",
+            ]
+        )
+        os.replace(lib, out)  # atomic: concurrent builders never see a partial file
+    return out
+
+
+def _run(cmd: list[str]) -> None:
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"command failed ({res.returncode}): {' '.join(cmd)}\n{res.stderr}")
+
+
+def environment_record() -> dict:
+    """Describe the running Python environment for an embedded interpreter.
+
+    Returns
+    -------
+    dict
+        ``executable`` (its directory locates a venv's ``pyvenv.cfg``), ``prefix``,
+        ``base_prefix``, ``python_version``, ``site_packages`` and ``libpython``.
+    """
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    paths = [*site.getsitepackages(), sysconfig.get_paths()["purelib"]]
+    return {
+        "format": 1,
+        "python_version": sys.version.split()[0],
+        "executable": sys.executable,
+        "prefix": sys.prefix,
+        "base_prefix": sys.base_prefix,
+        "site_packages": list(dict.fromkeys(paths)),
+        "libpython": str(Path(libdir) / (sysconfig.get_config_var("INSTSONAME") or "")),
+    }
+
+
+def install_binary(fmu_path: Path, model_identifier: str) -> None:
+    """Put the patched binary and the environment file into a built FMU.
+
+    Replaces ``binaries/x86_64-linux/<model_identifier>.so`` and writes
+    ``resources/tcp_muscle_python.json`` (see :func:`environment_record`).
+
+    Parameters
+    ----------
+    fmu_path : Path
+        An FMU zip built by pythonfmu3; rewritten in place.
+    model_identifier : str
+        The FMU's ``modelIdentifier``.
+    """
+    fmu_path = Path(fmu_path)
+    binary = build_binary()
+    so_name = f"binaries/x86_64-linux/{model_identifier}.so"
+    env_name = f"resources/{ENV_FILE}"
+    tmp = fmu_path.with_name(fmu_path.name + ".tmp")
+    with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename not in (so_name, env_name):
+                zout.writestr(item, zin.read(item.filename))
+        zout.write(binary, so_name)
+        zout.writestr(env_name, json.dumps(environment_record(), indent=2) + "\n")
+    os.replace(tmp, fmu_path)
