@@ -1,0 +1,154 @@
+"""The FMU's variable table: one source for the slave's configuration, the modelDescription
+post-processing and ``docs/fmu.md``.
+
+Each row is a dict with ``name``, ``causality`` (input/local/output/parameter), ``variability``
+(continuous/fixed/tunable), ``fmi_type`` (Float64/Int32/Boolean/String), ``unit``,
+``display_unit``, ``description``, ``start``, ``min``, ``max``, ``nominal`` (None where not
+meaningful) and ``range`` (the allowed values as text, used in error messages).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from tcp_muscle.model import Params, coil_equilibrium, parameter_table
+
+#: Validity range of the material law (Table 1 CTE fit), the same as the library's [K].
+T_MIN, T_MAX = 233.15, 453.15
+#: Default hanging load: 100 g, the paper's load [N].
+DEFAULT_LOAD = 0.981
+
+#: Tunable-kind parameters that are nevertheless ``fixed`` in the FMU: they define the fabricated,
+#: stress-free geometry (changing them mid-run would teleport the coil, not model physics).
+FABRICATION = ("filament_radius", "filament_angle", "bundle_angle", "coil_radius", "coil_angle",
+               "bias_angle", "coil_length", "T_ref")
+
+#: Unit definitions: name -> (SI base-unit exponents, display units {name: (factor, offset)}),
+#: display value = factor * value + offset (FMI 3.0 DisplayUnit).
+UNITS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]]] = {
+    "1": ({}, {"%": (100.0, 0.0)}),
+    "m": ({"m": 1}, {"mm": (1000.0, 0.0)}),
+    "rad": ({"rad": 1}, {"deg": (180.0 / math.pi, 0.0)}),
+    "K": ({"K": 1}, {"degC": (1.0, -273.15)}),
+    "s": ({"s": 1}, {}),
+    "K/s": ({"K": 1, "s": -1}, {}),
+    "W": ({"kg": 1, "m": 2, "s": -3}, {}),
+    "N": ({"kg": 1, "m": 1, "s": -2}, {}),
+    "N/m": ({"kg": 1, "s": -2}, {}),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, {"N.mm": (1000.0, 0.0)}),
+    "Pa": ({"kg": 1, "m": -1, "s": -2}, {"GPa": (1e-9, 0.0), "MPa": (1e-6, 0.0)}),
+    "1/K": ({"K": -1}, {}),
+    "1/K^2": ({"K": -2}, {}),
+    "kg/m3": ({"kg": 1, "m": -3}, {}),
+    "J/(kg.K)": ({"m": 2, "s": -2, "K": -1}, {}),
+    "W/(m2.K)": ({"kg": 1, "s": -3, "K": -1}, {}),
+}
+
+DISPLAY = {"rad": "deg", "K": "degC"}
+
+
+def _range_text(lo, hi, lo_open=True, hi_open=True, unit="") -> str:
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    return f"{left}{lo_s}, {hi_s}{right} {unit}".rstrip()
+
+
+def _row(name, causality, variability, unit, description, start=None, lo=None, hi=None,
+         nominal=None, rng=None, fmi_type="Float64", **extra) -> dict[str, Any]:
+    return dict(name=name, causality=causality, variability=variability, fmi_type=fmi_type,
+                unit=unit, display_unit=DISPLAY.get(unit), description=description,
+                start=start, min=lo, max=hi, nominal=nominal,
+                range=rng if rng is not None else _range_text(lo, hi, False, False, unit),
+                **extra)
+
+
+def start_values(p: Params, causality: str = "isotonic") -> dict[str, float]:
+    """Start values of the inputs and the state: T = T_amb = T_ref, P_heat = 0, 100 g load,
+    ``length_set`` = the isotonic length at 100 g and T_ref."""
+    s = coil_equilibrium(p, p.T_ref, DEFAULT_LOAD)
+    return dict(T=p.T_ref, T_amb=p.T_ref, P_heat=0.0, F_load=DEFAULT_LOAD, length_set=s.length)
+
+
+def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any]]:
+    """All FMU variables, in value-reference order (time, inputs, state, derivative, outputs,
+    parameters)."""
+    if causality not in ("isotonic", "isometric"):
+        raise ValueError(f"causality = {causality!r} is unknown; allowed: 'isotonic', "
+                         "'isometric'")
+    st = start_values(p, causality)
+    L0 = p.coil_length
+    rows = [_row("time", "independent", "continuous", "s", "simulation time", rng="")]
+    rows += [_row("P_heat", "input", "continuous", "W", "Joule heating power (>= 0)",
+                 st["P_heat"], 0.0, None, 1.0, rng="[0, inf) W")]
+    if causality == "isometric":
+        rows.append(_row("length_set", "input", "continuous", "m",
+                         "prescribed coil length (isometric variant; > 0)", st["length_set"],
+                         0.0, None, L0, rng="(0, inf) m"))
+    else:
+        rows.append(_row("F_load", "input", "continuous", "N",
+                         "hanging axial load (isotonic variant; >= 0)", st["F_load"], 0.0, None,
+                         1.0, rng="[0, inf) N"))
+    rows += [
+        _row("T_amb", "input", "continuous", "K", "ambient temperature", st["T_amb"], T_MIN,
+             T_MAX, 300.0),
+        _row("T", "local", "continuous", "K",
+             "muscle temperature (continuous state); outputs need it in "
+             f"[{T_MIN:g}, {T_MAX:g}] K, the validity of the material law",
+             st["T"], T_MIN, T_MAX, 300.0, initial="exact"),
+        _row("der(T)", "local", "continuous", "K/s",
+             "der(T) = (P_heat - heat_loss) / heat capacity", rng=""),
+    ]
+    out = [
+        ("length", "m", "coil length L", 0.0, None, L0),
+        ("contraction", "1", "(fabricated length - length) / fabricated length, positive when "
+         "shorter", None, None, None),
+        ("actuation_strain", "1", "(L(T_ref, load) - L(T, load)) / L(T_ref, load): strain "
+         "relative to the length at the reference temperature under the present load",
+         None, None, None),
+        ("stiffness", "N/m", "tangent axial stiffness dF/dL of the coil", None, None, None),
+        ("recovery_torque", "N.m", "rope recovery (twisting) torque M_T (Eq. 55c)", None, None,
+         None),
+        ("bending_moment", "N.m", "rope bending moment M_B (Eq. 55b)", None, None, None),
+        ("end_torque", "N.m", "end torque M_c: reaction of rotation-fixed ends, 0 if torque-free",
+         None, None, None),
+    ]
+    if causality == "isometric":
+        out.append(("force", "N", "axial force holding the coil at length_set (negative: "
+                    "pushed)", None, None, 1.0))
+    out.append(("heat_loss", "W", "convective heat loss h A_s (T - T_amb)", None, None, None))
+    for name, unit, desc, lo, hi, nom in out:
+        rows.append(_row(name, "output", "continuous", unit, desc, None, lo, hi, nom, rng=""))
+
+    for md in parameter_table():
+        name = md["name"]
+        value = getattr(p, name)
+        fixed = md["kind"] == "structural" or name in FABRICATION
+        desc = md["description"]
+        if md["choices"] is not None:
+            rng = "one of " + ", ".join(repr(c) for c in md["choices"])
+        elif name in ("n_bundles", "m_filaments"):
+            rng = "an integer in [2, 64] (hierarchical) or 1 (monofilament)"
+        else:
+            rng = _range_text(md["lo"], md["hi"], md["lo_open"], md["hi_open"], md["unit"])
+        lo = hi = None
+        if isinstance(value, bool):
+            t = "Boolean"
+        elif isinstance(value, int):
+            t = "Int32"
+            lo, hi = (1, 64) if md["choices"] is None else (min(md["choices"]),
+                                                            max(md["choices"]))
+        elif isinstance(value, str):
+            t = "String"
+        else:
+            t = "Float64"
+            lo, hi = md["lo"], md["hi"]
+        full = f"{desc}; allowed: {rng}"
+        if fixed and md["kind"] != "structural":
+            full += " (fixed: fabricated geometry / stress-free reference)"
+        rows.append(_row(name, "parameter", "fixed" if fixed else "tunable",
+                         md["unit"] if t == "Float64" else "", full, value, lo, hi, None,
+                         rng=rng, fmi_type=t, initial="exact", group=md["group"]))
+    return rows
