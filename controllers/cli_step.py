@@ -1,0 +1,65 @@
+"""``tcp-muscle step``: heating-step and cool-down responses of the muscle FMU."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+
+def _cmd_step(args: argparse.Namespace) -> int:
+    from tcp_muscle.cli import _params_from
+
+    from .step import run_step_experiment
+
+    # cheap argument checks first, before any FMU is built
+    for w in args.power:
+        if not (math.isfinite(w) and w > 0):
+            raise ValueError(f"--power {w!r}: the heating power must be a positive number [W]")
+    if not (math.isfinite(args.load) and args.load >= 0):
+        raise ValueError(f"--load {args.load!r}: the load must be a number >= 0 [N]")
+    for flag, v in (("--duration", args.duration), ("--cooldown", args.cooldown),
+                    ("--dt", args.dt)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{flag} {v!r}: must be a positive number of seconds")
+    if args.fmu and not Path(args.fmu).is_file():
+        raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
+    if args.params and not Path(args.params).is_file():
+        raise FileNotFoundError(f"--params {args.params!r}: no such file")
+    p = _params_from(args)
+    source = f"file {args.params}" if args.params else f"preset {args.preset}"
+    summary = run_step_experiment(
+        args.power, args.load, Path(args.out), p, heat_duration=args.duration,
+        cool_duration=args.cooldown, dt=args.dt, ambient=args.ambient,
+        fmu_path=Path(args.fmu) if args.fmu else None, interface=args.interface,
+        params_source=source)
+    brief = [{k: r[k] for k in ("power_W", "rise_time_s", "settling_time_s",
+                                "overshoot_percent", "steady_state_contraction")}
+             | {"first_order": r["first_order"]["contraction"]}
+             for r in summary["responses"]]
+    print(json.dumps({"out": str(Path(args.out)), "responses": brief}, indent=2))
+    return 0
+
+
+def register(sub, common) -> None:
+    """Add the ``step`` subcommand to the ``tcp-muscle`` parser."""
+    sp = sub.add_parser("step", help="heating-step and cool-down responses of the FMU "
+                        "(CSV, PNG, summary.json)")
+    common(sp)
+    sp.add_argument("--power", type=float, action="append", required=True, metavar="W",
+                    help="heating power [W] (repeat for several responses)")
+    sp.add_argument("--load", type=float, required=True, metavar="N", help="hanging load [N]")
+    sp.add_argument("--duration", type=float, metavar="S",
+                    help="heating phase [s] (default 10 thermal time constants)")
+    sp.add_argument("--cooldown", type=float, metavar="S",
+                    help="cool-down phase [s] (default: the heating duration)")
+    sp.add_argument("--dt", type=float, default=0.1, metavar="S", help="sample time [s]")
+    sp.add_argument("--ambient", type=float, metavar="K",
+                    help="ambient and initial temperature [K] (default T_ref)")
+    sp.add_argument("--out", default="step_out", metavar="DIR", help="output directory")
+    sp.add_argument("--fmu", metavar="PATH",
+                    help="use this FMU instead of building (or reusing) the cached one")
+    sp.add_argument("--interface", choices=("ModelExchange", "CoSimulation"),
+                    default="ModelExchange", help="FMI interface to run")
+    sp.set_defaults(func=_cmd_step)

@@ -1,0 +1,420 @@
+"""Step responses of the muscle FMU: a heating step, then cool-down, for each power.
+
+For every power the FMU (through :class:`~tcp_muscle.controllers.plant.FMUPlant`) is started at
+the equilibrium ``T = T_amb`` under the hanging load, heated with ``P`` [W] for the heating
+phase and left to cool with ``P = 0`` for the cool-down phase. The heating phase is summarised
+with python-control's :func:`control.step_info` (on the deviation from the initial value), a
+first-order model ``K / (tau s + 1)`` identified from the response by least squares, and the
+linearisation of the library model at the initial operating point as a python-control LTI system:
+
+    d(dT)/dt = (dP - G dT) / C,     d(contraction) = -(dL/dT) / L0 * dT
+
+with ``C = thermal.heat_capacity``, ``G = thermal.conductance`` and ``dL/dT`` from
+:func:`tcp_muscle.model.coil_sensitivity`. Both models are simulated (zero-order hold, exact for
+the held inputs) over the whole heating and cool-down schedule and plotted over the FMU response.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tcp_muscle.model import Params, coil_equilibrium, coil_sensitivity, section_constants, thermal
+
+from .plant import FMUPlant, run_open_loop
+
+__all__ = ["StepCase", "linearise", "first_order_fit", "step_metrics", "simulate_step",
+           "run_step_experiment", "cached_fmu", "default_cache_dir"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Models of the response
+# ---------------------------------------------------------------------------------------------
+
+
+def linearise(p: Params, temperature: float, load: float):
+    """Linearisation of the library model at ``(temperature [K], load [N])``.
+
+    Returns
+    -------
+    sys : control.StateSpace
+        State ``dT`` [K], input ``dP_heat`` [W], outputs ``(dT [K], d contraction [1])``.
+    info : dict
+        ``heat_capacity`` [J/K], ``conductance`` [W/K], ``time_constant`` [s], ``dL_dT`` [m/K],
+        ``dL_dF`` [m/N], ``L0`` [m], ``dcontraction_dT`` [1/K], the DC gains ``gain_T`` [K/W]
+        and ``gain_contraction`` [1/W], and the equilibrium ``contraction`` and ``length``.
+    """
+    import control
+
+    C = thermal.heat_capacity(p)
+    G = thermal.conductance(p)
+    s = coil_equilibrium(p, temperature, load)
+    dLdT, dLdF = coil_sensitivity(p, s)
+    L0 = section_constants(p).L0
+    dc_dT = -dLdT / L0
+    sys = control.ss([[-G / C]], [[1.0 / C]], [[1.0], [dc_dT]], [[0.0], [0.0]],
+                     inputs=["P_heat"], outputs=["T", "contraction"], states=["T"],
+                     name="linearisation")
+    info = {"temperature": float(temperature), "load": float(load), "heat_capacity": C,
+            "conductance": G, "time_constant": C / G, "dL_dT": dLdT, "dL_dF": dLdF, "L0": L0,
+            "dcontraction_dT": dc_dT, "gain_T": 1.0 / G, "gain_contraction": dc_dT / G,
+            "contraction": s.contraction, "length": s.length}
+    return sys, info
+
+
+def first_order_fit(t: np.ndarray, y: np.ndarray, power: float) -> dict[str, float]:
+    """Fit ``y(t) = y0 + K P (1 - exp(-t / tau))`` to a step response by least squares.
+
+    Parameters
+    ----------
+    t : array
+        Time since the step [s], starting at 0.
+    y : array
+        Response; ``y[0]`` is taken as ``y0``.
+    power : float
+        Step amplitude ``P`` [W] (> 0).
+
+    Returns
+    -------
+    dict
+        ``gain`` [unit of y per W], ``time_constant`` [s], ``y0`` and ``rmse`` of the fit.
+    """
+    from scipy.optimize import curve_fit
+
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    y0 = float(y[0])
+    dy = y - y0
+    span = t[-1] - t[0]
+    # initial guess: gain from the last sample, time constant from the 63 % crossing
+    K0 = dy[-1] / power if dy[-1] != 0 else 1.0
+    above = np.nonzero(np.abs(dy) >= 0.632 * abs(dy[-1]))[0]
+    tau0 = float(t[above[0]]) if above.size and t[above[0]] > 0 else span / 5
+
+    def model(tt, K, tau):
+        return K * power * (1.0 - np.exp(-tt / tau))
+
+    (K, tau), _ = curve_fit(model, t, dy, p0=(K0, max(tau0, 1e-6)),
+                            bounds=([-np.inf, 1e-9], [np.inf, np.inf]), method="trf",
+                            x_scale="jac", ftol=1e-14, xtol=1e-14, gtol=1e-14, max_nfev=10_000)
+    rmse = float(np.sqrt(np.mean((model(t, K, tau) - dy) ** 2)))
+    return {"gain": float(K), "time_constant": float(tau), "y0": y0, "rmse": rmse}
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    """python-control's step metrics of a response ``y(t)`` to a step applied at ``t[0]``.
+
+    ``control.step_info`` is applied to the deviation ``y - y[0]`` (its steady-state value is
+    the last sample); ``SteadyStateValue`` is returned as the absolute value, the deviation as
+    ``SteadyStateChange``. Times are measured from the step, and are resolved to one sample.
+    """
+    import control
+
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    info = control.step_info(y - y[0], timepts=t - t[0])
+    out = {k: _num(v) for k, v in info.items()}
+    out["SteadyStateChange"] = out["SteadyStateValue"]
+    out["SteadyStateValue"] = _num(info["SteadyStateValue"] + y[0])
+    out["Peak"] = _num(info["Peak"] + y[0]) if math.isfinite(info["Peak"]) else out["Peak"]
+    return out
+
+
+def _num(v: Any) -> float | None:
+    v = float(np.real(v))
+    return v if math.isfinite(v) else None
+
+
+# ---------------------------------------------------------------------------------------------
+# FMU cache
+# ---------------------------------------------------------------------------------------------
+
+
+def default_cache_dir() -> Path:
+    """``$TCP_MUSCLE_CACHE`` or ``$XDG_CACHE_HOME/tcp-muscle`` (``~/.cache/tcp-muscle``)."""
+    env = os.environ.get("TCP_MUSCLE_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "tcp-muscle"
+
+
+def _build_source_digest() -> str:
+    """Digest of the FMU builder's and the model's sources: a changed builder is a new FMU."""
+    import tcp_muscle.fmu_build as fb
+    import tcp_muscle.model as mdl
+
+    h = hashlib.sha256()
+    for pkg in (fb, mdl):
+        root = Path(pkg.__file__).parent
+        for f in sorted(root.rglob("*")):
+            if f.is_file() and f.suffix in (".py", ".c", ".h", ".patch", ".txt", ".json"):
+                h.update(str(f.relative_to(root)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def cached_fmu(p: Params, causality: str = "isotonic", cache_dir: Path | None = None) -> Path:
+    """The FMU of ``p`` built by ``tcp_muscle.fmu_build.build.build_fmu``, reused when cached.
+
+    The cache key hashes the parameters, the causality and the builder and model sources.
+    """
+    from tcp_muscle.fmu_build.build import build_fmu
+
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    key = hashlib.sha256((p.to_json() + causality + _build_source_digest()).encode())
+    target = cache / "fmu" / f"tcp_muscle_{causality}_{key.hexdigest()[:20]}.fmu"
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        built = Path(build_fmu(Path(tmp) / target.name, params=p, causality=causality))
+        os.replace(built, target)  # atomic: concurrent builders leave one complete file
+    return target
+
+
+# ---------------------------------------------------------------------------------------------
+# One step response
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class StepCase:
+    """The response to one power: recorded signals, metrics and the two models."""
+
+    power: float
+    data: dict[str, np.ndarray]          # time, P_heat, T, contraction, length, model columns
+    metrics: dict[str, dict]             # step_info of "contraction" and "T" (heating phase)
+    first_order: dict[str, dict]         # fit of "contraction" and "T" (heating phase)
+    wall_time: float                     # [s] of the FMU run
+
+
+def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_duration: float,
+                  cool_duration: float, dt: float, ambient: float,
+                  interface: str = "ModelExchange",
+                  fmu_parameters: dict[str, Any] | None = None) -> StepCase:
+    """Heat with ``power`` [W] for ``heat_duration`` [s], then cool for ``cool_duration`` [s].
+
+    The muscle starts at ``T = ambient`` [K] under ``load`` [N]; samples every ``dt`` [s].
+    ``fmu_parameters`` are passed to :class:`FMUPlant` (FMU parameters by name).
+    """
+    import control
+
+    start = {"T": ambient, "T_amb": ambient, "F_load": load, "P_heat": 0.0}
+    wall = time.perf_counter()
+    with FMUPlant(fmu_path, parameters=fmu_parameters, interface=interface, start=start,
+                  outputs=("length", "contraction", "T")) as plant:
+        data = run_open_loop(plant, [(0.0, {"P_heat": power}),
+                                     (heat_duration, {"P_heat": 0.0})],
+                             heat_duration + cool_duration, dt)
+    wall = time.perf_counter() - wall
+    t = data["time"]
+    n_heat = int(round(heat_duration / dt))
+    heat = slice(0, n_heat + 1)
+    metrics = {k: step_metrics(t[heat], data[k][heat]) for k in ("contraction", "T")}
+    fo = {k: first_order_fit(t[heat], data[k][heat], power) for k in ("contraction", "T")}
+
+    # both models over the whole schedule, zero-order hold (exact for sample-and-hold inputs)
+    u = data["P_heat"]
+    lin, _ = linearise(p, ambient, load)
+    resp = control.forced_response(lin.sample(dt, method="zoh"), timepts=t, inputs=u)
+    y = np.atleast_2d(resp.outputs)
+    data["lin_T"] = data["T"][0] + y[0]
+    data["lin_contraction"] = data["contraction"][0] + y[1]
+    for k in ("contraction", "T"):
+        g = control.tf([fo[k]["gain"]], [fo[k]["time_constant"], 1.0])
+        r = control.forced_response(control.c2d(g, dt, method="zoh"), timepts=t, inputs=u)
+        data[f"fo_{k}"] = data[k][0] + np.ravel(r.outputs)
+    return StepCase(float(power), data, metrics, fo, wall)
+
+
+# ---------------------------------------------------------------------------------------------
+# The experiment: several powers, files out
+# ---------------------------------------------------------------------------------------------
+
+
+_CSV_COLUMNS = (("power_W", None), ("time_s", "time"), ("P_heat_W", "P_heat"), ("T_K", "T"),
+                ("contraction", "contraction"), ("length_m", "length"),
+                ("lin_T_K", "lin_T"), ("lin_contraction", "lin_contraction"),
+                ("fo_T_K", "fo_T"), ("fo_contraction", "fo_contraction"))
+
+
+def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: Params,
+                        heat_duration: float | None = None, cool_duration: float | None = None,
+                        dt: float = 0.1, ambient: float | None = None,
+                        fmu_path: Path | None = None, interface: str = "ModelExchange",
+                        params_source: str = "", plot: bool = True,
+                        fmu_parameters: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run the step responses and write ``step_response.csv``, ``step_response.png`` and
+    ``summary.json`` into ``out_dir``.
+
+    Parameters
+    ----------
+    powers : sequence of float
+        Heating powers [W], each > 0.
+    load : float
+        Hanging load [N], >= 0.
+    out_dir : Path
+        Output directory (created).
+    p : Params
+        Library parameters (of the FMU, and of the linearisation).
+    heat_duration, cool_duration : float, optional
+        Phase lengths [s]; default 10 thermal time constants (heating), and the heating length
+        (cool-down); each a whole number of samples ``dt``.
+    dt : float
+        Sample time [s].
+    ambient : float, optional
+        Ambient and initial temperature [K]; default ``p.T_ref``.
+    fmu_path : Path, optional
+        A prebuilt FMU; default the cached build of ``p`` (:func:`cached_fmu`).
+    interface : str
+        ``"ModelExchange"`` or ``"CoSimulation"``.
+    fmu_parameters : dict, optional
+        FMU parameter values by name, set at instantiation (the cached FMU already carries
+        ``p``; this is for other FMUs).
+
+    Returns
+    -------
+    dict
+        The summary written to ``summary.json``.
+
+    Raises
+    ------
+    ValueError
+        Non-positive or non-finite power, duration or dt; a negative load.
+    """
+    powers = [float(w) for w in powers]
+    if not powers:
+        raise ValueError("give at least one --power")
+    for w in powers:
+        if not (math.isfinite(w) and w > 0):
+            raise ValueError(f"power = {w!r} W must be a finite positive number")
+    if not (math.isfinite(load) and load >= 0):
+        raise ValueError(f"load = {load!r} N must be a finite number >= 0")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt = {dt!r} s must be a finite positive number")
+    tau = thermal.time_constant(p)
+    if heat_duration is None:
+        heat_duration = dt * math.ceil(10.0 * tau / dt)
+    if cool_duration is None:
+        cool_duration = heat_duration
+    for name, d in (("duration", heat_duration), ("cool-down", cool_duration)):
+        if not (math.isfinite(d) and d > 0):
+            raise ValueError(f"{name} = {d!r} s must be a finite positive number")
+        n = round(d / dt)
+        if n < 2 or abs(n * dt - d) > 1e-9 * d:
+            raise ValueError(f"{name} = {d!r} s must be a whole number (>= 2) of samples "
+                             f"dt = {dt!r} s")
+    ambient = p.T_ref if ambient is None else float(ambient)
+    if not math.isfinite(ambient):
+        raise ValueError(f"ambient = {ambient!r} K must be finite")
+    lin, lin_info = linearise(p, ambient, load)  # also checks the operating point
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu = Path(fmu_path) if fmu_path is not None else cached_fmu(p)
+    cases = [simulate_step(fmu, p, w, load, heat_duration, cool_duration, dt, ambient,
+                           interface, fmu_parameters) for w in powers]
+
+    csv_path = out_dir / "step_response.csv"
+    with open(csv_path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([c for c, _ in _CSV_COLUMNS])
+        for case in cases:
+            cols = [case.data[k] for _, k in _CSV_COLUMNS[1:]]
+            for row in zip(*cols, strict=True):
+                w.writerow([repr(case.power)] + [repr(float(x)) for x in row])
+    png_path = out_dir / "step_response.png"
+    if plot:
+        _plot(cases, heat_duration, png_path)
+
+    simulated = sum(heat_duration + cool_duration for _ in cases)
+    wall = sum(c.wall_time for c in cases)
+    summary = {
+        "fmu": str(fmu), "interface": interface, "params": params_source,
+        "load_N": load, "ambient_K": ambient, "dt_s": dt,
+        "heating_duration_s": heat_duration, "cooldown_duration_s": cool_duration,
+        "library_time_constant_s": tau,
+        "operating_point": {"T_K": ambient, "load_N": load,
+                            "contraction": lin_info["contraction"],
+                            "length_m": lin_info["length"]},
+        "linearisation": {
+            "description": "python-control StateSpace at the operating point: state dT [K], "
+                           "input dP_heat [W], outputs (dT [K], d contraction [1])",
+            "A": lin.A.tolist(), "B": lin.B.tolist(), "C": lin.C.tolist(), "D": lin.D.tolist(),
+            "time_constant_s": lin_info["time_constant"], "gain_T_K_per_W": lin_info["gain_T"],
+            "gain_contraction_per_W": lin_info["gain_contraction"],
+            "dL_dT_m_per_K": lin_info["dL_dT"], "dL_dF_m_per_N": lin_info["dL_dF"],
+            "heat_capacity_J_per_K": lin_info["heat_capacity"],
+            "conductance_W_per_K": lin_info["conductance"]},
+        "responses": [],
+        "wall_time_s": wall,
+        "wall_time_per_simulated_s": wall / simulated,
+        "files": {"csv": csv_path.name, "png": png_path.name if plot else None},
+    }
+    for case in cases:
+        m = case.metrics["contraction"]
+        summary["responses"].append({
+            "power_W": case.power,
+            "step_info": case.metrics,
+            "rise_time_s": m["RiseTime"], "settling_time_s": m["SettlingTime"],
+            "overshoot_percent": m["Overshoot"],
+            "steady_state_contraction": m["SteadyStateValue"],
+            "steady_state_T_K": case.metrics["T"]["SteadyStateValue"],
+            "first_order": {
+                "contraction": {"gain_per_W": case.first_order["contraction"]["gain"],
+                                "time_constant_s":
+                                    case.first_order["contraction"]["time_constant"],
+                                "rmse": case.first_order["contraction"]["rmse"]},
+                "T": {"gain_K_per_W": case.first_order["T"]["gain"],
+                      "time_constant_s": case.first_order["T"]["time_constant"],
+                      "rmse_K": case.first_order["T"]["rmse"]}},
+            "settled": heat_duration >= 5 * tau,
+            "wall_time_s": case.wall_time,
+        })
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+    return summary
+
+
+def _plot(cases: Sequence[StepCase], heat_duration: float, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_c, ax_t) = plt.subplots(2, 1, sharex=True, figsize=(8, 6.5))
+    for i, case in enumerate(cases):
+        d = case.data
+        col = f"C{i}"
+        ax_c.plot(d["time"], d["contraction"] * 100, color=col, lw=2,
+                  label=f"FMU, P = {case.power:g} W")
+        ax_c.plot(d["time"], d["lin_contraction"] * 100, color=col, ls="--", lw=1,
+                  label="linearisation" if i == 0 else None)
+        ax_c.plot(d["time"], d["fo_contraction"] * 100, color=col, ls=":", lw=1.5,
+                  label="first-order fit" if i == 0 else None)
+        ax_t.plot(d["time"], d["T"] - 273.15, color=col, lw=2)
+        ax_t.plot(d["time"], d["lin_T"] - 273.15, color=col, ls="--", lw=1)
+        ax_t.plot(d["time"], d["fo_T"] - 273.15, color=col, ls=":", lw=1.5)
+    for ax in (ax_c, ax_t):
+        ax.axvline(heat_duration, color="0.6", lw=0.8)
+        ax.grid(alpha=0.3)
+    ax_c.set_ylabel("contraction [%]")
+    ax_t.set_ylabel("temperature [°C]")
+    ax_t.set_xlabel("time [s]")
+    ax_c.legend(fontsize=8)
+    ax_c.set_title("Heating step and cool-down")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
