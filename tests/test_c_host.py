@@ -1,0 +1,221 @@
+"""The patched pythonfmu3 binary in a C host and in fmpy (each in a subprocess).
+
+A crash of the binary kills only the subprocess, so it shows up as a failed
+assertion on the return code, not as a dead test runner.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from tcp_muscle.fmu_build import native
+
+HERE = Path(__file__).parent
+FIXTURES = HERE / "fixtures"
+FMI3_HEADERS = native._upstream_src() / "fmi"
+ERROR, FATAL = 3, 4  # fmi3Error, fmi3Fatal
+# value references of tests/fixtures/native_thermal.py (registration order)
+VR_T, VR_P, VR_QLOSS = 1, 3, 4
+C, G, T_AMB, T0 = 2.0, 0.5, 20.0, 20.0
+
+
+def _clean_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("TCP_MUSCLE_PYTHON")}
+    env.pop("PYTHONPATH", None)
+    env.pop("PYTHONHOME", None)
+    env.update(extra)
+    return env
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("c_host")
+
+
+@pytest.fixture(scope="module")
+def host(work: Path) -> Path:
+    exe = work / "host"
+    cmd = ["cc", "-Wall", "-Werror", "-O1", f"-I{FMI3_HEADERS}", str(HERE / "c_host" / "host.c")]
+    subprocess.run([*cmd, "-o", str(exe), "-ldl"], check=True)
+    return exe
+
+
+def _build(work: Path, script: str, model_identifier: str, stub: str | None = None) -> Path:
+    """Build a fixture FMU, install the patched binary, return the extracted dir."""
+    out = work / model_identifier
+    env = _clean_env()
+    if stub:  # a module the builder imports but the FMU does not bundle
+        (work / "stub").mkdir(exist_ok=True)
+        (work / "stub" / f"{stub}.py").write_text("")
+        env["PYTHONPATH"] = str(work / "stub")
+    cmd = [sys.executable, "-m", "pythonfmu3", "build", "-f", str(FIXTURES / script)]
+    subprocess.run([*cmd, "-d", str(work)], check=True, env=env, capture_output=True)
+    fmu = work / f"{model_identifier}.fmu"
+    native.install_binary(fmu, model_identifier)
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def thermal(work: Path) -> Path:
+    return _build(work, "native_thermal.py", "NativeThermal")
+
+
+def _token(fmu_dir: Path) -> str:
+    xml = (fmu_dir / "modelDescription.xml").read_text()
+    return re.search(r'instantiationToken="([^"]+)"', xml).group(1)
+
+
+def _run_host(host: Path, fmu_dir: Path, *args: str, env: dict | None = None) -> str:
+    mid = fmu_dir.name
+    res = subprocess.run(
+        [str(host), str(fmu_dir), mid, _token(fmu_dir), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env or _clean_env(),
+    )
+    assert res.returncode == 0, f"host exit {res.returncode}\n{res.stdout}\n{res.stderr}"
+    assert res.stdout.rstrip().endswith("DONE ok"), res.stdout
+    return res.stdout
+
+
+def _results(out: str) -> list[dict[str, float]]:
+    return [
+        {k: float(v) for k, v in re.findall(r"(\w+)=(\S+)", line)}
+        for line in out.splitlines()
+        if line.startswith("RESULT ")
+    ]
+
+
+def test_build_binary_is_cached_and_links_libpython(tmp_path: Path) -> None:
+    so = native.build_binary()
+    assert native.build_binary() == so
+    ldd = subprocess.run(["ldd", str(so)], capture_output=True, text=True, check=True).stdout
+    assert "libpython3" in ldd and "not found" not in ldd
+
+
+def test_c_host_integrates_and_reinstantiates(host: Path, thermal: Path) -> None:
+    P, dt, t_end = 10.0, 0.01, 10.0
+    out = _run_host(
+        host, thermal, "--set", f"{VR_P}={P}", "--get", str(VR_T), "--get", str(VR_QLOSS),
+        "--t-end", str(t_end), "--dt", str(dt), "--runs", "2",
+    )  # fmt: skip
+    runs = _results(out)
+    assert [r["run"] for r in runs] == [0, 1]  # second instance after fmi3FreeInstance
+    n = round(t_end / dt)
+    T_inf = T_AMB + P / G
+    euler = T_inf + (T0 - T_inf) * (1 - dt * G / C) ** n
+    exact = T_inf + (T0 - T_inf) * math.exp(-G * t_end / C)
+    for r in runs:
+        assert r["x0"] == pytest.approx(euler, rel=1e-12)
+        assert r["x0"] == pytest.approx(exact, abs=0.02)
+        assert r[f"vr{VR_T}"] == pytest.approx(r["x0"])
+        assert r[f"vr{VR_QLOSS}"] == pytest.approx(G * (r["x0"] - T_AMB))
+    # the C host found the venv (the fixture imports the venv-only tcp_muscle)
+    assert f"sys.prefix={sys.prefix}" in out
+
+
+@pytest.mark.parametrize(
+    ("trigger", "expected", "message"),
+    [
+        (2000.0, {"set": 0, "der": ERROR, "get": ERROR}, "RuntimeError: P=2000.0 exceeds P_fail"),
+        (-1.0, {"set": ERROR, "der": 0, "get": 0}, "ValueError: heating power must be >= 0"),
+    ],
+)
+def test_c_host_survives_python_errors(
+    host: Path, thermal: Path, trigger: float, expected: dict, message: str
+) -> None:
+    out = _run_host(
+        host, thermal, "--set", f"{VR_P}=10", "--get", str(VR_QLOSS),
+        "--trigger", f"{VR_P}={trigger}", "--expect", "error",
+    )  # fmt: skip
+    trig = re.search(r"^TRIGGER run=0 set=(\d) der=(\d) get=(\d)$", out, re.M)
+    assert trig, out
+    assert dict(zip(("set", "der", "get"), map(int, trig.groups()), strict=True)) == expected
+    assert re.search(rf"^LOG status={ERROR} .*{re.escape(message)}", out, re.M), out
+    assert "FREE run=0" in out and "RUN 1 instantiated" in out
+    assert len(_results(out)) == 2
+
+
+def test_c_host_missing_module_is_readable_fatal(host: Path, work: Path) -> None:
+    stub = "native_absent_dep_xyz"
+    fmu_dir = _build(work, "native_missing_dep.py", "NativeMissingDep", stub=stub)
+    out = _run_host(host, fmu_dir, "--expect", "instantiate-fail", "--runs", "2")
+    fatal = [ln for ln in out.splitlines() if ln.startswith(f"LOG status={FATAL} ")]
+    assert len(fatal) == 2, out
+    assert "ModuleNotFoundError: No module named 'native_absent_dep_xyz'" in fatal[0]
+    assert "RUN 1 NULL" in out
+
+
+def test_c_host_environment_file_and_override(host: Path, thermal: Path, work: Path) -> None:
+    moved = work / "noenv" / "NativeThermal"  # the directory name is the model identifier
+    if not moved.exists():
+        moved.parent.mkdir()
+        subprocess.run(["cp", "-r", str(thermal), str(moved)], check=True)
+        (moved / "resources" / native.ENV_FILE).unlink()
+    # without the file: a warning, then a readable fatal for the venv-only import
+    res = subprocess.run(
+        [str(host), str(moved), "NativeThermal", _token(moved), "--expect", "instantiate-fail",
+         "--runs", "1"],
+        capture_output=True, text=True, timeout=60, env=_clean_env(),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert re.search(r"^LOG status=1 .*TCP_MUSCLE_PYTHONHOME unset", res.stdout, re.M)
+    assert "No module named 'tcp_muscle'" in res.stdout
+    # the environment variable points the embedded interpreter at the venv
+    out = _run_host(host, moved, "--runs", "1", env=_clean_env(TCP_MUSCLE_PYTHONHOME=sys.prefix))
+    assert f"sys.prefix={sys.prefix}" in out
+
+
+FMPY_SCRIPT = """
+import sys
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi3 import FMU3Model
+fmu = sys.argv[1]
+kw = dict(fmi_type="ModelExchange", stop_time=1.0, output=["T"])
+print("OK", simulate_fmu(fmu, start_values={"P": 10.0}, **kw)["T"][-1])
+try:
+    simulate_fmu(fmu, start_values={"P": 2000.0}, **kw)
+    print("NO-EXCEPTION")
+except Exception as e:
+    print("RAISED", type(e).__name__)
+print("AGAIN", simulate_fmu(fmu, start_values={"P": 10.0}, **kw)["T"][-1])
+# fmi3GetFMUState reads every getter; Q_loss raises above P_fail
+d = extract(fmu)
+md = read_model_description(d)
+m = FMU3Model(guid=md.guid, unzipDirectory=d, modelIdentifier="NativeThermal")
+m.instantiate()
+m.setFloat64([3], [2000.0])
+try:
+    m.getFMUState()
+    print("STATE-NO-EXCEPTION")
+except Exception as e:
+    print("STATE-RAISED", getattr(e, "status", "?"))
+m.freeInstance()
+"""
+
+
+def test_fmpy_derivative_error_raises(thermal: Path, work: Path) -> None:
+    res = subprocess.run(
+        [sys.executable, "-c", FMPY_SCRIPT, str(work / "NativeThermal.fmu")],
+        capture_output=True, text=True, timeout=60, env=_clean_env(),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    lines = dict(ln.split(" ", 1) for ln in res.stdout.splitlines() if " " in ln)
+    assert "RAISED" in lines, res.stdout
+    assert lines.get("STATE-RAISED") == str(ERROR), res.stdout
+    T_inf = T_AMB + 10.0 / G
+    expected = T_inf + (T0 - T_inf) * math.exp(-G / C)
+    assert float(lines["OK"]) == pytest.approx(expected, rel=1e-4)
+    assert float(lines["AGAIN"]) == pytest.approx(float(lines["OK"]))
+    assert "RuntimeError: P=2000.0 exceeds P_fail" in res.stdout + res.stderr
