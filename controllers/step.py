@@ -116,8 +116,10 @@ def step_metrics(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
     """python-control's step metrics of a response ``y(t)`` to a step applied at ``t[0]``.
 
     ``control.step_info`` is applied to the deviation ``y - y[0]`` (its steady-state value is
-    the last sample); ``SteadyStateValue`` is returned as the absolute value, the deviation as
-    ``SteadyStateChange``. Times are measured from the step, and are resolved to one sample.
+    the last sample). ``SteadyStateValue``, ``Peak``, ``SettlingMin`` and ``SettlingMax`` are
+    returned as absolute values, the steady-state deviation as ``SteadyStateChange``;
+    ``Overshoot`` and ``Undershoot`` are in percent of the change. Times are measured from the
+    step and resolved to one sample (no interpolation).
     """
     import control
 
@@ -127,7 +129,8 @@ def step_metrics(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
     out = {k: _num(v) for k, v in info.items()}
     out["SteadyStateChange"] = out["SteadyStateValue"]
     out["SteadyStateValue"] = _num(info["SteadyStateValue"] + y[0])
-    out["Peak"] = _num(info["Peak"] + y[0]) if math.isfinite(info["Peak"]) else out["Peak"]
+    for k in ("Peak", "SettlingMin", "SettlingMax"):
+        out[k] = _num(info[k] + y[0])
     return out
 
 

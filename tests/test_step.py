@@ -1,0 +1,226 @@
+"""Step responses (controllers/step.py) and the ``tcp-muscle step`` command."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tcp_muscle.cli import main
+from tcp_muscle.controllers import step as stepmod
+from tcp_muscle.controllers.step import (
+    first_order_fit,
+    linearise,
+    run_step_experiment,
+    simulate_step,
+    step_metrics,
+)
+from tcp_muscle.model import coil_equilibrium, presets, thermal
+
+_spec = importlib.util.spec_from_file_location(
+    "_runtime_support_loader", Path(__file__).parent / "fixtures" / "runtime_support.py")
+_loader = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_loader)
+rs = _loader.load()
+
+P = presets.paper_3x3()
+TAU = thermal.time_constant(P)
+G = thermal.conductance(P)
+
+
+@pytest.fixture(scope="module")
+def real():
+    return rs.real_fmu()
+
+
+def _first_sample_at_or_after(t_grid, t):
+    return t_grid[np.searchsorted(t_grid, t - 1e-12)]
+
+
+# ---------------------------------------------------------------------------------------------
+# metrics and fits on exact first-order data
+# ---------------------------------------------------------------------------------------------
+
+
+def test_step_metrics_of_exact_first_order_response():
+    tau, dt, H = 2.0, 0.004, 40.0
+    t = np.arange(round(H / dt) + 1) * dt
+    y = 5.0 + 3.0 * (1 - np.exp(-t / tau))
+    m = step_metrics(t, y)
+    assert m["RiseTime"] == pytest.approx(tau * math.log(9), abs=dt)
+    assert m["SettlingTime"] == pytest.approx(tau * math.log(50), abs=dt)
+    assert m["Overshoot"] == 0.0
+    assert m["SteadyStateValue"] == pytest.approx(8.0, rel=1e-8)
+    assert m["SteadyStateChange"] == pytest.approx(3.0, rel=1e-8)
+    fo = first_order_fit(t, y, power=1.5)
+    assert fo["gain"] == pytest.approx(2.0, rel=1e-9)
+    assert fo["time_constant"] == pytest.approx(tau, rel=1e-9)
+    # a response with overshoot is reported as such
+    y2 = 1 - np.exp(-t) * (np.cos(2 * t) + 0.5 * np.sin(2 * t))
+    assert step_metrics(t, y2)["Overshoot"] > 10
+
+
+def test_linearisation_matches_library():
+    sys_, info = linearise(P, 330.0, 0.981)
+    C = thermal.heat_capacity(P)
+    assert sys_.A[0, 0] == pytest.approx(-G / C, rel=1e-12)
+    assert sys_.B[0, 0] == pytest.approx(1 / C, rel=1e-12)
+    assert info["time_constant"] == pytest.approx(TAU, rel=1e-12)
+    h = 1e-3
+    dc = (coil_equilibrium(P, 330.0 + h, 0.981).contraction
+          - coil_equilibrium(P, 330.0 - h, 0.981).contraction) / (2 * h)
+    assert sys_.C[1, 0] == pytest.approx(dc, rel=1e-6)
+    assert float(np.real(sys_.dcgain()[1, 0])) == pytest.approx(dc / G, rel=1e-9)
+    assert info["gain_contraction"] == pytest.approx(dc / G, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# against the FMU
+# ---------------------------------------------------------------------------------------------
+
+
+def test_fmu_temperature_step_has_first_order_metrics(real):
+    """The thermal model is linear: python-control's metrics of the FMU's temperature step
+    equal the analytic first-order values (rise tau ln 9, 2 % settling tau ln 50, no
+    overshoot), to one sample."""
+    dt, H = 0.05, 12 * 0.05 * math.ceil(TAU / 0.05)
+    case = simulate_step(real, P, 2.0, 0.981, H, 2.0, dt, 298.15)
+    m = case.metrics["T"]
+    n = round(H / dt)
+    t = case.data["time"][: n + 1]
+    yf = 1 - math.exp(-H / TAU)  # step_info takes the last sample as the final value
+    t10, t90 = -TAU * math.log(1 - 0.1 * yf), -TAU * math.log(1 - 0.9 * yf)
+    ts = -TAU * math.log(1 - 0.98 * yf)
+    assert m["RiseTime"] == pytest.approx(TAU * math.log(9), abs=dt + 1e-9)
+    assert m["SettlingTime"] == pytest.approx(TAU * math.log(50), abs=dt + 1e-9)
+    grid_rise = _first_sample_at_or_after(t, t90) - _first_sample_at_or_after(t, t10)
+    assert m["RiseTime"] == pytest.approx(grid_rise, abs=1e-9)
+    assert m["SettlingTime"] == pytest.approx(_first_sample_at_or_after(t, ts), abs=1e-9)
+    assert m["Overshoot"] == 0.0
+    assert m["SteadyStateValue"] == pytest.approx(298.15 + 2.0 / G * yf, abs=1e-4)
+    fo = case.first_order["T"]
+    assert fo["time_constant"] == pytest.approx(TAU, rel=1e-5)
+    assert fo["gain"] == pytest.approx(1 / G, rel=1e-5)
+    # the linearisation's temperature is exact for the linear thermal model
+    assert np.max(np.abs(case.data["lin_T"] - case.data["T"])) < 1e-4
+
+
+def test_small_step_contraction_follows_linearisation(real):
+    """For a small power the FMU's contraction is the linearised response; for a large one the
+    gain grows (dL/dT steepens with temperature)."""
+    dt, H = 0.1, 60.0
+    small = simulate_step(real, P, 0.01, 0.981, H, 10.0, dt, 298.15)
+    _, info = linearise(P, 298.15, 0.981)
+    dc = small.data["contraction"] - small.data["contraction"][0]
+    dlin = small.data["lin_contraction"] - small.data["contraction"][0]
+    assert np.max(np.abs(dc - dlin)) < 0.02 * np.max(np.abs(dlin))
+    assert small.first_order["contraction"]["gain"] == pytest.approx(
+        info["gain_contraction"], rel=0.02)
+    assert small.first_order["contraction"]["time_constant"] == pytest.approx(TAU, rel=0.02)
+    big = simulate_step(real, P, 3.0, 0.981, H, 10.0, dt, 298.15)
+    assert big.first_order["contraction"]["gain"] > 1.5 * info["gain_contraction"]
+
+
+def test_experiment_writes_csv_png_summary(real, tmp_path):
+    out = tmp_path / "out"
+    s = run_step_experiment([1.0, 2.5], 0.981, out, P, heat_duration=30.0, cool_duration=20.0,
+                            dt=0.2, fmu_path=real, params_source="preset paper_3x3")
+    rows = list(csv.DictReader(open(out / "step_response.csv")))
+    assert len(rows) == 2 * (round(50.0 / 0.2) + 1)
+    assert {r["power_W"] for r in rows} == {"1.0", "2.5"}
+    assert {"time_s", "T_K", "contraction", "length_m", "lin_contraction",
+            "fo_contraction"} <= set(rows[0])
+    assert (out / "step_response.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    js = json.loads((out / "summary.json").read_text())
+    assert js == json.loads(json.dumps(s))
+    r1, r2 = js["responses"]
+    for r in (r1, r2):
+        assert r["rise_time_s"] > 0 and r["settling_time_s"] > r["rise_time_s"]
+        assert r["overshoot_percent"] == 0.0
+        assert r["first_order"]["contraction"]["gain_per_W"] > 0
+    assert r2["steady_state_contraction"] > r1["steady_state_contraction"]
+    lin = js["linearisation"]
+    assert lin["time_constant_s"] == pytest.approx(TAU)
+    assert lin["A"][0][0] == pytest.approx(-1 / TAU)
+    assert js["wall_time_per_simulated_s"] > 0
+
+
+def test_cached_fmu_is_reused(tmp_path, monkeypatch):
+    """The cache builds once per parameter set and reuses the file (build_fmu faked)."""
+    import tcp_muscle.fmu_build.build as fb
+
+    calls = []
+
+    def fake_build(out, params=None, causality="isotonic", **kw):
+        calls.append(params)
+        Path(out).write_bytes(b"fmu " + params.to_json().encode())
+        return Path(out)
+
+    monkeypatch.setattr(fb, "build_fmu", fake_build)
+    a = stepmod.cached_fmu(P, cache_dir=tmp_path)
+    b = stepmod.cached_fmu(P, cache_dir=tmp_path)
+    c = stepmod.cached_fmu(P.replace(h_conv=30.0), cache_dir=tmp_path)
+    assert a == b != c and a.is_file() and c.is_file()
+    assert len(calls) == 2
+    monkeypatch.setenv("TCP_MUSCLE_CACHE", str(tmp_path / "env"))
+    assert stepmod.default_cache_dir() == tmp_path / "env"
+
+
+# ---------------------------------------------------------------------------------------------
+# the command line
+# ---------------------------------------------------------------------------------------------
+
+
+def test_cli_step_runs(real, tmp_path, capsys):
+    rc = main(["step", "--power", "1.5", "--power", "3", "--load", "0.981", "--duration", "20",
+               "--cooldown", "10", "--dt", "0.2", "--out", str(tmp_path), "--fmu", str(real)])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["power_W"] for r in out["responses"]] == [1.5, 3.0]
+    for f in ("step_response.csv", "step_response.png", "summary.json"):
+        assert (tmp_path / f).is_file()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--power", "-1", "--load", "1"], "--power"),
+    (["--power", "1", "--power", "0", "--load", "1"], "--power"),
+    (["--power", "1", "--load", "-0.5"], "--load"),
+    (["--power", "1", "--load", "1", "--duration", "0"], "--duration"),
+    (["--power", "1", "--load", "1", "--dt", "-0.1"], "--dt"),
+    (["--power", "1", "--load", "1", "--duration", "1.05", "--dt", "0.1"], "whole number"),
+    (["--power", "1", "--load", "1", "--params", "/no/such/params.json"], "params"),
+    (["--power", "1", "--load", "1", "--preset", "nope"], "preset"),
+    (["--power", "1", "--load", "1", "--fmu", "/no/such.fmu"], "--fmu"),
+])
+def test_cli_bad_arguments(args, needle, capsys, tmp_path):
+    rc = main(["step", "--out", str(tmp_path), *args])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and err.startswith("tcp-muscle step: error:")
+    assert needle in err
+    assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_cli_argparse_errors_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["step", "--power", "1"])  # --load missing
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        main(["step", "--power", "abc", "--load", "1"])
+    assert e.value.code == 2
+
+
+def test_cli_error_in_a_subprocess_has_no_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "step", "--power", "-2",
+                        "--load", "1", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
