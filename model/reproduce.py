@@ -817,12 +817,12 @@ def fig20_24(ctx: Context) -> list[Row]:
         row("20a", "max stiffness eta=+1 / eta=-1 (maximised for eta=+1)", None, rk, "ratio",
             "consistent E_c^eff", trend=rk > 1.0, paper_text="> 1"),
         row("20b", "peak recovery torque (eta=+1)", 3.5, _nanmax(m1), "N mm",
-            f"eta=-1 / eta=+1 peak ratio {rt:.3g} (paper: curves overlap)",
+            f"eta=-1 / eta=+1 peak ratio {rt:.3g} (paper: curves overlap). " + fails,
             trend=abs(rt - 1) <= TOL_EQUAL),
         row("20b", "bending moment declines more steeply for eta=+1", None,
             slope1 / slope2 if slope2 else None, "ratio of M_B changes",
             f"M_B(80)-M_B(50): eta=+1 {slope1:.3g}, eta=-1 {slope2:.3g} N mm; the paper's "
-            "'decline' needs a negative change", trend=slope1 < slope2 < 0 or slope1 < 0 <= slope2,
+            "'decline' needs a negative change. " + fails, trend=slope1 < slope2 < 0 or slope1 < 0 <= slope2,
             paper_text="steeper fall, eta=+1"),
         row("24a", "actuation stress at theta_f0 = 80 deg, eta=+1", 3.3, st1[-1], "MPa",
             "consistent blocked stress. " + ("; ".join(d[1][-1].errors))),
@@ -833,7 +833,7 @@ def fig20_24(ctx: Context) -> list[Row]:
             "W = sigma eps, max over theta_f0",
             literal=f"Eq. 59 max {_nanmax(_arr(d[1], 'W59', 1e-6)):.3g} MPa"),
         row("24", "homochiral (eta=+1) outperforms heterochiral in stress", None,
-            _nanmax(st1) / _nanmax(st2), "ratio", "max stress eta=+1 / eta=-1",
+            _nanmax(st1) / _nanmax(st2), "ratio", "max stress eta=+1 / eta=-1. " + fails,
             trend=_nanmax(st1) > _nanmax(st2), paper_text="> 1"),
     ]
 

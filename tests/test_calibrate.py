@@ -1,0 +1,128 @@
+"""Calibration: recovery of known parameters from synthetic data, the Fig. 16 preset, and the
+one-line errors (exit code 2) for bad data."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tcp_muscle.cli import main
+from tcp_muscle.model import Params, coil_equilibrium, presets
+from tcp_muscle.model import calibrate as C
+
+NOISE = 1e-3
+TRUE = dict(coil_radius=1.40e-3, thermal_torsion_efficiency=0.8)
+
+
+def synthetic(true: dict, loads=(0.5, 0.981, 1.5), n=12, noise=NOISE) -> C.HeatingData:
+    p = presets.paper_3x3(**true)
+    T = np.tile(np.linspace(300.0, 393.15, n), len(loads))
+    F = np.repeat(loads, n)
+    clean = C.model_contraction(p, C.make_data(T, F, np.zeros_like(T)))
+    rng = np.random.default_rng(0)
+    return C.make_data(T, F, clean + rng.normal(0.0, noise, T.size))
+
+
+@pytest.fixture(scope="module")
+def fit2():
+    return C.calibrate(synthetic(TRUE), presets.paper_3x3())
+
+
+def test_recovers_known_parameters_within_3_sigma_and_2_percent(fit2):
+    assert fit2.success
+    for name, v, s in zip(fit2.names, fit2.values, fit2.sigma, strict=True):
+        assert abs(v - TRUE[name]) <= 3 * s, (name, v, s)
+        assert abs(v / TRUE[name] - 1) <= 0.02, (name, v)
+    # the start was 8 % / 25 % away: the fit really moved
+    assert abs(fit2.start[0] / TRUE["coil_radius"] - 1) > 0.05
+
+
+def test_statistics_are_consistent(fit2):
+    # residual RMS ~ injected noise; s from the residuals; symmetric unit-diagonal correlation
+    assert 0.5 * NOISE < fit2.rms < 1.5 * NOISE
+    assert fit2.dof == fit2.n_points - 2
+    assert np.allclose(np.diag(fit2.correlation), 1.0)
+    assert np.allclose(fit2.correlation, fit2.correlation.T)
+    assert -1.0 <= fit2.correlation[0, 1] <= 1.0
+    assert np.all(fit2.sigma > 0)
+
+
+def test_sigma_scales_with_noise():
+    true = dict(coil_radius=1.40e-3)      # a well-specified one-parameter model
+    a = C.calibrate(synthetic(true, noise=1e-3), fit=("coil_radius",))
+    b = C.calibrate(synthetic(true, noise=4e-3), fit=("coil_radius",))
+    assert 2.5 < b.sigma[0] / a.sigma[0] < 6.0
+
+
+def test_optional_bias_angle_fit():
+    true = dict(coil_radius=1.28286e-3, bias_angle=np.deg2rad(50.0))
+    rep = C.calibrate(synthetic(true), fit=("bias_angle",))
+    assert abs(rep.values[0] - true["bias_angle"]) <= 3 * rep.sigma[0]
+    assert abs(rep.values[0] / true["bias_angle"] - 1) <= 0.02
+
+
+def test_fig16_preset_hits_headline_and_differs_from_paper():
+    p, rep = C.calibrated_fig16()
+    T, F, c = C.FIG16_POINT
+    assert coil_equilibrium(p, T, F).actuation_strain == pytest.approx(c, abs=1e-6)
+    raw = C.uncalibrated_paper()
+    assert raw == presets.paper_3x3()
+    assert coil_equilibrium(raw, T, F).actuation_strain < 0.2
+    assert rep.names == ("coil_radius",) and rep.sigma[0] > 0
+    # only the coil radius differs
+    diff = {k for k, v in p.to_dict().items() if raw.to_dict()[k] != v}
+    assert diff == {"coil_radius"}
+    assert len(C.side_by_side()) == 2
+
+
+def test_cli_writes_params_readable_by_from_json(tmp_path, capsys):
+    data = tmp_path / "d.csv"
+    C.write_csv(str(data), synthetic(TRUE))
+    out = tmp_path / "p.json"
+    assert main(["calibrate", "--data", str(data), "--out", str(out)]) == 0
+    q = Params.from_json(str(out))
+    assert q.coil_radius == pytest.approx(TRUE["coil_radius"], rel=0.02)
+    text = capsys.readouterr().out
+    assert "+-" in text and "correlation" in text and "RMS" in text
+
+
+BAD = {
+    "missing": ("temperature,load\n300,1\n", "missing column"),
+    "nonnumeric": ("temperature,load,contraction\n300,abc,0.1\n310,1,0.1\n320,1,0\n",
+                   "'abc' is not a number"),
+    "nan": ("temperature,load,contraction\n300,1,nan\n310,1,0.1\n320,1,0\n",
+            "not a finite number"),
+    "few": ("temperature,load,contraction\n300,1,0.0\n", "need more points than parameters"),
+    "negative": ("temperature,load,contraction\n300,-1,0\n310,1,0.1\n320,1,0\n",
+                 "negative"),
+    "overload": ("temperature,load,contraction\n300,50,0\n310,50,0.1\n320,50,0.1\n",
+                 "outside the model's range"),
+    "celsius": ("temperature,load,contraction\n30,1,0\n60,1,0.1\n90,1,0.1\n", "kelvin"),
+    "empty": ("temperature,load,contraction\n", "no data rows"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_data_one_line_exit_2(tmp_path, case):
+    text, needle = BAD[case]
+    f = tmp_path / f"{case}.csv"
+    f.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "calibrate", "--data", str(f)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert needle in lines[0]
+
+
+def test_bad_fit_name_and_api_errors():
+    d = synthetic(TRUE, n=3)
+    with pytest.raises(ValueError, match="unknown"):
+        C.calibrate(d, fit=("E1",))
+    with pytest.raises(ValueError, match="sigma"):
+        C.calibrate(d, sigma=-1.0)
+    with pytest.raises(ValueError, match="different lengths"):
+        C.make_data([300, 310], [1.0], [0.0, 0.0])
