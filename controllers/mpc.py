@@ -1,0 +1,336 @@
+"""Nonlinear MPC of the contraction of a TCP muscle under an isotonic (hanging) load.
+
+Problem (one solve per sample, ``dt`` <= 0.2 s)::
+
+    min_{P, s}  sum_j  w_j ((c(T_{j+1}, F) - r(t + t_{j+1})) / y_scale)^2          tracking
+              + w_du   sum_j ((P_j - P_{j-1}) / P_max)^2                          move size
+              + rho    sum_j s_j                                                  exact L1 penalty
+    s.t.  T_{j+1} = step(T_j, P_j, T_amb, h_j)        (exact ZOH of the library's thermal ODE)
+          0 <= P_j <= P_max,  |P_j - P_{j-1}| <= slew * h   (optional slew limit, W/s)
+          T_{j+1} <= T_max - margin + s_j,  s_j >= 0   (soft temperature limit)
+
+with c(T, F) the library's coil equilibrium (:mod:`.prediction`, the unrolled Newton) at the
+estimated load F. The control grid is non-uniform (blocked): the first intervals are the sample
+time, later ones grow, so the horizon covers >= 2 thermal time constants with few variables
+(default: 10 x dt, 5 x 2 dt, 8 x 1 s, 9 x 2 s = 30 s in 32 moves at dt = 0.2 s). The weights
+w_j are the interval lengths (a quadrature of the tracking integral). Between nodes the
+temperature moves monotonically (first-order response to a constant power), so the node
+constraints bound the whole trajectory. The exact penalty ``rho`` is far above the
+constraint's multiplier, so the soft limit is met whenever it can be; the slack only keeps the
+QP feasible after an estimation error or a disturbance.
+
+Solver (chosen by measurement, ``benchmarks/bench_mpc.py``, on the standard scenario): the
+thermal model is affine in P, so T(P) is exactly affine and only the output is nonlinear.
+The default ``solver="gn"`` is a Gauss-Newton SQP on the condensed problem: linearise the
+output along the shifted previous plan (CasADi AD of the prediction), solve the dense QP in
+(P, s) with qpOASES (hot-started from the previous active set, inside one CasADi Function
+call), and iterate up to ``max_iter`` times (usually 1-2). Measured on this machine (2 cores,
+standard scenario, 1 GN iteration on average): median ~0.3 ms, p95 ~0.5 ms. The same NLP through
+CasADi ``sqpmethod`` + qpOASES was ~10x slower per solve (its per-call setup dominates), IPOPT
+~50x slower; all three reach the same RMSE (the output nonlinearity is mild). ``solver`` can
+be "gn", "sqpmethod" or "ipopt" to reproduce the comparison.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from tcp_muscle.model import Params
+
+from .prediction import Prediction, prediction
+
+
+def default_grid(dt: float = 0.2, horizon_min: float | None = None,
+                 tau: float = 12.0) -> np.ndarray:
+    """Interval lengths [s] of the blocked control grid: 10 x dt, 5 x 2 dt, then 1 s and 2 s
+    intervals until the horizon covers ``horizon_min`` (default 2.5 thermal time constants,
+    at least 24 s)."""
+    if not (0 < dt <= 0.2 + 1e-12):
+        raise ValueError(f"dt = {dt!r} s is out of range; allowed: (0, 0.2] s")
+    hmin = max(24.0, 2.5 * tau) if horizon_min is None else float(horizon_min)
+    h = [dt] * 10 + [2 * dt] * 5
+    h += [1.0] * 8
+    while sum(h) < hmin - 1e-9:
+        h.append(2.0)
+    return np.asarray(h, dtype=float)
+
+
+@dataclass
+class MPCSettings:
+    """Tuning of :class:`MPC` (SI units; see the module docstring for the cost)."""
+
+    dt: float = 0.2
+    grid: Sequence[float] | None = None
+    T_max: float = 393.15
+    T_margin: float = 1.0          # back-off of the limit used inside the MPC [K]
+    P_max: float | None = None     # default: 1.5 x the power holding T_max at T_amb
+    slew: float | None = None      # [W/s], None = no slew limit
+    y_scale: float = 2e-3          # contraction error scale [1]
+    w_du: float = 2e-3             # move penalty
+    rho: float = 1e3               # L1 penalty per K of violation per node
+    solver: str = "gn"             # "gn" | "sqpmethod" | "ipopt"
+    max_iter: int = 3              # Gauss-Newton iterations per sample (solver="gn")
+    tol: float = 1e-4              # GN stop: max |dP| / P_max
+    T_amb: float = 298.15
+
+
+@dataclass
+class MPCResult:
+    power: float
+    plan: np.ndarray
+    temperatures: np.ndarray
+    outputs: np.ndarray
+    iterations: int
+    solve_time: float
+    status: str
+    slack_max: float = 0.0
+
+
+class MPC:
+    """Condensed NMPC of contraction (see the module docstring).
+
+    ``solve(T0, F, ref, P_prev)`` takes the current (estimated) temperature [K], load [N], the
+    reference at the node times ``t + self.node_times`` and the previously applied power, and
+    returns an :class:`MPCResult`; the plan is kept and shifted for the next warm start.
+    """
+
+    def __init__(self, params: Params, settings: MPCSettings | None = None, **kw):
+        s = settings or MPCSettings()
+        for k, v in kw.items():
+            if not hasattr(s, k):
+                raise ValueError(f"unknown MPC setting {k!r}")
+            setattr(s, k, v)
+        self.s = s
+        self.params = params
+        self.pred: Prediction = prediction(params)
+        if s.P_max is None:
+            s.P_max = 1.5 * self.pred.power_for_temperature(s.T_max, s.T_amb)
+        if not s.P_max > 0:
+            raise ValueError(f"P_max = {s.P_max!r} W is out of range; allowed: > 0")
+        h = np.asarray(s.grid if s.grid is not None else default_grid(s.dt, tau=self.pred.tau),
+                       dtype=float)
+        if abs(h[0] - s.dt) > 1e-12:
+            raise ValueError("the first control interval must equal the sample time dt")
+        if h.sum() < 2 * self.pred.tau - 1e-9:
+            raise ValueError(f"horizon {h.sum():.3g} s is shorter than two thermal time "
+                             f"constants ({2 * self.pred.tau:.3g} s)")
+        self.h = h
+        self.N = len(h)
+        self.node_times = np.cumsum(h)            # times of T_{j+1} relative to now
+        self.move_times = np.concatenate([[0.0], self.node_times[:-1]])  # start of move j
+        self._plan = None
+        self._lam = None
+        self._build()
+
+    # ----------------------------------------------------------------------------- model
+    def _trajectory(self, T0, u, Tamb):
+        T = T0
+        Ts = []
+        for j in range(self.N):
+            T = self.pred.step(T, u[j], Tamb, float(self.h[j]))
+            Ts.append(T)
+        return ca.vertcat(*Ts)
+
+    def _build(self):
+        s, N = self.s, self.N
+        w = self.h / self.h.sum() * N                # quadrature weights, mean 1
+        u = ca.SX.sym("u", N)
+        T0, F, Tamb, up = ca.SX.sym("T0"), ca.SX.sym("F"), ca.SX.sym("Tamb"), ca.SX.sym("up")
+        r = ca.SX.sym("r", N)
+        Tt = self._trajectory(T0, u, Tamb)
+        y = ca.vertcat(*[self.pred.contraction(Tt[j], F) for j in range(N)])
+        e = (y - r) / s.y_scale
+        du = (u - ca.vertcat(up, u[:-1])) / s.P_max
+        self._traj = ca.Function("traj", [T0, u, Tamb, F], [Tt, y])
+        Tlim = s.T_max - s.T_margin
+        slew_rows = s.slew is not None
+        # slew: |u_j - u_{j-1}| <= slew * max(dt, h_{j-1})
+        if slew_rows:
+            dmax = s.slew * np.maximum(s.dt, np.concatenate([[s.dt], self.h[:-1]]))
+        # ---- Gauss-Newton condensed QP (variables d = u - ubar, slack sl), assembled in MX
+        # from constant matrices: the thermal model is affine, T = phi T0 + Gam u + psi T_amb.
+        ztraj = ca.Function("ztraj", [T0, u, Tamb], [ca.jacobian(Tt, T0), ca.jacobian(Tt, u),
+                                                      ca.jacobian(Tt, Tamb)])
+        phi, Gam, psi = (np.asarray(v) for v in ztraj(300.0, np.ones(N), 300.0))
+        self.Gam = Gam
+        Dm = np.eye(N) - np.eye(N, k=-1)             # du = (Dm u - e1 up) / P_max
+        e1 = np.zeros((N, 1))
+        e1[0] = 1.0
+        Tm, Fm = ca.SX.sym("T"), ca.SX.sym("F")
+        cm = self.pred.contraction(Tm, Fm)
+        dc = ca.Function("dc", [Tm, Fm], [cm, ca.jacobian(cm, Tm)]).map(N, "serial")
+        T0x, Fx, Tax, upx = (ca.MX.sym(nm) for nm in ("T0", "F", "Tamb", "up"))
+        rx, ubx_ = ca.MX.sym("r", N), ca.MX.sym("ub", N)
+        Tb = phi * T0x + ca.mtimes(ca.DM(Gam), ubx_) + psi * Tax
+        yb, Db = dc(Tb.T, Fx)
+        e0 = (yb.T - rx) / s.y_scale
+        Jd = Db.T / s.y_scale
+        J0 = ca.DM(Gam) * ca.repmat(Jd, 1, N)
+        wd = ca.DM(w)
+        Hdu = 2 * s.w_du * (Dm.T @ Dm) / s.P_max**2
+        H_uu = 2 * ca.mtimes(J0.T, J0 * ca.repmat(wd, 1, N)) + ca.DM(Hdu)
+        du0 = (ca.mtimes(ca.DM(Dm), ubx_) - ca.DM(e1) * upx) / s.P_max
+        g_u = 2 * ca.mtimes(J0.T, wd * e0) + 2 * s.w_du * ca.mtimes(ca.DM(Dm.T), du0) / s.P_max
+        eps_s = 1e-8                                 # tiny curvature for the slacks
+        H = ca.blockcat([[H_uu, ca.MX(N, N)], [ca.MX(N, N), eps_s * ca.MX.eye(N)]])
+        g = ca.vertcat(g_u, s.rho * ca.DM.ones(N))
+        A = np.hstack([Gam, -np.eye(N)])
+        uba = Tlim - Tb
+        lba = -ca.inf * ca.DM.ones(N)
+        if slew_rows:
+            A = np.vstack([A, np.hstack([Dm, np.zeros((N, N))])])
+            dcur = du0 * s.P_max
+            uba = ca.vertcat(uba, ca.DM(dmax) - dcur)
+            lba = ca.vertcat(lba, -ca.DM(dmax) - dcur)
+        lbx = ca.vertcat(-ubx_, ca.DM.zeros(N))
+        ubx = ca.vertcat(s.P_max - ubx_, ca.inf * ca.DM.ones(N))
+        nA = A.shape[0]
+        qp = ca.conic("qp", "qpoases", {"h": ca.Sparsity.dense(2 * N, 2 * N),
+                                        "a": ca.Sparsity.dense(nA, 2 * N)},
+                      {"printLevel": "none", "error_on_fail": False, "sparse": False,
+                       "hessian_type": "posdef", "enableRegularisation": True})
+        self._qp = qp
+        x0 = ca.MX.sym("x0", 2 * N)
+        lam0 = ca.MX.sym("lam_a0", nA)
+        sol = qp(h=ca.densify(H), g=g, a=ca.DM(A), lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=x0,
+                 lam_a0=lam0)
+        ins = [T0x, Fx, Tax, upx, rx, ubx_]
+        self._qpdata = ca.Function("qpdata", ins, [ca.densify(H), g, lba, uba, lbx, ubx])
+        self._gn = ca.Function("gn_step", ins + [x0, lam0],
+                               [sol["x"], sol["lam_a"], sol["cost"], Tb])
+        self._nA = nA
+        # ---- full NLP for sqpmethod / ipopt
+        if s.solver in ("sqpmethod", "ipopt"):
+            sl = ca.SX.sym("s", N)
+            x = ca.vertcat(u, sl)
+            pp = ca.vertcat(T0, F, Tamb, up, r)
+            f = ca.sum1(w * e**2) + s.w_du * ca.sumsqr(du) + s.rho * ca.sum1(sl)
+            gg = Tt - sl
+            self._lbg = [-np.inf] * N
+            self._ubg = [Tlim] * N
+            if slew_rows:
+                gg = ca.vertcat(gg, du * s.P_max)
+                self._lbg += list(-dmax)
+                self._ubg += list(dmax)
+            nlp = {"x": x, "p": pp, "f": f, "g": gg}
+            if s.solver == "ipopt":
+                opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                        "ipopt.warm_start_init_point": "yes", "ipopt.tol": 1e-8,
+                        "ipopt.mu_init": 1e-3}
+            else:
+                opts = {"qpsol": "qpoases", "print_time": False, "print_header": False,
+                        "print_iteration": False, "print_status": False, "max_iter": 20,
+                        "hessian_approximation": "exact", "error_on_fail": False,
+                        "qpsol_options": {"printLevel": "none", "error_on_fail": False,
+                                          "sparse": False, "enableRegularisation": True}}
+            self._nlp = ca.nlpsol("mpc", s.solver, nlp, opts)
+            self._lbx = [0.0] * N + [0.0] * N
+            self._ubx = [s.P_max] * N + [np.inf] * N
+        elif s.solver != "gn":
+            raise ValueError(f"solver = {s.solver!r} is unknown; allowed: gn, sqpmethod, ipopt")
+
+    # ----------------------------------------------------------------------------- solve
+    def reset(self):
+        self._plan = None
+        self._lam = None
+        self._nlp_x = None
+        self._nlp_lam = None
+
+    def _warm_plan(self, P_prev: float) -> np.ndarray:
+        if self._plan is None:
+            return np.full(self.N, float(np.clip(P_prev, 0.0, self.s.P_max)))
+        # previous plan as a piecewise-constant function of time, shifted by dt
+        prev_starts = self.move_times
+        t_new = self.move_times + self.s.dt
+        idx = np.clip(np.searchsorted(prev_starts, t_new, side="right") - 1, 0, self.N - 1)
+        return self._plan[idx].copy()
+
+    def solve(self, T0: float, F: float, ref: np.ndarray, P_prev: float,
+              T_amb: float | None = None) -> MPCResult:
+        s = self.s
+        Tamb = s.T_amb if T_amb is None else float(T_amb)
+        ref = np.asarray(ref, dtype=float).reshape(self.N)
+        t0 = time.perf_counter()
+        ub = self._warm_plan(P_prev)
+        it = 0
+        status = "ok"
+        if s.solver == "gn":
+            lam = np.zeros(self._nA) if self._lam is None else self._lam
+            x0 = np.zeros(2 * self.N)
+            for k in range(1, s.max_iter + 1):
+                it = k
+                x, lam_a, _, _ = self._gn(T0, F, Tamb, P_prev, ref, ub, x0, lam)
+                x = np.asarray(x).ravel()
+                d = x[:self.N]
+                ub = np.clip(ub + d, 0.0, s.P_max)
+                lam = np.asarray(lam_a).ravel()
+                if not np.all(np.isfinite(x)):
+                    status = "qp_failed"
+                    ub = self._warm_plan(P_prev)
+                    break
+                if np.max(np.abs(d)) <= s.tol * s.P_max:
+                    break
+            self._lam = lam
+        else:
+            pp = np.concatenate([[T0, F, Tamb, P_prev], ref])
+            xg = np.concatenate([ub, np.zeros(self.N)])
+            kw = {}
+            if getattr(self, "_nlp_lam", None) is not None:
+                kw = {"lam_x0": self._nlp_lam[0], "lam_g0": self._nlp_lam[1]}
+            sol = self._nlp(x0=xg, p=pp, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
+                            ubg=self._ubg, **kw)
+            st = self._nlp.stats()
+            it = int(st.get("iter_count", 0))
+            if not st.get("success", False):
+                status = str(st.get("return_status", "failed"))
+            x = np.asarray(sol["x"]).ravel()
+            if np.all(np.isfinite(x)):
+                ub = np.clip(x[:self.N], 0.0, s.P_max)
+                self._nlp_lam = (sol["lam_x"], sol["lam_g"])
+        elapsed = time.perf_counter() - t0
+        self._plan = ub
+        Tt, y = self._traj(T0, ub, Tamb, F)
+        Tt = np.asarray(Tt).ravel()
+        return MPCResult(float(ub[0]), ub.copy(), Tt, np.asarray(y).ravel(), it, elapsed,
+                         status, float(max(0.0, Tt.max() - (s.T_max - s.T_margin))))
+
+
+# ------------------------------------------------------------------------------ controller
+@dataclass
+class MPCController:
+    """MPC + estimator as a loop controller: sees only the measurement dict."""
+
+    mpc: MPC
+    estimator: object
+    name: str = "mpc"
+    solve_times: list = field(default_factory=list)
+    last: MPCResult | None = None
+    P_prev: float = 0.0
+    log: list = field(default_factory=list)
+
+    def reset(self):
+        self.mpc.reset()
+        self.solve_times.clear()
+        self.log.clear()
+        self.P_prev = 0.0
+
+    def control(self, t: float, meas: dict, reference: Callable[[np.ndarray], np.ndarray],
+                T_amb: float | None = None) -> float:
+        est = self.estimator.update(meas)
+        ref = reference(t + self.mpc.node_times)
+        res = self.mpc.solve(est["T"], max(est["F"], 0.0), ref, self.P_prev, T_amb)
+        self.solve_times.append(res.solve_time)
+        self.last = res
+        P = float(np.clip(res.power, 0.0, self.mpc.s.P_max))
+        if not math.isfinite(P):
+            P = 0.0
+        self.estimator.predict(P, T_amb)
+        self.P_prev = P
+        self.log.append({"T_est": est["T"], "F_est": est["F"], "status": res.status})
+        return P

@@ -1,0 +1,211 @@
+"""PID baseline for contraction tracking, tuned from the linearised library model.
+
+Tuning rule (:func:`tune`, documented in ``docs/controllers.md``): SIMC (Skogestad 2003) on
+the first-order model of the loop from heating power to contraction,
+
+    G(s) = K exp(-theta s) / (tau s + 1),  K = (dc/dT) / G_th,  tau = C / G_th,
+    theta = dt / 2 (zero-order hold of the sample-and-hold loop),
+
+with dc/dT from CasADi AD of the same prediction Function as the MPC. For a first-order
+plant SIMC gives a PI controller: Kc = tau / (K (tau_c + theta)), Ti = min(tau, 4 (tau_c +
+theta)), Td = 0. The gain K varies about 4x over the operating range (dc/dT grows with T), so
+the rule is applied at the *largest* gain in the range (the least stable point) and tau_c is
+the smallest multiple of theta for which the discretised loop (python-control: ZOH plant,
+discrete PI; :func:`margins`) gives a gain margin >= 2.5 and a phase margin >= 50 deg at
+every gain in the range.
+
+The controller (:class:`PID`) is a discrete PI(D) on the contraction error, the contraction
+taken from the same noisy length measurement as the MPC's estimator, output saturated to
+[0, P_max], with back-calculation anti-windup (tracking time constant ``Tt``). With a
+temperature measurement it adds a temperature guard: a P-override ``P <= P_hold(T_lim) +
+k_g (T_lim - T)`` through a min-selector, the integrator tracking the selected output.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import control
+import numpy as np
+
+from tcp_muscle.model import Params
+
+from .prediction import prediction
+
+
+@dataclass
+class PIDTuning:
+    Kp: float            # [W per unit contraction]
+    Ti: float            # [s]
+    Td: float = 0.0      # [s]
+    tau_c: float = 0.0   # closed-loop time constant used [s]
+    K: float = 0.0       # plant gain used [1/W]
+    tau: float = 0.0     # thermal time constant [s]
+    theta: float = 0.0   # effective delay [s]
+    gain_margin: float = math.inf
+    phase_margin: float = 180.0
+    rule: str = "SIMC"
+
+
+def plant_gains(params: Params, T_range=(298.15, 393.15), F_range=(0.981, 1.4715), n: int = 6):
+    """Gains K = dc/dT / G_th [1/W] of the linearised loop over a grid of T and F."""
+    pr = prediction(params)
+    T, F = ca.SX.sym("T"), ca.SX.sym("F")
+    d = ca.Function("dcdT", [T, F], [ca.jacobian(pr.contraction(T, F), T)])
+    ks = [float(d(t, f)) / pr.G for t in np.linspace(*T_range, n) for f in np.linspace(*F_range, 3)]
+    return np.array(ks), pr.tau
+
+
+def loop_transfer(K, tau, Kp, Ti, dt):
+    """Discrete loop L(z) = G_zoh(z) C(z) (python-control TransferFunctions)."""
+    G = control.c2d(control.tf([K], [tau, 1.0]), dt, method="zoh")
+    z = control.tf([1.0, 0.0], [1.0], dt)
+    C = Kp * (1.0 + dt / Ti * z / (z - 1.0))         # forward-Euler integral (as in PID)
+    return G * C
+
+
+def margins(K, tau, Kp, Ti, dt) -> tuple[float, float]:
+    """(gain margin [1], phase margin [deg]) of the discrete loop, from its frequency response
+    on a dense grid up to and including the Nyquist frequency (where a first-order ZOH plant
+    reaches -180 deg exactly, a point ``control.margin`` can miss)."""
+    L = loop_transfer(K, tau, Kp, Ti, dt)
+    w = np.concatenate([np.logspace(-4, math.log10(math.pi / dt), 4000)[:-1], [math.pi / dt]])
+    resp = np.asarray(L(np.exp(1j * w * dt)), dtype=complex).ravel()
+    mag = np.abs(resp)
+    ph = np.unwrap(np.angle(resp))
+    below = np.flatnonzero(mag < 1.0)
+    pm = 180.0 + math.degrees(ph[below[0]]) if below.size and mag[0] > 1.0 else 180.0
+    cross = np.flatnonzero(ph <= -math.pi + 1e-9)
+    gm = 1.0 / mag[cross[0]] if cross.size else math.inf
+    return float(gm), float(pm)
+
+
+def tune(params: Params, dt: float = 0.2, T_range=(298.15, 393.15), F_range=(0.981, 1.4715),
+         gm_min: float = 2.5, pm_min: float = 50.0, tau_c: float | None = None) -> PIDTuning:
+    """SIMC PI tuning from the linearised model (see the module docstring)."""
+    ks, tau = plant_gains(params, T_range, F_range)
+    Kmax = float(ks.max())
+    theta = dt / 2.0
+    cands = [tau_c] if tau_c is not None else [theta * m for m in
+                                               (1, 1.5, 2, 3, 4, 6, 8, 12, 16, 24, 32)]
+    best = None
+    for tc in cands:
+        Kp = tau / (Kmax * (tc + theta))
+        Ti = min(tau, 4.0 * (tc + theta))
+        worst_gm, worst_pm = math.inf, 180.0
+        for K in (ks.min(), Kmax):
+            gm, pm = margins(K, tau, Kp, Ti, dt)
+            worst_gm, worst_pm = min(worst_gm, gm), min(worst_pm, pm)
+        best = PIDTuning(Kp, Ti, 0.0, tc, Kmax, tau, theta, worst_gm, worst_pm)
+        if worst_gm >= gm_min and worst_pm >= pm_min:
+            break
+    return best
+
+
+@dataclass
+class PID:
+    """Discrete PID with output limits, back-calculation anti-windup and derivative filter.
+
+    ``update(r, y, T=None) -> u``; ``anti_windup=False`` disables the back-calculation (for
+    tests that show the windup it prevents).
+    """
+
+    Kp: float
+    Ti: float
+    Td: float = 0.0
+    dt: float = 0.2
+    u_min: float = 0.0
+    u_max: float = 1.0
+    Tt: float | None = None          # tracking time constant; default sqrt(Ti*Td) or Ti/2
+    N_d: float = 10.0                # derivative filter
+    b: float = 1.0                   # set-point weight
+    anti_windup: bool = True
+    u0: float = 0.0                  # initial integrator (bumpless start)
+    T_guard: float | None = None     # temperature limit for the guard [K]
+    guard_hold: float = 0.0          # power holding T_guard [W]
+    guard_gain: float = 1.0          # [W/K]
+    _I: float = field(default=0.0, init=False)
+    _D: float = field(default=0.0, init=False)
+    _y_prev: float | None = field(default=None, init=False)
+
+    def __post_init__(self):
+        if self.Tt is None:
+            self.Tt = math.sqrt(self.Ti * self.Td) if self.Td > 0 else 0.5 * self.Ti
+        self.reset()
+
+    def reset(self):
+        self._I = float(self.u0)
+        self._D = 0.0
+        self._y_prev = None
+
+    def update(self, r: float, y: float, T: float | None = None) -> float:
+        e = r - y
+        P = self.Kp * (self.b * r - y)
+        if self.Td > 0:
+            yp = y if self._y_prev is None else self._y_prev
+            a = self.Td / (self.Td + self.N_d * self.dt)
+            self._D = a * self._D - self.Kp * self.Td / (self.Td + self.N_d * self.dt) * (y - yp)
+        self._y_prev = y
+        v = P + self._I + self._D
+        u = min(max(v, self.u_min), self.u_max)
+        if self.T_guard is not None and T is not None and math.isfinite(T):
+            u = max(self.u_min, min(u, self.guard_hold + self.guard_gain * (self.T_guard - T)))
+        if self.anti_windup:
+            self._I += self.Kp * self.dt / self.Ti * e + self.dt / self.Tt * (u - v)
+        else:
+            self._I += self.Kp * self.dt / self.Ti * e
+        return u
+
+
+@dataclass
+class PIDController:
+    """PID as a loop controller: contraction from the measured length (as the MPC's EKF);
+    with ``use_temperature`` the measured temperature feeds the guard."""
+
+    pid: PID
+    L0: float
+    name: str = "pid"
+    use_temperature: bool = False
+    solve_times: list = field(default_factory=list)
+    log: list = field(default_factory=list)
+
+    def reset(self):
+        self.pid.reset()
+        self.solve_times.clear()
+        self.log.clear()
+
+    def control(self, t: float, meas: dict, reference, T_amb: float | None = None) -> float:
+        import time
+
+        t0 = time.perf_counter()
+        if meas.get("length") is not None:
+            y = (self.L0 - float(meas["length"])) / self.L0
+        else:
+            y = float(meas["contraction"])
+        T = meas.get("T") if self.use_temperature else None
+        r = float(reference(np.array([t]))[0])
+        u = self.pid.update(r, y, T)
+        self.solve_times.append(time.perf_counter() - t0)
+        self.log.append({"T_est": float("nan"), "F_est": float("nan"), "status": "ok"})
+        return u
+
+
+def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = None,
+                        T_max: float = 393.15, T_amb: float = 298.15,
+                        use_temperature: bool = False, tuning: PIDTuning | None = None,
+                        T_margin: float = 1.0) -> PIDController:
+    """A tuned :class:`PIDController` (``tune`` unless ``tuning`` is given)."""
+    pr = prediction(params)
+    if P_max is None:
+        P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+    tu = tuning or tune(params, dt, T_range=(T_amb, T_max))
+    T_lim = T_max - T_margin
+    pid = PID(tu.Kp, tu.Ti, tu.Td, dt, 0.0, P_max,
+              T_guard=T_lim if use_temperature else None,
+              guard_hold=pr.power_for_temperature(T_lim, T_amb),
+              guard_gain=pr.C / (2 * dt) / 5.0)
+    c = PIDController(pid, pr.L0, use_temperature=use_temperature)
+    c.tuning = tu
+    return c
