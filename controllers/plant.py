@@ -105,7 +105,10 @@ class FMUPlant:
     Raises
     ------
     ValueError
-        Unknown interface or variable names, non-finite values, negative noise.
+        Unknown interface or variable names, non-finite values or values outside a variable's
+        declared [min, max], negative noise.
+    RuntimeError
+        The FMU failed to initialise.
     FileNotFoundError
         ``fmu_path`` does not exist.
 
@@ -205,12 +208,24 @@ class FMUPlant:
                              f"{self._md.modelName!r}; known: {sorted(self._vars)}")
         return var
 
+    def _checked(self, name: str, value: Any) -> float:
+        """``value`` as a finite float inside the variable's declared [min, max]."""
+        x = _finite(name, value)
+        var = self._vars[name]
+        lo = float(var.min) if var.min is not None else -math.inf
+        hi = float(var.max) if var.max is not None else math.inf
+        if not lo <= x <= hi:
+            unit = f" {var.unit}" if getattr(var, "unit", None) else ""
+            raise ValueError(f"{name} = {x!r}{unit} is outside the FMU's declared range "
+                             f"[{var.min}, {var.max}]{unit}")
+        return x
+
     def _set(self, name: str, value: Any) -> None:
         var = self._vars[name]
         vr = [var.valueReference]
         t = var.type
         if t in _FLOAT_TYPES:
-            x = _finite(name, value)
+            x = self._checked(name, value)
             getattr(self._fmu, "set" + t)(vr, [x])
         elif t in _INT_TYPES or t == "Enumeration":
             if isinstance(value, bool) or not float(value).is_integer():
@@ -242,7 +257,12 @@ class FMUPlant:
             self._fmu.enterInitializationMode(startTime=0.0)
             for name, value in later.items():
                 self._set(name, value)
-            self._fmu.exitInitializationMode()
+            try:
+                self._fmu.exitInitializationMode()
+            except Exception as e:
+                raise RuntimeError(f"FMU {self._md.modelName!r} failed to initialise ({e}); "
+                                   "the FMU's log above names the cause (often a parameter "
+                                   "or start value out of range)") from e
             self._time = 0.0
             if self._me:
                 self._update_discrete_states()
@@ -371,7 +391,8 @@ class FMUPlant:
         Raises
         ------
         ValueError
-            An unknown input name or a non-finite value (nothing is set then).
+            An unknown input name, a non-finite value or one outside the input's declared
+            [min, max] (nothing is set then).
         PlantClosedError
             The plant is closed.
         """
@@ -380,7 +401,7 @@ class FMUPlant:
         if unknown:
             raise ValueError(f"unknown input(s) {unknown}; the FMU's inputs are "
                              f"{list(self._input_names)}")
-        new = {n: _finite(n, v) for n, v in values.items()}
+        new = {n: self._checked(n, v) for n, v in values.items()}
         for name, value in new.items():
             if self._held.get(name) != value:
                 self._set(name, value)

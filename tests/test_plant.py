@@ -288,3 +288,19 @@ def test_run_open_loop_argument_errors(fixture_fmu):
         r = run_open_loop(plant, [(0.5, {"P_heat": 0.0})], 1.0, 0.1)
         assert r["time"][0] == pytest.approx(1.0) and r["time"][-1] == pytest.approx(2.0)
         assert r["P_heat"][4] == 0.1 and r["P_heat"][5] == 0.0
+
+
+def test_declared_ranges_and_failed_initialisation(real):
+    with FMUPlant(real, start=START) as plant:
+        with pytest.raises(ValueError, match="declared range"):
+            plant.set_inputs(P_heat=-0.5)  # P_heat has min = 0
+        with pytest.raises(ValueError, match="declared range"):
+            plant.set_inputs(T_amb=500.0)
+        assert plant.inputs["P_heat"] == 0.0
+    with pytest.raises(ValueError, match="declared range"):
+        FMUPlant(real, start={**START, "T": 100.0})
+    with pytest.raises(ValueError, match="declared range"):
+        FMUPlant(real, parameters={"h_conv": -1.0}, start=START)
+    # inside the declared [0, 1e5] but invalid for the model (open interval): the FMU refuses
+    with pytest.raises(RuntimeError, match="failed to initialise"):
+        FMUPlant(real, parameters={"h_conv": 0.0}, start=START)
