@@ -746,6 +746,9 @@ def fig17_21(ctx: Context) -> list[Row]:
     W = np.concatenate([_arr(data[tb], "W", 1e-6) for tb in THETA_B])
     lit_s = np.concatenate([_arr(data[tb], "s60", 1e-6) for tb in THETA_B])
     lit_W = np.concatenate([_arr(data[tb], "W59", 1e-6) for tb in THETA_B])
+    up_s = all(_monotone(_arr(data[tb], "stress"), +1) for tb in THETA_B)
+    up_W = all(_monotone(_arr(data[tb], "W"), +1) for tb in THETA_B)
+    up_M = all(_monotone(_arr(data[tb], "torque"), +1) for tb in THETA_B)
     tq = np.concatenate([_arr(data[tb], "torque", 1e3) for tb in THETA_B])
     bm = np.concatenate([_arr(data[tb], "bending", 1e3) for tb in THETA_B])
     return [
@@ -757,17 +760,21 @@ def fig17_21(ctx: Context) -> list[Row]:
             2.0, e80[-1] / e50[-1] if np.isfinite(e80[-1] * e50[-1]) else None, "ratio",
             "consistent E_c^eff at the cold loaded state, theta_f0 = 80 deg"),
         row("17c", "maximum recovery torque", 4.0, _nanmax(tq), "N mm",
-            "max over theta_f0 50-80 and theta_b0 50-80 deg at 120 degC. " + fails),
+            "max over theta_f0 50-80 and theta_b0 50-80 deg at 120 degC; rising with "
+            f"theta_f0 for every theta_b0: {up_M}. " + fails, trend=up_M),
         row("17d", "most negative recovery bending moment", -0.18, _nanmin(bm), "N mm",
             "min over the grid; the model's M_B is positive at 120 degC"),
-        row("21a", "peak actuation stress", 3.6, _nanmax(stress), "MPa",
-            "consistent blocked stress, max over the grid. " + fails,
+        row("21a", "peak actuation stress (stress rising with theta_f0)", 3.6, _nanmax(stress),
+            "MPa", ("model stress FALLS with theta_f0 (peak at the most twisted corner). "
+                    if not up_s else "") + "consistent blocked stress, max over the grid. "
+            + fails, trend=up_s,
             literal=f"Eq. 60 range {_nanmin(lit_s):.3g}..{_nanmax(lit_s):.3g} MPa"),
         row("21b", "energy density, low end of the range", 0.18, _nanmin(W), "MPa",
             "W = sigma eps (Eq. 59, consistent inputs), min over the grid",
             literal=f"Eq. 59 min {_nanmin(lit_W):.3g} MPa"),
-        row("21b", "energy density, high end of the range", 0.87, _nanmax(W), "MPa",
-            "W = sigma eps, max over the grid",
+        row("21b", "energy density, high end of the range (rising with theta_f0)", 0.87,
+            _nanmax(W), "MPa", ("model W FALLS with theta_f0. " if not up_W else "")
+            + "W = sigma eps, max over the grid", trend=up_W,
             literal=f"Eq. 59 max {_nanmax(lit_W):.3g} MPa"),
     ]
 
@@ -824,8 +831,10 @@ def fig20_24(ctx: Context) -> list[Row]:
             f"M_B(80)-M_B(50): eta=+1 {slope1:.3g}, eta=-1 {slope2:.3g} N mm; the paper's "
             "'decline' needs a negative change. " + fails, trend=slope1 < slope2 < 0 or slope1 < 0 <= slope2,
             paper_text="steeper fall, eta=+1"),
-        row("24a", "actuation stress at theta_f0 = 80 deg, eta=+1", 3.3, st1[-1], "MPa",
-            "consistent blocked stress. " + ("; ".join(d[1][-1].errors))),
+        row("24a", "actuation stress at theta_f0 = 80 deg, eta=+1 (rising with theta_f0)", 3.3,
+            st1[-1], "MPa", ("model stress FALLS with theta_f0. " if not _monotone(st1, +1)
+                             else "") + "consistent blocked stress. "
+            + ("; ".join(d[1][-1].errors)), trend=_monotone(st1, +1)),
         row("24a", "actuation stress at theta_f0 = 80 deg, eta=-1", 3.1, st2[-1], "MPa",
             "consistent blocked stress. " + ("; ".join(d[-1][-1].errors)),
             ),
