@@ -300,18 +300,20 @@ def _stiffness(c: SectionConstants, x, ev) -> float:
     return -1.0 / _dlength(c, x, dx)
 
 
-def _reference_length(p: Params, c: SectionConstants, F: float) -> float:
+def _reference_length(p: Params, c: SectionConstants, F: float, strain: bool = True) -> float:
+    """L(T_ref, F) [m], cached per load (the reference of the actuation strain)."""
     cache = p.__dict__.setdefault("_ref_length_cache", {})
-    L = cache.get(F)
+    key = (F, strain)
+    L = cache.get(key)
     if L is None:
         x, res, _, _ = _solve_isotonic(p, c, c.T_ref, F)
         if res > RESIDUAL_GUARANTEE:
             _classify_failure(p, c, c.T_ref, F, x, res)
-        _check_state(c, c.T_ref, F, x, res)
+        _check_state(c, c.T_ref, F, x, res, strain=strain)
         L = _length(c, x)
         if len(cache) > 256:
             cache.clear()
-        cache[F] = L
+        cache[key] = L
     return L
 
 
@@ -425,7 +427,7 @@ def coil_isometric(p: Params, temperature: float, length: float,
     MB, MT = ev[3], ev[4]
     Mc = MB * math.cos(th) + MT * math.sin(th)
     k = _stiffness(c, x, ev)
-    Lref = _reference_length(p, c, F) if F >= 0.0 else float("nan")
+    Lref = _reference_length(p, c, F, strain=check_strain) if F >= 0.0 else float("nan")
     act = (Lref - Ls) / Lref if F >= 0.0 else 0.0
     return CoilState(T, F, Ls, (c.L0 - Ls) / c.L0, act, R, th, eps, MT, MB,
                      0.0 if c.torque_free else Mc, k, res, it,

@@ -48,8 +48,20 @@ def monofilament(**changes) -> Params:
     return p.replace(**changes) if changes else p
 
 
-PRESETS = {"paper_3x3": paper_3x3, "fem_single_fiber": fem_single_fiber,
-           "monofilament": monofilament}
+def paper_3x3_fig16(**changes) -> Params:
+    """CALIBRATED to one headline number: ``paper_3x3`` with the coil radius fitted so that the
+    actuation strain at 120 degC under 100 g is the paper's 22 % (Fig. 16), by
+    :func:`tcp_muscle.model.calibrate.calibrated_fig16` (R_c0 = 1.685 +- 0.078 mm). Not a
+    validation: it matches the number it was fitted to. The uncalibrated muscle is
+    :func:`paper_3x3`."""
+    from .calibrate import calibrated_fig16
+
+    p = calibrated_fig16()[0]
+    return p.replace(**changes) if changes else p
+
+
+PRESETS = {"paper_3x3": paper_3x3, "paper_3x3_fig16": paper_3x3_fig16,
+           "fem_single_fiber": fem_single_fiber, "monofilament": monofilament}
 
 
 def get(name: str) -> Params:
