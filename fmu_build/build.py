@@ -28,8 +28,8 @@ from pathlib import Path
 import tcp_muscle
 from tcp_muscle.model import Params, presets
 
-from .variables import variable_table
 from .variables import start_values as _start_values
+from .variables import variable_table
 from .xml_post import rewrite_fmu
 
 HERE = Path(__file__).resolve().parent

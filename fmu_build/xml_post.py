@@ -30,7 +30,8 @@ _ORDER = ("ModelExchange", "CoSimulation", "ScheduledExecution", "UnitDefinition
 
 
 def _fmt(x: float) -> str:
-    return f"{x:.16g}" if isinstance(x, float) else str(x)
+    """Shortest text that round-trips the double (pythonfmu3 writes only 16 digits)."""
+    return repr(float(x)) if isinstance(x, float) else str(x)
 
 
 def patch_model_description(xml_text: bytes, table: list[dict[str, Any]],
@@ -66,6 +67,8 @@ def patch_model_description(xml_text: bytes, table: list[dict[str, Any]],
         for key in ("min", "max", "nominal"):
             if r.get(key) is not None and el.tag in ("Float64", "Int32"):
                 el.set(key, _fmt(r[key]) if el.tag == "Float64" else str(int(r[key])))
+        if el.tag == "Float64" and r.get("start") is not None:
+            el.set("start", _fmt(float(r["start"])))
         if el.tag == "Float64" and r.get("display_unit"):
             el.set("displayUnit", r["display_unit"])
         if r["causality"] == "parameter":
