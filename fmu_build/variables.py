@@ -152,3 +152,26 @@ def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any
                          md["unit"] if t == "Float64" else "", full, value, lo, hi, None,
                          rng=rng, fmi_type=t, initial="exact", group=md["group"]))
     return rows
+
+
+def _cell(x) -> str:
+    if x is None:
+        return ""
+    if isinstance(x, float):
+        return f"{x:.6g}"
+    return str(x).replace("|", "\\|")
+
+
+def markdown_table(p: Params | None = None, causality: str = "isotonic") -> str:
+    """The variable table of ``docs/fmu.md`` (generated from :func:`variable_table`)."""
+    from tcp_muscle.model import presets
+
+    rows = variable_table(p if p is not None else presets.paper_3x3(), causality)
+    head = "| name | causality | variability | type | unit | start | min | max | description |"
+    lines = [head, "|" + "---|" * 9]
+    for r in rows:
+        lines.append("| " + " | ".join([
+            f"`{r['name']}`", r["causality"], r["variability"], r["fmi_type"],
+            _cell(r["unit"]), _cell(r["start"]), _cell(r["min"]), _cell(r["max"]),
+            _cell(r["description"])]) + " |")
+    return "\n".join(lines) + "\n"
