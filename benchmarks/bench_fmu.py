@@ -2,7 +2,8 @@
 
 fmpy Model-Exchange simulation (CVode) of 1000 s with output every 0.1 s (10 001 output points,
 all outputs recorded): wall time of the tcp-muscle FMU and of a trivial FMU with the same
-variables (same names, types, causalities; der(T) = -(T - T_amb)/10, constant outputs), both
+variables (same names, types, causalities; the same linear thermal ODE
+der(T) = (P_heat - G (T - T_amb)) / C, so CVode takes the same steps; constant outputs), both
 built in this run with the same binary. Also the per-call costs through fmpy's low-level API.
 
 Run ``python benchmarks/bench_fmu.py``; ``run()`` returns the rows as dicts.
@@ -26,6 +27,9 @@ from pythonfmu3 import (Boolean, CoSimulation, Float64, Fmi3Causality, Fmi3Initi
                         Fmi3SlaveBase, Fmi3Variability, Int32, ModelExchange, String)
 
 
+G, C = {G!r}, {C!r}   # conductance [W/K], heat capacity [J/K] of the tcp-muscle preset
+
+
 class Trivial(Fmi3SlaveBase, ModelExchange, CoSimulation):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -46,7 +50,7 @@ class Trivial(Fmi3SlaveBase, ModelExchange, CoSimulation):
             elif r["causality"] == "input":
                 kw["start"] = r["start"]
             if name == "der(T)":
-                kw["getter"] = lambda: -(self.v["T"] - self.v["T_amb"]) / 10.0
+                kw["getter"] = self._der
                 kw["setter"] = None
                 kw["derivative"] = self._vr_T
             if name == "time":
@@ -63,8 +67,12 @@ class Trivial(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 self._vr_T = len(self.vars) - 1
         self.v["T"] = 300.0
 
+    def _der(self):
+        v = self.v
+        return (v["P_heat"] - G * (v["T"] - v["T_amb"])) / C
+
     def get_continuous_state_derivatives(self):
-        return [-(self.v["T"] - self.v["T_amb"]) / 10.0]
+        return [self._der()]
 
     def do_step(self, current_time, step_size):
         return True
@@ -74,7 +82,12 @@ class Trivial(Fmi3SlaveBase, ModelExchange, CoSimulation):
 def _build_trivial(dest: Path, table: list[dict]) -> Path:
     stage = dest / "trivial_stage"
     stage.mkdir(parents=True, exist_ok=True)
-    (stage / "trivial_fmu.py").write_text(TRIVIAL)
+    from tcp_muscle.model import presets, thermal
+
+    p = presets.paper_3x3()
+    (stage / "trivial_fmu.py").write_text(
+        TRIVIAL.replace("{G!r}", repr(thermal.conductance(p)))
+        .replace("{C!r}", repr(thermal.heat_capacity(p))))
     (stage / "trivial_vars.json").write_text(json.dumps(table))
     r = subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f",
                         str(stage / "trivial_fmu.py"), "-d", str(dest),
