@@ -606,6 +606,13 @@ def run_open_loop(plant: FMUPlant, schedule: Sequence[tuple[float, Mapping[str, 
     dict of str to numpy.ndarray
         ``"time"``, every measured output, and every input (the value held from that sample
         on), each of length ``duration / dt + 1`` (the initial sample included).
+
+    Notes
+    -----
+    As on a test bench, the measurement at a sample time is taken before the inputs changing
+    at that time are applied (outputs with direct feedthrough, such as ``length`` on
+    ``F_load``, show a load step one sample later); at ``t0`` the schedule's first inputs are
+    applied before the initial measurement.
     """
     dt = _finite("dt", dt)
     duration = _finite("duration", duration)
