@@ -96,27 +96,12 @@ class LibraryPlant:
         pass
 
 
-_FMU_CACHE: dict[str, Path] = {}
-
-
 def fmu_for(params: Params, cache_dir: Path | None = None) -> Path:
-    """Build (once per parameter set and process) the isotonic FMU of ``params``."""
-    import hashlib
-    import tempfile
+    """The isotonic FMU of ``params`` (built once, then reused from the shared FMU cache of
+    :func:`tcp_muscle.controllers.step.cached_fmu`)."""
+    from .step import cached_fmu
 
-    from tcp_muscle.fmu_build.build import build_fmu
-
-    key = hashlib.sha256(json.dumps(params.to_dict(), sort_keys=True, default=str)
-                         .encode()).hexdigest()[:16]
-    path = _FMU_CACHE.get(key)
-    if path is not None and path.is_file():
-        return path
-    d = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "tcp_muscle_track_fmu"
-    d.mkdir(parents=True, exist_ok=True)
-    path = d / f"TCPMuscle_{key}.fmu"
-    build_fmu(path, params, causality="isotonic")
-    _FMU_CACHE[key] = path
-    return path
+    return cached_fmu(params, "isotonic", cache_dir)
 
 
 def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,

@@ -33,6 +33,7 @@ be "gn", "sqpmethod" or "ipopt" to reproduce the comparison.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -55,9 +56,10 @@ def default_grid(dt: float = 0.2, horizon_min: float | None = None,
         raise ValueError(f"dt = {dt!r} s is out of range; allowed: (0, 0.2] s")
     hmin = max(24.0, 2.5 * tau) if horizon_min is None else float(horizon_min)
     h = [dt] * 10 + [2 * dt] * 5
-    h += [1.0] * 8
+    one, two = max(1, round(1.0 / dt)) * dt, max(1, round(2.0 / dt)) * dt
+    h += [one] * 8
     while sum(h) < hmin - 1e-9:
-        h.append(2.0)
+        h.append(two)
     return np.asarray(h, dtype=float)
 
 
@@ -75,8 +77,8 @@ class MPCSettings:
     w_du: float = 2e-3             # move penalty
     rho: float = 1e3               # L1 penalty per K of violation per node
     solver: str = "gn"             # "gn" | "sqpmethod" | "ipopt"
-    max_iter: int = 3              # Gauss-Newton iterations per sample (solver="gn")
-    tol: float = 1e-4              # GN stop: max |dP| / P_max
+    max_iter: int = 2              # Gauss-Newton iterations per sample (solver="gn")
+    tol: float = 2e-3              # GN stop: max |dP| / P_max
     T_amb: float = 298.15
 
 
@@ -96,7 +98,8 @@ class MPC:
     """Condensed NMPC of contraction (see the module docstring).
 
     ``solve(T0, F, ref, P_prev)`` takes the current (estimated) temperature [K], load [N], the
-    reference at the node times ``t + self.node_times`` and the previously applied power, and
+    reference at the output points of the horizon ``t + self.out_times`` and the previously
+    applied power, and
     returns an :class:`MPCResult`; the plan is kept and shifted for the next warm start.
     """
 
@@ -120,31 +123,60 @@ class MPC:
         if h.sum() < 2 * self.pred.tau - 1e-9:
             raise ValueError(f"horizon {h.sum():.3g} s is shorter than two thermal time "
                              f"constants ({2 * self.pred.tau:.3g} s)")
-        self.h = h
+        m = np.round(h / s.dt).astype(int)
+        if np.any(m < 1) or np.any(np.abs(m * s.dt - h) > 1e-9):
+            raise ValueError("control intervals must be whole multiples of the sample time dt")
+        self.h = m * s.dt
+        h = self.h
         self.N = len(h)
+        self.M = int(m.sum())
+        self.block = np.repeat(np.arange(self.N), m)      # move index of each sample
+        self.node_idx = np.cumsum(m) - 1                   # sample index of each block end
+        # output (cost) points: every sample for the first 8 s, every 0.4 s to 16 s, then 1 s;
+        # each weighted by the time it stands for (a quadrature of the tracking integral)
+        ts = s.dt * np.arange(1, self.M + 1)
+        keep, last = [], -np.inf
+        for i, ti in enumerate(ts):
+            spacing = s.dt if ti <= 8.0 + 1e-9 else (0.4 if ti <= 16.0 + 1e-9 else 1.0)
+            if ti - last >= spacing - 1e-9 or i == self.M - 1:
+                keep.append(i)
+                last = ti
+        self.out_idx = np.asarray(keep)
+        self.K = len(keep)
+        self.out_times = ts[self.out_idx]
+        self.out_w = np.diff(np.concatenate([[0.0], self.out_times]))
         self.node_times = np.cumsum(h)            # times of T_{j+1} relative to now
         self.move_times = np.concatenate([[0.0], self.node_times[:-1]])  # start of move j
         self._plan = None
-        self._lam = None
-        self._build()
+        self._lam = {}
+        with _quiet_stdout():
+            self._build()
+            # the first call creates qpOASES' memory (and prints its banner): do it here
+            for soft, f in self._gn.items():
+                f(300.0, 1.0, 300.0, 0.0, np.zeros(self.K), np.zeros(self.N),
+                  np.zeros((2 if soft else 1) * self.N), np.zeros(self._nA[soft]))
 
     # ----------------------------------------------------------------------------- model
     def _trajectory(self, T0, u, Tamb):
+        """Temperatures at every sample of the horizon (moves held over their blocks)."""
         T = T0
         Ts = []
-        for j in range(self.N):
-            T = self.pred.step(T, u[j], Tamb, float(self.h[j]))
+        for i in range(self.M):
+            T = self.pred.step(T, u[int(self.block[i])], Tamb, self.s.dt)
             Ts.append(T)
         return ca.vertcat(*Ts)
 
     def _build(self):
-        s, N = self.s, self.N
-        w = self.h / self.h.sum() * N                # quadrature weights, mean 1
+        s, N, K = self.s, self.N, self.K
+        w = self.out_w * N / self.h.sum()            # tracking weight (sum N, per second N/H)
+        oi = self.out_idx.tolist()
         u = ca.SX.sym("u", N)
         T0, F, Tamb, up = ca.SX.sym("T0"), ca.SX.sym("F"), ca.SX.sym("Tamb"), ca.SX.sym("up")
-        r = ca.SX.sym("r", N)
-        Tt = self._trajectory(T0, u, Tamb)
-        y = ca.vertcat(*[self.pred.contraction(Tt[j], F) for j in range(N)])
+        r = ca.SX.sym("r", K)
+        Tf = self._trajectory(T0, u, Tamb)           # every sample
+        Tt = Tf[self.node_idx.tolist()]              # block ends (constraint nodes)
+        dcf = self.pred.contraction.map(K, "serial")
+        y = dcf(Tf[oi].T, F).T
         e = (y - r) / s.y_scale
         du = (u - ca.vertcat(up, u[:-1])) / s.P_max
         self._traj = ca.Function("traj", [T0, u, Tamb, F], [Tt, y])
@@ -155,56 +187,68 @@ class MPC:
             dmax = s.slew * np.maximum(s.dt, np.concatenate([[s.dt], self.h[:-1]]))
         # ---- Gauss-Newton condensed QP (variables d = u - ubar, slack sl), assembled in MX
         # from constant matrices: the thermal model is affine, T = phi T0 + Gam u + psi T_amb.
-        ztraj = ca.Function("ztraj", [T0, u, Tamb], [ca.jacobian(Tt, T0), ca.jacobian(Tt, u),
-                                                      ca.jacobian(Tt, Tamb)])
-        phi, Gam, psi = (np.asarray(v) for v in ztraj(300.0, np.ones(N), 300.0))
+        ztraj = ca.Function("ztraj", [T0, u, Tamb], [ca.jacobian(Tf, T0), ca.jacobian(Tf, u),
+                                                      ca.jacobian(Tf, Tamb)])
+        phi, Gamf, psi = (np.asarray(v) for v in ztraj(300.0, np.ones(N), 300.0))
+        Gam = Gamf[self.node_idx, :]
         self.Gam = Gam
         Dm = np.eye(N) - np.eye(N, k=-1)             # du = (Dm u - e1 up) / P_max
         e1 = np.zeros((N, 1))
         e1[0] = 1.0
         Tm, Fm = ca.SX.sym("T"), ca.SX.sym("F")
         cm = self.pred.contraction(Tm, Fm)
-        dc = ca.Function("dc", [Tm, Fm], [cm, ca.jacobian(cm, Tm)]).map(N, "serial")
+        dc = ca.Function("dc", [Tm, Fm], [cm, ca.jacobian(cm, Tm)]).map(K, "serial")
         T0x, Fx, Tax, upx = (ca.MX.sym(nm) for nm in ("T0", "F", "Tamb", "up"))
-        rx, ubx_ = ca.MX.sym("r", N), ca.MX.sym("ub", N)
-        Tb = phi * T0x + ca.mtimes(ca.DM(Gam), ubx_) + psi * Tax
-        yb, Db = dc(Tb.T, Fx)
+        rx, ubx_ = ca.MX.sym("r", K), ca.MX.sym("ub", N)
+        Tbf = phi * T0x + ca.mtimes(ca.DM(Gamf), ubx_) + psi * Tax
+        Tb = Tbf[self.node_idx.tolist()]
+        yb, Db = dc(Tbf[oi].T, Fx)
         e0 = (yb.T - rx) / s.y_scale
         Jd = Db.T / s.y_scale
-        J0 = ca.DM(Gam) * ca.repmat(Jd, 1, N)
+        J0 = ca.DM(Gamf[self.out_idx, :]) * ca.repmat(Jd, 1, N)
         wd = ca.DM(w)
         Hdu = 2 * s.w_du * (Dm.T @ Dm) / s.P_max**2
         H_uu = 2 * ca.mtimes(J0.T, J0 * ca.repmat(wd, 1, N)) + ca.DM(Hdu)
         du0 = (ca.mtimes(ca.DM(Dm), ubx_) - ca.DM(e1) * upx) / s.P_max
         g_u = 2 * ca.mtimes(J0.T, wd * e0) + 2 * s.w_du * ca.mtimes(ca.DM(Dm.T), du0) / s.P_max
-        eps_s = 1e-8                                 # tiny curvature for the slacks
-        H = ca.blockcat([[H_uu, ca.MX(N, N)], [ca.MX(N, N), eps_s * ca.MX.eye(N)]])
-        g = ca.vertcat(g_u, s.rho * ca.DM.ones(N))
-        A = np.hstack([Gam, -np.eye(N)])
-        uba = Tlim - Tb
-        lba = -ca.inf * ca.DM.ones(N)
-        if slew_rows:
-            A = np.vstack([A, np.hstack([Dm, np.zeros((N, N))])])
-            dcur = du0 * s.P_max
-            uba = ca.vertcat(uba, ca.DM(dmax) - dcur)
-            lba = ca.vertcat(lba, -ca.DM(dmax) - dcur)
-        lbx = ca.vertcat(-ubx_, ca.DM.zeros(N))
-        ubx = ca.vertcat(s.P_max - ubx_, ca.inf * ca.DM.ones(N))
-        nA = A.shape[0]
-        qp = ca.conic("qp", "qpoases", {"h": ca.Sparsity.dense(2 * N, 2 * N),
-                                        "a": ca.Sparsity.dense(nA, 2 * N)},
-                      {"printLevel": "none", "error_on_fail": False, "sparse": False,
-                       "hessian_type": "posdef", "enableRegularisation": True})
-        self._qp = qp
-        x0 = ca.MX.sym("x0", 2 * N)
-        lam0 = ca.MX.sym("lam_a0", nA)
-        sol = qp(h=ca.densify(H), g=g, a=ca.DM(A), lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=x0,
-                 lam_a0=lam0)
         ins = [T0x, Fx, Tax, upx, rx, ubx_]
-        self._qpdata = ca.Function("qpdata", ins, [ca.densify(H), g, lba, uba, lbx, ubx])
-        self._gn = ca.Function("gn_step", ins + [x0, lam0],
-                               [sol["x"], sol["lam_a"], sol["cost"], Tb])
-        self._nA = nA
+        self._gn = {}
+        self._nA = {}
+        for soft in (False, True):
+            # soft: variables (d, slack), L1 penalty rho * sum(slack); hard: variables d only.
+            # With T0 <= T_lim (and no slew limit) the hard QP is feasible (P = 0 cools
+            # monotonically) and, the penalty being exact, has the same solution as the soft
+            # one at half the size; otherwise the soft QP is solved.
+            nv = 2 * N if soft else N
+            if soft:
+                eps_s = 1e-8                             # tiny curvature for the slacks
+                H = ca.blockcat([[H_uu, ca.MX(N, N)], [ca.MX(N, N), eps_s * ca.MX.eye(N)]])
+                g = ca.vertcat(g_u, s.rho * ca.DM.ones(N))
+                A = np.hstack([Gam, -np.eye(N)])
+                lbx = ca.vertcat(-ubx_, ca.DM.zeros(N))
+                ubx = ca.vertcat(s.P_max - ubx_, ca.inf * ca.DM.ones(N))
+            else:
+                H, g, A = H_uu, g_u, Gam.copy()
+                lbx, ubx = -ubx_, s.P_max - ubx_
+            uba = Tlim - Tb
+            lba = -ca.inf * ca.DM.ones(N)
+            if slew_rows:
+                A = np.vstack([A, np.hstack([Dm, np.zeros((N, nv - N))])])
+                dcur = du0 * s.P_max
+                uba = ca.vertcat(uba, ca.DM(dmax) - dcur)
+                lba = ca.vertcat(lba, -ca.DM(dmax) - dcur)
+            nA = A.shape[0]
+            qp = ca.conic("qp_soft" if soft else "qp_hard", "qpoases",
+                          {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(nA, nv)},
+                          {"printLevel": "none", "error_on_fail": False, "sparse": False,
+                           "hessian_type": "posdef", "enableRegularisation": True})
+            x0 = ca.MX.sym("x0", nv)
+            lam0 = ca.MX.sym("lam_a0", nA)
+            sol = qp(h=ca.densify(H), g=g, a=ca.DM(A), lba=lba, uba=uba, lbx=lbx, ubx=ubx,
+                     x0=x0, lam_a0=lam0)
+            self._gn[soft] = ca.Function("gn_step", ins + [x0, lam0],
+                                         [sol["x"], sol["lam_a"], sol["cost"], Tb])
+            self._nA[soft] = nA
         # ---- full NLP for sqpmethod / ipopt
         if s.solver in ("sqpmethod", "ipopt"):
             sl = ca.SX.sym("s", N)
@@ -238,7 +282,7 @@ class MPC:
     # ----------------------------------------------------------------------------- solve
     def reset(self):
         self._plan = None
-        self._lam = None
+        self._lam = {}
         self._nlp_x = None
         self._nlp_lam = None
 
@@ -255,36 +299,62 @@ class MPC:
               T_amb: float | None = None) -> MPCResult:
         s = self.s
         Tamb = s.T_amb if T_amb is None else float(T_amb)
-        ref = np.asarray(ref, dtype=float).reshape(self.N)
+        ref = np.asarray(ref, dtype=float).reshape(self.K)
         t0 = time.perf_counter()
         ub = self._warm_plan(P_prev)
         it = 0
         status = "ok"
         if s.solver == "gn":
-            lam = np.zeros(self._nA) if self._lam is None else self._lam
-            x0 = np.zeros(2 * self.N)
-            for k in range(1, s.max_iter + 1):
-                it = k
-                x, lam_a, _, _ = self._gn(T0, F, Tamb, P_prev, ref, ub, x0, lam)
-                x = np.asarray(x).ravel()
-                d = x[:self.N]
-                ub = np.clip(ub + d, 0.0, s.P_max)
-                lam = np.asarray(lam_a).ravel()
-                if not np.all(np.isfinite(x)):
-                    status = "qp_failed"
-                    ub = self._warm_plan(P_prev)
-                    break
-                if np.max(np.abs(d)) <= s.tol * s.P_max:
-                    break
-            self._lam = lam
+            Tlim = s.T_max - s.T_margin
+            soft = s.slew is not None or not (T0 <= Tlim and Tamb <= Tlim)
+            for _attempt in range(2):
+                lam = self._lam.get(soft)
+                if lam is None:
+                    lam = np.zeros(self._nA[soft])
+                x0 = np.zeros((2 if soft else 1) * self.N)
+                ub = self._warm_plan(P_prev)
+                failed = False
+                for k in range(1, s.max_iter + 1):
+                    it = k
+                    x, lam_a, _, Tb = self._gn[soft](T0, F, Tamb, P_prev, ref, ub, x0, lam)
+                    x = np.asarray(x).ravel()
+                    d = x[:self.N]
+                    if not np.all(np.isfinite(x)):
+                        failed = True
+                        break
+                    if not soft:
+                        # the QP's T rows are exact (affine model): check feasibility
+                        Tn = np.asarray(Tb).ravel() + self.Gam @ d
+                        if Tn.max() > Tlim + 1e-6 or np.any(ub + d < -1e-6) or \
+                                np.any(ub + d > s.P_max + 1e-6):
+                            failed = True
+                            break
+                    ub = np.clip(ub + d, 0.0, s.P_max)
+                    lam = np.asarray(lam_a).ravel()
+                    if np.max(np.abs(d)) <= s.tol * s.P_max:
+                        break
+                if failed:
+                    self._lam[soft] = None
+                    if soft:
+                        status = "qp_failed"
+                        ub = self._warm_plan(P_prev)
+                        break
+                    soft = True
+                    continue
+                self._lam[soft] = lam
+                break
         else:
             pp = np.concatenate([[T0, F, Tamb, P_prev], ref])
             xg = np.concatenate([ub, np.zeros(self.N)])
             kw = {}
             if getattr(self, "_nlp_lam", None) is not None:
                 kw = {"lam_x0": self._nlp_lam[0], "lam_g0": self._nlp_lam[1]}
-            sol = self._nlp(x0=xg, p=pp, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
-                            ubg=self._ubg, **kw)
+            quiet = _quiet_stdout() if not getattr(self, "_nlp_called", False) \
+                else contextlib.nullcontext()
+            with quiet:
+                sol = self._nlp(x0=xg, p=pp, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
+                                ubg=self._ubg, **kw)
+            self._nlp_called = True
             st = self._nlp.stats()
             it = int(st.get("iter_count", 0))
             if not st.get("success", False):
@@ -299,6 +369,36 @@ class MPC:
         Tt = np.asarray(Tt).ravel()
         return MPCResult(float(ub[0]), ub.copy(), Tt, np.asarray(y).ravel(), it, elapsed,
                          status, float(max(0.0, Tt.max() - (s.T_max - s.T_margin))))
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level stdout (qpOASES prints its licence banner when a solver is created)."""
+    import os
+    import sys
+
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+    except OSError:
+        libc = None
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+            if libc is not None:
+                libc.fflush(None)        # C stdio buffers a pipe: flush into /dev/null
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
 
 
 # ------------------------------------------------------------------------------ controller
@@ -323,7 +423,7 @@ class MPCController:
     def control(self, t: float, meas: dict, reference: Callable[[np.ndarray], np.ndarray],
                 T_amb: float | None = None) -> float:
         est = self.estimator.update(meas)
-        ref = reference(t + self.mpc.node_times)
+        ref = reference(t + self.mpc.out_times)
         res = self.mpc.solve(est["T"], max(est["F"], 0.0), ref, self.P_prev, T_amb)
         self.solve_times.append(res.solve_time)
         self.last = res

@@ -1,0 +1,93 @@
+"""``tcp-muscle track``: closed-loop tracking of a contraction reference (MPC or PID) against
+the muscle FMU; writes ``track.csv``, ``track.png`` and ``summary.json``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+
+def _load_step(text: str) -> tuple[float, float]:
+    try:
+        t, f = text.split(":")
+        t, f = float(t), float(f)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected TIME:N, e.g. 60:1.47") from None
+    if not (math.isfinite(t) and t >= 0 and math.isfinite(f) and f >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: time must be >= 0 s and load >= 0 N")
+    return t, f
+
+
+def _cmd_track(args: argparse.Namespace) -> int:
+    from tcp_muscle.cli import _params_from
+
+    from .loop import run_tracking
+
+    for flag, v in (("--duration", args.duration), ("--dt", args.dt)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{flag} {v!r}: must be a positive number of seconds")
+    if args.load is not None and not (math.isfinite(args.load) and args.load >= 0):
+        raise ValueError(f"--load {args.load!r}: the load must be a number >= 0 [N]")
+    if args.reference and not Path(args.reference).is_file():
+        raise FileNotFoundError(f"--reference {args.reference!r}: no such file")
+    if args.params and not Path(args.params).is_file():
+        raise FileNotFoundError(f"--params {args.params!r}: no such file")
+    if args.fmu and not Path(args.fmu).is_file():
+        raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
+    p = _params_from(args)
+    summary = run_tracking(
+        args.controller, args.scenario, args.reference, Path(args.out),
+        duration=args.duration, load=args.load,
+        load_steps=args.load_step if args.load_step else None, params=p,
+        plant=args.plant, fmu_path=Path(args.fmu) if args.fmu else None, dt=args.dt,
+        T_max=args.t_max, P_max=args.p_max, seed=args.seed, noise_length=args.noise,
+        use_temperature=args.use_temperature, solver=args.solver)
+    keys = ("controller", "scenario", "rmse", "max_abs_error_settled", "max_temperature",
+            "limit_violations", "energy_J", "solve_p50_ms", "solve_p95_ms", "solve_max_ms",
+            "warnings")
+    print(json.dumps({"out": str(Path(args.out))} | {k: summary[k] for k in keys}, indent=2))
+    return 0
+
+
+def register(sub, common) -> None:
+    """Add the ``track`` subcommand to the ``tcp-muscle`` parser."""
+    from .scenarios import SCENARIOS
+
+    sp = sub.add_parser("track", help="closed-loop tracking of a contraction reference "
+                        "(MPC or PID) against the FMU (CSV, PNG, summary.json)")
+    common(sp)
+    sp.add_argument("--controller", choices=("mpc", "pid"), default="mpc")
+    g = sp.add_mutually_exclusive_group()
+    g.add_argument("--reference", metavar="FILE.csv",
+                   help="reference CSV with columns time [s], contraction [1]")
+    g.add_argument("--scenario", default="standard", choices=sorted(SCENARIOS),
+                   help="named scenario (default: standard)")
+    sp.add_argument("--load", type=float, metavar="N",
+                    help="initial hanging load [N] (default 0.981 = 100 g); the controller "
+                    "is told this one")
+    sp.add_argument("--load-step", type=_load_step, action="append", metavar="TIME:N",
+                    help="unannounced load change at TIME [s] to N [N] (repeatable; "
+                    "replaces the scenario's)")
+    sp.add_argument("--duration", type=float, metavar="S",
+                    help="run length [s] (default: the scenario's; 60 s for a CSV)")
+    sp.add_argument("--dt", type=float, default=0.2, metavar="S",
+                    help="sample time [s], <= 0.2 (default 0.2)")
+    sp.add_argument("--t-max", type=float, default=393.15, metavar="K",
+                    help="temperature limit [K] (default 393.15)")
+    sp.add_argument("--p-max", type=float, metavar="W",
+                    help="heating power limit [W] (default 1.5 x the power holding T_max)")
+    sp.add_argument("--noise", type=float, default=1e-5, metavar="M",
+                    help="length measurement noise std [m] (default 1e-5)")
+    sp.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    sp.add_argument("--use-temperature", action="store_true",
+                    help="let the controller use the measured temperature as well")
+    sp.add_argument("--solver", choices=("gn", "sqpmethod", "ipopt"), default="gn",
+                    help="MPC solver (default gn: Gauss-Newton SQP with qpOASES)")
+    sp.add_argument("--plant", choices=("fmu", "library"), default="fmu",
+                    help="fmu (default) or the library stand-in")
+    sp.add_argument("--fmu", metavar="FILE.fmu", help="a prebuilt FMU (default: cached build)")
+    sp.add_argument("--out", default="track_out", metavar="DIR", help="output directory")
+    sp.set_defaults(func=_cmd_track)
