@@ -396,14 +396,13 @@ def test_overload_co_simulation_is_error(fmus):
     """)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "known defect of the FMU binary (upstream pythonfmu3 code kept by fmu_build.native): "
-    "at process exit __attribute__((destructor)) onLibraryUnload() resets the static "
-    "shared_ptr pyState after its C++ static destructor already ran (use-after-free in "
-    "_Sp_counted_base::_M_release under _dl_fini, seen by valgrind on every run); it aborts "
-    "the host with 'corrupted double-linked list' depending on the heap layout"))
 def test_clean_process_exit_after_fmu_use(fmus):
-    """The host process exits normally (exit handlers run) after using the FMU."""
+    """The host process exits normally (exit handlers run) after using the FMU.
+
+    Regression: upstream pythonfmu3 reset the namespace-scope shared_ptr ``pyState`` in its ELF
+    destructor after the C++ static destructors had destroyed it (use-after-free at exit);
+    the patch keeps it on the heap (fmu_build/patches).
+    """
     for _ in range(3):
         _run(fmus["isotonic"], """
             md, f, vr = open_fmu(FMU, "cs")
