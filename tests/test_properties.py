@@ -1,0 +1,423 @@
+"""Property-based robustness of the model library (issue 8, part 1).
+
+Over the whole parameter space (every numeric field inside its documented range from
+``parameter_table()``, choice fields from their choices; presets with perturbations as a second
+source), over temperature in [233.15, 453.15] K and load >= 0, every public call either returns
+finite, physically ordered outputs or raises the library's documented error naming the cause:
+``ValueError`` (construction, bad inputs) or ``OverloadError`` / ``CoilContactError`` /
+``ConvergenceError`` with finite ``temperature`` and ``load``. Never a NaN, a hang (each call is
+bounded by ``signal.setitimer``), a NumPy floating-point warning (``np.errstate(all='raise')``)
+or an unrelated exception.
+
+Regions where the library is known to break the contract are excluded here with an explicit
+``assume`` naming the bug, and the failing properties live in ``tests/pending_properties.py``
+(not collected) until the model is fixed:
+
+* KB1: ``actuation_metrics`` with a load so small that its elongation at ``T_cold`` rounds to
+  zero (below ~1e-12 N for the presets) divides by zero (Eq. 62).
+* KB2: ``actuation_metrics`` with a non-number load raises ``TypeError``.
+* KB4: a shear modulus far above the axial one (G12/E1 ~ 40 at 57 deg helices) passes
+  validation but gives a negative rope axial stiffness, so the coil has negative stiffness.
+  Smooth draws cap G12/E1 and G23/E2 at 10.
+* KB5: helix angles below ~1e-150 rad (inside the documented (0, 90 deg)) overflow in the
+  hierarchy: OverflowError, or NaN section constants and a NaN stiffness in the CoilState.
+  Smooth draws use angles >= 1e-3 rad.
+* KB8: free thermal strains of order 100 % (e.g. alpha1_slope = 1e-3 /K^2 with T_ref = 400 K,
+  cooled to 233 K) are returned as a coil of *negative* length instead of an error. Draws
+  keep the largest free fibril thermal strain over the temperature range <= 0.2.
+* KB9: Poisson ratio nu23 at its open bound 1 (0.9999999999999998 with E2 = 10 E1) passes
+  validation but the monofilament's rotated compliance is singular (LinAlgError). Smooth draws
+  cap nu23 <= 0.999, nu12 <= 0.499.
+* KB3: the scalar Newton solve can run the coil radius off to infinity (a torque-free coil that
+  unwinds on heating), where the Jacobian's determinant is exactly zero: ``ZeroDivisionError``
+  from ``solve3`` instead of a documented error.
+
+Fixed seed (``derandomize=True``), no deadline per example but every call time-bounded; the
+whole module runs in well under a minute on two cores.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from tcp_muscle.model import (
+    Params,
+    actuation_metrics,
+    coil_equilibrium,
+    coil_equilibrium_batch,
+    coil_isometric,
+    coil_sensitivity,
+    presets,
+    rope_response,
+    thermal,
+)
+from tcp_muscle.model.coil import T_MAX, T_MIN
+from tcp_muscle.model.section import section_constants
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "fixtures"))
+from robust_harness import (  # noqa: E402
+    MAX_THERMAL_STRAIN,
+    MODEL_ERRORS,
+    TABLE,
+    call,
+    check_batch,
+    check_model_error,
+    check_state,
+    check_value_error,
+    loads,
+    params_dicts,
+    preset_params,
+    temperatures,
+    thermal_strain_span,
+)
+
+SETTINGS = dict(derandomize=True, deadline=None, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+def _params_or_value_error(d: dict) -> Params | None:
+    """Params(**d) or None after checking the ValueError names a parameter and its range."""
+    try:
+        return call(Params, **d)
+    except ValueError as e:
+        check_value_error(e, *[f"'{n}'" for n in TABLE])
+        return None
+
+
+@st.composite
+def any_params(draw) -> Params:
+    """A valid parameter set from anywhere in the documented space, or from a perturbed
+    preset (half the draws each)."""
+    if draw(st.booleans()):
+        p = _params_or_value_error(draw(params_dicts()))
+        assume(p is not None)
+    else:
+        p = draw(preset_params())
+    assume(thermal_strain_span(p) <= MAX_THERMAL_STRAIN)      # KB8
+    return p
+
+
+def _known_bug_kb3(exc: BaseException) -> bool:
+    """KB3: ZeroDivisionError raised inside coil.solve3 (Newton ran R to infinity)."""
+    if not isinstance(exc, ZeroDivisionError):
+        return False
+    tb = exc.__traceback__
+    names = []
+    while tb is not None:
+        names.append(tb.tb_frame.f_code.co_name)
+        tb = tb.tb_next
+    return names[-1] == "solve3" and "_newton" in names
+
+
+def solve(p: Params, T: float, F: float, guess=None):
+    """coil_equilibrium through the harness: the state, or None after a documented error."""
+    try:
+        s = call(coil_equilibrium, p, T, F, guess)
+    except MODEL_ERRORS as e:
+        check_model_error(e, T, F, T_ref=p.T_ref)
+        return None
+    except ZeroDivisionError as e:
+        assume(not _known_bug_kb3(e))     # KB3, see tests/pending_properties.py
+        raise
+    check_state(p, s, T, load=F)
+    return s
+
+
+# ---------------------------------------------------------------------------------------------
+# Construction
+# ---------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=300, **SETTINGS)
+@given(d=params_dicts())
+def test_construction_valid_or_value_error_naming_the_parameter(d):
+    """Any combination of in-range fields constructs, or raises ValueError naming the
+    parameter(s) and what is allowed; a constructed set survives a JSON round trip and has
+    finite section constants with positive stiffnesses."""
+    p = _params_or_value_error(d)
+    if p is None:
+        return
+    assert p == Params.from_dict(p.to_dict())
+    c = call(section_constants, p)
+    for v in (c.a, c.K11, c.K22, c.B, c.length_rope, c.kap0, c.k0):
+        assert math.isfinite(v) and v > 0.0, c
+
+
+# ---------------------------------------------------------------------------------------------
+# Isotonic, warm start, sensitivity
+# ---------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=350, **SETTINGS)
+@given(p=any_params(), T=temperatures, F=loads)
+def test_coil_equilibrium_ordered_or_documented_error(p, T, F):
+    s = solve(p, T, F)
+    if s is None:
+        return
+    dLdT, dLdF = call(coil_sensitivity, p, s)
+    assert math.isfinite(dLdT) and math.isfinite(dLdF)
+    assert dLdF > 0.0 and dLdF == pytest.approx(1.0 / s.stiffness, rel=1e-9)
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(p=any_params(), T1=temperatures, T2=temperatures, F=st.floats(0.0, 2.0))
+def test_warm_start_gives_the_cold_start_state(p, T1, T2, F):
+    """A warm start from another temperature gives the same equilibrium (or the same error
+    class) as the cold start: the solution does not depend on the path."""
+    s1 = solve(p, T1, F)
+    assume(s1 is not None)
+    cold = solve(p, T2, F)
+    warm = solve(p, T2, F, guess=s1)
+    if cold is not None and warm is not None:
+        assert warm.length == pytest.approx(cold.length, rel=1e-9)
+        assert warm.coil_angle == pytest.approx(cold.coil_angle, rel=1e-9)
+
+
+@settings(max_examples=200, **SETTINGS)
+@given(T=st.one_of(temperatures, st.floats(allow_nan=True, allow_infinity=True),
+                   st.sampled_from([None, "300", True, [300.0]])),
+       F=st.one_of(loads, st.floats(allow_nan=True, allow_infinity=True),
+                   st.sampled_from([None, "0.1", [0.1]])))
+def test_bad_inputs_raise_value_error_naming_them(T, F):
+    p = presets.paper_3x3()
+    T_ok = (isinstance(T, float) and T_MIN <= T <= T_MAX)
+    F_ok = isinstance(F, float) and math.isfinite(F) and F >= 0.0
+    if T_ok and F_ok:
+        solve(p, T, F)
+        return
+    with pytest.raises(ValueError) as exc:
+        call(coil_equilibrium, p, T, F)
+    check_value_error(exc.value, "temperature" if not T_ok else "load")
+
+
+# ---------------------------------------------------------------------------------------------
+# The model's statement: homochiral contracts on heating (docs/model.md N9, test_coil)
+# ---------------------------------------------------------------------------------------------
+
+
+@st.composite
+def homochiral_defaults(draw) -> Params:
+    """The presets as documented (Table 1 nylon, thermal_torsion_efficiency = 1), homochiral,
+    rope_coupling=False (Eq. 55 as printed), eta_f = eta_b = +1 (all helices of one hand), any
+    end condition / bending / symmetrisation."""
+    name = draw(st.sampled_from(("paper_3x3", "fem_single_fiber", "monofilament")))
+    return presets.PRESETS[name](
+        coil_chirality=1, rope_coupling=False,
+        end_condition=draw(st.sampled_from(("rotation_fixed", "torque_free"))),
+        bending=draw(st.sampled_from(("solid", "wire_rope"))),
+        symmetrize_rope=draw(st.booleans()), eta_f=1, eta_b=1)
+
+
+@settings(max_examples=250, **SETTINGS)
+@given(p=homochiral_defaults(), u=st.floats(0.0, 1.0), v=st.floats(0.0, 1.0),
+       F=st.one_of(st.just(0.0), st.floats(0.0, 0.5)))
+def test_homochiral_contraction_grows_with_temperature(p, u, v, F):
+    """Where the model says it must: the documented presets, homochiral, rope_coupling=False,
+    heated above T_ref (where the Table 1 axial CTE alpha_1 < 0 < alpha_2 drives untwisting;
+    below ~243 K alpha_1 turns positive and the paper_3x3 coil lengthens on heating, so no claim
+    is made there). Contraction is strictly increasing in T at fixed load, dL/dT < 0, and the
+    finite difference of the contraction matches -dL/dT / L_c0."""
+    T1 = p.T_ref + min(u, v) * (T_MAX - p.T_ref)
+    T2 = p.T_ref + max(u, v) * (T_MAX - p.T_ref)
+    assume(T2 - T1 >= 0.5)
+    s1, s2 = solve(p, T1, F), solve(p, T2, F)
+    assume(s1 is not None and s2 is not None)
+    assert s2.contraction > s1.contraction, (s1, s2)
+    assert s2.actuation_strain > s1.actuation_strain
+    for s in (s1, s2):
+        dLdT, _ = call(coil_sensitivity, p, s)
+        assert dLdT < 0.0, (s, dLdT)
+    # mean slope between T1 and T2 lies within the range of the end-point slopes (+ margin)
+    slope = (s2.contraction - s1.contraction) / (T2 - T1)
+    d1 = -call(coil_sensitivity, p, s1)[0] / p.coil_length
+    d2 = -call(coil_sensitivity, p, s2)[0] / p.coil_length
+    assert slope > 0.0 and min(d1, d2) * 0.5 <= slope <= max(d1, d2) * 2.0
+
+
+@settings(max_examples=100, **SETTINGS)
+@given(p=homochiral_defaults(), u=st.floats(0.0, 1.0), F=st.floats(0.0, 0.5))
+def test_heterochiral_mirror_extends_on_heating(p, u, F):
+    """The heterochiral mirror of the same presets extends on heating above T_ref."""
+    q = p.replace(coil_chirality=-1)
+    T = q.T_ref + 1.0 + u * (T_MAX - q.T_ref - 1.0)
+    s0, s1 = solve(q, q.T_ref, F), solve(q, T, F)
+    assume(s0 is not None and s1 is not None)
+    assert s1.contraction < s0.contraction
+
+
+# ---------------------------------------------------------------------------------------------
+# Isometric
+# ---------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=250, **SETTINGS)
+@given(p=any_params(), T=temperatures, frac=st.floats(0.0, 1.5, exclude_min=True),
+       check=st.booleans())
+def test_coil_isometric_ordered_or_documented_error(p, T, frac, check):
+    """Prescribed length anywhere in (0, 1.5 x rope length): the force (negative = pushed)
+    with an ordered state, or a documented error naming temperature and length."""
+    c = section_constants(p)
+    Ls = frac * c.length_rope
+    assume(Ls > 0.0)
+    try:
+        s = call(coil_isometric, p, T, Ls, check_strain=check)
+    except MODEL_ERRORS as e:
+        check_model_error(e, T, Ls, T_ref=p.T_ref, isometric=True)
+        return
+    check_state(p, s, T, length=Ls, strain_checked=check, stable=False)
+    if s.load >= 0.0 and check and s.stiffness > 0.0:
+        iso = solve(p, T, s.load)          # and the isotonic solve at that force agrees
+        if iso is not None:
+            assert iso.length == pytest.approx(Ls, rel=1e-7)
+
+
+@settings(max_examples=100, **SETTINGS)
+@given(p=any_params(), T=temperatures,
+       L=st.one_of(st.floats(allow_nan=True, allow_infinity=True).filter(
+           lambda x: not (math.isfinite(x) and x > 0)), st.sampled_from([None, "0.1"])))
+def test_coil_isometric_bad_length_value_error(p, T, L):
+    with pytest.raises(ValueError) as exc:
+        call(coil_isometric, p, T, L)
+    check_value_error(exc.value, "length")
+
+
+# ---------------------------------------------------------------------------------------------
+# Vectorised
+# ---------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=120, **SETTINGS)
+@given(p=any_params(), T=st.lists(temperatures, min_size=1, max_size=6),
+       F=st.lists(st.one_of(st.just(0.0), st.floats(0.0, 2.0), st.floats(0.0, 1e6)),
+                  min_size=1, max_size=6),
+       outer=st.booleans())
+def test_batch_equals_scalar_or_raises_the_scalar_error(p, T, F, outer):
+    """The batch returns finite ordered arrays equal to the scalar solves, or raises the
+    documented error of one of its points (the scalar path raises too there). Intermediate
+    overflow of the fixed-step Newton is by design (re-solved), so NumPy FP errors are ignored
+    inside the batch, but the output must be finite."""
+    Ta = np.array(T)[:, None] if outer else np.array(T[:1] * len(F))
+    Fa = np.array(F)[None, :] if outer else np.array(F)
+    try:
+        b = call(coil_equilibrium_batch, p, Ta, Fa, np_raise=False)
+    except MODEL_ERRORS as e:
+        pairs = {(float(t), float(f)) for t, f in zip(*(x.ravel() for x in
+                                                        np.broadcast_arrays(Ta, Fa)), strict=True)}
+        assert (e.temperature, e.load) in pairs or (
+            e.temperature == p.T_ref and e.load in {f for _, f in pairs})
+        check_model_error(e, e.temperature, e.load)
+        assert solve(p, e.temperature, e.load) is None
+        return
+    except ZeroDivisionError as e:
+        assume(not _known_bug_kb3(e))
+        raise
+    check_batch(b, Ta, Fa)
+    for t, f, L in zip(b.temperature.ravel(), b.load.ravel(), b.length.ravel(), strict=True):
+        s = solve(p, float(t), float(f))
+        assert s is not None and L == pytest.approx(s.length, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# Straight rope
+# ---------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=200, **SETTINGS)
+@given(p=any_params(), eps=st.floats(-1.5, 1.0), gam=st.floats(-1.5, 1.5),
+       vec=st.booleans())
+def test_rope_response_finite_or_value_error(p, eps, gam, vec):
+    """Straight-rope resultants: finite forces/torques and ordered geometry, or ValueError
+    naming the strain (or the structure, for a monofilament)."""
+    args = (np.array([eps, 0.0]), np.array([gam, 0.0])) if vec else (eps, gam)
+    try:
+        r = call(rope_response, p, *args)
+    except ValueError as e:
+        check_value_error(e, "axial_strain", "torsional_strain", "'structure'")
+        return
+    assert p.structure == "hierarchical"
+    for v in (r.force, r.torque, r.bundle_angle, r.radius, r.bundle_strain):
+        assert np.all(np.isfinite(v))
+    assert np.all(r.radius > 0.0)
+    assert np.all((r.bundle_angle > 0.0) & (r.bundle_angle <= 0.5 * math.pi + 1e-12))
+    if vec:   # the unstrained rope carries nothing
+        assert abs(r.force[1]) <= 1e-9 * section_constants(p).K11
+        assert abs(r.torque[1]) <= 1e-9 * section_constants(p).K11 * section_constants(p).a
+
+
+# ---------------------------------------------------------------------------------------------
+# Actuation metrics
+# ---------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(p=any_params(), T_hot=temperatures, T_cold=st.one_of(st.none(), temperatures),
+       F=st.floats(1e-6, 1e6))
+def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
+    """Loads >= 1e-6 N (KB1 excludes smaller ones): every metric finite, blocked force state
+    consistent, or the documented error of one of its solves."""
+    try:
+        m = call(actuation_metrics, p, T_hot, F, T_cold)
+    except MODEL_ERRORS as e:
+        T0 = p.T_ref if T_cold is None else T_cold
+        assert e.temperature in (T0, T_hot)
+        assert math.isfinite(e.temperature) and math.isfinite(e.load)
+        msg = str(e).lower()
+        assert "temperature" in msg
+        return
+    except ZeroDivisionError:
+        T0 = p.T_ref if T_cold is None else T_cold
+        cold = solve(p, T0, F)
+        assume(not (cold is not None and cold.length == p.coil_length))   # KB1
+        raise
+    for f in ("stroke", "actuation_strain", "effective_stiffness", "actuation_stress",
+              "energy_density", "blocked_force", "strain_eq61", "stiffness_eq62",
+              "stress_eq60", "energy_eq59"):
+        assert math.isfinite(getattr(m, f)), (f, m)
+    assert m.effective_stiffness > 0.0
+    assert m.actuation_strain == pytest.approx(
+        m.stroke / solve(p, m.T_cold, F).length, rel=1e-12)
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(F=st.one_of(st.floats(max_value=0.0), st.just(float("nan")),
+                   st.just(float("inf"))))
+def test_actuation_metrics_bad_load_value_error(F):
+    with pytest.raises(ValueError) as exc:
+        call(actuation_metrics, presets.paper_3x3(), 350.0, F)
+    check_value_error(exc.value, "load")
+
+
+# ---------------------------------------------------------------------------------------------
+# Thermal
+# ---------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=300, **SETTINGS)
+@given(p=any_params(), T=temperatures, Ta=temperatures, P=st.floats(0.0, 1e3),
+       vec=st.booleans())
+def test_thermal_functions_finite_and_consistent(p, T, Ta, P, vec):
+    V, C = call(thermal.material_volume, p), call(thermal.heat_capacity, p)
+    A, G = call(thermal.surface_area, p), call(thermal.conductance, p)
+    tau = call(thermal.time_constant, p)
+    for x in (V, C, A, G, tau):
+        assert math.isfinite(x) and x > 0.0, (V, C, A, G, tau)
+    Tx = np.array([T, Ta]) if vec else T
+    q = call(thermal.heat_loss, p, Tx, Ta)
+    rhs = call(thermal.thermal_rhs, p, Tx, P, Ta)
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(rhs))
+    assert np.all(np.sign(q) == np.sign(np.asarray(Tx) - Ta))
+    # balance: steady temperature of the power that holds T is T; rhs vanishes there
+    Pq = call(thermal.power_for_temperature, p, T, Ta)
+    Ts = call(thermal.steady_temperature, p, Pq, Ta)
+    assert Ts == pytest.approx(T, rel=1e-12, abs=1e-9)
+    assert abs(call(thermal.thermal_rhs, p, T, Pq, Ta)) <= 1e-9 * (abs(Pq) / C + 1e-300) + \
+        1e-12 * abs(T - Ta) / tau
+    if T > Ta:
+        assert call(thermal.thermal_rhs, p, T, 0.0, Ta) < 0.0
