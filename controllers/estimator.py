@@ -1,4 +1,4 @@
-"""Extended Kalman filter for the TCP muscle: temperature and an unknown hanging load.
+"""Extended (iterated) Kalman filter for the TCP muscle: temperature and an unknown hanging load.
 
 State ``x = (T [K], F [N])``:
 
@@ -37,8 +37,9 @@ class EKFSettings:
     q_T: float = 0.02                # [K] per sqrt(sample): thermal model error
     q_F: float = 0.01                # [N] per sqrt(sample): load random walk
     P0_T: float = 20.0               # [K] initial std of T
-    P0_F: float = 0.3                # [N] initial std of F
+    P0_F: float = 0.05               # [N] initial std of F (the nominal load is told)
     use_temperature: bool = False    # use a measured temperature as well
+    iterations: int = 5              # iterated-EKF measurement update
     T_amb: float = 298.15
     F_min: float = 0.0               # keep the load estimate physical
     F_max: float = 5.0
@@ -77,33 +78,52 @@ class EKF:
                 "std_T": float(np.sqrt(self.P[0, 0])), "std_F": float(np.sqrt(self.P[1, 1]))}
 
     def update(self, meas: dict) -> dict:
-        """Correct with a measurement dict (``length`` [m], optionally ``T`` [K])."""
+        """Correct with a measurement dict (``length`` [m], optionally ``T`` [K]).
+
+        Iterated EKF update (Gauss-Newton on the measurement equation, ``iterations`` times,
+        relinearising at each iterate): a plain EKF linearised at a badly wrong prior
+        temperature overshoots and collapses the covariance along the wrong direction, which
+        shows as a spurious load estimate while the temperature converges."""
         s = self.s
-        ys, Hs, Rs = [], [], []
-        if "length" in meas and meas["length"] is not None and np.isfinite(meas["length"]):
+        yc = None
+        if meas.get("length") is not None and np.isfinite(meas["length"]):
             yc = (self.pred.L0 - float(meas["length"])) / self.pred.L0
-            yp, H = self._h(self.x[0], self.x[1])
-            ys.append(yc - float(yp))
-            Hs.append(np.asarray(H).ravel())
+        elif meas.get("contraction") is not None and np.isfinite(meas["contraction"]):
+            yc = float(meas["contraction"])
+        use_T = s.use_temperature and meas.get("T") is not None and np.isfinite(meas["T"])
+        Rs = []
+        if yc is not None:
             Rs.append((s.sigma_length / self.pred.L0) ** 2)
-        elif "contraction" in meas and np.isfinite(meas["contraction"]):
-            yp, H = self._h(self.x[0], self.x[1])
-            ys.append(float(meas["contraction"]) - float(yp))
-            Hs.append(np.asarray(H).ravel())
-            Rs.append((s.sigma_length / self.pred.L0) ** 2)
-        if s.use_temperature and meas.get("T") is not None and np.isfinite(meas["T"]):
-            ys.append(float(meas["T"]) - self.x[0])
-            Hs.append(np.array([1.0, 0.0]))
+        if use_T:
             Rs.append(s.sigma_T_meas**2)
-        if ys:
+        if not Rs:
+            return self.estimate
+        R = np.diag(Rs)
+        x0 = self.x.copy()
+        xi = x0.copy()
+        for _ in range(max(1, s.iterations)):
+            res, Hs = [], []
+            if yc is not None:
+                yp, H = self._h(xi[0], max(xi[1], 0.0))
+                H = np.asarray(H).ravel()
+                res.append(yc - float(yp) - H @ (x0 - xi))
+                Hs.append(H)
+            if use_T:
+                res.append(float(meas["T"]) - xi[0] - (x0[0] - xi[0]))
+                Hs.append(np.array([1.0, 0.0]))
             Hm = np.vstack(Hs)
-            S = Hm @ self.P @ Hm.T + np.diag(Rs)
+            S = Hm @ self.P @ Hm.T + R
             K = np.linalg.solve(S, Hm @ self.P).T
-            self.x = self.x + K @ np.asarray(ys)
-            IKH = np.eye(2) - K @ Hm
-            self.P = IKH @ self.P @ IKH.T + K @ np.diag(Rs) @ K.T   # Joseph form
-        self.x[0] = float(np.clip(self.x[0], s.T_min, s.T_max))
-        self.x[1] = float(np.clip(self.x[1], s.F_min, s.F_max))
+            xn = x0 + K @ np.asarray(res)
+            xn[0] = float(np.clip(xn[0], s.T_min, s.T_max))
+            xn[1] = float(np.clip(xn[1], s.F_min, s.F_max))
+            done = np.all(np.abs(xn - xi) <= np.array([1e-4, 1e-6]))
+            xi = xn
+            if done:
+                break
+        self.x = xi
+        IKH = np.eye(2) - K @ Hm
+        self.P = IKH @ self.P @ IKH.T + K @ R @ K.T        # Joseph form
         return self.estimate
 
     def predict(self, power: float, T_amb: float | None = None):

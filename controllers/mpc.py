@@ -34,6 +34,7 @@ be "gn", "sqpmethod" or "ipopt" to reproduce the comparison.
 from __future__ import annotations
 
 import contextlib
+import io
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -379,10 +380,9 @@ def _quiet_stdout():
 
     try:
         sys.stdout.flush()
-        fd = sys.stdout.fileno()
     except (AttributeError, OSError, ValueError):
-        yield
-        return
+        pass
+    fd = 1                       # the C library's stdout, whatever sys.stdout is now
     try:
         import ctypes
 
@@ -391,7 +391,8 @@ def _quiet_stdout():
         libc = None
     saved = os.dup(fd)
     try:
-        with open(os.devnull, "w") as null:
+        # CasADi forwards C++ output to Python's sys.stdout; C code may write fd 1 directly
+        with open(os.devnull, "w") as null, contextlib.redirect_stdout(io.StringIO()):
             os.dup2(null.fileno(), fd)
             yield
             if libc is not None:
