@@ -29,6 +29,10 @@ from .section import SectionConstants, rope_thermal_rates, rope_thermal_strains,
 NEWTON_TOL = 1e-13
 RESIDUAL_GUARANTEE = 1e-10
 MAX_ITER = 40
+#: A coil radius beyond this multiple of the rope length means the solve ran away.
+R_RUNAWAY = 10.0
+#: Largest free thermal strain of the rope the linearised section model accepts [1].
+THERMAL_STRAIN_LIMIT = 0.2
 #: Valid temperature range of the material law (Table 1's CTE fit) [K].
 T_MIN, T_MAX = 233.15, 453.15
 
@@ -201,7 +205,10 @@ def _newton(c: SectionConstants, T: float, F: float, x0: tuple[float, float, flo
     for it in range(MAX_ITER):
         if res <= NEWTON_TOL:
             return (eps, th, R), res, it, ev
-        dx = solve3(ev[1], r)
+        try:
+            dx = solve3(ev[1], r)
+        except (ZeroDivisionError, OverflowError):
+            break                     # singular Jacobian: classified by the caller
         if not math.isfinite(dx[0] + dx[1] + dx[2]):
             break
         lam = 1.0
@@ -211,6 +218,9 @@ def _newton(c: SectionConstants, T: float, F: float, x0: tuple[float, float, flo
                 break
         for _ in range(30):     # backtracking on the largest scaled residual
             e_n, th_n, R_n = eps - lam * dx[0], th - lam * dx[1], R - lam * dx[2]
+            if not (-1.0 < e_n < 1.0 and R_n < R_RUNAWAY * c.length_rope):
+                res_n = math.inf      # left the model's domain (runaway): give up
+                break
             ev_n = _residual_full(c, e_n, th_n, R_n, F, eth, tth, e2)
             rn = ev_n[0]
             res_n = max(abs(rn[0]), abs(rn[1]), abs(rn[2]))
@@ -251,6 +261,17 @@ def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x, res
         raise OverloadError(msg + "; the coil is pulled straight (load beyond capacity)",
                             T, F, res)
     raise ConvergenceError(msg, T, F, res)
+
+
+def _check_thermal(c: SectionConstants, T: float) -> None:
+    """Reject temperatures whose free thermal strain leaves the small-strain model."""
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    worst = max(abs(eth), abs(e2), c.a * abs(tth))
+    if not worst <= THERMAL_STRAIN_LIMIT:
+        raise ValueError(f"temperature = {T!r} K is out of range for these parameters: the "
+                         f"rope's free thermal strain {worst:.3g} exceeds "
+                         f"{THERMAL_STRAIN_LIMIT} (small-strain model); allowed: a temperature "
+                         "closer to T_ref or smaller expansion coefficients")
 
 
 def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
@@ -300,6 +321,26 @@ def _stiffness(c: SectionConstants, x, ev) -> float:
     return -1.0 / _dlength(c, x, dx)
 
 
+def _stable_stiffness(c: SectionConstants, x, ev, T: float, F: float, res: float,
+                      length: float | None = None) -> float:
+    """The tangent stiffness, or ``ConvergenceError`` if the equilibrium is not a stable one.
+
+    ``length`` is given for an isometric solve: the error then carries it as ``load``.
+    """
+    try:
+        k = _stiffness(c, x, ev)
+    except (ZeroDivisionError, OverflowError):
+        k = math.nan
+    if not (math.isfinite(k) and k > 0.0):
+        what = f"load = {F:.6g} N" if length is None else \
+            f"length = {length:.6g} m (force {F:.6g} N)"
+        raise ConvergenceError(f"temperature = {T:.6g} K, {what}: the equilibrium found is not "
+                               f"stable (tangent stiffness dF/dL = {k:.4g} N/m)", T,
+                               F if length is None else length, res,
+                               "isotonic" if length is None else "isometric")
+    return k
+
+
 def _reference_length(p: Params, c: SectionConstants, F: float, strain: bool = True) -> float:
     """L(T_ref, F) [m], cached per load (the reference of the actuation strain)."""
     cache = p.__dict__.setdefault("_ref_length_cache", {})
@@ -346,6 +387,7 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
     _check_inputs(temperature, load)
     T, F = float(temperature), float(load)
     c = section_constants(p)
+    _check_thermal(c, T)
     g = guess.x if isinstance(guess, CoilState) else guess
     x, res, it, ev = _solve_isotonic(p, c, T, F, g)
     if res > RESIDUAL_GUARANTEE:
@@ -355,8 +397,9 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
     Lref = _reference_length(p, c, F)
     MB, MT = ev[3], ev[4]
     Mc = 0.0 if c.torque_free else MB * math.cos(x[1]) + MT * math.sin(x[1])
+    k = _stable_stiffness(c, x, ev, T, F, res)
     return CoilState(T, F, L, (c.L0 - L) / c.L0, (Lref - L) / Lref, x[2], x[1], x[0], MT, MB,
-                     Mc, _stiffness(c, x, ev), res, it, Lref)
+                     Mc, k, res, it, Lref)
 
 
 def coil_sensitivity(p: Params, state: CoilState) -> tuple[float, float]:
@@ -389,6 +432,7 @@ def coil_isometric(p: Params, temperature: float, length: float,
     _check_inputs(temperature, 0.0)
     T, Ls = float(temperature), float(length)
     c = section_constants(p)
+    _check_thermal(c, T)
     if Ls >= c.length_rope:
         raise OverloadError(f"length = {Ls:.6g} m is not below the rope length "
                             f"{c.length_rope:.6g} m: the coil cannot be stretched straight",
@@ -426,7 +470,7 @@ def coil_isometric(p: Params, temperature: float, length: float,
     ev = _residual_full(c, eps, th, R, F, eth, tth, e2)
     MB, MT = ev[3], ev[4]
     Mc = MB * math.cos(th) + MT * math.sin(th)
-    k = _stiffness(c, x, ev)
+    k = _stable_stiffness(c, x, ev, T, F, res, length=Ls)
     Lref = _reference_length(p, c, F, strain=check_strain) if F >= 0.0 else float("nan")
     act = (Lref - Ls) / Lref if F >= 0.0 else 0.0
     return CoilState(T, F, Ls, (c.L0 - Ls) / c.L0, act, R, th, eps, MT, MB,

@@ -9,6 +9,7 @@ docs/model.md, "Metrics".
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 from .coil import coil_equilibrium, coil_isometric, surface_strain
@@ -52,7 +53,8 @@ def actuation_metrics(p: Params, T_hot: float, load: float, T_cold: float | None
 
     ``load`` must be > 0: Eq. (62) divides by the elongation the load causes at T_cold.
     """
-    if not (math.isfinite(load) and load > 0.0):
+    if not (isinstance(load, numbers.Real) and not isinstance(load, bool)
+            and math.isfinite(load) and load > 0.0):
         raise ValueError(f"load = {load!r} N is out of range; allowed: (0, inf) N "
                          "(Eq. 62 divides by the elongation under load)")
     T0 = p.T_ref if T_cold is None else T_cold
@@ -64,6 +66,9 @@ def actuation_metrics(p: Params, T_hot: float, load: float, T_cold: float | None
     stroke = cold.length - hot.length
     L0, s0 = c.L0, math.sin(p.coil_angle)
     d0, d1 = cold.length - L0, hot.length - L0                       # Eq. 58
+    if d0 == 0.0:
+        raise ValueError(f"load = {load!r} N is too small: the elongation it causes rounds to "
+                         "zero and Eq. 62 divides by it; allowed: a load that stretches the coil")
     eps61 = (d1 - d0) / (L0 * s0)                                    # Eq. 61
     E62 = load * L0 * s0 * s0 / (math.pi * c.a**2 * d0)              # Eq. 62
     return ActuationMetrics(

@@ -233,16 +233,17 @@ def validate(p: Params) -> None:
             _fail(name, v, "1 for a monofilament")
 
     # elastic constants: the transversely isotropic compliance must be positive definite
-    from .anisotropy import stiffness_local  # local import: anisotropy imports nothing from here
+    # (checked on the compliance, which has no division; a nearly singular one is rejected too)
+    from .anisotropy import compliance_local  # local import: anisotropy imports nothing here
 
-    Q = stiffness_local(p.E1, p.E2, p.G12, p.G23, p.nu12, p.nu23)
-    eig = np.linalg.eigvalsh(0.5 * (Q + Q.T))
-    if not np.all(np.isfinite(eig)) or eig.min() <= 0.0:
+    S = compliance_local(p.E1, p.E2, p.G12, p.G23, p.nu12, p.nu23)
+    eig = np.linalg.eigvalsh(S)
+    if not np.all(np.isfinite(eig)) or eig.min() <= 1e-9 * eig.max():
         raise ValueError(
             "parameters 'E1', 'E2', 'G12', 'G23', 'nu12', 'nu23' = "
             f"({p.E1:g}, {p.E2:g}, {p.G12:g}, {p.G23:g}, {p.nu12:g}, {p.nu23:g}) do not give a "
             "positive definite stiffness; allowed: nu23 in (-1, 1) and "
-            "1 - nu23 - 2 nu12^2 E2/E1 > 0")
+            "1 - nu23 - 2 nu12^2 E2/E1 > 0 (with margin: compliance condition number < 1e9)")
 
     # geometry: the coil turns must not intersect at fabrication
     a = rope_envelope_radius(p)
@@ -254,6 +255,29 @@ def validate(p: Params) -> None:
         _fail("coil_angle", p.coil_angle,
               f">= atan(a/(pi R_c0)) = {math.atan(tmin):.6g} rad "
               f"({math.degrees(math.atan(tmin)):.4g} deg): adjacent turns would intersect")
+
+    # the homogenised rope must be a usable spring: finite, positive section stiffnesses
+    from .section import section_constants  # local import: section imports this module
+
+    names = ("filament_angle", "bundle_angle", "E1", "G12") if p.structure == "hierarchical" \
+        else ("bias_angle", "E1", "E2", "G12", "G23")
+    vals = ", ".join(f"{n} = {getattr(p, n)!r}" for n in names)
+    try:
+        with np.errstate(all="raise"):
+            c = section_constants(p)
+    except (ArithmeticError, FloatingPointError, np.linalg.LinAlgError) as e:
+        raise ValueError(f"parameters ({vals}) give a degenerate rope section ({e}); allowed: "
+                         "helix angles away from 0 and 90 deg and elastic constants of a "
+                         "solid") from None
+    for what, v in (("axial stiffness K11", c.K11), ("torsional stiffness K22", c.K22),
+                    ("bending stiffness B", c.B)):
+        if not (math.isfinite(v) and v > 0.0):
+            raise ValueError(f"parameters ({vals}) give a rope {what} = {v:.6g}; allowed: "
+                             "> 0 (for example G12 much larger than E1 makes the helical "
+                             "rope's axial stiffness negative)")
+    if p.rope_coupling and c.K11 * c.K22 - 0.25 * (c.K12 + c.K21) ** 2 <= 0.0:
+        raise ValueError(f"parameters ({vals}) with rope_coupling = True give an indefinite "
+                         "rope stiffness; allowed: K11 K22 > ((K12 + K21)/2)^2")
 
 
 def bundle_reference_radius(p: Params) -> float:
