@@ -20,6 +20,7 @@ from tcp_muscle.model import (
     Params,
     actuation_metrics,
     coil_equilibrium,
+    coil_equilibrium_batch,
     presets,
 )
 
@@ -120,3 +121,21 @@ def test_kb9_nu23_at_bound_singular_compliance():
         coil_equilibrium(p, 234.0, 0.0)
     except ValueError as e:   # numpy's LinAlgError is a ValueError, but names no parameter
         assert not isinstance(e, np.linalg.LinAlgError) and "parameter" in str(e), repr(e)
+
+
+def test_kb10_validation_zero_division():
+    """nu12 = 0.25, E2 = 4 E1, nu23 = 0.5: om = 0 in anisotropy.stiffness_local. Got:
+    ZeroDivisionError from Params(). Expected: the positive-definiteness ValueError."""
+    with pytest.raises(ValueError, match="nu23"):
+        presets.paper_3x3(E1=1e9, E2=4e9, nu12=0.25, nu23=0.5)
+
+
+def test_kb11_batch_returns_what_the_scalar_rejects():
+    """Heterochiral monofilament, 333 K, 2 N. Got: the batch returns length 0.1594 m while
+    coil_equilibrium raises OverloadError at temperature = 298.15 K (the reference state for the
+    actuation strain exceeds the strain limit). Expected: the same outcome from both."""
+    p = presets.monofilament(coil_chirality=-1)
+    with pytest.raises(OverloadError):
+        coil_equilibrium(p, 333.0, 2.0)
+    with pytest.raises(OverloadError):
+        coil_equilibrium_batch(p, [333.0], [2.0])

@@ -28,6 +28,12 @@ Regions where the library is known to break the contract are excluded here with 
 * KB9: Poisson ratio nu23 at its open bound 1 (0.9999999999999998 with E2 = 10 E1) passes
   validation but the monofilament's rotated compliance is singular (LinAlgError). Smooth draws
   cap nu23 <= 0.999, nu12 <= 0.499.
+* KB10: Params validation itself raises ZeroDivisionError (anisotropy.stiffness_local) when
+  the elastic constants make 1 - 2 nu12 nu21 - nu23^2 - 2 nu12 nu21 nu23 exactly 0 (nu12 = 0.25,
+  E2 = 4 E1, nu23 = 0.5) instead of its "not positive definite" ValueError.
+* KB11: ``coil_equilibrium_batch`` returns points that the scalar ``coil_equilibrium`` rejects
+  because their reference state (T_ref, F) fails (the batch solves no reference state), though
+  docs/model.md says the batch raises the same errors.
 * KB3: the scalar Newton solve can run the coil radius off to infinity (a torque-free coil that
   unwinds on heating), where the Jacobian's determinant is exactly zero: ``ZeroDivisionError``
   from ``solve3`` instead of a documented error.
@@ -87,8 +93,14 @@ def _params_or_value_error(d: dict) -> Params | None:
     try:
         return call(Params, **d)
     except ValueError as e:
-        check_value_error(e, *[f"'{n}'" for n in TABLE])
+        check_value_error(e, *[f"'{n}'" for n in TABLE], *[f"{n} =" for n in TABLE])
         return None
+    except ZeroDivisionError:
+        # KB10: validation divides by 1 - 2 nu12 nu21 - nu23^2 - 2 nu12 nu21 nu23 before its
+        # positive-definiteness check; exactly 0 for e.g. nu12 = 0.25, E2 = 4 E1, nu23 = 0.5
+        om = ((1 + d["nu23"]) * (1 - d["nu23"] - 2 * d["nu12"] ** 2 * d["E2"] / d["E1"]))
+        assume(abs(om) > 1e-12)
+        raise
 
 
 @st.composite
@@ -122,6 +134,12 @@ def solve(p: Params, T: float, F: float, guess=None):
         s = call(coil_equilibrium, p, T, F, guess)
     except MODEL_ERRORS as e:
         check_model_error(e, T, F, T_ref=p.T_ref)
+        return None
+    except ValueError as e:
+        # an input out of range *for these parameters* (e.g. a temperature whose free thermal
+        # strain leaves the small-strain model) is a documented bad-input error
+        assert not isinstance(e, np.linalg.LinAlgError), repr(e)
+        check_value_error(e, "temperature", "load")
         return None
     except ZeroDivisionError as e:
         assume(not _known_bug_kb3(e))     # KB3, see tests/pending_properties.py
@@ -271,6 +289,10 @@ def test_coil_isometric_ordered_or_documented_error(p, T, frac, check):
     except MODEL_ERRORS as e:
         check_model_error(e, T, Ls, T_ref=p.T_ref, isometric=True)
         return
+    except ValueError as e:
+        assert not isinstance(e, np.linalg.LinAlgError), repr(e)
+        check_value_error(e, "temperature", "length")
+        return
     check_state(p, s, T, length=Ls, strain_checked=check, stable=False)
     if s.load >= 0.0 and check and s.stiffness > 0.0:
         iso = solve(p, T, s.load)          # and the isotonic solve at that force agrees
@@ -315,13 +337,23 @@ def test_batch_equals_scalar_or_raises_the_scalar_error(p, T, F, outer):
         check_model_error(e, e.temperature, e.load)
         assert solve(p, e.temperature, e.load) is None
         return
+    except ValueError as e:
+        assert not isinstance(e, np.linalg.LinAlgError), repr(e)
+        check_value_error(e, "temperature", "load")
+        return
     except ZeroDivisionError as e:
         assume(not _known_bug_kb3(e))
         raise
     check_batch(b, Ta, Fa)
     for t, f, L in zip(b.temperature.ravel(), b.load.ravel(), b.length.ravel(), strict=True):
-        s = solve(p, float(t), float(f))
-        assert s is not None and L == pytest.approx(s.length, rel=1e-9)
+        try:
+            s = call(coil_equilibrium, p, float(t), float(f))
+        except MODEL_ERRORS as e:
+            # KB11: the batch has no reference-state solve, so a point whose (T_ref, F) state
+            # fails is returned by the batch but raised by the scalar path
+            assert e.temperature == p.T_ref != float(t), (e, t, f)
+            continue
+        assert L == pytest.approx(s.length, rel=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -370,6 +402,10 @@ def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
         assert math.isfinite(e.temperature) and math.isfinite(e.load)
         msg = str(e).lower()
         assert "temperature" in msg
+        return
+    except ValueError as e:
+        assert not isinstance(e, np.linalg.LinAlgError), repr(e)
+        check_value_error(e, "temperature", "load")
         return
     except ZeroDivisionError:
         T0 = p.T_ref if T_cold is None else T_cold
