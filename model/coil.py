@@ -275,7 +275,9 @@ def _check_thermal(c: SectionConstants, T: float) -> None:
 
 
 def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
-                 strain: bool = True):
+                 strain: bool = True, length: float | None = None):
+    """Strain-limit and contact checks; an isometric solve passes its prescribed ``length``,
+    which the errors then carry as ``load`` (see :class:`errors.TCPModelError`)."""
     eps, th, R = x
     eth, tth, e2 = rope_thermal_strains(c, T)
     s, co = math.sin(th), math.cos(th)
@@ -285,6 +287,9 @@ def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: s
     b = dk + c.kap0 * (e2 - c.nu * em)
     surface = max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * dt - tth))
     what = f"temperature = {T:.6g} K, load = {F:.6g} N"
+    if length is not None:
+        what = f"temperature = {T:.6g} K, length = {length:.6g} m (force {F:.6g} N)"
+        F = length
     if strain and surface > c.strain_limit:
         raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
                             f"{c.strain_limit:g}; the muscle cannot carry this load", T, F, res,
@@ -334,8 +339,9 @@ def _stable_stiffness(c: SectionConstants, x, ev, T: float, F: float, res: float
     if not (math.isfinite(k) and k > 0.0):
         what = f"load = {F:.6g} N" if length is None else \
             f"length = {length:.6g} m (force {F:.6g} N)"
-        raise ConvergenceError(f"temperature = {T:.6g} K, {what}: the equilibrium found is not "
-                               f"stable (tangent stiffness dF/dL = {k:.4g} N/m)", T,
+        raise ConvergenceError(f"temperature = {T:.6g} K, {what}: the solve did not converge "
+                               "to a stable equilibrium (tangent stiffness dF/dL = "
+                               f"{k:.4g} N/m)", T,
                                F if length is None else length, res,
                                "isotonic" if length is None else "isometric")
     return k
@@ -394,7 +400,7 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
         _classify_failure(p, c, T, F, x, res)
     _check_state(c, T, F, x, res)
     L = _length(c, x)
-    Lref = _reference_length(p, c, F)
+    Lref = _reference_length(p, c, F, strain=False)
     MB, MT = ev[3], ev[4]
     Mc = 0.0 if c.torque_free else MB * math.cos(x[1]) + MT * math.sin(x[1])
     k = _stable_stiffness(c, x, ev, T, F, res)
@@ -466,12 +472,12 @@ def coil_isometric(p: Params, temperature: float, length: float,
                                f"{T:.6g} K, length = {Ls:.6g} m: residual {res:.3g}", T, Ls,
                                res, mode="isometric")
     x = (eps, th, R)
-    _check_state(c, T, F, x, res, mode="isometric", strain=check_strain)
+    _check_state(c, T, F, x, res, mode="isometric", strain=check_strain, length=Ls)
     ev = _residual_full(c, eps, th, R, F, eth, tth, e2)
     MB, MT = ev[3], ev[4]
     Mc = MB * math.cos(th) + MT * math.sin(th)
     k = _stable_stiffness(c, x, ev, T, F, res, length=Ls)
-    Lref = _reference_length(p, c, F, strain=check_strain) if F >= 0.0 else float("nan")
+    Lref = _reference_length(p, c, F, strain=False) if F >= 0.0 else float("nan")
     act = (Lref - Ls) / Lref if F >= 0.0 else 0.0
     return CoilState(T, F, Ls, (c.L0 - Ls) / c.L0, act, R, th, eps, MT, MB,
                      0.0 if c.torque_free else Mc, k, res, it,

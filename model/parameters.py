@@ -263,7 +263,7 @@ def validate(p: Params) -> None:
         else ("bias_angle", "E1", "E2", "G12", "G23")
     vals = ", ".join(f"{n} = {getattr(p, n)!r}" for n in names)
     try:
-        with np.errstate(all="raise"):
+        with np.errstate(over="raise", divide="raise", invalid="raise", under="ignore"):
             c = section_constants(p)
     except (ArithmeticError, FloatingPointError, np.linalg.LinAlgError) as e:
         raise ValueError(f"parameters ({vals}) give a degenerate rope section ({e}); allowed: "
