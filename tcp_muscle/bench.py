@@ -43,17 +43,76 @@ def machine() -> dict:
                 system=f"{platform.system()} {platform.release()}")
 
 
-def run_all(quick: bool = False) -> list[dict]:
+def _fmu_rows(rows: list[dict]) -> list[dict]:
+    """bench_fmu rows (trivial / tcp-muscle / ratio per scenario) -> common rows."""
+    out = []
+    for sc in ("heating", "idle"):
+        by = {r["fmu"]: r for r in rows if r["scenario"] == sc}
+        if "trivial" not in by:
+            continue
+        t, o = by["trivial"], by["tcp-muscle"]
+        out.append(dict(name=f"FMU ME 1000 s, output 0.1 s ({sc})", value=o["wall_s"],
+                        unit="s", target="<= 2x", baseline="trivial 1-state FMU, same vars",
+                        baseline_value=t["wall_s"], ratio=o["wall_s"] / t["wall_s"]))
+    by = {r["fmu"]: r for r in rows if r["scenario"] == "heating"}
+    if "trivial" in by:
+        t, o = by["trivial"], by["tcp-muscle"]
+        out.append(dict(name="FMU cycle: states + derivative + all outputs",
+                        value=o["cycle_outputs_us"], unit="us", target="",
+                        baseline="trivial 1-state FMU, same vars",
+                        baseline_value=t["cycle_outputs_us"],
+                        ratio=o["cycle_outputs_us"] / t["cycle_outputs_us"]))
+    return out
+
+
+def _mpc_rows(rows: list[dict]) -> list[dict]:
+    """bench_mpc rows (one per controller) -> common rows."""
+    by = {r["name"]: r for r in rows}
+    gn, pid = by["mpc-gn"], by["pid"]
+    out = [dict(name=f"MPC RMSE, standard scenario ({gn['scenario_s']:g} s)", value=gn["rmse"],
+                unit="1", target="<= 0.5 PID", baseline="tuned PID (SIMC), same loop",
+                baseline_value=pid["rmse"], ratio=gn["rmse"] / pid["rmse"]),
+           dict(name="MPC temperature-limit violations", value=gn["limit_violations"],
+                unit="samples", target="0", baseline="tuned PID",
+                baseline_value=pid["limit_violations"], ratio=None)]
+    ref = by.get("do-mpc")
+    for key, label, target in (("solve_p50_ms", "median", "<= 2"), ("solve_p95_ms", "p95",
+                                                                     "<= 10")):
+        out.append(dict(name=f"MPC solve time {label} (Gauss-Newton + qpOASES)", value=gn[key],
+                        unit="ms", target=target,
+                        baseline="do-mpc, same problem" if ref else "",
+                        baseline_value=ref[key] if ref else None,
+                        ratio=ref[key] / gn[key] if ref else None))
+    if ref:
+        out.append(dict(name="do-mpc RMSE (same problem)", value=ref["rmse"], unit="1",
+                        target=">= MPC", baseline="this MPC", baseline_value=gn["rmse"],
+                        ratio=ref["rmse"] / gn["rmse"]))
+    for n, label in (("mpc-sqpmethod", "CasADi sqpmethod + qpOASES"), ("mpc-ipopt", "IPOPT")):
+        if n in by:
+            out.append(dict(name=f"MPC solve median, {label}", value=by[n]["solve_p50_ms"],
+                            unit="ms", target="", baseline="Gauss-Newton + qpOASES",
+                            baseline_value=gn["solve_p50_ms"],
+                            ratio=by[n]["solve_p50_ms"] / gn["solve_p50_ms"]))
+    return out
+
+
+ADAPTERS = {"bench_fmu": _fmu_rows, "bench_mpc": _mpc_rows}
+
+
+def run_all(quick: bool = False, progress: bool = True) -> list[dict]:
+    """Run every benchmark module and return the rows in the common format."""
+    from tqdm import tqdm
+
     rows = []
-    for name in BENCHMARKS:
+    for name in tqdm(BENCHMARKS, desc="bench", unit="module", disable=not progress):
         mod = _load(name)
         if mod is None:
             continue
-        try:
+        if name == "bench_fmu":
+            out = mod.run(repeats=1 if quick else 3)
+        else:
             out = mod.run(quick=quick)
-        except TypeError:
-            out = mod.run()
-        for r in out:
+        for r in ADAPTERS.get(name, lambda x: x)(out):
             rows.append(dict(benchmark=name, **r))
     return rows
 
@@ -68,7 +127,7 @@ def format_table(rows: list[dict]) -> str:
     for r in rows:
         bv = r.get("baseline_value")
         ratio = r.get("ratio")
-        lines.append(f"{str(r['name'])[:46]:46s} {r['value']:11.4g} {r['unit']:9s} "
+        lines.append(f"{str(r['name'])[:46]:46s} {float(r['value']):11.4g} {r['unit']:9s} "
                      f"{str(r.get('target', '')):9s} {str(r.get('baseline', ''))[:38]:38s} "
                      f"{(f'{bv:11.4g}' if bv is not None else ''):>11s} "
                      f"{(f'{ratio:7.3g}' if ratio is not None else ''):>7s}")
@@ -76,7 +135,7 @@ def format_table(rows: list[dict]) -> str:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    rows = run_all(quick=args.quick)
+    rows = run_all(quick=args.quick, progress=not args.json)
     if args.json:
         print(json.dumps(dict(machine=machine(), rows=rows), indent=2, default=float))
     else:
@@ -87,5 +146,6 @@ def _cmd(args: argparse.Namespace) -> int:
 def register(sub, common) -> None:
     sp = sub.add_parser("bench", help="print every performance figure with its in-run baseline")
     sp.add_argument("--json", action="store_true", help="machine-readable output")
-    sp.add_argument("--quick", action="store_true", help="fewer repetitions")
+    sp.add_argument("--quick", action="store_true",
+                    help="fewer repetitions and the first 100 s of the MPC scenario")
     sp.set_defaults(func=_cmd)
