@@ -1,0 +1,628 @@
+"""FMU robustness (issue 8 part 2): misuse of the FMI API, long runs, many instances.
+
+Every case runs in its own interpreter (``tests/fixtures/fmu_harness.py``), so a crash of the host
+is a negative return code and a failed test, never a crashed session.
+
+**Misuse.** Each case makes one FMI call through fmpy's low-level ctypes API and is judged
+against FMI 3.0: "When detecting illegal arguments or a function call not allowed in the current
+state according to the respective state machine, the FMU must return fmi3Error" (section 2.2.3,
+status ``fmi3Error``), plus a log message, and the host must survive (a fresh instance works
+afterwards in the same process). The allowed states per function follow the FMI 3.0 state
+machine (e.g. ``fmi3SetContinuousStates`` only in Continuous-Time Mode, ``fmi3DoStep`` only in
+Step Mode of a Co-Simulation instance, ``fmi3GetContinuousStates``/``...Derivatives`` from
+Initialization Mode on, ``fmi3Set*`` in Event/Continuous-Time Mode only on inputs and tunable
+parameters).
+
+Where the FMU (pythonfmu3 0.3.4 with the crash-safe patch) cannot give the prescribed status, the
+case carries a :class:`Known` defect: the test then checks that the observed behaviour is exactly
+the recorded one and reports it as ``xfail`` with call, observed and prescribed status; any other
+outcome fails, including the defect being fixed (then move the case to the conforming list).
+The wrong status is never asserted as correct.
+
+Double free through a stale pointer is undefined behaviour in any FMI implementation and is not
+called; ``test_double_free_is_unreachable_through_fmuplant`` shows our host code never makes that
+call (fmpy's own ``freeInstance`` does not guard against a second call).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from textwrap import dedent
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from tcp_muscle.fmu_build.build import build_fmu
+from tcp_muscle.model import coil_equilibrium, presets, thermal
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "fixtures"))
+from fmu_harness import STATUS, run_child  # noqa: E402
+
+OK, ERROR = "fmi3OK", "fmi3Error"
+
+
+@pytest.fixture(scope="session")
+def fmu(tmp_path_factory) -> Path:
+    return build_fmu(tmp_path_factory.mktemp("robust_fmu") / "TCPMuscle.fmu")
+
+
+# ============================================================================ misuse
+
+
+@dataclass(frozen=True)
+class Known:
+    """A recorded deviation from the standard: what the FMU does instead, and why."""
+
+    observed: str      # "fmi3OK", "fmi3Error", ... or a signal name ("SIGSEGV")
+    why: str
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    call: str          # the call and the FMI state it is made in
+    body: str          # child code; ends with one probe("call", ...)
+    prescribed: str    # status the standard prescribes
+    words: tuple[str, ...] = ()   # the log message must contain these (prescribed error)
+    kind: str = "me"   # interface of the healthy() check after the call
+    known: Known | None = None
+
+
+NO_STATE_MACHINE = ("pythonfmu3's cppfmu layer keeps a Component::state but never checks it: "
+                    "every function runs in every state")
+NO_SIZE_CHECK = ("pythonfmu3's PySlaveInstance does not compare nValues with the values the "
+                 "variables need")
+
+
+def _me(setup: str = "start(f)") -> str:
+    return f"md, f, vr = open_fmu(FMU)\n{setup}\n"
+
+
+def _cs(setup: str = "start(f, 'cs')") -> str:
+    return f"md, f, vr = open_fmu(FMU, 'cs')\n{setup}\n"
+
+
+CASES = [
+    # ---------------------------------------------------------------- wrong FMI state
+    Case("do_step_on_model_exchange",
+         "fmi3DoStep on a Model Exchange instance (Continuous-Time Mode)",
+         _me() + """
+f.setFloat64([vr["P_heat"]], [3.0])
+T0 = f.getFloat64([vr["T"]])[0]
+probe("call", raw_do_step, f, 0.0, 1.0)
+emit(label="T", before=T0, after=f.getFloat64([vr["T"]])[0])
+""", ERROR, known=Known(OK, NO_STATE_MACHINE + "; the step is executed (T advances)")),
+    Case("do_step_co_simulation_before_initialization",
+         "fmi3DoStep on a Co-Simulation instance in Instantiated state",
+         _cs("") + 'probe("call", raw_do_step, f, 0.0, 1.0)\n', ERROR, kind="cs",
+         known=Known(OK, NO_STATE_MACHINE)),
+    Case("do_step_after_terminate",
+         "fmi3DoStep on a Co-Simulation instance in Terminated state",
+         _cs() + 'f.terminate()\nprobe("call", raw_do_step, f, 0.0, 1.0)\n', ERROR, kind="cs",
+         known=Known(OK, NO_STATE_MACHINE)),
+    Case("set_states_instantiated",
+         "fmi3SetContinuousStates in Instantiated state",
+         _me("") + 'probe("call", f.setContinuousStates, states(300.0), 1)\n', ERROR,
+         known=Known(OK, NO_STATE_MACHINE)),
+    Case("set_states_initialization_mode",
+         "fmi3SetContinuousStates in Initialization Mode",
+         _me("f.enterInitializationMode()")
+         + 'probe("call", f.setContinuousStates, states(300.0), 1)\n', ERROR,
+         known=Known(OK, NO_STATE_MACHINE)),
+    Case("set_states_event_mode",
+         "fmi3SetContinuousStates in Event Mode (after fmi3ExitInitializationMode)",
+         _me("f.enterInitializationMode(); f.exitInitializationMode()")
+         + 'probe("call", f.setContinuousStates, states(300.0), 1)\n', ERROR,
+         known=Known(OK, NO_STATE_MACHINE)),
+    Case("set_states_on_co_simulation",
+         "fmi3SetContinuousStates (Model Exchange only) on a Co-Simulation instance",
+         _cs() + 'probe("call", f.fmi3SetContinuousStates, f.component, states(300.0), 1)\n',
+         ERROR, kind="cs", known=Known(OK, NO_STATE_MACHINE)),
+    Case("get_derivatives_instantiated",
+         "fmi3GetContinuousStateDerivatives in Instantiated state",
+         _me("") + 'probe("call", f.getContinuousStateDerivatives, states(0.0), 1)\n', ERROR,
+         known=Known(OK, NO_STATE_MACHINE)),
+    Case("get_states_instantiated",
+         "fmi3GetContinuousStates in Instantiated state",
+         _me("") + 'probe("call", f.getContinuousStates, states(0.0), 1)\n', ERROR,
+         known=Known(OK, NO_STATE_MACHINE)),
+    Case("set_local_state_variable_continuous_time",
+         "fmi3SetFloat64 on T (local, initial=exact) in Continuous-Time Mode",
+         _me() + 'probe("call", f.setFloat64, [vr["T"]], [300.0])\n', ERROR,
+         known=Known(OK, NO_STATE_MACHINE + "; the slave's T setter accepts the value")),
+    Case("getter_with_null_instance",
+         "fmi3GetFloat64 before instantiation (instance = NULL; fmpy FMU3Model not "
+         "instantiated)",
+         'md, f, vr = open_fmu(FMU, instantiate=False)\n'
+         'probe("call", f.getFloat64, [vr["length"]])\n', ERROR,
+         known=Known("SIGSEGV", "no NULL check before component->slave (the standard defines "
+                     "only fmi3FreeInstance(NULL); fmi3Error is the Reference-FMUs' convention)")),
+    # ------------------------------------------------------- fixed parameters after init
+    Case("fixed_float64_after_initialization",
+         "fmi3SetFloat64 of a fixed parameter (coil_length) in Continuous-Time Mode",
+         _me() + """
+probe("call", f.setFloat64, [vr["coil_length"]], [0.2])
+assert f.getFloat64([vr["coil_length"]])[0] == 0.1
+""", ERROR, ("coil_length", "fixed")),
+    Case("fixed_float64_in_event_mode",
+         "fmi3SetFloat64 of a fixed parameter (coil_angle) in Event Mode",
+         _me("f.enterInitializationMode(); f.exitInitializationMode()") + """
+probe("call", f.setFloat64, [vr["coil_angle"]], [0.3])
+assert f.getFloat64([vr["coil_angle"]])[0] != 0.3
+""", ERROR, ("coil_angle", "fixed")),
+    Case("fixed_string_after_initialization",
+         "fmi3SetString of a fixed parameter (structure) in Continuous-Time Mode",
+         _me() + """
+probe("call", f.setString, [vr["structure"]], ["monofilament"])
+assert f.getString([vr["structure"]])[0] == "hierarchical"
+""", ERROR, ("structure", "fixed")),
+    Case("fixed_boolean_after_initialization",
+         "fmi3SetBoolean of a fixed parameter (rope_coupling) in Continuous-Time Mode",
+         _me() + """
+probe("call", f.setBoolean, [vr["rope_coupling"]], [True])
+assert f.getBoolean([vr["rope_coupling"]])[0] is False
+""", ERROR, ("rope_coupling", "fixed")),
+    Case("fixed_int32_after_initialization",
+         "fmi3SetInt32 of a fixed parameter (n_bundles = 4) in Continuous-Time Mode",
+         _me() + """
+probe("call", f.setInt32, [vr["n_bundles"]], [4])
+assert f.getInt32([vr["n_bundles"]])[0] == 3
+""", ERROR, ("n_bundles", "fixed")),
+    Case("fixed_int32_same_value_after_initialization",
+         "fmi3SetInt32 of a fixed parameter to its current value (n_bundles = 3) in "
+         "Continuous-Time Mode",
+         _me() + 'probe("call", f.setInt32, [vr["n_bundles"]], [3])\n', ERROR,
+         known=Known(OK, "slave.py _set_param returns early for an unchanged value, before "
+                     "the variability check")),
+    # ------------------------------------------------------------ unknown / wrong VRs
+    Case("unknown_value_reference_get", "fmi3GetFloat64 with value reference 9999",
+         _me() + 'probe("call", f.getFloat64, [9999])\n', ERROR, ("KeyError", "9999")),
+    Case("unknown_value_reference_set", "fmi3SetFloat64 with value reference 9999",
+         _me() + 'probe("call", f.setFloat64, [9999], [1.0])\n', ERROR, ("KeyError", "9999")),
+    Case("value_reference_uint32_max", "fmi3GetFloat64 with value reference 2**32 - 1",
+         # pythonfmu3 converts the VR with Py_BuildValue("i"): the message says -1
+         _me() + 'probe("call", f.getFloat64, [2**32 - 1])\n', ERROR, ("KeyError",)),
+    Case("value_reference_of_other_type", "fmi3GetFloat64 of an Int32 variable (n_bundles)",
+         _me() + 'probe("call", f.getFloat64, [vr["n_bundles"]])\n', ERROR,
+         ("not of type Float64",)),
+    # --------------------------------------------------- array sizes (nValues != nvr)
+    Case("get_float64_more_values_than_references",
+         "fmi3GetFloat64 with nValueReferences = 1, nValues = 3",
+         _me() + 'probe("call", f.getFloat64, [vr["length"]], 3)\n', ERROR,
+         ("expected 3 values, got 1",)),
+    Case("get_float64_fewer_values_than_references",
+         "fmi3GetFloat64 with nValueReferences = 2, nValues = 1",
+         _me() + 'probe("call", f.getFloat64, [vr["length"], vr["T"]], 1)\n', ERROR,
+         known=Known(OK, NO_SIZE_CHECK + " (the first value is written, the rest dropped)")),
+    Case("set_float64_more_values_than_references",
+         "fmi3SetFloat64 with nValueReferences = 1, nValues = 2",
+         _me() + 'probe("call", f.setFloat64, [vr["P_heat"]], [1.0, 2.0])\n', ERROR,
+         known=Known(OK, NO_SIZE_CHECK + " (the extra value is ignored)")),
+    Case("set_float64_fewer_values_than_references",
+         "fmi3SetFloat64 with nValueReferences = 2, nValues = 1",
+         # status as prescribed; note: P_heat is applied before F_load fails (allowed: after
+         # fmi3Error the values are undefined)
+         _me() + 'probe("call", f.setFloat64, [vr["P_heat"], vr["F_load"]], [1.5])\n', ERROR,
+         ("IndexError",)),
+    Case("get_int32_more_values_than_references",
+         "fmi3GetInt32 with nValueReferences = 1, nValues = 2",
+         # status as prescribed, message unhelpful ("SystemError: bad argument to internal
+         # function": PyLong_AsLong(NULL) after PyList_GetItem out of range)
+         _me() + 'probe("call", f.getInt32, [vr["n_bundles"]], 2)\n', ERROR, ("getInt32",)),
+    Case("get_boolean_more_values_than_references",
+         "fmi3GetBoolean with nValueReferences = 1, nValues = 2",
+         _me() + 'probe("call", f.getBoolean, [vr["rope_coupling"]], 2)\n', ERROR,
+         known=Known("SIGSEGV", "PySlaveInstance::GetBoolean calls PyObject_IsTrue(NULL) for "
+                     "the missing item (not covered by the crash-safe patch)")),
+    Case("get_string_more_values_than_references",
+         "fmi3GetString with nValueReferences = 1, nValues = 2",
+         _me() + 'probe("call", f.getString, [vr["structure"]], 2)\n', ERROR,
+         known=Known("SIGSEGV", "PySlaveInstance::GetString encodes a NULL list item "
+                     "(not covered by the crash-safe patch)")),
+    Case("set_string_fewer_values_than_references",
+         "fmi3SetString with nValueReferences = 2, nValues = 1 (fmpy setString([a, b], [x]))",
+         _me("") + 'probe("call", f.setString, [vr["structure"], vr["bending"]], '
+         '["hierarchical"])\n', ERROR,
+         known=Known("SIGSEGV", "PySlaveInstance::SetString passes a list with a NULL item "
+                     "to set_string")),
+    Case("set_string_more_values_than_references",
+         "fmi3SetString with nValueReferences = 1, nValues = 2",
+         # status as prescribed; message misleading ("no attribute 'set_string'": the
+         # IndexError of PyList_SetItem is pending when the method is looked up)
+         _me("") + """
+arr = (ctypes.c_char_p * 2)(b"hierarchical", b"solid")
+vrs = (ctypes.c_uint32 * 1)(vr["structure"])
+probe("call", f.fmi3SetString, f.component, vrs, 1, arr, 2)
+""", ERROR, ("setString",)),
+    Case("get_states_wrong_size", "fmi3GetContinuousStates with nContinuousStates = 2 (FMU: 1)",
+         _me() + 'probe("call", f.getContinuousStates, states(0.0, 0.0), 2)\n', ERROR,
+         ("expected 2 values, got 1",)),
+    Case("get_derivatives_wrong_size",
+         "fmi3GetContinuousStateDerivatives with nContinuousStates = 2 (FMU: 1)",
+         _me() + 'probe("call", f.getContinuousStateDerivatives, states(0.0, 0.0), 2)\n',
+         ERROR, ("expected 2 values, got 1",)),
+    Case("set_states_zero_size", "fmi3SetContinuousStates with nContinuousStates = 0 (FMU: 1)",
+         _me() + 'probe("call", f.setContinuousStates, states(300.0), 0)\n', ERROR,
+         ("IndexError",)),
+    Case("set_states_wrong_size", "fmi3SetContinuousStates with nContinuousStates = 2 (FMU: 1)",
+         _me() + 'probe("call", f.setContinuousStates, states(300.0, 301.0), 2)\n', ERROR,
+         known=Known(OK, NO_SIZE_CHECK + " (the first state is used)")),
+    Case("get_states_zero_size", "fmi3GetContinuousStates with nContinuousStates = 0 (FMU: 1)",
+         _me() + 'probe("call", f.getContinuousStates, states(0.0), 0)\n', ERROR,
+         known=Known(OK, NO_SIZE_CHECK)),
+    Case("get_nominals_wrong_size",
+         "fmi3GetNominalsOfContinuousStates with nContinuousStates = 2 (FMU: 1)",
+         _me() + 'probe("call", f.getNominalsOfContinuousStates, states(0.0, 0.0), 2)\n',
+         ERROR, known=Known(OK, NO_SIZE_CHECK + " (slave returns as many nominals as asked)")),
+    # --------------------------------------------------------------------- free(NULL)
+    Case("free_null_instance", "fmi3FreeInstance(NULL) (the standard: the call is ignored)",
+         _me("") + 'probe("call", f.fmi3FreeInstance, None)\n'
+         'assert f.getFloat64([vr["T"]])[0] == 298.15\n', OK),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_misuse(fmu, case):
+    child = run_child(fmu, case.body + f"healthy(FMU, {case.kind!r})\n", timeout=60)
+    if child.crashed:
+        observed = child.crash_name()
+    else:
+        assert child.returncode == 0, f"harness/assertion failure in the child:\n{child.report()}"
+        observed = STATUS[child.result("call")["status"]]
+    if case.known is not None and observed == case.known.observed:
+        pytest.xfail(f"DEFECT {case.call}: observed {observed}, prescribed {case.prescribed} "
+                     f"({case.known.why})")
+    assert not child.crashed, f"{case.call}: the host crashed ({observed}):\n{child.report()}"
+    assert observed == case.prescribed, (
+        f"{case.call}: observed {observed}, prescribed {case.prescribed}\n{child.report()}")
+    if case.prescribed == ERROR:
+        msgs = [m for s, m in child.result("call")["log"] if s >= 3]
+        assert msgs, f"{case.call}: fmi3Error without a log message"
+        assert any(all(w in m for w in case.words) for m in msgs), (case.words, msgs)
+    assert child.healthy, f"no healthy instance after the misuse:\n{child.report()}"
+    assert case.known is None, (f"{case.call}: the recorded defect ({case.known}) no longer "
+                                "reproduces; move the case to the conforming ones")
+
+
+# ------------------------------------------------------------------ reset, terminate, free
+
+_RUN = """
+OUT = [vr[n] for n in ("T", "length", "contraction", "stiffness", "end_torque", "heat_loss")]
+def full_run(f, kind):
+    # 120 s: 3 W for 60 s, then 0 W for 60 s, 1 s steps (CS: fmi3DoStep; ME: explicit Euler
+    # at 0.1 s on fmi3GetContinuousStateDerivatives); the outputs after every second
+    rows = []
+    x = states(0.0); dx = states(0.0)
+    for k in range(120):
+        f.setFloat64([vr["P_heat"]], [3.0 if k < 60 else 0.0])
+        if kind == "cs":
+            f.doStep(float(k), 1.0)
+        else:
+            for j in range(10):
+                f.getContinuousStates(x, 1); f.getContinuousStateDerivatives(dx, 1)
+                f.setTime(k + 0.1 * (j + 1))
+                f.setContinuousStates(states(x[0] + 0.1 * dx[0]), 1)
+        rows.append(f.getFloat64(OUT))
+    return rows
+"""
+
+
+@pytest.mark.parametrize("kind", ["me", "cs"])
+def test_reset_then_full_run_equals_fresh_instance(fmu, kind):
+    """fmi3Reset returns the instance to Instantiated with default values: a full run after the
+    reset is bitwise the run of a fresh instance, also after an error and a changed parameter."""
+    child = run_child(fmu, dedent(f"""
+        kind = {kind!r}
+        md, fresh, vr = open_fmu(FMU, kind, "fresh")
+    """) + _RUN + dedent("""
+        start(fresh, kind)
+        want = full_run(fresh, kind)
+        fresh.terminate(); fresh.freeInstance()
+
+        md, f, vr = open_fmu(FMU, kind, "reused")
+        f.setFloat64([vr["h_conv"]], [30.0])             # non-default parameter
+        start(f, kind)
+        first = full_run(f, kind)
+        f.setFloat64([vr["F_load"]], [50.0])             # an error: load it cannot carry
+        st = status(f.getFloat64, [vr["length"]]) if kind == "me" else \\
+            status(f.doStep, 120.0, 1.0)
+        assert st == 3 and logged("cannot carry", min_status=3), (st, LOG)
+        probe("reset", f.reset)
+        assert f.getFloat64([vr["h_conv"], vr["F_load"], vr["T"]]) == [25.0, 0.981, 298.15]
+        start(f, kind)
+        again = full_run(f, kind)
+        assert again == want, "run after fmi3Reset differs from a fresh instance"
+        assert first != want                             # h_conv = 30 did change the run
+        probe("reset2", f.reset)
+        f.setFloat64([vr["h_conv"]], [30.0])
+        start(f, kind)
+        assert full_run(f, kind) == first
+        f.terminate(); f.freeInstance()
+        healthy(FMU, kind)
+    """))
+    assert child.returncode == 0, child.report()
+    assert child.result("reset")["status"] == 0 and child.result("reset2")["status"] == 0
+    assert child.healthy
+
+
+def test_terminate_then_free(fmu):
+    """fmi3Terminate -> Terminated: getters still answer (allowed there), fmi3FreeInstance
+    releases the instance, and the process goes on with new instances."""
+    child = run_child(fmu, """
+        import gc
+        md, f, vr = open_fmu(FMU, "cs")
+        start(f, "cs")
+        f.setFloat64([vr["P_heat"]], [3.0]); f.doStep(0.0, 10.0)
+        before = f.getFloat64([vr["T"], vr["length"]])
+        probe("terminate", f.terminate)
+        assert f.getFloat64([vr["T"], vr["length"]]) == before
+        probe("free", f.freeInstance)
+        gc.collect()
+        n = sum(1 for o in gc.get_objects() if type(o).__name__ == "TCPMuscle")
+        emit(label="slaves", alive=n)
+        healthy(FMU, "cs")
+    """)
+    assert child.returncode == 0, child.report()
+    assert child.result("terminate")["status"] == 0 and child.result("free")["status"] == 0
+    assert child.result("slaves")["alive"] == 0, "the Python slave survived fmi3FreeInstance"
+    assert child.healthy
+
+
+def test_free_then_instantiate_again(fmu):
+    """Instantiate, run, free, five times in one process: every run is bitwise the first."""
+    child = run_child(fmu, 'md, f, vr = open_fmu(FMU, "me", "vrs"); f.freeInstance()\n'
+                      + _RUN + dedent("""
+        runs = []
+        for i in range(5):
+            md, f, vr = open_fmu(FMU, "me", f"again{i}")
+            start(f)
+            runs.append(full_run(f, "me"))
+            f.terminate(); f.freeInstance()
+        assert all(r == runs[0] for r in runs), "a re-instantiated FMU ran differently"
+        healthy(FMU)
+    """))
+    assert child.returncode == 0, child.report()
+    assert child.healthy
+
+
+def test_double_free_is_unreachable_through_fmuplant(fmu):
+    """A second fmi3FreeInstance on a freed pointer is undefined behaviour, so it is not called
+    here. Instead: FMUPlant (our host code) frees its instance exactly once however often it is
+    closed (close twice, context exit, __del__), and refuses use after close. (fmpy's own
+    ``freeInstance`` has no guard: a second call would pass the stale pointer again.)"""
+    child = run_child(fmu, """
+        import gc
+        import fmpy.fmi3
+        from tcp_muscle.controllers.plant import FMUPlant, PlantClosedError
+        calls = []
+        orig = fmpy.fmi3._FMU3.freeInstance      # fmi3FreeInstance(component) + dlclose
+        def counting(self):
+            calls.append(self.component)
+            return orig(self)
+        fmpy.fmi3._FMU3.freeInstance = counting
+        for iface in ("ModelExchange", "CoSimulation"):
+            calls.clear()
+            with FMUPlant(FMU, interface=iface) as plant:
+                plant.set_inputs(P_heat=1.0); plant.step(1.0)
+                plant.close()
+                plant.close()
+            del plant; gc.collect()
+            assert len(calls) == 1, (iface, calls)
+            plant = FMUPlant(FMU, interface=iface)
+            plant.close()
+            try:
+                plant.measure()
+            except PlantClosedError:
+                pass
+            else:
+                raise AssertionError("measure after close")
+            del plant; gc.collect()
+            assert len(calls) == 2, (iface, calls)
+        emit(label="ok")
+        healthy(FMU)
+    """)
+    assert child.returncode == 0, child.report()
+    assert child.healthy
+
+
+# ============================================================================ long runs
+
+P_ON, HALF = 3.0, 60          # 3 W for 60 s, then 0 W for 60 s
+LOAD, T_AMB = 0.981, 298.15   # 100 g
+RTOL = 1e-8                   # FMUPlant's CVode relative tolerance (abs: RTOL x nominal 300 K)
+#: Allowed drift of each cycle's min/max contraction from the first periodic cycle (the
+#: integrator tolerance expressed in contraction: RTOL x 300 K x dc/dT (1.8e-3 /K) = 5.5e-9).
+DRIFT_TOL = 1e-8
+#: Allowed deviation of the FMU run from the library run (scipy DOP853, rtol 1e-11) at the
+#: sample times; CVode's global error at RTOL = 1e-8 over a 60 s segment.
+T_TOL, C_TOL = 2e-4, 5e-7     # K, 1
+#: Allowed RSS growth of the FMU process after warm-up (the first 600 simulated seconds).
+RSS_TOL_KB = 4096
+
+_LONG = """
+import time
+import numpy as np
+from tcp_muscle.controllers.plant import FMUPlant
+stop, half, p_on, rtol, out = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]), \\
+    float(sys.argv[5]), sys.argv[6]
+T = np.full(stop + 1, np.nan); c = np.full(stop + 1, np.nan)   # pages touched now
+rss = []
+t0 = time.perf_counter()
+with FMUPlant(FMU, start={"F_load": 0.981, "T_amb": 298.15}, outputs=("contraction", "T"),
+              rtol=rtol) as plant:
+    m = plant.measure(); T[0] = m["T"]; c[0] = m["contraction"]
+    for k in range(stop):
+        if k % half == 0:
+            plant.set_inputs(P_heat=p_on if (k // half) % 2 == 0 else 0.0)
+        m = plant.step(1.0)
+        T[k + 1] = m["T"]; c[k + 1] = m["contraction"]
+        if (k + 1) % 600 == 0:
+            rss.append(rss_kb())
+wall = time.perf_counter() - t0
+np.save(out, np.vstack([T, c]))
+emit(label="long", wall=wall, rss=rss)
+healthy(FMU)
+"""
+
+
+@lru_cache(maxsize=2)
+def library_run(stop: int) -> tuple[np.ndarray, np.ndarray]:
+    """The library model on the same schedule: solve_ivp of thermal_rhs per constant-power
+    segment, coil_equilibrium (warm-started) at every second."""
+    p = presets.paper_3x3()
+    T = np.empty(stop + 1)
+    T[0] = T_AMB
+    for s in range(stop // HALF):
+        P = P_ON if s % 2 == 0 else 0.0
+        te = np.arange(s * HALF, (s + 1) * HALF + 1, dtype=float)
+        sol = solve_ivp(lambda t, y, P=P: [thermal.thermal_rhs(p, y[0], P, T_AMB)],
+                        (te[0], te[-1]), [T[s * HALF]], t_eval=te, method="DOP853",
+                        rtol=1e-11, atol=1e-9)
+        assert sol.success, sol.message
+        T[s * HALF:(s + 1) * HALF + 1] = sol.y[0]
+    c = np.empty(stop + 1)
+    g = None
+    for k in range(stop + 1):
+        g = coil_equilibrium(p, T[k], LOAD, guess=g)
+        c[k] = g.contraction
+    return T, c
+
+
+def _closed_form(stop: int) -> np.ndarray:
+    p = presets.paper_3x3()
+    tau = thermal.time_constant(p)
+    T = np.empty(stop + 1)
+    T[0] = T_AMB
+    for k in range(stop):
+        Tinf = thermal.steady_temperature(p, P_ON if (k // HALF) % 2 == 0 else 0.0, T_AMB)
+        T[k + 1] = Tinf + (T[k] - Tinf) * math.exp(-1.0 / tau)
+    return T
+
+
+def _long_run(fmu: Path, tmp_path: Path, hours: int) -> dict:
+    stop = hours * 3600
+    out = tmp_path / f"long_{hours}h.npy"
+    t0 = time.perf_counter()
+    child = run_child(fmu, _LONG, str(stop), str(HALF), str(P_ON), str(RTOL), str(out),
+                      timeout=600)
+    wall_child = time.perf_counter() - t0
+    assert child.returncode == 0, child.report()
+    assert child.healthy
+    T_fmu, c_fmu = np.load(out)
+    T_lib, c_lib = library_run(stop)
+    # the reference itself is accurate: the thermal ODE is linear with a closed form
+    assert np.max(np.abs(T_lib - _closed_form(stop))) < 1e-7
+    assert np.all(np.isfinite(T_fmu)) and np.all(np.isfinite(c_fmu))
+    cyc = 2 * HALF
+    ncyc = stop // cyc
+    mx = np.array([c_fmu[k * cyc:(k + 1) * cyc + 1].max() for k in range(ncyc)])
+    mn = np.array([c_fmu[k * cyc:(k + 1) * cyc + 1].min() for k in range(ncyc)])
+    # cycle 0 starts at T_amb exactly, cycle 1 still remembers it (exp(-120 s / 12 s) = 5e-5):
+    # the periodic regime is compared from cycle 2 on
+    rss = child.result("long")["rss"]
+    nums = dict(
+        hours=hours, cycles=int(ncyc),
+        max_drift=float(np.max(np.abs(mx[2:] - mx[2]))),
+        min_drift=float(np.max(np.abs(mn[2:] - mn[2]))),
+        cycle_max=float(mx[2]), cycle_min=float(mn[2]),
+        dev_T=float(np.max(np.abs(T_fmu - T_lib))), dev_c=float(np.max(np.abs(c_fmu - c_lib))),
+        rss_start_kb=rss[0], rss_growth_kb=max(rss) - rss[0],
+        wall_fmu=child.result("long")["wall"], wall_child=wall_child,
+    )
+    print("long run:", json.dumps(nums))
+    assert nums["max_drift"] <= DRIFT_TOL and nums["min_drift"] <= DRIFT_TOL, nums
+    assert nums["cycle_max"] - nums["cycle_min"] > 0.1, nums      # it does actuate
+    assert nums["dev_T"] <= T_TOL and nums["dev_c"] <= C_TOL, nums
+    assert nums["rss_growth_kb"] <= RSS_TOL_KB, nums
+    return nums
+
+
+def test_long_run_1h(fmu, tmp_path):
+    """1 h of cyclic actuation (30 cycles) through the FMU (FMUPlant, CVode, 1 s samples)."""
+    _long_run(fmu, tmp_path, 1)
+
+
+def test_long_run_24h(fmu, tmp_path):
+    """24 h of cyclic actuation (720 cycles). Takes about 10 s, so it is in the default suite
+    (not marked slow)."""
+    _long_run(fmu, tmp_path, 24)
+
+
+# ============================================================================ many instances
+
+#: RSS growth bounds [kB], measured from the end of the first instance's warm-up
+SEQ_RSS_TOL_KB = 5 * 1024        # 50 sequential instantiate/run/free
+CONC_RSS_TOL_KB = 20 * 1024      # plus 3 rounds of 50 instances alive at once, then freed
+ROUND_RSS_TOL_KB = 3 * 1024      # round 3 vs round 1 (a per-instance leak would add up here)
+
+
+def test_many_instances(fmu):
+    """50 instances instantiated, run and freed in one process, sequentially and all alive at
+    once (3 rounds): RSS comes back near its level after the first instance, every instance's
+    results are bitwise those of a single instance, and no Python slave outlives its free."""
+    child = run_child(fmu, """
+        import gc
+        from fmpy import extract, read_model_description
+        from fmpy.fmi3 import FMU3Slave
+        md = read_model_description(FMU); d = extract(FMU)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        OUT = [vr[n] for n in ("T", "length", "contraction", "actuation_strain", "stiffness",
+                               "recovery_torque", "bending_moment", "end_torque", "heat_loss")]
+        def make(i):
+            f = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="TCPMuscle",
+                          instanceName=f"m{i}")
+            f.instantiate(loggingOn=True, logMessage=log_message)
+            start(f, "cs")
+            return f
+        def step(f, k):
+            f.setFloat64([vr["P_heat"]], [3.0 if k < 3 else 0.5])
+            f.doStep(float(k), 1.0)
+            return f.getFloat64(OUT)
+        def alive():
+            gc.collect()
+            return sum(1 for o in gc.get_objects() if type(o).__name__ == "TCPMuscle")
+        f = make(0); ref = [step(f, k) for k in range(5)]; f.terminate(); f.freeInstance()
+        del f
+        rss = {"first": rss_kb()}
+        same = True
+        for i in range(50):
+            f = make(i); same &= [step(f, k) for k in range(5)] == ref
+            f.terminate(); f.freeInstance()
+        del f
+        rss["sequential"] = rss_kb()
+        for rnd in range(3):
+            fs = [make(i) for i in range(50)]
+            rows = [[] for _ in fs]
+            for k in range(5):                  # interleaved: all 50 alive and stepping
+                for j, f in enumerate(fs):
+                    rows[j].append(step(f, k))
+            rss[f"alive{rnd}"] = rss_kb()
+            n_alive = alive()
+            for f in fs:
+                f.terminate(); f.freeInstance()
+            del fs, f
+            same &= all(r == ref for r in rows)
+            rss[f"round{rnd}"] = rss_kb()
+            emit(label=f"round{rnd}", alive=n_alive, after=alive())
+        emit(label="many", rss=rss, same=same, ref_last=ref[-1])
+        healthy(FMU, "cs")
+    """, timeout=120)
+    assert child.returncode == 0, child.report()
+    assert child.healthy
+    r = child.result("many")
+    rss = r["rss"]
+    print("many instances:", json.dumps(r))
+    assert r["same"], "an instance's results differ from the single instance's"
+    for rnd in range(3):
+        counts = child.result(f"round{rnd}")
+        assert counts["alive"] == 50 and counts["after"] == 0, counts
+    assert rss["sequential"] - rss["first"] <= SEQ_RSS_TOL_KB, rss
+    assert rss["round2"] - rss["first"] <= CONC_RSS_TOL_KB, rss
+    assert rss["round2"] - rss["round0"] <= ROUND_RSS_TOL_KB, rss
