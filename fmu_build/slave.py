@@ -137,7 +137,7 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 causality=C.input, variability=V.continuous, start=self.F_load)
         f64("T_amb", lambda: self.T_amb, lambda v: self._set_input("T_amb", v),
             causality=C.input, variability=V.continuous, start=self.T_amb)
-        f64("T", lambda: self.T, self._set_T, causality=C.local, variability=V.continuous,
+        f64("T", lambda: self.T, self._set_T_variable, causality=C.local, variability=V.continuous,
             initial=Fmi3Initial.exact, start=self.T)
         vr_T = len(self.vars) - 1
         f64("der(T)", self._der_T, None, causality=C.local, variability=V.continuous,
@@ -207,11 +207,25 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self.T = v
             self._dirty = True
 
+    def _set_T_variable(self, value):
+        # FMI 3.0: a local variable with initial = exact may be set in Instantiated state and
+        # Initialization Mode only; afterwards T is a continuous state (fmi3SetContinuousStates)
+        if self._initialized:
+            raise ValueError(f"fmi3SetFloat64: T (causality local, initial exact) cannot be set "
+                             f"after initialisation (requested {float(value)!r} K); set the "
+                             f"continuous state with fmi3SetContinuousStates")
+        self._set_T(value)
+
     def _set_param(self, name, value):
         row = self._meta[name]
         t = row["fmi_type"]
         v = (float(value) if t == "Float64" else int(value) if t == "Int32"
              else bool(value) if t == "Boolean" else str(value))
+        if self._initialized and row["variability"] == "fixed":
+            # FMI 3.0: after initialisation a fixed parameter must not be set at all, not even
+            # to its current value
+            raise ValueError(f"parameter '{name}' has variability fixed: it cannot be set after "
+                             f"initialisation (current {self._pv[name]!r}, requested {v!r})")
         if v == self._pv[name] and type(v) is type(self._pv[name]):
             return
         if not self._initialized:
@@ -219,9 +233,6 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._p = None
             self._dirty = True
             return
-        if row["variability"] == "fixed":
-            raise ValueError(f"parameter '{name}' has variability fixed: it cannot change after "
-                             f"initialisation (current {self._pv[name]!r}, requested {v!r})")
         new = dict(self._pv)
         new[name] = v
         self._p = self._model.Params.from_dict(new)   # ValueError names parameter and range

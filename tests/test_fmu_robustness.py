@@ -73,12 +73,7 @@ class Case:
     words: tuple[str, ...] = ()   # the log message must contain these (prescribed error)
     kind: str = "me"   # interface of the healthy() check after the call
     known: Known | None = None
-
-
-NO_STATE_MACHINE = ("pythonfmu3's cppfmu layer keeps a Component::state but never checks it: "
-                    "every function runs in every state")
-NO_SIZE_CHECK = ("pythonfmu3's PySlaveInstance does not compare nValues with the values the "
-                 "variables need")
+    logs: bool = True  # False: the FMU cannot log (NULL instance); then no message must come
 
 
 def _me(setup: str = "start(f)") -> str:
@@ -98,52 +93,54 @@ f.setFloat64([vr["P_heat"]], [3.0])
 T0 = f.getFloat64([vr["T"]])[0]
 probe("call", raw_do_step, f, 0.0, 1.0)
 emit(label="T", before=T0, after=f.getFloat64([vr["T"]])[0])
-""", ERROR, known=Known(OK, NO_STATE_MACHINE + "; the step is executed (T advances)")),
+""", ERROR, ("fmi3DoStep", "not allowed for a Model Exchange instance")),
     Case("do_step_co_simulation_before_initialization",
          "fmi3DoStep on a Co-Simulation instance in Instantiated state",
-         _cs("") + 'probe("call", raw_do_step, f, 0.0, 1.0)\n', ERROR, kind="cs",
-         known=Known(OK, NO_STATE_MACHINE)),
+         _cs("") + 'probe("call", raw_do_step, f, 0.0, 1.0)\n', ERROR,
+         ("fmi3DoStep", "not allowed in state Instantiated"), kind="cs"),
     Case("do_step_after_terminate",
          "fmi3DoStep on a Co-Simulation instance in Terminated state",
-         _cs() + 'f.terminate()\nprobe("call", raw_do_step, f, 0.0, 1.0)\n', ERROR, kind="cs",
-         known=Known(OK, NO_STATE_MACHINE)),
+         _cs() + 'f.terminate()\nprobe("call", raw_do_step, f, 0.0, 1.0)\n', ERROR,
+         ("fmi3DoStep", "not allowed in state Terminated"), kind="cs"),
     Case("set_states_instantiated",
          "fmi3SetContinuousStates in Instantiated state",
          _me("") + 'probe("call", f.setContinuousStates, states(300.0), 1)\n', ERROR,
-         known=Known(OK, NO_STATE_MACHINE)),
+         ("fmi3SetContinuousStates", "not allowed in state Instantiated")),
     Case("set_states_initialization_mode",
          "fmi3SetContinuousStates in Initialization Mode",
          _me("f.enterInitializationMode()")
          + 'probe("call", f.setContinuousStates, states(300.0), 1)\n', ERROR,
-         known=Known(OK, NO_STATE_MACHINE)),
+         ("fmi3SetContinuousStates", "not allowed in state InitializationMode")),
     Case("set_states_event_mode",
          "fmi3SetContinuousStates in Event Mode (after fmi3ExitInitializationMode)",
          _me("f.enterInitializationMode(); f.exitInitializationMode()")
          + 'probe("call", f.setContinuousStates, states(300.0), 1)\n', ERROR,
-         known=Known(OK, NO_STATE_MACHINE)),
+         ("fmi3SetContinuousStates", "not allowed in state EventMode")),
     Case("set_states_on_co_simulation",
          "fmi3SetContinuousStates (Model Exchange only) on a Co-Simulation instance",
          _cs() + 'probe("call", f.fmi3SetContinuousStates, f.component, states(300.0), 1)\n',
-         ERROR, kind="cs", known=Known(OK, NO_STATE_MACHINE)),
+         ERROR, ("fmi3SetContinuousStates", "not allowed for a Co-Simulation instance"),
+         kind="cs"),
     Case("get_derivatives_instantiated",
          "fmi3GetContinuousStateDerivatives in Instantiated state",
          _me("") + 'probe("call", f.getContinuousStateDerivatives, states(0.0), 1)\n', ERROR,
-         known=Known(OK, NO_STATE_MACHINE)),
+         ("fmi3GetContinuousStateDerivatives", "not allowed in state Instantiated")),
     Case("get_states_instantiated",
          "fmi3GetContinuousStates in Instantiated state",
          _me("") + 'probe("call", f.getContinuousStates, states(0.0), 1)\n', ERROR,
-         known=Known(OK, NO_STATE_MACHINE)),
+         ("fmi3GetContinuousStates", "not allowed in state Instantiated")),
     Case("set_local_state_variable_continuous_time",
          "fmi3SetFloat64 on T (local, initial=exact) in Continuous-Time Mode",
          _me() + 'probe("call", f.setFloat64, [vr["T"]], [300.0])\n', ERROR,
-         known=Known(OK, NO_STATE_MACHINE + "; the slave's T setter accepts the value")),
+         ("fmi3SetFloat64", "T (causality local, initial exact) cannot be set after "
+          "initialisation")),
     Case("getter_with_null_instance",
          "fmi3GetFloat64 before instantiation (instance = NULL; fmpy FMU3Model not "
          "instantiated)",
          'md, f, vr = open_fmu(FMU, instantiate=False)\n'
-         'probe("call", f.getFloat64, [vr["length"]])\n', ERROR,
-         known=Known("SIGSEGV", "no NULL check before component->slave (the standard defines "
-                     "only fmi3FreeInstance(NULL); fmi3Error is the Reference-FMUs' convention)")),
+         # the standard defines only fmi3FreeInstance(NULL); fmi3Error is the Reference FMUs'
+         # convention. A NULL instance has no logger: no message is possible (and none comes)
+         'probe("call", f.getFloat64, [vr["length"]])\n', ERROR, logs=False),
     # ------------------------------------------------------- fixed parameters after init
     Case("fixed_float64_after_initialization",
          "fmi3SetFloat64 of a fixed parameter (coil_length) in Continuous-Time Mode",
@@ -179,8 +176,7 @@ assert f.getInt32([vr["n_bundles"]])[0] == 3
          "fmi3SetInt32 of a fixed parameter to its current value (n_bundles = 3) in "
          "Continuous-Time Mode",
          _me() + 'probe("call", f.setInt32, [vr["n_bundles"]], [3])\n', ERROR,
-         known=Known(OK, "slave.py _set_param returns early for an unchanged value, before "
-                     "the variability check")),
+         ("n_bundles", "fixed", "cannot be set after initialisation")),
     # ------------------------------------------------------------ unknown / wrong VRs
     Case("unknown_value_reference_get", "fmi3GetFloat64 with value reference 9999",
          _me() + 'probe("call", f.getFloat64, [9999])\n', ERROR, ("KeyError", "9999")),
@@ -200,11 +196,11 @@ assert f.getInt32([vr["n_bundles"]])[0] == 3
     Case("get_float64_fewer_values_than_references",
          "fmi3GetFloat64 with nValueReferences = 2, nValues = 1",
          _me() + 'probe("call", f.getFloat64, [vr["length"], vr["T"]], 1)\n', ERROR,
-         known=Known(OK, NO_SIZE_CHECK + " (the first value is written, the rest dropped)")),
+         ("fmi3GetFloat64: nValues = 1 but the 2 value references need 2",)),
     Case("set_float64_more_values_than_references",
          "fmi3SetFloat64 with nValueReferences = 1, nValues = 2",
          _me() + 'probe("call", f.setFloat64, [vr["P_heat"]], [1.0, 2.0])\n', ERROR,
-         known=Known(OK, NO_SIZE_CHECK + " (the extra value is ignored)")),
+         ("fmi3SetFloat64: nValues = 2 but the 1 value reference needs 1",)),
     Case("set_float64_fewer_values_than_references",
          "fmi3SetFloat64 with nValueReferences = 2, nValues = 1",
          # status as prescribed; note: P_heat is applied before F_load fails (allowed: after
@@ -219,19 +215,16 @@ assert f.getInt32([vr["n_bundles"]])[0] == 3
     Case("get_boolean_more_values_than_references",
          "fmi3GetBoolean with nValueReferences = 1, nValues = 2",
          _me() + 'probe("call", f.getBoolean, [vr["rope_coupling"]], 2)\n', ERROR,
-         known=Known("SIGSEGV", "PySlaveInstance::GetBoolean calls PyObject_IsTrue(NULL) for "
-                     "the missing item (not covered by the crash-safe patch)")),
+         ("fmi3GetBoolean: nValues = 2 but the 1 value reference needs 1",)),
     Case("get_string_more_values_than_references",
          "fmi3GetString with nValueReferences = 1, nValues = 2",
          _me() + 'probe("call", f.getString, [vr["structure"]], 2)\n', ERROR,
-         known=Known("SIGSEGV", "PySlaveInstance::GetString encodes a NULL list item "
-                     "(not covered by the crash-safe patch)")),
+         ("fmi3GetString: nValues = 2 but the 1 value reference needs 1",)),
     Case("set_string_fewer_values_than_references",
          "fmi3SetString with nValueReferences = 2, nValues = 1 (fmpy setString([a, b], [x]))",
          _me("") + 'probe("call", f.setString, [vr["structure"], vr["bending"]], '
          '["hierarchical"])\n', ERROR,
-         known=Known("SIGSEGV", "PySlaveInstance::SetString passes a list with a NULL item "
-                     "to set_string")),
+         ("fmi3SetString: nValues = 1 but the 2 value references need 2",)),
     Case("set_string_more_values_than_references",
          "fmi3SetString with nValueReferences = 1, nValues = 2",
          # status as prescribed; message misleading ("no attribute 'set_string'": the
@@ -253,14 +246,15 @@ probe("call", f.fmi3SetString, f.component, vrs, 1, arr, 2)
          ("IndexError",)),
     Case("set_states_wrong_size", "fmi3SetContinuousStates with nContinuousStates = 2 (FMU: 1)",
          _me() + 'probe("call", f.setContinuousStates, states(300.0, 301.0), 2)\n', ERROR,
-         known=Known(OK, NO_SIZE_CHECK + " (the first state is used)")),
+         ("fmi3SetContinuousStates: nContinuousStates = 2 but the FMU has 1 continuous state",)),
     Case("get_states_zero_size", "fmi3GetContinuousStates with nContinuousStates = 0 (FMU: 1)",
          _me() + 'probe("call", f.getContinuousStates, states(0.0), 0)\n', ERROR,
-         known=Known(OK, NO_SIZE_CHECK)),
+         ("fmi3GetContinuousStates: nContinuousStates = 0 but the FMU has 1 continuous state",)),
     Case("get_nominals_wrong_size",
          "fmi3GetNominalsOfContinuousStates with nContinuousStates = 2 (FMU: 1)",
          _me() + 'probe("call", f.getNominalsOfContinuousStates, states(0.0, 0.0), 2)\n',
-         ERROR, known=Known(OK, NO_SIZE_CHECK + " (slave returns as many nominals as asked)")),
+         ERROR, ("fmi3GetNominalsOfContinuousStates: nContinuousStates = 2 but the FMU has 1 "
+                 "continuous state",)),
     # --------------------------------------------------------------------- free(NULL)
     Case("free_null_instance", "fmi3FreeInstance(NULL) (the standard: the call is ignored)",
          _me("") + 'probe("call", f.fmi3FreeInstance, None)\n'
@@ -282,7 +276,9 @@ def test_misuse(fmu, case):
     assert not child.crashed, f"{case.call}: the host crashed ({observed}):\n{child.report()}"
     assert observed == case.prescribed, (
         f"{case.call}: observed {observed}, prescribed {case.prescribed}\n{child.report()}")
-    if case.prescribed == ERROR:
+    if case.prescribed == ERROR and not case.logs:
+        assert not case.words and not child.result("call")["log"], child.result("call")["log"]
+    elif case.prescribed == ERROR:
         msgs = [m for s, m in child.result("call")["log"] if s >= 3]
         assert msgs, f"{case.call}: fmi3Error without a log message"
         assert any(all(w in m for w in case.words) for m in msgs), (case.words, msgs)
