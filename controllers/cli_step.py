@@ -25,8 +25,6 @@ def _cmd_step(args: argparse.Namespace) -> int:
             raise ValueError(f"{flag} {v!r}: must be a positive number of seconds")
     if args.fmu and not Path(args.fmu).is_file():
         raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
-    if args.params and not Path(args.params).is_file():
-        raise FileNotFoundError(f"--params {args.params!r}: no such file")
     p = _params_from(args)
     source = f"file {args.params}" if args.params else f"preset {args.preset}"
     summary = run_step_experiment(

@@ -33,8 +33,6 @@ def _cmd_track(args: argparse.Namespace) -> int:
         raise ValueError(f"--load {args.load!r}: the load must be a number >= 0 [N]")
     if args.reference and not Path(args.reference).is_file():
         raise FileNotFoundError(f"--reference {args.reference!r}: no such file")
-    if args.params and not Path(args.params).is_file():
-        raise FileNotFoundError(f"--params {args.params!r}: no such file")
     if args.fmu and not Path(args.fmu).is_file():
         raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
     p = _params_from(args)

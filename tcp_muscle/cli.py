@@ -12,6 +12,10 @@ def _params_from(args: argparse.Namespace):
     from tcp_muscle.model import Params, presets
 
     if getattr(args, "params", None):
+        from pathlib import Path
+
+        if not Path(args.params).is_file():
+            raise FileNotFoundError(f"--params {args.params!r}: no such file")
         return Params.from_json(args.params)
     return presets.get(getattr(args, "preset", "paper_3x3"))
 
