@@ -9,6 +9,10 @@ scenario, the muscle FMU as plant, the same EKF, seed 0):
   (the default);
 * ``mpc-sqpmethod`` / ``mpc-ipopt``: the same NLP through CasADi ``sqpmethod`` (qpOASES) and
   IPOPT, for the solver choice;
+* ``bound-causal`` / ``bound-clairvoyant``: not controllers but the offline optimum of the
+  same run under the same limits (:func:`tcp_muscle.controllers.bound.tracking_bound`): the
+  best RMSE any controller can reach when it learns of the load change as it happens, and
+  when it is told in advance;
 * ``do-mpc``: do-mpc 5 formulating the same problem: the same CasADi prediction (discrete
   model: the exact thermal step and the unrolled-Newton contraction), the same horizon length
   (uniform grid at the sample time, do-mpc's only grid), the same tracking weight per second,
@@ -156,6 +160,20 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
             "wall_s": wall}
 
 
+def _bound_row(params, sc, mode: str) -> dict:
+    from tcp_muscle.controllers.bound import tracking_bound
+
+    t0 = time.perf_counter()
+    b = tracking_bound(params, sc.reference, sc.duration, 0.2, sc.load, sc.load_steps,
+                       mode=mode)
+    nan = float("nan")
+    return {"name": f"bound-{mode}", "rmse": b.rmse, "max_abs_error_settled": nan,
+            "max_temperature": float(np.max(b.T)), "limit_violations": 0,
+            "energy_J": float(np.sum(b.P) * 0.2), "solve_p50_ms": nan, "solve_p95_ms": nan,
+            "solve_max_ms": nan, "wall_s": time.perf_counter() - t0,
+            "scenario_s": sc.duration}
+
+
 def run(quick: bool = False, dompc: bool = True, solvers: bool = True) -> list[dict]:
     """Run the comparison; ``quick`` shortens the standard scenario to 100 s."""
     from tcp_muscle.controllers.loop import fmu_for
@@ -170,6 +188,9 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True) -> list[d
     if dompc:
         names.append("do-mpc")
     rows = []
+    for mode in ("causal", "clairvoyant"):
+        sc = scenario("standard", 100.0 if quick else None)
+        rows.append(_bound_row(p, sc, mode))
     for n in names:
         # the sqpmethod / IPOPT variants (the solver choice) always run the first 100 s: they
         # reach the same optimum and are 100-200x slower per solve
@@ -184,7 +205,7 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True) -> list[d
         r["rmse_vs_pid"] = r["rmse"] / by["pid"]["rmse"] if r["scenario_s"] == \
             by["pid"]["scenario_s"] else float("nan")
         r["speedup_vs_this"] = r["solve_p50_ms"] / gn["solve_p50_ms"] if r["name"] != "pid" \
-            else float("nan")
+            and not r["name"].startswith("bound") else float("nan")
     return rows
 
 
@@ -220,6 +241,12 @@ def main(argv=None) -> int:
     print(f"\ntargets: rmse_vs_pid {gn['rmse_vs_pid']:.3f} (<= 0.5); p50 {gn['solve_p50_ms']:.3g}"
           f" ms (<= 2); p95 {gn['solve_p95_ms']:.3g} ms (<= 10); violations "
           f"{gn['limit_violations']} (0)")
+    if "bound-causal" in by:
+        b = by["bound-causal"]
+        print(f"best any controller can reach (load learnt when it changes): RMSE "
+              f"{b['rmse']:.5g} = {b['rmse_vs_pid']:.3f} x PID; MPC / bound "
+              f"{gn['rmse'] / b['rmse']:.4f}; told of the load in advance: "
+              f"{by['bound-clairvoyant']['rmse_vs_pid']:.3f} x PID")
     if "do-mpc" in by:
         d = by["do-mpc"]
         print(f"do-mpc: {d['solve_p50_ms'] / gn['solve_p50_ms']:.1f}x slower median "

@@ -42,10 +42,11 @@ def _cmd_track(args: argparse.Namespace) -> int:
         load_steps=args.load_step if args.load_step else None, params=p,
         plant=args.plant, fmu_path=Path(args.fmu) if args.fmu else None, dt=args.dt,
         T_max=args.t_max, P_max=args.p_max, seed=args.seed, noise_length=args.noise,
-        use_temperature=args.use_temperature, solver=args.solver)
-    keys = ("controller", "scenario", "rmse", "max_abs_error_settled", "max_temperature",
-            "limit_violations", "energy_J", "solve_p50_ms", "solve_p95_ms", "solve_max_ms",
-            "warnings")
+        use_temperature=args.use_temperature, solver=args.solver, bound=args.bound)
+    keys = ("controller", "scenario", "rmse") + (("rmse_bound", "rmse_over_bound")
+                                                 if args.bound else ()) + (
+        "max_abs_error_settled", "max_temperature", "limit_violations", "energy_J",
+        "solve_p50_ms", "solve_p95_ms", "solve_max_ms", "warnings")
     print(json.dumps({"out": str(Path(args.out))} | {k: summary[k] for k in keys}, indent=2))
     return 0
 
@@ -84,6 +85,9 @@ def register(sub, common) -> None:
                     help="let the controller use the measured temperature as well")
     sp.add_argument("--solver", choices=("gn", "sqpmethod", "ipopt"), default="gn",
                     help="MPC solver (default gn: Gauss-Newton SQP with qpOASES)")
+    sp.add_argument("--bound", action="store_true",
+                    help="also compute the best RMSE any controller can reach on this run "
+                    "under the same limits (rmse_bound in summary.json; ~1-2 s)")
     sp.add_argument("--plant", choices=("fmu", "library"), default="fmu",
                     help="fmu (default) or the library stand-in")
     sp.add_argument("--fmu", metavar="FILE.fmu", help="a prebuilt FMU (default: cached build)")

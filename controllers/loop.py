@@ -66,7 +66,11 @@ class LibraryPlant:
                 raise ValueError(f"unknown input {k!r}; inputs are {list(self._held)}")
             if not math.isfinite(float(v)):
                 raise ValueError(f"{k} = {v!r} must be a finite number")
+        load_changed = "F_load" in values and float(values["F_load"]) != self._held["F_load"]
+        for k, v in values.items():
             self._held[k] = float(v)
+        if load_changed:
+            self._solve()          # the length responds to the load at once, as in the FMU
 
     def _values(self):
         s = self._state
@@ -368,7 +372,7 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
                  T_amb: float = 298.15, T0: float | None = None, T0_guess: float | None = None,
                  noise_length: float = 1e-5, seed: int = 0, use_temperature: bool = False,
                  solver: str = "gn", png: bool = True, return_trace: bool = False,
-                 **mpc_kw) -> dict:
+                 bound: bool = False, **mpc_kw) -> dict:
     """Run a closed-loop tracking experiment and return its summary (written to ``out_dir``
     as ``summary.json`` with ``track.csv`` and ``track.png`` when ``out_dir`` is given).
 
@@ -378,6 +382,11 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
     ``"fmu"`` (the FMU through :class:`~tcp_muscle.controllers.plant.FMUPlant`) or
     ``"library"`` (:class:`LibraryPlant`). ``T0`` is the plant's initial temperature
     (default ambient), ``T0_guess`` the estimator's.
+
+    ``bound=True`` adds ``rmse_bound`` (the best RMSE any controller can reach on this run
+    under the same limits, learning of load changes when they happen:
+    :func:`~tcp_muscle.controllers.bound.tracking_bound`, ``mode="causal"``; about 1-2 s per
+    240 s) and ``rmse_over_bound``.
     """
     p = params or presets.paper_3x3()
     if not (0 < dt <= 0.2 + 1e-12):
@@ -413,6 +422,18 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
     summary = summarize(trace, T_max, P_max, dt, p, sc.load_steps, controller)
     summary.update({"scenario": sc.name, "plant": plant, "load_N": sc.load,
                     "load_steps": [list(x) for x in sc.load_steps]})
+    if bound:
+        from .bound import tracking_bound
+
+        try:
+            b = tracking_bound(p, sc.reference, sc.duration, dt, sc.load, sc.load_steps,
+                               T_max, P_max, T_amb, T_start)
+            summary["rmse_bound"] = b.rmse
+            summary["rmse_over_bound"] = summary["rmse"] / b.rmse if b.rmse > 0 else math.nan
+        except RuntimeError as e:
+            summary["rmse_bound"] = None
+            summary["rmse_over_bound"] = None
+            summary["warnings"].append(f"tracking bound not computed: {e}")
     if controller == "mpc":
         summary["solver"] = solver
         summary["horizon_s"] = float(ctrl.mpc.h.sum())

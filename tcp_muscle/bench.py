@@ -72,6 +72,11 @@ def _mpc_rows(rows: list[dict]) -> list[dict]:
     out = [dict(name=f"MPC RMSE, standard scenario ({gn['scenario_s']:g} s)", value=gn["rmse"],
                 unit="1", target="<= 0.5 PID", baseline="tuned PID (SIMC), same loop",
                 baseline_value=pid["rmse"], ratio=gn["rmse"] / pid["rmse"]),
+           *[dict(name=f"RMSE bound: {lbl}", value=by[n]["rmse"], unit="1",
+                  target="", baseline="this MPC", baseline_value=gn["rmse"],
+                  ratio=gn["rmse"] / by[n]["rmse"])
+             for n, lbl in (("bound-causal", "load learnt as it changes"),
+                            ("bound-clairvoyant", "load told in advance")) if n in by],
            dict(name="MPC temperature-limit violations", value=gn["limit_violations"],
                 unit="samples", target="0", baseline="tuned PID",
                 baseline_value=pid["limit_violations"], ratio=None)]

@@ -77,7 +77,7 @@ def track_stage(p, out: Path, fmu: Path, controller: str, quick: bool) -> dict:
 
     d = out / f"track_{controller}"
     s = run_tracking(controller, "standard", out_dir=d, params=p, fmu_path=fmu,
-                     duration=60.0 if quick else None)
+                     duration=60.0 if quick else None, bound=controller == "mpc")
     return dict(dir=d.name, summary=s)
 
 
@@ -161,6 +161,12 @@ def summary_markdown(s: dict) -> str:
                       ("limit_violations", ""), ("energy_J", " J"), ("solve_p50_ms", " ms"),
                       ("solve_p95_ms", " ms"), ("solve_max_ms", " ms")):
         lines.append(f"| {key} | {_g(mpc, key)}{unit} | {_g(pid, key)}{unit} |")
+    if mpc.get("rmse_bound"):
+        lines += ["", f"MPC / PID RMSE: {mpc['rmse'] / pid['rmse']:.3f}. Best RMSE any "
+                  f"controller can reach on this run under the same limits, learning of the "
+                  f"load change when it happens (`tracking_bound`): {mpc['rmse_bound']:.4g} "
+                  f"({mpc['rmse_bound'] / pid['rmse']:.3f} x the PID's); the MPC is at "
+                  f"{mpc['rmse_over_bound']:.4f} x that bound."]
     for w in (mpc.get("warnings") or []) + (pid.get("warnings") or []):
         lines.append(f"\nwarning: {w}")
     lines += ["", "MPC:", "", f"![MPC tracking]({s['mpc']['dir']}/track.png)", "",

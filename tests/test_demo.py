@@ -43,6 +43,9 @@ def test_demo_numbers_are_consistent(demo):
     # the summary table shows the same numbers as summary.json
     md = (out / "summary.md").read_text()
     assert f"{mpc['rmse']:.4g}" in md and f"{pid['rmse']:.4g}" in md
+    # the tracking bound: computed, shown, and never above what the MPC reached (+ 2 %)
+    assert 0 < mpc["rmse_bound"] <= 1.02 * mpc["rmse"]
+    assert f"{mpc['rmse_bound']:.4g}" in md
     # the library stage: heating contracts the homochiral muscle
     assert s["model"]["actuation_strain_393K"] > 0.0
 

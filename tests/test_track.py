@@ -131,3 +131,35 @@ def test_cli_track_bad_arguments(argv, msg, tmp_path, capsys):
         rc = e.code
     assert rc == 2
     assert msg in capsys.readouterr().err
+
+
+def test_library_plant_responds_to_a_load_change_at_once(fmu):
+    """The library stand-in and the FMU agree on the sample of a load change (the length of
+    an isotonic muscle follows its load instantly; the temperature does not move)."""
+    from tcp_muscle.controllers.loop import LibraryPlant, make_plant
+    from tcp_muscle.model import coil_equilibrium
+
+    p = presets.paper_3x3()
+    lib = LibraryPlant(p, {"T": 340.0, "F_load": 0.981})
+    fm = make_plant("fmu", p, 340.0, 298.15, 0.981, 0.0, 0, fmu)
+    try:
+        for plant in (lib, fm):
+            plant.set_inputs(F_load=1.4715)
+            got = plant.read("contraction", "T")
+            assert got["T"] == pytest.approx(340.0, abs=1e-9)
+            assert got["contraction"] == pytest.approx(
+                coil_equilibrium(p, 340.0, 1.4715).contraction, abs=1e-9)
+    finally:
+        fm.close()
+
+
+def test_cli_track_bound(fmu, tmp_path, capsys):
+    out = tmp_path / "b"
+    rc = main(["track", "--scenario", "standard", "--duration", "20", "--bound", "--fmu",
+               str(fmu), "--out", str(out)])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert printed["rmse_bound"] == summary["rmse_bound"]
+    assert 0 < summary["rmse_bound"] <= summary["rmse"] * 1.02
+    assert summary["rmse_over_bound"] == pytest.approx(summary["rmse"] / summary["rmse_bound"])

@@ -1,0 +1,156 @@
+"""The best tracking any controller can reach under the same limits: an offline optimum.
+
+Given the reference, the load schedule and the limits (0 <= P <= P_max, T <= T_max), solve the
+whole run as one nonlinear program over the sample-and-hold power sequence (the samples of
+:func:`~tcp_muscle.controllers.loop.run_loop`, dt each), with the exact temperature and no
+estimation error::
+
+    min_P  sum_k (c(T_k, F_k) - r(t_k))^2          k = 0 .. n-1 (the metric's samples)
+    s.t.   T_{k+1} = step(T_k, P_k, T_amb, dt),  T_0 given,  0 <= P_k <= P_max,  T_k <= T_max
+
+with ``c`` and ``step`` the controllers' prediction Functions (:mod:`.prediction`, i.e. the
+library's equilibrium and thermal ODE). Its RMSE is a lower bound for the RMSE of
+:func:`~tcp_muscle.controllers.loop.summarize` on the noise-free plant:
+
+* ``load="clairvoyant"``: the load schedule is known in advance (a bound for every controller,
+  even one told about load changes).
+* ``load="causal"`` (default): the load is known only from the instant it changes: the run is
+  solved with the load believed constant, the plan is applied up to the next change, then
+  re-solved from the state reached with the new load, and so on. This is the best a
+  controller can do that previews the reference but learns of a load change the moment it
+  happens (the situation of ``tcp-muscle track``, whose controllers are not told).
+
+The NLP is sparse (temperatures and powers are both variables; the output Function is mapped
+over the samples) and solved by IPOPT with exact derivatives; a 240 s run at dt = 0.2 s takes
+a few seconds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from tcp_muscle.model import Params
+
+from .prediction import prediction
+
+LOAD_MODES = ("causal", "clairvoyant")
+
+
+@dataclass
+class Bound:
+    """Result of :func:`tracking_bound`: ``rmse`` [1] and the optimal trajectories on the
+    sample grid ``time`` [s] (``T`` [K] and ``contraction`` [1] at the samples, ``P`` [W] held
+    from each sample)."""
+
+    rmse: float
+    time: np.ndarray
+    reference: np.ndarray
+    contraction: np.ndarray
+    T: np.ndarray
+    P: np.ndarray
+    load: str
+
+
+def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess):
+    n = len(t)
+    opti = ca.Opti()
+    P = opti.variable(n)
+    T = opti.variable(n + 1)
+    step = pr.step.map(n)
+    out = pr.contraction.map(n)
+    opti.subject_to(T[0] == T0)
+    opti.subject_to(T[1:] == step(T[:-1].T, P.T, T_amb, dt).T)
+    opti.subject_to(opti.bounded(0.0, P, P_max))
+    opti.subject_to(T[1:] <= T_max)
+    y = out(T[:-1].T, ca.DM(F).T).T
+    scale = 1e-2                                   # contraction error scale for conditioning
+    opti.minimize(ca.sumsqr((y - ca.DM(r)) / scale))
+    Tg = [T0]
+    for k in range(n):
+        Tg.append(min(float(pr.step(Tg[-1], P_guess[k], T_amb, dt)), T_max))
+    opti.set_initial(P, P_guess)
+    opti.set_initial(T, np.asarray(Tg))
+    opti.solver("ipopt", {"print_time": False},
+                {"print_level": 0, "max_iter": 1000, "tol": 1e-10, "sb": "yes",
+                 "bound_relax_factor": 0.0})
+    with contextlib.redirect_stdout(io.StringIO()):
+        try:
+            sol = opti.solve()
+        except RuntimeError as e:
+            raise RuntimeError(f"tracking bound: IPOPT failed ({e})") from None
+    return np.asarray(sol.value(P)).ravel(), np.asarray(sol.value(T)).ravel(), \
+        np.asarray(sol.value(y)).ravel()
+
+
+def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
+                   load: float = 0.981, load_steps: Sequence[tuple[float, float]] = (),
+                   T_max: float = 393.15, P_max: float | None = None, T_amb: float = 298.15,
+                   T0: float | None = None, mode: str = "causal") -> Bound:
+    """Lower bound on the tracking RMSE of any controller (see the module docstring).
+
+    Parameters
+    ----------
+    params : Params
+    reference : callable
+        r(t) [1] on a time array [s] (a :class:`~.scenarios.Reference`).
+    duration, dt : float
+        Run length and sample time [s]; the metric's samples are ``k dt``, k < duration/dt.
+    load, load_steps : float, sequence of (time [s], load [N])
+        Initial hanging load [N] and its changes.
+    T_max, P_max, T_amb, T0 : float
+        Temperature limit [K], power limit [W] (default 1.5 x the power holding T_max),
+        ambient [K] and initial temperature [K] (default ambient).
+    mode : {"causal", "clairvoyant"}
+        Whether load changes are known only when they happen, or in advance.
+
+    Returns
+    -------
+    Bound
+    """
+    if mode not in LOAD_MODES:
+        raise ValueError(f"mode = {mode!r} is unknown; allowed: {', '.join(LOAD_MODES)}")
+    if not (0 < dt <= 0.2 + 1e-12):
+        raise ValueError(f"dt = {dt!r} s is out of range; allowed: (0, 0.2] s")
+    n = int(round(duration / dt))
+    if n < 1:
+        raise ValueError(f"duration = {duration!r} s is shorter than one sample ({dt} s)")
+    pr = prediction(params)
+    if P_max is None:
+        P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+    T_start = T_amb if T0 is None else float(T0)
+    t = dt * np.arange(n)
+    r = np.asarray(reference(t), dtype=float)
+    steps = sorted((float(a), float(b)) for a, b in load_steps)
+
+    def load_at(tt):
+        F = float(load)
+        for ts, Fs in steps:
+            if tt >= ts - 1e-9:
+                F = Fs
+        return F
+
+    F_true = np.array([load_at(x) for x in t])
+    P_guess = np.full(n, 0.5 * P_max)
+    if mode == "clairvoyant":
+        P, T, _ = _solve(pr, t, r, F_true, T_start, T_amb, dt, P_max, T_max, P_guess)
+    else:
+        # re-solve at every load change with the load then hanging believed constant
+        cuts = [0] + sorted({int(math.ceil(ts / dt - 1e-9)) for ts, _ in steps
+                             if 0 < ts / dt < n}) + [n]
+        P, T = np.empty(n), np.empty(n + 1)
+        T[0] = T_start
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            Fk = np.full(n - a, F_true[a])
+            Pa, Ta, _ = _solve(pr, t[a:], r[a:], Fk, T[a], T_amb, dt, P_max, T_max, P_guess[a:])
+            P[a:b], T[a + 1:b + 1] = Pa[:b - a], Ta[1:b - a + 1]
+            P_guess[b:] = Pa[b - a:]
+    y = np.array([float(pr.contraction(T[k], F_true[k])) for k in range(n)])
+    rmse = float(np.sqrt(np.mean((y - r) ** 2)))
+    return Bound(rmse, t, r, y, T[:n], P, mode)
