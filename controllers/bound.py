@@ -39,6 +39,7 @@ import numpy as np
 from tcp_muscle.model import Params
 
 from .prediction import prediction
+from .scenarios import Scenario
 
 LOAD_MODES = ("causal", "clairvoyant")
 
@@ -128,15 +129,8 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
     t = dt * np.arange(n)
     r = np.asarray(reference(t), dtype=float)
     steps = sorted((float(a), float(b)) for a, b in load_steps)
-
-    def load_at(tt):
-        F = float(load)
-        for ts, Fs in steps:
-            if tt >= ts - 1e-9:
-                F = Fs
-        return F
-
-    F_true = np.array([load_at(x) for x in t])
+    schedule = Scenario("bound", reference, duration, float(load), steps)
+    F_true = np.array([schedule.load_at(x) for x in t])
     P_guess = np.full(n, 0.5 * P_max)
     if mode == "clairvoyant":
         P, T, _ = _solve(pr, t, r, F_true, T_start, T_amb, dt, P_max, T_max, P_guess)
