@@ -92,7 +92,9 @@ class DoMPCController:
             return tvp
 
         mpc.set_tvp_fun(tvp_fun)
-        with contextlib.redirect_stdout(io.StringIO()):
+        # do-mpc's setup calls np.any on a casadi value (casadi's FutureWarning, issue #2959)
+        with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
             mpc.setup()
         mpc.x0 = np.array([[T_amb]])
         mpc.set_initial_guess()
