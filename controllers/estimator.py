@@ -27,6 +27,7 @@ import numpy as np
 from tcp_muscle.model import Params
 
 from .prediction import prediction
+from .settings import with_overrides
 
 
 @dataclass
@@ -52,11 +53,7 @@ class EKF:
 
     def __init__(self, params: Params, T0: float = 298.15, F0: float = 0.981,
                  settings: EKFSettings | None = None, **kw):
-        s = settings or EKFSettings()
-        for k, v in kw.items():
-            if not hasattr(s, k):
-                raise ValueError(f"unknown EKF setting {k!r}")
-            setattr(s, k, v)
+        s = with_overrides(settings or EKFSettings(), kw, "EKF")
         self.s = s
         self.pred = prediction(params)
         T, F = ca.SX.sym("T"), ca.SX.sym("F")

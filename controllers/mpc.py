@@ -46,6 +46,7 @@ import numpy as np
 from tcp_muscle.model import Params
 
 from .prediction import Prediction, prediction
+from .settings import with_overrides
 
 
 def default_grid(dt: float = 0.2, horizon_min: float | None = None,
@@ -105,11 +106,7 @@ class MPC:
     """
 
     def __init__(self, params: Params, settings: MPCSettings | None = None, **kw):
-        s = settings or MPCSettings()
-        for k, v in kw.items():
-            if not hasattr(s, k):
-                raise ValueError(f"unknown MPC setting {k!r}")
-            setattr(s, k, v)
+        s = with_overrides(settings or MPCSettings(), kw, "MPC")
         self.s = s
         self.params = params
         self.pred: Prediction = prediction(params)

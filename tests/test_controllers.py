@@ -238,3 +238,25 @@ def test_mpc_slew_limit():
     mpc = MPC(P, slew=2.0)                                # W/s: 0.4 W per sample
     Ts, Ps, ys = _mpc_model_loop(mpc, lambda t: np.full(np.shape(t), 0.03), 30)
     assert np.abs(np.diff(np.r_[0.0, Ps])).max() <= 0.4 + 1e-6
+
+
+def test_settings_given_by_the_user_are_not_changed():
+    """MPC and EKF work on a copy: overrides and filled-in defaults (P_max) never reach the
+    caller's settings object; an unknown setting is named."""
+    import dataclasses
+
+    from tcp_muscle.controllers.estimator import EKF, EKFSettings
+    from tcp_muscle.controllers.mpc import MPC, MPCSettings
+    from tcp_muscle.model import presets
+
+    p = presets.paper_3x3()
+    ms, es = MPCSettings(), EKFSettings()
+    m0, e0 = dataclasses.asdict(ms), dataclasses.asdict(es)
+    mpc = MPC(p, ms, w_du=5e-3)
+    ekf = EKF(p, settings=es, q_F=0.02)
+    assert mpc.s.w_du == 5e-3 and mpc.s.P_max > 0 and ekf.s.q_F == 0.02
+    assert dataclasses.asdict(ms) == m0 and dataclasses.asdict(es) == e0
+    with pytest.raises(ValueError, match="'w_dv'"):
+        MPC(p, w_dv=1.0)
+    with pytest.raises(ValueError, match="'qF'"):
+        EKF(p, qF=1.0)
