@@ -95,11 +95,9 @@ def _build_trivial(dest: Path, table: list[dict]) -> Path:
     if r.returncode != 0:
         raise RuntimeError(r.stderr)
     fmu = dest / "Trivial.fmu"
-    from tcp_muscle.fmu_build.build import _native
+    from tcp_muscle.fmu_build import native
 
-    nat = _native()
-    if nat is not None:          # the same binary as the tcp-muscle FMU
-        nat.install_binary(fmu, "Trivial")
+    native.install_binary(fmu, "Trivial")   # the same binary as the tcp-muscle FMU
     return fmu
 
 

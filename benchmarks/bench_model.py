@@ -16,7 +16,11 @@ from scipy.optimize import fsolve
 
 from tcp_muscle.model import coil_equilibrium, coil_equilibrium_batch, presets
 from tcp_muscle.model.coil import residual_jacobian
-from tcp_muscle.model.section import _compute, rope_thermal_strains, section_constants
+from tcp_muscle.model.section import (
+    compute_section_constants,
+    rope_thermal_strains,
+    section_constants,
+)
 
 
 def _median_us(fn, n: int) -> float:
@@ -77,7 +81,7 @@ def run(quick: bool = False) -> list[dict]:
     for k in range(5 if quick else 20):
         q = presets.paper_3x3(coil_radius=1.3e-3 + 1e-6 * k)
         t0 = time.perf_counter()
-        _compute(q)
+        compute_section_constants(q)
         samples.append((time.perf_counter() - t0) * 1e3)
     t_pre = statistics.median(samples)
     t_one = _median_us(lambda: coil_equilibrium(p, 350.0, 0.981), 500) / 1e3

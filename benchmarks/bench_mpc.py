@@ -122,9 +122,9 @@ class DoMPCController:
 
 def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
     from tcp_muscle.controllers.estimator import EKF
-    from tcp_muscle.controllers.loop import make_controller, make_plant, run_loop, summarize
     from tcp_muscle.controllers.mpc import MPCSettings, default_grid
     from tcp_muscle.controllers.prediction import prediction
+    from tcp_muscle.experiments.loop import make_controller, make_plant, run_loop, summarize
 
     pr = prediction(params)
     T_amb = sc.T_amb
@@ -178,8 +178,8 @@ def _bound_row(params, sc, mode: str) -> dict:
 
 def run(quick: bool = False, dompc: bool = True, solvers: bool = True) -> list[dict]:
     """Run the comparison; ``quick`` shortens the standard scenario to 100 s."""
-    from tcp_muscle.controllers.loop import fmu_for
-    from tcp_muscle.controllers.scenarios import scenario
+    from tcp_muscle.experiments.loop import fmu_for
+    from tcp_muscle.experiments.scenarios import scenario
     from tcp_muscle.model import presets
 
     p = presets.paper_3x3()

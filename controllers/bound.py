@@ -2,7 +2,7 @@
 
 Given the reference, the load schedule and the limits (0 <= P <= P_max, T <= T_max), solve the
 whole run as one nonlinear program over the sample-and-hold power sequence (the samples of
-:func:`~tcp_muscle.controllers.loop.run_loop`, dt each), with the exact temperature and no
+:func:`~tcp_muscle.experiments.loop.run_loop`, dt each), with the exact temperature and no
 estimation error::
 
     min_P  sum_k (c(T_k, F_k) - r(t_k))^2          k = 0 .. n-1 (the metric's samples)
@@ -10,7 +10,7 @@ estimation error::
 
 with ``c`` and ``step`` the controllers' prediction Functions (:mod:`.prediction`, i.e. the
 library's equilibrium and thermal ODE). Its RMSE is a lower bound for the RMSE of
-:func:`~tcp_muscle.controllers.loop.summarize` on the noise-free plant:
+:func:`~tcp_muscle.experiments.loop.summarize` on the noise-free plant:
 
 * ``load="clairvoyant"``: the load schedule is known in advance (a bound for every controller,
   even one told about load changes).
@@ -39,7 +39,7 @@ import numpy as np
 from tcp_muscle.model import Params
 
 from .prediction import prediction
-from .scenarios import Scenario
+from .schedule import load_at
 
 LOAD_MODES = ("causal", "clairvoyant")
 
@@ -129,8 +129,7 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
     t = dt * np.arange(n)
     r = np.asarray(reference(t), dtype=float)
     steps = sorted((float(a), float(b)) for a, b in load_steps)
-    schedule = Scenario("bound", reference, duration, float(load), steps)
-    F_true = np.array([schedule.load_at(x) for x in t])
+    F_true = np.array([load_at(x, float(load), steps) for x in t])
     P_guess = np.full(n, 0.5 * P_max)
     if mode == "clairvoyant":
         P, T, _ = _solve(pr, t, r, F_true, T_start, T_amb, dt, P_max, T_max, P_guess)

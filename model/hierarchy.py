@@ -11,10 +11,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .parameters import Params, bundle_reference_radius, rope_reference_radius
+from .geometry import bundle_reference_radius, rope_reference_radius
+
+if TYPE_CHECKING:
+    from .parameters import Params
 
 # ---------------------------------------------------------------------------------------------
 # Filament (Eq. 14)

@@ -18,6 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from .geometry import (  # noqa: F401  (re-exported: the radii are part of this module's API)
+    bundle_reference_radius,
+    rope_envelope_radius,
+    rope_reference_radius,
+)
+
 # ---------------------------------------------------------------------------------------------
 # Field metadata helpers
 # ---------------------------------------------------------------------------------------------
@@ -278,24 +284,3 @@ def validate(p: Params) -> None:
     if p.rope_coupling and c.K11 * c.K22 - 0.25 * (c.K12 + c.K21) ** 2 <= 0.0:
         raise ValueError(f"parameters ({vals}) with rope_coupling = True give an indefinite "
                          "rope stiffness; allowed: K11 K22 > ((K12 + K21)/2)^2")
-
-
-def bundle_reference_radius(p: Params) -> float:
-    """r_b0: helix radius of the filaments in a bundle (closure 2: touching on a ring)."""
-    if p.structure == "monofilament":
-        return 0.0
-    return p.filament_radius / math.sin(math.pi / p.m_filaments)
-
-
-def rope_reference_radius(p: Params) -> float:
-    """r_r0: helix radius of the bundle centrelines (closure 2: envelopes r_b0 + r_f0 touch)."""
-    if p.structure == "monofilament":
-        return 0.0
-    return (bundle_reference_radius(p) + p.filament_radius) / math.sin(math.pi / p.n_bundles)
-
-
-def rope_envelope_radius(p: Params) -> float:
-    """a: radius of the rope's envelope section (the radius used in Eqs. 55 and 62)."""
-    if p.structure == "monofilament":
-        return p.filament_radius
-    return rope_reference_radius(p) + bundle_reference_radius(p) + p.filament_radius

@@ -48,15 +48,19 @@ def monofilament(**changes) -> Params:
     return p.replace(**changes) if changes else p
 
 
+#: Coil radius R_c0 [m] of ``paper_3x3_fig16``: the least-squares fit of
+#: :func:`tcp_muscle.identification.calibrate.calibrated_fig16` (1.685 +- 0.078 mm), stored so
+#: that the preset runs no fit; a test re-fits it.
+FIG16_COIL_RADIUS = 0.0016853256184910716
+
+
 def paper_3x3_fig16(**changes) -> Params:
     """CALIBRATED to one headline number: ``paper_3x3`` with the coil radius fitted so that the
     actuation strain at 120 degC under 100 g is the paper's 22 % (Fig. 16), by
-    :func:`tcp_muscle.model.calibrate.calibrated_fig16` (R_c0 = 1.685 +- 0.078 mm). Not a
-    validation: it matches the number it was fitted to. The uncalibrated muscle is
-    :func:`paper_3x3`."""
-    from .calibrate import calibrated_fig16
-
-    p = calibrated_fig16()[0]
+    :func:`tcp_muscle.identification.calibrate.calibrated_fig16` (R_c0 = 1.685 +- 0.078 mm,
+    :data:`FIG16_COIL_RADIUS`). Not a validation: it matches the number it was fitted to. The
+    uncalibrated muscle is :func:`paper_3x3`."""
+    p = paper_3x3(coil_radius=FIG16_COIL_RADIUS)
     return p.replace(**changes) if changes else p
 
 

@@ -10,21 +10,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .anisotropy import rod_stiffness_axial_shear, stiffness_local
+from .geometry import bundle_reference_radius, rope_envelope_radius, rope_reference_radius
 from .hierarchy import (
     bundle_bending_stiffness,
     helical_bending_stiffness,
     rope_tangent_stiffness,
 )
-from .parameters import (
-    Params,
-    bundle_reference_radius,
-    rope_envelope_radius,
-    rope_reference_radius,
-)
+
+if TYPE_CHECKING:
+    from .parameters import Params
 
 
 @dataclass(frozen=True)
@@ -94,12 +93,13 @@ def section_constants(p: Params) -> SectionConstants:
     cached = p.__dict__.get("_section_constants")
     if cached is not None:
         return cached
-    c = _compute(p)
+    c = compute_section_constants(p)
     object.__setattr__(p, "_section_constants", c)
     return c
 
 
-def _compute(p: Params) -> SectionConstants:
+def compute_section_constants(p: Params) -> SectionConstants:
+    """The section constants of ``p``, computed afresh (no cache)."""
     a = rope_envelope_radius(p)
     A = math.pi * a * a
     I = math.pi * a**4 / 4.0  # noqa: E741 (second moment of area)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from tcp_muscle import bench
+from tcp_muscle.benchmarks import suite as bench
 
 
 def _fmu_sample():

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from tcp_muscle.controllers.bound import tracking_bound
-from tcp_muscle.controllers.loop import LibraryPlant, run_tracking
-from tcp_muscle.controllers.scenarios import piecewise, scenario
+from tcp_muscle.experiments.loop import run_tracking
+from tcp_muscle.experiments.scenarios import piecewise, scenario
 from tcp_muscle.model import coil_equilibrium, presets, thermal
+from tcp_muscle.runtime.library_plant import LibraryPlant
 
 P = presets.paper_3x3()
 F0 = 0.981

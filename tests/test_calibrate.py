@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from tcp_muscle.cli import main
+from tcp_muscle.identification import calibrate as C
 from tcp_muscle.model import Params, coil_equilibrium, presets
-from tcp_muscle.model import calibrate as C
 
 NOISE = 1e-3
 TRUE = dict(coil_radius=1.40e-3, thermal_torsion_efficiency=0.8)
@@ -126,3 +126,16 @@ def test_bad_fit_name_and_api_errors():
         C.calibrate(d, sigma=-1.0)
     with pytest.raises(ValueError, match="different lengths"):
         C.make_data([300, 310], [1.0], [0.0, 0.0])
+
+
+def test_fig16_preset_stores_the_fitted_coil_radius():
+    """``paper_3x3_fig16`` runs no fit: its stored coil radius is the fit's result, re-fitted
+    here (to 1e-6 relative, far inside the fit's own 4.6 % uncertainty), and the preset still
+    hits the headline it was fitted to."""
+    p, rep = C.calibrated_fig16()
+    assert presets.FIG16_COIL_RADIUS == pytest.approx(p.coil_radius, rel=1e-6)
+    assert rep.sigma[0] / p.coil_radius > 1e-3
+    q = presets.paper_3x3_fig16()
+    assert q == p.replace(coil_radius=presets.FIG16_COIL_RADIUS)
+    T, F, c = C.FIG16_POINT
+    assert coil_equilibrium(q, T, F).actuation_strain == pytest.approx(c, abs=1e-5)

@@ -11,11 +11,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tcp_muscle.controllers.estimator import EKF
-from tcp_muscle.controllers.loop import LibraryPlant
 from tcp_muscle.controllers.mpc import MPC, default_grid
 from tcp_muscle.controllers.pid import PID, margins, tune
 from tcp_muscle.controllers.prediction import NEWTON_ITERATIONS, contraction_expr, prediction
 from tcp_muscle.model import TCPModelError, coil_equilibrium, coil_sensitivity, presets, thermal
+from tcp_muscle.runtime.library_plant import LibraryPlant
 
 P = presets.paper_3x3()
 PR = prediction(P)
@@ -223,6 +223,7 @@ def test_mpc_soft_limit_starting_above_T_max():
     assert res.slack_max > 0                                   # the first nodes violate
 
 
+@pytest.mark.slow
 def test_mpc_solvers_agree():
     refs = np.where(np.arange(1, 200) * 0.2 < 5.0, -0.05, 0.02)[:MPC(P).K]
     sols = {}

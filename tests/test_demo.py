@@ -13,12 +13,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    from tcp_muscle.demo import run_demo
+    from tcp_muscle.experiments.demo import run_demo
 
     out = tmp_path_factory.mktemp("demo")
     return out, run_demo(out, quick=True)
 
 
+@pytest.mark.slow
 def test_demo_summary_has_every_section(demo):
     out, s = demo
     md = (out / "summary.md").read_text()
@@ -33,6 +34,7 @@ def test_demo_summary_has_every_section(demo):
     assert "no problems" in md
 
 
+@pytest.mark.slow
 def test_demo_numbers_are_consistent(demo):
     out, s = demo
     mpc, pid = s["mpc"]["summary"], s["pid"]["summary"]

@@ -13,7 +13,6 @@ import sys
 import textwrap
 import xml.etree.ElementTree as ET
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,6 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from tcp_muscle.fmu_build import native
-from tcp_muscle.fmu_build.build import build_fmu
 from tcp_muscle.fmu_build.variables import variable_table
 from tcp_muscle.model import coil_equilibrium, coil_isometric, parameter_table, presets, thermal
 
@@ -32,7 +30,7 @@ ISO_PARAMS = dict(coil_length=0.12, h_conv=30.0)
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
+def fmus(tmp_path_factory, tcp_fmu):
     d = tmp_path_factory.mktemp("fmu")
     pfile = d / "iso_params.json"
     presets.paper_3x3(**ISO_PARAMS).to_json(str(pfile))
@@ -46,10 +44,7 @@ def fmus(tmp_path_factory):
         assert "patched crash-safe binary" in r.stdout
         return out
 
-    with ThreadPoolExecutor(2) as pool:
-        a = pool.submit(build_fmu, d / "TCPMuscle.fmu")
-        b = pool.submit(iso)
-        return dict(isotonic=a.result(), isometric=b.result(), dir=d)
+    return dict(isotonic=tcp_fmu, isometric=iso(), dir=d)
 
 
 def _md_root(fmu: Path) -> ET.Element:

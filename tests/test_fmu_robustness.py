@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -39,18 +38,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tcp_muscle.fmu_build.build import build_fmu
 from tcp_muscle.model import coil_equilibrium, presets, thermal
-
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fixtures"))
-from fmu_harness import STATUS, run_child  # noqa: E402
+from tests.fixtures.fmu_harness import STATUS, run_child
 
 OK, ERROR = "fmi3OK", "fmi3Error"
 
 
 @pytest.fixture(scope="session")
-def fmu(tmp_path_factory) -> Path:
-    return build_fmu(tmp_path_factory.mktemp("robust_fmu") / "TCPMuscle.fmu")
+def fmu(tcp_fmu) -> Path:
+    return tcp_fmu
 
 
 # ============================================================================ misuse
@@ -396,7 +392,7 @@ def test_double_free_is_unreachable_through_fmuplant(fmu):
     child = run_child(fmu, """
         import gc
         import fmpy.fmi3
-        from tcp_muscle.controllers.plant import FMUPlant, PlantClosedError
+        from tcp_muscle.runtime.plant import FMUPlant, PlantClosedError
         calls = []
         orig = fmpy.fmi3._FMU3.freeInstance      # fmi3FreeInstance(component) + dlclose
         def counting(self):
@@ -445,7 +441,7 @@ RSS_TOL_KB = 4096
 _LONG = """
 import time
 import numpy as np
-from tcp_muscle.controllers.plant import FMUPlant
+from tcp_muscle.runtime.plant import FMUPlant
 stop, half, p_on, rtol, out = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]), \\
     float(sys.argv[5]), sys.argv[6]
 T = np.full(stop + 1, np.nan); c = np.full(stop + 1, np.nan)   # pages touched now
@@ -545,6 +541,7 @@ def test_long_run_1h(fmu, tmp_path):
     _long_run(fmu, tmp_path, 1)
 
 
+@pytest.mark.slow
 def test_long_run_24h(fmu, tmp_path):
     """24 h of cyclic actuation (720 cycles). Takes about 10 s, so it is in the default suite
     (not marked slow)."""

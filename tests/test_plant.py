@@ -1,22 +1,15 @@
-"""The plant driver (controllers/plant.py) against the real tcp-muscle FMU and a fixture FMU."""
+"""The plant driver (tcp_muscle/runtime/plant.py) against the real FMU and a fixture FMU."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tcp_muscle.controllers.plant import FMUPlant, PlantClosedError, PlantState, run_open_loop
 from tcp_muscle.model import coil_equilibrium, presets, thermal
-
-_spec = importlib.util.spec_from_file_location(
-    "_runtime_support_loader", Path(__file__).parent / "fixtures" / "runtime_support.py")
-_loader = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_loader)
-rs = _loader.load()
+from tcp_muscle.runtime.plant import FMUPlant, PlantClosedError, PlantState, run_open_loop
+from tests.fixtures import runtime_support as rs
 
 P = presets.paper_3x3()
 START = {"T": 298.15, "T_amb": 298.15, "F_load": 0.981, "P_heat": 0.0}
@@ -27,8 +20,8 @@ SCHEDULE = [(0.0, {"P_heat": 2.5}), (7.35, {"P_heat": 0.5}),
 
 
 @pytest.fixture(scope="module")
-def real():
-    return rs.real_fmu()
+def real(tcp_fmu):
+    return tcp_fmu
 
 
 @pytest.fixture(scope="module")

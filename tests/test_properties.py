@@ -45,8 +45,6 @@ whole module runs in well under a minute on two cores.
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -66,9 +64,7 @@ from tcp_muscle.model import (
 )
 from tcp_muscle.model.coil import T_MAX, T_MIN
 from tcp_muscle.model.section import section_constants
-
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fixtures"))
-from robust_harness import (  # noqa: E402
+from tests.fixtures.robust_harness import (
     MAX_THERMAL_STRAIN,
     MODEL_ERRORS,
     TABLE,
@@ -153,6 +149,7 @@ def solve(p: Params, T: float, F: float, guess=None):
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @settings(max_examples=300, **SETTINGS)
 @given(d=params_dicts())
 def test_construction_valid_or_value_error_naming_the_parameter(d):
@@ -173,6 +170,7 @@ def test_construction_valid_or_value_error_naming_the_parameter(d):
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @settings(max_examples=350, **SETTINGS)
 @given(p=any_params(), T=temperatures, F=loads)
 def test_coil_equilibrium_ordered_or_documented_error(p, T, F):
@@ -184,6 +182,7 @@ def test_coil_equilibrium_ordered_or_documented_error(p, T, F):
     assert dLdF > 0.0 and dLdF == pytest.approx(1.0 / s.stiffness, rel=1e-9)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, **SETTINGS)
 @given(p=any_params(), T1=temperatures, T2=temperatures, F=st.floats(0.0, 2.0))
 def test_warm_start_gives_the_cold_start_state(p, T1, T2, F):
@@ -236,6 +235,7 @@ def homochiral_defaults(draw) -> Params:
 @settings(max_examples=250, **SETTINGS)
 @given(p=homochiral_defaults(), u=st.floats(0.0, 1.0), v=st.floats(0.0, 1.0),
        F=st.one_of(st.just(0.0), st.floats(0.0, 0.5)))
+@pytest.mark.slow
 def test_homochiral_contraction_grows_with_temperature(p, u, v, F):
     """Where the model says it must: the documented presets, homochiral, rope_coupling=False,
     heated above T_ref (where the Table 1 axial CTE alpha_1 < 0 < alpha_2 drives untwisting;
@@ -278,6 +278,7 @@ def test_heterochiral_mirror_extends_on_heating(p, u, F):
 @settings(max_examples=250, **SETTINGS)
 @given(p=any_params(), T=temperatures, frac=st.floats(0.0, 1.5, exclude_min=True),
        check=st.booleans())
+@pytest.mark.slow
 def test_coil_isometric_ordered_or_documented_error(p, T, frac, check):
     """Prescribed length anywhere in (0, 1.5 x rope length): the force (negative = pushed)
     with an ordered state, or a documented error naming temperature and length."""
@@ -364,6 +365,7 @@ def test_batch_equals_scalar_or_raises_the_scalar_error(p, T, F, outer):
 @settings(max_examples=200, **SETTINGS)
 @given(p=any_params(), eps=st.floats(-1.5, 1.0), gam=st.floats(-1.5, 1.5),
        vec=st.booleans())
+@pytest.mark.slow
 def test_rope_response_finite_or_value_error(p, eps, gam, vec):
     """Straight-rope resultants: finite forces/torques and ordered geometry, or ValueError
     naming the strain (or the structure, for a monofilament)."""
@@ -391,6 +393,7 @@ def test_rope_response_finite_or_value_error(p, eps, gam, vec):
 @settings(max_examples=150, **SETTINGS)
 @given(p=any_params(), T_hot=temperatures, T_cold=st.one_of(st.none(), temperatures),
        F=st.floats(1e-6, 1e6))
+@pytest.mark.slow
 def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
     """Loads >= 1e-6 N (KB1 excludes smaller ones): every metric finite, blocked force state
     consistent, or the documented error of one of its solves."""
@@ -438,6 +441,7 @@ def test_actuation_metrics_bad_load_value_error(F):
 @settings(max_examples=300, **SETTINGS)
 @given(p=any_params(), T=temperatures, Ta=temperatures, P=st.floats(0.0, 1e3),
        vec=st.booleans())
+@pytest.mark.slow
 def test_thermal_functions_finite_and_consistent(p, T, Ta, P, vec):
     V, C = call(thermal.material_volume, p), call(thermal.heat_capacity, p)
     A, G = call(thermal.surface_area, p), call(thermal.conductance, p)

@@ -9,7 +9,7 @@ import os
 import pytest
 
 from tcp_muscle.cli import main
-from tcp_muscle.model import reproduce as R
+from tcp_muscle.paper import reproduce as R
 
 REQUIRED = ("12e", "12f", "12g", "13a", "13b", "13c", "13d", "14d", "15a", "15b", "15c", "16",
             "17a", "17b", "17c", "17d", "18c", "18d", "19a", "19b", "20a", "20b", "21a", "21b",
@@ -30,6 +30,7 @@ def _table(out):
     return text, [[c.strip() for c in ln.strip("|").split("|")] for ln in rows]
 
 
+@pytest.mark.slow
 def test_every_row_has_value_and_verdict(quick_run):
     text, rows = _table(quick_run)
     assert len(rows) >= 50
@@ -45,6 +46,7 @@ def test_every_row_has_value_and_verdict(quick_run):
             float(model)
 
 
+@pytest.mark.slow
 def test_figures_exist_and_are_small(quick_run):
     pngs = sorted(f for f in os.listdir(quick_run) if f.endswith(".png"))
     assert len(pngs) >= 11
@@ -54,6 +56,7 @@ def test_figures_exist_and_are_small(quick_run):
         assert (quick_run / f).read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_report_documents_rule_inputs_and_sensitivity(quick_run):
     text, _ = _table(quick_run)
     for needle in ("Verdict rule", "+-25 %", "100 g", "spring index", "wire_rope",
@@ -61,6 +64,7 @@ def test_report_documents_rule_inputs_and_sensitivity(quick_run):
         assert needle in text, needle
 
 
+@pytest.mark.slow
 def test_known_results_on_reduced_grid(quick_run):
     _, rows = _table(quick_run)
     by = {(r[0], r[1][:30]): r for r in rows}

@@ -1,9 +1,8 @@
-"""Step responses (controllers/step.py) and the ``tcp-muscle step`` command."""
+"""Step responses (tcp_muscle/experiments/step.py) and the ``tcp-muscle step`` command."""
 
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 import subprocess
@@ -14,8 +13,7 @@ import numpy as np
 import pytest
 
 from tcp_muscle.cli import main
-from tcp_muscle.controllers import step as stepmod
-from tcp_muscle.controllers.step import (
+from tcp_muscle.experiments.step import (
     first_order_fit,
     linearise,
     run_step_experiment,
@@ -23,12 +21,7 @@ from tcp_muscle.controllers.step import (
     step_metrics,
 )
 from tcp_muscle.model import coil_equilibrium, presets, thermal
-
-_spec = importlib.util.spec_from_file_location(
-    "_runtime_support_loader", Path(__file__).parent / "fixtures" / "runtime_support.py")
-_loader = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_loader)
-rs = _loader.load()
+from tcp_muscle.runtime import cache
 
 P = presets.paper_3x3()
 TAU = thermal.time_constant(P)
@@ -36,8 +29,8 @@ G = thermal.conductance(P)
 
 
 @pytest.fixture(scope="module")
-def real():
-    return rs.real_fmu()
+def real(tcp_fmu):
+    return tcp_fmu
 
 
 def _first_sample_at_or_after(t_grid, t):
@@ -164,13 +157,13 @@ def test_cached_fmu_is_reused(tmp_path, monkeypatch):
         return Path(out)
 
     monkeypatch.setattr(fb, "build_fmu", fake_build)
-    a = stepmod.cached_fmu(P, cache_dir=tmp_path)
-    b = stepmod.cached_fmu(P, cache_dir=tmp_path)
-    c = stepmod.cached_fmu(P.replace(h_conv=30.0), cache_dir=tmp_path)
+    a = cache.cached_fmu(P, cache_dir=tmp_path)
+    b = cache.cached_fmu(P, cache_dir=tmp_path)
+    c = cache.cached_fmu(P.replace(h_conv=30.0), cache_dir=tmp_path)
     assert a == b != c and a.is_file() and c.is_file()
     assert len(calls) == 2
     monkeypatch.setenv("TCP_MUSCLE_CACHE", str(tmp_path / "env"))
-    assert stepmod.default_cache_dir() == tmp_path / "env"
+    assert cache.default_cache_dir() == tmp_path / "env"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tcp_muscle.cli import main
-from tcp_muscle.controllers.loop import fmu_for, run_tracking
+from tcp_muscle.experiments.loop import fmu_for, run_tracking
 from tcp_muscle.model import presets
 
 T_MAX = 393.15
@@ -136,8 +136,9 @@ def test_cli_track_bad_arguments(argv, msg, tmp_path, capsys):
 def test_library_plant_responds_to_a_load_change_at_once(fmu):
     """The library stand-in and the FMU agree on the sample of a load change (the length of
     an isotonic muscle follows its load instantly; the temperature does not move)."""
-    from tcp_muscle.controllers.loop import LibraryPlant, make_plant
+    from tcp_muscle.experiments.loop import make_plant
     from tcp_muscle.model import coil_equilibrium
+    from tcp_muscle.runtime.library_plant import LibraryPlant
 
     p = presets.paper_3x3()
     lib = LibraryPlant(p, {"T": 340.0, "F_load": 0.981})

@@ -1,6 +1,6 @@
 """Step responses of the muscle FMU: a heating step, then cool-down, for each power.
 
-For every power the FMU (through :class:`~tcp_muscle.controllers.plant.FMUPlant`) is started at
+For every power the FMU (through :class:`~tcp_muscle.runtime.plant.FMUPlant`) is started at
 the equilibrium ``T = T_amb`` under the hanging load, heated with ``P`` [W] for the heating
 phase and left to cool with ``P = 0`` for the cool-down phase. The heating phase is summarised
 with python-control's :func:`control.step_info` (on the deviation from the initial value), a
@@ -17,11 +17,8 @@ the held inputs) over the whole heating and cool-down schedule and plotted over 
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import math
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,11 +28,11 @@ from typing import Any
 import numpy as np
 
 from tcp_muscle.model import Params, coil_equilibrium, coil_sensitivity, section_constants, thermal
-
-from .plant import FMUPlant, run_open_loop
+from tcp_muscle.runtime.cache import cached_fmu
+from tcp_muscle.runtime.plant import FMUPlant, run_open_loop
 
 __all__ = ["StepCase", "linearise", "first_order_fit", "step_metrics", "simulate_step",
-           "run_step_experiment", "cached_fmu", "default_cache_dir"]
+           "run_step_experiment"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -137,54 +134,6 @@ def step_metrics(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
 def _num(v: Any) -> float | None:
     v = float(np.real(v))
     return v if math.isfinite(v) else None
-
-
-# ---------------------------------------------------------------------------------------------
-# FMU cache
-# ---------------------------------------------------------------------------------------------
-
-
-def default_cache_dir() -> Path:
-    """``$TCP_MUSCLE_CACHE`` or ``$XDG_CACHE_HOME/tcp-muscle`` (``~/.cache/tcp-muscle``)."""
-    env = os.environ.get("TCP_MUSCLE_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "tcp-muscle"
-
-
-def _build_source_digest() -> str:
-    """Digest of the FMU builder's and the model's sources: a changed builder is a new FMU."""
-    import tcp_muscle.fmu_build as fb
-    import tcp_muscle.model as mdl
-
-    h = hashlib.sha256()
-    for pkg in (fb, mdl):
-        root = Path(pkg.__file__).parent
-        for f in sorted(root.rglob("*")):
-            if f.is_file() and f.suffix in (".py", ".c", ".h", ".patch", ".txt", ".json"):
-                h.update(str(f.relative_to(root)).encode())
-                h.update(f.read_bytes())
-    return h.hexdigest()
-
-
-def cached_fmu(p: Params, causality: str = "isotonic", cache_dir: Path | None = None) -> Path:
-    """The FMU of ``p`` built by ``tcp_muscle.fmu_build.build.build_fmu``, reused when cached.
-
-    The cache key hashes the parameters, the causality and the builder and model sources.
-    """
-    from tcp_muscle.fmu_build.build import build_fmu
-
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    key = hashlib.sha256((p.to_json() + causality + _build_source_digest()).encode())
-    target = cache / "fmu" / f"tcp_muscle_{causality}_{key.hexdigest()[:20]}.fmu"
-    if target.is_file():
-        return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        built = Path(build_fmu(Path(tmp) / target.name, params=p, causality=causality))
-        os.replace(built, target)  # atomic: concurrent builders leave one complete file
-    return target
 
 
 # ---------------------------------------------------------------------------------------------

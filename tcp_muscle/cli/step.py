@@ -7,11 +7,11 @@ import json
 import math
 from pathlib import Path
 
+from .common import params_from
+
 
 def _cmd_step(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
-
-    from .step import run_step_experiment
+    from tcp_muscle.experiments.step import run_step_experiment
 
     # cheap argument checks first, before any FMU is built
     for w in args.power:
@@ -25,7 +25,7 @@ def _cmd_step(args: argparse.Namespace) -> int:
             raise ValueError(f"{flag} {v!r}: must be a positive number of seconds")
     if args.fmu and not Path(args.fmu).is_file():
         raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
-    p = _params_from(args)
+    p = params_from(args)
     source = f"file {args.params}" if args.params else f"preset {args.preset}"
     summary = run_step_experiment(
         args.power, args.load, Path(args.out), p, heat_duration=args.duration,

@@ -8,6 +8,8 @@ import json
 import math
 from pathlib import Path
 
+from .common import params_from
+
 
 def _load_step(text: str) -> tuple[float, float]:
     try:
@@ -22,9 +24,7 @@ def _load_step(text: str) -> tuple[float, float]:
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
-
-    from .loop import run_tracking
+    from tcp_muscle.experiments.loop import run_tracking
 
     for flag, v in (("--duration", args.duration), ("--dt", args.dt)):
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -35,7 +35,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
         raise FileNotFoundError(f"--reference {args.reference!r}: no such file")
     if args.fmu and not Path(args.fmu).is_file():
         raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
-    p = _params_from(args)
+    p = params_from(args)
     summary = run_tracking(
         args.controller, args.scenario, args.reference, Path(args.out),
         duration=args.duration, load=args.load,
@@ -53,7 +53,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
 
 def register(sub, common) -> None:
     """Add the ``track`` subcommand to the ``tcp-muscle`` parser."""
-    from .scenarios import SCENARIOS
+    from tcp_muscle.experiments.scenarios import SCENARIOS
 
     sp = sub.add_parser("track", help="closed-loop tracking of a contraction reference "
                         "(MPC or PID) against the FMU (CSV, PNG, summary.json)")

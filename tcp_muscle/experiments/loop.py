@@ -21,11 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from tcp_muscle.model import Params, coil_equilibrium, presets, thermal
+from tcp_muscle.controllers.prediction import prediction
+from tcp_muscle.model import Params, presets
+from tcp_muscle.runtime.library_plant import LibraryPlant
 
-from .prediction import prediction
 from .scenarios import Reference, Scenario, reference_from_csv, scenario
 
 DEFAULT_T_MAX = 393.15
@@ -34,76 +34,10 @@ STEP_THRESHOLD = 0.005      # a reference jump larger than this between samples 
 
 
 # ------------------------------------------------------------------------------ plants
-class LibraryPlant:
-    """Stand-in for :class:`~tcp_muscle.controllers.plant.FMUPlant` with the same interface,
-    integrating the library model directly: ``solve_ivp`` of :func:`thermal.thermal_rhs` over
-    each sample, then :func:`coil_equilibrium` (warm-started) at the new temperature."""
-
-    def __init__(self, params: Params | None = None, start: dict | None = None,
-                 outputs: Sequence[str] = ("length", "contraction", "T"),
-                 noise: dict | None = None, seed: int = 0):
-        self.p = params or presets.paper_3x3()
-        st = {"T": 298.15, "T_amb": 298.15, "F_load": 0.981, "P_heat": 0.0, **(start or {})}
-        self.T = float(st["T"])
-        self._held = {"P_heat": float(st["P_heat"]), "F_load": float(st["F_load"]),
-                      "T_amb": float(st["T_amb"])}
-        self.outputs = tuple(outputs)
-        self.noise = dict(noise or {})
-        self._rng = np.random.default_rng(seed)
-        self.time = 0.0
-        self._state = None
-        self._solve()
-
-    input_names = ("P_heat", "F_load", "T_amb")
-
-    def _solve(self):
-        self._state = coil_equilibrium(self.p, self.T, self._held["F_load"],
-                                       guess=self._state)
-
-    def set_inputs(self, **values):
-        for k, v in values.items():
-            if k not in self._held:
-                raise ValueError(f"unknown input {k!r}; inputs are {list(self._held)}")
-            if not math.isfinite(float(v)):
-                raise ValueError(f"{k} = {v!r} must be a finite number")
-        load_changed = "F_load" in values and float(values["F_load"]) != self._held["F_load"]
-        for k, v in values.items():
-            self._held[k] = float(v)
-        if load_changed:
-            self._solve()          # the length responds to the load at once, as in the FMU
-
-    def _values(self):
-        s = self._state
-        return {"length": s.length, "contraction": s.contraction, "T": self.T}
-
-    def read(self, *names):
-        v = self._values()
-        return {n: float(v[n]) for n in names}
-
-    def measure(self):
-        v = self._values()
-        out = {"time": self.time}
-        for n in self.outputs:
-            out[n] = float(v[n]) + float(self.noise.get(n, 0.0)) * self._rng.standard_normal()
-        return out
-
-    def step(self, dt: float):
-        P, Ta = self._held["P_heat"], self._held["T_amb"]
-        sol = solve_ivp(lambda t, T: thermal.thermal_rhs(self.p, T, P, Ta), (0.0, dt),
-                        [self.T], rtol=1e-10, atol=1e-10)
-        self.T = float(sol.y[0, -1])
-        self.time += dt
-        self._solve()
-        return self.measure()
-
-    def close(self):
-        pass
-
-
 def fmu_for(params: Params, cache_dir: Path | None = None) -> Path:
     """The isotonic FMU of ``params`` (built once, then reused from the shared FMU cache of
-    :func:`tcp_muscle.controllers.step.cached_fmu`)."""
-    from .step import cached_fmu
+    :func:`tcp_muscle.runtime.cache.cached_fmu`)."""
+    from tcp_muscle.runtime.cache import cached_fmu
 
     return cached_fmu(params, "isotonic", cache_dir)
 
@@ -116,7 +50,7 @@ def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,
         return LibraryPlant(params, start, noise=noise, seed=seed)
     if kind != "fmu":
         raise ValueError(f"plant = {kind!r} is unknown; allowed: fmu, library")
-    from .plant import FMUPlant
+    from tcp_muscle.runtime.plant import FMUPlant
 
     path = fmu_path or fmu_for(params)
     return FMUPlant(path, start={**start, "P_heat": 0.0}, noise=noise, seed=seed,
@@ -133,8 +67,8 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
     if P_max is None:
         P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
     if name == "mpc":
-        from .estimator import EKF
-        from .mpc import MPC, MPCController
+        from tcp_muscle.controllers.estimator import EKF
+        from tcp_muscle.controllers.mpc import MPC, MPCController
 
         mpc = MPC(params, dt=dt, T_max=T_max, P_max=P_max, T_amb=T_amb, solver=solver,
                   **mpc_kw)
@@ -143,7 +77,7 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                   sigma_length=max(noise_length, 1e-7))
         return MPCController(mpc, ekf)
     if name == "pid":
-        from .pid import make_pid_controller
+        from tcp_muscle.controllers.pid import make_pid_controller
 
         return make_pid_controller(params, dt, P_max, T_max, T_amb, use_temperature)
     raise ValueError(f"controller = {name!r} is unknown; allowed: mpc, pid")
@@ -379,7 +313,7 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
     ``reference`` (a CSV path or a :class:`Reference`) overrides ``scenario_name``; ``load``
     [N] is the initial hanging load (the controllers are told it), ``load_steps`` the
     unannounced changes ``[(time, load), ...]`` (default: the scenario's). ``plant`` is
-    ``"fmu"`` (the FMU through :class:`~tcp_muscle.controllers.plant.FMUPlant`) or
+    ``"fmu"`` (the FMU through :class:`~tcp_muscle.runtime.plant.FMUPlant`) or
     ``"library"`` (:class:`LibraryPlant`). ``T0`` is the plant's initial temperature
     (default ambient), ``T0_guess`` the estimator's.
 
@@ -423,7 +357,7 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
     summary.update({"scenario": sc.name, "plant": plant, "load_N": sc.load,
                     "load_steps": [list(x) for x in sc.load_steps]})
     if bound:
-        from .bound import tracking_bound
+        from tcp_muscle.controllers.bound import tracking_bound
 
         try:
             b = tracking_bound(p, sc.reference, sc.duration, dt, sc.load, sc.load_steps,

@@ -7,7 +7,6 @@ Writes ``DIR/summary.md`` with the plots inline, the key numbers and where each 
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -64,7 +63,7 @@ def build_and_validate(p, out: Path) -> dict:
 
 
 def step_stage(p, out: Path, fmu: Path, quick: bool) -> dict:
-    from tcp_muscle.controllers.step import run_step_experiment
+    from tcp_muscle.experiments.step import run_step_experiment
 
     d = out / "step"
     s = run_step_experiment([1.0, 3.0], 0.981, d, p, heat_duration=30.0 if quick else 60.0,
@@ -73,7 +72,7 @@ def step_stage(p, out: Path, fmu: Path, quick: bool) -> dict:
 
 
 def track_stage(p, out: Path, fmu: Path, controller: str, quick: bool) -> dict:
-    from tcp_muscle.controllers.loop import run_tracking
+    from tcp_muscle.experiments.loop import run_tracking
 
     d = out / f"track_{controller}"
     s = run_tracking(controller, "standard", out_dir=d, params=p, fmu_path=fmu,
@@ -183,18 +182,3 @@ def summary_markdown(s: dict) -> str:
     lines += [f"| total | {s['total_seconds']} |", ""]
     return "\n".join(lines)
 
-
-def _cmd(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
-
-    s = run_demo(Path(args.out), _params_from(args), quick=args.quick)
-    print(f"demo finished in {s['total_seconds']} s; summary: {Path(args.out) / 'summary.md'}")
-    return 0
-
-
-def register(sub, common) -> None:
-    sp = sub.add_parser("demo", help="the main job: FMU, step response, MPC and PID tracking")
-    common(sp)
-    sp.add_argument("--out", default="results", help="output folder (default: results)")
-    sp.add_argument("--quick", action="store_true", help="shortened scenario (tests)")
-    sp.set_defaults(func=_cmd)

@@ -1,36 +1,19 @@
-"""``tcp-muscle bench``: every performance figure of the project in one table.
+"""Every performance figure of the project in one table (run by ``tcp-muscle bench``).
 
-Each benchmark module in ``benchmarks/`` exposes ``run(quick: bool = False) -> list[dict]``
+Each benchmark module of this package exposes ``run(quick: bool = False) -> list[dict]``
 with rows ``name, value, unit, target, baseline, baseline_value, ratio`` measured in one run.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import json
+import importlib
 import platform
-from pathlib import Path
 
 BENCHMARKS = ("bench_model", "bench_fmu", "bench_mpc")
 
 
-def _bench_dir() -> Path:
-    here = Path(__file__).resolve().parents[1] / "benchmarks"
-    if not here.is_dir():
-        raise FileNotFoundError(f"benchmarks folder not found at {here}: run from a source "
-                                "checkout (pip install -e .)")
-    return here
-
-
 def _load(name: str):
-    path = _bench_dir() / f"{name}.py"
-    if not path.exists():
-        return None
-    spec = importlib.util.spec_from_file_location(f"tcp_muscle_benchmarks.{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module(f"tcp_muscle.benchmarks.{name}")
 
 
 def machine() -> dict:
@@ -138,19 +121,3 @@ def format_table(rows: list[dict]) -> str:
                      f"{(f'{ratio:7.3g}' if ratio is not None else ''):>7s}")
     return "\n".join(lines)
 
-
-def _cmd(args: argparse.Namespace) -> int:
-    rows = run_all(quick=args.quick, progress=not args.json)
-    if args.json:
-        print(json.dumps(dict(machine=machine(), rows=rows), indent=2, default=float))
-    else:
-        print(format_table(rows))
-    return 0
-
-
-def register(sub, common) -> None:
-    sp = sub.add_parser("bench", help="print every performance figure with its in-run baseline")
-    sp.add_argument("--json", action="store_true", help="machine-readable output")
-    sp.add_argument("--quick", action="store_true",
-                    help="fewer repetitions and the first 100 s of the MPC scenario")
-    sp.set_defaults(func=_cmd)

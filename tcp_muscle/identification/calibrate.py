@@ -42,10 +42,10 @@ from functools import lru_cache
 import numpy as np
 from scipy.optimize import least_squares
 
-from . import presets
-from .coil import T_MAX, T_MIN, coil_equilibrium
-from .errors import TCPModelError
-from .parameters import Params, rope_envelope_radius
+from tcp_muscle.model import presets
+from tcp_muscle.model.coil import T_MAX, T_MIN, coil_equilibrium
+from tcp_muscle.model.errors import TCPModelError
+from tcp_muscle.model.parameters import Params, rope_envelope_radius
 
 DEG = math.pi / 180.0
 DEFAULT_FIT = ("coil_radius", "thermal_torsion_efficiency")

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tcp_muscle.controllers.schedule import load_at
+
 
 @dataclass
 class Reference:
@@ -42,11 +44,7 @@ class Scenario:
     description: str = ""
 
     def load_at(self, t: float) -> float:
-        F = self.load
-        for ts, Fs in sorted(self.load_steps):
-            if t >= ts - 1e-9:
-                F = Fs
-        return F
+        return load_at(t, self.load, self.load_steps)
 
 
 def piecewise(segments: Sequence[tuple[float, object]], name: str = "piecewise") -> Reference:

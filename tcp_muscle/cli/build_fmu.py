@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .common import params_from
+
 
 def _cmd_build_fmu(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
+    from tcp_muscle.fmu_build.build import IDENTIFIERS, build_fmu, uses_native_binary
 
-    from .build import IDENTIFIERS, build_fmu, uses_native_binary
-
-    p = _params_from(args)
+    p = params_from(args)
     out = Path(args.out or f"{IDENTIFIERS[args.causality]}.fmu")
     path = build_fmu(out, p, args.causality)
     binary = ("patched crash-safe binary" if uses_native_binary()

@@ -1,0 +1,55 @@
+"""The ``tcp-muscle`` command line. Bad arguments give a one-line error and exit code 2.
+
+Each subcommand is one module of :mod:`tcp_muscle.cli` with a ``register(sub, common)``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import (
+    bench,
+    build_fmu,
+    calibrate,
+    demo,
+    equilibrium,
+    params,
+    reproduce,
+    step,
+    track,
+)
+
+#: the subcommands, in the order of ``tcp-muscle --help``
+COMMANDS = (equilibrium, params, build_fmu, step, track, demo, bench, reproduce, calibrate)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="tcp-muscle", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--preset", default="paper_3x3",
+                        help="parameter preset: paper_3x3, fem_single_fiber, monofilament")
+        sp.add_argument("--params", help="parameter JSON file (overrides --preset)")
+
+    for command in COMMANDS:
+        command.register(sub, common)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError, OSError) as e:
+        print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # model failures (TCPModelError) and others: one line, no traceback
+        from tcp_muscle.model import TCPModelError
+
+        if isinstance(e, TCPModelError):
+            print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
+            return 2
+        raise
+

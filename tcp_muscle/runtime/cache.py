@@ -1,0 +1,54 @@
+"""The FMU build cache: one FMU per parameter set, causality and builder source, built once with
+:func:`tcp_muscle.fmu_build.build.build_fmu` and reused."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+from tcp_muscle.model import Params
+
+
+def default_cache_dir() -> Path:
+    """``$TCP_MUSCLE_CACHE`` or ``$XDG_CACHE_HOME/tcp-muscle`` (``~/.cache/tcp-muscle``)."""
+    env = os.environ.get("TCP_MUSCLE_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "tcp-muscle"
+
+
+def _build_source_digest() -> str:
+    """Digest of the FMU builder's and the model's sources: a changed builder is a new FMU."""
+    import tcp_muscle.fmu_build as fb
+    import tcp_muscle.model as mdl
+
+    h = hashlib.sha256()
+    for pkg in (fb, mdl):
+        root = Path(pkg.__file__).parent
+        for f in sorted(root.rglob("*")):
+            if f.is_file() and f.suffix in (".py", ".c", ".h", ".patch", ".txt", ".json"):
+                h.update(str(f.relative_to(root)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def cached_fmu(p: Params, causality: str = "isotonic", cache_dir: Path | None = None) -> Path:
+    """The FMU of ``p`` built by ``tcp_muscle.fmu_build.build.build_fmu``, reused when cached.
+
+    The cache key hashes the parameters, the causality and the builder and model sources.
+    """
+    from tcp_muscle.fmu_build.build import build_fmu
+
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    key = hashlib.sha256((p.to_json() + causality + _build_source_digest()).encode())
+    target = cache / "fmu" / f"tcp_muscle_{causality}_{key.hexdigest()[:20]}.fmu"
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        built = Path(build_fmu(Path(tmp) / target.name, params=p, causality=causality))
+        os.replace(built, target)  # atomic: concurrent builders leave one complete file
+    return target
