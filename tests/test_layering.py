@@ -137,8 +137,9 @@ def test_no_private_names_across_modules():
     bad = []
     for m, path in MODULES.items():
         tree = ast.parse(path.read_text())
+        found = imports(m, path)
         aliases = {}  # local name -> project module, for attribute access
-        for target, what, _, line in imports(m, path):
+        for target, what, _, line in found:
             if what is not None and _private(what) and target != m:
                 bad.append(f"{path.relative_to(ROOT)}:{line}: imports {target}.{what}")
             if any(_private(p) for p in target.split(".")):
@@ -151,7 +152,7 @@ def test_no_private_names_across_modules():
                         aliases[a.asname] = a.name
             elif isinstance(node, ast.ImportFrom):
                 for a in node.names:
-                    for target, _, _, _ in imports(m, path):
+                    for target, _, _, _ in found:
                         if target.endswith("." + a.name) and target in MODULES:
                             aliases[a.asname or a.name] = target
         for node in ast.walk(tree):
