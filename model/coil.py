@@ -257,7 +257,7 @@ def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x, res
     eps, th, R = x
     msg = (f"coil equilibrium did not converge at temperature = {T:.6g} K, load = {F:.6g} N: "
            f"scaled residual {res:.3g} > {RESIDUAL_GUARANTEE:g}")
-    if th > 0.45 * math.pi or abs(eps) > c.strain_limit:
+    if th > 0.45 * math.pi or abs(eps) > c.strain_limit:   # no state: no length to report
         raise OverloadError(msg + "; the coil is pulled straight (load beyond capacity)",
                             T, F, res)
     raise ConvergenceError(msg, T, F, res)
@@ -274,42 +274,51 @@ def _check_thermal(c: SectionConstants, T: float) -> None:
                          "closer to T_ref or smaller expansion coefficients")
 
 
-def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
-                 strain: bool = True, length: float | None = None):
-    """Strain-limit and contact checks; an isometric solve passes its prescribed ``length``,
-    which the errors then carry as ``load`` (see :class:`errors.TCPModelError`)."""
+def _surface_strain(c: SectionConstants, T, x, xp=math):
+    """Largest rope surface strain [1]: axial-plus-bending and torsional (closure 14)."""
     eps, th, R = x
     eth, tth, e2 = rope_thermal_strains(c, T)
-    s, co = math.sin(th), math.cos(th)
-    dk = co * co / R - c.kap0
-    dt = s * co / R - c.tau0
+    s, co = xp.sin(th), xp.cos(th)
     em = eps - eth
-    b = dk + c.kap0 * (e2 - c.nu * em)
-    surface = max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * dt - tth))
-    what = f"temperature = {T:.6g} K, load = {F:.6g} N"
-    if length is not None:
+    b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
+    if xp is math:
+        return max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth))
+    return xp.maximum(xp.abs(em) + c.a * xp.abs(b),
+                      c.a * xp.abs(c.c3 * (s * co / R - c.tau0) - tth))
+
+
+def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
+                 strain: bool = True, length: float | None = None):
+    """Physical checks of a converged state: the coil pulled straight, the strain limit, coil
+    contact. An isometric solve passes its prescribed ``length``; ``F`` is then the force."""
+    eps, th, R = x
+    L = _length(c, x) if length is None else length
+    if length is None:
+        what = f"temperature = {T:.6g} K, load = {F:.6g} N"
+    else:
         what = f"temperature = {T:.6g} K, length = {length:.6g} m (force {F:.6g} N)"
-        F = length
+    info = (T, F, res, mode, L)
+    if length is None and L >= c.length_rope:
+        raise OverloadError(f"{what}: the coil is pulled straight (length {L:.6g} m reaches the "
+                            f"rope length {c.length_rope:.6g} m, rope strain {eps:.3g}); the "
+                            "muscle cannot carry this load", *info)
+    if R <= c.a:
+        raise OverloadError(f"{what}: the coil is pulled straight (coil radius {R:.4g} m is not "
+                            f"above the rope radius {c.a:.4g} m: the rope would cross the coil "
+                            "axis); the muscle cannot carry this load", *info)
+    surface = _surface_strain(c, T, x)
     if strain and surface > c.strain_limit:
         raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
-                            f"{c.strain_limit:g}; the muscle cannot carry this load", T, F, res,
-                            mode)
+                            f"{c.strain_limit:g}; the muscle cannot carry this load", *info)
     if math.tan(th) * math.pi * R < c.a:
         raise CoilContactError(f"{what}: adjacent coil turns touch (coil angle "
                                f"{math.degrees(th):.4g} deg < contact angle "
-                               f"{math.degrees(math.atan(c.a / (math.pi * R))):.4g} deg)",
-                               T, F, res, mode)
+                               f"{math.degrees(math.atan(c.a / (math.pi * R))):.4g} deg)", *info)
 
 
 def surface_strain(p: Params, state: CoilState) -> float:
     """Largest rope surface strain of an equilibrium [1] (compared with ``strain_limit``)."""
-    c = section_constants(p)
-    eth, tth, e2 = rope_thermal_strains(c, state.temperature)
-    eps, th, R = state.x
-    s, co = math.sin(th), math.cos(th)
-    em = eps - eth
-    b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
-    return max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth))
+    return _surface_strain(section_constants(p), state.temperature, state.x)
 
 
 def _length(c: SectionConstants, x) -> float:
@@ -341,9 +350,9 @@ def _stable_stiffness(c: SectionConstants, x, ev, T: float, F: float, res: float
             f"length = {length:.6g} m (force {F:.6g} N)"
         raise ConvergenceError(f"temperature = {T:.6g} K, {what}: the solve did not converge "
                                "to a stable equilibrium (tangent stiffness dF/dL = "
-                               f"{k:.4g} N/m)", T,
-                               F if length is None else length, res,
-                               "isotonic" if length is None else "isometric")
+                               f"{k:.4g} N/m)", T, F, res,
+                               "isotonic" if length is None else "isometric",
+                               _length(c, x) if length is None else length)
     return k
 
 
@@ -440,9 +449,9 @@ def coil_isometric(p: Params, temperature: float, length: float,
     c = section_constants(p)
     _check_thermal(c, T)
     if Ls >= c.length_rope:
-        raise OverloadError(f"length = {Ls:.6g} m is not below the rope length "
-                            f"{c.length_rope:.6g} m: the coil cannot be stretched straight",
-                            T, Ls, mode="isometric")
+        raise OverloadError(f"temperature = {T:.6g} K, length = {Ls:.6g} m: the length is not "
+                            f"below the rope length {c.length_rope:.6g} m; the coil cannot be "
+                            "stretched straight", T, math.nan, mode="isometric", length=Ls)
     eth, tth, e2 = rope_thermal_strains(c, T)
     if guess is not None:
         eps, th, R, F = guess.rope_strain, guess.coil_angle, guess.coil_radius, guess.load
@@ -469,8 +478,9 @@ def coil_isometric(p: Params, temperature: float, length: float,
                          float(R - lam * dx[2]), float(F - lam * dx[3]))
     if not res <= RESIDUAL_GUARANTEE:
         raise ConvergenceError(f"isometric coil equilibrium did not converge at temperature = "
-                               f"{T:.6g} K, length = {Ls:.6g} m: residual {res:.3g}", T, Ls,
-                               res, mode="isometric")
+                               f"{T:.6g} K, length = {Ls:.6g} m: residual {res:.3g}", T,
+                               F if math.isfinite(F) else math.nan, res, mode="isometric",
+                               length=Ls)
     x = (eps, th, R)
     _check_state(c, T, F, x, res, mode="isometric", strain=check_strain, length=Ls)
     ev = _residual_full(c, eps, th, R, F, eth, tth, e2)
@@ -541,19 +551,15 @@ def coil_equilibrium_batch(p: Params, temperature, load, iterations: int = 5,
     for i in np.flatnonzero(bad):
         s = coil_equilibrium(p, float(T[i]), float(F[i]))
         out[:, i] = (s.rope_strain, s.coil_angle, s.coil_radius, s.residual)
-    # physical checks on the converged points (contact, strain limit) as in the scalar path
-    eth, tth, e2 = rope_thermal_strains(c, T)
-    eps, th, R = out[0], out[1], out[2]
-    s_, co = np.sin(th), np.cos(th)
-    em = eps - eth
-    b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
-    surface = np.maximum(np.abs(em) + c.a * np.abs(b),
-                         c.a * np.abs(c.c3 * (s_ * co / R - c.tau0) - tth))
-    viol = (surface > c.strain_limit) | (np.tan(th) * np.pi * R < c.a)
+    # physical checks on the converged points, as in the scalar path (which raises the error)
+    x = (out[0], out[1], out[2])
+    eps, th, R = x
+    L = c.length_rope * (1.0 + eps) * np.sin(th)
+    viol = ((L >= c.length_rope) | (R <= c.a) | (_surface_strain(c, T, x, xp=np) > c.strain_limit)
+            | (np.tan(th) * np.pi * R < c.a))
     if np.any(viol):
         i = int(np.flatnonzero(viol)[0])
         coil_equilibrium(p, float(T[i]), float(F[i]))   # raises the specific error
-    L = c.length_rope * (1.0 + eps) * s_
     return CoilBatch(T.reshape(shape), F.reshape(shape), L.reshape(shape),
                      ((c.L0 - L) / c.L0).reshape(shape), th.reshape(shape), R.reshape(shape),
                      eps.reshape(shape), out[3].reshape(shape))

@@ -6,12 +6,13 @@ source), over temperature in [233.15, 453.15] K and load >= 0, every public call
 finite, physically ordered outputs or raises the library's documented error naming the cause:
 ``ValueError`` (construction, bad inputs) or ``OverloadError`` / ``CoilContactError`` /
 ``ConvergenceError`` with finite ``temperature`` and ``load``. Never a NaN, a hang (each call is
-bounded by ``signal.setitimer``), a NumPy floating-point warning (``np.errstate(all='raise')``)
-or an unrelated exception.
+bounded by a count of residual evaluations), a NumPy floating-point warning
+(``np.errstate(all='raise')``) or an unrelated exception.
 
-Regions where the library is known to break the contract are excluded here with an explicit
-``assume`` naming the bug, and the failing properties live in ``tests/pending_properties.py``
-(not collected) until the model is fixed:
+Examples that once failed are pinned with ``@example`` so that what each property checks does
+not depend on the hypothesis version. Regions where the library is known to break the contract
+are excluded here with an explicit ``assume`` naming the bug (regression tests for them live in
+``tests/test_known_bugs.py``):
 
 * KB1: ``actuation_metrics`` with a load so small that its elongation at ``T_cold`` rounds to
   zero (below ~1e-12 N for the presets) divides by zero (Eq. 62).
@@ -50,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from tcp_muscle.model import (
@@ -142,7 +143,7 @@ def solve(p: Params, T: float, F: float, guess=None):
         check_value_error(e, "temperature", "load")
         return None
     except ZeroDivisionError as e:
-        assume(not _known_bug_kb3(e))     # KB3, see tests/pending_properties.py
+        assume(not _known_bug_kb3(e))     # KB3
         raise
     check_state(p, s, T, load=F)
     return s
@@ -388,9 +389,19 @@ def test_rope_response_finite_or_value_error(p, eps, gam, vec):
 # ---------------------------------------------------------------------------------------------
 
 
+#: A coil pulled longer than its rope under 1 N at T_ref: once returned as an equilibrium,
+#: which the blocked-force solve then refused with an error that named no temperature.
+PULLED_STRAIGHT = Params(**dict(
+    n_bundles=3, m_filaments=3, filament_radius=1.4999999999999999e-05,
+    coil_radius=0.00013928203230275507,
+    coil_angle=0.8643137585415277, nu12=0.0, nu23=0.0, T_ref=274.0,
+    thermal_torsion_efficiency=0.0, strain_limit=0.25))
+
+
 @settings(max_examples=150, **SETTINGS)
 @given(p=any_params(), T_hot=temperatures, T_cold=st.one_of(st.none(), temperatures),
        F=st.floats(1e-6, 1e6))
+@example(p=PULLED_STRAIGHT, T_hot=234.0, T_cold=None, F=1.0)
 def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
     """Loads >= 1e-6 N (KB1 excludes smaller ones): every metric finite, blocked force state
     consistent, or the documented error of one of its solves."""
@@ -399,9 +410,12 @@ def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
     except MODEL_ERRORS as e:
         T0 = p.T_ref if T_cold is None else T_cold
         assert e.temperature in (T0, T_hot)
-        assert math.isfinite(e.temperature) and math.isfinite(e.load)
         msg = str(e).lower()
         assert "temperature" in msg
+        if e.mode == "isometric":          # the blocked-force solve at the cold length
+            assert math.isfinite(e.length) and e.length > 0.0 and "length" in msg
+        else:
+            assert e.load == F and "load" in msg
         return
     except ValueError as e:
         assert not isinstance(e, np.linalg.LinAlgError), repr(e)

@@ -77,17 +77,22 @@ def test_isometric_at_rope_length_is_overload_naming_the_length():
     Ls = section_constants(p).length_rope
     with pytest.raises(OverloadError, match="length") as exc:
         coil_isometric(p, 234.0, Ls)
-    assert exc.value.load == Ls and exc.value.mode == "isometric"
+    assert exc.value.length == Ls and exc.value.mode == "isometric"
+    assert math.isnan(exc.value.load)        # refused before any force was solved
+    assert "temperature = 234 K" in str(exc.value)
 
 
-def test_isometric_strain_error_carries_the_force_not_the_length():
-    """KB6 (documented deviation): coil_isometric's strain-limit error puts the solved force in
-    ``load`` (errors.py promises the prescribed length)."""
+def test_isometric_strain_error_carries_the_force_and_the_length():
+    """An isometric error carries the solved force in ``load`` [N] and the prescribed length in
+    ``length`` [m]."""
     p = Params(**dict(SMALL, thermal_torsion_efficiency=0.0, strain_limit=0.0625))
     Ls = 0.5 * section_constants(p).length_rope
     with pytest.raises((OverloadError, CoilContactError)) as exc:
         coil_isometric(p, 234.0, Ls)
     assert exc.value.mode == "isometric" and math.isfinite(exc.value.load)
+    # held below its free length, the coil is pushed: the force is negative (compression)
+    assert coil_equilibrium(p, 234.0, 0.0).length > Ls
+    assert exc.value.length == Ls and exc.value.load < 0.0
 
 
 def test_homochiral_coil_with_heterochiral_bundles_extends():
@@ -108,3 +113,44 @@ def test_homochiral_lengthens_on_heating_at_the_cold_end(name):
     p = presets.PRESETS[name]()
     s = coil_equilibrium(p, 233.15, 1.0)
     assert coil_sensitivity(p, s)[0] > 0.0
+
+
+#: Found by the property suite: a small coil (R_c = 1.39e-4 m) that 1 N pulls longer than its
+#: rope. coil_equilibrium once returned that state (7.5 % rope strain) as an equilibrium.
+PULLED_STRAIGHT = dict(SMALL, filament_radius=1.4999999999999999e-05,
+                       coil_radius=0.00013928203230275507, thermal_torsion_efficiency=0.0)
+
+
+def test_isotonic_state_longer_than_the_rope_is_an_overload():
+    p = Params(**PULLED_STRAIGHT)
+    l_rope = section_constants(p).length_rope
+    with pytest.raises(OverloadError) as exc:
+        coil_equilibrium(p, 274.0, 1.0)
+    e = exc.value
+    assert (e.temperature, e.load, e.mode) == (274.0, 1.0, "isotonic")
+    assert e.length >= l_rope                      # the state it refused
+    msg = str(e)
+    assert "temperature = 274 K" in msg and "load = 1 N" in msg and "length" in msg
+    assert "straight" in msg
+
+
+def test_actuation_metrics_of_a_pulled_straight_coil_names_the_cold_state():
+    """The metrics' first solve (T_ref, 1 N) fails: the error is that one, not the isometric
+    blocked-force solve refusing a length it was handed."""
+    from tcp_muscle.model import actuation_metrics
+
+    p = Params(**PULLED_STRAIGHT)
+    with pytest.raises(OverloadError) as exc:
+        actuation_metrics(p, 234.0, 1.0)
+    assert exc.value.mode == "isotonic" and exc.value.temperature == p.T_ref
+    assert exc.value.load == 1.0 and "temperature" in str(exc.value)
+
+
+def test_lighter_loads_on_the_same_coil_stay_coils():
+    """Below the load that pulls it straight the coil is shorter than its rope, and its length
+    rises with the load (positive stiffness) up to there."""
+    p = Params(**PULLED_STRAIGHT)
+    c = section_constants(p)
+    lengths = [coil_equilibrium(p, 274.0, F).length for F in (0.01, 0.05, 0.1, 0.2, 0.3)]
+    assert all(L < c.length_rope for L in lengths)
+    assert all(b > a for a, b in zip(lengths, lengths[1:], strict=False))
