@@ -1,10 +1,11 @@
 """Closed-loop tracking runtime: plant (FMU or library stand-in), controller, metrics, outputs.
 
-The split follows do-mpc's: *model* (:mod:`.prediction`), *controller* (:mod:`.mpc`,
-:mod:`.pid`), *estimator* (:mod:`.estimator`), *simulator* (the plant). The controller sees
-only the measurement dict returned by ``plant.step`` (``length`` with noise, and ``T`` if it is
-allowed to use it); the hanging load's changes are applied to the plant and never told to the
-controller.
+The split follows do-mpc's: *model* (:mod:`tcp_muscle.controllers.prediction`), *controller*
+(:mod:`tcp_muscle.controllers.mpc`, :mod:`tcp_muscle.controllers.pid`), *estimator*
+(:mod:`tcp_muscle.controllers.estimator`), *simulator* (the plant, :mod:`tcp_muscle.runtime`).
+The controller sees only the measurement dict returned by ``plant.step`` (``length`` with
+noise, and ``T`` if it is allowed to use it); the hanging load's changes are applied to the
+plant and never told to the controller.
 
 Sampling: at t_k the controller gets the measurement y(t_k) and returns P_k, held on
 [t_k, t_k + dt) (sample-and-hold). Metrics use the plant's noise-free values at the samples.
