@@ -19,6 +19,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 TRIVIAL = '''
 import json
@@ -168,15 +169,15 @@ def run(repeats: int = 3) -> list[dict]:
     from tcp_muscle.fmu_build.variables import variable_table
     from tcp_muscle.model import presets
 
-    with tempfile.TemporaryDirectory(prefix="tcpm_bench_") as td:
-        td = Path(td)
+    with tempfile.TemporaryDirectory(prefix="tcpm_bench_") as tmp:
+        td = Path(tmp)
         ours = build_fmu(td / "TCPMuscle.fmu")
         table = variable_table(presets.paper_3x3())
         trivial = _build_trivial(td, table)
         calls = {"trivial": _per_call(trivial), "tcp-muscle": _per_call(ours)}
-        rows = []
+        rows: list[dict[str, Any]] = []
         for scenario in ("heating", "idle"):
-            pair = []
+            pair: list[dict[str, Any]] = []
             for name, fmu in (("trivial", trivial), ("tcp-muscle", ours)):
                 _simulate(fmu, 1, scenario)                 # warm-up (imports, caches)
                 times = _simulate(fmu, repeats, scenario)

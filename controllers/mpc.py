@@ -45,6 +45,7 @@ import numpy as np
 
 from tcp_muscle.model import Params
 
+from .estimator import EKF
 from .prediction import Prediction, prediction
 from .settings import with_overrides
 
@@ -145,8 +146,8 @@ class MPC:
         self.out_w = np.diff(np.concatenate([[0.0], self.out_times]))
         self.node_times = np.cumsum(h)            # times of T_{j+1} relative to now
         self.move_times = np.concatenate([[0.0], self.node_times[:-1]])  # start of move j
-        self._plan = None
-        self._lam = {}
+        self._plan: np.ndarray | None = None
+        self._lam: dict[bool, np.ndarray | None] = {}
         with _quiet_stdout():
             self._build()
             # the first call creates qpOASES' memory (and prints its banner): do it here
@@ -296,6 +297,7 @@ class MPC:
     def solve(self, T0: float, F: float, ref: np.ndarray, P_prev: float,
               T_amb: float | None = None) -> MPCResult:
         s = self.s
+        assert s.P_max is not None        # set by __init__
         Tamb = s.T_amb if T_amb is None else float(T_amb)
         ref = np.asarray(ref, dtype=float).reshape(self.K)
         t0 = time.perf_counter()
@@ -405,7 +407,7 @@ class MPCController:
     """MPC + estimator as a loop controller: sees only the measurement dict."""
 
     mpc: MPC
-    estimator: object
+    estimator: EKF
     name: str = "mpc"
     solve_times: list = field(default_factory=list)
     last: MPCResult | None = None

@@ -49,7 +49,9 @@ class PIDTuning:
     rule: str = "SIMC"
 
 
-def plant_gains(params: Params, T_range=(298.15, 393.15), F_range=(0.981, 1.4715), n: int = 6):
+def plant_gains(params: Params, T_range: tuple[float, float] = (298.15, 393.15),
+                F_range: tuple[float, float] = (0.981, 1.4715), n: int = 6
+                ) -> tuple[np.ndarray, float]:
     """Gains K = dc/dT / G_th [1/W] of the linearised loop over a grid of T and F."""
     pr = prediction(params)
     T, F = ca.SX.sym("T"), ca.SX.sym("F")
@@ -90,7 +92,7 @@ def tune(params: Params, dt: float = 0.2, T_range=(298.15, 393.15), F_range=(0.9
     theta = dt / 2.0
     cands = [tau_c] if tau_c is not None else [theta * m for m in
                                                (1, 1.5, 2, 3, 4, 6, 8, 12, 16, 24, 32)]
-    best = None
+    best: PIDTuning | None = None
     for tc in cands:
         Kp = tau / (Kmax * (tc + theta))
         Ti = min(tau, 4.0 * (tc + theta))
@@ -101,6 +103,7 @@ def tune(params: Params, dt: float = 0.2, T_range=(298.15, 393.15), F_range=(0.9
         best = PIDTuning(Kp, Ti, 0.0, tc, Kmax, tau, theta, worst_gm, worst_pm)
         if worst_gm >= gm_min and worst_pm >= pm_min:
             break
+    assert best is not None           # the candidate list is never empty
     return best
 
 
@@ -153,6 +156,7 @@ class PID:
         if self.T_guard is not None and T is not None and math.isfinite(T):
             u = max(self.u_min, min(u, self.guard_hold + self.guard_gain * (self.T_guard - T)))
         if self.anti_windup:
+            assert self.Tt is not None    # set by __post_init__
             self._I += self.Kp * self.dt / self.Ti * e + self.dt / self.Tt * (u - v)
         else:
             self._I += self.Kp * self.dt / self.Ti * e
@@ -170,6 +174,7 @@ class PIDController:
     use_temperature: bool = False
     solve_times: list = field(default_factory=list)
     log: list = field(default_factory=list)
+    tuning: PIDTuning | None = None     # the tuning it was made with, when tuned
 
     def reset(self):
         self.pid.reset()
@@ -206,6 +211,4 @@ def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = N
               T_guard=T_lim if use_temperature else None,
               guard_hold=pr.power_for_temperature(T_lim, T_amb),
               guard_gain=pr.C / (2 * dt) / 5.0)
-    c = PIDController(pid, pr.L0, use_temperature=use_temperature)
-    c.tuning = tu
-    return c
+    return PIDController(pid, pr.L0, use_temperature=use_temperature, tuning=tu)

@@ -9,15 +9,14 @@
    ``tcp_muscle_fmu.json`` (parameters, start values, variable table) and ``requirements.txt``;
 2. runs ``python -m pythonfmu3 build -f script -d DIR --handle-state --serialize-state <files>``;
 3. patches ``modelDescription.xml`` (:mod:`.xml_post`);
-4. installs the crash-safe, libpython-linked binary from :mod:`tcp_muscle.fmu_build.native`
-   when that module exists;
+4. installs the crash-safe, libpython-linked binary of :mod:`tcp_muscle.fmu_build.native`;
 5. checks the result with ``fmpy.validation.validate_fmu``.
 """
 
 from __future__ import annotations
 
 import hashlib
-import importlib
+import inspect
 import json
 import shutil
 import subprocess
@@ -26,6 +25,7 @@ import tempfile
 from pathlib import Path
 
 import tcp_muscle
+import tcp_muscle.model
 from tcp_muscle.model import Params, presets
 
 from .variables import start_values as _start_values
@@ -36,23 +36,44 @@ HERE = Path(__file__).resolve().parent
 SLAVE = HERE / "slave.py"
 CONFIG_NAME = "tcp_muscle_fmu.json"
 IDENTIFIERS = {"isotonic": "TCPMuscle", "isometric": "TCPMuscleIsometric"}
+#: file endings of the builder's own inputs (sources, C code, patches, data)
+BUILDER_SUFFIXES = (".py", ".c", ".h", ".patch", ".txt", ".json")
 
 
 def _bundle_sources() -> dict[str, bytes]:
     """Relative path (inside the bundled package) -> bytes of the files to bundle."""
-    files = {"__init__.py": Path(tcp_muscle.__file__).read_bytes()}
-    model_dir = Path(importlib.import_module("tcp_muscle.model").__file__).resolve().parent
+    files = {"__init__.py": Path(inspect.getfile(tcp_muscle)).read_bytes()}
+    model_dir = Path(inspect.getfile(tcp_muscle.model)).resolve().parent
     for f in sorted(model_dir.glob("*.py")):
         files[f"model/{f.name}"] = f.read_bytes()
     return files
 
 
+def _digest(files: dict[str, bytes]) -> str:
+    """SHA-256 (hex) of named byte strings, in name order: the one hashing scheme of builds."""
+    h = hashlib.sha256()
+    for name in sorted(files):
+        data = files[name]
+        h.update(f"{name}\0{len(data)}\0".encode())
+        h.update(data)
+    return h.hexdigest()
+
+
 def content_hash() -> str:
     """Hash of the slave script and the bundled package: the suffix of their module names."""
-    h = hashlib.sha256(SLAVE.read_bytes())
-    for rel, data in _bundle_sources().items():
-        h.update(rel.encode() + b"\0" + data)
-    return h.hexdigest()[:12]
+    files = {f"package/{rel}": data for rel, data in _bundle_sources().items()}
+    files["slave.py"] = SLAVE.read_bytes()
+    return _digest(files)[:12]
+
+
+def source_digest() -> str:
+    """Hash of everything a build depends on besides its arguments: the bundled package and
+    every builder file (slave, patch, native sources). A changed builder is a new FMU."""
+    files = {f"package/{rel}": data for rel, data in _bundle_sources().items()}
+    for f in sorted(HERE.rglob("*")):
+        if f.is_file() and f.suffix in BUILDER_SUFFIXES and "__pycache__" not in f.parts:
+            files[f"fmu_build/{f.relative_to(HERE).as_posix()}"] = f.read_bytes()
+    return _digest(files)
 
 
 _REQ_PROBE = r"""
@@ -87,24 +108,15 @@ def _requirements(stage: Path, package: str) -> dict[str, str]:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def _native():
-    """The native-binary module of the other half of issue 4, or None while it does not exist."""
-    try:
-        return importlib.import_module("tcp_muscle.fmu_build.native")
-    except ModuleNotFoundError as e:
-        if e.name != "tcp_muscle.fmu_build.native":
-            raise
-        return None
-
-
 def build_fmu(out: Path, params: Params | None = None, causality: str = "isotonic",
               *, native: bool = True, validate: bool = True) -> Path:
     """Write the FMU to ``out`` and return its path.
 
     ``params`` sets the parameter start values (default :func:`presets.paper_3x3`);
     ``causality`` is ``"isotonic"`` (input ``F_load``) or ``"isometric"`` (input
-    ``length_set``, output ``force``). ``native=False`` keeps pythonfmu3's stock binary even
-    when :mod:`tcp_muscle.fmu_build.native` exists (for comparisons only: it is not crash-safe).
+    ``length_set``, output ``force``). ``native=False`` keeps pythonfmu3's stock binary instead
+    of the one of :mod:`tcp_muscle.fmu_build.native` (for comparisons only: it is not
+    crash-safe).
     """
     if causality not in IDENTIFIERS:
         raise ValueError(f"causality = {causality!r} is unknown; allowed: 'isotonic', "
@@ -164,9 +176,10 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
                                                            bundled_package=package)),
         }
         rewrite_fmu(built, table, annotations)
-        nat = _native() if native else None
-        if nat is not None:
-            nat.install_binary(built, identifier)
+        if native:
+            from .native import install_binary
+
+            install_binary(built, identifier)
         if validate:
             from fmpy.validation import validate_fmu
 
@@ -176,8 +189,3 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(built), str(out))
     return out
-
-
-def uses_native_binary() -> bool:
-    """True when :mod:`tcp_muscle.fmu_build.native` exists (builds install its binary)."""
-    return _native() is not None

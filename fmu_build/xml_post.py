@@ -55,15 +55,17 @@ def patch_model_description(xml_text: bytes, table: list[dict[str, Any]],
 
     # variables: check names and order, add min/max/nominal/displayUnit
     mv = root.find("ModelVariables")
+    if mv is None:
+        raise ValueError("the modelDescription has no ModelVariables")
     vr_of: dict[str, str] = {}
     for el in mv:
-        name = el.get("name")
+        name = el.get("name", "")
         if name not in rows:
             raise ValueError(f"variable {name!r} in the modelDescription is not in the table")
         r = rows[name]
         if el.tag != r["fmi_type"]:
             raise ValueError(f"variable {name!r}: type {el.tag} != {r['fmi_type']}")
-        vr_of[name] = el.get("valueReference")
+        vr_of[name] = el.get("valueReference", "")
         for key in ("min", "max", "nominal"):
             if r.get(key) is not None and el.tag in ("Float64", "Int32"):
                 el.set(key, _fmt(r[key]) if el.tag == "Float64" else str(int(r[key])))

@@ -17,12 +17,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
+from typing import NoReturn, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import CoilContactError, ConvergenceError, OverloadError
 from .parameters import Params
 from .section import SectionConstants, rope_thermal_rates, rope_thermal_strains, section_constants
+from .values import Value
+
+#: (eps_r, theta_c, R_c), three residuals, or three partial derivatives
+Vec3: TypeAlias = tuple[Value, Value, Value]
+#: the rows of a 3x3 Jacobian
+Mat3: TypeAlias = tuple[Vec3, Vec3, Vec3]
+#: (residuals, Jacobian, dr/dF, M_B, M_T) of one residual evaluation
+Evaluation: TypeAlias = tuple[Vec3, Mat3, Vec3, Value, Value]
 
 #: Newton stops when every scaled residual is below this; results are guaranteed below
 #: :data:`RESIDUAL_GUARANTEE` or a :class:`ConvergenceError` is raised.
@@ -42,7 +53,9 @@ T_MIN, T_MAX = 233.15, 453.15
 # ---------------------------------------------------------------------------------------------
 
 
-def section_resultants(c: SectionConstants, eps, th, R, eth, tth, e2, xp=math):
+def section_resultants(c: SectionConstants, eps: Value, th: Value, R: Value, eth: Value,
+                       tth: Value, e2: Value, xp: ModuleType = math
+                       ) -> tuple[Value, Value, Value]:
     """Rope section resultants (F_T [N], M_B [N m], M_T [N m]) of Eq. (55), with closures.
 
     ``eth``, ``tth``, ``e2`` are the rope thermal strains of
@@ -61,16 +74,21 @@ def section_resultants(c: SectionConstants, eps, th, R, eth, tth, e2, xp=math):
     return FT, MB, MT
 
 
-def residual_jacobian(c: SectionConstants, eps, th, R, F, eth, tth, e2, xp=math):
+def residual_jacobian(c: SectionConstants, eps: Value, th: Value, R: Value, F: Value,
+                      eth: Value, tth: Value, e2: Value, xp: ModuleType = math
+                      ) -> tuple[Vec3, Mat3, Vec3]:
     """Scaled residuals (r1, r2, r3) and their Jacobian rows with respect to (eps, th, R).
 
     Returns ``(r, J, dr_dF)`` where ``r`` is a 3-tuple, ``J`` a 3-tuple of 3-tuples and
     ``dr_dF`` the 3-tuple of partial derivatives with respect to the load F [1/N].
     """
-    return _residual_full(c, eps, th, R, F, eth, tth, e2, xp)[:3]
+    r, J, dr_dF, _, _ = _residual_full(c, eps, th, R, F, eth, tth, e2, xp)
+    return r, J, dr_dF
 
 
-def _residual_full(c: SectionConstants, eps, th, R, F, eth, tth, e2, xp=math):
+def _residual_full(c: SectionConstants, eps: Value, th: Value, R: Value, F: Value, eth: Value,
+                   tth: Value, e2: Value, xp: ModuleType = math
+                   ) -> Evaluation:
     """:func:`residual_jacobian` plus the section moments (M_B, M_T) it computed on the way."""
     s, co = xp.sin(th), xp.cos(th)
     iR = 1.0 / R
@@ -115,7 +133,8 @@ def _residual_full(c: SectionConstants, eps, th, R, F, eth, tth, e2, xp=math):
     return (r1, r2, r3), (J1, J2, J3), dr_dF, MB, MT
 
 
-def residual_temperature_derivative(c: SectionConstants, eps, th, R, T, xp=math):
+def residual_temperature_derivative(c: SectionConstants, eps: Value, th: Value, R: Value,
+                                    T: Value, xp: ModuleType = math) -> Vec3:
     """Partial derivatives of (r1, r2, r3) with respect to temperature [1/K]."""
     deth, dtth, de2 = rope_thermal_rates(c, T)
     s, co = xp.sin(th), xp.cos(th)
@@ -128,7 +147,7 @@ def residual_temperature_derivative(c: SectionConstants, eps, th, R, T, xp=math)
     return dFT / c.K11, (dMT * co - dMB * s) * sM, r3
 
 
-def solve3(J, r):
+def solve3(J: Mat3, r: Vec3) -> Vec3:
     """Solve J dx = r for a 3x3 system by Cramer's rule (floats, arrays or symbols)."""
     (a, b, cc), (d, e, f), (g, h, i) = J
     A = e * i - f * h
@@ -194,7 +213,8 @@ def _check_inputs(temperature: float, load: float, name_load: str = "load") -> N
                          "(a hanging load pulls)")
 
 
-def _newton(c: SectionConstants, T: float, F: float, x0: tuple[float, float, float]):
+def _newton(c: SectionConstants, T: float, F: float, x0: Vec3
+            ) -> tuple[Vec3, float, int, Evaluation]:
     """Damped Newton from ``x0``; returns (x, residual, iterations, full evaluation at x)."""
     eth, tth, e2 = rope_thermal_strains(c, T)
     eps, th, R = x0
@@ -237,7 +257,8 @@ def _reference_x(p: Params) -> tuple[float, float, float]:
     return (0.0, p.coil_angle, p.coil_radius)
 
 
-def _solve_isotonic(p: Params, c: SectionConstants, T: float, F: float, guess=None):
+def _solve_isotonic(p: Params, c: SectionConstants, T: float, F: float,
+                    guess: Vec3 | None = None) -> tuple[Vec3, float, int, Evaluation]:
     x0 = guess if guess is not None else _reference_x(p)
     x, res, it, rj = _newton(c, T, F, x0)
     if res > RESIDUAL_GUARANTEE and guess is not None:
@@ -253,7 +274,8 @@ def _solve_isotonic(p: Params, c: SectionConstants, T: float, F: float, guess=No
     return x, res, it, rj
 
 
-def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x, res: float):
+def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x: Vec3,
+                      res: float) -> NoReturn:
     eps, th, R = x
     msg = (f"coil equilibrium did not converge at temperature = {T:.6g} K, load = {F:.6g} N: "
            f"scaled residual {res:.3g} > {RESIDUAL_GUARANTEE:g}")
@@ -274,7 +296,7 @@ def _check_thermal(c: SectionConstants, T: float) -> None:
                          "closer to T_ref or smaller expansion coefficients")
 
 
-def _surface_strain(c: SectionConstants, T, x, xp=math):
+def _surface_strain(c: SectionConstants, T: Value, x: Vec3, xp: ModuleType = math) -> Value:
     """Largest rope surface strain [1]: axial-plus-bending and torsional (closure 14)."""
     eps, th, R = x
     eth, tth, e2 = rope_thermal_strains(c, T)
@@ -287,8 +309,9 @@ def _surface_strain(c: SectionConstants, T, x, xp=math):
                       c.a * xp.abs(c.c3 * (s * co / R - c.tau0) - tth))
 
 
-def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
-                 strain: bool = True, length: float | None = None):
+def _check_state(c: SectionConstants, T: float, F: float, x: Vec3, res: float,
+                 mode: str = "isotonic", strain: bool = True, length: float | None = None
+                 ) -> None:
     """Physical checks of a converged state: the coil pulled straight, the strain limit, coil
     contact. An isometric solve passes its prescribed ``length``; ``F`` is then the force."""
     eps, th, R = x
@@ -321,21 +344,21 @@ def surface_strain(p: Params, state: CoilState) -> float:
     return _surface_strain(section_constants(p), state.temperature, state.x)
 
 
-def _length(c: SectionConstants, x) -> float:
+def _length(c: SectionConstants, x: Vec3) -> float:
     return c.length_rope * (1.0 + x[0]) * math.sin(x[1])
 
 
-def _dlength(c: SectionConstants, x, dx) -> float:
+def _dlength(c: SectionConstants, x: Vec3, dx: Vec3) -> float:
     return c.length_rope * (dx[0] * math.sin(x[1]) + (1.0 + x[0]) * math.cos(x[1]) * dx[1])
 
 
-def _stiffness(c: SectionConstants, x, ev) -> float:
+def _stiffness(c: SectionConstants, x: Vec3, ev: Evaluation) -> float:
     """Tangent dF/dL [N/m] from the Jacobian at the solution (implicit differentiation)."""
     dx = solve3(ev[1], ev[2])                                 # dx/dF = -J^-1 dr/dF
     return -1.0 / _dlength(c, x, dx)
 
 
-def _stable_stiffness(c: SectionConstants, x, ev, T: float, F: float, res: float,
+def _stable_stiffness(c: SectionConstants, x: Vec3, ev: Evaluation, T: float, F: float, res: float,
                       length: float | None = None) -> float:
     """The tangent stiffness, or ``ConvergenceError`` if the equilibrium is not a stable one.
 
@@ -513,7 +536,8 @@ class CoilBatch:
     residual: np.ndarray
 
 
-def coil_equilibrium_batch(p: Params, temperature, load, iterations: int = 5,
+def coil_equilibrium_batch(p: Params, temperature: npt.ArrayLike, load: npt.ArrayLike,
+                           iterations: int = 5,
                            chunk: int = 8192) -> CoilBatch:
     """Isotonic equilibria for arrays of temperature [K] and load [N] (broadcast).
 
@@ -558,8 +582,8 @@ def coil_equilibrium_batch(p: Params, temperature, load, iterations: int = 5,
     viol = ((L >= c.length_rope) | (R <= c.a) | (_surface_strain(c, T, x, xp=np) > c.strain_limit)
             | (np.tan(th) * np.pi * R < c.a))
     if np.any(viol):
-        i = int(np.flatnonzero(viol)[0])
-        coil_equilibrium(p, float(T[i]), float(F[i]))   # raises the specific error
+        first = int(np.flatnonzero(viol)[0])
+        coil_equilibrium(p, float(T[first]), float(F[first]))   # raises the specific error
     return CoilBatch(T.reshape(shape), F.reshape(shape), L.reshape(shape),
                      ((c.L0 - L) / c.L0).reshape(shape), th.reshape(shape), R.reshape(shape),
                      eps.reshape(shape), out[3].reshape(shape))

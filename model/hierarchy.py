@@ -14,8 +14,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from .geometry import bundle_reference_radius, rope_reference_radius
+from .values import Value
 
 if TYPE_CHECKING:
     from .parameters import Params
@@ -37,7 +39,8 @@ def filament_section(radius: float, E: float, G: float) -> tuple[float, float, f
 # ---------------------------------------------------------------------------------------------
 
 
-def helix_angle(eps, gamma, r0: float, theta0: float, w: float):
+def helix_angle(eps: Value, gamma: Value, r0: float, theta0: float, w: float
+                ) -> tuple[Value, Value, Value]:
     """Deformed helix angle of a wound element, Eqs. (27)-(29) (and (40)-(41) one level up).
 
     Parameters
@@ -95,7 +98,7 @@ class BundleResponse:
     contact_pressure: np.ndarray  # f_N, normal line load from the neighbours [N/m] (Eq. 19b)
 
 
-def bundle_resultants(p: Params, axial_strain, torsional_strain) -> BundleResponse:
+def bundle_resultants(p: Params, axial_strain: Value, torsional_strain: Value) -> BundleResponse:
     """Straight bundle of ``m`` filaments under axial strain and torsional strain.
 
     Parameters
@@ -133,7 +136,7 @@ def bundle_resultants(p: Params, axial_strain, torsional_strain) -> BundleRespon
 # ---------------------------------------------------------------------------------------------
 
 
-def psi_projection(beta, cot_theta: float, rho: float, r: float):
+def psi_projection(beta: Value, cot_theta: float, rho: float, r: float) -> Value:
     """Psi = (r' x r'') . e3 of a filament wound on a bent bundle (Eq. A5, corrected).
 
     ``cot_theta`` is the cotangent of the helix angle from the cross-sectional plane (the
@@ -148,7 +151,7 @@ def psi_projection(beta, cot_theta: float, rho: float, r: float):
         + rho * rho * (1.0 + 2.0 * c2)
 
 
-def psi_projection_printed(beta, cot_theta: float, rho: float, r: float):
+def psi_projection_printed(beta: Value, cot_theta: float, rho: float, r: float) -> Value:
     """Psi exactly as printed in Eqs. (39)/(A5) (with tan -> cot, closure 5); for comparison."""
     c2 = cot_theta * cot_theta
     cb = np.cos(beta)
@@ -156,7 +159,7 @@ def psi_projection_printed(beta, cot_theta: float, rho: float, r: float):
         + rho * rho * (1.0 + 2.0 * c2)
 
 
-def binormal_curvature(beta, cot_theta: float, rho: float, r: float):
+def binormal_curvature(beta: Value, cot_theta: float, rho: float, r: float) -> Value:
     """kappa_f b . e3 = Psi Lambda^3 (Eq. A4; Eq. A5's Lambda^3 read as Lambda^-3) [1/m]."""
     q = (rho - r * np.cos(beta)) ** 2 + (rho * cot_theta) ** 2        # Lambda^-2, Eq. A2
     return psi_projection(beta, cot_theta, rho, r) / q**1.5
@@ -201,7 +204,7 @@ class RopeResponse:
     bundle: BundleResponse      # filament-level state inside each bundle
 
 
-def rope_resultants(p: Params, axial_strain, torsional_strain,
+def rope_resultants(p: Params, axial_strain: Value, torsional_strain: Value,
                     EI_bundle: float | None = None) -> RopeResponse:
     """Straight rope of ``n`` bundles under axial and torsional strain (Eqs. 40-48).
 
@@ -240,7 +243,8 @@ def rope_resultants(p: Params, axial_strain, torsional_strain,
     return RopeResponse(F, M, th, rr, eps_b, gamma_b, FBb, MBb, b)
 
 
-def rope_response(p: Params, axial_strain, torsional_strain) -> RopeResponse:
+def rope_response(p: Params, axial_strain: npt.ArrayLike, torsional_strain: npt.ArrayLike
+                  ) -> RopeResponse:
     """Public entry point: straight-rope resultants ``force`` [N] and ``torque`` [N m].
 
     ``torsional_strain`` is gamma_r = eta_b r_r0 phi_r (dimensionless, positive tightens the

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
@@ -190,7 +191,7 @@ def parameter_table() -> list[dict[str, Any]]:
     return rows
 
 
-def _range_text(md: dict) -> str:
+def _range_text(md: Mapping[str, Any]) -> str:
     if md["choices"] is not None:
         return "one of " + ", ".join(repr(c) for c in md["choices"])
     lo, hi = md["lo"], md["hi"]

@@ -4,6 +4,7 @@ listed in docs/model.md (section "Presets")."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from .parameters import Params
 
@@ -14,7 +15,7 @@ _DEG = math.pi / 180.0
 FEM_SPRING_INDEX = 0.7 / 0.38
 
 
-def paper_3x3(**changes) -> Params:
+def paper_3x3(**changes: Any) -> Params:
     """The paper's 3x3 hierarchical muscle: 0.15 mm filaments, theta_f0 = theta_b0 = 75 deg,
     homochiral (eta_f = eta_b = +1), Table 1 nylon.
 
@@ -31,7 +32,7 @@ def paper_3x3(**changes) -> Params:
     return p.replace(**changes) if changes else p
 
 
-def fem_single_fiber(**changes) -> Params:
+def fem_single_fiber(**changes: Any) -> Params:
     """The Sec. 4.2 FEM coil: one nylon fibre of radius 0.38 mm, coil radius 0.7 mm, bias
     45 deg, pitch angle 20 deg. default: length 100 mm, thermal defaults."""
     p = Params(structure="monofilament", n_bundles=1, m_filaments=1, filament_radius=0.38e-3,
@@ -39,7 +40,7 @@ def fem_single_fiber(**changes) -> Params:
     return p.replace(**changes) if changes else p
 
 
-def monofilament(**changes) -> Params:
+def monofilament(**changes: Any) -> Params:
     """A single coiled nylon fibre, the paper's baseline (Fig. 12c: d = 0.3 mm precursor).
     default: bias 30 deg (Sec. 2, twisted sample), coil angle 20 deg, the FEM spring index."""
     p = Params(structure="monofilament", n_bundles=1, m_filaments=1, filament_radius=0.15e-3,
@@ -54,7 +55,7 @@ def monofilament(**changes) -> Params:
 FIG16_COIL_RADIUS = 0.0016853256184910716
 
 
-def paper_3x3_fig16(**changes) -> Params:
+def paper_3x3_fig16(**changes: Any) -> Params:
     """CALIBRATED to one headline number: ``paper_3x3`` with the coil radius fitted so that the
     actuation strain at 120 degC under 100 g is the paper's 22 % (Fig. 16), by
     :func:`tcp_muscle.identification.calibrate.calibrated_fig16` (R_c0 = 1.685 +- 0.078 mm,

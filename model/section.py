@@ -21,6 +21,7 @@ from .hierarchy import (
     helical_bending_stiffness,
     rope_tangent_stiffness,
 )
+from .values import Value
 
 if TYPE_CHECKING:
     from .parameters import Params
@@ -82,7 +83,8 @@ def curvature_section_integrals(a: float, kap0: float, nr: int = 48,
             float(np.sum(R * R / g * dS)))
 
 
-def bias_profile(a: float, bias_surface: float, nr: int = 48):
+def bias_profile(a: float, bias_surface: float, nr: int = 48
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Radial nodes, weights (with 2 pi r) and tan(phi(r)) = (r/a) tan(phi_s) (closure 12)."""
     r, wr = _gauss_r(a, nr)
     return r, 2 * np.pi * r * wr, (r / a) * math.tan(bias_surface)
@@ -159,7 +161,7 @@ def compute_section_constants(p: Params) -> SectionConstants:
         E_eff=float(E_eff), G_eff=float(G_eff), EI_bundle=float(EIb))
 
 
-def fibril_thermal_strains(c: SectionConstants, T):
+def fibril_thermal_strains(c: SectionConstants, T: Value) -> tuple[Value, Value]:
     """Free fibril strains (e1 along, e2 across) from T_ref to T (closure 11) [1].
 
     alpha_1(T) = alpha1_0 + alpha1_slope (T - 273.15) is the tangent CTE of Table 1 (T in
@@ -171,7 +173,7 @@ def fibril_thermal_strains(c: SectionConstants, T):
     return e1, e2
 
 
-def rope_thermal_strains(c: SectionConstants, T):
+def rope_thermal_strains(c: SectionConstants, T: Value) -> tuple[Value, Value, Value]:
     """(mean axial thermal strain, free thermal twist [1/m], radial thermal strain) at T.
 
     eps_th = e1 <cos^2 phi> + e2 <sin^2 phi> (Eq. 54 rotated); tau_th = g_th (e1 - e2).
@@ -181,7 +183,7 @@ def rope_thermal_strains(c: SectionConstants, T):
     return eth, c.g_th * (e1 - e2), e2
 
 
-def rope_thermal_rates(c: SectionConstants, T):
+def rope_thermal_rates(c: SectionConstants, T: Value) -> tuple[Value, Value, Value]:
     """Temperature derivatives of :func:`rope_thermal_strains` [1/K, 1/(m K), 1/K]."""
     de1 = c.alpha1_0 + c.alpha1_slope * (T - 273.15)
     de2 = c.alpha2

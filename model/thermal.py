@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .parameters import Params, rope_envelope_radius
+from .values import Value
 
 
 def material_volume(p: Params) -> float:
@@ -48,13 +49,13 @@ def time_constant(p: Params) -> float:
     return heat_capacity(p) / conductance(p)
 
 
-def heat_loss(p: Params, temperature, ambient):
+def heat_loss(p: Params, temperature: Value, ambient: Value) -> Value:
     """Convective heat loss h A_s (T - T_amb) [W]."""
     return conductance(p) * (np.asarray(temperature) - ambient) if isinstance(
         temperature, np.ndarray) else conductance(p) * (temperature - ambient)
 
 
-def thermal_rhs(p: Params, temperature, power, ambient):
+def thermal_rhs(p: Params, temperature: Value, power: Value, ambient: Value) -> Value:
     """dT/dt [K/s] of the lumped capacitance for heating ``power`` [W] and ``ambient`` [K].
 
     Works on floats, arrays and CasADi symbols.
@@ -62,11 +63,11 @@ def thermal_rhs(p: Params, temperature, power, ambient):
     return (power - conductance(p) * (temperature - ambient)) / heat_capacity(p)
 
 
-def steady_temperature(p: Params, power, ambient):
+def steady_temperature(p: Params, power: Value, ambient: Value) -> Value:
     """Steady-state temperature T_amb + P / (h A_s) [K]."""
     return ambient + power / conductance(p)
 
 
-def power_for_temperature(p: Params, temperature, ambient):
+def power_for_temperature(p: Params, temperature: Value, ambient: Value) -> Value:
     """Heating power holding ``temperature`` in steady state [W]."""
     return conductance(p) * (temperature - ambient)

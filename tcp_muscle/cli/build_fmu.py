@@ -9,14 +9,12 @@ from .common import params_from
 
 
 def _cmd_build_fmu(args: argparse.Namespace) -> int:
-    from tcp_muscle.fmu_build.build import IDENTIFIERS, build_fmu, uses_native_binary
+    from tcp_muscle.fmu_build.build import IDENTIFIERS, build_fmu
 
     p = params_from(args)
     out = Path(args.out or f"{IDENTIFIERS[args.causality]}.fmu")
     path = build_fmu(out, p, args.causality)
-    binary = ("patched crash-safe binary" if uses_native_binary()
-              else "stock pythonfmu3 binary (not crash-safe)")
-    print(f"wrote {path} ({args.causality}, {binary})")
+    print(f"wrote {path} ({args.causality}, patched crash-safe binary)")
     return 0
 
 

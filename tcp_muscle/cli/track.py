@@ -13,8 +13,8 @@ from .common import params_from
 
 def _load_step(text: str) -> tuple[float, float]:
     try:
-        t, f = text.split(":")
-        t, f = float(t), float(f)
+        t_text, f_text = text.split(":")
+        t, f = float(t_text), float(f_text)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"{text!r}: expected TIME:N, e.g. 60:1.47") from None

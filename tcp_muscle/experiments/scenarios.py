@@ -47,7 +47,8 @@ class Scenario:
         return load_at(t, self.load, self.load_steps)
 
 
-def piecewise(segments: Sequence[tuple[float, object]], name: str = "piecewise") -> Reference:
+def piecewise(segments: Sequence[tuple[float, float | Callable[[np.ndarray], np.ndarray]]],
+              name: str = "piecewise") -> Reference:
     """Reference from ``[(t_start, value or callable(t)), ...]`` (each held until the next)."""
     starts = np.array([s for s, _ in segments], dtype=float)
     if np.any(np.diff(starts) <= 0):
@@ -63,9 +64,10 @@ def piecewise(segments: Sequence[tuple[float, object]], name: str = "piecewise")
                 out[m] = v(t[m]) if callable(v) else float(v)
         return out
 
-    steps = [float(s) for i, (s, v) in enumerate(segments)
-             if i > 0 and not callable(v) and not callable(segments[i - 1][1])
-             and float(v) != float(segments[i - 1][1])]
+    steps = []
+    for (_, before), (s, v) in zip(segments[:-1], segments[1:], strict=True):
+        if not callable(v) and not callable(before) and float(v) != float(before):
+            steps.append(float(s))
     return Reference(fn, name, steps)
 
 

@@ -109,7 +109,7 @@ def first_order_fit(t: np.ndarray, y: np.ndarray, power: float) -> dict[str, flo
     return {"gain": float(K), "time_constant": float(tau), "y0": y0, "rmse": rmse}
 
 
-def step_metrics(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
+def step_metrics(t: np.ndarray, y: np.ndarray) -> dict[str, float | None]:
     """python-control's step metrics of a response ``y(t)`` to a step applied at ``t[0]``.
 
     ``control.step_info`` is applied to the deviation ``y - y[0]`` (its steady-state value is
@@ -281,19 +281,19 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
 
     csv_path = out_dir / "step_response.csv"
     with open(csv_path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow([c for c, _ in _CSV_COLUMNS])
+        writer = csv.writer(f)
+        writer.writerow([c for c, _ in _CSV_COLUMNS])
         for case in cases:
             cols = [case.data[k] for _, k in _CSV_COLUMNS[1:]]
             for row in zip(*cols, strict=True):
-                w.writerow([repr(case.power)] + [repr(float(x)) for x in row])
+                writer.writerow([repr(case.power)] + [repr(float(x)) for x in row])
     png_path = out_dir / "step_response.png"
     if plot:
         _plot(cases, heat_duration, png_path)
 
     simulated = sum(heat_duration + cool_duration for _ in cases)
     wall = sum(c.wall_time for c in cases)
-    summary = {
+    summary: dict[str, Any] = {
         "fmu": str(fmu), "interface": interface, "params": params_source,
         "load_N": load, "ambient_K": ambient, "dt_s": dt,
         "heating_duration_s": heat_duration, "cooldown_duration_s": cool_duration,

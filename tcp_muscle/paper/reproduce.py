@@ -39,6 +39,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -392,9 +393,9 @@ def fig12(ctx: Context) -> list[Row]:
     # straight-fibre stand-in
     p = build(BASE, presets.monofilament)
     c = section_constants(p)
-    e = np.array([rope_thermal_strains(c, x)[0] for x in T])
+    eth = np.array([rope_thermal_strains(c, x)[0] for x in T])
     e0 = rope_thermal_strains(c, T_CYCLE_LO)[0]
-    curves["2-ply helical stand-in (straight twisted fibre)"] = -(e - e0) / (1 + e0)
+    curves["2-ply helical stand-in (straight twisted fibre)"] = -(eth - e0) / (1 + e0)
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     claims = [0.008, 0.05, 0.08]
     order = ["2-ply helical stand-in (straight twisted fibre)", "single-ply coiled (10 g)",
@@ -456,7 +457,7 @@ def fig13_14(ctx: Context) -> list[Row]:
     def resp(**ch):
         return rope_response(p3(coil_radius=0.9, **ch), eps, 0.0)
 
-    panels = {
+    panels: dict[str, list[tuple[str, dict[str, Any]]]] = {
         "a": [(f"{a} deg", dict(filament_angle=a * DEG, bundle_angle=a * DEG))
               for a in (70, 75, 80)],
         "b": [(f"{n}x{m}", dict(n_bundles=n, m_filaments=m))

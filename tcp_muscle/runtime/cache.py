@@ -20,30 +20,15 @@ def default_cache_dir() -> Path:
     return Path(base) / "tcp-muscle"
 
 
-def _build_source_digest() -> str:
-    """Digest of the FMU builder's and the model's sources: a changed builder is a new FMU."""
-    import tcp_muscle.fmu_build as fb
-    import tcp_muscle.model as mdl
-
-    h = hashlib.sha256()
-    for pkg in (fb, mdl):
-        root = Path(pkg.__file__).parent
-        for f in sorted(root.rglob("*")):
-            if f.is_file() and f.suffix in (".py", ".c", ".h", ".patch", ".txt", ".json"):
-                h.update(str(f.relative_to(root)).encode())
-                h.update(f.read_bytes())
-    return h.hexdigest()
-
-
 def cached_fmu(p: Params, causality: str = "isotonic", cache_dir: Path | None = None) -> Path:
     """The FMU of ``p`` built by ``tcp_muscle.fmu_build.build.build_fmu``, reused when cached.
 
     The cache key hashes the parameters, the causality and the builder and model sources.
     """
-    from tcp_muscle.fmu_build.build import build_fmu
+    from tcp_muscle.fmu_build.build import build_fmu, source_digest
 
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    key = hashlib.sha256((p.to_json() + causality + _build_source_digest()).encode())
+    key = hashlib.sha256((p.to_json() + causality + source_digest()).encode())
     target = cache / "fmu" / f"tcp_muscle_{causality}_{key.hexdigest()[:20]}.fmu"
     if target.is_file():
         return target

@@ -126,8 +126,8 @@ class FMUPlant:
                  rtol: float = 1e-8) -> None:
         from fmpy import extract, read_model_description
 
-        self._fmu = None
-        self._solver = None
+        self._fmu: Any = None             # an fmpy FMU instance (fmpy is untyped)
+        self._solver: Any = None          # fmpy's CVodeSolver (untyped), Model Exchange only
         self._unzipdir: str | None = None
         self._handles: list = []
         self._closed = True
@@ -489,7 +489,7 @@ class FMUPlant:
     def measure(self) -> dict[str, float]:
         """The measurement at the current time, without advancing (noise drawn if configured)."""
         self._check_open("measure")
-        y = np.array(self._fmu.getFloat64(self._out_vrs), dtype=float)
+        y = np.array(self._fmu.getFloat64(self._out_vrs), dtype=np.float64)
         if self._has_noise:
             y = y + self._noise_sd * self._rng.standard_normal(len(y))
         out = {"time": self._time}
@@ -539,7 +539,7 @@ class FMUPlant:
             self._handles.append(handle)
         self._needs_reset = True
         return PlantState(self._time, dict(self._held), fmu_state,
-                          copy.deepcopy(self._rng.bit_generator.state), id(self))
+                          copy.deepcopy(dict(self._rng.bit_generator.state)), id(self))
 
     def set_state(self, state: PlantState) -> None:
         """Restore a snapshot from :meth:`get_state` of this plant.
