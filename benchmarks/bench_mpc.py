@@ -124,11 +124,12 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
     from tcp_muscle.controllers.estimator import EKF
     from tcp_muscle.controllers.mpc import MPCSettings, default_grid
     from tcp_muscle.controllers.prediction import prediction
+    from tcp_muscle.controllers.settings import default_power_limit
     from tcp_muscle.experiments.loop import make_controller, make_plant, run_loop, summarize
 
     pr = prediction(params)
     T_amb = sc.T_amb
-    P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+    P_max = default_power_limit(params, T_max, T_amb)
     if name == "pid":
         ctrl = make_controller("pid", params, dt, T_max, P_max, T_amb, sc.load)
     elif name.startswith("mpc-"):

@@ -40,6 +40,7 @@ from tcp_muscle.model import Params
 
 from .prediction import prediction
 from .schedule import load_at
+from .settings import check_sample_time, default_power_limit
 
 LOAD_MODES = ("causal", "clairvoyant")
 
@@ -117,14 +118,13 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
     """
     if mode not in LOAD_MODES:
         raise ValueError(f"mode = {mode!r} is unknown; allowed: {', '.join(LOAD_MODES)}")
-    if not (0 < dt <= 0.2 + 1e-12):
-        raise ValueError(f"dt = {dt!r} s is out of range; allowed: (0, 0.2] s")
+    check_sample_time(dt)
     n = int(round(duration / dt))
     if n < 1:
         raise ValueError(f"duration = {duration!r} s is shorter than one sample ({dt} s)")
     pr = prediction(params)
     if P_max is None:
-        P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+        P_max = default_power_limit(params, T_max, T_amb)
     T_start = T_amb if T0 is None else float(T0)
     t = dt * np.arange(n)
     r = np.asarray(reference(t), dtype=float)

@@ -47,7 +47,7 @@ from tcp_muscle.model import Params
 
 from .estimator import EKF
 from .prediction import Prediction, prediction
-from .settings import with_overrides
+from .settings import check_sample_time, default_power_limit, with_overrides
 
 
 def default_grid(dt: float = 0.2, horizon_min: float | None = None,
@@ -55,8 +55,7 @@ def default_grid(dt: float = 0.2, horizon_min: float | None = None,
     """Interval lengths [s] of the blocked control grid: 10 x dt, 5 x 2 dt, then 1 s and 2 s
     intervals until the horizon covers ``horizon_min`` (default 2.5 thermal time constants,
     at least 24 s)."""
-    if not (0 < dt <= 0.2 + 1e-12):
-        raise ValueError(f"dt = {dt!r} s is out of range; allowed: (0, 0.2] s")
+    check_sample_time(dt)
     hmin = max(24.0, 2.5 * tau) if horizon_min is None else float(horizon_min)
     h = [dt] * 10 + [2 * dt] * 5
     one, two = max(1, round(1.0 / dt)) * dt, max(1, round(2.0 / dt)) * dt
@@ -112,7 +111,7 @@ class MPC:
         self.params = params
         self.pred: Prediction = prediction(params)
         if s.P_max is None:
-            s.P_max = 1.5 * self.pred.power_for_temperature(s.T_max, s.T_amb)
+            s.P_max = default_power_limit(params, s.T_max, s.T_amb)
         if not s.P_max > 0:
             raise ValueError(f"P_max = {s.P_max!r} W is out of range; allowed: > 0")
         h = np.asarray(s.grid if s.grid is not None else default_grid(s.dt, tau=self.pred.tau),

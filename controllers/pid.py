@@ -33,6 +33,7 @@ import numpy as np
 from tcp_muscle.model import Params
 
 from .prediction import prediction
+from .settings import default_power_limit
 
 
 @dataclass
@@ -204,7 +205,7 @@ def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = N
     """A tuned :class:`PIDController` (``tune`` unless ``tuning`` is given)."""
     pr = prediction(params)
     if P_max is None:
-        P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+        P_max = default_power_limit(params, T_max, T_amb)
     tu = tuning or tune(params, dt, T_range=(T_amb, T_max))
     T_lim = T_max - T_margin
     pid = PID(tu.Kp, tu.Ti, tu.Td, dt, 0.0, P_max,

@@ -13,9 +13,9 @@ import math
 from typing import Any
 
 from tcp_muscle.model import Params, coil_equilibrium, parameter_table
+from tcp_muscle.model.coil import T_MAX, T_MIN
+from tcp_muscle.model.parameters import range_text
 
-#: Validity range of the material law (Table 1 CTE fit), the same as the library's [K].
-T_MIN, T_MAX = 233.15, 453.15
 #: Default hanging load: 100 g, the paper's load [N].
 DEFAULT_LOAD = 0.981
 
@@ -48,20 +48,12 @@ UNITS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]]] = {
 DISPLAY = {"rad": "deg", "K": "degC"}
 
 
-def _range_text(lo, hi, lo_open=True, hi_open=True, unit="") -> str:
-    left = "(" if lo_open else "["
-    right = ")" if hi_open else "]"
-    lo_s = "-inf" if lo is None else f"{lo:g}"
-    hi_s = "inf" if hi is None else f"{hi:g}"
-    return f"{left}{lo_s}, {hi_s}{right} {unit}".rstrip()
-
-
 def _row(name, causality, variability, unit, description, start=None, lo=None, hi=None,
          nominal=None, rng=None, fmi_type="Float64", **extra) -> dict[str, Any]:
     return dict(name=name, causality=causality, variability=variability, fmi_type=fmi_type,
                 unit=unit, display_unit=DISPLAY.get(unit), description=description,
                 start=start, min=lo, max=hi, nominal=nominal,
-                range=rng if rng is not None else _range_text(lo, hi, False, False, unit),
+                range=rng if rng is not None else range_text(lo, hi, False, False, unit),
                 **extra)
 
 
@@ -132,7 +124,7 @@ def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any
         elif name in ("n_bundles", "m_filaments"):
             rng = "an integer in [2, 64] (hierarchical) or 1 (monofilament)"
         else:
-            rng = _range_text(md["lo"], md["hi"], md["lo_open"], md["hi_open"], md["unit"])
+            rng = range_text(md["lo"], md["hi"], md["lo_open"], md["hi_open"], md["unit"])
         lo = hi = None
         if isinstance(value, bool):
             t = "Boolean"

@@ -191,13 +191,21 @@ def parameter_table() -> list[dict[str, Any]]:
     return rows
 
 
+def range_text(lo: float | None, hi: float | None, lo_open: bool = True, hi_open: bool = True,
+               unit: str = "") -> str:
+    """An interval as the error messages and the FMU descriptions write it, e.g.
+    ``"(0, 90) deg"``; ``None`` is an open end at -inf or inf."""
+    left = "(" if lo_open or lo is None else "["
+    right = ")" if hi_open or hi is None else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    return f"{left}{lo_s}, {hi_s}{right} {unit}".rstrip()
+
+
 def _range_text(md: Mapping[str, Any]) -> str:
     if md["choices"] is not None:
         return "one of " + ", ".join(repr(c) for c in md["choices"])
-    lo, hi = md["lo"], md["hi"]
-    left = "(" if md["lo_open"] else "["
-    right = ")" if md["hi_open"] else "]"
-    return f"{left}{lo:g}, {hi:g}{right} {md['unit']}".rstrip()
+    return range_text(md["lo"], md["hi"], md["lo_open"], md["hi_open"], md["unit"])
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:

@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from tcp_muscle.controllers.prediction import prediction
+from tcp_muscle.controllers.schedule import load_at
+from tcp_muscle.controllers.settings import check_sample_time, default_power_limit
 from tcp_muscle.model import Params, presets
 from tcp_muscle.runtime.library_plant import LibraryPlant
 
@@ -64,9 +66,8 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                     T0_guess: float | None = None, use_temperature: bool = False,
                     solver: str = "gn", noise_length: float = 1e-5, **mpc_kw):
     """``"mpc"`` (EKF + NMPC) or ``"pid"`` (SIMC-tuned PI with anti-windup)."""
-    pr = prediction(params)
     if P_max is None:
-        P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+        P_max = default_power_limit(params, T_max, T_amb)
     if name == "mpc":
         from tcp_muscle.controllers.estimator import EKF
         from tcp_muscle.controllers.mpc import MPC, MPCController
@@ -112,12 +113,9 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
     steps = sorted((float(t), float(F)) for t, F in load_steps)
     rows = {k: np.full(n, np.nan) for k in Trace.__dataclass_fields__}
     meas = plant.measure()
-    F = float(load)
     for k in range(n):
         t = k * dt
-        for ts, Fs in steps:
-            if t >= ts - 1e-9:
-                F = Fs
+        F = load_at(t, float(load), steps)
         plant.set_inputs(F_load=F, T_amb=T_amb)
         truth = plant.read("contraction", "T")
         P = controller.control(t, meas, reference, T_amb)
@@ -324,8 +322,7 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
     240 s) and ``rmse_over_bound``.
     """
     p = params or presets.paper_3x3()
-    if not (0 < dt <= 0.2 + 1e-12):
-        raise ValueError(f"dt = {dt!r} s is out of range; allowed: (0, 0.2] s")
+    check_sample_time(dt)
     if reference is not None:
         ref = reference if isinstance(reference, Reference) else reference_from_csv(reference)
         sc = Scenario(ref.name, ref, duration or 60.0, 0.981, [], T_amb)
@@ -342,7 +339,7 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
             raise ValueError(f"load step {ts}:{Fs} is out of range (time >= 0 s, load >= 0 N)")
     pr = prediction(p)
     if P_max is None:
-        P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+        P_max = default_power_limit(p, T_max, T_amb)
     ctrl = make_controller(controller, p, dt, T_max, P_max, T_amb, sc.load, T0_guess,
                            use_temperature, solver, noise_length, **mpc_kw)
     T_start = T_amb if T0 is None else float(T0)
