@@ -66,14 +66,19 @@ def test_blocked_force_beyond_strain_limit_is_reported_not_raised():
     assert m.blocked_force > 0.981 and math.isfinite(m.actuation_stress)
 
 
-def test_within_limit_flag_agrees_with_surface_strain():
+def test_within_limit_flag_follows_the_strain_limit():
+    """The flag says whether the blocked state (the cold length held at T_hot) stays within
+    ``strain_limit``. With a limit of 99 % it does. With the limit just above the surface
+    strain of the hot isotonic state it does not: the blocked state is at the same temperature
+    and carries many times the load (checked), so its rope is strained further."""
     p = presets.fem_single_fiber()
-    m = actuation_metrics(p, T_HOT, LOAD)
-    cold = coil_equilibrium(p, p.T_ref, LOAD)
-    from tcp_muscle.model import coil_isometric
-
-    blocked = coil_isometric(p, T_HOT, cold.length, check_strain=False)
-    assert m.blocked_within_strain_limit == (surface_strain(p, blocked) <= p.strain_limit)
+    m = actuation_metrics(p.replace(strain_limit=0.99), T_HOT, LOAD)
+    assert m.blocked_within_strain_limit
+    hot = coil_equilibrium(p, T_HOT, LOAD)
+    tight = p.replace(strain_limit=1.001 * surface_strain(p, hot))
+    m = actuation_metrics(tight, T_HOT, LOAD)
+    assert m.blocked_force > 5 * LOAD
+    assert not m.blocked_within_strain_limit
 
 
 @pytest.mark.parametrize("load", [0.0, -1.0, float("nan")])

@@ -10,34 +10,28 @@ bounded by a count of residual evaluations), a NumPy floating-point warning
 (``np.errstate(all='raise')``) or an unrelated exception.
 
 Examples that once failed are pinned with ``@example`` so that what each property checks does
-not depend on the hypothesis version. Regions where the library is known to break the contract
-are excluded here with an explicit ``assume`` naming the bug (regression tests for them live in
-``tests/test_known_bugs.py``):
+not depend on the hypothesis version. The bugs these properties found (KB1-KB5, KB8-KB11) are
+fixed, so no ``assume`` excludes them any more; each has a regression test in
+``tests/test_known_bugs.py``:
 
-* KB1: ``actuation_metrics`` with a load so small that its elongation at ``T_cold`` rounds to
-  zero (below ~1e-12 N for the presets) divides by zero (Eq. 62).
-* KB2: ``actuation_metrics`` with a non-number load raises ``TypeError``.
-* KB4: a shear modulus far above the axial one (G12/E1 ~ 40 at 57 deg helices) passes
-  validation but gives a negative rope axial stiffness, so the coil has negative stiffness.
-  Smooth draws cap G12/E1 and G23/E2 at 10.
-* KB5: helix angles below ~1e-150 rad (inside the documented (0, 90 deg)) overflow in the
-  hierarchy: OverflowError, or NaN section constants and a NaN stiffness in the CoilState.
-  Smooth draws use angles >= 1e-3 rad.
-* KB8: free thermal strains of order 100 % (e.g. alpha1_slope = 1e-3 /K^2 with T_ref = 400 K,
-  cooled to 233 K) are returned as a coil of *negative* length instead of an error. Draws
-  keep the largest free fibril thermal strain over the temperature range <= 0.2.
-* KB9: Poisson ratio nu23 at its open bound 1 (0.9999999999999998 with E2 = 10 E1) passes
-  validation but the monofilament's rotated compliance is singular (LinAlgError). Smooth draws
-  cap nu23 <= 0.999, nu12 <= 0.499.
-* KB10: Params validation itself raises ZeroDivisionError (anisotropy.stiffness_local) when
-  the elastic constants make 1 - 2 nu12 nu21 - nu23^2 - 2 nu12 nu21 nu23 exactly 0 (nu12 = 0.25,
-  E2 = 4 E1, nu23 = 0.5) instead of its "not positive definite" ValueError.
-* KB11: ``coil_equilibrium_batch`` returns points that the scalar ``coil_equilibrium`` rejects
-  because their reference state (T_ref, F) fails (the batch solves no reference state), though
-  docs/model.md says the batch raises the same errors.
-* KB3: the scalar Newton solve can run the coil radius off to infinity (a torque-free coil that
-  unwinds on heating), where the Jacobian's determinant is exactly zero: ``ZeroDivisionError``
-  from ``solve3`` instead of a documented error.
+* KB1: ``actuation_metrics`` with a load whose elongation rounds to zero divided by zero
+  (Eq. 62); now a ValueError naming the load.
+* KB2: ``actuation_metrics`` with a non-number load raised ``TypeError``; now ValueError.
+* KB3: the Newton solve ran the coil radius to infinity (torque-free coil unwinding on
+  heating) and divided by a zero determinant; now ConvergenceError.
+* KB4: G12 far above E1 gave a negative rope axial stiffness; now ValueError at construction.
+* KB5: helix angles below ~1e-150 rad overflowed; now ValueError at construction.
+* KB8: free thermal strains of order 100 % gave a coil of negative length; now ValueError
+  naming the temperature.
+* KB9: nu23 one ulp below 1 gave a singular compliance (LinAlgError); now ValueError.
+* KB10: validation raised ZeroDivisionError for 1 - 2 nu12 nu21 - nu23^2 - ... = 0; now its
+  positive-definiteness ValueError.
+* KB11: ``coil_equilibrium_batch`` returned points the scalar solve rejected for their
+  reference state; both now return the same state.
+
+The *smooth* draws (properties that need a state to compare, such as monotonic contraction)
+still keep G12/E1 and G23/E2 <= 10, angles >= 1e-3 rad and nu23 <= 0.999: not to hide a bug,
+but because outside those the documented errors leave nothing to compare.
 
 Fixed seed (``derandomize=True``), no deadline per example but every call time-bounded; the
 whole module runs in well under a minute on two cores.
@@ -66,7 +60,6 @@ from tcp_muscle.model import (
 from tcp_muscle.model.coil import T_MAX, T_MIN
 from tcp_muscle.model.section import section_constants
 from tests.fixtures.robust_harness import (
-    MAX_THERMAL_STRAIN,
     MODEL_ERRORS,
     TABLE,
     call,
@@ -78,7 +71,6 @@ from tests.fixtures.robust_harness import (
     params_dicts,
     preset_params,
     temperatures,
-    thermal_strain_span,
 )
 
 SETTINGS = dict(derandomize=True, deadline=None, database=None,
@@ -92,12 +84,6 @@ def _params_or_value_error(d: dict) -> Params | None:
     except ValueError as e:
         check_value_error(e, *[f"'{n}'" for n in TABLE], *[f"{n} =" for n in TABLE])
         return None
-    except ZeroDivisionError:
-        # KB10: validation divides by 1 - 2 nu12 nu21 - nu23^2 - 2 nu12 nu21 nu23 before its
-        # positive-definiteness check; exactly 0 for e.g. nu12 = 0.25, E2 = 4 E1, nu23 = 0.5
-        om = ((1 + d["nu23"]) * (1 - d["nu23"] - 2 * d["nu12"] ** 2 * d["E2"] / d["E1"]))
-        assume(abs(om) > 1e-12)
-        raise
 
 
 @st.composite
@@ -109,20 +95,7 @@ def any_params(draw) -> Params:
         assume(p is not None)
     else:
         p = draw(preset_params())
-    assume(thermal_strain_span(p) <= MAX_THERMAL_STRAIN)      # KB8
     return p
-
-
-def _known_bug_kb3(exc: BaseException) -> bool:
-    """KB3: ZeroDivisionError raised inside coil.solve3 (Newton ran R to infinity)."""
-    if not isinstance(exc, ZeroDivisionError):
-        return False
-    tb = exc.__traceback__
-    names = []
-    while tb is not None:
-        names.append(tb.tb_frame.f_code.co_name)
-        tb = tb.tb_next
-    return names[-1] == "solve3" and "_newton" in names
 
 
 def solve(p: Params, T: float, F: float, guess=None):
@@ -138,9 +111,6 @@ def solve(p: Params, T: float, F: float, guess=None):
         assert not isinstance(e, np.linalg.LinAlgError), repr(e)
         check_value_error(e, "temperature", "load")
         return None
-    except ZeroDivisionError as e:
-        assume(not _known_bug_kb3(e))     # KB3
-        raise
     check_state(p, s, T, load=F)
     return s
 
@@ -343,18 +313,9 @@ def test_batch_equals_scalar_or_raises_the_scalar_error(p, T, F, outer):
         assert not isinstance(e, np.linalg.LinAlgError), repr(e)
         check_value_error(e, "temperature", "load")
         return
-    except ZeroDivisionError as e:
-        assume(not _known_bug_kb3(e))
-        raise
     check_batch(b, Ta, Fa)
     for t, f, L in zip(b.temperature.ravel(), b.load.ravel(), b.length.ravel(), strict=True):
-        try:
-            s = call(coil_equilibrium, p, float(t), float(f))
-        except MODEL_ERRORS as e:
-            # KB11: the batch has no reference-state solve, so a point whose (T_ref, F) state
-            # fails is returned by the batch but raised by the scalar path
-            assert e.temperature == p.T_ref != float(t), (e, t, f)
-            continue
+        s = call(coil_equilibrium, p, float(t), float(f))   # the batch's points solve alone
         assert L == pytest.approx(s.length, rel=1e-9)
 
 
@@ -406,7 +367,7 @@ PULLED_STRAIGHT = Params(**dict(
 @pytest.mark.slow
 @example(p=PULLED_STRAIGHT, T_hot=234.0, T_cold=None, F=1.0)
 def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
-    """Loads >= 1e-6 N (KB1 excludes smaller ones): every metric finite, blocked force state
+    """Loads >= 1e-6 N (smaller ones are KB1's ValueError): every metric finite, blocked force state
     consistent, or the documented error of one of its solves."""
     try:
         m = call(actuation_metrics, p, T_hot, F, T_cold)
@@ -424,11 +385,6 @@ def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
         assert not isinstance(e, np.linalg.LinAlgError), repr(e)
         check_value_error(e, "temperature", "load")
         return
-    except ZeroDivisionError:
-        T0 = p.T_ref if T_cold is None else T_cold
-        cold = solve(p, T0, F)
-        assume(not (cold is not None and cold.length == p.coil_length))   # KB1
-        raise
     for f in ("stroke", "actuation_strain", "effective_stiffness", "actuation_stress",
               "energy_density", "blocked_force", "strain_eq61", "stiffness_eq62",
               "stress_eq60", "energy_eq59"):

@@ -1,8 +1,8 @@
 """Shrunk cases of the property tests (tests/test_properties.py) as plain examples.
 
 Each one made a property fail while the harness was developed and turned out to be a
-documented or physically correct behaviour; the expectation is pinned here. Genuine model bugs
-are in tests/pending_properties.py instead.
+documented or physically correct behaviour; the expectation is pinned here. The model bugs
+the property tests found are regression tests in tests/test_known_bugs.py.
 """
 
 from __future__ import annotations
@@ -13,8 +13,6 @@ import numpy as np
 import pytest
 
 from tcp_muscle.model import (
-    CoilContactError,
-    ConvergenceError,
     OverloadError,
     Params,
     coil_equilibrium,
@@ -42,22 +40,23 @@ def test_subnormal_fields_solve_like_zero(kw):
     assert math.isfinite(s.stiffness) and s.stiffness > 0
 
 
-def test_reference_state_failure_names_the_reference_temperature():
-    """coil_equilibrium(T, F) also solves (T_ref, F) for the actuation strain; when only that
-    one fails the error carries temperature = T_ref (here 274 K for a 283 K request)."""
+def test_pulled_straight_state_is_an_overload_at_the_requested_temperature():
+    """Found as a failure of the reference state (T_ref, F) of the actuation strain. The state
+    at 283 K itself is longer than its rope (L0 / sin theta_c0 = 0.119 m): an OverloadError at
+    the requested temperature and load, carrying the length the solve reached."""
     p = Params(structure="monofilament", n_bundles=1, m_filaments=1,
                filament_radius=3.310101103626884e-05, coil_radius=0.00026480808829015075,
                coil_angle=0.9966606137227718, bias_angle=0.5235987755982988,
                coil_chirality=-1, end_condition="torque_free", E2=448901042.4817513,
                G12=1548507029.7970607, nu12=0.0, nu23=0.0, T_ref=274.0, rope_coupling=True,
                strain_limit=0.25)
-    try:
-        s = coil_equilibrium(p, 283.0, 1.0)
-    except (OverloadError, ConvergenceError, CoilContactError) as e:
-        assert e.temperature in (283.0, 274.0) and e.load == 1.0
-        assert f"{e.temperature:.6g}" in str(e)
-    else:
-        assert s.length > 0 and s.stiffness > 0
+    rope_length = p.coil_length / math.sin(p.coil_angle)
+    with pytest.raises(OverloadError, match="pulled straight") as exc:
+        coil_equilibrium(p, 283.0, 1.0)
+    e = exc.value
+    assert (e.temperature, e.load, e.mode) == (283.0, 1.0, "isotonic")
+    assert e.length >= rope_length
+    assert "temperature = 283 K, load = 1 N" in str(e)
 
 
 def test_torque_free_isometric_falling_branch_is_finite():
@@ -87,7 +86,7 @@ def test_isometric_strain_error_carries_the_force_and_the_length():
     ``length`` [m]."""
     p = Params(**dict(SMALL, thermal_torsion_efficiency=0.0, strain_limit=0.0625))
     Ls = 0.5 * section_constants(p).length_rope
-    with pytest.raises((OverloadError, CoilContactError)) as exc:
+    with pytest.raises(OverloadError, match="surface strain .* exceeds strain_limit") as exc:
         coil_isometric(p, 234.0, Ls)
     assert exc.value.mode == "isometric" and math.isfinite(exc.value.load)
     # held below its free length, the coil is pushed: the force is negative (compression)
