@@ -4,7 +4,8 @@ fmpy Model-Exchange simulation (CVode) of 1000 s with output every 0.1 s (10 001
 all outputs recorded): wall time of the tcp-muscle FMU and of a trivial FMU with the same
 variables (same names, types, causalities; the same linear thermal ODE
 der(T) = (P_heat - G (T - T_amb)) / C, so CVode takes the same steps; constant outputs), both
-built in this run with the same binary. Also the per-call costs through fmpy's low-level API.
+built in this run with the same binary (the trivial one is :mod:`.thermal_slave`). Also the
+per-call costs through fmpy's low-level API.
 
 Run ``python benchmarks/bench_fmu.py``; ``run()`` returns the rows as dicts.
 """
@@ -12,94 +13,25 @@ Run ``python benchmarks/bench_fmu.py``; ``run()`` returns the rows as dicts.
 from __future__ import annotations
 
 import ctypes
-import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-TRIVIAL = '''
-import json
-from pathlib import Path
-from pythonfmu3 import (Boolean, CoSimulation, Float64, Fmi3Causality, Fmi3Initial,
-                        Fmi3SlaveBase, Fmi3Variability, Int32, ModelExchange, String)
-
-
-G, C = {G!r}, {C!r}   # conductance [W/K], heat capacity [J/K] of the tcp-muscle preset
-
-
-class Trivial(Fmi3SlaveBase, ModelExchange, CoSimulation):
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.time = 0.0
-        self.modelName = "Trivial"
-        rows = json.loads((Path(self.resources) / "trivial_vars.json").read_text())
-        self.v = {}
-        for r in rows:
-            name = r["name"]
-            self.v[name] = r["start"] if r["start"] is not None else 0.0
-            kw = dict(causality=getattr(Fmi3Causality, r["causality"]),
-                      variability=getattr(Fmi3Variability, r["variability"]),
-                      getter=(lambda n=name: self.v[n]),
-                      setter=(lambda x, n=name: self.v.__setitem__(n, x)))
-            if r["causality"] in ("parameter",) or name == "T":
-                kw["initial"] = Fmi3Initial.exact
-                kw["start"] = r["start"]
-            elif r["causality"] == "input":
-                kw["start"] = r["start"]
-            if name == "der(T)":
-                kw["getter"] = self._der
-                kw["setter"] = None
-                kw["derivative"] = self._vr_T
-            if name == "time":
-                kw["getter"] = lambda: self.time
-                kw["setter"] = None
-            t = {"Float64": Float64, "Int32": Int32, "Boolean": Boolean,
-                 "String": String}[r["fmi_type"]]
-            if t is Float64:
-                self.register_variable(Float64(name, unit=None, **kw))
-            else:
-                kw.pop("derivative", None)
-                self.register_variable(t(name, **kw))
-            if name == "T":
-                self._vr_T = len(self.vars) - 1
-        self.v["T"] = 300.0
-
-    def _der(self):
-        v = self.v
-        return (v["P_heat"] - G * (v["T"] - v["T_amb"])) / C
-
-    def get_continuous_state_derivatives(self):
-        return [self._der()]
-
-    def do_step(self, current_time, step_size):
-        return True
-'''
-
 
 def _build_trivial(dest: Path, table: list[dict]) -> Path:
-    stage = dest / "trivial_stage"
-    stage.mkdir(parents=True, exist_ok=True)
+    """The trivial FMU with the variables of ``table``: :mod:`.thermal_slave` with the preset's
+    heat capacity and conductance, constant outputs, the same binary as the tcp-muscle FMU."""
     from tcp_muscle.model import presets, thermal
 
-    p = presets.paper_3x3()
-    (stage / "trivial_fmu.py").write_text(
-        TRIVIAL.replace("{G!r}", repr(thermal.conductance(p)))
-        .replace("{C!r}", repr(thermal.heat_capacity(p))))
-    (stage / "trivial_vars.json").write_text(json.dumps(table))
-    r = subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f",
-                        str(stage / "trivial_fmu.py"), "-d", str(dest),
-                        str(stage / "trivial_vars.json")], capture_output=True, text=True)
-    if r.returncode != 0:
-        raise RuntimeError(r.stderr)
-    fmu = dest / "Trivial.fmu"
-    from tcp_muscle.fmu_build import native
+    from .thermal_slave import build_thermal_fmu
 
-    native.install_binary(fmu, "Trivial")   # the same binary as the tcp-muscle FMU
-    return fmu
+    p = presets.paper_3x3()
+    return build_thermal_fmu(dest / "trivial", table,
+                             dict(C=thermal.heat_capacity(p), G=thermal.conductance(p)),
+                             description="trivial one-state FMU with the tcp-muscle variables")
 
 
 def _heating_signal():
