@@ -278,14 +278,8 @@ def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: s
                  strain: bool = True, length: float | None = None):
     """Strain-limit and contact checks; an isometric solve passes its prescribed ``length``,
     which the errors then carry as ``load`` (see :class:`errors.TCPModelError`)."""
-    eps, th, R = x
-    eth, tth, e2 = rope_thermal_strains(c, T)
-    s, co = math.sin(th), math.cos(th)
-    dk = co * co / R - c.kap0
-    dt = s * co / R - c.tau0
-    em = eps - eth
-    b = dk + c.kap0 * (e2 - c.nu * em)
-    surface = max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * dt - tth))
+    th = x[1]
+    surface = max(surface_strains(c, x, T))
     what = f"temperature = {T:.6g} K, load = {F:.6g} N"
     if length is not None:
         what = f"temperature = {T:.6g} K, length = {length:.6g} m (force {F:.6g} N)"
@@ -294,36 +288,66 @@ def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: s
         raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
                             f"{c.strain_limit:g}; the muscle cannot carry this load", T, F, res,
                             mode)
-    if math.tan(th) * math.pi * R < c.a:
+    if contact_margin(c, x) < 0.0:
         raise CoilContactError(f"{what}: adjacent coil turns touch (coil angle "
                                f"{math.degrees(th):.4g} deg < contact angle "
-                               f"{math.degrees(math.atan(c.a / (math.pi * R))):.4g} deg)",
+                               f"{math.degrees(math.atan(c.a / (math.pi * x[2]))):.4g} deg)",
                                T, F, res, mode)
 
 
 def surface_strain(p: Params, state: CoilState) -> float:
     """Largest rope surface strain of an equilibrium [1] (compared with ``strain_limit``)."""
-    c = section_constants(p)
-    eth, tth, e2 = rope_thermal_strains(c, state.temperature)
-    eps, th, R = state.x
-    s, co = math.sin(th), math.cos(th)
+    return max(surface_strains(section_constants(p), state.x, state.temperature))
+
+
+# The per-solution quantities below are written once with arithmetic, ``abs`` and ``xp.*``
+# only, like the residual, so that the native FMU backend generates C from the same code.
+
+
+def surface_strains(c: SectionConstants, x, T, xp=math):
+    """(axial + bending, shear) rope surface strains [1] at ``x`` and temperature ``T`` [K];
+    their maximum is compared with ``strain_limit``."""
+    eps, th, R = x
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    s, co = xp.sin(th), xp.cos(th)
     em = eps - eth
     b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
-    return max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth))
+    return abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth)
+
+
+def contact_margin(c: SectionConstants, x, xp=math):
+    """pi R tan(theta_c) - a [m]: coil pitch per half turn minus the rope radius; adjacent
+    turns touch when negative (closure 17)."""
+    return xp.tan(x[1]) * math.pi * x[2] - c.a
+
+
+def coil_length_of(c: SectionConstants, x, xp=math):
+    """Coil length l (1 + eps_r) sin(theta_c) [m] of the unknowns ``x``."""
+    return c.length_rope * (1.0 + x[0]) * xp.sin(x[1])
+
+
+def _dlength(c: SectionConstants, x, dx, xp=math):
+    return c.length_rope * (dx[0] * xp.sin(x[1]) + (1.0 + x[0]) * xp.cos(x[1]) * dx[1])
+
+
+def tangent_stiffness_of(c: SectionConstants, x, J, dr_dF, xp=math):
+    """Tangent dF/dL [N/m] from the Jacobian ``J`` and ``dr_dF`` at a solution (implicit
+    differentiation: dx/dF = -J^-1 dr/dF)."""
+    return -1.0 / _dlength(c, x, solve3(J, dr_dF), xp)
+
+
+def end_torque_of(c: SectionConstants, th, MB, MT, xp=math):
+    """End torque M_c = M_B cos th + M_T sin th [N m] of rotation-fixed ends, 0 if torque-free."""
+    return 0.0 * th if c.torque_free else MB * xp.cos(th) + MT * xp.sin(th)
 
 
 def _length(c: SectionConstants, x) -> float:
-    return c.length_rope * (1.0 + x[0]) * math.sin(x[1])
-
-
-def _dlength(c: SectionConstants, x, dx) -> float:
-    return c.length_rope * (dx[0] * math.sin(x[1]) + (1.0 + x[0]) * math.cos(x[1]) * dx[1])
+    return coil_length_of(c, x)
 
 
 def _stiffness(c: SectionConstants, x, ev) -> float:
     """Tangent dF/dL [N/m] from the Jacobian at the solution (implicit differentiation)."""
-    dx = solve3(ev[1], ev[2])                                 # dx/dF = -J^-1 dr/dF
-    return -1.0 / _dlength(c, x, dx)
+    return tangent_stiffness_of(c, x, ev[1], ev[2])
 
 
 def _stable_stiffness(c: SectionConstants, x, ev, T: float, F: float, res: float,
@@ -402,7 +426,7 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
     L = _length(c, x)
     Lref = _reference_length(p, c, F, strain=False)
     MB, MT = ev[3], ev[4]
-    Mc = 0.0 if c.torque_free else MB * math.cos(x[1]) + MT * math.sin(x[1])
+    Mc = end_torque_of(c, x[1], MB, MT)
     k = _stable_stiffness(c, x, ev, T, F, res)
     return CoilState(T, F, L, (c.L0 - L) / c.L0, (Lref - L) / Lref, x[2], x[1], x[0], MT, MB,
                      Mc, k, res, it, Lref)
