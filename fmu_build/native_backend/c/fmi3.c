@@ -1,0 +1,831 @@
+/* tcp-muscle native backend: the FMI 3.0 layer (Model Exchange and Co-Simulation).
+ *
+ * One state machine: every function checks its instance, its arguments and that it is allowed
+ * in the present state, and returns a status with a log message on every error. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "tcpm_config.h"
+#include "tcpm_core.h"
+
+#define MAGIC 0x54434d33u   /* "TCM3" */
+
+typedef enum {
+    Instantiated = 1 << 0,
+    InitializationMode = 1 << 1,
+    EventMode = 1 << 2,
+    ContinuousTimeMode = 1 << 3,
+    StepMode = 1 << 4,
+    Terminated = 1 << 5,
+} State;
+
+static const char *state_name(int s) {
+    switch (s) {
+    case Instantiated: return "Instantiated";
+    case InitializationMode: return "InitializationMode";
+    case EventMode: return "EventMode";
+    case ContinuousTimeMode: return "ContinuousTimeMode";
+    case StepMode: return "StepMode";
+    case Terminated: return "Terminated";
+    default: return "unknown";
+    }
+}
+
+#define ANY (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode \
+             | Terminated)
+#define AFTER_INIT (EventMode | ContinuousTimeMode | StepMode | Terminated)
+
+typedef struct {
+    unsigned magic;
+    int me;                      /* 1 Model Exchange, 0 Co-Simulation */
+    int state;
+    int logging;
+    char *name;
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;
+    tcpm_core c;
+    char msg[TCPM_MSG];
+} Inst;
+
+/* an FMU state: the instance data that a rollback restores */
+typedef struct {
+    unsigned magic;
+    char token[sizeof TCPM_TOKEN];
+    int me, state;
+    tcpm_core c;
+} Snapshot;
+
+static void logf_(Inst *s, fmi3Status st, const char *fmt, ...) {
+    if (!s || !s->log) return;
+    if (st == fmi3OK && !s->logging) return;
+    char buf[TCPM_MSG];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    const char *cat = st == fmi3Error || st == fmi3Fatal ? "logStatusError"
+                    : st == fmi3Discard ? "logStatusDiscard"
+                    : st == fmi3Warning ? "logStatusWarning" : "logEvents";
+    s->log(s->env, st, cat, buf);
+}
+
+static fmi3Status fail(Inst *s, fmi3Status st) {
+    logf_(s, st, "%s", s->msg);
+    return st;
+}
+
+static int valid(fmi3Instance instance) {
+    return instance && ((Inst *)instance)->magic == MAGIC;
+}
+
+/* instance and state check of every function */
+#define BEGIN(fn, mask)                                                                        \
+    Inst *S = (Inst *)instance;                                                                \
+    if (!valid(instance)) return fmi3Error;                                                    \
+    if (!(S->state & (mask))) {                                                                \
+        logf_(S, fmi3Error, "%s: not allowed in state %s", fn, state_name(S->state));          \
+        return fmi3Error;                                                                      \
+    }
+#define NEED(cond, fn, ...)                                                                    \
+    if (!(cond)) {                                                                             \
+        logf_(S, fmi3Error, __VA_ARGS__);                                                      \
+        return fmi3Error;                                                                      \
+    }
+#define NOT_NULL(p, fn) NEED((p) != NULL, fn, "%s: argument %s is NULL", fn, #p)
+
+/* ------------------------------------------------------------------ inquire, logging */
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
+                               size_t nCategories, const fmi3String categories[]) {
+    BEGIN("fmi3SetDebugLogging", ANY);
+    NEED(nCategories == 0 || categories, fn, "fmi3SetDebugLogging: categories is NULL");
+    for (size_t i = 0; i < nCategories; i++) {
+        const char *c = categories[i];
+        NEED(c && (!strcmp(c, "logEvents") || !strcmp(c, "logStatusWarning")
+                   || !strcmp(c, "logStatusDiscard") || !strcmp(c, "logStatusError")),
+             fn, "fmi3SetDebugLogging: unknown log category '%s'", c ? c : "(NULL)");
+    }
+    S->logging = loggingOn ? 1 : 0;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ instantiation */
+
+static fmi3Instance instantiate(int me, fmi3String name, fmi3String token, fmi3Boolean visible,
+                                fmi3Boolean loggingOn, fmi3InstanceEnvironment env,
+                                fmi3LogMessageCallback log) {
+    (void)visible;
+    const char *fn = me ? "fmi3InstantiateModelExchange" : "fmi3InstantiateCoSimulation";
+    if (!name || !*name) {
+        if (log) log(env, fmi3Error, "logStatusError", "instantiation: instanceName is empty");
+        return NULL;
+    }
+    if (!token || strcmp(token, TCPM_TOKEN) != 0) {
+        if (log) {
+            char buf[TCPM_MSG];
+            snprintf(buf, sizeof buf, "%s: instantiationToken '%s' does not match the FMU's "
+                     "'%s' (a modelDescription.xml of another build?)", fn,
+                     token ? token : "(NULL)", TCPM_TOKEN);
+            log(env, fmi3Error, "logStatusError", buf);
+        }
+        return NULL;
+    }
+    Inst *s = calloc(1, sizeof *s);
+    if (!s || !(s->name = malloc(strlen(name) + 1))) {
+        free(s);
+        if (log) log(env, fmi3Fatal, "logStatusError", "instantiation: out of memory");
+        return NULL;
+    }
+    strcpy(s->name, name);
+    s->magic = MAGIC;
+    s->me = me;
+    s->state = Instantiated;
+    s->logging = loggingOn ? 1 : 0;
+    s->env = env;
+    s->log = log;
+    core_init(&s->c);
+    return s;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
+                                          fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible,
+                                          fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    (void)resourcePath;
+    return instantiate(1, instanceName, instantiationToken, visible, loggingOn,
+                       instanceEnvironment, logMessage);
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
+    (void)resourcePath; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;
+    if (eventModeUsed) {
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                       "fmi3InstantiateCoSimulation: eventModeUsed = true, but the FMU has no "
+                       "event mode in Co-Simulation (hasEventMode = false)");
+        return NULL;
+    }
+    if (nRequiredIntermediateVariables > 0) {
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                       "fmi3InstantiateCoSimulation: the FMU provides no intermediate update "
+                       "(nRequiredIntermediateVariables must be 0)");
+        return NULL;
+    }
+    return instantiate(0, instanceName, instantiationToken, visible, loggingOn,
+                       instanceEnvironment, logMessage);
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
+    (void)loggingOn; (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+    if (logMessage)
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "fmi3InstantiateScheduledExecution: the FMU supports Model Exchange and "
+                   "Co-Simulation only");
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) {
+    if (!valid(instance)) return;
+    Inst *s = (Inst *)instance;
+    s->magic = 0;
+    free(s->name);
+    free(s);
+}
+
+/* ------------------------------------------------------------------ modes */
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
+                                       fmi3Float64 tolerance, fmi3Float64 startTime,
+                                       fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    BEGIN("fmi3EnterInitializationMode", Instantiated);
+    const char *fn = "fmi3EnterInitializationMode";
+    NEED(!toleranceDefined || (isfinite(tolerance) && tolerance > 0.0), fn,
+         "%s: tolerance = %g is not a positive finite number", fn, tolerance);
+    NEED(isfinite(startTime), fn, "%s: startTime = %g is not finite", fn, startTime);
+    NEED(!stopTimeDefined || (!isnan(stopTime) && stopTime >= startTime), fn,
+         "%s: stopTime = %g is before startTime = %g (or NaN)", fn, stopTime, startTime);
+    S->c.time = startTime;
+    S->state = InitializationMode;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    BEGIN("fmi3ExitInitializationMode", InitializationMode);
+    S->state = S->me ? EventMode : StepMode;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    BEGIN("fmi3EnterEventMode", S->me ? ContinuousTimeMode : 0);
+    S->state = EventMode;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    BEGIN("fmi3Terminate", AFTER_INIT);
+    S->state = Terminated;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    BEGIN("fmi3Reset", ANY);
+    core_init(&S->c);
+    S->state = Instantiated;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ getters and setters */
+
+#define GET_MASK (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode \
+                  | Terminated)
+#define SET_MASK (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode)
+
+#define CHECK_ARRAYS(fn)                                                                       \
+    NEED(nValueReferences == 0 || valueReferences, fn, "%s: valueReferences is NULL", fn);     \
+    NEED(nValueReferences == 0 || values, fn, "%s: values is NULL", fn);                       \
+    NEED(nValues == nValueReferences, fn,                                                      \
+         "%s: nValues = %zu does not match nValueReferences = %zu (the FMU has no arrays)",    \
+         fn, nValues, nValueReferences);
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
+    BEGIN("fmi3GetFloat64", GET_MASK);
+    const char *fn = "fmi3GetFloat64";
+    CHECK_ARRAYS(fn);
+    for (size_t i = 0; i < nValueReferences; i++) {
+        int e = core_get_real(&S->c, valueReferences[i], &values[i], fn, S->msg, sizeof S->msg);
+        if (e) return fail(S, fmi3Error);
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
+    BEGIN("fmi3SetFloat64", SET_MASK);
+    const char *fn = "fmi3SetFloat64";
+    CHECK_ARRAYS(fn);
+    tcpm_set_rights r = {1, S->state & (Instantiated | InitializationMode),
+                         S->state & (Instantiated | InitializationMode | EventMode | StepMode)};
+    for (size_t i = 0; i < nValueReferences; i++)   /* check all, then apply all */
+        if (core_check_real(&S->c, valueReferences[i], values[i], r, fn, S->msg, sizeof S->msg))
+            return fail(S, fmi3Error);
+    for (size_t i = 0; i < nValueReferences; i++)
+        core_set_real(&S->c, valueReferences[i], values[i]);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Int32 values[], size_t nValues) {
+    BEGIN("fmi3GetInt32", GET_MASK);
+    const char *fn = "fmi3GetInt32";
+    CHECK_ARRAYS(fn);
+    for (size_t i = 0; i < nValueReferences; i++) {
+        int v;
+        if (core_get_int(&S->c, valueReferences[i], V_I32, &v, fn, S->msg, sizeof S->msg))
+            return fail(S, fmi3Error);
+        values[i] = v;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
+    BEGIN("fmi3GetBoolean", GET_MASK);
+    const char *fn = "fmi3GetBoolean";
+    CHECK_ARRAYS(fn);
+    for (size_t i = 0; i < nValueReferences; i++) {
+        int v;
+        if (core_get_int(&S->c, valueReferences[i], V_BOOL, &v, fn, S->msg, sizeof S->msg))
+            return fail(S, fmi3Error);
+        values[i] = v ? fmi3True : fmi3False;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, fmi3String values[], size_t nValues) {
+    BEGIN("fmi3GetString", GET_MASK);
+    const char *fn = "fmi3GetString";
+    CHECK_ARRAYS(fn);
+    for (size_t i = 0; i < nValueReferences; i++)
+        if (core_get_string(&S->c, valueReferences[i], &values[i], fn, S->msg, sizeof S->msg))
+            return fail(S, fmi3Error);
+    return fmi3OK;
+}
+
+#define REFUSE_SET(Name, CType, type)                                                          \
+    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                             size_t nValueReferences, const CType values[], size_t nValues) {  \
+        BEGIN("fmi3Set" #Name, SET_MASK);                                                      \
+        const char *fn = "fmi3Set" #Name;                                                      \
+        CHECK_ARRAYS(fn);                                                                      \
+        for (size_t i = 0; i < nValueReferences; i++)                                          \
+            if (core_refuse_set(valueReferences[i], type, fn, S->msg, sizeof S->msg))          \
+                return fail(S, fmi3Error);                                                     \
+        return fmi3OK;                                                                         \
+    }
+REFUSE_SET(Int32, fmi3Int32, V_I32)
+REFUSE_SET(Boolean, fmi3Boolean, V_BOOL)
+REFUSE_SET(String, fmi3String, V_STR)
+
+/* types the FMU has no variables of: any value reference is an error */
+#define NO_SUCH_TYPE(Name, CType, Const)                                                       \
+    fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                             size_t nValueReferences, CType values[], size_t nValues) {        \
+        BEGIN("fmi3Get" #Name, GET_MASK);                                                      \
+        (void)values; (void)nValues;                                                           \
+        NEED(nValueReferences == 0, fn, "fmi3Get" #Name ": the FMU has no " #Name              \
+             " variables (value reference %u)", valueReferences ? valueReferences[0] : 0u);    \
+        return fmi3OK;                                                                         \
+    }                                                                                          \
+    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                             size_t nValueReferences, Const CType values[], size_t nValues) {  \
+        BEGIN("fmi3Set" #Name, SET_MASK);                                                      \
+        (void)values; (void)nValues;                                                           \
+        NEED(nValueReferences == 0, fn, "fmi3Set" #Name ": the FMU has no " #Name              \
+             " variables (value reference %u)", valueReferences ? valueReferences[0] : 0u);    \
+        return fmi3OK;                                                                         \
+    }
+#define CONST const
+NO_SUCH_TYPE(Float32, fmi3Float32, CONST)
+NO_SUCH_TYPE(Int8, fmi3Int8, CONST)
+NO_SUCH_TYPE(UInt8, fmi3UInt8, CONST)
+NO_SUCH_TYPE(Int16, fmi3Int16, CONST)
+NO_SUCH_TYPE(UInt16, fmi3UInt16, CONST)
+NO_SUCH_TYPE(UInt32, fmi3UInt32, CONST)
+NO_SUCH_TYPE(Int64, fmi3Int64, CONST)
+NO_SUCH_TYPE(UInt64, fmi3UInt64, CONST)
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Clock values[]) {
+    BEGIN("fmi3GetClock", GET_MASK);
+    (void)values;
+    NEED(nValueReferences == 0, fn, "fmi3GetClock: the FMU has no clocks (value reference %u)",
+         valueReferences ? valueReferences[0] : 0u);
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, const fmi3Clock values[]) {
+    BEGIN("fmi3SetClock", SET_MASK);
+    (void)values;
+    NEED(nValueReferences == 0, fn, "fmi3SetClock: the FMU has no clocks (value reference %u)",
+         valueReferences ? valueReferences[0] : 0u);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, size_t valueSizes[], fmi3Binary values[],
+                         size_t nValues) {
+    BEGIN("fmi3GetBinary", GET_MASK);
+    (void)valueSizes; (void)values; (void)nValues;
+    NEED(nValueReferences == 0, fn, "fmi3GetBinary: the FMU has no Binary variables "
+         "(value reference %u)", valueReferences ? valueReferences[0] : 0u);
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, const size_t valueSizes[],
+                         const fmi3Binary values[], size_t nValues) {
+    BEGIN("fmi3SetBinary", SET_MASK);
+    (void)valueSizes; (void)values; (void)nValues;
+    NEED(nValueReferences == 0, fn, "fmi3SetBinary: the FMU has no Binary variables "
+         "(value reference %u)", valueReferences ? valueReferences[0] : 0u);
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ dependencies */
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
+                                               fmi3ValueReference valueReference,
+                                               size_t *nDependencies) {
+    BEGIN("fmi3GetNumberOfVariableDependencies", ANY);
+    (void)valueReference; (void)nDependencies;
+    logf_(S, fmi3Error, "fmi3GetNumberOfVariableDependencies: not provided (the dependencies "
+          "are in the modelDescription's ModelStructure)");
+    return fmi3Error;
+}
+
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                       size_t elementIndicesOfDependent[],
+                                       fmi3ValueReference independents[],
+                                       size_t elementIndicesOfIndependents[],
+                                       fmi3DependencyKind dependencyKinds[],
+                                       size_t nDependencies) {
+    BEGIN("fmi3GetVariableDependencies", ANY);
+    (void)dependent; (void)elementIndicesOfDependent; (void)independents;
+    (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
+    logf_(S, fmi3Error, "fmi3GetVariableDependencies: not provided (the dependencies are in the "
+          "modelDescription's ModelStructure)");
+    return fmi3Error;
+}
+
+/* ------------------------------------------------------------------ FMU state */
+
+#define STATE_MASK (Instantiated | InitializationMode | EventMode | ContinuousTimeMode \
+                    | StepMode | Terminated)
+
+static int snapshot_ok(Inst *S, const Snapshot *q, const char *fn) {
+    if (!q || q->magic != MAGIC || strcmp(q->token, TCPM_TOKEN) != 0) {
+        logf_(S, fmi3Error, "%s: the FMU state is not a state of this FMU (%s)", fn, TCPM_TOKEN);
+        return 0;
+    }
+    if (q->me != S->me) {
+        logf_(S, fmi3Error, "%s: the FMU state comes from a %s instance, this one is %s", fn,
+              q->me ? "Model Exchange" : "Co-Simulation",
+              S->me ? "Model Exchange" : "Co-Simulation");
+        return 0;
+    }
+    return 1;
+}
+
+static void snapshot_fill(const Inst *S, Snapshot *q) {
+    memset(q, 0, sizeof *q);
+    q->magic = MAGIC;
+    strcpy(q->token, TCPM_TOKEN);
+    q->me = S->me;
+    q->state = S->state;
+    q->c = S->c;
+}
+
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN("fmi3GetFMUState", STATE_MASK);
+    NOT_NULL(FMUState, "fmi3GetFMUState");
+    Snapshot *q = *FMUState;
+    if (q) {   /* overwrite a state of this FMU, never one we do not know */
+        if (!snapshot_ok(S, q, "fmi3GetFMUState")) return fmi3Error;
+    } else if (!(q = malloc(sizeof *q))) {
+        logf_(S, fmi3Error, "fmi3GetFMUState: out of memory");
+        return fmi3Error;
+    }
+    snapshot_fill(S, q);
+    *FMUState = q;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+    BEGIN("fmi3SetFMUState", STATE_MASK);
+    const Snapshot *q = FMUState;
+    if (!snapshot_ok(S, q, "fmi3SetFMUState")) return fmi3Error;
+    S->c = q->c;
+    S->state = q->state;
+    return fmi3OK;
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN("fmi3FreeFMUState", STATE_MASK);
+    NOT_NULL(FMUState, "fmi3FreeFMUState");
+    Snapshot *q = *FMUState;
+    if (!q) return fmi3OK;
+    if (!snapshot_ok(S, q, "fmi3FreeFMUState")) return fmi3Error;
+    q->magic = 0;
+    free(q);
+    *FMUState = NULL;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
+                                      size_t *size) {
+    BEGIN("fmi3SerializedFMUStateSize", STATE_MASK);
+    NOT_NULL(size, "fmi3SerializedFMUStateSize");
+    if (!snapshot_ok(S, FMUState, "fmi3SerializedFMUStateSize")) return fmi3Error;
+    *size = sizeof(Snapshot);
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
+                                 fmi3Byte serializedState[], size_t size) {
+    BEGIN("fmi3SerializeFMUState", STATE_MASK);
+    NOT_NULL(serializedState, "fmi3SerializeFMUState");
+    if (!snapshot_ok(S, FMUState, "fmi3SerializeFMUState")) return fmi3Error;
+    NEED(size == sizeof(Snapshot), fn, "fmi3SerializeFMUState: size = %zu, expected %zu", size,
+         sizeof(Snapshot));
+    memcpy(serializedState, FMUState, sizeof(Snapshot));
+    return fmi3OK;
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
+                                   size_t size, fmi3FMUState *FMUState) {
+    BEGIN("fmi3DeserializeFMUState", STATE_MASK);
+    NOT_NULL(serializedState, "fmi3DeserializeFMUState");
+    NOT_NULL(FMUState, "fmi3DeserializeFMUState");
+    NEED(size == sizeof(Snapshot), fn, "fmi3DeserializeFMUState: size = %zu, expected %zu (not "
+         "a state of this FMU)", size, sizeof(Snapshot));
+    Snapshot tmp;
+    memcpy(&tmp, serializedState, sizeof tmp);
+    tmp.token[sizeof tmp.token - 1] = '\0';
+    if (!snapshot_ok(S, &tmp, "fmi3DeserializeFMUState")) return fmi3Error;
+    NEED(tmp.state & STATE_MASK, fn, "fmi3DeserializeFMUState: corrupt state");
+    Snapshot *q = *FMUState;
+    if (q) {
+        if (!snapshot_ok(S, q, "fmi3DeserializeFMUState")) return fmi3Error;
+    } else if (!(q = malloc(sizeof *q))) {
+        logf_(S, fmi3Error, "fmi3DeserializeFMUState: out of memory");
+        return fmi3Error;
+    }
+    *q = tmp;
+    *FMUState = q;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ derivatives */
+
+#define DERIV_MASK (InitializationMode | EventMode | ContinuousTimeMode | StepMode | Terminated)
+
+static fmi3Status derivative(Inst *S, const char *fn, const fmi3ValueReference unknowns[],
+                             size_t nUnknowns, const fmi3ValueReference knowns[],
+                             size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+                             fmi3Float64 sensitivity[], size_t nSensitivity, int adjoint) {
+    NEED(nUnknowns == 0 || unknowns, fn, "%s: unknowns is NULL", fn);
+    NEED(nKnowns == 0 || knowns, fn, "%s: knowns is NULL", fn);
+    size_t ns = adjoint ? nUnknowns : nKnowns, nr = adjoint ? nKnowns : nUnknowns;
+    NEED(nSeed == ns, fn, "%s: nSeed = %zu, expected %zu", fn, nSeed, ns);
+    NEED(nSensitivity == nr, fn, "%s: nSensitivity = %zu, expected %zu", fn, nSensitivity, nr);
+    NEED(nSeed == 0 || seed, fn, "%s: seed is NULL", fn);
+    NEED(nSensitivity == 0 || sensitivity, fn, "%s: sensitivity is NULL", fn);
+    for (size_t i = 0; i < nr; i++) sensitivity[i] = 0.0;
+    for (size_t i = 0; i < nUnknowns; i++) {
+        for (size_t j = 0; j < nKnowns; j++) {
+            double d;
+            if (core_partial(&S->c, unknowns[i], knowns[j], &d, fn, S->msg, sizeof S->msg))
+                return fail(S, fmi3Error);
+            if (adjoint) sensitivity[j] += d * seed[i];
+            else sensitivity[i] += d * seed[j];
+        }
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
+                                        const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                        const fmi3ValueReference knowns[], size_t nKnowns,
+                                        const fmi3Float64 seed[], size_t nSeed,
+                                        fmi3Float64 sensitivity[], size_t nSensitivity) {
+    BEGIN("fmi3GetDirectionalDerivative", DERIV_MASK);
+    return derivative(S, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns, nKnowns,
+                      seed, nSeed, sensitivity, nSensitivity, 0);
+}
+
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
+                                    size_t nUnknowns, const fmi3ValueReference knowns[],
+                                    size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+                                    fmi3Float64 sensitivity[], size_t nSensitivity) {
+    BEGIN("fmi3GetAdjointDerivative", DERIV_MASK);
+    return derivative(S, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns, nKnowns,
+                      seed, nSeed, sensitivity, nSensitivity, 1);
+}
+
+/* ------------------------------------------------------------------ configuration, clocks */
+
+#define UNSUPPORTED(call, what)                                                                \
+    {                                                                                          \
+        BEGIN(call, ANY);                                                                      \
+        logf_(S, fmi3Error, "%s: not supported (%s)", call, what);                             \
+        return fmi3Error;                                                                      \
+    }
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
+    UNSUPPORTED("fmi3EnterConfigurationMode", "the FMU has no structural parameters")
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
+    UNSUPPORTED("fmi3ExitConfigurationMode", "the FMU has no structural parameters")
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t n, fmi3Float64 i[], fmi3IntervalQualifier q[]) {
+    (void)vr; (void)n; (void)i; (void)q;
+    UNSUPPORTED("fmi3GetIntervalDecimal", "the FMU has no clocks")
+}
+fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t n, fmi3UInt64 c[], fmi3UInt64 r[],
+                                   fmi3IntervalQualifier q[]) {
+    (void)vr; (void)n; (void)c; (void)r; (void)q;
+    UNSUPPORTED("fmi3GetIntervalFraction", "the FMU has no clocks")
+}
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
+                               fmi3Float64 s[]) {
+    (void)vr; (void)n; (void)s;
+    UNSUPPORTED("fmi3GetShiftDecimal", "the FMU has no clocks")
+}
+fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
+                                fmi3UInt64 c[], fmi3UInt64 r[]) {
+    (void)vr; (void)n; (void)c; (void)r;
+    UNSUPPORTED("fmi3GetShiftFraction", "the FMU has no clocks")
+}
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t n, const fmi3Float64 i[]) {
+    (void)vr; (void)n; (void)i;
+    UNSUPPORTED("fmi3SetIntervalDecimal", "the FMU has no clocks")
+}
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t n, const fmi3UInt64 c[], const fmi3UInt64 r[]) {
+    (void)vr; (void)n; (void)c; (void)r;
+    UNSUPPORTED("fmi3SetIntervalFraction", "the FMU has no clocks")
+}
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
+                               const fmi3Float64 s[]) {
+    (void)vr; (void)n; (void)s;
+    UNSUPPORTED("fmi3SetShiftDecimal", "the FMU has no clocks")
+}
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
+                                const fmi3UInt64 c[], const fmi3UInt64 r[]) {
+    (void)vr; (void)n; (void)c; (void)r;
+    UNSUPPORTED("fmi3SetShiftFraction", "the FMU has no clocks")
+}
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
+    UNSUPPORTED("fmi3EvaluateDiscreteStates", "the FMU has no clocks")
+fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
+                                      fmi3Float64 activationTime) {
+    (void)clockReference; (void)activationTime;
+    UNSUPPORTED("fmi3ActivateModelPartition", "Scheduled Execution is not provided")
+}
+
+/* ------------------------------------------------------------------ Model Exchange */
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
+                                    fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    BEGIN("fmi3UpdateDiscreteStates", S->me ? EventMode : 0);
+    /* no discrete states, no time events: every flag written on every call */
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
+    if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
+    if (nextEventTime) *nextEventTime = 0.0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    BEGIN("fmi3EnterContinuousTimeMode", S->me ? EventMode : 0);
+    S->state = ContinuousTimeMode;
+    return fmi3OK;
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation) {
+    BEGIN("fmi3CompletedIntegratorStep", S->me ? ContinuousTimeMode : 0);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    NOT_NULL(enterEventMode, "fmi3CompletedIntegratorStep");
+    NOT_NULL(terminateSimulation, "fmi3CompletedIntegratorStep");
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    BEGIN("fmi3SetTime", S->me ? (EventMode | ContinuousTimeMode) : 0);
+    NEED(isfinite(time), fn, "fmi3SetTime: time = %g is not finite", time);
+    S->c.time = time;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance,
+                                   const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    BEGIN("fmi3SetContinuousStates", S->me ? ContinuousTimeMode : 0);
+    NEED(nContinuousStates == 1, fn, "fmi3SetContinuousStates: nContinuousStates = %zu, the FMU "
+         "has 1 (T)", nContinuousStates);
+    NOT_NULL(continuousStates, "fmi3SetContinuousStates");
+    if (core_state_finite(continuousStates[0], "fmi3SetContinuousStates", S->msg, sizeof S->msg))
+        return fail(S, fmi3Error);
+    core_set_real(&S->c, TCPM_VR_T, continuousStates[0]);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates) {
+    BEGIN("fmi3GetContinuousStateDerivatives",
+          S->me ? (InitializationMode | EventMode | ContinuousTimeMode | Terminated) : 0);
+    NEED(nContinuousStates == 1, fn, "fmi3GetContinuousStateDerivatives: nContinuousStates = "
+         "%zu, the FMU has 1 (T)", nContinuousStates);
+    NOT_NULL(derivatives, "fmi3GetContinuousStateDerivatives");
+    double der, loss;
+    tcpm_thermal(&S->c.m, &der, &loss, NULL, NULL);
+    NEED(isfinite(der), fn, "fmi3GetContinuousStateDerivatives: der(T) = %g is not finite", der);
+    derivatives[0] = der;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
+                                  size_t nEventIndicators) {
+    BEGIN("fmi3GetEventIndicators",
+          S->me ? (InitializationMode | EventMode | ContinuousTimeMode | Terminated) : 0);
+    (void)eventIndicators;
+    NEED(nEventIndicators == 0, fn, "fmi3GetEventIndicators: nEventIndicators = %zu, the FMU "
+         "has 0", nEventIndicators);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    BEGIN("fmi3GetContinuousStates",
+          S->me ? (InitializationMode | EventMode | ContinuousTimeMode | Terminated) : 0);
+    NEED(nContinuousStates == 1, fn, "fmi3GetContinuousStates: nContinuousStates = %zu, the FMU "
+         "has 1 (T)", nContinuousStates);
+    NOT_NULL(continuousStates, "fmi3GetContinuousStates");
+    continuousStates[0] = S->c.m.T;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nContinuousStates) {
+    BEGIN("fmi3GetNominalsOfContinuousStates",
+          S->me ? (Instantiated | EventMode | ContinuousTimeMode | Terminated) : 0);
+    NEED(nContinuousStates == 1, fn, "fmi3GetNominalsOfContinuousStates: nContinuousStates = "
+         "%zu, the FMU has 1 (T)", nContinuousStates);
+    NOT_NULL(nominals, "fmi3GetNominalsOfContinuousStates");
+    nominals[0] = TCPM_T_NOMINAL;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
+    BEGIN("fmi3GetNumberOfEventIndicators", S->me ? ANY : 0);
+    NOT_NULL(nEventIndicators, "fmi3GetNumberOfEventIndicators");
+    *nEventIndicators = 0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
+    BEGIN("fmi3GetNumberOfContinuousStates", S->me ? ANY : 0);
+    NOT_NULL(nContinuousStates, "fmi3GetNumberOfContinuousStates");
+    *nContinuousStates = 1;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ Co-Simulation */
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    BEGIN("fmi3EnterStepMode", 0);   /* no event mode in Co-Simulation */
+    return fmi3Error;
+}
+
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
+                                    const fmi3ValueReference valueReferences[],
+                                    size_t nValueReferences, const fmi3Int32 orders[],
+                                    fmi3Float64 values[], size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)orders; (void)values; (void)nValues;
+    UNSUPPORTED("fmi3GetOutputDerivatives", "maxOutputDerivativeOrder = 0")
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
+                      fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    BEGIN("fmi3DoStep", S->me ? 0 : StepMode);
+    const char *fn = "fmi3DoStep";
+    (void)noSetFMUStatePriorToCurrentPoint;
+    /* every output flag written, also on errors */
+    if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (earlyReturn) *earlyReturn = fmi3False;
+    if (lastSuccessfulTime) *lastSuccessfulTime = S->c.time;
+    double t = S->c.time, h = communicationStepSize;
+    NEED(isfinite(currentCommunicationPoint), fn, "%s: currentCommunicationPoint = %g is not "
+         "finite", fn, currentCommunicationPoint);
+    NEED(fabs(currentCommunicationPoint - t) <= 1e-9 * fmax(1.0, fabs(t)), fn,
+         "%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g", fn,
+         currentCommunicationPoint, t);
+    NEED(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t, fn,
+         "%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn, h,
+         t);
+    tcpm_core saved = S->c;
+    double T_next = tcpm_cs_step(&S->c.m, h);
+    core_set_real(&S->c, TCPM_VR_T, T_next);
+    int e = isfinite(T_next) ? tcpm_solve(&S->c.m, S->msg, sizeof S->msg) : TCPM_RANGE;
+    if (e) {
+        S->c = saved;   /* roll back to the step start; outputs keep their last values */
+        fmi3Status st = TCPM_CS_STATUS(e) ? fmi3Discard : fmi3Error;
+        logf_(S, st, "step from t = %g s %s: %s", t, st == fmi3Discard ? "discarded" : "failed",
+              S->msg);
+        return st;
+    }
+    S->c.time = t + h;
+    if (lastSuccessfulTime) *lastSuccessfulTime = S->c.time;
+    return fmi3OK;
+}

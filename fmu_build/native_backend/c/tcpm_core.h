@@ -1,0 +1,57 @@
+/* tcp-muscle native backend: variable access shared by the FMI 3.0 and FMI 2.0 layers.
+ * Every function returns 0 or a nonzero code with a message in msg (which names the variable,
+ * its value and the allowed range); the FMI layers map codes to statuses. */
+#ifndef TCPM_CORE_H
+#define TCPM_CORE_H
+
+#include <stddef.h>
+
+#include "tcpm_model.h"
+
+/* variable kinds and types (tcpm_vars.h is generated from the Python variable table) */
+enum { K_TIME, K_P, K_F, K_TAMB, K_T, K_DER, K_OUT, K_LOSS, K_THERMAL, K_STRAIN_LIMIT, K_CONST };
+enum { V_F64, V_I32, V_BOOL, V_STR };
+
+typedef struct {
+    const char *name;
+    int kind, type, idx;
+    double f64;
+    int i32;
+    const char *str;
+    const char *range;
+} tcpm_var;
+
+/* error codes beyond the model's TCPM_* classes */
+enum { E_VR = 100, E_TYPE, E_FORBIDDEN, E_VALUE };
+
+/* where a setter is called: which variables it may change */
+typedef struct { int inputs, state, tunable; } tcpm_set_rights;
+
+typedef struct {
+    tcpm_model m;
+    double time;
+} tcpm_core;
+
+#define TCPM_MSG 1024
+
+extern const tcpm_var TCPM_VARS[];
+extern const int TCPM_NVARS;
+
+void core_init(tcpm_core *c);
+const tcpm_var *core_var(unsigned vr, int type, const char *fn, char *msg, size_t n);
+int core_get_real(tcpm_core *c, unsigned vr, double *v, const char *fn, char *msg, size_t n);
+int core_check_real(const tcpm_core *c, unsigned vr, double v, tcpm_set_rights rights,
+                    const char *fn, char *msg, size_t n);
+void core_set_real(tcpm_core *c, unsigned vr, double v);
+int core_get_int(tcpm_core *c, unsigned vr, int type, int *v, const char *fn, char *msg,
+                 size_t n);
+int core_get_string(tcpm_core *c, unsigned vr, const char **v, const char *fn, char *msg,
+                    size_t n);
+/* setting an Int32/Boolean/String: all are compiled-in constants, always refused */
+int core_refuse_set(unsigned vr, int type, const char *fn, char *msg, size_t n);
+/* d(unknown)/d(known) for value references; 0 or a code */
+int core_partial(tcpm_core *c, unsigned unknown, unsigned known, double *d, const char *fn,
+                 char *msg, size_t n);
+int core_state_finite(double v, const char *fn, char *msg, size_t n);
+
+#endif

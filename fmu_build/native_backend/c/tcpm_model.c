@@ -1,0 +1,272 @@
+/* tcp-muscle native backend: solver logic of tcp_muscle.model.coil over the generated
+ * formulas. See tcpm_model.h. */
+#include "tcpm_model.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "tcpm_config.h"
+#include "tcpm_gen.h"
+#include "tcpm_sizes.h"
+
+typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+
+static void call(gen_fn f, const double **arg, double **res) {
+    casadi_int iw[TCPM_SZ_IW];
+    double w[TCPM_SZ_W];
+    f(arg, res, iw, w, 0);
+}
+
+/* Python's max(a, b, c): keeps the first, replaced only by a strictly larger value */
+static double pymax3(double a, double b, double c) {
+    double m = a;
+    if (b > m) m = b;
+    if (c > m) m = c;
+    return m;
+}
+
+static double resid(const double x[3], double T, double F, double r[3], double dx[3]) {
+    const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
+    if (dx) {
+        double *res[TCPM_SZ_RES] = {r, dx};
+        call(gen_resjac, arg, res);
+    } else {
+        double *res[TCPM_SZ_RES] = {r};
+        call(gen_res, arg, res);
+    }
+    return pymax3(fabs(r[0]), fabs(r[1]), fabs(r[2]));
+}
+
+void tcpm_init(tcpm_model *m) {
+    memset(m, 0, sizeof *m);
+    m->T = TCPM_START_T;
+    m->Tamb = TCPM_START_TAMB;
+    m->P = TCPM_START_P;
+    m->F = TCPM_START_F;
+    m->th[0] = TCPM_DENSITY;
+    m->th[1] = TCPM_SPECIFIC_HEAT;
+    m->th[2] = TCPM_H_CONV;
+    m->th[3] = TCPM_SURFACE_FACTOR;
+    m->strain_limit = TCPM_STRAIN_LIMIT;
+}
+
+/* damped Newton from x (in: start, out: last iterate); returns the largest scaled residual
+ * (coil._newton) */
+static double newton(double T, double F, double x[3]) {
+    const double half_pi = 0.5 * M_PI;
+    double eps = x[0], th = x[1], R = x[2];
+    double r[3], dx[3], xn[3], rn[3], dxn[3];
+    double res = resid(x, T, F, r, dx);
+    for (int it = 0; it < TCPM_MAX_ITER; it++) {
+        if (res <= TCPM_NEWTON_TOL) break;
+        if (!isfinite(dx[0] + dx[1] + dx[2])) break;   /* singular Jacobian */
+        double lam = 1.0, res_n = INFINITY;
+        while (!(0.0 < th - lam * dx[1] && th - lam * dx[1] < half_pi && R - lam * dx[2] > 0.0)) {
+            lam *= 0.5;   /* keep the angle inside (0, pi/2) and the radius positive */
+            if (lam < 1e-9) break;
+        }
+        for (int k = 0; k < 30; k++) {   /* backtracking on the largest scaled residual */
+            xn[0] = eps - lam * dx[0];
+            xn[1] = th - lam * dx[1];
+            xn[2] = R - lam * dx[2];
+            if (!(-1.0 < xn[0] && xn[0] < 1.0 && xn[2] < TCPM_R_RUNAWAY * TCPM_LENGTH_ROPE)) {
+                res_n = INFINITY;   /* left the model's domain (runaway) */
+                break;
+            }
+            res_n = resid(xn, T, F, rn, dxn);
+            if (res_n < res || lam < 1e-6) break;
+            lam *= 0.5;
+        }
+        if (!isfinite(res_n)) break;
+        eps = xn[0]; th = xn[1]; R = xn[2];
+        memcpy(dx, dxn, sizeof dx);
+        res = res_n;
+    }
+    x[0] = eps; x[1] = th; x[2] = R;
+    return res;
+}
+
+/* coil._solve_isotonic: warm start, then the stress-free start, then continuation */
+static double solve_isotonic(double T, double F, const double *guess, double x[3]) {
+    const double x_ref[3] = {0.0, TCPM_COIL_ANGLE, TCPM_COIL_RADIUS};
+    memcpy(x, guess ? guess : x_ref, sizeof x_ref);
+    double res = newton(T, F, x);
+    if (res > TCPM_RESIDUAL_GUARANTEE && guess) {
+        memcpy(x, x_ref, sizeof x_ref);
+        res = newton(T, F, x);
+    }
+    if (res > TCPM_RESIDUAL_GUARANTEE) {
+        memcpy(x, x_ref, sizeof x_ref);
+        for (int k = 1; k <= 20; k++) {
+            double f = k / 20.0;
+            res = newton(TCPM_T_REF + f * (T - TCPM_T_REF), f * F, x);
+            if (res > TCPM_RESIDUAL_GUARANTEE) break;
+        }
+    }
+    return res;
+}
+
+static int classify_failure(const tcpm_model *m, double T, double F, const double x[3],
+                            double res, char *msg, size_t n) {
+    int over = x[1] > 0.45 * M_PI || fabs(x[0]) > m->strain_limit;
+    snprintf(msg, n, "coil equilibrium did not converge at temperature = %.6g K, load = %.6g N: "
+             "scaled residual %.3g > %g%s", T, F, res, TCPM_RESIDUAL_GUARANTEE,
+             over ? "; the coil is pulled straight (load beyond capacity)" : "");
+    return over ? TCPM_OVERLOAD : TCPM_CONVERGENCE;
+}
+
+typedef struct { double y[5], dy_dT[5], dy_dF[5], surface, contact; } post_t;
+
+static void post(const double x[3], double T, double F, post_t *q) {
+    const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
+    double *res[TCPM_SZ_RES] = {q->y, q->dy_dT, q->dy_dF, &q->surface, &q->contact};
+    call(gen_post, arg, res);
+}
+
+/* coil._check_state */
+static int check_state(const tcpm_model *m, double T, double F, const double x[3],
+                       const post_t *q, int strain, char *msg, size_t n) {
+    if (strain && q->surface > m->strain_limit) {
+        snprintf(msg, n, "temperature = %.6g K, load = %.6g N: rope surface strain %.4g exceeds "
+                 "strain_limit %g; the muscle cannot carry this load", T, F, q->surface,
+                 m->strain_limit);
+        return TCPM_OVERLOAD;
+    }
+    if (q->contact < 0.0) {
+        snprintf(msg, n, "temperature = %.6g K, load = %.6g N: adjacent coil turns touch (coil "
+                 "angle %.4g deg < contact angle %.4g deg)", T, F, x[1] * 180.0 / M_PI,
+                 atan(TCPM_ENVELOPE_RADIUS / (M_PI * x[2])) * 180.0 / M_PI);
+        return TCPM_CONTACT;
+    }
+    return TCPM_OK;
+}
+
+/* coil._reference_length: L(T_ref, F) and dL/dF there, from the stress-free start */
+static int reference_length(tcpm_model *m, double F, char *msg, size_t n) {
+    if (m->ref_valid && m->ref_F == F) return TCPM_OK;
+    double x[3];
+    post_t q;
+    double res = solve_isotonic(TCPM_T_REF, F, NULL, x);
+    if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, TCPM_T_REF, F, x, res, msg, n);
+    post(x, TCPM_T_REF, F, &q);
+    int e = check_state(m, TCPM_T_REF, F, x, &q, 0, msg, n);
+    if (e) return e;
+    m->ref_F = F;
+    m->ref_L = q.y[0];
+    m->ref_dL_dF = q.dy_dF[0];
+    m->ref_valid = 1;
+    return TCPM_OK;
+}
+
+int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
+    if (m->eq_valid) return TCPM_OK;
+    double T = m->T, F = m->F;
+    if (!(isfinite(T) && TCPM_T_MIN <= T && T <= TCPM_T_MAX)) {
+        snprintf(msg, n, "temperature = %.17g K is out of range; allowed: [%g, %g] K (validity of "
+                 "the Table 1 CTE law)", T, TCPM_T_MIN, TCPM_T_MAX);
+        return TCPM_RANGE;
+    }
+    if (!(isfinite(F) && F >= 0.0)) {
+        snprintf(msg, n, "load = %.17g N is out of range; allowed: [0, inf) N (a hanging load "
+                 "pulls)", F);
+        return TCPM_RANGE;
+    }
+    double worst;
+    {
+        const double *arg[TCPM_SZ_ARG] = {&T};
+        double *res[TCPM_SZ_RES] = {&worst};
+        call(gen_thermal_strain, arg, res);
+    }
+    if (!(worst <= TCPM_THERMAL_STRAIN_LIMIT)) {
+        snprintf(msg, n, "temperature = %.17g K is out of range for these parameters: the rope's "
+                 "free thermal strain %.3g exceeds %g (small-strain model); allowed: a "
+                 "temperature closer to T_ref or smaller expansion coefficients", T, worst,
+                 TCPM_THERMAL_STRAIN_LIMIT);
+        return TCPM_RANGE;
+    }
+    double x[3];
+    double res = solve_isotonic(T, F, m->have_x ? m->x : NULL, x);
+    if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, T, F, x, res, msg, n);
+    post_t q;
+    post(x, T, F, &q);
+    int e = check_state(m, T, F, x, &q, 1, msg, n);
+    if (e) return e;
+    e = reference_length(m, F, msg, n);
+    if (e) return e;
+    double k = q.y[1];
+    if (!(isfinite(k) && k > 0.0)) {
+        snprintf(msg, n, "temperature = %.6g K, load = %.6g N: the solve did not converge to a "
+                 "stable equilibrium (tangent stiffness dF/dL = %.4g N/m)", T, F, k);
+        return TCPM_CONVERGENCE;
+    }
+    for (int i = 0; i < 5; i++) {
+        if (!(isfinite(q.y[i]) && isfinite(q.dy_dT[i]) && isfinite(q.dy_dF[i]))) {
+            snprintf(msg, n, "coil equilibrium gave a non-finite output or derivative (index %d) "
+                     "at T = %.6g K, load = %.6g N", i, T, F);
+            return TCPM_CONVERGENCE;
+        }
+    }
+    double L = q.y[0], Lr = m->ref_L;
+    m->y[Y_LENGTH] = L;
+    m->y[Y_CONTRACTION] = (TCPM_L0 - L) / TCPM_L0;
+    m->y[Y_ACTUATION] = (Lr - L) / Lr;
+    m->y[Y_STIFFNESS] = k;
+    m->y[Y_MT] = q.y[2];
+    m->y[Y_MB] = q.y[3];
+    m->y[Y_MC] = q.y[4];
+    m->dy_dT[Y_LENGTH] = q.dy_dT[0];
+    m->dy_dT[Y_CONTRACTION] = -q.dy_dT[0] / TCPM_L0;
+    m->dy_dT[Y_ACTUATION] = -q.dy_dT[0] / Lr;
+    m->dy_dF[Y_LENGTH] = q.dy_dF[0];
+    m->dy_dF[Y_CONTRACTION] = -q.dy_dF[0] / TCPM_L0;
+    m->dy_dF[Y_ACTUATION] = (m->ref_dL_dF * L - Lr * q.dy_dF[0]) / (Lr * Lr);
+    for (int i = 1; i < 5; i++) {
+        m->dy_dT[Y_STIFFNESS + i - 1] = q.dy_dT[i];
+        m->dy_dF[Y_STIFFNESS + i - 1] = q.dy_dF[i];
+    }
+    memcpy(m->x, x, sizeof x);
+    m->have_x = 1;
+    m->eq_valid = 1;
+    m->n_solves++;
+    return TCPM_OK;
+}
+
+void tcpm_thermal(const tcpm_model *m, double *der, double *loss, double d_der[3],
+                  double d_loss[2]) {
+    double a[3], b[2];
+    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, m->th};
+    double *res[TCPM_SZ_RES] = {der, loss, d_der ? d_der : a, d_loss ? d_loss : b};
+    call(gen_thermal, arg, res);
+}
+
+double tcpm_cs_step(const tcpm_model *m, double h) {
+    double T_next;
+    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, &h, m->th};
+    double *res[TCPM_SZ_RES] = {&T_next};
+    call(gen_cs_step, arg, res);
+    return T_next;
+}
+
+static const char *const TH_NAMES[4] = {"density", "specific_heat", "h_conv", "surface_factor"};
+static const double TH_LO[4] = TCPM_TH_LO, TH_HI[4] = TCPM_TH_HI;
+static const char *const TH_RANGE[4] = TCPM_TH_RANGE;
+
+int tcpm_check_thermal_param(int i, double v, char *msg, size_t n) {
+    if (i < 0 || i > 3) return 1;
+    if (!(isfinite(v) && v > TH_LO[i] && v < TH_HI[i])) {
+        snprintf(msg, n, "parameter '%s' = %.17g is out of range; allowed: %s", TH_NAMES[i], v,
+                 TH_RANGE[i]);
+        return 1;
+    }
+    return 0;
+}
+
+int tcpm_check_strain_limit(double v, char *msg, size_t n) {
+    if (!(isfinite(v) && v > 0.0 && v < 1.0)) {
+        snprintf(msg, n, "parameter 'strain_limit' = %.17g is out of range; allowed: (0, 1) 1",
+                 v);
+        return 1;
+    }
+    return 0;
+}
