@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -12,11 +13,32 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
     from .build import IDENTIFIERS, build_fmu, uses_native_binary
 
     p = _params_from(args)
+    if args.backend == "native":
+        return _build_native(args, p)
+    if args.fmi_version != 3:
+        raise ValueError(f"--fmi-version {args.fmi_version} needs --backend native (the "
+                         "Python-backed FMU is FMI 3.0 only)")
     out = Path(args.out or f"{IDENTIFIERS[args.causality]}.fmu")
     path = build_fmu(out, p, args.causality)
     binary = ("patched crash-safe binary" if uses_native_binary()
               else "stock pythonfmu3 binary (not crash-safe)")
     print(f"wrote {path} ({args.causality}, {binary})")
+    return 0
+
+
+def _build_native(args: argparse.Namespace, p) -> int:
+    from .native_backend.build import build_native_fmu
+
+    if args.causality != "isotonic":
+        raise ValueError("--backend native provides --causality isotonic only (use --backend "
+                         "python for isometric)")
+    out = Path(args.out or f"TCPMuscleNative{args.fmi_version}.fmu")
+    try:
+        path = build_native_fmu(out, p, args.fmi_version)
+    except RuntimeError as e:   # no compiler, compile or validation failure: one line
+        print(f"tcp-muscle build-fmu: error: {str(e).splitlines()[0]}", file=sys.stderr)
+        return 1
+    print(f"wrote {path} (isotonic, native backend, FMI {args.fmi_version}.0, no Python needed)")
     return 0
 
 
@@ -31,4 +53,10 @@ def register(sub, common) -> None:
     sp.add_argument("--causality", choices=("isotonic", "isometric"), default="isotonic",
                     help="isotonic: input F_load [N]; isometric: input length_set [m], "
                          "output force [N]")
+    sp.add_argument("--backend", choices=("python", "native"), default="python",
+                    help="python: pythonfmu3, the library itself at run time (needs CPython and "
+                         "numpy on the host); native: compiled C, libc and libm only, mechanical "
+                         "parameters compiled in (see docs/fmu-backends.md)")
+    sp.add_argument("--fmi-version", type=int, choices=(3, 2), default=3,
+                    help="FMI version of the native backend (default 3)")
     sp.set_defaults(func=_cmd_build_fmu)
