@@ -205,7 +205,7 @@ def _description(p: Params, fmi_version: int) -> str:
 def _experiment(p: Params) -> dict[str, str]:
     tau = thermal.time_constant(p)
     stop = float(max(10.0, 10.0 * math.ceil(0.5 * tau)))    # about five time constants
-    return dict(startTime="0.0", stopTime=repr(stop), stepSize="0.1")
+    return dict(startTime="0.0", stopTime=repr(stop), tolerance="1e-06", stepSize="0.1")
 
 
 def model_description3(p: Params, table: list[dict[str, Any]], token: str) -> bytes:
