@@ -1,0 +1,605 @@
+/* tcp-muscle native backend: the FMI 2.0 layer (Model Exchange and Co-Simulation).
+ *
+ * The same state machine as the FMI 3.0 layer: every function checks its instance, its
+ * arguments and that it is allowed in the present state, and returns a status with a log
+ * message on every error. Value references are those of the FMI 3.0 variant. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "tcpm_config.h"
+#include "tcpm_core.h"
+
+#define MAGIC 0x54434d32u   /* "TCM2" */
+
+typedef enum {
+    Instantiated = 1 << 0,
+    InitializationMode = 1 << 1,
+    EventMode = 1 << 2,
+    ContinuousTimeMode = 1 << 3,
+    StepComplete = 1 << 4,
+    Terminated = 1 << 5,
+} State;
+
+static const char *state_name(int s) {
+    switch (s) {
+    case Instantiated: return "Instantiated";
+    case InitializationMode: return "InitializationMode";
+    case EventMode: return "EventMode";
+    case ContinuousTimeMode: return "ContinuousTimeMode";
+    case StepComplete: return "StepComplete";
+    case Terminated: return "Terminated";
+    default: return "unknown";
+    }
+}
+
+#define ANY (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete \
+             | Terminated)
+#define AFTER_INIT (EventMode | ContinuousTimeMode | StepComplete | Terminated)
+
+typedef struct {
+    unsigned magic;
+    int me;
+    int state;
+    int logging;
+    char *name;
+    fmi2ComponentEnvironment env;
+    fmi2CallbackLogger log;
+    tcpm_core c;
+    double stop_time;
+    int stop_defined;
+    char msg[TCPM_MSG];
+} Inst;
+
+typedef struct {
+    unsigned magic;
+    char token[sizeof TCPM_TOKEN];
+    int me, state;
+    tcpm_core c;
+} Snapshot;
+
+static void logf_(Inst *s, fmi2Status st, const char *fmt, ...) {
+    if (!s || !s->log) return;
+    if (st == fmi2OK && !s->logging) return;
+    char buf[TCPM_MSG];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    for (char *p = buf; *p; p++)   /* the FMI 2.0 logger takes a format string */
+        if (*p == '%') *p = '?';
+    const char *cat = st == fmi2Error || st == fmi2Fatal ? "logStatusError"
+                    : st == fmi2Discard ? "logStatusDiscard"
+                    : st == fmi2Warning ? "logStatusWarning" : "logEvents";
+    s->log(s->env, s->name, st, cat, buf);
+}
+
+static fmi2Status fail(Inst *s, fmi2Status st) {
+    logf_(s, st, "%s", s->msg);
+    return st;
+}
+
+static int valid(fmi2Component c) { return c && ((Inst *)c)->magic == MAGIC; }
+
+#define BEGIN(fn, mask)                                                                        \
+    Inst *S = (Inst *)c;                                                                       \
+    if (!valid(c)) return fmi2Error;                                                           \
+    if (!(S->state & (mask))) {                                                                \
+        logf_(S, fmi2Error, "%s: not allowed in state %s (%s)", fn, state_name(S->state),      \
+              S->me ? "Model Exchange" : "Co-Simulation");                                     \
+        return fmi2Error;                                                                      \
+    }
+#define NEED(cond, ...)                                                                        \
+    if (!(cond)) {                                                                             \
+        logf_(S, fmi2Error, __VA_ARGS__);                                                      \
+        return fmi2Error;                                                                      \
+    }
+#define NOT_NULL(p, fn) NEED((p) != NULL, "%s: argument %s is NULL", fn, #p)
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    BEGIN("fmi2SetDebugLogging", ANY);
+    NEED(nCategories == 0 || categories, "fmi2SetDebugLogging: categories is NULL");
+    for (size_t i = 0; i < nCategories; i++) {
+        const char *k = categories[i];
+        NEED(k && (!strcmp(k, "logEvents") || !strcmp(k, "logStatusWarning")
+                   || !strcmp(k, "logStatusDiscard") || !strcmp(k, "logStatusError")),
+             "fmi2SetDebugLogging: unknown log category '%s'", k ? k : "(NULL)");
+    }
+    S->logging = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation; (void)visible;
+    fmi2CallbackLogger log = functions ? functions->logger : NULL;
+    fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
+    const char *name = instanceName ? instanceName : "";
+    if (!*name) {
+        if (log) log(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: instanceName is "
+                     "empty");
+        return NULL;
+    }
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
+        if (log) log(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: unknown fmuType");
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, TCPM_TOKEN) != 0) {
+        if (log) {
+            char buf[TCPM_MSG];
+            snprintf(buf, sizeof buf, "fmi2Instantiate: fmuGUID '%s' does not match the FMU's "
+                     "'%s' (a modelDescription.xml of another build?)",
+                     fmuGUID ? fmuGUID : "(NULL)", TCPM_TOKEN);
+            log(env, name, fmi2Error, "logStatusError", buf);
+        }
+        return NULL;
+    }
+    Inst *s = calloc(1, sizeof *s);
+    if (!s || !(s->name = malloc(strlen(name) + 1))) {
+        free(s);
+        if (log) log(env, name, fmi2Fatal, "logStatusError", "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    strcpy(s->name, name);
+    s->magic = MAGIC;
+    s->me = fmuType == fmi2ModelExchange;
+    s->state = Instantiated;
+    s->logging = loggingOn ? 1 : 0;
+    s->env = env;
+    s->log = log;
+    core_init(&s->c);
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (!valid(c)) return;
+    Inst *s = (Inst *)c;
+    s->magic = 0;
+    free(s->name);
+    free(s);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    BEGIN("fmi2SetupExperiment", Instantiated);
+    const char *fn = "fmi2SetupExperiment";
+    NEED(!toleranceDefined || (isfinite(tolerance) && tolerance > 0.0),
+         "%s: tolerance = %g is not a positive finite number", fn, tolerance);
+    NEED(isfinite(startTime), "%s: startTime = %g is not finite", fn, startTime);
+    NEED(!stopTimeDefined || (!isnan(stopTime) && stopTime >= startTime),
+         "%s: stopTime = %g is before startTime = %g (or NaN)", fn, stopTime, startTime);
+    S->c.time = startTime;
+    S->stop_defined = stopTimeDefined ? 1 : 0;
+    S->stop_time = stopTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    BEGIN("fmi2EnterInitializationMode", Instantiated);
+    S->state = InitializationMode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    BEGIN("fmi2ExitInitializationMode", InitializationMode);
+    S->state = S->me ? EventMode : StepComplete;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    BEGIN("fmi2Terminate", AFTER_INIT);
+    S->state = Terminated;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    BEGIN("fmi2Reset", ANY);
+    core_init(&S->c);
+    S->state = Instantiated;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ getters and setters */
+
+#define GET_MASK ANY
+#define SET_MASK (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete)
+#define CHECK_ARRAYS(fn)                                                                       \
+    NEED(nvr == 0 || vr, "%s: vr is NULL", fn);                                                \
+    NEED(nvr == 0 || value, "%s: value is NULL", fn);
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    BEGIN("fmi2GetReal", GET_MASK);
+    CHECK_ARRAYS("fmi2GetReal");
+    for (size_t i = 0; i < nvr; i++)
+        if (core_get_real(&S->c, vr[i], &value[i], "fmi2GetReal", S->msg, sizeof S->msg))
+            return fail(S, fmi2Error);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    BEGIN("fmi2SetReal", SET_MASK);
+    CHECK_ARRAYS("fmi2SetReal");
+    tcpm_set_rights r = {1, S->state & (Instantiated | InitializationMode),
+                         S->state & (Instantiated | InitializationMode | EventMode
+                                     | StepComplete)};
+    for (size_t i = 0; i < nvr; i++)
+        if (core_check_real(&S->c, vr[i], value[i], r, "fmi2SetReal", S->msg, sizeof S->msg))
+            return fail(S, fmi2Error);
+    for (size_t i = 0; i < nvr; i++) core_set_real(&S->c, vr[i], value[i]);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    BEGIN("fmi2GetInteger", GET_MASK);
+    CHECK_ARRAYS("fmi2GetInteger");
+    for (size_t i = 0; i < nvr; i++) {
+        int v;
+        if (core_get_int(&S->c, vr[i], V_I32, &v, "fmi2GetInteger", S->msg, sizeof S->msg))
+            return fail(S, fmi2Error);
+        value[i] = v;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    BEGIN("fmi2GetBoolean", GET_MASK);
+    CHECK_ARRAYS("fmi2GetBoolean");
+    for (size_t i = 0; i < nvr; i++) {
+        int v;
+        if (core_get_int(&S->c, vr[i], V_BOOL, &v, "fmi2GetBoolean", S->msg, sizeof S->msg))
+            return fail(S, fmi2Error);
+        value[i] = v ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    BEGIN("fmi2GetString", GET_MASK);
+    CHECK_ARRAYS("fmi2GetString");
+    for (size_t i = 0; i < nvr; i++)
+        if (core_get_string(&S->c, vr[i], &value[i], "fmi2GetString", S->msg, sizeof S->msg))
+            return fail(S, fmi2Error);
+    return fmi2OK;
+}
+
+#define REFUSE_SET(Name, CType, type)                                                          \
+    fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,      \
+                             const CType value[]) {                                            \
+        BEGIN("fmi2Set" #Name, SET_MASK);                                                      \
+        CHECK_ARRAYS("fmi2Set" #Name);                                                         \
+        for (size_t i = 0; i < nvr; i++)                                                       \
+            if (core_refuse_set(vr[i], type, "fmi2Set" #Name, S->msg, sizeof S->msg))          \
+                return fail(S, fmi2Error);                                                     \
+        return fmi2OK;                                                                         \
+    }
+REFUSE_SET(Integer, fmi2Integer, V_I32)
+REFUSE_SET(Boolean, fmi2Boolean, V_BOOL)
+REFUSE_SET(String, fmi2String, V_STR)
+
+/* ------------------------------------------------------------------ FMU state */
+
+static int snapshot_ok(Inst *S, const Snapshot *q, const char *fn) {
+    if (!q || q->magic != MAGIC || strcmp(q->token, TCPM_TOKEN) != 0) {
+        logf_(S, fmi2Error, "%s: the FMU state is not a state of this FMU (%s)", fn, TCPM_TOKEN);
+        return 0;
+    }
+    if (q->me != S->me) {
+        logf_(S, fmi2Error, "%s: the FMU state comes from a %s instance, this one is %s", fn,
+              q->me ? "Model Exchange" : "Co-Simulation",
+              S->me ? "Model Exchange" : "Co-Simulation");
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2GetFMUstate", ANY);
+    NOT_NULL(FMUstate, "fmi2GetFMUstate");
+    Snapshot *q = *FMUstate;
+    if (q) {
+        if (!snapshot_ok(S, q, "fmi2GetFMUstate")) return fmi2Error;
+    } else if (!(q = malloc(sizeof *q))) {
+        logf_(S, fmi2Error, "fmi2GetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    memset(q, 0, sizeof *q);
+    q->magic = MAGIC;
+    strcpy(q->token, TCPM_TOKEN);
+    q->me = S->me;
+    q->state = S->state;
+    q->c = S->c;
+    *FMUstate = q;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    BEGIN("fmi2SetFMUstate", ANY);
+    const Snapshot *q = FMUstate;
+    if (!snapshot_ok(S, q, "fmi2SetFMUstate")) return fmi2Error;
+    S->c = q->c;
+    S->state = q->state;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2FreeFMUstate", ANY);
+    NOT_NULL(FMUstate, "fmi2FreeFMUstate");
+    Snapshot *q = *FMUstate;
+    if (!q) return fmi2OK;
+    if (!snapshot_ok(S, q, "fmi2FreeFMUstate")) return fmi2Error;
+    q->magic = 0;
+    free(q);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    BEGIN("fmi2SerializedFMUstateSize", ANY);
+    NOT_NULL(size, "fmi2SerializedFMUstateSize");
+    if (!snapshot_ok(S, FMUstate, "fmi2SerializedFMUstateSize")) return fmi2Error;
+    *size = sizeof(Snapshot);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serialized[],
+                                 size_t size) {
+    BEGIN("fmi2SerializeFMUstate", ANY);
+    NOT_NULL(serialized, "fmi2SerializeFMUstate");
+    if (!snapshot_ok(S, FMUstate, "fmi2SerializeFMUstate")) return fmi2Error;
+    NEED(size == sizeof(Snapshot), "fmi2SerializeFMUstate: size = %zu, expected %zu", size,
+         sizeof(Snapshot));
+    memcpy(serialized, FMUstate, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2DeSerializeFMUstate", ANY);
+    NOT_NULL(serialized, "fmi2DeSerializeFMUstate");
+    NOT_NULL(FMUstate, "fmi2DeSerializeFMUstate");
+    NEED(size == sizeof(Snapshot), "fmi2DeSerializeFMUstate: size = %zu, expected %zu (not a "
+         "state of this FMU)", size, sizeof(Snapshot));
+    Snapshot tmp;
+    memcpy(&tmp, serialized, sizeof tmp);
+    tmp.token[sizeof tmp.token - 1] = '\0';
+    if (!snapshot_ok(S, &tmp, "fmi2DeSerializeFMUstate")) return fmi2Error;
+    NEED(tmp.state & ANY, "fmi2DeSerializeFMUstate: corrupt state");
+    Snapshot *q = *FMUstate;
+    if (q) {
+        if (!snapshot_ok(S, q, "fmi2DeSerializeFMUstate")) return fmi2Error;
+    } else if (!(q = malloc(sizeof *q))) {
+        logf_(S, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
+        return fmi2Error;
+    }
+    *q = tmp;
+    *FMUstate = q;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    BEGIN("fmi2GetDirectionalDerivative",
+          InitializationMode | EventMode | ContinuousTimeMode | StepComplete | Terminated);
+    const char *fn = "fmi2GetDirectionalDerivative";
+    NEED(nUnknown == 0 || (vUnknown && dvUnknown), "%s: vUnknown_ref or dvUnknown is NULL", fn);
+    NEED(nKnown == 0 || (vKnown && dvKnown), "%s: vKnown_ref or dvKnown is NULL", fn);
+    for (size_t i = 0; i < nUnknown; i++) {
+        double sum = 0.0;
+        for (size_t j = 0; j < nKnown; j++) {
+            double d;
+            if (core_partial(&S->c, vUnknown[i], vKnown[j], &d, fn, S->msg, sizeof S->msg))
+                return fail(S, fmi2Error);
+            sum += d * dvKnown[j];
+        }
+        dvUnknown[i] = sum;
+    }
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ Model Exchange */
+
+#define ME(mask) (S->me ? (mask) : 0)
+#define CS(mask) (S->me ? 0 : (mask))
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    BEGIN("fmi2EnterEventMode", ME(ContinuousTimeMode));
+    S->state = EventMode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    BEGIN("fmi2NewDiscreteStates", ME(EventMode));
+    NOT_NULL(info, "fmi2NewDiscreteStates");
+    info->newDiscreteStatesNeeded = fmi2False;   /* every field written on every call */
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    BEGIN("fmi2EnterContinuousTimeMode", ME(EventMode));
+    S->state = ContinuousTimeMode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    BEGIN("fmi2CompletedIntegratorStep", ME(ContinuousTimeMode));
+    (void)noSetFMUStatePriorToCurrentPoint;
+    NOT_NULL(enterEventMode, "fmi2CompletedIntegratorStep");
+    NOT_NULL(terminateSimulation, "fmi2CompletedIntegratorStep");
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    BEGIN("fmi2SetTime", ME(EventMode | ContinuousTimeMode));
+    NEED(isfinite(time), "fmi2SetTime: time = %g is not finite", time);
+    S->c.time = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    BEGIN("fmi2SetContinuousStates", ME(ContinuousTimeMode));
+    NEED(nx == 1, "fmi2SetContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NOT_NULL(x, "fmi2SetContinuousStates");
+    if (core_state_finite(x[0], "fmi2SetContinuousStates", S->msg, sizeof S->msg))
+        return fail(S, fmi2Error);
+    core_set_real(&S->c, TCPM_VR_T, x[0]);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    BEGIN("fmi2GetDerivatives",
+          ME(InitializationMode | EventMode | ContinuousTimeMode | Terminated));
+    NEED(nx == 1, "fmi2GetDerivatives: nx = %zu, the FMU has 1 state (T)", nx);
+    NOT_NULL(derivatives, "fmi2GetDerivatives");
+    double der, loss;
+    tcpm_thermal(&S->c.m, &der, &loss, NULL, NULL);
+    NEED(isfinite(der), "fmi2GetDerivatives: der(T) = %g is not finite", der);
+    derivatives[0] = der;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    BEGIN("fmi2GetEventIndicators",
+          ME(InitializationMode | EventMode | ContinuousTimeMode | Terminated));
+    (void)eventIndicators;
+    NEED(ni == 0, "fmi2GetEventIndicators: ni = %zu, the FMU has 0 event indicators", ni);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    BEGIN("fmi2GetContinuousStates",
+          ME(InitializationMode | EventMode | ContinuousTimeMode | Terminated));
+    NEED(nx == 1, "fmi2GetContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NOT_NULL(x, "fmi2GetContinuousStates");
+    x[0] = S->c.m.T;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    BEGIN("fmi2GetNominalsOfContinuousStates", ME(ANY));
+    NEED(nx == 1, "fmi2GetNominalsOfContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NOT_NULL(x_nominal, "fmi2GetNominalsOfContinuousStates");
+    x_nominal[0] = TCPM_T_NOMINAL;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ Co-Simulation */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    BEGIN("fmi2SetRealInputDerivatives", CS(ANY));
+    (void)vr; (void)order; (void)value;
+    NEED(nvr == 0, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false)");
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    BEGIN("fmi2GetRealOutputDerivatives", CS(ANY));
+    (void)vr; (void)order; (void)value;
+    NEED(nvr == 0, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
+    return fmi2OK;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
+    BEGIN("fmi2DoStep", CS(StepComplete));
+    const char *fn = "fmi2DoStep";
+    (void)noSetFMUStatePriorToCurrentCommunicationPoint;
+    double t = S->c.time, h = communicationStepSize;
+    NEED(isfinite(currentCommunicationPoint), "%s: currentCommunicationPoint = %g is not finite",
+         fn, currentCommunicationPoint);
+    NEED(fabs(currentCommunicationPoint - t) <= 1e-9 * fmax(1.0, fabs(t)),
+         "%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g", fn,
+         currentCommunicationPoint, t);
+    NEED(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t,
+         "%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn, h,
+         t);
+    tcpm_core saved = S->c;
+    double T_next = tcpm_cs_step(&S->c.m, h);
+    core_set_real(&S->c, TCPM_VR_T, T_next);
+    int e = isfinite(T_next) ? tcpm_solve(&S->c.m, S->msg, sizeof S->msg) : TCPM_RANGE;
+    if (e) {
+        S->c = saved;   /* roll back to the step start; outputs keep their last values */
+        fmi2Status st = TCPM_CS_STATUS(e) ? fmi2Discard : fmi2Error;
+        logf_(S, st, "step from t = %g s %s: %s", t, st == fmi2Discard ? "discarded" : "failed",
+              S->msg);
+        return st;
+    }
+    S->c.time = t + h;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    BEGIN("fmi2CancelStep", CS(StepComplete));
+    logf_(S, fmi2Error, "fmi2CancelStep: fmi2DoStep never returns fmi2Pending");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    BEGIN("fmi2GetStatus", CS(ANY));
+    (void)s; (void)value;
+    logf_(S, fmi2Discard, "fmi2GetStatus: no asynchronous step (fmi2DoStep never pends)");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    BEGIN("fmi2GetRealStatus", CS(ANY));
+    NOT_NULL(value, "fmi2GetRealStatus");
+    NEED(s == fmi2LastSuccessfulTime, "fmi2GetRealStatus: status kind %d is not a Real status",
+         (int)s);
+    *value = S->c.time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    BEGIN("fmi2GetIntegerStatus", CS(ANY));
+    (void)s; (void)value;
+    logf_(S, fmi2Discard, "fmi2GetIntegerStatus: no Integer status");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    BEGIN("fmi2GetBooleanStatus", CS(ANY));
+    NOT_NULL(value, "fmi2GetBooleanStatus");
+    NEED(s == fmi2Terminated, "fmi2GetBooleanStatus: status kind %d is not a Boolean status",
+         (int)s);
+    *value = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    BEGIN("fmi2GetStringStatus", CS(ANY));
+    (void)s; (void)value;
+    logf_(S, fmi2Discard, "fmi2GetStringStatus: no String status");
+    return fmi2Discard;
+}
