@@ -52,8 +52,8 @@ def _cstr(s: str) -> str:
     return json.dumps(s)   # a valid C string literal for ASCII text
 
 
-def _token(p: Params, fmi_version: int) -> str:
-    h = hashlib.sha256()
+def _token(p: Params, fmi_version: int, extra: bytes = b"") -> str:
+    h = hashlib.sha256(extra)
     h.update(json.dumps(p.to_dict(), sort_keys=True).encode())
     h.update(f"fmi{fmi_version}".encode())
     for f in sorted(C_DIR.glob("*")) + [HERE / "codegen.py", HERE / "build.py"]:
@@ -312,21 +312,25 @@ def compile_library(src: Path, fmi_version: int, out: Path) -> Path:
     return out
 
 
-def stage_sources(p: Params, fmi_version: int, src: Path) -> tuple[list[dict[str, Any]], str]:
+def stage_sources(p: Params, fmi_version: int, src: Path,
+                  model_source: Path | None = None) -> tuple[list[dict[str, Any]], str]:
     """Write all C sources of one build into ``src``; return the table and the token."""
     src.mkdir(parents=True, exist_ok=True)
     table = native_table(p)
-    token = _token(p, fmi_version)
+    token = _token(p, fmi_version, model_source.read_bytes() if model_source else b"")
     codegen.generate(p, src)
     (src / "tcpm_vars.h").write_text(_vars_header(table, token), encoding="utf-8")
     (src / "tcpm_config.h").write_text(_config_header(p, table, token), encoding="utf-8")
     for f in C_DIR.glob("*.[ch]"):
         shutil.copy2(f, src / f.name)
+    if model_source is not None:
+        shutil.copy2(model_source, src / "tcpm_model.c")
     return table, token
 
 
 def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int = 3,
-                     causality: str = "isotonic", *, validate: bool = True) -> Path:
+                     causality: str = "isotonic", *, validate: bool = True,
+                     model_source: Path | None = None) -> Path:
     """Write the native FMU to ``out`` (FMI ``fmi_version`` 3 or 2) and return its path.
 
     Parameters
@@ -340,6 +344,8 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
         3 (Model Exchange + Co-Simulation, FMI 3.0) or 2 (the same, FMI 2.0).
     causality : str
         Only ``"isotonic"`` (input ``F_load``) is provided by the native backend.
+    model_source : Path, optional
+        A replacement of ``c/tcpm_model.c`` (the benchmark's trivial baseline FMU).
     """
     if fmi_version not in (2, 3):
         raise ValueError(f"fmi_version = {fmi_version!r} is not supported; allowed: 3, 2")
@@ -354,7 +360,7 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
         raise ValueError(f"--out {str(out)!r} must end in .fmu")
     with tempfile.TemporaryDirectory(prefix="tcpm_native_") as td:
         src = Path(td) / "sources"
-        table, token = stage_sources(p, fmi_version, src)
+        table, token = stage_sources(p, fmi_version, src, model_source)
         platform = "x86_64-linux" if fmi_version == 3 else "linux64"
         lib = Path(td) / "binaries" / platform / f"{IDENTIFIER}.so"
         lib.parent.mkdir(parents=True)

@@ -15,8 +15,10 @@ Generated functions (CasADi's calling convention, ``fname(arg, res, iw, w, mem)`
     x = (eps_r, theta_c, R_c)); ``gen_res(x[3], T, F) -> r[3]`` the residuals alone;
 ``gen_thermal_strain(T) -> worst``
     largest free thermal strain of the rope (checked against the small-strain limit);
-``gen_post(x[3], T, F) -> y[5], dy_dT[5], dy_dF[5], surface, contact``
-    y = (length, stiffness, recovery_torque, bending_moment, end_torque) at a solution and
+``gen_post(x[3], T, F) -> y[5], surface, contact``
+    y = (length, stiffness, recovery_torque, bending_moment, end_torque) at a solution, the
+    largest surface strain and the contact margin;
+``gen_sens(x[3], T, F) -> dy_dT[5], dy_dF[5]``
     their total derivatives by implicit differentiation (dx/dT = -J^-1 dr/dT);
 ``gen_thermal(T, P, T_amb, th[4]) -> der_T, heat_loss, d_der[3], d_loss[2]``
     with th = (density, specific_heat, h_conv, surface_factor) and derivatives with respect to
@@ -87,8 +89,8 @@ def functions(p: Params) -> list[ca.Function]:
     dy_dT = ca.jacobian(y, T) - dydx @ ca.vertcat(*dxdT)
     dy_dF = ca.jacobian(y, F) - dydx @ ca.vertcat(*dxdF)
     s1, s2 = surface_strains(c, xs, T, ca)
-    f_post = ca.Function("gen_post", [x, T, F],
-                         [y, dy_dT, dy_dF, ca.fmax(s1, s2), contact_margin(c, xs, ca)])
+    f_post = ca.Function("gen_post", [x, T, F], [y, ca.fmax(s1, s2), contact_margin(c, xs, ca)])
+    f_sens = ca.Function("gen_sens", [x, T, F], [dy_dT, dy_dF])
 
     P, Ta, h = ca.SX.sym("P"), ca.SX.sym("T_amb"), ca.SX.sym("h")
     th = ca.SX.sym("th", len(THERMAL_PARAMS))
@@ -101,7 +103,7 @@ def functions(p: Params) -> list[ca.Function]:
     T_inf = thermal.steady_temperature(q, P, Ta)
     T_next = T_inf + (T - T_inf) * ca.exp(-h / thermal.time_constant(q))
     f_step = ca.Function("gen_cs_step", [T, P, Ta, h, th], [T_next])
-    fs = [f_resjac, f_res, f_strain, f_post, f_thermal, f_step]
+    fs = [f_resjac, f_res, f_strain, f_post, f_sens, f_thermal, f_step]
     return [ca.Function(f.name(), f.sx_in(), [ca.densify(o) for o in f.call(f.sx_in())],
                         f.name_in(), f.name_out()) for f in fs]
 

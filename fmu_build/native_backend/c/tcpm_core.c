@@ -197,7 +197,7 @@ int core_partial(tcpm_core *c, unsigned unknown, unsigned known, double *d, cons
         return 0;
     case K_OUT:
         if (k->kind != K_T && k->kind != K_F) return 0;
-        e = tcpm_solve(m, msg, n);
+        e = tcpm_sensitivities(m, msg, n);
         if (e) return e;
         *d = k->kind == K_T ? m->dy_dT[u->idx] : m->dy_dF[u->idx];
         return 0;

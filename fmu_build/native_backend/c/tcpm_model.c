@@ -116,12 +116,18 @@ static int classify_failure(const tcpm_model *m, double T, double F, const doubl
     return over ? TCPM_OVERLOAD : TCPM_CONVERGENCE;
 }
 
-typedef struct { double y[5], dy_dT[5], dy_dF[5], surface, contact; } post_t;
+typedef struct { double y[5], surface, contact; } post_t;
 
 static void post(const double x[3], double T, double F, post_t *q) {
     const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
-    double *res[TCPM_SZ_RES] = {q->y, q->dy_dT, q->dy_dF, &q->surface, &q->contact};
+    double *res[TCPM_SZ_RES] = {q->y, &q->surface, &q->contact};
     call(gen_post, arg, res);
+}
+
+static void sens(const double x[3], double T, double F, double dy_dT[5], double dy_dF[5]) {
+    const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
+    double *res[TCPM_SZ_RES] = {dy_dT, dy_dF};
+    call(gen_sens, arg, res);
 }
 
 /* coil._check_state */
@@ -152,9 +158,11 @@ static int reference_length(tcpm_model *m, double F, char *msg, size_t n) {
     post(x, TCPM_T_REF, F, &q);
     int e = check_state(m, TCPM_T_REF, F, x, &q, 0, msg, n);
     if (e) return e;
+    double dT[5], dF[5];
+    sens(x, TCPM_T_REF, F, dT, dF);
     m->ref_F = F;
     m->ref_L = q.y[0];
-    m->ref_dL_dF = q.dy_dF[0];
+    m->ref_dL_dF = dF[0];
     m->ref_valid = 1;
     return TCPM_OK;
 }
@@ -201,9 +209,9 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
         return TCPM_CONVERGENCE;
     }
     for (int i = 0; i < 5; i++) {
-        if (!(isfinite(q.y[i]) && isfinite(q.dy_dT[i]) && isfinite(q.dy_dF[i]))) {
-            snprintf(msg, n, "coil equilibrium gave a non-finite output or derivative (index %d) "
-                     "at T = %.6g K, load = %.6g N", i, T, F);
+        if (!isfinite(q.y[i])) {
+            snprintf(msg, n, "coil equilibrium gave a non-finite output (index %d) at T = %.6g "
+                     "K, load = %.6g N", i, T, F);
             return TCPM_CONVERGENCE;
         }
     }
@@ -215,20 +223,37 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
     m->y[Y_MT] = q.y[2];
     m->y[Y_MB] = q.y[3];
     m->y[Y_MC] = q.y[4];
-    m->dy_dT[Y_LENGTH] = q.dy_dT[0];
-    m->dy_dT[Y_CONTRACTION] = -q.dy_dT[0] / TCPM_L0;
-    m->dy_dT[Y_ACTUATION] = -q.dy_dT[0] / Lr;
-    m->dy_dF[Y_LENGTH] = q.dy_dF[0];
-    m->dy_dF[Y_CONTRACTION] = -q.dy_dF[0] / TCPM_L0;
-    m->dy_dF[Y_ACTUATION] = (m->ref_dL_dF * L - Lr * q.dy_dF[0]) / (Lr * Lr);
-    for (int i = 1; i < 5; i++) {
-        m->dy_dT[Y_STIFFNESS + i - 1] = q.dy_dT[i];
-        m->dy_dF[Y_STIFFNESS + i - 1] = q.dy_dF[i];
-    }
     memcpy(m->x, x, sizeof x);
     m->have_x = 1;
     m->eq_valid = 1;
+    m->sens_valid = 0;
     m->n_solves++;
+    return TCPM_OK;
+}
+
+int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
+    int e = tcpm_solve(m, msg, n);
+    if (e || m->sens_valid) return e;
+    double dT[5], dF[5], L = m->y[Y_LENGTH], Lr = m->ref_L;
+    sens(m->x, m->T, m->F, dT, dF);
+    for (int i = 0; i < 5; i++) {
+        if (!(isfinite(dT[i]) && isfinite(dF[i]))) {
+            snprintf(msg, n, "coil equilibrium gave a non-finite derivative (index %d) at T = "
+                     "%.6g K, load = %.6g N", i, m->T, m->F);
+            return TCPM_CONVERGENCE;
+        }
+    }
+    m->dy_dT[Y_LENGTH] = dT[0];
+    m->dy_dT[Y_CONTRACTION] = -dT[0] / TCPM_L0;
+    m->dy_dT[Y_ACTUATION] = -dT[0] / Lr;
+    m->dy_dF[Y_LENGTH] = dF[0];
+    m->dy_dF[Y_CONTRACTION] = -dF[0] / TCPM_L0;
+    m->dy_dF[Y_ACTUATION] = (m->ref_dL_dF * L - Lr * dF[0]) / (Lr * Lr);
+    for (int i = 1; i < 5; i++) {
+        m->dy_dT[Y_STIFFNESS + i - 1] = dT[i];
+        m->dy_dF[Y_STIFFNESS + i - 1] = dF[i];
+    }
+    m->sens_valid = 1;
     return TCPM_OK;
 }
 

@@ -21,9 +21,10 @@ typedef struct {
     double th[4];          /* density, specific_heat, h_conv, surface_factor */
     double strain_limit;
     /* equilibrium cache: valid for (T, F) when eq_valid */
-    int eq_valid, have_x;
+    int eq_valid, have_x, sens_valid;
     double x[3];           /* last solution: warm start of the next solve */
-    double y[N_Y], dy_dT[N_Y], dy_dF[N_Y];
+    double y[N_Y];
+    double dy_dT[N_Y], dy_dF[N_Y];   /* valid when sens_valid (computed on request) */
     /* reference length L(T_ref, F) of the actuation strain, cached per load */
     int ref_valid;
     double ref_F, ref_L, ref_dL_dF;
@@ -33,6 +34,8 @@ typedef struct {
 void tcpm_init(tcpm_model *m);
 /* the equilibrium outputs at the present T and F (cached); a TCPM_* code, message in msg */
 int tcpm_solve(tcpm_model *m, char *msg, size_t n);
+/* the solve plus dy/dT and dy/dF of the outputs (implicit differentiation), on request */
+int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n);
 /* der(T) [K/s], heat_loss [W] and their partial derivatives (T, P, T_amb) and (T, T_amb) */
 void tcpm_thermal(const tcpm_model *m, double *der, double *loss, double d_der[3],
                   double d_loss[2]);

@@ -1,0 +1,67 @@
+/* The trivial model core of the benchmark's baseline FMU: the same FMI layer, variables and
+ * linear thermal ODE (gen_thermal, so an integrator takes the same steps) as the native
+ * tcp-muscle FMU, but constant outputs: no equilibrium solve. Implements tcpm_model.h. */
+#include "tcpm_model.h"
+
+#include <string.h>
+
+#include "tcpm_config.h"
+#include "tcpm_gen.h"
+#include "tcpm_sizes.h"
+
+void tcpm_init(tcpm_model *m) {
+    memset(m, 0, sizeof *m);
+    m->T = TCPM_START_T;
+    m->Tamb = TCPM_START_TAMB;
+    m->P = TCPM_START_P;
+    m->F = TCPM_START_F;
+    m->th[0] = TCPM_DENSITY;
+    m->th[1] = TCPM_SPECIFIC_HEAT;
+    m->th[2] = TCPM_H_CONV;
+    m->th[3] = TCPM_SURFACE_FACTOR;
+    m->strain_limit = TCPM_STRAIN_LIMIT;
+}
+
+int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
+    (void)msg; (void)n;
+    for (int i = 0; i < N_Y; i++) m->y[i] = 1.0 + i;
+    m->eq_valid = 1;
+    return TCPM_OK;
+}
+
+int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
+    int e = tcpm_solve(m, msg, n);
+    for (int i = 0; i < N_Y; i++) m->dy_dT[i] = m->dy_dF[i] = 0.0;
+    m->sens_valid = 1;
+    return e;
+}
+
+void tcpm_thermal(const tcpm_model *m, double *der, double *loss, double d_der[3],
+                  double d_loss[2]) {
+    double a[3], b[2];
+    casadi_int iw[TCPM_SZ_IW];
+    double w[TCPM_SZ_W];
+    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, m->th};
+    double *res[TCPM_SZ_RES] = {der, loss, d_der ? d_der : a, d_loss ? d_loss : b};
+    gen_thermal(arg, res, iw, w, 0);
+}
+
+double tcpm_cs_step(const tcpm_model *m, double h) {
+    double T_next;
+    casadi_int iw[TCPM_SZ_IW];
+    double w[TCPM_SZ_W];
+    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, &h, m->th};
+    double *res[TCPM_SZ_RES] = {&T_next};
+    gen_cs_step(arg, res, iw, w, 0);
+    return T_next;
+}
+
+int tcpm_check_thermal_param(int i, double v, char *msg, size_t n) {
+    (void)i; (void)v; (void)msg; (void)n;
+    return 0;
+}
+
+int tcpm_check_strain_limit(double v, char *msg, size_t n) {
+    (void)v; (void)msg; (void)n;
+    return 0;
+}
