@@ -1,0 +1,118 @@
+"""Benchmark of the native FMU backend, every ratio measured in one run.
+
+* FMU cycle (fmi3SetTime + fmi3SetContinuousStates with a new T, the derivative, all outputs)
+  of the native FMU against a trivial one-state C FMU written for the benchmark (the same FMI
+  layer, variables and linear thermal ODE, constant outputs: ``native_trivial_model.c``),
+  measured by a C driver (``native_cycle.c``: no interpreter in between) and through fmpy's
+  low-level API; the Python-backed FMU's cycle by the same C driver.
+* fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native FMU against
+  the trivial C FMU, and the Python-backed FMU against its trivial pythonfmu3 counterpart
+  (``bench_fmu.py``).
+
+``python benchmarks/bench_native.py`` prints the table; ``tcp-muscle bench`` includes it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def _bench_fmu():
+    spec = importlib.util.spec_from_file_location("tcpm_bench_fmu", HERE / "bench_fmu.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _driver(td: Path) -> Path:
+    from tcp_muscle.fmu_build.native_backend.build import fmi_headers
+
+    exe = td / "native_cycle"
+    subprocess.run(["cc", "-O2", f"-I{fmi_headers()}", str(HERE / "native_cycle.c"), "-o",
+                    str(exe), "-ldl"], check=True)
+    return exe
+
+
+def _cycle_c(exe: Path, fmu: Path, n: int) -> float:
+    """Median ns per cycle of the FMU's ME binary, in C."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    d = fmu.with_suffix("")
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(d)
+    so = d / "binaries" / "x86_64-linux" / f"{md.modelExchange.modelIdentifier}.so"
+    outs = [str(v.valueReference) for v in md.modelVariables if v.causality == "output"]
+    r = subprocess.run([str(exe), str(so), md.guid, (d / "resources").as_uri(), str(n), *outs],
+                       capture_output=True, text=True, timeout=600)
+    line = next((x for x in r.stdout.splitlines() if x.startswith("CYCLE_NS")), None)
+    if r.returncode != 0 or line is None:
+        raise RuntimeError(f"cycle driver failed on {fmu.name}: {r.stdout} {r.stderr}")
+    return float(line.split()[1])
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Build the FMUs, time them; rows in the format of ``tcp-muscle bench``."""
+    from tcp_muscle.fmu_build.build import build_fmu
+    from tcp_muscle.fmu_build.native_backend.build import build_native_fmu
+    from tcp_muscle.fmu_build.variables import variable_table
+    from tcp_muscle.model import presets
+
+    bf = _bench_fmu()
+    repeats = 1 if quick else 3
+    n_c = 2000 if quick else 20000
+    with tempfile.TemporaryDirectory(prefix="tcpm_bench_native_") as td:
+        td = Path(td)
+        native = build_native_fmu(td / "native" / "TCPMuscle.fmu")
+        trivial = build_native_fmu(td / "trivial" / "TCPMuscle.fmu",
+                                   model_source=HERE / "native_trivial_model.c")
+        python = build_fmu(td / "python" / "TCPMuscle.fmu")
+        trivial_py = bf._build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
+        exe = _driver(td)
+        c = {k: _cycle_c(exe, f, n_c if k != "python" else max(n_c // 20, 200))
+             for k, f in (("trivial", trivial), ("native", native), ("python", python))}
+        f = {k: bf._per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
+             for k, fmu in (("trivial", trivial), ("native", native))}
+        sim = {}
+        for k, fmu in (("trivial", trivial), ("native", native), ("python", python),
+                       ("trivial_py", trivial_py)):
+            bf._simulate(fmu, 1)                       # warm-up
+            sim[k] = min(bf._simulate(fmu, repeats))
+    return [
+        dict(name="native FMU cycle, C driver", value=c["native"], unit="ns", target="<= 3x",
+             baseline="trivial 1-state C FMU, same layer", baseline_value=c["trivial"],
+             ratio=c["native"] / c["trivial"]),
+        dict(name="native FMU cycle, fmpy low-level API", value=f["native"], unit="us",
+             target="<= 3x", baseline="trivial 1-state C FMU, same layer",
+             baseline_value=f["trivial"], ratio=f["native"] / f["trivial"]),
+        dict(name="Python-backed FMU cycle, C driver", value=c["python"] / 1000.0, unit="us",
+             target=">= 5x", baseline="native FMU", baseline_value=c["native"] / 1000.0,
+             ratio=c["python"] / c["native"]),
+        dict(name="fmpy ME 1000 s, 0.1 s: native FMU", value=sim["native"], unit="s",
+             target="", baseline="trivial 1-state C FMU, same layer",
+             baseline_value=sim["trivial"], ratio=sim["native"] / sim["trivial"]),
+        dict(name="fmpy ME 1000 s, 0.1 s: Python-backed FMU", value=sim["python"], unit="s",
+             target="", baseline="trivial 1-state pythonfmu3 FMU",
+             baseline_value=sim["trivial_py"], ratio=sim["python"] / sim["trivial_py"]),
+        dict(name="fmpy ME 1000 s: Python-backed / native", value=sim["python"], unit="s",
+             target="", baseline="native FMU", baseline_value=sim["native"],
+             ratio=sim["python"] / sim["native"]),
+    ]
+
+
+def main() -> int:
+    from tcp_muscle.bench import format_table
+
+    print(format_table(run()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
