@@ -298,3 +298,18 @@ def test_c_host_with_empty_environment(fmus, host3, kind):
     # CS steps exactly; ME with explicit Euler is first order in dt
     assert abs(T - T_exact) < (1e-9 if kind == "cs" else 0.05), (T, T_exact)
     assert rel(float(res[f"vr{vr['length']}"]), coil_equilibrium(p, T, F).length) < 1e-9
+
+
+def test_misuse_is_an_error_with_a_message_and_no_change(fmus):
+    r = run("misuse", fmus["native"])
+    for name in ("step 0", "step < 0", "step inf", "step that does not advance time",
+                 "point nan", "point elsewhere", "step beyond stop time", "set time",
+                 "set T after init", "set constant", "set h_conv < 0", "ME call on CS",
+                 "ME state into CS"):
+        assert r[name] == [3, True, True], (name, r[name])
+    for name in ("init start nan", "init stop < start", "init tolerance nan", "setTime nan",
+                 "CS call on ME"):
+        assert r[name] == [3, True], (name, r[name])
+    # a huge finite step is a step: time reads it, T its steady state (no inf, no NaN)
+    assert r["step 1e300"][0] == 0 and r["time after 1e300"] == 1e300
+    assert r["overwrite in place"] == [True] and r["free sets NULL"] == [True]

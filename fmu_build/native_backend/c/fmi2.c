@@ -544,6 +544,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     NEED(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t,
          "%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn, h,
          t);
+    NEED(!S->stop_defined || t + h <= S->stop_time + 1e-9 * fmax(1.0, fabs(S->stop_time)),
+         "%s: the step from %.17g by %g ends after stopTime = %.17g", fn, t, h, S->stop_time);
     tcpm_core saved = S->c;
     double T_next = tcpm_cs_step(&S->c.m, h);
     core_set_real(&S->c, TCPM_VR_T, T_next);

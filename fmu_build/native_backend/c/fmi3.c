@@ -48,6 +48,8 @@ typedef struct {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
     tcpm_core c;
+    int stop_defined;
+    double stop_time;
     char msg[TCPM_MSG];
 } Inst;
 
@@ -225,6 +227,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     NEED(!stopTimeDefined || (!isnan(stopTime) && stopTime >= startTime), fn,
          "%s: stopTime = %g is before startTime = %g (or NaN)", fn, stopTime, startTime);
     S->c.time = startTime;
+    S->stop_defined = stopTimeDefined ? 1 : 0;
+    S->stop_time = stopTime;
     S->state = InitializationMode;
     return fmi3OK;
 }
@@ -814,6 +818,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     NEED(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t, fn,
          "%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn, h,
          t);
+    NEED(!S->stop_defined || t + h <= S->stop_time + 1e-9 * fmax(1.0, fabs(S->stop_time)), fn,
+         "%s: the step from %.17g by %g ends after stopTime = %.17g", fn, t, h, S->stop_time);
     tcpm_core saved = S->c;
     double T_next = tcpm_cs_step(&S->c.m, h);
     core_set_real(&S->c, TCPM_VR_T, T_next);
