@@ -162,3 +162,22 @@ def test_fmi2_c_host_with_empty_environment(fmus, kind):
     T_exact = 298.15 + P / G * (1 - math.exp(-t_end / tau))
     assert abs(T - T_exact) < (1e-9 if kind == "cs" else 0.05), (T, T_exact)
     assert abs(float(res[f"vr{vr['length']}"]) - coil_equilibrium(p, T, F).length) < 1e-12
+
+
+def test_cli_native_with_params_compiles_them_in(tmp_path):
+    pfile = tmp_path / "p.json"
+    presets.paper_3x3(coil_length=0.12, h_conv=30.0).to_json(str(pfile))
+    out = tmp_path / "M2.fmu"
+    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "build-fmu", "--backend",
+                        "native", "--fmi-version", "2", "--params", str(pfile), "--out",
+                        str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "FMI 2.0" in r.stdout
+    v = {x.name: x for x in read_model_description(str(out)).modelVariables}
+    assert float(v["coil_length"].start) == 0.12 and v["coil_length"].variability == "constant"
+    assert float(v["h_conv"].start) == 30.0
+    res = simulate_fmu(str(out), fmi_type="CoSimulation", stop_time=1.0, output_interval=0.5,
+                       output=["length"])
+    p = presets.paper_3x3(coil_length=0.12, h_conv=30.0)
+    L = coil_equilibrium(p, 298.15, 0.981).length
+    assert abs(res["length"][-1] - L) <= 1e-9 * L
