@@ -257,7 +257,7 @@ def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x, res
     eps, th, R = x
     msg = (f"coil equilibrium did not converge at temperature = {T:.6g} K, load = {F:.6g} N: "
            f"scaled residual {res:.3g} > {RESIDUAL_GUARANTEE:g}")
-    if th > 0.45 * math.pi or abs(eps) > c.strain_limit:
+    if th > 0.45 * math.pi or abs(eps) > c.strain_limit:   # no state: no length to report
         raise OverloadError(msg + "; the coil is pulled straight (load beyond capacity)",
                             T, F, res)
     raise ConvergenceError(msg, T, F, res)
@@ -274,45 +274,25 @@ def _check_thermal(c: SectionConstants, T: float) -> None:
                          "closer to T_ref or smaller expansion coefficients")
 
 
-def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
-                 strain: bool = True, length: float | None = None):
-    """Strain-limit and contact checks; an isometric solve passes its prescribed ``length``,
-    which the errors then carry as ``load`` (see :class:`errors.TCPModelError`)."""
-    th = x[1]
-    surface = max(surface_strains(c, x, T))
-    what = f"temperature = {T:.6g} K, load = {F:.6g} N"
-    if length is not None:
-        what = f"temperature = {T:.6g} K, length = {length:.6g} m (force {F:.6g} N)"
-        F = length
-    if strain and surface > c.strain_limit:
-        raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
-                            f"{c.strain_limit:g}; the muscle cannot carry this load", T, F, res,
-                            mode)
-    if contact_margin(c, x) < 0.0:
-        raise CoilContactError(f"{what}: adjacent coil turns touch (coil angle "
-                               f"{math.degrees(th):.4g} deg < contact angle "
-                               f"{math.degrees(math.atan(c.a / (math.pi * x[2]))):.4g} deg)",
-                               T, F, res, mode)
-
-
-def surface_strain(p: Params, state: CoilState) -> float:
-    """Largest rope surface strain of an equilibrium [1] (compared with ``strain_limit``)."""
-    return max(surface_strains(section_constants(p), state.x, state.temperature))
-
-
 # The per-solution quantities below are written once with arithmetic, ``abs`` and ``xp.*``
 # only, like the residual, so that the native FMU backend generates C from the same code.
 
 
 def surface_strains(c: SectionConstants, x, T, xp=math):
-    """(axial + bending, shear) rope surface strains [1] at ``x`` and temperature ``T`` [K];
-    their maximum is compared with ``strain_limit``."""
+    """(axial + bending, torsional) rope surface strains [1] at ``x`` and temperature ``T``
+    [K] (closure 14); their maximum is compared with ``strain_limit``."""
     eps, th, R = x
     eth, tth, e2 = rope_thermal_strains(c, T)
     s, co = xp.sin(th), xp.cos(th)
     em = eps - eth
     b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
     return abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth)
+
+
+def _surface_strain(c: SectionConstants, T, x, xp=math):
+    """Largest rope surface strain [1] (floats or, with ``xp=np``, arrays)."""
+    s1, s2 = surface_strains(c, x, T, xp)
+    return max(s1, s2) if xp is math else xp.maximum(s1, s2)
 
 
 def contact_margin(c: SectionConstants, x, xp=math):
@@ -326,10 +306,6 @@ def coil_length_of(c: SectionConstants, x, xp=math):
     return c.length_rope * (1.0 + x[0]) * xp.sin(x[1])
 
 
-def _dlength(c: SectionConstants, x, dx, xp=math):
-    return c.length_rope * (dx[0] * xp.sin(x[1]) + (1.0 + x[0]) * xp.cos(x[1]) * dx[1])
-
-
 def tangent_stiffness_of(c: SectionConstants, x, J, dr_dF, xp=math):
     """Tangent dF/dL [N/m] from the Jacobian ``J`` and ``dr_dF`` at a solution (implicit
     differentiation: dx/dF = -J^-1 dr/dF)."""
@@ -341,8 +317,46 @@ def end_torque_of(c: SectionConstants, th, MB, MT, xp=math):
     return 0.0 * th if c.torque_free else MB * xp.cos(th) + MT * xp.sin(th)
 
 
+def _check_state(c: SectionConstants, T: float, F: float, x, res: float, mode: str = "isotonic",
+                 strain: bool = True, length: float | None = None):
+    """Physical checks of a converged state: the coil pulled straight, the strain limit, coil
+    contact. An isometric solve passes its prescribed ``length``; ``F`` is then the force."""
+    eps, th, R = x
+    L = _length(c, x) if length is None else length
+    if length is None:
+        what = f"temperature = {T:.6g} K, load = {F:.6g} N"
+    else:
+        what = f"temperature = {T:.6g} K, length = {length:.6g} m (force {F:.6g} N)"
+    info = (T, F, res, mode, L)
+    if length is None and L >= c.length_rope:
+        raise OverloadError(f"{what}: the coil is pulled straight (length {L:.6g} m reaches the "
+                            f"rope length {c.length_rope:.6g} m, rope strain {eps:.3g}); the "
+                            "muscle cannot carry this load", *info)
+    if R <= c.a:
+        raise OverloadError(f"{what}: the coil is pulled straight (coil radius {R:.4g} m is not "
+                            f"above the rope radius {c.a:.4g} m: the rope would cross the coil "
+                            "axis); the muscle cannot carry this load", *info)
+    surface = _surface_strain(c, T, x)
+    if strain and surface > c.strain_limit:
+        raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
+                            f"{c.strain_limit:g}; the muscle cannot carry this load", *info)
+    if contact_margin(c, x) < 0.0:
+        raise CoilContactError(f"{what}: adjacent coil turns touch (coil angle "
+                               f"{math.degrees(th):.4g} deg < contact angle "
+                               f"{math.degrees(math.atan(c.a / (math.pi * R))):.4g} deg)", *info)
+
+
+def surface_strain(p: Params, state: CoilState) -> float:
+    """Largest rope surface strain of an equilibrium [1] (compared with ``strain_limit``)."""
+    return _surface_strain(section_constants(p), state.temperature, state.x)
+
+
 def _length(c: SectionConstants, x) -> float:
     return coil_length_of(c, x)
+
+
+def _dlength(c: SectionConstants, x, dx, xp=math):
+    return c.length_rope * (dx[0] * xp.sin(x[1]) + (1.0 + x[0]) * xp.cos(x[1]) * dx[1])
 
 
 def _stiffness(c: SectionConstants, x, ev) -> float:
@@ -365,9 +379,9 @@ def _stable_stiffness(c: SectionConstants, x, ev, T: float, F: float, res: float
             f"length = {length:.6g} m (force {F:.6g} N)"
         raise ConvergenceError(f"temperature = {T:.6g} K, {what}: the solve did not converge "
                                "to a stable equilibrium (tangent stiffness dF/dL = "
-                               f"{k:.4g} N/m)", T,
-                               F if length is None else length, res,
-                               "isotonic" if length is None else "isometric")
+                               f"{k:.4g} N/m)", T, F, res,
+                               "isotonic" if length is None else "isometric",
+                               _length(c, x) if length is None else length)
     return k
 
 
@@ -464,9 +478,9 @@ def coil_isometric(p: Params, temperature: float, length: float,
     c = section_constants(p)
     _check_thermal(c, T)
     if Ls >= c.length_rope:
-        raise OverloadError(f"length = {Ls:.6g} m is not below the rope length "
-                            f"{c.length_rope:.6g} m: the coil cannot be stretched straight",
-                            T, Ls, mode="isometric")
+        raise OverloadError(f"temperature = {T:.6g} K, length = {Ls:.6g} m: the length is not "
+                            f"below the rope length {c.length_rope:.6g} m; the coil cannot be "
+                            "stretched straight", T, math.nan, mode="isometric", length=Ls)
     eth, tth, e2 = rope_thermal_strains(c, T)
     if guess is not None:
         eps, th, R, F = guess.rope_strain, guess.coil_angle, guess.coil_radius, guess.load
@@ -493,8 +507,9 @@ def coil_isometric(p: Params, temperature: float, length: float,
                          float(R - lam * dx[2]), float(F - lam * dx[3]))
     if not res <= RESIDUAL_GUARANTEE:
         raise ConvergenceError(f"isometric coil equilibrium did not converge at temperature = "
-                               f"{T:.6g} K, length = {Ls:.6g} m: residual {res:.3g}", T, Ls,
-                               res, mode="isometric")
+                               f"{T:.6g} K, length = {Ls:.6g} m: residual {res:.3g}", T,
+                               F if math.isfinite(F) else math.nan, res, mode="isometric",
+                               length=Ls)
     x = (eps, th, R)
     _check_state(c, T, F, x, res, mode="isometric", strain=check_strain, length=Ls)
     ev = _residual_full(c, eps, th, R, F, eth, tth, e2)
@@ -565,19 +580,15 @@ def coil_equilibrium_batch(p: Params, temperature, load, iterations: int = 5,
     for i in np.flatnonzero(bad):
         s = coil_equilibrium(p, float(T[i]), float(F[i]))
         out[:, i] = (s.rope_strain, s.coil_angle, s.coil_radius, s.residual)
-    # physical checks on the converged points (contact, strain limit) as in the scalar path
-    eth, tth, e2 = rope_thermal_strains(c, T)
-    eps, th, R = out[0], out[1], out[2]
-    s_, co = np.sin(th), np.cos(th)
-    em = eps - eth
-    b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
-    surface = np.maximum(np.abs(em) + c.a * np.abs(b),
-                         c.a * np.abs(c.c3 * (s_ * co / R - c.tau0) - tth))
-    viol = (surface > c.strain_limit) | (np.tan(th) * np.pi * R < c.a)
+    # physical checks on the converged points, as in the scalar path (which raises the error)
+    x = (out[0], out[1], out[2])
+    eps, th, R = x
+    L = c.length_rope * (1.0 + eps) * np.sin(th)
+    viol = ((L >= c.length_rope) | (R <= c.a) | (_surface_strain(c, T, x, xp=np) > c.strain_limit)
+            | (np.tan(th) * np.pi * R < c.a))
     if np.any(viol):
         i = int(np.flatnonzero(viol)[0])
         coil_equilibrium(p, float(T[i]), float(F[i]))   # raises the specific error
-    L = c.length_rope * (1.0 + eps) * s_
     return CoilBatch(T.reshape(shape), F.reshape(shape), L.reshape(shape),
                      ((c.L0 - L) / c.L0).reshape(shape), th.reshape(shape), R.reshape(shape),
                      eps.reshape(shape), out[3].reshape(shape))

@@ -130,9 +130,23 @@ static void sens(const double x[3], double T, double F, double dy_dT[5], double 
     call(gen_sens, arg, res);
 }
 
-/* coil._check_state */
+/* coil._check_state: the coil pulled straight, the strain limit, coil contact */
 static int check_state(const tcpm_model *m, double T, double F, const double x[3],
                        const post_t *q, int strain, char *msg, size_t n) {
+    double L = q->y[0];
+    if (L >= TCPM_LENGTH_ROPE) {
+        snprintf(msg, n, "temperature = %.6g K, load = %.6g N: the coil is pulled straight "
+                 "(length %.6g m reaches the rope length %.6g m, rope strain %.3g); the muscle "
+                 "cannot carry this load", T, F, L, TCPM_LENGTH_ROPE, x[0]);
+        return TCPM_OVERLOAD;
+    }
+    if (x[2] <= TCPM_ENVELOPE_RADIUS) {
+        snprintf(msg, n, "temperature = %.6g K, load = %.6g N: the coil is pulled straight (coil "
+                 "radius %.4g m is not above the rope radius %.4g m: the rope would cross the "
+                 "coil axis); the muscle cannot carry this load", T, F, x[2],
+                 TCPM_ENVELOPE_RADIUS);
+        return TCPM_OVERLOAD;
+    }
     if (strain && q->surface > m->strain_limit) {
         snprintf(msg, n, "temperature = %.6g K, load = %.6g N: rope surface strain %.4g exceeds "
                  "strain_limit %g; the muscle cannot carry this load", T, F, q->surface,
