@@ -9,25 +9,17 @@
   the trivial C FMU, and the Python-backed FMU against its trivial pythonfmu3 counterpart
   (``bench_fmu.py``).
 
-``python benchmarks/bench_native.py`` prints the table; ``tcp-muscle bench`` includes it.
+``python -m tcp_muscle.benchmarks.bench_native`` prints the table; ``tcp-muscle bench`` includes it.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import tempfile
 import zipfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-
-
-def _bench_fmu():
-    spec = importlib.util.spec_from_file_location("tcpm_bench_fmu", HERE / "bench_fmu.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _driver(td: Path) -> Path:
@@ -64,7 +56,8 @@ def run(quick: bool = False) -> list[dict]:
     from tcp_muscle.fmu_build.variables import variable_table
     from tcp_muscle.model import presets
 
-    bf = _bench_fmu()
+    from . import bench_fmu as bf
+
     repeats = 1 if quick else 3
     n_c = 2000 if quick else 20000
     with tempfile.TemporaryDirectory(prefix="tcpm_bench_native_") as td:
@@ -73,17 +66,17 @@ def run(quick: bool = False) -> list[dict]:
         trivial = build_native_fmu(td / "trivial" / "TCPMuscle.fmu",
                                    model_source=HERE / "native_trivial_model.c")
         python = build_fmu(td / "python" / "TCPMuscle.fmu")
-        trivial_py = bf._build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
+        trivial_py = bf.build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
         exe = _driver(td)
         c = {k: _cycle_c(exe, f, n_c if k != "python" else max(n_c // 20, 200))
              for k, f in (("trivial", trivial), ("native", native), ("python", python))}
-        f = {k: bf._per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
+        f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
         for k, fmu in (("trivial", trivial), ("native", native), ("python", python),
                        ("trivial_py", trivial_py)):
-            bf._simulate(fmu, 1)                       # warm-up
-            sim[k] = min(bf._simulate(fmu, repeats))
+            bf.simulate(fmu, 1)                       # warm-up
+            sim[k] = min(bf.simulate(fmu, repeats))
     return [
         dict(name="native FMU cycle, C driver", value=c["native"], unit="ns", target="<= 3x",
              baseline="trivial 1-state C FMU, same layer", baseline_value=c["trivial"],
@@ -107,7 +100,7 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main() -> int:
-    from tcp_muscle.bench import format_table
+    from .suite import format_table
 
     print(format_table(run()))
     return 0

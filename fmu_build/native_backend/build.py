@@ -18,27 +18,23 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import shutil
 import subprocess
 import tempfile
-import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 from typing import Any
 
-import tcp_muscle
-from tcp_muscle.model import Params, parameter_table, presets, thermal
+from tcp_muscle.model import Params, parameter_table, presets
 from tcp_muscle.model import coil as _coil_module
 
-from ..variables import UNITS, variable_table
+from ..variables import variable_table
 from . import codegen
+from .description import IDENTIFIER, model_description2, model_description3
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-#: modelIdentifier: the same as the Python-backed FMU's, so either file drops in
-IDENTIFIER = "TCPMuscle"
 #: Co-Simulation: the error classes whose failed step is fmi3Discard (retry with a smaller
 #: step); the others are fmi3Error, as in the Python-backed FMU.
 _CS_DISCARD = ("TCPM_CONVERGENCE",)
@@ -166,124 +162,6 @@ def _config_header(p: Params, table: list[dict[str, Any]], token: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _fmt(x) -> str:
-    if isinstance(x, bool):
-        return "true" if x else "false"
-    if isinstance(x, float):
-        return repr(x)
-    return str(x)
-
-
-def _unit_definitions(parent: ET.Element, table: list[dict[str, Any]]) -> None:
-    used = sorted({r["unit"] for r in table if r["unit"]})
-    ud = ET.SubElement(parent, "UnitDefinitions")
-    for name in used:
-        base, displays = UNITS[name]
-        u = ET.SubElement(ud, "Unit", name=name)
-        ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
-        for dname, (factor, offset) in displays.items():
-            a = {"name": dname}
-            if factor != 1.0:
-                a["factor"] = repr(factor)
-            if offset != 0.0:
-                a["offset"] = repr(offset)
-            ET.SubElement(u, "DisplayUnit", a)
-
-
-_DEPENDS = {"der(T)": ("P_heat", "T_amb", "T"), "heat_loss": ("T_amb", "T")}
-_DEFAULT_DEPENDS = ("F_load", "T")
-
-
-def _description(p: Params, fmi_version: int) -> str:
-    return (f"Twisted-and-coiled polymer muscle (tcp-muscle {tcp_muscle.__version__}, isotonic, "
-            f"native backend, FMI {fmi_version}.0): lumped thermal ODE for the temperature T "
-            "plus the coil equilibrium, compiled C generated from the library's expressions; "
-            "needs libc and libm only. Mechanical parameters are compiled in (rebuild for "
-            "another muscle); the thermal parameters and strain_limit are tunable.")
-
-
-def _experiment(p: Params) -> dict[str, str]:
-    tau = thermal.time_constant(p)
-    stop = float(max(10.0, 10.0 * math.ceil(0.5 * tau)))    # about five time constants
-    return dict(startTime="0.0", stopTime=repr(stop), tolerance="1e-06", stepSize="0.1")
-
-
-def model_description3(p: Params, table: list[dict[str, Any]], token: str) -> bytes:
-    """The FMI 3.0 modelDescription.xml of the native FMU."""
-    root = ET.Element("fmiModelDescription", dict(
-        fmiVersion="3.0", modelName=IDENTIFIER, instantiationToken=token,
-        description=_description(p, 3), author="tcp-muscle", license="MIT",
-        version=tcp_muscle.__version__,
-        generationTool="tcp-muscle native backend (CasADi code generation)",
-        variableNamingConvention="structured"))
-    caps = dict(modelIdentifier=IDENTIFIER, canGetAndSetFMUState="true",
-                canSerializeFMUState="true", providesDirectionalDerivatives="true",
-                providesAdjointDerivatives="true",
-                canBeInstantiatedOnlyOncePerProcess="false")
-    ET.SubElement(root, "ModelExchange", dict(caps, needsCompletedIntegratorStep="false"))
-    ET.SubElement(root, "CoSimulation", dict(caps, canHandleVariableCommunicationStepSize="true",
-                                             hasEventMode="false"))
-    _unit_definitions(root, table)
-    lc = ET.SubElement(root, "LogCategories")
-    for name, d in (("logEvents", "calls and events (with logging on)"),
-                    ("logStatusWarning", "warnings"), ("logStatusDiscard", "discarded steps"),
-                    ("logStatusError", "errors")):
-        ET.SubElement(lc, "Category", name=name, description=d)
-    ET.SubElement(root, "DefaultExperiment", _experiment(p))
-    mv = ET.SubElement(root, "ModelVariables")
-    vr = {r["name"]: str(i) for i, r in enumerate(table)}
-    for r in table:
-        a = dict(name=r["name"], valueReference=vr[r["name"]], description=r["description"],
-                 causality=r["causality"], variability=r["variability"])
-        if r["fmi_type"] in ("Int32", "Boolean", "String") and r["variability"] != "constant":
-            raise ValueError(f"{r['name']}: only constants may be non-Float64")
-        if r["causality"] == "independent":
-            del a["variability"]
-            a["variability"] = "continuous"
-        if r["fmi_type"] == "Float64":
-            if r["unit"]:
-                a["unit"] = r["unit"]
-            if r.get("display_unit"):
-                a["displayUnit"] = r["display_unit"]
-            for k in ("min", "max", "nominal"):
-                if r.get(k) is not None:
-                    a[k] = repr(float(r[k]))
-        elif r["fmi_type"] == "Int32":
-            for k in ("min", "max"):
-                if r.get(k) is not None:
-                    a[k] = str(int(r[k]))
-        if r["name"] == "der(T)":
-            a["derivative"] = vr["T"]
-        if r["causality"] in ("parameter", "input") or r["variability"] == "constant" \
-                or r["name"] == "T":
-            if r["causality"] in ("parameter", "local", "output"):
-                a["initial"] = "exact"
-            if r["fmi_type"] == "String":
-                el = ET.SubElement(mv, "String", a)
-                ET.SubElement(el, "Start", value=r["start"])
-                continue
-            a["start"] = _fmt(r["start"]) if r["fmi_type"] != "Float64" \
-                else repr(float(r["start"]))
-        ET.SubElement(mv, r["fmi_type"], a)
-    ms = ET.SubElement(root, "ModelStructure")
-    outputs = [r["name"] for r in table if r["causality"] == "output"]
-    for name in outputs:
-        if name == "T":
-            ET.SubElement(ms, "Output", valueReference=vr[name])
-            continue
-        d = [vr[n] for n in _DEPENDS.get(name, _DEFAULT_DEPENDS)]
-        ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=" ".join(d),
-                      dependenciesKind=" ".join(["dependent"] * len(d)))
-    d = [vr[n] for n in _DEPENDS["der(T)"]]
-    ET.SubElement(ms, "ContinuousStateDerivative", valueReference=vr["der(T)"],
-                  dependencies=" ".join(d), dependenciesKind=" ".join(["dependent"] * len(d)))
-    for name in outputs + ["der(T)"]:
-        if name != "T":
-            ET.SubElement(ms, "InitialUnknown", valueReference=vr[name])
-    ET.indent(root)
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
-
 def fmi_headers() -> Path:
     """Directory of the FMI 2.0 and 3.0 C headers (shipped with fmpy)."""
     import fmpy
@@ -365,12 +243,7 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
         lib = Path(td) / "binaries" / platform / f"{IDENTIFIER}.so"
         lib.parent.mkdir(parents=True)
         compile_library(src, fmi_version, lib)
-        if fmi_version == 3:
-            md = model_description3(p, table, token)
-        else:
-            from .fmi2_xml import model_description2
-
-            md = model_description2(p, table, token)
+        md = (model_description3 if fmi_version == 3 else model_description2)(p, table, token)
         built = Path(td) / out.name
         with zipfile.ZipFile(built, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", md)

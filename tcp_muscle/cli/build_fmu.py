@@ -6,13 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from .common import params_from
+
 
 def _cmd_build_fmu(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
+    from tcp_muscle.fmu_build.build import IDENTIFIERS, build_fmu, uses_native_binary
 
-    from .build import IDENTIFIERS, build_fmu, uses_native_binary
-
-    p = _params_from(args)
+    p = params_from(args)
     if args.backend == "native":
         return _build_native(args, p)
     if args.fmi_version != 3:
@@ -27,7 +27,7 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
 
 
 def _build_native(args: argparse.Namespace, p) -> int:
-    from .native_backend.build import build_native_fmu
+    from tcp_muscle.fmu_build.native_backend.build import build_native_fmu
 
     if args.causality != "isotonic":
         raise ValueError("--backend native provides --causality isotonic only (use --backend "

@@ -1,0 +1,220 @@
+"""The modelDescription.xml of the native FMU, FMI 3.0 and FMI 2.0: the same variables and
+value references (those of the Python-backed FMU's variable table, with the native backend's
+declarations from :func:`.build.native_table`); FMI 2.0's ModelStructure by 1-based index."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from typing import Any
+
+import tcp_muscle
+from tcp_muscle.model import Params, thermal
+
+from ..variables import UNITS
+
+#: modelIdentifier: the same as the Python-backed FMU's, so either file drops in
+IDENTIFIER = "TCPMuscle"
+
+
+def _fmt(x) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, float):
+        return repr(x)
+    return str(x)
+
+
+def unit_definitions(parent: ET.Element, table: list[dict[str, Any]]) -> None:
+    """Append the UnitDefinitions of the units ``table`` uses (with display units)."""
+    used = sorted({r["unit"] for r in table if r["unit"]})
+    ud = ET.SubElement(parent, "UnitDefinitions")
+    for name in used:
+        base, displays = UNITS[name]
+        u = ET.SubElement(ud, "Unit", name=name)
+        ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
+        for dname, (factor, offset) in displays.items():
+            a = {"name": dname}
+            if factor != 1.0:
+                a["factor"] = repr(factor)
+            if offset != 0.0:
+                a["offset"] = repr(offset)
+            ET.SubElement(u, "DisplayUnit", a)
+
+
+DEPENDS = {"der(T)": ("P_heat", "T_amb", "T"), "heat_loss": ("T_amb", "T")}
+DEFAULT_DEPENDS = ("F_load", "T")
+
+
+def description_text(p: Params, fmi_version: int) -> str:
+    """The modelDescription's ``description``: what the FMU is and what it needs."""
+    return (f"Twisted-and-coiled polymer muscle (tcp-muscle {tcp_muscle.__version__}, isotonic, "
+            f"native backend, FMI {fmi_version}.0): lumped thermal ODE for the temperature T "
+            "plus the coil equilibrium, compiled C generated from the library's expressions; "
+            "needs libc and libm only. Mechanical parameters are compiled in (rebuild for "
+            "another muscle); the thermal parameters and strain_limit are tunable.")
+
+
+def default_experiment(p: Params) -> dict[str, str]:
+    """DefaultExperiment attributes: about five thermal time constants, tolerance 1e-6."""
+    tau = thermal.time_constant(p)
+    stop = float(max(10.0, 10.0 * math.ceil(0.5 * tau)))    # about five time constants
+    return dict(startTime="0.0", stopTime=repr(stop), tolerance="1e-06", stepSize="0.1")
+
+
+def model_description3(p: Params, table: list[dict[str, Any]], token: str) -> bytes:
+    """The FMI 3.0 modelDescription.xml of the native FMU."""
+    root = ET.Element("fmiModelDescription", dict(
+        fmiVersion="3.0", modelName=IDENTIFIER, instantiationToken=token,
+        description=description_text(p, 3), author="tcp-muscle", license="MIT",
+        version=tcp_muscle.__version__,
+        generationTool="tcp-muscle native backend (CasADi code generation)",
+        variableNamingConvention="structured"))
+    caps = dict(modelIdentifier=IDENTIFIER, canGetAndSetFMUState="true",
+                canSerializeFMUState="true", providesDirectionalDerivatives="true",
+                providesAdjointDerivatives="true",
+                canBeInstantiatedOnlyOncePerProcess="false")
+    ET.SubElement(root, "ModelExchange", dict(caps, needsCompletedIntegratorStep="false"))
+    ET.SubElement(root, "CoSimulation", dict(caps, canHandleVariableCommunicationStepSize="true",
+                                             hasEventMode="false"))
+    unit_definitions(root, table)
+    lc = ET.SubElement(root, "LogCategories")
+    for name, d in (("logEvents", "calls and events (with logging on)"),
+                    ("logStatusWarning", "warnings"), ("logStatusDiscard", "discarded steps"),
+                    ("logStatusError", "errors")):
+        ET.SubElement(lc, "Category", name=name, description=d)
+    ET.SubElement(root, "DefaultExperiment", default_experiment(p))
+    mv = ET.SubElement(root, "ModelVariables")
+    vr = {r["name"]: str(i) for i, r in enumerate(table)}
+    for r in table:
+        a = dict(name=r["name"], valueReference=vr[r["name"]], description=r["description"],
+                 causality=r["causality"], variability=r["variability"])
+        if r["fmi_type"] in ("Int32", "Boolean", "String") and r["variability"] != "constant":
+            raise ValueError(f"{r['name']}: only constants may be non-Float64")
+        if r["causality"] == "independent":
+            del a["variability"]
+            a["variability"] = "continuous"
+        if r["fmi_type"] == "Float64":
+            if r["unit"]:
+                a["unit"] = r["unit"]
+            if r.get("display_unit"):
+                a["displayUnit"] = r["display_unit"]
+            for k in ("min", "max", "nominal"):
+                if r.get(k) is not None:
+                    a[k] = repr(float(r[k]))
+        elif r["fmi_type"] == "Int32":
+            for k in ("min", "max"):
+                if r.get(k) is not None:
+                    a[k] = str(int(r[k]))
+        if r["name"] == "der(T)":
+            a["derivative"] = vr["T"]
+        if r["causality"] in ("parameter", "input") or r["variability"] == "constant" \
+                or r["name"] == "T":
+            if r["causality"] in ("parameter", "local", "output"):
+                a["initial"] = "exact"
+            if r["fmi_type"] == "String":
+                el = ET.SubElement(mv, "String", a)
+                ET.SubElement(el, "Start", value=r["start"])
+                continue
+            a["start"] = _fmt(r["start"]) if r["fmi_type"] != "Float64" \
+                else repr(float(r["start"]))
+        ET.SubElement(mv, r["fmi_type"], a)
+    ms = ET.SubElement(root, "ModelStructure")
+    outputs = [r["name"] for r in table if r["causality"] == "output"]
+    for name in outputs:
+        if name == "T":
+            ET.SubElement(ms, "Output", valueReference=vr[name])
+            continue
+        d = [vr[n] for n in DEPENDS.get(name, DEFAULT_DEPENDS)]
+        ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=" ".join(d),
+                      dependenciesKind=" ".join(["dependent"] * len(d)))
+    d = [vr[n] for n in DEPENDS["der(T)"]]
+    ET.SubElement(ms, "ContinuousStateDerivative", valueReference=vr["der(T)"],
+                  dependencies=" ".join(d), dependenciesKind=" ".join(["dependent"] * len(d)))
+    for name in outputs + ["der(T)"]:
+        if name != "T":
+            ET.SubElement(ms, "InitialUnknown", valueReference=vr[name])
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+
+_TYPE2 = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+
+
+def _start(r: dict[str, Any]) -> str:
+    v = r["start"]
+    if r["fmi_type"] == "Boolean":
+        return "true" if v else "false"
+    if r["fmi_type"] == "Int32":
+        return str(int(v))
+    if r["fmi_type"] == "String":
+        return str(v)
+    return repr(float(v))
+
+
+def model_description2(p: Params, table: list[dict[str, Any]], token: str) -> bytes:
+    """The FMI 2.0 modelDescription.xml of the native FMU."""
+    root = ET.Element("fmiModelDescription", dict(
+        fmiVersion="2.0", modelName=IDENTIFIER, guid=token, description=description_text(p, 2),
+        author="tcp-muscle", license="MIT", version=tcp_muscle.__version__,
+        generationTool="tcp-muscle native backend (CasADi code generation)",
+        variableNamingConvention="structured", numberOfEventIndicators="0"))
+    caps = dict(modelIdentifier=IDENTIFIER, canGetAndSetFMUstate="true",
+                canSerializeFMUstate="true", providesDirectionalDerivative="true",
+                canNotUseMemoryManagementFunctions="true",
+                canBeInstantiatedOnlyOncePerProcess="false")
+    ET.SubElement(root, "ModelExchange", dict(caps, completedIntegratorStepNotNeeded="true"))
+    ET.SubElement(root, "CoSimulation", dict(caps, canHandleVariableCommunicationStepSize="true"))
+    unit_definitions(root, table)
+    lc = ET.SubElement(root, "LogCategories")
+    for name in ("logEvents", "logStatusWarning", "logStatusDiscard", "logStatusError"):
+        ET.SubElement(lc, "Category", name=name)
+    ET.SubElement(root, "DefaultExperiment", default_experiment(p))
+    mv = ET.SubElement(root, "ModelVariables")
+    index = {r["name"]: str(i + 1) for i, r in enumerate(table)}
+    for i, r in enumerate(table):
+        a = dict(name=r["name"], valueReference=str(i), description=r["description"],
+                 causality=r["causality"], variability=r["variability"])
+        has_start = r["causality"] in ("parameter", "input") or \
+            r["variability"] == "constant" or r["name"] == "T"
+        if has_start and r["causality"] != "input":
+            a["initial"] = "exact"
+        sv = ET.SubElement(mv, "ScalarVariable", a)
+        t = {}
+        if r["fmi_type"] == "Float64":
+            if r["unit"]:
+                t["unit"] = r["unit"]
+            if r.get("display_unit"):
+                t["displayUnit"] = r["display_unit"]
+            for k in ("min", "max", "nominal"):
+                if r.get(k) is not None:
+                    t[k] = repr(float(r[k]))
+            if r["name"] == "der(T)":
+                t["derivative"] = index["T"]
+        elif r["fmi_type"] == "Int32":
+            for k in ("min", "max"):
+                if r.get(k) is not None:
+                    t[k] = str(int(r[k]))
+        if has_start:
+            t["start"] = _start(r)
+        ET.SubElement(sv, _TYPE2[r["fmi_type"]], t)
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = ET.SubElement(ms, "Outputs")
+    outputs = [r["name"] for r in table if r["causality"] == "output"]
+    for name in outputs:
+        if name == "T":
+            ET.SubElement(outs, "Unknown", index=index[name])
+            continue
+        d = [index[n] for n in DEPENDS.get(name, DEFAULT_DEPENDS)]
+        ET.SubElement(outs, "Unknown", index=index[name], dependencies=" ".join(d),
+                      dependenciesKind=" ".join(["dependent"] * len(d)))
+    ders = ET.SubElement(ms, "Derivatives")
+    d = [index[n] for n in DEPENDS["der(T)"]]
+    ET.SubElement(ders, "Unknown", index=index["der(T)"], dependencies=" ".join(d),
+                  dependenciesKind=" ".join(["dependent"] * len(d)))
+    ini = ET.SubElement(ms, "InitialUnknowns")
+    for name in sorted((n for n in outputs + ["der(T)"] if n != "T"), key=lambda n: int(index[n])):
+        ET.SubElement(ini, "Unknown", index=index[name])
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
