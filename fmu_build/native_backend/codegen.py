@@ -104,8 +104,9 @@ def functions(p: Params) -> list[ca.Function]:
     T_next = T_inf + (T - T_inf) * ca.exp(-h / thermal.time_constant(q))
     f_step = ca.Function("gen_cs_step", [T, P, Ta, h, th], [T_next])
     fs = [f_resjac, f_res, f_strain, f_post, f_sens, f_thermal, f_step]
+    # dense outputs (the C side reads fixed-size arrays); common subexpressions merged
     return [ca.Function(f.name(), f.sx_in(), [ca.densify(o) for o in f.call(f.sx_in())],
-                        f.name_in(), f.name_out()) for f in fs]
+                        f.name_in(), f.name_out(), {"cse": True}) for f in fs]
 
 
 def generate(p: Params, directory: Path) -> Path:
