@@ -1,0 +1,235 @@
+"""Measured time series of a muscle on a test bench: reading and validating one run.
+
+A run is a CSV file with a header row and the columns
+
+=========  ====  ========  =====================================================================
+column     unit  required  meaning
+=========  ====  ========  =====================================================================
+time       s     yes       sample time, strictly increasing
+P_heat     W     yes       heating power, held from this sample to the next (zero-order hold)
+length     m     yes       measured coil length at this sample
+T          K     no        measured muscle temperature (thermocouple)
+F_load     N     no        hanging load (or a constant ``load`` argument, ``--load``)
+T_amb      K     no        ambient temperature (or a constant ``ambient``, ``--ambient``)
+=========  ====  ========  =====================================================================
+
+A header may carry its unit in brackets (``length [m]``); a unit other than the one above is
+refused (convert to SI first). Errors are ``ValueError`` with one line naming the file, the
+line, the column with its unit and the allowed range; the command line maps them to exit code 2.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from tcp_muscle.model.coil import T_MAX, T_MIN
+
+#: column -> unit
+UNITS = {"time": "s", "P_heat": "W", "length": "m", "T": "K", "F_load": "N", "T_amb": "K"}
+REQUIRED = ("time", "P_heat", "length")
+#: fewest samples a run may have
+MIN_SAMPLES = 10
+
+
+@dataclass(frozen=True)
+class Run:
+    """One measured run (arrays of equal length, SI units).
+
+    ``P_heat[k]`` is held over ``[time[k], time[k+1])``; ``length[k]``, ``T[k]`` are measured
+    at ``time[k]`` under the load ``F_load[k]`` and ambient ``T_amb[k]``. ``T`` is ``None``
+    when the run has no temperature column.
+    """
+
+    name: str
+    time: np.ndarray
+    P_heat: np.ndarray
+    length: np.ndarray
+    F_load: np.ndarray
+    T_amb: np.ndarray
+    T: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.time.size)
+
+    @property
+    def power_changes(self) -> int:
+        """Number of samples at which the heating power changes."""
+        return int(np.count_nonzero(np.diff(self.P_heat) != 0.0))
+
+
+def _header(raw: str, source: str) -> str:
+    m = re.fullmatch(r"\s*([A-Za-z_]+)\s*(?:\[\s*([^\]]*)\s*\])?\s*", raw or "")
+    if not m:
+        return (raw or "").strip()
+    name, unit = m.group(1), m.group(2)
+    if unit is not None and name in UNITS and unit.strip() != UNITS[name]:
+        raise ValueError(f"{source}: column {raw.strip()!r} is in {unit.strip()!r}; "
+                         f"{name} must be in {UNITS[name]} (SI)")
+    return name
+
+
+def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *,
+             load: float | None = None, ambient: float | None = None,
+             first_line: int | None = None) -> Run:
+    """Validate arrays (and the constant ``load`` [N] / ``ambient`` [K] when a column is
+    missing) and build a :class:`Run`; ``ValueError`` with one line on bad values.
+
+    Errors name the row (1-based), or the file line when ``first_line`` (the line of the first
+    data row) is given.
+    """
+
+    def where(i: int) -> str:
+        return f"row {i + 1}" if first_line is None else f"line {i + first_line}"
+
+    cols: dict[str, np.ndarray] = {}
+    given = dict(time=time, P_heat=P_heat, length=length, F_load=F_load, T_amb=T_amb, T=T)
+    for col, v in given.items():
+        if v is None:
+            continue
+        try:
+            a = np.asarray(v, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: column '{col}' [{UNITS[col]}] holds non-numeric "
+                             "values") from None
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ValueError(f"{name}: {where(bad[0])}, column '{col}' = {a[bad[0]]!r} "
+                             f"{UNITS[col]} is not a finite number")
+        cols[col] = a
+    n = {k: v.size for k, v in cols.items()}
+    if len(set(n.values())) != 1:
+        raise ValueError(f"{name}: columns have different lengths {n}")
+    N = cols["time"].size
+    if N < MIN_SAMPLES:
+        raise ValueError(f"{name}: {N} sample(s); a run needs at least {MIN_SAMPLES}")
+    for col, const, flag, unit in (("F_load", load, "--load", "N"),
+                                   ("T_amb", ambient, "--ambient", "K")):
+        if col in cols and const is not None:
+            raise ValueError(f"{name}: has a column '{col}' and {flag} {const!r} {unit} was "
+                             "given; use one of them")
+        if col not in cols:
+            if const is None:
+                raise ValueError(f"{name}: no column '{col}' [{unit}]; add it or give a "
+                                 f"constant {flag} [{unit}]")
+            if not (isinstance(const, (int, float)) and math.isfinite(const)):
+                raise ValueError(f"{flag} {const!r} {unit} is not a finite number")
+            cols[col] = np.full(N, float(const))
+    t = cols["time"]
+    dec = np.flatnonzero(np.diff(t) <= 0.0)
+    if dec.size:
+        i = int(dec[0]) + 1
+        raise ValueError(f"{name}: {where(i)}, time = {t[i]!r} s is not after the previous "
+                         f"sample's {t[i - 1]!r} s; time must be strictly increasing")
+
+    def check(col: str, ok: np.ndarray, allowed: str, hint: str = "") -> None:
+        bad = np.flatnonzero(~ok)
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"{name}: {where(i)}, {col} = {cols[col][i]:g} {UNITS[col]} is out "
+                             f"of range; allowed: {allowed}{hint}")
+
+    check("P_heat", cols["P_heat"] >= 0.0, "[0, inf) W (heating power)")
+    check("length", cols["length"] > 0.0, "(0, inf) m")
+    check("F_load", cols["F_load"] >= 0.0, "[0, inf) N (a hanging load pulls)")
+    for col in ("T", "T_amb"):
+        if col in cols:
+            check(col, (cols[col] >= T_MIN) & (cols[col] <= T_MAX),
+                  f"[{T_MIN}, {T_MAX}] K", " (temperatures are in kelvin)")
+    return Run(name, t, cols["P_heat"], cols["length"], cols["F_load"], cols["T_amb"],
+               cols.get("T"))
+
+
+def read_run(path: str | Path, load: float | None = None, ambient: float | None = None) -> Run:
+    """Read one run from a CSV file (columns in the module table)."""
+    path = Path(path)
+    source = f"data file {path}"
+    if not path.is_file():
+        raise FileNotFoundError(f"--data {str(path)!r}: no such file")
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        try:
+            head = next(reader)
+        except StopIteration:
+            raise ValueError(f"{source}: empty file (need a header row with "
+                             f"{list(REQUIRED)})") from None
+        header = [_header(h, source) for h in head]
+        missing = [c for c in REQUIRED if c not in header]
+        if missing:
+            raise ValueError(f"{source}: missing column(s) {missing}; need "
+                             + ", ".join(f"{c} [{UNITS[c]}]" for c in REQUIRED)
+                             + f", found {header}")
+        use = {c: header.index(c) for c in UNITS if c in header}
+        rows = []
+        for k, raw in enumerate(reader, start=2):
+            if not raw or all(not x.strip() for x in raw):
+                continue
+            vals = []
+            for c, j in use.items():
+                text = raw[j].strip() if j < len(raw) else ""
+                try:
+                    vals.append(float(text))
+                except ValueError:
+                    raise ValueError(f"{source}: line {k}, column '{c}' [{UNITS[c]}] = "
+                                     f"{text!r} is not a number") from None
+                if not math.isfinite(vals[-1]):
+                    raise ValueError(f"{source}: line {k}, column '{c}' [{UNITS[c]}] = "
+                                     f"{text!r} is not a finite number")
+            rows.append(vals)
+    if not rows:
+        raise ValueError(f"{source}: no data rows")
+    a = np.array(rows, dtype=float)
+    data = {c: a[:, i] for i, c in enumerate(use)}
+    return make_run(source, data["time"], data["P_heat"], data["length"], data.get("F_load"),
+                    data.get("T_amb"), data.get("T"), load=load, ambient=ambient,
+                    first_line=2)
+
+
+def write_run(path: str | Path, run: Run) -> None:
+    """Write ``run`` as a CSV file :func:`read_run` reads (headers with units)."""
+    cols = ["time", "P_heat", "length", "F_load", "T_amb"] + (["T"] if run.T is not None else [])
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow([f"{c} [{UNITS[c]}]" for c in cols])
+        arrays = [getattr(run, c) for c in cols]
+        for row in zip(*arrays, strict=True):
+            w.writerow([repr(float(x)) for x in row])
+
+
+def noise_estimate(y: np.ndarray) -> float:
+    """Standard deviation of white measurement noise on a smooth signal [unit of ``y``].
+
+    From second differences ``d_k = y_{k+1} - 2 y_k + y_{k-1}`` (variance ``6 s^2`` for white
+    noise; a smooth signal sampled fast adds almost nothing), with the median absolute
+    deviation so that the few kinks at input steps do not count.
+    """
+    y = np.asarray(y, dtype=float)
+    if y.size < 5:
+        return 0.0
+    d = y[2:] - 2.0 * y[1:-1] + y[:-2]
+    mad = float(np.median(np.abs(d - np.median(d))))
+    return 1.482602218505602 * mad / math.sqrt(6.0)
+
+
+def excitation_warnings(runs: list[Run]) -> list[str]:
+    """What the runs cannot identify: a run without a power change, one load for all runs."""
+    out = []
+    for r in runs:
+        if r.power_changes == 0:
+            out.append(f"{r.name}: P_heat is constant ({r.P_heat[0]:g} W): a run without a "
+                       "power change cannot identify the thermal time constant (heat capacity "
+                       "over heat-loss conductance); add a power step")
+    if all(r.power_changes == 0 for r in runs) and len(runs) > 0:
+        out.append("no run changes the heating power: specific_heat (the thermal time "
+                   "constant) is not identifiable from these data")
+    loads = {float(x) for r in runs for x in np.unique(r.F_load)}
+    if len(loads) == 1:
+        out.append(f"every sample has the same load ({loads.pop():g} N): the coil stiffness "
+                   "(coil_radius) and the thermal stroke (thermal_torsion_efficiency) are "
+                   "separated only weakly; add runs at other loads")
+    return out

@@ -1,0 +1,72 @@
+"""The parameters ``calibrate`` and ``identify`` may fit: their bounds around a start, and the
+experiment that would determine them when a fit cannot.
+
+==============================  ===========================================  =================
+name                            meaning                                      bounds
+==============================  ===========================================  =================
+``coil_radius``                 coil radius R_c0 [m] (mandrel, Sec. 2.3)     [1.05 a, 3 R_start]
+``thermal_torsion_efficiency``  scale on the untwisting thermal shear [1]    [0.05, 5]
+``bias_angle``                  surface bias angle [rad]                     [5, 85] deg
+``coil_angle``                  coil pitch angle theta_c0 [rad]              [contact + 0.5, 60] deg
+``h_conv``                      convection coefficient [W/(m2.K)]            [start/20, 20 start]
+``specific_heat``               nylon specific heat [J/(kg.K)]               [start/20, 20 start]
+``surface_factor``              wetted / envelope surface [1]                [start/20, 20 start]
+==============================  ===========================================  =================
+
+``a`` is the rope envelope radius. The heat capacity is ``density * specific_heat * volume``
+and the heat-loss conductance ``h_conv * surface_factor * envelope surface``: only the product
+``h_conv * surface_factor`` can be identified (fit one of the two), and ``density`` is held
+(fitting ``specific_heat`` fits the heat capacity).
+"""
+
+from __future__ import annotations
+
+import math
+
+from tcp_muscle.model import Params
+from tcp_muscle.model.parameters import rope_envelope_radius
+
+DEG = math.pi / 180.0
+MECHANICAL = ("coil_radius", "thermal_torsion_efficiency", "bias_angle", "coil_angle")
+THERMAL = ("h_conv", "specific_heat", "surface_factor")
+FITTABLE = MECHANICAL + THERMAL
+
+
+def bounds_for(p: Params, name: str) -> tuple[float, float]:
+    """Bounds of a fitted parameter around the start ``p`` (see the module table)."""
+    if name == "coil_radius":
+        return 1.05 * rope_envelope_radius(p), 3.0 * p.coil_radius
+    if name == "thermal_torsion_efficiency":
+        return 0.05, 5.0
+    if name == "bias_angle":
+        return 5 * DEG, 85 * DEG
+    if name == "coil_angle":
+        contact = math.atan(rope_envelope_radius(p) / (math.pi * p.coil_radius))
+        return contact + 0.5 * DEG, 60 * DEG
+    if name in THERMAL:
+        v = float(getattr(p, name))
+        hi = 20.0 * v if name != "surface_factor" else min(20.0 * v, 99.0)
+        return v / 20.0, hi
+    raise ValueError(f"fit parameter {name!r} is unknown; allowed: {list(FITTABLE)}")
+
+
+def advice(names: tuple[str, ...]) -> str:
+    """The experiment that would determine the parameter(s) ``names`` (one or a pair)."""
+    s = {n.split("[")[0] for n in names}
+    if s == {"h_conv", "surface_factor"}:
+        return "only their product enters the heat loss: fit one of them and hold the other"
+    if "T0" in s:
+        return ("record the run from rest at ambient temperature, a few seconds before the "
+                "first power step")
+    if "specific_heat" in s:
+        return ("a power step (a heating and a cooling transient) sets the thermal time "
+                "constant")
+    if s & {"h_conv", "surface_factor"}:
+        return ("a temperature column (thermocouple), or runs at several powers reaching "
+                "different temperatures, separates the heat loss from the thermal stroke")
+    if s == {"coil_radius", "thermal_torsion_efficiency"} or s <= {"coil_radius"}:
+        return ("runs at two or more different loads separate them (the load changes the "
+                "coil's stretch, not its thermal stroke)")
+    if s & {"bias_angle", "coil_angle", "thermal_torsion_efficiency", "coil_radius"}:
+        return "runs at several loads and powers (temperatures) separate the mechanical ones"
+    return ""
