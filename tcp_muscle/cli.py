@@ -70,7 +70,7 @@ def _extensions():
 
     for mod in ("tcp_muscle.fmu_build.cli", "tcp_muscle.controllers.cli_step",
                 "tcp_muscle.controllers.cli_track", "tcp_muscle.demo", "tcp_muscle.bench",
-                "tcp_muscle.reproduce"):
+                "tcp_muscle.reproduce", "tcp_muscle.identification.cli"):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as e:

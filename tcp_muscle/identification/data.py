@@ -76,13 +76,14 @@ def _header(raw: str, source: str) -> str:
 
 def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *,
              load: float | None = None, ambient: float | None = None,
-             first_line: int | None = None) -> Run:
+             first_line: int | None = None, source: str | None = None) -> Run:
     """Validate arrays (and the constant ``load`` [N] / ``ambient`` [K] when a column is
     missing) and build a :class:`Run`; ``ValueError`` with one line on bad values.
 
-    Errors name the row (1-based), or the file line when ``first_line`` (the line of the first
-    data row) is given.
+    Errors start with ``source`` (default ``name``) and name the row (1-based), or the file
+    line when ``first_line`` (the line of the first data row) is given.
     """
+    label, name = name, (source or name)
 
     def where(i: int) -> str:
         return f"row {i + 1}" if first_line is None else f"line {i + first_line}"
@@ -141,7 +142,7 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
         if col in cols:
             check(col, (cols[col] >= T_MIN) & (cols[col] <= T_MAX),
                   f"[{T_MIN}, {T_MAX}] K", " (temperatures are in kelvin)")
-    return Run(name, t, cols["P_heat"], cols["length"], cols["F_load"], cols["T_amb"],
+    return Run(label, t, cols["P_heat"], cols["length"], cols["F_load"], cols["T_amb"],
                cols.get("T"))
 
 
@@ -185,9 +186,9 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
         raise ValueError(f"{source}: no data rows")
     a = np.array(rows, dtype=float)
     data = {c: a[:, i] for i, c in enumerate(use)}
-    return make_run(source, data["time"], data["P_heat"], data["length"], data.get("F_load"),
+    return make_run(str(path), data["time"], data["P_heat"], data["length"], data.get("F_load"),
                     data.get("T_amb"), data.get("T"), load=load, ambient=ambient,
-                    first_line=2)
+                    first_line=2, source=source)
 
 
 def write_run(path: str | Path, run: Run) -> None:

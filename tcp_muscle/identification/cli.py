@@ -1,0 +1,84 @@
+"""``tcp-muscle identify``: fit the muscle's thermal and mechanical parameters to measured time
+series (one or more CSV runs), write the parameter set, optionally its FMU and a report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from tcp_muscle.cli import _params_from
+
+    from .data import read_run
+    from .identify import DEFAULT_FIT, identify, write_params
+
+    for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{flag} {v!r}: must be a positive number")
+    if args.load is not None and not (math.isfinite(args.load) and args.load >= 0):
+        raise ValueError(f"--load {args.load!r}: the load must be a number >= 0 [N]")
+    if args.ambient is not None and not (math.isfinite(args.ambient) and args.ambient > 0):
+        raise ValueError(f"--ambient {args.ambient!r}: must be a temperature in kelvin")
+    if args.fmu and Path(args.fmu).suffix != ".fmu":
+        raise ValueError(f"--fmu {args.fmu!r}: the output file must end in .fmu")
+    p = _params_from(args)
+    runs = [read_run(f, load=args.load, ambient=args.ambient) for f in args.data]
+    ident = identify(runs, p, fit=tuple(args.fit or DEFAULT_FIT),
+                     sigma_length=args.sigma_length, sigma_T=args.sigma_T,
+                     use_temperature=not args.no_temperature)
+    written = []
+    if args.out:
+        written.append(str(write_params(args.out, ident)))
+    if args.report:
+        from .report import write_report
+
+        written.append(str(write_report(ident, args.report)))
+    if args.fmu:
+        from tcp_muscle.fmu_build.build import build_fmu
+
+        written.append(str(build_fmu(Path(args.fmu), ident.params)))
+    if args.json:
+        print(json.dumps(ident.as_dict() | {"written": written}, indent=2))
+    else:
+        print(ident.text())
+        for w in written:
+            print(f"wrote {w}")
+    return 0
+
+
+def register(sub, common) -> None:
+    """Add the ``identify`` subcommand to the ``tcp-muscle`` parser."""
+    sp = sub.add_parser("identify", help="fit thermal and mechanical parameters to measured "
+                        "time series (CSV: time [s], P_heat [W], length [m], optional T [K], "
+                        "F_load [N], T_amb [K])", description=__doc__)
+    common(sp)
+    sp.add_argument("--data", action="append", required=True, metavar="RUN.csv",
+                    help="a measured run (repeat for several runs, fitted together)")
+    sp.add_argument("--fit", nargs="+", metavar="NAME",
+                    help="parameters to fit: h_conv, specific_heat, surface_factor, "
+                    "coil_radius, thermal_torsion_efficiency, bias_angle, coil_angle, T0 "
+                    "(each run's initial temperature) [h_conv specific_heat coil_radius "
+                    "thermal_torsion_efficiency T0]")
+    sp.add_argument("--load", type=float, metavar="N",
+                    help="constant hanging load [N] for runs without an F_load column")
+    sp.add_argument("--ambient", type=float, metavar="K",
+                    help="constant ambient temperature [K] for runs without a T_amb column")
+    sp.add_argument("--sigma-length", type=float, metavar="M",
+                    help="standard deviation of the length measurement [m] (default: "
+                    "estimated from the data)")
+    sp.add_argument("--sigma-T", type=float, metavar="K",
+                    help="standard deviation of the temperature measurement [K] (default: "
+                    "estimated from the data)")
+    sp.add_argument("--no-temperature", action="store_true",
+                    help="ignore the runs' T columns (fit the length only)")
+    sp.add_argument("--out", metavar="PARAMS.json",
+                    help="write the fitted parameter set (loadable with --params) and the "
+                    "fit's summary")
+    sp.add_argument("--fmu", metavar="OUT.fmu", help="build the FMU of the fitted parameters")
+    sp.add_argument("--report", metavar="DIR", help="write plots, residuals and the parameter "
+                    "table to DIR")
+    sp.add_argument("--json", action="store_true", help="print the fit's summary as JSON")
+    sp.set_defaults(func=_cmd_identify)

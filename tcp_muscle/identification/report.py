@@ -1,0 +1,108 @@
+"""The report folder of an identification: per run a plot of measured and fitted length (and
+temperature) against time with the residuals, a CSV of the same series, the parameter table
+with uncertainties and the warnings (``report.md``), and the fit's summary (``fit.json``)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .identify import Identification
+
+
+def write_report(ident: Identification, out: str | Path) -> Path:
+    """Write the report folder ``out`` and return the path of its ``report.md``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = []
+    for k, (run, sim) in enumerate(zip(ident.runs, ident.simulations, strict=True), start=1):
+        has_T = run.T is not None
+        fig, axes = plt.subplots(3 if has_T else 2, 1, figsize=(8, 7.5 if has_T else 5.5),
+                                 sharex=True, constrained_layout=True)
+        ax = axes[0]
+        ax.plot(run.time, 1e3 * run.length, ".", ms=2, color="0.5", label="measured")
+        ax.plot(run.time, 1e3 * sim.length, "-", color="C0", lw=1.2, label="fitted model")
+        ax.set_ylabel("length [mm]")
+        ax.set_title(f"run {k}: {run.name}", fontsize=9)
+        ax = axes[1]
+        ax.plot(run.time, 1e6 * (run.length - sim.length), ".", ms=2, color="C3",
+                label=f"measured - fitted (RMS {1e6 * ident.rms_length[k - 1]:.3g} um)")
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_ylabel("length residual [um]")
+        ax.legend(loc="best")
+        if has_T:
+            ax = axes[2]
+            ax.plot(run.time, run.T, ".", ms=2, color="0.5", label="measured T")
+            ax.plot(run.time, sim.T, "-", color="C1", lw=1.2,
+                    label=f"fitted T (RMS {ident.rms_T[k - 1]:.3g} K)")
+            ax.set_ylabel("temperature [K]")
+            ax.legend(loc="best")
+        ax2 = axes[0].twinx()
+        ax2.step(run.time, run.P_heat, where="post", color="C2", lw=0.8, alpha=0.6,
+                 label="P_heat")
+        ax2.set_ylabel("P_heat [W]", color="C2")
+        h1, l1 = axes[0].get_legend_handles_labels()
+        h2, l2 = ax2.get_legend_handles_labels()
+        axes[0].legend(h1 + h2, l1 + l2, loc="best")
+        axes[-1].set_xlabel("time [s]")
+        name = f"run{k}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        figures.append(name)
+        with open(out / f"run{k}.csv", "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["time [s]", "P_heat [W]", "F_load [N]", "length [m]",
+                        "length_fit [m]", "T [K]", "T_fit [K]"])
+            T = run.T if has_T else np.full(len(run), math.nan)
+            for row in zip(run.time, run.P_heat, run.F_load, run.length, sim.length, T, sim.T,
+                           strict=True):
+                w.writerow(["" if not math.isfinite(x) else repr(float(x)) for x in row])
+    (out / "fit.json").write_text(json.dumps(ident.as_dict(), indent=2) + "\n",
+                                  encoding="utf-8")
+    md = out / "report.md"
+    md.write_text(_markdown(ident, figures), encoding="utf-8")
+    return md
+
+
+def _markdown(ident: Identification, figures: list[str]) -> str:
+    f = ident.fit
+    lines = ["# Identification report", "",
+             f"{len(ident.runs)} run(s), {sum(len(r) for r in ident.runs)} samples; "
+             f"{'converged' if f.success else 'NOT converged'} after {f.nfev} evaluations. "
+             f"Weights: sigma_length = {ident.sigma_length:.3g} m"
+             + ("" if math.isnan(ident.sigma_T) else f", sigma_T = {ident.sigma_T:.3g} K")
+             + f"; {f.noise}.", "",
+             "| parameter | fitted | standard error | relative | start | bounds |",
+             "|---|---|---|---|---|---|"]
+    for n, v, s, v0, lo, hi in zip(f.names, f.values, f.sigma, f.start, f.lower, f.upper,
+                                   strict=True):
+        rel = f"{100 * s / abs(v):.3g} %" if v else "-"
+        lines.append(f"| `{n}` | {v:.6g} | {s:.3g} | {rel} | {v0:.6g} | "
+                     f"[{lo:.4g}, {hi:.4g}] |")
+    lines += ["", "Units: SI (W/(m2.K), J/(kg.K), m, rad, K).", "",
+              "| run | samples | RMS length [m] | RMS T [K] |", "|---|---|---|---|"]
+    for k, (r, rl, rt) in enumerate(zip(ident.runs, ident.rms_length, ident.rms_T,
+                                        strict=True), start=1):
+        lines.append(f"| {k}: {r.name} | {len(r)} | {rl:.3g} | "
+                     f"{'-' if math.isnan(rt) else f'{rt:.3g}'} |")
+    lines += ["", "## Correlations", "",
+              "| | " + " | ".join(f"`{n}`" for n in f.names) + " |",
+              "|---|" + "---|" * len(f.names)]
+    for n, row in zip(f.names, f.correlation, strict=True):
+        lines.append(f"| `{n}` | " + " | ".join(
+            "-" if not math.isfinite(x) else f"{x:+.3f}" for x in row) + " |")
+    lines += ["", "## Warnings", ""]
+    lines += [f"- {w}" for w in ident.warnings] or ["None: every parameter is determined by "
+                                                    "the data."]
+    lines += ["", "## Runs", ""]
+    lines += [f"![run {k}]({name})" for k, name in enumerate(figures, start=1)]
+    return "\n".join(lines) + "\n"
