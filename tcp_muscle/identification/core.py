@@ -95,7 +95,8 @@ class FitResult:
     def as_dict(self) -> dict:
         """JSON-ready summary (lists, floats, the warnings)."""
         return dict(names=list(self.names), values=self.values.tolist(),
-                    sigma=self.sigma.tolist(), start=self.start.tolist(),
+                    sigma=[float(x) if math.isfinite(x) else None for x in self.sigma],
+                    start=self.start.tolist(),
                     lower=self.lower.tolist(), upper=self.upper.tolist(),
                     correlation=_nan_to_none(self.correlation), n_points=self.n_points,
                     dof=self.dof, noise_scale=self.noise_scale, noise=self.noise,
@@ -197,15 +198,28 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
 
 
 def covariance(J: np.ndarray, s2: float) -> tuple[np.ndarray, bool]:
-    """``(J^T J)^-1 s^2`` and whether ``J^T J`` was singular (then a pseudo-inverse)."""
+    """``(J^T J)^-1 s^2`` and whether ``J^T J`` was singular.
+
+    Columns are scaled to unit norm first (units differ by decades). A parameter without any
+    effect (a zero column) gets an infinite variance; directions of a (near-)singular matrix
+    get the variance of its smallest eigenvalues, floored at 1e-16 of the largest, so an
+    unidentified combination shows as a huge uncertainty, never as a small one.
+    """
+    P = J.shape[1]
     JTJ = J.T @ J
-    # column scaling keeps the inverse well conditioned when the units differ by decades
-    d = np.sqrt(np.diag(JTJ))
-    if np.all(d > 0) and np.all(np.isfinite(d)):
-        A = JTJ / np.outer(d, d)
-        if np.linalg.cond(A) < 1e14:
-            return np.linalg.inv(A) / np.outer(d, d) * s2, False
-    return np.linalg.pinv(JTJ) * s2, True
+    d = np.sqrt(np.clip(np.diag(JTJ), 0.0, None))
+    live = (d > 0) & np.isfinite(d)
+    cov = np.full((P, P), np.nan)
+    cov[np.diag_indices(P)] = np.inf
+    if not np.any(live):
+        return cov, True
+    A = JTJ[np.ix_(live, live)] / np.outer(d[live], d[live])
+    w, V = np.linalg.eigh(A)
+    floor = 1e-16 * max(float(w[-1]), 1e-300)
+    singular = bool(w[0] <= 1e-14 * w[-1]) or not np.all(live)
+    Ainv = (V / np.maximum(w, floor)) @ V.T
+    cov[np.ix_(live, live)] = Ainv / np.outer(d[live], d[live]) * s2
+    return cov, singular
 
 
 def _advise(advice, names) -> str:

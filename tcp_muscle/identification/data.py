@@ -218,7 +218,7 @@ def noise_estimate(y: np.ndarray) -> float:
 
 
 def excitation_warnings(runs: list[Run]) -> list[str]:
-    """What the runs cannot identify: a run without a power change, one load for all runs."""
+    """What the runs cannot identify: a run without a power change."""
     out = []
     for r in runs:
         if r.power_changes == 0:
@@ -228,9 +228,4 @@ def excitation_warnings(runs: list[Run]) -> list[str]:
     if all(r.power_changes == 0 for r in runs) and len(runs) > 0:
         out.append("no run changes the heating power: specific_heat (the thermal time "
                    "constant) is not identifiable from these data")
-    loads = {float(x) for r in runs for x in np.unique(r.F_load)}
-    if len(loads) == 1:
-        out.append(f"every sample has the same load ({loads.pop():g} N): the coil stiffness "
-                   "(coil_radius) and the thermal stroke (thermal_torsion_efficiency) are "
-                   "separated only weakly; add runs at other loads")
     return out

@@ -64,9 +64,15 @@ def advice(names: tuple[str, ...]) -> str:
     if s & {"h_conv", "surface_factor"}:
         return ("a temperature column (thermocouple), or runs at several powers reaching "
                 "different temperatures, separates the heat loss from the thermal stroke")
-    if s == {"coil_radius", "thermal_torsion_efficiency"} or s <= {"coil_radius"}:
+    if s == {"thermal_torsion_efficiency", "bias_angle"}:
+        return ("both set the thermal untwisting stroke; hold bias_angle at a measured value "
+                "(microscopy of the fibre surface), runs at several loads separate them only "
+                "partly")
+    if s == {"coil_radius", "thermal_torsion_efficiency"}:
         return ("runs at two or more different loads separate them (the load changes the "
                 "coil's stretch, not its thermal stroke)")
+    if s == {"coil_radius"}:
+        return "runs at two or more different loads determine the coil's stiffness"
     if s & {"bias_angle", "coil_angle", "thermal_torsion_efficiency", "coil_radius"}:
         return "runs at several loads and powers (temperatures) separate the mechanical ones"
     return ""
