@@ -1,0 +1,120 @@
+"""identify on bad data: a one-line error naming the problem and exit code 2, as the other
+commands; no traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tcp_muscle.cli import main
+from tcp_muscle.identification.data import read_run
+from tcp_muscle.identification.simulate import simulate
+from tcp_muscle.model import presets
+
+P = presets.paper_3x3()
+
+
+def _table(n=40, length_scale=1.0, T_offset=0.0, **drop):
+    """A consistent run (the preset's own response to a power step) as CSV columns."""
+    from tcp_muscle.identification.data import make_run
+
+    m = max(n, 40)
+    t = np.arange(m) * 0.5
+    Pw = np.where(t >= 2.0, 2.0, 0.0)
+    r = make_run("x", t, Pw, np.full(m, 0.1), np.full(m, 0.5), np.full(m, 298.15))
+    s = simulate(P, r, 298.15)
+    cols = {"time": t, "P_heat": Pw, "length": s.length * length_scale, "F_load": r.F_load,
+            "T_amb": r.T_amb, "T": s.T + T_offset}
+    cols = {k: v[:n] for k, v in cols.items()}
+    for k in drop:
+        cols.pop(k)
+    return cols
+
+
+def _write(path, cols, header=None, edit=None):
+    names = list(cols)
+    rows = [[repr(float(v)) for v in row] for row in zip(*cols.values(), strict=True)]
+    if edit:
+        edit(rows)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(header or names) + "\n")
+        for row in rows:
+            fh.write(",".join(row) + "\n")
+    return str(path)
+
+
+def _swap_times(rows):
+    rows[5][0], rows[6][0] = rows[6][0], rows[5][0]
+
+
+def _nan_length(rows):
+    rows[7][2] = "nan"
+
+
+def _text_power(rows):
+    rows[3][1] = "two"
+
+
+CASES = {
+    "missing column": (dict(length=1), None, None, [], "missing column(s) ['length']"),
+    "time not increasing": ({}, None, _swap_times, [], "time must be strictly increasing"),
+    "non-finite length": ({}, None, _nan_length, [], "line 9, column 'length' [m]"),
+    "non-numeric power": ({}, None, _text_power, [], "'two' is not a number"),
+    "unit in header": ({}, ["time", "P_heat", "length [mm]", "F_load", "T_amb", "T"], None, [],
+                       "length must be in m"),
+    "no load": (dict(F_load=1), None, None, [], "no column 'F_load' [N]"),
+    "load twice": ({}, None, None, ["--load", "0.5"], "use one of them"),
+    "unknown fit name": ({}, None, None, ["--fit", "E1"], "fit parameter 'E1' is unknown"),
+    "bad sigma": ({}, None, None, ["--sigma-length", "-1"], "--sigma-length -1.0"),
+    "fmu suffix": ({}, None, None, ["--fmu", "out.zip"], "must end in .fmu"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_data_one_line_exit_2(case, tmp_path, capsys):
+    drop, header, edit, extra, expect = CASES[case]
+    f = _write(tmp_path / "run.csv", _table(**drop), header, edit)
+    rc = main(["identify", "--data", f, *extra])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("tcp-muscle identify: error:") and expect in err, err
+
+
+def test_celsius_and_millimetres_are_refused_with_the_unit(tmp_path, capsys):
+    f = _write(tmp_path / "c.csv", _table(T_offset=-273.15))
+    assert main(["identify", "--data", f]) == 2
+    assert "temperatures are in kelvin" in capsys.readouterr().err
+    f = _write(tmp_path / "mm.csv", _table(length_scale=1e3))
+    assert main(["identify", "--data", f]) == 2
+    err = capsys.readouterr().err
+    assert "lengths are in metres" in err and "coil_length = 0.1 m" in err
+
+
+def test_too_few_samples_and_missing_file(tmp_path, capsys):
+    f = _write(tmp_path / "short.csv", _table(n=5))
+    assert main(["identify", "--data", f]) == 2
+    assert "at least 10" in capsys.readouterr().err
+    assert main(["identify", "--data", str(tmp_path / "none.csv")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_subprocess_no_traceback(tmp_path):
+    f = _write(tmp_path / "run.csv", _table(), edit=_swap_times)
+    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "identify", "--data", f],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "line 8" in r.stderr          # the header is line 1: row 7 is line 8
+
+
+def test_units_in_headers_are_read(tmp_path):
+    cols = _table()
+    f = _write(tmp_path / "u.csv", cols, header=["time [s]", "P_heat [W]", "length [m]",
+                                                 "F_load [N]", "T_amb [K]", "T [K]"])
+    r = read_run(f)
+    np.testing.assert_array_equal(r.length, cols["length"])
+    assert r.T is not None and r.power_changes == 1
