@@ -4,25 +4,17 @@ integrations."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tcp_muscle.cli import main
-from tcp_muscle.controllers.plant import FMUPlant, run_open_loop
 from tcp_muscle.identification.data import make_run, noise_estimate, write_run
 from tcp_muscle.identification.identify import identify
 from tcp_muscle.identification.simulate import simulate, temperature_ivp, temperature_zoh
 from tcp_muscle.model import Params, presets, thermal
-
-_spec = importlib.util.spec_from_file_location(
-    "_runtime_support_loader", Path(__file__).parent / "fixtures" / "runtime_support.py")
-_loader = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_loader)
-rs = _loader.load()
+from tcp_muscle.runtime.plant import FMUPlant, run_open_loop
 
 START = presets.paper_3x3()
 # thermal and mechanical parameters moved 15-25 % from the preset
@@ -53,8 +45,8 @@ def fmu_run(fmu, name, load, schedule, params=MOVED, T0=T_AMB, noise=True, seed=
 
 
 @pytest.fixture(scope="module")
-def fmu():
-    return rs.real_fmu()
+def fmu(tcp_fmu):
+    return tcp_fmu
 
 
 @pytest.fixture(scope="module")

@@ -1,3 +1,3 @@
-"""Identification of a muscle's parameters from measurements: ``identify`` (time series of
-power, length and optionally temperature) and ``calibrate`` (a static heating curve), on one
-fitting core (:mod:`.core`)."""
+"""Identification (layer 4): fitting unstated model parameters to measurements, on one fitting
+core (:mod:`.core`): :mod:`.calibrate` (static isotonic heating curves) and :mod:`.identify`
+(time series of power, length and optionally temperature)."""

@@ -8,12 +8,12 @@ import json
 import math
 from pathlib import Path
 
+from .common import params_from
+
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
-
-    from .data import read_run
-    from .identify import DEFAULT_FIT, identify, write_params
+    from tcp_muscle.identification.data import read_run
+    from tcp_muscle.identification.identify import DEFAULT_FIT, identify, write_params
 
     for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T)):
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -24,7 +24,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         raise ValueError(f"--ambient {args.ambient!r}: must be a temperature in kelvin")
     if args.fmu and Path(args.fmu).suffix != ".fmu":
         raise ValueError(f"--fmu {args.fmu!r}: the output file must end in .fmu")
-    p = _params_from(args)
+    p = params_from(args)
     runs = [read_run(f, load=args.load, ambient=args.ambient) for f in args.data]
     ident = identify(runs, p, fit=tuple(args.fit or DEFAULT_FIT),
                      sigma_length=args.sigma_length, sigma_T=args.sigma_T,
@@ -33,7 +33,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.out:
         written.append(str(write_params(args.out, ident)))
     if args.report:
-        from .report import write_report
+        from tcp_muscle.identification.report import write_report
 
         written.append(str(write_report(ident, args.report)))
     if args.fmu:
