@@ -3,6 +3,7 @@ one-line errors (exit code 2) for bad data."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -21,7 +22,7 @@ def synthetic(true: dict, loads=(0.5, 0.981, 1.5), n=12, noise=NOISE) -> C.Heati
     p = presets.paper_3x3(**true)
     T = np.tile(np.linspace(300.0, 393.15, n), len(loads))
     F = np.repeat(loads, n)
-    clean = C.model_contraction(p, C.make_data(T, F, np.zeros_like(T)))
+    clean = C.model_actuation_strain(p, C.make_data(T, F, np.zeros_like(T)))
     rng = np.random.default_rng(0)
     return C.make_data(T, F, clean + rng.normal(0.0, noise, T.size))
 
@@ -91,17 +92,19 @@ def test_cli_writes_params_readable_by_from_json(tmp_path, capsys):
 
 BAD = {
     "missing": ("temperature,load\n300,1\n", "missing column"),
-    "nonnumeric": ("temperature,load,contraction\n300,abc,0.1\n310,1,0.1\n320,1,0\n",
+    "nonnumeric": ("temperature,load,actuation_strain\n300,abc,0.1\n310,1,0.1\n320,1,0\n",
                    "'abc' is not a number"),
-    "nan": ("temperature,load,contraction\n300,1,nan\n310,1,0.1\n320,1,0\n",
+    "nan": ("temperature,load,actuation_strain\n300,1,nan\n310,1,0.1\n320,1,0\n",
             "not a finite number"),
-    "few": ("temperature,load,contraction\n300,1,0.0\n", "need more points than parameters"),
-    "negative": ("temperature,load,contraction\n300,-1,0\n310,1,0.1\n320,1,0\n",
+    "few": ("temperature,load,actuation_strain\n300,1,0.0\n", "need more points than parameters"),
+    "negative": ("temperature,load,actuation_strain\n300,-1,0\n310,1,0.1\n320,1,0\n",
                  "negative"),
-    "overload": ("temperature,load,contraction\n300,50,0\n310,50,0.1\n320,50,0.1\n",
+    "overload": ("temperature,load,actuation_strain\n300,50,0\n310,50,0.1\n320,50,0.1\n",
                  "outside the model's range"),
-    "celsius": ("temperature,load,contraction\n30,1,0\n60,1,0.1\n90,1,0.1\n", "kelvin"),
-    "empty": ("temperature,load,contraction\n", "no data rows"),
+    "celsius": ("temperature,load,actuation_strain\n30,1,0\n60,1,0.1\n90,1,0.1\n", "kelvin"),
+    "empty": ("temperature,load,actuation_strain\n", "no data rows"),
+    "percent": ("temperature,load,actuation_strain\n300,1,0\n350,1,8.5\n390,1,19\n",
+                "not percent (8.5 % is 0.085)"),
 }
 
 
@@ -139,3 +142,63 @@ def test_fig16_preset_stores_the_fitted_coil_radius():
     assert q == p.replace(coil_radius=presets.FIG16_COIL_RADIUS)
     T, F, c = C.FIG16_POINT
     assert coil_equilibrium(q, T, F).actuation_strain == pytest.approx(c, abs=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------
+# what the column means, and the fit telling the truth about itself
+# ---------------------------------------------------------------------------------------------
+
+
+def test_old_column_name_is_read_as_actuation_strain_with_a_warning(tmp_path, capsys):
+    d = synthetic(TRUE)
+    new, old = tmp_path / "new.csv", tmp_path / "old.csv"
+    C.write_csv(str(new), d)
+    old.write_text(new.read_text().replace("actuation_strain", "contraction", 1))
+    a, b = C.calibrate_file(str(new)), C.calibrate_file(str(old))
+    np.testing.assert_allclose(a.values, b.values, rtol=1e-12)
+    assert not any("rename" in w for w in a.warnings)
+    assert any("column 'contraction' is read as the actuation strain" in w
+               and "rename it 'actuation_strain'" in w for w in b.warnings)
+    assert main(["calibrate", "--data", str(old)]) == 0
+    assert "WARNING: data file" in capsys.readouterr().out
+
+
+def test_implausibly_large_fraction_is_warned_about():
+    d = C.make_data([300.0, 350.0, 390.0], [1.0] * 3, [0.0, 0.3, 0.62])
+    assert any("implausible" in n and "not percent" in n for n in d.notes)
+    assert C.make_data([300.0, 390.0], [1.0] * 2, [0.0, 0.2]).notes == ()
+
+
+def test_single_load_warns_about_the_correlated_pair(tmp_path, capsys):
+    d = synthetic(TRUE, loads=(0.981,))
+    rep = C.calibrate(d)
+    pair = [w for w in rep.warnings
+            if "coil_radius and thermal_torsion_efficiency are correlated" in w]
+    assert len(pair) == 1 and "different loads" in pair[0]
+    # the single-load answer is far off, and the warnings say so
+    assert abs(rep.values[0] / TRUE["coil_radius"] - 1) > 0.05
+    assert any(w.startswith("coil_radius") and "relative uncertainty" in w
+               for w in rep.warnings)
+    f, out = tmp_path / "one.csv", tmp_path / "one.json"
+    C.write_csv(str(f), d)
+    assert main(["calibrate", "--data", str(f), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "warning(s)" in text and "WARNING: coil_radius and thermal_torsion_efficiency" in text
+    doc = json.loads(out.read_text())
+    assert any("correlated" in w for w in doc["calibration"]["warnings"])
+    Params.from_json(str(out))                     # still loadable with --params
+
+
+def test_parameter_on_its_bound_is_warned_about():
+    # data of an efficiency of 0.01, outside the fit's bounds [0.05, 5]
+    rep = C.calibrate(synthetic(dict(thermal_torsion_efficiency=0.01)),
+                      fit=("thermal_torsion_efficiency",))
+    assert rep.values[0] == pytest.approx(0.05)
+    assert any(w.startswith("thermal_torsion_efficiency = 0.05 ended on its lower bound")
+               for w in rep.warnings)
+
+
+def test_well_posed_fit_has_no_warning():
+    rep = C.calibrate(synthetic(dict(coil_radius=1.40e-3)), fit=("coil_radius",))
+    assert rep.warnings == ()
+    assert "warning" not in rep.text()

@@ -27,15 +27,18 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def register(sub, common) -> None:
     """Add the ``calibrate`` subcommand to the ``tcp-muscle`` parser."""
     sp = sub.add_parser("calibrate", help="fit unstated parameters to a measured isotonic "
-                        "heating curve (CSV: temperature [K], load [N], contraction [1])")
+                        "heating curve (CSV: temperature [K], load [N], actuation_strain [1])")
     common(sp)
-    sp.add_argument("--data", required=True, help="CSV file with columns temperature, load, "
-                    "contraction")
-    sp.add_argument("--out", help="write the fitted parameter set (JSON, Params.to_json)")
+    sp.add_argument("--data", required=True, help="CSV file with columns temperature [K], "
+                    "load [N], actuation_strain [1] = (L(T_ref, F) - L) / L(T_ref, F) as a "
+                    "fraction (the FMU's actuation_strain, not its contraction (L0 - L) / L0; "
+                    "a column named 'contraction' is read as actuation_strain, with a warning)")
+    sp.add_argument("--out", help="write the fitted parameter set (JSON, loadable with "
+                    "--params) with the fit's summary and warnings")
     sp.add_argument("--fit", nargs="+", metavar="NAME",
                     help="parameters to fit: coil_radius, thermal_torsion_efficiency, "
                     "bias_angle, coil_angle [coil_radius thermal_torsion_efficiency]")
     sp.add_argument("--sigma", type=float, help="known standard deviation of the measured "
-                    "contraction (default: estimated from the residuals)")
+                    "actuation strain [1] (default: estimated from the residuals)")
     sp.add_argument("--json", action="store_true", help="print the fit report as JSON")
     sp.set_defaults(func=_cmd_calibrate)

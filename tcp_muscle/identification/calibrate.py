@@ -1,32 +1,26 @@
 """Calibration of the unstated parameters to a measured isotonic heating curve.
 
-Data: a CSV file with columns ``temperature`` [K], ``load`` [N], ``contraction`` [1] (one row
-per measurement; several loads allowed). ``contraction`` is the actuation strain of
-:class:`~tcp_muscle.model.coil.CoilState`: (L(T_ref, F) - L(T, F)) / L(T_ref, F), positive when
-the muscle is shorter than its loaded length at the parameter set's reference temperature.
+Data: a CSV file with columns ``temperature`` [K], ``load`` [N], ``actuation_strain`` [1] (one
+row per measurement; several loads allowed). ``actuation_strain`` is the actuation strain of
+:class:`~tcp_muscle.model.coil.CoilState` and the FMU's output of that name:
+(L(T_ref, F) - L(T, F)) / L(T_ref, F), positive when the muscle is shorter than its loaded
+length at the parameter set's reference temperature. It is not the FMU's ``contraction``
+((L0 - L) / L0 from the fabricated length L0). The column's former name ``contraction`` is
+still read, with a warning saying it is taken as the actuation strain. Values are fractions:
+a value above 1 (a strain in percent) is refused, values above 0.5 are warned about.
 
-Fitted parameters (bounded; the paper does not state them):
+Fitted parameters (bounded; the paper does not state them): ``coil_radius`` and
+``thermal_torsion_efficiency`` by default, optionally ``bias_angle`` and ``coil_angle``, with
+the bounds of :mod:`tcp_muscle.identification.parameters`.
 
-==============================  ===========================================  =================
-name                            meaning                                      bounds
-==============================  ===========================================  =================
-``coil_radius`` (default)       coil radius R_c0 [m] (mandrel, Sec. 2.3)     [1.05 a, 3 R_start]
-``thermal_torsion_efficiency``  scale on the untwisting thermal shear         [0.05, 5]
-  (default)                     (closure 9) [1]
-``bias_angle`` (optional)       surface bias angle [rad]                     [5, 85] deg
-``coil_angle`` (optional)       coil pitch angle theta_c0 [rad]              [contact + 0.5, 60] deg
-==============================  ===========================================  =================
-
-``a`` is the rope envelope radius. The fit is ``scipy.optimize.least_squares`` (trust region
-reflective, bounds) on the residuals ``model - data`` in the variables ``value / start`` (so the
-parameters are of order one). A data point at which the model fails (overload, coil contact,
-no convergence, a parameter set that fails validation) contributes a residual of
+The fit is the shared core (:func:`tcp_muscle.identification.core.fit`): bounded least squares
+on the residuals ``model - data`` (divided by ``sigma`` when given), uncertainties
+``cov = (J^T J)^-1 s^2`` with ``s^2 = RSS / (N - P)``, or ``s = 1`` on residuals divided by a
+given measurement sigma (then N >= P suffices), correlations, and the warnings of a parameter
+on its bound, a correlation above 0.99 or a relative uncertainty above 50 %, printed with the
+result and written in its output. A data point at which the model fails (overload, coil
+contact, no convergence, a parameter set that fails validation) contributes a residual of
 :data:`PENALTY` for that trial step.
-
-Uncertainties: ``cov = (J^T J)^-1 s^2`` with the Jacobian ``J`` at the solution and
-``s^2 = sum(r^2) / (N - P)`` (N points, P parameters), or ``s = sigma`` when the measurement
-standard deviation is given (then N >= P suffices). The correlation matrix is
-``cov_ij / (sigma_i sigma_j)``.
 
 Bad data raise ``ValueError`` with a one-line message naming the problem (the CLI maps it to
 exit code 2).
@@ -35,22 +29,29 @@ exit code 2).
 from __future__ import annotations
 
 import csv
+import json
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from tcp_muscle.model import presets
 from tcp_muscle.model.coil import T_MAX, T_MIN, coil_equilibrium
 from tcp_muscle.model.errors import TCPModelError
-from tcp_muscle.model.parameters import Params, rope_envelope_radius
+from tcp_muscle.model.parameters import Params
 
-DEG = math.pi / 180.0
+from . import core
+from .parameters import DEG, MECHANICAL, advice, bounds_for
+
 DEFAULT_FIT = ("coil_radius", "thermal_torsion_efficiency")
-FITTABLE = ("coil_radius", "thermal_torsion_efficiency", "bias_angle", "coil_angle")
-COLUMNS = ("temperature", "load", "contraction")
+FITTABLE = MECHANICAL
+COLUMNS = ("temperature", "load", "actuation_strain")
+#: the former name of the ``actuation_strain`` column, still read (with a warning)
+OLD_COLUMN = "contraction"
+#: an actuation strain above this is warned about (a TCP muscle strokes tens of percent) [1]
+PLAUSIBLE_STRAIN = 0.5
 #: residual of a data point at which the model fails for a trial parameter set [1]
 PENALTY = 1.0
 
@@ -66,14 +67,15 @@ class HeatingData:
 
     temperature: np.ndarray
     load: np.ndarray
-    contraction: np.ndarray
+    actuation_strain: np.ndarray
+    notes: tuple[str, ...] = ()      # warnings about the data (reported with the fit)
 
     def __len__(self) -> int:
         return int(self.temperature.size)
 
 
-def make_data(temperature, load, contraction, source: str = "data",
-              first_line: int | None = None) -> HeatingData:
+def make_data(temperature, load, actuation_strain, source: str = "data",
+              first_line: int | None = None, notes: tuple[str, ...] = ()) -> HeatingData:
     """Validate arrays and build :class:`HeatingData` (``ValueError`` on bad values).
 
     Errors name the row (1-based), or the file line when ``first_line`` (the line of the
@@ -83,7 +85,7 @@ def make_data(temperature, load, contraction, source: str = "data",
         return f"row {i + 1}" if first_line is None else f"line {i + first_line}"
 
     cols = {}
-    for name, v in zip(COLUMNS, (temperature, load, contraction), strict=True):
+    for name, v in zip(COLUMNS, (temperature, load, actuation_strain), strict=True):
         try:
             a = np.asarray(v, dtype=float).ravel()
         except (TypeError, ValueError):
@@ -107,7 +109,19 @@ def make_data(temperature, load, contraction, source: str = "data",
     if neg.size:
         raise ValueError(f"{source}: {where(neg[0])}, load = {F[neg[0]]:g} N is negative; "
                          "allowed: [0, inf) N (a hanging load pulls)")
-    return HeatingData(T, F, cols["contraction"])
+    e = cols["actuation_strain"]
+    big = np.flatnonzero(np.abs(e) > 1.0)
+    if big.size:
+        v = e[big[0]]
+        raise ValueError(f"{source}: {where(big[0])}, actuation_strain = {v:g} is above 1 in "
+                         f"magnitude: the column is a fraction [1], not percent ({v:g} % is "
+                         f"{v / 100:g})")
+    notes = tuple(notes)
+    if e.size and np.max(np.abs(e)) > PLAUSIBLE_STRAIN:
+        notes += (f"{source}: actuation strains up to {np.max(np.abs(e)):g} [1]: above "
+                  f"{PLAUSIBLE_STRAIN:g} is implausible for a TCP muscle; check that the column "
+                  "is a fraction, not percent",)
+    return HeatingData(T, F, e, notes)
 
 
 def read_csv(path: str) -> HeatingData:
@@ -115,7 +129,14 @@ def read_csv(path: str) -> HeatingData:
     with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
         header = [h.strip() for h in (reader.fieldnames or [])]
-        missing = [c for c in COLUMNS if c not in header]
+        names = dict(zip(COLUMNS, COLUMNS, strict=True))
+        notes: tuple[str, ...] = ()
+        if "actuation_strain" not in header and OLD_COLUMN in header:
+            names["actuation_strain"] = OLD_COLUMN
+            notes = (f"data file {path}: column '{OLD_COLUMN}' is read as the actuation strain "
+                     "(L(T_ref, F) - L) / L(T_ref, F), not the FMU's contraction "
+                     "(L0 - L) / L0; rename it 'actuation_strain'",)
+        missing = [c for c in COLUMNS if names[c] not in header]
         if missing:
             raise ValueError(f"data file {path}: missing column(s) {missing}; need "
                              f"{list(COLUMNS)}, found {header}")
@@ -123,7 +144,7 @@ def read_csv(path: str) -> HeatingData:
         for k, raw in enumerate(reader, start=2):
             rec = {(key or "").strip(): val for key, val in raw.items()}
             vals = []
-            for c in COLUMNS:
+            for c in (names[c] for c in COLUMNS):
                 text = (rec.get(c) or "").strip()
                 try:
                     vals.append(float(text))
@@ -138,14 +159,14 @@ def read_csv(path: str) -> HeatingData:
         raise ValueError(f"data file {path}: no data rows")
     a = np.array(rows, dtype=float)
     return make_data(a[:, 0], a[:, 1], a[:, 2], source=f"data file {path}",
-                     first_line=2)
+                     first_line=2, notes=notes)
 
 
 def write_csv(path: str, data: HeatingData) -> None:
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(COLUMNS)
-        for t, f, c in zip(data.temperature, data.load, data.contraction, strict=True):
+        for t, f, c in zip(data.temperature, data.load, data.actuation_strain, strict=True):
             w.writerow([repr(float(t)), repr(float(f)), repr(float(c))])
 
 
@@ -154,8 +175,10 @@ def write_csv(path: str, data: HeatingData) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def model_contraction(p: Params, data: HeatingData, penalty: float | None = None) -> np.ndarray:
-    """The model's contraction at every data point (warm-started along each load's curve).
+def model_actuation_strain(p: Params, data: HeatingData,
+                           penalty: float | None = None) -> np.ndarray:
+    """The model's actuation strain at every data point (warm-started along each load's
+    curve).
 
     With ``penalty=None`` a model failure is raised; otherwise the point gets
     ``data + penalty`` (a residual of ``penalty``).
@@ -172,22 +195,8 @@ def model_contraction(p: Params, data: HeatingData, penalty: float | None = None
             except TCPModelError:
                 if penalty is None:
                     raise
-                out[i], guess = data.contraction[i] + penalty, None
+                out[i], guess = data.actuation_strain[i] + penalty, None
     return out
-
-
-def bounds_for(p: Params, name: str) -> tuple[float, float]:
-    """Bounds of a fitted parameter around the start ``p`` (see the module table)."""
-    if name == "coil_radius":
-        return 1.05 * rope_envelope_radius(p), 3.0 * p.coil_radius
-    if name == "thermal_torsion_efficiency":
-        return 0.05, 5.0
-    if name == "bias_angle":
-        return 5 * DEG, 85 * DEG
-    if name == "coil_angle":
-        contact = math.atan(rope_envelope_radius(p) / (math.pi * p.coil_radius))
-        return contact + 0.5 * DEG, 60 * DEG
-    raise ValueError(f"fit parameter {name!r} is unknown; allowed: {list(FITTABLE)}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -197,7 +206,11 @@ def bounds_for(p: Params, name: str) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class FitReport:
-    """Result of :func:`calibrate` (SI units, angles in radians)."""
+    """Result of :func:`calibrate` (SI units, angles in radians).
+
+    ``warnings`` holds the data's notes and the fit's identifiability warnings
+    (:func:`tcp_muscle.identification.core.fit_warnings`); empty when the fit is well posed.
+    """
 
     params: Params
     names: tuple[str, ...]
@@ -213,22 +226,27 @@ class FitReport:
     message: str
     nfev: int
     label: str = ""
+    warnings: tuple[str, ...] = ()
 
     def as_dict(self) -> dict:
         return dict(label=self.label, names=list(self.names), values=self.values.tolist(),
-                    sigma=self.sigma.tolist(), correlation=self.correlation.tolist(),
+                    sigma=[float(x) if math.isfinite(x) else None for x in self.sigma],
+                    correlation=[[float(x) if math.isfinite(x) else None for x in row]
+                                 for row in self.correlation],
                     start=self.start.tolist(), rms=self.rms, n_points=self.n_points,
                     dof=self.dof, noise=self.noise, success=self.success,
-                    message=self.message, nfev=self.nfev)
+                    message=self.message, nfev=self.nfev, warnings=list(self.warnings))
 
     def text(self) -> str:
         lines = []
         if self.label:
             lines.append(self.label)
+        status = "converged" if self.success else "NOT converged"
+        if self.warnings:
+            status += f", with {len(self.warnings)} warning(s)"
         lines.append(f"fit of {len(self.names)} parameter(s) to {self.n_points} point(s): "
-                     f"RMS residual {self.rms:.4g} (contraction, [1]); {self.noise}; "
-                     f"{'converged' if self.success else 'NOT converged'} ({self.message}, "
-                     f"{self.nfev} evaluations)")
+                     f"RMS residual {self.rms:.4g} (actuation strain, [1]); {self.noise}; "
+                     f"{status} ({self.message}, {self.nfev} evaluations)")
         for n, v, s, v0 in zip(self.names, self.values, self.sigma, self.start, strict=True):
             if n in ("bias_angle", "coil_angle"):
                 lines.append(f"  {n:28s} = {v / DEG:.6g} +- {s / DEG:.3g} deg "
@@ -239,6 +257,7 @@ class FitReport:
             lines.append("  correlation:")
             for n, r in zip(self.names, self.correlation, strict=True):
                 lines.append(f"    {n:28s} " + " ".join(f"{x:+.3f}" for x in r))
+        lines += [f"  WARNING: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
@@ -247,8 +266,8 @@ def _check_carry(p: Params, data: HeatingData) -> None:
         idx = np.flatnonzero(data.load == F)
         T = float(np.max(data.temperature[idx]))
         try:
-            model_contraction(p, HeatingData(data.temperature[idx], data.load[idx],
-                                             data.contraction[idx]))
+            model_actuation_strain(p, HeatingData(data.temperature[idx], data.load[idx],
+                                                  data.actuation_strain[idx]))
         except TCPModelError as e:
             raise ValueError(f"load = {F:g} N is outside the model's range for the starting "
                              f"parameters (up to {T:g} K): {type(e).__name__}: "
@@ -258,10 +277,11 @@ def _check_carry(p: Params, data: HeatingData) -> None:
 def calibrate(data: HeatingData, p: Params | None = None, fit=DEFAULT_FIT,
               sigma: float | None = None, label: str = "") -> FitReport:
     """Fit ``fit`` (names from :data:`FITTABLE`) of ``p`` (default ``presets.paper_3x3()``) to
-    ``data`` by bounded least squares; see the module docstring for the statistics.
+    ``data`` with the shared fitting core; see the module docstring for the statistics and
+    the warnings.
 
-    ``sigma`` [1]: known standard deviation of the measured contraction; when omitted it is
-    estimated from the residuals (needs more points than parameters).
+    ``sigma`` [1]: known standard deviation of the measured actuation strain; when omitted it
+    is estimated from the residuals (needs more points than parameters).
     """
     p = presets.paper_3x3() if p is None else p
     names = tuple(dict.fromkeys(fit))
@@ -280,50 +300,43 @@ def calibrate(data: HeatingData, p: Params | None = None, fit=DEFAULT_FIT,
     _check_carry(p, data)
     start = np.array([float(getattr(p, n)) for n in names])
     lo, hi = np.array([bounds_for(p, n) for n in names]).T
-    scale = np.where(start > 0, start, 1.0)
-    x0 = np.clip(start, lo + 1e-9 * scale, hi - 1e-9 * scale) / scale
+    weight = 1.0 if sigma is None else 1.0 / sigma
 
-    def params_at(x) -> Params:
-        return p.replace(**{n: float(v) for n, v in zip(names, x * scale, strict=True)})
+    def params_at(v) -> Params:
+        return p.replace(**{n: float(x) for n, x in zip(names, v, strict=True)})
 
-    def resid(x):
+    def resid(v):
         try:
-            q = params_at(x)
+            q = params_at(v)
         except ValueError:
-            return np.full(N, PENALTY)
-        return model_contraction(q, data, penalty=PENALTY) - data.contraction
+            return np.full(N, PENALTY * weight)
+        return (model_actuation_strain(q, data, penalty=PENALTY) - data.actuation_strain) * weight
 
-    res = least_squares(resid, x0, bounds=(lo / scale, hi / scale), method="trf",
-                        x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200 * P)
-    r = res.fun
-    dof = N - P
-    if sigma is None:
-        s2 = float(r @ r) / dof
-        noise = f"s = sqrt(RSS/(N-P)) = {math.sqrt(s2):.3g} from the residuals"
-    else:
-        s2 = sigma * sigma
-        noise = f"s = given measurement sigma {sigma:.3g}"
-    J = res.jac * scale[None, :] ** -1            # d r / d value
-    JTJ = J.T @ J
-    try:
-        cov = np.linalg.inv(JTJ) * s2
-    except np.linalg.LinAlgError:
-        cov = np.linalg.pinv(JTJ) * s2
-        noise += " (J^T J singular: pseudo-inverse, parameters not identifiable)"
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd, sd)
-    return FitReport(params_at(res.x), names, res.x * scale, sd, corr, start,
-                     float(math.sqrt(float(r @ r) / N)), N, dof, noise, bool(res.success),
-                     str(res.message), int(res.nfev), label)
+    res = core.fit(resid, names, start, lo, hi, sigma_known=sigma is not None, advice=advice,
+                   max_nfev=200 * P, tol=1e-12)
+    r = res.residuals / weight
+    noise = res.noise if sigma is None else f"s = given measurement sigma {sigma:.3g}"
+    return FitReport(params_at(res.values), names, res.values, res.sigma, res.correlation,
+                     start, float(math.sqrt(float(r @ r) / N)), N, res.dof, noise,
+                     res.success, res.message, res.nfev, label,
+                     tuple(data.notes) + res.warnings)
+
+
+def write_result(path: str | Path, rep: FitReport) -> Path:
+    """Write the fitted parameter set, loadable by ``--params`` (``Params.from_json`` reads
+    the ``params`` entry), with the fit's summary and warnings beside it."""
+    path = Path(path)
+    doc = dict(params=rep.params.to_dict(), calibration=rep.as_dict())
+    path.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return path
 
 
 def calibrate_file(path: str, p: Params | None = None, fit=DEFAULT_FIT,
                    sigma: float | None = None, out: str | None = None) -> FitReport:
-    """Read ``path``, fit, and write the fitted parameter set to ``out`` (Params.to_json)."""
+    """Read ``path``, fit, and write the result to ``out`` (:func:`write_result`)."""
     rep = calibrate(read_csv(path), p, fit, sigma, label=f"calibration to {path}")
     if out:
-        rep.params.to_json(out)
+        write_result(out, rep)
     return rep
 
 
@@ -331,7 +344,7 @@ def calibrate_file(path: str, p: Params | None = None, fit=DEFAULT_FIT,
 # The two presets, side by side
 # ---------------------------------------------------------------------------------------------
 
-#: Fig. 16 headline: about 22 % contraction at 120 degC under 100 g. "About 22 %" is read as
+#: Fig. 16 headline: about 22 % actuation strain at 120 degC under 100 g. "About 22 %" is read as
 #: 22 +- 1 % (one unit of the stated digit) for the uncertainty of the fitted value.
 FIG16_POINT = (393.15, 0.1 * 9.80665, 0.22)
 FIG16_SIGMA = 0.01
@@ -347,9 +360,9 @@ def uncalibrated_paper() -> Params:
 @lru_cache(maxsize=1)
 def calibrated_fig16() -> tuple[Params, FitReport]:
     """CALIBRATED TO ONE HEADLINE NUMBER: ``paper_3x3`` with the coil radius (the one unstated
-    geometric input, set by the mandrel in Sec. 2.3) fitted so that the contraction at 120 degC
-    under 100 g is the paper's 22 %. Everything else as :func:`uncalibrated_paper`. One point,
-    one parameter: the residual is zero and the uncertainty is the propagated 1 % reading
+    geometric input, set by the mandrel in Sec. 2.3) fitted so that the actuation strain at
+    120 degC under 100 g is the paper's 22 %. Everything else as :func:`uncalibrated_paper`.
+    One point, one parameter: the residual is zero and the uncertainty is the propagated 1 % reading
     uncertainty of "about 22 %". Not a validation: it matches the number it was fitted to."""
     T, F, c = FIG16_POINT
     data = make_data([T], [F], [c], source="Fig. 16 headline")
