@@ -64,7 +64,8 @@ def run(quick: bool = False) -> list[dict]:
     rows = [dict(name="identify: 3 runs x 300 s at 0.1 s (median)", value=t_zoh, unit="s",
                  target="<= 10", baseline="same fit, thermal ODE by solve_ivp",
                  baseline_value=t_ivp, ratio=t_ivp / t_zoh),
-            dict(name="identify: model evaluations", value=a.fit.nfev, unit="1", target="",
+            dict(name="identify: solver steps (excl. Jacobian)", value=a.fit.nfev, unit="1",
+                 target="",
                  baseline="same fit, solve_ivp", baseline_value=b.fit.nfev,
                  ratio=b.fit.nfev / a.fit.nfev)]
     worst = max(abs(a.fit.value(n) / getattr(true, n) - 1) for n in
