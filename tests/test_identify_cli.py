@@ -118,3 +118,13 @@ def test_units_in_headers_are_read(tmp_path):
     r = read_run(f)
     np.testing.assert_array_equal(r.length, cols["length"])
     assert r.T is not None and r.power_changes == 1
+
+
+def test_voltage_and_current_give_the_power(tmp_path):
+    cols = _table()
+    P = cols.pop("P_heat")
+    V = np.where(P > 0, 4.0, 0.0)
+    cols = {"voltage": V, "current": np.where(V > 0, P / 4.0, 0.0), **cols}
+    f = _write(tmp_path / "vi.csv", cols, header=["voltage [V]", "current [A]", "time",
+                                                  "length", "F_load", "T_amb", "T"])
+    np.testing.assert_allclose(read_run(f).P_heat, P, rtol=1e-15)

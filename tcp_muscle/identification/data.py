@@ -6,16 +6,19 @@ A run is a CSV file with a header row and the columns
 column     unit  required  meaning
 =========  ====  ========  =====================================================================
 time       s     yes       sample time, strictly increasing
-P_heat     W     yes       heating power, held from this sample to the next (zero-order hold)
+P_heat     W     yes (*)   heating power, held from this sample to the next (zero-order hold)
+voltage    V     (*)       with ``current``, instead of ``P_heat``: P_heat = voltage * current
+current    A     (*)       see ``voltage``
 length     m     yes       measured coil length at this sample
 T          K     no        measured muscle temperature (thermocouple)
 F_load     N     no        hanging load (or a constant ``load`` argument, ``--load``)
 T_amb      K     no        ambient temperature (or a constant ``ambient``, ``--ambient``)
 =========  ====  ========  =====================================================================
 
-A header may carry its unit in brackets (``length [m]``); a unit other than the one above is
-refused (convert to SI first). Errors are ``ValueError`` with one line naming the file, the
-line, the column with its unit and the allowed range; the command line maps them to exit code 2.
+(*) ``P_heat``, or both ``voltage`` and ``current``. A header may carry its unit in brackets
+(``length [m]``); a unit other than the one above is refused (convert to SI first). Errors
+are ``ValueError`` with one line naming the file, the line, the column with its unit and the
+allowed range; the command line maps them to exit code 2.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ import numpy as np
 from tcp_muscle.model.coil import T_MAX, T_MIN
 
 #: column -> unit
-UNITS = {"time": "s", "P_heat": "W", "length": "m", "T": "K", "F_load": "N", "T_amb": "K"}
+UNITS = {"time": "s", "P_heat": "W", "length": "m", "T": "K", "F_load": "N", "T_amb": "K",
+         "voltage": "V", "current": "A"}
 REQUIRED = ("time", "P_heat", "length")
 #: fewest samples a run may have
 MIN_SAMPLES = 10
@@ -160,11 +164,12 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
             raise ValueError(f"{source}: empty file (need a header row with "
                              f"{list(REQUIRED)})") from None
         header = [_header(h, source) for h in head]
-        missing = [c for c in REQUIRED if c not in header]
+        electric = "P_heat" not in header and {"voltage", "current"} <= set(header)
+        missing = [c for c in REQUIRED if c not in header and not (c == "P_heat" and electric)]
         if missing:
             raise ValueError(f"{source}: missing column(s) {missing}; need "
                              + ", ".join(f"{c} [{UNITS[c]}]" for c in REQUIRED)
-                             + f", found {header}")
+                             + f" (or voltage [V] and current [A] for P_heat), found {header}")
         use = {c: header.index(c) for c in UNITS if c in header}
         rows = []
         for k, raw in enumerate(reader, start=2):
@@ -186,6 +191,8 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
         raise ValueError(f"{source}: no data rows")
     a = np.array(rows, dtype=float)
     data = {c: a[:, i] for i, c in enumerate(use)}
+    if electric:
+        data["P_heat"] = data["voltage"] * data["current"]
     return make_run(str(path), data["time"], data["P_heat"], data["length"], data.get("F_load"),
                     data.get("T_amb"), data.get("T"), load=load, ambient=ambient,
                     first_line=2, source=source)
