@@ -110,6 +110,8 @@ def test_fitted_fmu_reproduces_a_held_out_run(runs, fmu, tmp_path, capsys):
     report = tmp_path / "report"
     assert (report / "report.md").is_file() and (report / "fit.json").is_file()
     assert all((report / f"run{k}.png").stat().st_size > 10_000 for k in (1, 2, 3))
+    md = (report / "report.md").read_text()
+    assert all(f"| `{n}` |" in md for n in MOVED) and "RMS length [m]" in md
 
     F, sched = HELD_OUT
     measured = fmu_run(fmu, "held-out", F, sched, seed=99)

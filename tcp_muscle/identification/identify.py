@@ -59,6 +59,8 @@ class Identification:
     rms_length, rms_T : numpy.ndarray
         RMS of the fitted minus measured length [m] and temperature [K] per run (``nan`` for a
         run without ``T``).
+    fitted_T : tuple of bool
+        Whether each run's ``T`` column was fitted (else its RMS is a check on the model).
     warnings : tuple of str
         What the data could not identify: the data's excitation and the fit's warnings.
     """
@@ -73,6 +75,7 @@ class Identification:
     rms_length: np.ndarray
     rms_T: np.ndarray
     warnings: tuple[str, ...]
+    fitted_T: tuple[bool, ...] = ()
 
     def as_dict(self) -> dict:
         """JSON-ready summary (without the time series)."""
@@ -94,8 +97,9 @@ class Identification:
         for name, v, s, v0 in zip(f.names, f.values, f.sigma, f.start, strict=True):
             lines.append(f"  {name:28s} = {_fmt(name, v)} +- {_fmt(name, s, True)} "
                          f"(start {_fmt(name, v0)})")
-        for r, rl, rt in zip(self.runs, self.rms_length, self.rms_T, strict=True):
-            t = "" if math.isnan(rt) else f", T {rt:.3g} K"
+        fitted = self.fitted_T or (True,) * len(self.runs)
+        for r, rl, rt, ft in zip(self.runs, self.rms_length, self.rms_T, fitted, strict=True):
+            t = "" if math.isnan(rt) else f", T {rt:.3g} K" + ("" if ft else " (not fitted)")
             lines.append(f"  RMS {r.name}: length {rl:.3g} m{t}")
         if self.warnings:
             lines.append(f"  {len(self.warnings)} warning(s):")
@@ -238,7 +242,8 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
     rmsT = np.array([math.sqrt(float(np.mean((s.T - r.T) ** 2))) if r.T is not None
                      else math.nan for s, r in zip(sims, runs, strict=True)])
     warns = tuple(excitation_warnings(list(runs)) + list(res.warnings))
-    return Identification(q, res, runs, T0s, sims, float(sL), float(sT), rmsL, rmsT, warns)
+    return Identification(q, res, runs, T0s, sims, float(sL), float(sT), rmsL, rmsT, warns,
+                          tuple(with_T))
 
 
 def _pooled(estimates: list[float], floor: float) -> float:
