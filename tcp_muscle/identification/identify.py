@@ -115,7 +115,7 @@ def _fmt(name: str, v: float, err: bool = False) -> str:
     return f"{v:.4g}" if err else f"{v:.6g}"
 
 
-def _expand(fit: Sequence[str], runs: Sequence[Run]) -> tuple[tuple[str, ...], bool]:
+def _expand(fit: Sequence[str]) -> tuple[tuple[str, ...], bool]:
     names = tuple(dict.fromkeys(fit))
     if not names:
         raise ValueError("--fit names no parameter; allowed: " + ", ".join(FITTABLE + ("T0",)))
@@ -178,7 +178,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
     runs = tuple(runs)
     if not runs:
         raise ValueError("no run given; pass one or more --data files")
-    names, fit_T0 = _expand(fit, runs)
+    names, fit_T0 = _expand(fit)
     for flag, s in (("sigma_length", sigma_length), ("sigma_T", sigma_T)):
         if s is not None and not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
             raise ValueError(f"{flag} = {s!r} is out of range; allowed: (0, inf)")
