@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 
-def _build_trivial(dest: Path, table: list[dict]) -> Path:
+def build_trivial(dest: Path, table: list[dict]) -> Path:
     """The trivial FMU with the variables of ``table``: :mod:`.thermal_slave` with the preset's
     heat capacity and conductance, constant outputs, the same binary as the tcp-muscle FMU."""
     from tcp_muscle.model import presets, thermal
@@ -34,7 +34,7 @@ def _build_trivial(dest: Path, table: list[dict]) -> Path:
                              description="trivial one-state FMU with the tcp-muscle variables")
 
 
-def _heating_signal():
+def heating_signal():
     """P_heat = 1.5 (1 + sin(2 pi t / 60 s)) W, sampled every second (fmpy interpolates)."""
     import numpy as np
 
@@ -46,10 +46,10 @@ def _heating_signal():
     return sig
 
 
-def _simulate(fmu: Path, repeats: int, scenario: str = "heating") -> list[float]:
+def simulate(fmu: Path, repeats: int, scenario: str = "heating") -> list[float]:
     from fmpy import simulate_fmu
 
-    sig = _heating_signal() if scenario == "heating" else None
+    sig = heating_signal() if scenario == "heating" else None
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -60,7 +60,7 @@ def _simulate(fmu: Path, repeats: int, scenario: str = "heating") -> list[float]
     return times
 
 
-def _per_call(fmu: Path, n: int = 3000) -> dict[str, float]:
+def per_call(fmu: Path, n: int = 3000) -> dict[str, float]:
     """Median microseconds of the ME cycle pieces through fmpy's low-level API."""
     from fmpy import extract, read_model_description
     from fmpy.fmi3 import FMU3Model
@@ -105,14 +105,14 @@ def run(repeats: int = 3) -> list[dict]:
         td = Path(tmp)
         ours = build_fmu(td / "TCPMuscle.fmu")
         table = variable_table(presets.paper_3x3())
-        trivial = _build_trivial(td, table)
-        calls = {"trivial": _per_call(trivial), "tcp-muscle": _per_call(ours)}
+        trivial = build_trivial(td, table)
+        calls = {"trivial": per_call(trivial), "tcp-muscle": per_call(ours)}
         rows: list[dict[str, Any]] = []
         for scenario in ("heating", "idle"):
             pair: list[dict[str, Any]] = []
             for name, fmu in (("trivial", trivial), ("tcp-muscle", ours)):
-                _simulate(fmu, 1, scenario)                 # warm-up (imports, caches)
-                times = _simulate(fmu, repeats, scenario)
+                simulate(fmu, 1, scenario)                 # warm-up (imports, caches)
+                times = simulate(fmu, repeats, scenario)
                 pair.append(dict(scenario=scenario, fmu=name, variables=len(table),
                                  wall_s=min(times), wall_median_s=statistics.median(times),
                                  per_output_point_us=1e6 * min(times) / 10001, **calls[name]))

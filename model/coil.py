@@ -296,17 +296,50 @@ def _check_thermal(c: SectionConstants, T: float) -> None:
                          "closer to T_ref or smaller expansion coefficients")
 
 
-def _surface_strain(c: SectionConstants, T: Value, x: Vec3, xp: ModuleType = math) -> Value:
-    """Largest rope surface strain [1]: axial-plus-bending and torsional (closure 14)."""
+# The per-solution quantities below are written once with arithmetic, ``abs`` and ``xp.*``
+# only, like the residual, so that the native FMU backend generates C from the same code.
+
+
+def surface_strains(c: SectionConstants, x: Vec3, T: Value, xp: ModuleType = math
+                    ) -> tuple[Value, Value]:
+    """(axial + bending, torsional) rope surface strains [1] at ``x`` and temperature ``T``
+    [K] (closure 14); their maximum is compared with ``strain_limit``."""
     eps, th, R = x
     eth, tth, e2 = rope_thermal_strains(c, T)
     s, co = xp.sin(th), xp.cos(th)
     em = eps - eth
     b = co * co / R - c.kap0 + c.kap0 * (e2 - c.nu * em)
-    if xp is math:
-        return max(abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth))
-    return xp.maximum(xp.abs(em) + c.a * xp.abs(b),
-                      c.a * xp.abs(c.c3 * (s * co / R - c.tau0) - tth))
+    return abs(em) + c.a * abs(b), c.a * abs(c.c3 * (s * co / R - c.tau0) - tth)
+
+
+def _surface_strain(c: SectionConstants, T: Value, x: Vec3, xp: ModuleType = math) -> Value:
+    """Largest rope surface strain [1] (floats or, with ``xp=np``, arrays)."""
+    s1, s2 = surface_strains(c, x, T, xp)
+    return max(s1, s2) if xp is math else xp.maximum(s1, s2)
+
+
+def contact_margin(c: SectionConstants, x: Vec3, xp: ModuleType = math) -> Value:
+    """pi R tan(theta_c) - a [m]: coil pitch per half turn minus the rope radius; adjacent
+    turns touch when negative (closure 17)."""
+    return xp.tan(x[1]) * math.pi * x[2] - c.a
+
+
+def coil_length_of(c: SectionConstants, x: Vec3, xp: ModuleType = math) -> Value:
+    """Coil length l (1 + eps_r) sin(theta_c) [m] of the unknowns ``x``."""
+    return c.length_rope * (1.0 + x[0]) * xp.sin(x[1])
+
+
+def tangent_stiffness_of(c: SectionConstants, x: Vec3, J: Mat3, dr_dF: Vec3,
+                         xp: ModuleType = math) -> Value:
+    """Tangent dF/dL [N/m] from the Jacobian ``J`` and ``dr_dF`` at a solution (implicit
+    differentiation: dx/dF = -J^-1 dr/dF)."""
+    return -1.0 / _dlength(c, x, solve3(J, dr_dF), xp)
+
+
+def end_torque_of(c: SectionConstants, th: Value, MB: Value, MT: Value,
+                  xp: ModuleType = math) -> Value:
+    """End torque M_c = M_B cos th + M_T sin th [N m] of rotation-fixed ends, 0 if torque-free."""
+    return 0.0 * th if c.torque_free else MB * xp.cos(th) + MT * xp.sin(th)
 
 
 def _check_state(c: SectionConstants, T: float, F: float, x: Vec3, res: float,
@@ -333,7 +366,7 @@ def _check_state(c: SectionConstants, T: float, F: float, x: Vec3, res: float,
     if strain and surface > c.strain_limit:
         raise OverloadError(f"{what}: rope surface strain {surface:.4g} exceeds strain_limit "
                             f"{c.strain_limit:g}; the muscle cannot carry this load", *info)
-    if math.tan(th) * math.pi * R < c.a:
+    if contact_margin(c, x) < 0.0:
         raise CoilContactError(f"{what}: adjacent coil turns touch (coil angle "
                                f"{math.degrees(th):.4g} deg < contact angle "
                                f"{math.degrees(math.atan(c.a / (math.pi * R))):.4g} deg)", *info)
@@ -345,17 +378,16 @@ def surface_strain(p: Params, state: CoilState) -> float:
 
 
 def _length(c: SectionConstants, x: Vec3) -> float:
-    return c.length_rope * (1.0 + x[0]) * math.sin(x[1])
+    return coil_length_of(c, x)
 
 
-def _dlength(c: SectionConstants, x: Vec3, dx: Vec3) -> float:
-    return c.length_rope * (dx[0] * math.sin(x[1]) + (1.0 + x[0]) * math.cos(x[1]) * dx[1])
+def _dlength(c: SectionConstants, x: Vec3, dx: Vec3, xp: ModuleType = math) -> Value:
+    return c.length_rope * (dx[0] * xp.sin(x[1]) + (1.0 + x[0]) * xp.cos(x[1]) * dx[1])
 
 
 def _stiffness(c: SectionConstants, x: Vec3, ev: Evaluation) -> float:
     """Tangent dF/dL [N/m] from the Jacobian at the solution (implicit differentiation)."""
-    dx = solve3(ev[1], ev[2])                                 # dx/dF = -J^-1 dr/dF
-    return -1.0 / _dlength(c, x, dx)
+    return tangent_stiffness_of(c, x, ev[1], ev[2])
 
 
 def _stable_stiffness(c: SectionConstants, x: Vec3, ev: Evaluation, T: float, F: float, res: float,
@@ -434,7 +466,7 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
     L = _length(c, x)
     Lref = _reference_length(p, c, F, strain=False)
     MB, MT = ev[3], ev[4]
-    Mc = 0.0 if c.torque_free else MB * math.cos(x[1]) + MT * math.sin(x[1])
+    Mc = end_torque_of(c, x[1], MB, MT)
     k = _stable_stiffness(c, x, ev, T, F, res)
     return CoilState(T, F, L, (c.L0 - L) / c.L0, (Lref - L) / Lref, x[2], x[1], x[0], MT, MB,
                      Mc, k, res, it, Lref)
