@@ -285,10 +285,19 @@ def _classify_failure(p: Params, c: SectionConstants, T: float, F: float, x: Vec
     raise ConvergenceError(msg, T, F, res)
 
 
+def free_thermal_strain(c: SectionConstants, T: Value, xp: ModuleType = math) -> Value:
+    """Largest free thermal strain of the rope at ``T`` [K]: axial, radial, or the surface
+    shear of the free twist [1]; the small-strain model holds up to THERMAL_STRAIN_LIMIT."""
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    axial, radial, twist = abs(eth), abs(e2), c.a * abs(tth)
+    if xp is math:
+        return max(axial, radial, twist)
+    return xp.fmax(xp.fmax(axial, radial), twist)
+
+
 def _check_thermal(c: SectionConstants, T: float) -> None:
     """Reject temperatures whose free thermal strain leaves the small-strain model."""
-    eth, tth, e2 = rope_thermal_strains(c, T)
-    worst = max(abs(eth), abs(e2), c.a * abs(tth))
+    worst = free_thermal_strain(c, T)
     if not worst <= THERMAL_STRAIN_LIMIT:
         raise ValueError(f"temperature = {T!r} K is out of range for these parameters: the "
                          f"rope's free thermal strain {worst:.3g} exceeds "
@@ -588,6 +597,9 @@ def coil_equilibrium_batch(p: Params, temperature: npt.ArrayLike, load: npt.Arra
         bad = F[~(np.isfinite(F) & (F >= 0.0))][0]
         raise ValueError(f"load = {bad!r} N is out of range; allowed: [0, inf) N")
     c = section_constants(p)
+    beyond = np.flatnonzero(~(free_thermal_strain(c, T, xp=np) <= THERMAL_STRAIN_LIMIT))
+    if beyond.size:
+        _check_thermal(c, float(T[beyond[0]]))            # raises the scalar path's error
     out = np.empty((4, T.size))
     for lo in range(0, T.size, chunk):
         t, f = T[lo:lo + chunk], F[lo:lo + chunk]

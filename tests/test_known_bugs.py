@@ -1,4 +1,4 @@
-"""Regression tests of the model bugs the property tests found (KB1-KB5 and KB8-KB11, as
+"""Regression tests of the model bugs the property tests found (KB1-KB5 and KB8-KB12, as
 numbered in tests/test_properties.py). Each test is the minimal case and pins the one outcome
 the contract asks for, derived without the code under test where a number decides it; all
 were fixed in model/ (validation, thermal-strain check, Newton guards).
@@ -135,3 +135,23 @@ def test_kb11_batch_and_scalar_agree_when_only_the_reference_is_overloaded():
     assert b.length[0] == pytest.approx(s.length, rel=1e-10)
     with pytest.raises(OverloadError):      # the reference state itself is still rejected
         coil_equilibrium(p, p.T_ref, 2.0)
+
+
+def test_kb12_batch_rejects_a_thermal_strain_beyond_the_model_like_the_scalar_solve():
+    """A hierarchical rope with thermal_torsion_efficiency = 3 at 370 K: the free thermal twist
+    strains the rope surface by 0.202 > THERMAL_STRAIN_LIMIT. Got: the batch returned a state
+    the scalar solve rejects. Expected: the batch raises the scalar path's ValueError."""
+    p = Params(structure="hierarchical", n_bundles=3, m_filaments=3, filament_radius=0.00015,
+               filament_angle=1.3089969389957472, bundle_angle=1.3089969389957472,
+               coil_radius=0.0013928203230275508, coil_angle=0.8643137585415277,
+               bias_angle=0.7853981633974483, coil_length=0.1, nu12=0.0, nu23=0.0,
+               T_ref=274.0, thermal_torsion_efficiency=3.0, strain_limit=0.25)
+    with pytest.raises(ValueError, match="temperature = 370.0 K is out of range") as scalar:
+        coil_equilibrium(p, 370.0, 0.0)
+    with pytest.raises(ValueError) as batch:
+        coil_equilibrium_batch(p, [300.0, 370.0], [0.0, 0.0])
+    assert str(batch.value) == str(scalar.value)
+    # the same rope without the thermal twist stays inside the model at 370 K
+    q = p.replace(thermal_torsion_efficiency=0.0)
+    assert coil_equilibrium_batch(q, [370.0], [0.0]).length[0] == pytest.approx(
+        coil_equilibrium(q, 370.0, 0.0).length, rel=1e-9)

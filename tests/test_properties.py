@@ -28,6 +28,8 @@ fixed, so no ``assume`` excludes them any more; each has a regression test in
   positive-definiteness ValueError.
 * KB11: ``coil_equilibrium_batch`` returned points the scalar solve rejected for their
   reference state; both now return the same state.
+* KB12: ``coil_equilibrium_batch`` returned points whose free thermal strain leaves the
+  small-strain model, which the scalar solve rejects; both now raise the same ValueError.
 
 The *smooth* draws (properties that need a state to compare, such as monotonic contraction)
 still keep G12/E1 and G23/E2 <= 10, angles >= 1e-3 rad and nu23 <= 0.999: not to hide a bug,
@@ -282,6 +284,16 @@ def test_coil_isometric_bad_length_value_error(p, T, L):
     check_value_error(exc.value, "length")
 
 
+#: KB12: the free twist of thermal_torsion_efficiency = 3 gives a thermal surface strain of
+#: 0.202 at 370 K, just beyond THERMAL_STRAIN_LIMIT
+TWISTED_HOT = Params(structure="hierarchical", n_bundles=3, m_filaments=3,
+                     filament_radius=0.00015, filament_angle=1.3089969389957472,
+                     bundle_angle=1.3089969389957472, coil_radius=0.0013928203230275508,
+                     coil_angle=0.8643137585415277, bias_angle=0.7853981633974483,
+                     coil_length=0.1, nu12=0.0, nu23=0.0, T_ref=274.0,
+                     thermal_torsion_efficiency=3.0, strain_limit=0.25)
+
+
 # ---------------------------------------------------------------------------------------------
 # Vectorised
 # ---------------------------------------------------------------------------------------------
@@ -292,6 +304,7 @@ def test_coil_isometric_bad_length_value_error(p, T, L):
        F=st.lists(st.one_of(st.just(0.0), st.floats(0.0, 2.0), st.floats(0.0, 1e6)),
                   min_size=1, max_size=6),
        outer=st.booleans())
+@example(p=TWISTED_HOT, T=[370.0], F=[0.0], outer=False)                    # KB12
 def test_batch_equals_scalar_or_raises_the_scalar_error(p, T, F, outer):
     """The batch returns finite ordered arrays equal to the scalar solves, or raises the
     documented error of one of its points (the scalar path raises too there). Intermediate

@@ -39,6 +39,7 @@ from tcp_muscle.model.coil import (
     coil_length_of,
     contact_margin,
     end_torque_of,
+    free_thermal_strain,
     residual_jacobian,
     section_resultants,
     solve3,
@@ -75,7 +76,7 @@ def functions(p: Params) -> list[ca.Function]:
     f_resjac = ca.Function("gen_resjac", [x, T, F], [rv, ca.vertcat(*solve3(J, r))])
     f_res = ca.Function("gen_res", [x, T, F], [rv])
 
-    worst = ca.fmax(ca.fmax(ca.fabs(eth), ca.fabs(e2)), c.a * ca.fabs(tth))
+    worst = free_thermal_strain(c, T, ca)
     f_strain = ca.Function("gen_thermal_strain", [T], [worst])
 
     _, MB, MT = section_resultants(c, *xs, eth, tth, e2, xp=ca)
