@@ -25,10 +25,13 @@ import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-__all__ = ["ENV_FILE", "build_binary", "environment_record", "install_binary"]
+__all__ = ["ENV_FILE", "TOKEN_FILE", "build_binary", "environment_record", "install_binary"]
 
 #: Name of the environment file written into an FMU's ``resources/``.
 ENV_FILE = "tcp_muscle_python.json"
+#: The instantiationToken, copied into ``resources/`` for the binary's check (importers such as
+#: fmpy extract only ``binaries/`` and ``resources/``, not ``modelDescription.xml``).
+TOKEN_FILE = "instantiationToken.txt"
 
 PATCH = Path(__file__).with_name("patches") / "pythonfmu3-0.3.4-crash-safe.patch"
 _SOURCES = ("cppfmu/cppfmu_cs.cpp", "cppfmu/fmi_functions.cpp", "pythonfmu/PySlaveInstance.cpp")
@@ -228,8 +231,11 @@ def environment_record() -> dict:
 def install_binary(fmu_path: Path, model_identifier: str) -> None:
     """Put the patched binary and the environment file into a built FMU.
 
-    Replaces ``binaries/x86_64-linux/<model_identifier>.so`` and writes
-    ``resources/tcp_muscle_python.json`` (see :func:`environment_record`).
+    Replaces ``binaries/x86_64-linux/<model_identifier>.so``, removes the binaries of every
+    other platform (pythonfmu3's unpatched ones: the FMU claims only the platform it carries the
+    patched binary for), writes ``resources/tcp_muscle_python.json`` (see
+    :func:`environment_record`) and ``resources/instantiationToken.txt`` (the token the binary
+    checks at instantiation).
 
     Parameters
     ----------
@@ -242,11 +248,20 @@ def install_binary(fmu_path: Path, model_identifier: str) -> None:
     binary = build_binary()
     so_name = f"binaries/x86_64-linux/{model_identifier}.so"
     env_name = f"resources/{ENV_FILE}"
+    token_name = f"resources/{TOKEN_FILE}"
     tmp = fmu_path.with_name(fmu_path.name + ".tmp")
     with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        md = zin.read("modelDescription.xml").decode("utf-8")
+        token = re.search(r'instantiationToken\s*=\s*"([^"]*)"', md)
+        if token is None:
+            raise RuntimeError(f"{fmu_path}: modelDescription.xml has no instantiationToken")
         for item in zin.infolist():
-            if item.filename not in (so_name, env_name):
-                zout.writestr(item, zin.read(item.filename))
+            if item.filename in (so_name, env_name, token_name):
+                continue
+            if item.filename.startswith("binaries/"):
+                continue  # other platforms carry pythonfmu3's unpatched binary: dropped
+            zout.writestr(item, zin.read(item.filename))
         zout.write(binary, so_name)
         zout.writestr(env_name, json.dumps(environment_record(), indent=2) + "\n")
+        zout.writestr(token_name, token.group(1) + "\n")
     os.replace(tmp, fmu_path)

@@ -298,6 +298,10 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
         return s
 
     # ------------------------------------------------------------------ modes
+    def setup_experiment(self, start_time):
+        # called by fmi3EnterInitializationMode (patched binary) with the checked start time
+        self.time = float(start_time)
+
     def exit_initialization_mode(self):
         self._p = self._model.Params.from_dict(self._pv)   # names the bad parameter and range
         self._initialized = True

@@ -43,7 +43,8 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def host(work: Path) -> Path:
     exe = work / "host"
-    cmd = ["cc", "-Wall", "-Werror", "-O1", f"-I{FMI3_HEADERS}", str(HERE / "c_host" / "host.c")]
+    cmd = ["cc", "-Wall", "-Wextra", "-Werror", "-O1", f"-I{FMI3_HEADERS}",
+           str(HERE / "c_host" / "host.c")]
     subprocess.run([*cmd, "-o", str(exe), "-ldl"], check=True)
     return exe
 
@@ -219,3 +220,82 @@ def test_fmpy_derivative_error_raises(thermal: Path, work: Path) -> None:
     assert float(lines["OK"]) == pytest.approx(expected, rel=1e-4)
     assert float(lines["AGAIN"]) == pytest.approx(float(lines["OK"]))
     assert "RuntimeError: P=2000.0 exceeds P_fail" in res.stdout + res.stderr
+
+
+# ------------------------------------------------------------------ the tcp-muscle FMUs
+
+
+@pytest.fixture(scope="module")
+def muscle_fmus(work: Path) -> dict[str, Path]:
+    """Both variants of the tcp-muscle FMU, built and extracted (directory = identifier)."""
+    from tcp_muscle.fmu_build.build import build_fmu
+
+    out = {}
+    for causality, mid in (("isotonic", "TCPMuscle"), ("isometric", "TCPMuscleIsometric")):
+        fmu = build_fmu(work / "muscle" / f"{mid}.fmu", causality=causality)
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(work / "muscle" / mid)
+        out[causality] = work / "muscle" / mid
+    return out
+
+
+def _vr(fmu_dir: Path, name: str) -> int:
+    xml = (fmu_dir / "modelDescription.xml").read_text()
+    return int(re.search(rf'name="{re.escape(name)}" valueReference="(\d+)"', xml).group(1))
+
+
+def _events(out: str) -> dict[str, int]:
+    line = re.search(r"^EVENTS (.*)$", out, re.M)
+    assert line, out
+    return {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)", line.group(1))}
+
+
+@pytest.mark.parametrize("prefill", ["wrong", "sentinel"])
+@pytest.mark.parametrize("mode", ["events", "cs"])
+@pytest.mark.parametrize("causality", ["isotonic", "isometric"])
+def test_c_host_event_loop_flags_written(host: Path, muscle_fmus: dict, causality: str,
+                                         mode: str, prefill: str) -> None:
+    """The FMI 3.0 ME event loop (and CS stepping) with every output flag pre-filled with the
+    value that derails the host (or a sentinel byte): the loop ends, no flag is unwritten, no
+    event or termination is reported, and T follows the closed form of the integration."""
+    from tcp_muscle.model import presets, thermal
+
+    d = muscle_fmus[causality]
+    P, dt, t_end = 1.0, 0.01, 30.0
+    vr_T = _vr(d, "T")
+    out = _run_host(
+        host, d, "--mode", mode, "--prefill", prefill, "--set", f"{_vr(d, 'P_heat')}={P}",
+        "--get", str(vr_T), "--t-end", str(t_end), "--dt", str(dt), "--runs", "1",
+        "--max-iterations", "20",
+    )  # fmt: skip
+    assert "UNWRITTEN" not in out and "LOOP_BOUND" not in out, out
+    ev = _events(out)
+    assert ev["terminated"] == 0 and ev["entries"] == 0 and ev["bounded"] == 0, ev
+    if mode == "events":
+        assert ev["updates"] == 1, ev  # one fmi3UpdateDiscreteStates after initialisation
+    (r,) = _results(out)
+    assert r["t"] == pytest.approx(t_end, rel=1e-12)
+    p = presets.paper_3x3()
+    T0, T_inf = p.T_ref, thermal.steady_temperature(p, P, p.T_ref)
+    tau = thermal.time_constant(p)
+    n = round(t_end / dt)
+    if mode == "events":  # explicit Euler of the host
+        expected = T_inf + (T0 - T_inf) * (1 - dt / tau) ** n
+    else:  # the FMU's exact step of the linear ODE
+        expected = T_inf + (T0 - T_inf) * math.exp(-t_end / tau)
+    assert r[f"vr{vr_T}"] == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["euler", "cs"])
+def test_c_host_wrong_token_is_refused(host: Path, muscle_fmus: dict, mode: str) -> None:
+    d = muscle_fmus["isotonic"]
+    res = subprocess.run(
+        [str(host), str(d), d.name, "{00000000-wrong-token}", "--mode", mode, "--runs", "1",
+         "--expect", "instantiate-fail"],
+        capture_output=True, text=True, timeout=60, env=_clean_env(),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert re.search(rf"^LOG status={ERROR} .*instantiationToken '{{00000000-wrong-token}}' "
+                     rf"does not match the FMU's '{re.escape(_token(d))}'", res.stdout, re.M), \
+        res.stdout
+    assert "RUN 0 NULL" in res.stdout
