@@ -94,6 +94,17 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.default_experiment = DefaultExperiment(**cfg["default_experiment"])
         self._model = m = _load_model(res, cfg["package"], cfg.get("requirements", {}))
         self._thermal = m.thermal
+        coil = importlib.import_module(cfg["package"] + ".model.coil")
+        self._T_MIN, self._T_MAX = coil.T_MIN, coil.T_MAX
+        # identity of this FMU in its FMU states: a state of another FMU (or of the other
+        # variant) is refused instead of silently taken over
+        token_file = res / "instantiationToken.txt"
+        self._identity = {
+            "model_identifier": cfg["model_identifier"], "causality": cfg["causality"],
+            "package": cfg["package"],
+            "token": token_file.read_text(encoding="utf-8").strip() if token_file.exists()
+            else None,
+        }
         self._isometric = cfg["causality"] == "isometric"
         self._meta = {row["name"]: row for row in cfg["variables"]}
 
@@ -125,7 +136,8 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
                                            description=md["description"], getter=getter,
                                            setter=setter, **kw))
 
-        f64("time", lambda: self.time, None, causality=C.independent, variability=V.continuous)
+        f64("time", lambda: self.time, self._set_time_variable, causality=C.independent,
+            variability=V.continuous)
         f64("P_heat", lambda: self.P_heat, lambda v: self._set_input("P_heat", v),
             causality=C.input, variability=V.continuous, start=self.P_heat)
         if self._isometric:
@@ -197,7 +209,11 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             if name != "P_heat" and name != "T_amb":
                 self._dirty = True
 
-    _T_MIN, _T_MAX = 233.15, 453.15
+    def _set_time_variable(self, value):
+        # FMI 3.0: the independent variable cannot be set with fmi3SetFloat64
+        raise ValueError(f"fmi3SetFloat64: time is the independent variable (requested "
+                         f"{float(value)!r} s); it is set by fmi3SetTime (Model Exchange) or "
+                         f"advanced by fmi3DoStep (Co-Simulation)")
 
     def _set_T(self, value):
         v = float(value)
@@ -308,14 +324,31 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self._dirty = True
 
     def do_step(self, current_time, step_size):
-        """Exact step of the linear thermal ODE with the inputs held, then the equilibrium."""
+        """Exact step of the linear thermal ODE with the inputs held, then the equilibrium.
+
+        The binary has checked that ``step_size`` is finite and > 0 and that the step ends at a
+        finite time. A step that would take ``T`` out of the model's range, or whose
+        equilibrium does not converge, is discarded (``fmi3Discard``; state unchanged), so that
+        the master can retry with a smaller step or other inputs.
+        """
         m = self._model
+        if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+            self.log(f"fmi3DoStep: currentCommunicationPoint = {current_time!r} s differs from "
+                     f"the FMU's time {self.time!r} s", Fmi3Status.error)
+            return Fmi3StepResult(status=Fmi3Status.error)
         T0, eq0, dirty0 = self.T, self._eq, self._dirty
         try:
             p = self._params()
             th = self._thermal
             T_inf = th.steady_temperature(p, self.P_heat, self.T_amb)
-            self._set_T(T_inf + (T0 - T_inf) * math.exp(-step_size / th.time_constant(p)))
+            T1 = T_inf + (T0 - T_inf) * math.exp(-step_size / th.time_constant(p))
+            if not self._T_MIN <= T1 <= self._T_MAX:
+                self.log(f"step from t = {current_time:g} s by {step_size:g} s discarded: T would "
+                         f"reach {T1:.6g} K, outside the model's range [{self._T_MIN:g}, "
+                         f"{self._T_MAX:g}] K (retry with a smaller step or less heating)",
+                         Fmi3Status.discard)
+                return Fmi3StepResult(status=Fmi3Status.discard)
+            self._set_T(T1)
             self._solve()
         except m.ConvergenceError as e:
             self.T, self._eq, self._dirty = T0, eq0, dirty0
@@ -332,7 +365,7 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
     def _get_fmu_state(self):
         eq = self._eq
         return {
-            "format": "tcp-muscle-fmu-state/1",
+            "format": "tcp-muscle-fmu-state/1", "fmu": dict(self._identity),
             "time": self.time, "T": self.T, "P_heat": self.P_heat, "F_load": self.F_load,
             "length_set": self.length_set, "T_amb": self.T_amb,
             "params": dict(self._pv), "initialized": self._initialized,
@@ -340,9 +373,29 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             "eq": None if eq is None else {k: getattr(eq, k) for k in eq.__slots__},
         }
 
+    def _check_state(self, state):
+        """Raise ValueError unless ``state`` is an FMU state of this very FMU (same model
+        identifier, variant, bundled package and instantiation token)."""
+        if not isinstance(state, dict) or state.get("format") != "tcp-muscle-fmu-state/1":
+            raise ValueError("fmi3SetFMUState/fmi3DeserializeFMUState: not a tcp-muscle FMU "
+                             "state")
+        if state.get("fmu") != self._identity:
+            raise ValueError(f"fmi3SetFMUState/fmi3DeserializeFMUState: the FMU state belongs "
+                             f"to another FMU ({state.get('fmu')!r}); this FMU is "
+                             f"{self._identity!r}")
+
+    def _fmu_state_from_bytes(self, data):
+        # the patched binary calls this on the instance, so a buffer of another FMU is refused
+        try:
+            state = json.loads(bytes(data).decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as e:
+            raise ValueError(f"fmi3DeserializeFMUState: the buffer is not a serialized "
+                             f"tcp-muscle FMU state ({type(e).__name__})") from None
+        self._check_state(state)
+        return state
+
     def _set_fmu_state(self, state):
-        if state.get("format") != "tcp-muscle-fmu-state/1":
-            raise ValueError("not a tcp-muscle FMU state")
+        self._check_state(state)
         for k in ("time", "T", "P_heat", "F_load", "length_set", "T_amb"):
             setattr(self, k, float(state[k]))
         pv = dict(state["params"])

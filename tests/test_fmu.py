@@ -273,6 +273,13 @@ def healthy(path, kind="me"):
         sys.stdout.flush(); sys.stderr.flush()
         import os
         os._exit(0)
+def pytest_approx(x, rel=1e-9):
+    class _A:
+        def __eq__(self, y):
+            return abs(y - x) <= rel * abs(x)
+        def __repr__(self):
+            return f"{x!r} +- {rel:g}"
+    return _A()
 FMU = sys.argv[1]
 CLEAN_EXIT = len(sys.argv) > 2 and sys.argv[2] == "clean-exit"
 '''
@@ -379,6 +386,41 @@ def test_non_convergence_co_simulation_is_discard(fmus):
         assert f.getFloat64([vr["T"]])[0] == 298.15         # rolled back to the step start
         assert f.getFloat64([vr["length"]])[0] == L0        # last valid outputs, not NaN
         assert status(f.doStep, 0.0, 1.0) == 0               # a smaller step succeeds
+        f.freeInstance()
+        healthy(FMU, "cs")
+    """)
+
+
+def test_step_leaving_temperature_range_is_discard(fmus):
+    """A CS step that would take T past the model's range is fmi3Discard (the master may retry
+    with a smaller step), the state is unchanged, lastSuccessfulTime is the step start; the
+    retried smaller step succeeds."""
+    _run(fmus["isotonic"], """
+        import ctypes
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+        from tcp_muscle.model import presets, thermal
+        p = presets.paper_3x3()
+        md, f, vr = open_fmu(FMU, "cs")
+        start(f, "cs")
+        f.setFloat64([vr["P_heat"]], [thermal.power_for_temperature(p, 600.0, 298.15)])
+        f.doStep(0.0, 1.0)
+        before = f.getFloat64([vr["time"], vr["T"], vr["length"]])
+        flags = [fmi3Boolean(True) for _ in range(3)]
+        last = fmi3Float64(-1.0)
+        st = status(f.fmi3DoStep, f.component, 1.0, 100.0, fmi3Boolean(True),
+                    *map(ctypes.byref, flags), ctypes.byref(last))
+        assert st == 2, st                                   # fmi3Discard
+        assert last.value == 1.0 and not any(b.value for b in flags), (last, flags)
+        assert logged("discarded", "outside the model's range", "smaller step"), LOG
+        assert f.getFloat64([vr["time"], vr["T"], vr["length"]]) == before
+        # the retry: a step that the closed form says ends at 420 K succeeds
+        T_inf = thermal.steady_temperature(p, f.getFloat64([vr["P_heat"]])[0], 298.15)
+        h = thermal.time_constant(p) * math.log((T_inf - before[1]) / (T_inf - 420.0))
+        assert status(f.doStep, 1.0, h) == 0
+        assert f.getFloat64([vr["T"]])[0] == pytest_approx(420.0)
+        assert f.getFloat64([vr["time"]])[0] == 1.0 + h
+        assert status(f.doStep, 1.0 + h, 100.0) == 2         # and past T_MAX it is discarded
+        assert f.getFloat64([vr["T"]])[0] == pytest_approx(420.0)
         f.freeInstance()
         healthy(FMU, "cs")
     """)

@@ -50,7 +50,9 @@ OK, ERROR = "fmi3OK", "fmi3Error"
 
 @pytest.fixture(scope="session")
 def fmu(tmp_path_factory) -> Path:
-    return build_fmu(tmp_path_factory.mktemp("robust_fmu") / "TCPMuscle.fmu")
+    d = tmp_path_factory.mktemp("robust_fmu")
+    build_fmu(d / "TCPMuscleIsometric.fmu", causality="isometric")  # for the state cases
+    return build_fmu(d / "TCPMuscle.fmu")
 
 
 # ============================================================================ misuse
@@ -255,6 +257,122 @@ probe("call", f.fmi3SetString, f.component, vrs, 1, arr, 2)
          _me() + 'probe("call", f.getNominalsOfContinuousStates, states(0.0, 0.0), 2)\n',
          ERROR, ("fmi3GetNominalsOfContinuousStates: nContinuousStates = 2 but the FMU has 1 "
                  "continuous state",)),
+    # ----------------------------------------------- illegal arguments (no state change)
+    *[Case(f"do_step_{label}", f"fmi3DoStep({cp}, {h}) at time 0 (Step Mode)",
+           _cs() + f"""
+before = f.getFloat64([vr["time"], vr["T"]])
+probe("call", raw_do_step, f, {cp}, {h})
+assert f.getFloat64([vr["time"], vr["T"]]) == before, (before, f.getFloat64([vr["time"]]))
+""", ERROR, ("fmi3DoStep", *words), kind="cs")
+      for label, cp, h, words in [
+          ("zero_step", "0.0", "0.0", ("communicationStepSize = 0 must be finite and > 0",)),
+          ("negative_step", "0.0", "-1.0", ("communicationStepSize = -1 must be",)),
+          ("infinite_step", "0.0", "math.inf", ("communicationStepSize = inf must be",)),
+          ("nan_step", "0.0", "math.nan", ("communicationStepSize = nan must be",)),
+          ("nan_communication_point", "math.nan", "1.0",
+           ("currentCommunicationPoint = nan is not finite",)),
+          ("communication_point_not_the_fmu_time", "5.0", "1.0",
+           ("currentCommunicationPoint = 5.0 s differs from the FMU's time 0.0 s",)),
+      ]],
+    Case("do_step_past_stop_time", "fmi3DoStep(0, 1e300) with stopTime = 10 s",
+         _cs("f.enterInitializationMode(stopTime=10.0); f.exitInitializationMode()") + """
+before = f.getFloat64([vr["time"], vr["T"]])
+probe("call", raw_do_step, f, 0.0, 1e300)
+assert f.getFloat64([vr["time"], vr["T"]]) == before
+f.doStep(0.0, 10.0)   # up to the stop time is fine
+assert f.getFloat64([vr["time"]]) == [10.0]
+""", ERROR, ("fmi3DoStep", "1.0000000000000001e+300 is after stopTime = 10"), kind="cs"),
+    Case("do_step_to_overflowing_time", "fmi3DoStep(1e308, 1e308) (the end time overflows)",
+         _cs("f.enterInitializationMode(startTime=1e308); f.exitInitializationMode()") + """
+before = f.getFloat64([vr["time"], vr["T"]])
+probe("call", raw_do_step, f, 1e308, 1e308)
+assert f.getFloat64([vr["time"], vr["T"]]) == before == [1e308, 298.15]
+""", ERROR, ("fmi3DoStep", "is not a finite time after currentCommunicationPoint"),
+         kind="cs"),
+    *[Case(f"set_time_{label}", f"fmi3SetTime({value}) in Continuous-Time Mode",
+           _me() + f"""
+f.setTime(2.0)
+probe("call", f.setTime, {value})
+assert f.getFloat64([vr["time"]]) == [2.0]
+""", ERROR, (f"fmi3SetTime: time = {label} is not finite",))
+      for label, value in [("nan", "math.nan"), ("inf", "math.inf"), ("-inf", "-math.inf")]],
+    Case("set_independent_variable_time", "fmi3SetFloat64 of the independent variable time",
+         _me() + """
+f.setTime(2.0)
+probe("call", f.setFloat64, [vr["time"]], [5.0])
+assert f.getFloat64([vr["time"]]) == [2.0]
+""", ERROR, ("time is the independent variable", "5.0")),
+    *[Case(f"enter_initialization_{label}", f"fmi3EnterInitializationMode({args})",
+           _me("") + f"""
+probe("call", f.enterInitializationMode, {args})
+start(f)   # still Instantiated: a correct initialisation follows
+assert f.getFloat64([vr["time"]]) == [0.0]
+""", ERROR, ("fmi3EnterInitializationMode", *words))
+      for label, args, words in [
+          ("nan_start_time", "None, math.nan", ("startTime = nan is not finite",)),
+          ("inf_start_time", "None, math.inf", ("startTime = inf is not finite",)),
+          ("nan_tolerance", "math.nan, 0.0", ("tolerance = nan must be finite and > 0",)),
+          ("negative_tolerance", "-1e-6, 0.0", ("tolerance = -9.9999999999999995e-07",)),
+          ("stop_before_start", "None, 5.0, 1.0", ("stopTime = 1 is before startTime = 5",)),
+      ]],
+    # ------------------------------------------------------------------------ FMU states
+    Case("set_state_of_the_other_variant",
+         "fmi3SetFMUState with a state of the isometric FMU (another binary)",
+         _me() + """
+md2, g, vr2 = open_fmu(FMU.replace("TCPMuscle.fmu", "TCPMuscleIsometric.fmu"), "me", "g")
+start(g)
+other = g.getFMUState()
+before = f.getFloat64([vr["time"], vr["T"], vr["length"]])
+probe("call", f.setFMUState, other)
+assert f.getFloat64([vr["time"], vr["T"], vr["length"]]) == before
+""", ERROR, ("fmi3SetFMUState", "is not a live FMU state of this FMU")),
+    Case("deserialize_state_of_the_other_variant",
+         "fmi3DeserializeFMUState with a buffer serialized by the isometric FMU",
+         _me() + """
+md2, g, vr2 = open_fmu(FMU.replace("TCPMuscle.fmu", "TCPMuscleIsometric.fmu"), "me", "g")
+start(g)
+buf = g.serializeFMUState(g.getFMUState())
+before = f.getFloat64([vr["time"], vr["T"], vr["length"]])
+probe("call", f.deserializeFMUState, buf)
+assert f.getFloat64([vr["time"], vr["T"], vr["length"]]) == before
+""", ERROR, ("DeSerializeFMUstate", "belongs to another FMU", "isometric")),
+    Case("deserialize_garbage", "fmi3DeserializeFMUState with 16 bytes that are no state",
+         _me() + 'probe("call", f.deserializeFMUState, bytes(range(16)))\n', ERROR,
+         ("not a serialized tcp-muscle FMU state",)),
+    Case("set_state_foreign_pointer", "fmi3SetFMUState with a pointer that is no state (0x3039)",
+         _me() + """
+from fmpy.fmi3 import fmi3FMUState
+before = f.getFloat64([vr["T"]])
+probe("call", f.setFMUState, fmi3FMUState(12345))
+assert f.getFloat64([vr["T"]]) == before
+""", ERROR, ("fmi3SetFMUState: FMUState 0x3039 is not a live FMU state",)),
+    Case("set_freed_state", "fmi3SetFMUState with a state freed before (stale pointer)",
+         _me() + """
+from fmpy.fmi3 import fmi3FMUState
+st = f.getFMUState()
+stale = fmi3FMUState(st.value)
+f.freeFMUState(st)
+probe("call", f.setFMUState, stale)
+""", ERROR, ("fmi3SetFMUState", "is not a live FMU state")),
+    Case("get_state_overwrites_given_state",
+         "fmi3GetFMUState with a non-NULL *FMUState (FMI 3.0: that state is overwritten)",
+         _me() + """
+st = f.getFMUState()
+ptr = st.value
+f.setTime(1.0); f.setContinuousStates(states(310.0), 1)
+probe("call", f.fmi3GetFMUState, f.component, ctypes.byref(st))
+assert st.value == ptr, (st.value, ptr)          # no new state allocated
+f.setTime(2.0); f.setContinuousStates(states(320.0), 1)
+f.setFMUState(st)
+assert f.getFloat64([vr["time"], vr["T"]]) == [1.0, 310.0]   # the overwritten content
+""", OK),
+    Case("free_state_sets_null", "fmi3FreeFMUState sets *FMUState to NULL",
+         _me() + """
+st = f.getFMUState()
+probe("call", f.fmi3FreeFMUState, f.component, ctypes.byref(st))
+assert st.value is None, st.value
+f.freeFMUState(st)   # *FMUState == NULL: ignored (fmi3OK)
+""", OK),
     # --------------------------------------------------------------------- free(NULL)
     Case("free_null_instance", "fmi3FreeInstance(NULL) (the standard: the call is ignored)",
          _me("") + 'probe("call", f.fmi3FreeInstance, None)\n'
