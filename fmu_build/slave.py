@@ -71,11 +71,41 @@ def _load_model(resources: Path, package: str, requirements: dict):
         for k in [k for k in sys.modules if k == package or k.startswith(package + ".")]:
             sys.modules.pop(k, None)
         need = ", ".join(f"{k}=={v}" for k, v in requirements.items()) or "see requirements.txt"
+        ver = f"{sys.version_info.major}.{sys.version_info.minor}"
+        if _embedded():
+            fix = (f"install them into that environment, or set TCP_MUSCLE_PYTHONHOME to a "
+                   f"Python {ver} environment (venv or installation) that has them, or add the "
+                   f"directory holding them with TCP_MUSCLE_PYTHONPATH")
+        else:
+            fix = "install them into the host's Python (TCP_MUSCLE_PYTHONHOME/PYTHONPATH are " \
+                  "ignored when the host process runs Python)"
         raise ModuleNotFoundError(
-            f"tcp-muscle FMU: the host Python ({sys.executable or 'embedded'}, "
-            f"{sys.version.split()[0]}) cannot import {e.name!r}, needed by the model; "
-            f"install the FMU's requirements ({need}; resources/requirements.txt): {e}",
+            f"tcp-muscle FMU: {_interpreter()} cannot import {e.name!r}, needed by the model "
+            f"(requirements: {need}; resources/requirements.txt); {fix}: {e}",
             name=e.name) from e
+
+
+def _embedded() -> bool:
+    """True when the interpreter is embedded by the FMU binary in a non-Python host (then
+    ``sys.orig_argv`` is empty: no command line started it)."""
+    return not getattr(sys, "orig_argv", [""])
+
+
+def _interpreter() -> str:
+    """The Python really running: its executable if that exists, else (embedded) the loaded
+    libpython, with version and ``sys.prefix``."""
+    ver = sys.version.split()[0]
+    exe = sys.executable
+    where = "embedded Python" if _embedded() else "the host's Python"
+    if exe and Path(exe).is_file():
+        return f"{where} {exe} ({ver}, sys.prefix={sys.prefix})"
+    lib = None
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            lib = next((ln.split()[-1] for ln in maps if "/libpython" in ln), None)
+    except OSError:
+        pass
+    return f"{where} {ver} (libpython {lib or 'unknown'}, sys.prefix={sys.prefix})"
 
 
 class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):

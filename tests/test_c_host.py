@@ -299,3 +299,30 @@ def test_c_host_wrong_token_is_refused(host: Path, muscle_fmus: dict, mode: str)
                      rf"does not match the FMU's '{re.escape(_token(d))}'", res.stdout, re.M), \
         res.stdout
     assert "RUN 0 NULL" in res.stdout
+
+
+def test_c_host_missing_numpy_names_interpreter_and_settings(host: Path, muscle_fmus: dict,
+                                                             work: Path) -> None:
+    """numpy missing in the environment the embedded Python uses: a fatal message naming that
+    interpreter (not a made-up one) and the two settings that fix it."""
+    bare = work / "bare-venv"  # a Python of the same version without numpy
+    if not bare.exists():
+        subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(bare)], check=True)
+    d = muscle_fmus["isotonic"]
+    res = subprocess.run(
+        [str(host), str(d), d.name, _token(d), "--runs", "1", "--expect", "instantiate-fail"],
+        capture_output=True, text=True, timeout=60,
+        env=_clean_env(TCP_MUSCLE_PYTHONHOME=str(bare)),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    fatal = [ln for ln in res.stdout.splitlines() if ln.startswith(f"LOG status={FATAL} ")]
+    assert fatal, res.stdout
+    msg = fatal[0]
+    assert "cannot import 'numpy'" in msg, msg
+    assert f"embedded Python {bare}/bin/python3" in msg, msg
+    assert f"sys.prefix={bare}" in msg, msg
+    assert "TCP_MUSCLE_PYTHONHOME" in msg and "TCP_MUSCLE_PYTHONPATH" in msg, msg
+    assert "PythonFMU" not in msg.split("|")[0], msg
+    # the setting named in the message fixes it: the build's environment holds numpy
+    out = _run_host(host, d, "--runs", "1", env=_clean_env(TCP_MUSCLE_PYTHONHOME=sys.prefix))
+    assert "RUN 0 instantiated" in out
