@@ -28,8 +28,8 @@ from pathlib import Path
 import tcp_muscle
 from tcp_muscle.model import Params, presets
 
+from .variables import default_experiment, variable_table
 from .variables import start_values as _start_values
-from .variables import variable_table
 from .xml_post import rewrite_fmu
 
 HERE = Path(__file__).resolve().parent
@@ -140,8 +140,7 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
             model_identifier=identifier, causality=causality, package=package,
             version=tcp_muscle.__version__, description=description,
             author="tcp-muscle", license="MIT",
-            default_experiment=dict(start_time=0.0, stop_time=100.0, step_size=0.1,
-                                    tolerance=1e-6),
+            default_experiment=default_experiment(p),
             params=p.to_dict(), start=_start_values(p, causality),
             requirements=reqs, python=py, variables=table,
             parameters=[r for r in table if r["causality"] == "parameter"],

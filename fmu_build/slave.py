@@ -179,8 +179,8 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 causality=C.input, variability=V.continuous, start=self.F_load)
         f64("T_amb", lambda: self.T_amb, lambda v: self._set_input("T_amb", v),
             causality=C.input, variability=V.continuous, start=self.T_amb)
-        f64("T", lambda: self.T, self._set_T_variable, causality=C.local, variability=V.continuous,
-            initial=Fmi3Initial.exact, start=self.T)
+        f64("T", lambda: self.T, self._set_T_variable, causality=C.output,
+            variability=V.continuous, initial=Fmi3Initial.exact, start=self.T)
         vr_T = len(self.vars) - 1
         f64("der(T)", self._der_T, None, causality=C.local, variability=V.continuous,
             derivative=vr_T)
@@ -254,10 +254,10 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._dirty = True
 
     def _set_T_variable(self, value):
-        # FMI 3.0: a local variable with initial = exact may be set in Instantiated state and
+        # FMI 3.0: an output with initial = exact may be set in Instantiated state and
         # Initialization Mode only; afterwards T is a continuous state (fmi3SetContinuousStates)
         if self._initialized:
-            raise ValueError(f"fmi3SetFloat64: T (causality local, initial exact) cannot be set "
+            raise ValueError(f"fmi3SetFloat64: T (causality output, initial exact) cannot be set "
                              f"after initialisation (requested {float(value)!r} K); set the "
                              f"continuous state with fmi3SetContinuousStates")
         self._set_T(value)

@@ -1,8 +1,8 @@
 """The FMU's variable table: one source for the slave's configuration, the modelDescription
 post-processing and ``docs/fmu.md``.
 
-Each row is a dict with ``name``, ``causality`` (input/local/output/parameter), ``variability``
-(continuous/fixed/tunable), ``fmi_type`` (Float64/Int32/Boolean/String), ``unit``,
+Each row is a dict with ``name``, ``causality`` (independent/input/local/output/parameter),
+``variability`` (continuous/fixed/tunable), ``fmi_type`` (Float64/Int32/Boolean/String), ``unit``,
 ``display_unit``, ``description``, ``start``, ``min``, ``max``, ``nominal`` (None where not
 meaningful) and ``range`` (the allowed values as text, used in error messages).
 """
@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from tcp_muscle.model import Params, coil_equilibrium, parameter_table
+from tcp_muscle.model import Params, coil_equilibrium, parameter_table, thermal
+from tcp_muscle.model.section import section_constants
 
 #: Validity range of the material law (Table 1 CTE fit), the same as the library's [K].
 T_MIN, T_MAX = 233.15, 453.15
@@ -65,6 +66,34 @@ def _row(name, causality, variability, unit, description, start=None, lo=None, h
                 **extra)
 
 
+def length_set_range(p: Params) -> tuple[float, float]:
+    """Geometric bounds of ``length_set`` [m]: the length at which adjacent turns touch with
+    the fabricated coil radius (pitch 2 pi R_c0 tan(theta_c) = 2 a) and the largest length
+    below the straight rope length l = L_c0 / sin(theta_c0), which the model refuses."""
+    c = section_constants(p)
+    lo = c.length_rope * math.sin(math.atan(c.a / (math.pi * p.coil_radius)))
+    return lo, math.nextafter(c.length_rope, 0.0)
+
+
+def default_experiment(p: Params) -> dict[str, float]:
+    """Default experiment: five thermal time constants (T within 1 % of its steady state after
+    a step of ``P_heat``), output step tau/20 rounded down to a power of ten [s]."""
+    tau = thermal.time_constant(p)
+    step = 10.0 ** math.floor(math.log10(tau / 20.0))
+    return dict(start_time=0.0, stop_time=float(math.ceil(5.0 * tau)), step_size=step,
+                tolerance=1e-6)
+
+
+def _accepted(lo, hi, lo_open, hi_open):
+    """Closed bounds the library accepts (FMI min/max are inclusive): the next double inside
+    an open end."""
+    if lo is not None and lo_open:
+        lo = math.nextafter(lo, math.inf)
+    if hi is not None and hi_open:
+        hi = math.nextafter(hi, -math.inf)
+    return lo, hi
+
+
 def start_values(p: Params, causality: str = "isotonic") -> dict[str, float]:
     """Start values of the inputs and the state: T = T_amb = T_ref, P_heat = 0, 100 g load,
     ``length_set`` = the isotonic length at 100 g and T_ref."""
@@ -84,9 +113,12 @@ def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any
     rows += [_row("P_heat", "input", "continuous", "W", "Joule heating power (>= 0)",
                  st["P_heat"], 0.0, None, 1.0, rng="[0, inf) W")]
     if causality == "isometric":
+        lo, hi = length_set_range(p)
         rows.append(_row("length_set", "input", "continuous", "m",
-                         "prescribed coil length (isometric variant; > 0)", st["length_set"],
-                         0.0, None, L0, rng="(0, inf) m"))
+                         "prescribed coil length (isometric variant); min: adjacent turns touch "
+                         "at the fabricated coil radius, max: just below the straight rope "
+                         "length; inside, the load may still exceed the strain limit",
+                         st["length_set"], lo, hi, L0))
     else:
         rows.append(_row("F_load", "input", "continuous", "N",
                          "hanging axial load (isotonic variant; >= 0)", st["F_load"], 0.0, None,
@@ -94,9 +126,10 @@ def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any
     rows += [
         _row("T_amb", "input", "continuous", "K", "ambient temperature", st["T_amb"], T_MIN,
              T_MAX, 300.0),
-        _row("T", "local", "continuous", "K",
-             "muscle temperature (continuous state); outputs need it in "
-             f"[{T_MIN:g}, {T_MAX:g}] K, the validity of the material law",
+        _row("T", "output", "continuous", "K",
+             "muscle temperature (the continuous state, an output to monitor against the "
+             f"limit); outputs need it in [{T_MIN:g}, {T_MAX:g}] K, the validity of the "
+             "material law",
              st["T"], T_MIN, T_MAX, 300.0, initial="exact"),
         _row("der(T)", "local", "continuous", "K/s",
              "der(T) = (P_heat - heat_loss) / heat capacity", rng=""),
@@ -144,7 +177,7 @@ def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any
             t = "String"
         else:
             t = "Float64"
-            lo, hi = md["lo"], md["hi"]
+            lo, hi = _accepted(md["lo"], md["hi"], md["lo_open"], md["hi_open"])
         full = f"{desc}; allowed: {rng}"
         if fixed and md["kind"] != "structural":
             full += " (fixed: fabricated geometry / stress-free reference)"

@@ -21,6 +21,7 @@ from .variables import UNITS
 _DEPENDS = {
     "der(T)": ("P_heat", "T_amb", "T"),
     "heat_loss": ("T_amb", "T"),
+    "T": ("T",),
 }
 _DEFAULT_DEPENDS = ("F_load", "length_set", "T")
 
@@ -115,8 +116,10 @@ def patch_model_description(xml_text: bytes, table: list[dict[str, Any]],
         unknown("Output", name)
     unknown("ContinuousStateDerivative", "der(T)")
     # initial unknowns depend on parameters too: no dependencies attribute = all knowns
+    # (an output with initial = exact, T, is known at initialisation, not an initial unknown)
     for name in outputs + ["der(T)"]:
-        unknown("InitialUnknown", name, deps=False)
+        if rows[name].get("initial") != "exact":
+            unknown("InitialUnknown", name, deps=False)
     root.append(ms)
 
     for old in root.findall("Annotations"):

@@ -24,7 +24,14 @@ from fmpy.validation import validate_fmu
 from tcp_muscle.fmu_build import native
 from tcp_muscle.fmu_build.build import build_fmu
 from tcp_muscle.fmu_build.variables import variable_table
-from tcp_muscle.model import coil_equilibrium, coil_isometric, parameter_table, presets, thermal
+from tcp_muscle.model import (
+    OverloadError,
+    coil_equilibrium,
+    coil_isometric,
+    parameter_table,
+    presets,
+    thermal,
+)
 
 OUTPUTS = ["length", "contraction", "actuation_strain", "stiffness", "recovery_torque",
            "bending_moment", "end_torque", "heat_loss"]
@@ -102,7 +109,11 @@ def test_model_description_variables(fmus):
             assert v.get("variability") == "fixed", row["name"]
         if v.tag == "Float64":
             assert v.get("unit") == row["unit"] and v.get("unit") in units
-            assert float(v.get("min")) == row["lo"] and float(v.get("max")) == row["hi"]
+            lo, hi = float(v.get("min")), float(v.get("max"))
+            # FMI min/max are inclusive: the library's bound, or the next double inside it
+            # where the library's interval is open
+            assert lo == (np.nextafter(row["lo"], np.inf) if row["lo_open"] else row["lo"])
+            assert hi == (np.nextafter(row["hi"], -np.inf) if row["hi_open"] else row["hi"])
             assert float(v.get("start")) == row["default"] or row["name"] == "coil_radius"
     assert float(vars_["coil_radius"].get("start")) == presets.paper_3x3().coil_radius
     assert vars_["h_conv"].get("variability") == "tunable"
@@ -114,17 +125,51 @@ def test_model_description_variables(fmus):
     assert used <= units
 
 
+def test_declared_min_and_start_values_are_accepted(fmus):
+    """An engine may initialise a variable with its start or min: the model accepts the start
+    values together and the isometric ``length_set`` at its min (which was 0, refused); the
+    default experiment spans five thermal time constants. (Parameter min/max are the
+    library's per-parameter ranges, closed: see test_model_description_variables; coupled
+    constraints such as a non-degenerate section are checked at initialisation.)"""
+    for causality in ("isotonic", "isometric"):
+        root = _md_root(fmus[causality])
+        vars_ = {v.get("name"): v for v in root.find("ModelVariables")}
+        given = {}
+        for name, v in vars_.items():
+            if v.get("causality") == "parameter" and v.tag == "Float64":
+                given[name] = float(v.get("start"))
+        p = presets.paper_3x3(**given)   # all start values at once
+        assert p.coil_length == given["coil_length"]
+    iso = {v.get("name"): v for v in _md_root(fmus["isometric"]).find("ModelVariables")}
+    p = presets.paper_3x3(**ISO_PARAMS)
+    lo, hi = float(iso["length_set"].get("min")), float(iso["length_set"].get("max"))
+    assert 0.0 < lo < float(iso["length_set"].get("start")) < hi
+    assert coil_isometric(p, p.T_ref, lo).load < 0     # accepted (the coil is pushed)
+    with pytest.raises(OverloadError, match="not below the rope length"):
+        coil_isometric(p, p.T_ref, np.nextafter(hi, np.inf))   # max: the last length below
+    root = _md_root(fmus["isotonic"])
+    exp = root.find("DefaultExperiment")
+    tau = thermal.time_constant(presets.paper_3x3())
+    assert 5 * tau <= float(exp.get("stopTime")) < 5 * tau + 1
+    assert float(exp.get("stepSize")) <= tau / 20
+
+
 def test_model_structure_and_requirements(fmus):
     root = _md_root(fmus["isotonic"])
     vr = {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
     ms = root.find("ModelStructure")
     outs = [e.get("valueReference") for e in ms.findall("Output")]
-    assert outs == [vr[n] for n in OUTPUTS]
+    assert outs == [vr[n] for n in ["T", *OUTPUTS]]     # T (the state) is an output too
+    assert ms.find("Output").get("dependencies") == vr["T"]
     der = ms.findall("ContinuousStateDerivative")
     assert [e.get("valueReference") for e in der] == [vr["der(T)"]]
     assert set(der[0].get("dependencies").split()) == {vr["T"], vr["P_heat"], vr["T_amb"]}
     init = {e.get("valueReference") for e in ms.findall("InitialUnknown")}
-    assert init == set(outs) | {vr["der(T)"]}
+    assert init == set(outs) - {vr["T"]} | {vr["der(T)"]}   # T is initial = exact: known
+    # only the platform with the patched binary is carried
+    with zipfile.ZipFile(fmus["isotonic"]) as z:
+        platforms = {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")}
+    assert platforms == {"x86_64-linux"}
     # the description names the host's third-party packages with versions
     import numpy
 

@@ -131,10 +131,10 @@ emit(label="T", before=T0, after=f.getFloat64([vr["T"]])[0])
          "fmi3GetContinuousStates in Instantiated state",
          _me("") + 'probe("call", f.getContinuousStates, states(0.0), 1)\n', ERROR,
          ("fmi3GetContinuousStates", "not allowed in state Instantiated")),
-    Case("set_local_state_variable_continuous_time",
-         "fmi3SetFloat64 on T (local, initial=exact) in Continuous-Time Mode",
+    Case("set_state_output_variable_continuous_time",
+         "fmi3SetFloat64 on T (output, initial=exact) in Continuous-Time Mode",
          _me() + 'probe("call", f.setFloat64, [vr["T"]], [300.0])\n', ERROR,
-         ("fmi3SetFloat64", "T (causality local, initial exact) cannot be set after "
+         ("fmi3SetFloat64", "T (causality output, initial exact) cannot be set after "
           "initialisation")),
     Case("getter_with_null_instance",
          "fmi3GetFloat64 before instantiation (instance = NULL; fmpy FMU3Model not "
