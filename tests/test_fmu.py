@@ -471,6 +471,43 @@ def test_step_leaving_temperature_range_is_discard(fmus):
     """)
 
 
+def _doc_block(begin: str, end: str) -> str:
+    text = (Path(__file__).resolve().parents[1] / "docs" / "fmu.md").read_text("utf-8")
+    block = text.split(begin, 1)[1].split(end, 1)[0]
+    return block.split("```python\n", 1)[1].rsplit("```", 1)[0]
+
+
+@pytest.mark.parametrize("h", [0.01, 0.1])
+def test_coupling_example_of_the_docs(fmus, h):
+    """The docs' master loop (a mass on the isometric muscle) is stable at 10 and 100 ms steps
+    and settles on the isotonic equilibrium at the final temperature; the zero-order-hold
+    coupling it warns about diverges at the same step."""
+    code = _doc_block("<!-- BEGIN COUPLING EXAMPLE -->", "<!-- END COUPLING EXAMPLE -->")
+    r = _run(fmus["isometric"], code + textwrap.dedent(f"""
+        from tcp_muscle.model import coil_equilibrium, presets
+        p = presets.paper_3x3(**{ISO_PARAMS!r})
+        m, g = 0.1, 9.81
+        rows = hang_mass(FMU, mass=m, h={h}, t_end=30.0)
+        t, L, F, T = rows[-1]
+        assert t == 30.0 and T > 300.0, rows[-1]
+        assert abs(F - m * g) < 1e-3 * m * g, (F, m * g)   # settled (lags the heating by ~h)
+        L_iso = coil_equilibrium(p, T, m * g).length
+        assert abs(L - L_iso) < 1e-4 * L_iso, (L, L_iso)
+        assert all(abs(r[2] - m * g) < 2 * m * g for r in rows)   # no wild swing on the way
+        # zero-order hold: the force error grows until the model refuses the state
+        try:
+            zoh = hang_mass(FMU, mass=m, h={h}, t_end=30.0, linearised=False)
+            err = [abs(r[2] - m * g) for r in zoh]
+            assert max(err[-10:]) > 10 * max(err[:10]), (err[:10], err[-10:])
+            print("ZOH grew")
+        except FMICallException as e:
+            assert e.status >= 2, e
+            print("ZOH failed", e.status)
+        healthy(FMU, "cs")
+    """))
+    assert "ZOH" in r.stdout, r.stdout
+
+
 def test_overload_co_simulation_is_error(fmus):
     _run(fmus["isotonic"], """
         md, f, vr = open_fmu(FMU, "cs")
