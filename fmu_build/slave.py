@@ -391,6 +391,95 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.time = current_time + step_size
         return Fmi3StepResult()
 
+    # ------------------------------------------------------------------ derivatives
+    def _names(self, vrs, allowed, what):
+        names = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is None or var.name not in allowed:
+                raise ValueError(f"{what}: value reference {vr} "
+                                 f"({'unknown' if var is None else var.name}) is not one of "
+                                 f"{', '.join(sorted(allowed))}")
+            names.append(var.name)
+        return names
+
+    def _jacobian(self, unknowns, knowns, fn):
+        """Rows: the unknowns (outputs, der(T)); columns: the knowns (inputs, T)."""
+        outputs = {name for name, row in self._meta.items() if row["causality"] == "output"}
+        inputs = {name for name, row in self._meta.items() if row["causality"] == "input"}
+        u = self._names(unknowns, outputs | {"der(T)"}, fn)
+        k = self._names(knowns, inputs | {"T"}, fn)
+        part = self._partials(set(u), set(k))
+        return [[part.get((a, b), 0.0) for b in k] for a in u]
+
+    def get_directional_derivative(self, unknowns, knowns, seed):
+        J = self._jacobian(unknowns, knowns, "fmi3GetDirectionalDerivative")
+        return [math.fsum(Jij * s for Jij, s in zip(row, seed, strict=True)) for row in J]
+
+    def get_adjoint_derivative(self, unknowns, knowns, seed):
+        J = self._jacobian(unknowns, knowns, "fmi3GetAdjointDerivative")
+        return [math.fsum(J[i][j] * seed[i] for i in range(len(J))) for j in range(len(knowns))]
+
+    def _partials(self, unknowns, knowns):
+        """Partial derivatives {(unknown, known): value} at the present point (zero entries
+        left out): the thermal ODE (Eq. of thermal.thermal_rhs) and heat loss in closed form,
+        length/contraction/force from the model's implicit sensitivity (coil_sensitivity), the
+        other equilibrium outputs by central differences of warm-started solves."""
+        p = self._params()
+        th = self._thermal
+        G, Cth = th.conductance(p), th.heat_capacity(p)
+        d = {("der(T)", "T"): -G / Cth, ("der(T)", "P_heat"): 1.0 / Cth,
+             ("der(T)", "T_amb"): G / Cth, ("heat_loss", "T"): G, ("heat_loss", "T_amb"): -G,
+             ("T", "T"): 1.0}
+        u_name = "length_set" if self._isometric else "F_load"
+        eq_out = unknowns & set(_FIELDS + ("force",))
+        if not eq_out or not knowns & {"T", u_name}:
+            return d
+        s = self._solve()
+        dLdT, dLdF = self._model.coil_sensitivity(p, s)
+        L0 = p.coil_length
+        if self._isometric:   # L = length_set: dF = (dL - dLdT dT) / dLdF
+            d.update({("length", u_name): 1.0, ("contraction", u_name): -1.0 / L0,
+                      ("force", u_name): 1.0 / dLdF, ("force", "T"): -dLdT / dLdF})
+            exact = {"length", "contraction", "force"}
+        else:
+            d.update({("length", "T"): dLdT, ("length", u_name): dLdF,
+                      ("contraction", "T"): -dLdT / L0, ("contraction", u_name): -dLdF / L0})
+            exact = {"length", "contraction"}
+        for name in eq_out - exact:
+            for known in knowns & {"T", u_name}:
+                d[(name, known)] = self._difference(s, name, known)
+        return d
+
+    def _difference(self, s, name, known):
+        """Central difference of an equilibrium output (one-sided at a limit of the model)."""
+        m, p = self._model, self._params()
+        T, u = s.temperature, (self.length_set if self._isometric else self.F_load)
+        h = 1e-3 if known == "T" else 1e-5 * max(abs(u), self._meta[
+            "length_set" if self._isometric else "F_load"]["nominal"] * 1e-2)
+
+        def value(dx):
+            Tx, ux = (T + dx, u) if known == "T" else (T, u + dx)
+            if self._isometric:
+                r = m.coil_isometric(p, Tx, ux, guess=s)
+                return r.load if name == "force" else getattr(r, name)
+            return getattr(m.coil_equilibrium(p, Tx, ux, guess=s), name)
+
+        base = s.load if name == "force" else getattr(s, name)
+        sides = []
+        for dx in (h, -h):
+            try:
+                sides.append((dx, value(dx)))
+            except (m.TCPModelError, ValueError):
+                pass
+        if len(sides) == 2:
+            return (sides[0][1] - sides[1][1]) / (2.0 * h)
+        if len(sides) == 1:
+            dx, v = sides[0]
+            return (v - base) / dx
+        raise m.ConvergenceError(f"no equilibrium next to T = {T:.6g} K for the derivative of "
+                                 f"{name} by {known}", T, s.load)
+
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self):
         eq = self._eq

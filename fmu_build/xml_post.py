@@ -49,6 +49,8 @@ def patch_model_description(xml_text: bytes, table: list[dict[str, Any]],
         el.set("canGetAndSetFMUState", "true")
         el.set("canSerializeFMUState", "true")
         el.set("canBeInstantiatedOnlyOncePerProcess", "false")
+        el.set("providesDirectionalDerivatives", "true")
+        el.set("providesAdjointDerivatives", "true")
         if tag == "ModelExchange":
             el.set("needsCompletedIntegratorStep", "false")
         else:

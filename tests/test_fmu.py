@@ -166,6 +166,9 @@ def test_model_structure_and_requirements(fmus):
     assert set(der[0].get("dependencies").split()) == {vr["T"], vr["P_heat"], vr["T_amb"]}
     init = {e.get("valueReference") for e in ms.findall("InitialUnknown")}
     assert init == set(outs) - {vr["T"]} | {vr["der(T)"]}   # T is initial = exact: known
+    for tag in ("ModelExchange", "CoSimulation"):
+        assert root.find(tag).get("providesDirectionalDerivatives") == "true"
+        assert root.find(tag).get("providesAdjointDerivatives") == "true"
     # only the platform with the patched binary is carried
     with zipfile.ZipFile(fmus["isotonic"]) as z:
         platforms = {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")}
@@ -506,6 +509,72 @@ def test_coupling_example_of_the_docs(fmus, h):
         healthy(FMU, "cs")
     """))
     assert "ZOH" in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize("causality", ["isotonic", "isometric"])
+def test_directional_and_adjoint_derivatives_match_finite_differences(fmus, causality):
+    """fmi3GetDirectionalDerivative: the Jacobian of every output and der(T) with respect to the
+    inputs and T, against central differences of the FMU's own outputs, at several
+    temperatures and loads (lengths); zero where the ModelStructure declares no dependency;
+    fmi3GetAdjointDerivative is seed^T J."""
+    r = _run(fmus[causality], """
+        import ctypes
+        import numpy as np
+        md, f, vr = open_fmu(FMU)
+        f.enterInitializationMode(); f.exitInitializationMode(); f.enterContinuousTimeMode()
+        names = {v.valueReference: v.name for v in md.modelVariables}
+        unknowns = [v.name for v in md.modelVariables if v.causality == "output"] + ["der(T)"]
+        knowns = [v.name for v in md.modelVariables if v.causality == "input"] + ["T"]
+        deps = {}
+        for u in md.outputs + md.derivatives:
+            deps[u.variable.name] = {d.name for d in u.dependencies}
+        step = {"T": 1e-2, "P_heat": 1e-3, "T_amb": 1e-2, "F_load": 1e-4, "length_set": 1e-6}
+        U = [vr[n] for n in unknowns]
+        is_iso = "length_set" in vr
+        L_start = f.getFloat64([vr["length_set"]])[0] if is_iso else None
+        loads = [0.97 * L_start, L_start, 1.02 * L_start] if is_iso else [0.3, 0.981, 1.5]
+        rng = np.random.default_rng(7)
+        worst = 0.0
+        for T in (270.0, 300.0, 340.0):
+            for load in loads:
+                point = {"T": T, "P_heat": 0.8, "T_amb": 295.0,
+                         ("length_set" if is_iso else "F_load"): load}
+                def put(values):
+                    f.setFloat64([vr[k] for k in knowns if k != "T"],
+                                 [values[k] for k in knowns if k != "T"])
+                    f.setContinuousStates((ctypes.c_double * 1)(values["T"]), 1)
+                    return np.array(f.getFloat64(U[:-1]) + [derivative()])
+                def derivative():
+                    dx = (ctypes.c_double * 1)()
+                    f.getContinuousStateDerivatives(dx, 1)
+                    return dx[0]
+                put(point)
+                J = np.array([f.getDirectionalDerivative(U, [vr[k]], [1.0]) for k in knowns]).T
+                seed = rng.normal(size=len(U))
+                adj = f.getAdjointDerivative(U, [vr[k] for k in knowns], list(seed),
+                                             nSensitivity=len(knowns))
+                assert np.allclose(adj, seed @ J, rtol=1e-12,
+                                   atol=1e-14 * np.abs(seed) @ np.abs(J)), (adj, seed @ J)
+                FD = np.empty_like(J)
+                for j, k in enumerate(knowns):
+                    hi = dict(point); hi[k] += step[k]
+                    lo = dict(point); lo[k] -= step[k]
+                    FD[:, j] = (put(hi) - put(lo)) / (2 * step[k])
+                put(point)
+                for i, u in enumerate(unknowns):
+                    scale = np.max(np.abs(FD[i])) + 1e-300
+                    err = np.abs(J[i] - FD[i]) / scale
+                    worst = max(worst, float(err.max()))
+                    assert err.max() < 1e-4, (u, T, load, J[i], FD[i])
+                    for j, k in enumerate(knowns):
+                        if k not in deps[u]:
+                            assert J[i, j] == 0.0, (u, k, J[i, j])
+        print("WORST", worst)
+        f.freeInstance()
+        healthy(FMU)
+    """)
+    assert "WORST" in r.stdout, r.stdout
+    print(causality, [ln for ln in r.stdout.splitlines() if ln.startswith("WORST")])
 
 
 def test_overload_co_simulation_is_error(fmus):
