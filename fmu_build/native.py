@@ -1,12 +1,19 @@
 """Crash-safe, C-host-loadable rebuild of the pythonfmu3 export binary.
 
-pythonfmu3 0.3.4 ships a Linux binary that is not linked against libpython (a
-non-Python host cannot load it) and that segfaults when the slave's Python code
-raises.  This module compiles the C++ sources shipped inside the pythonfmu3
-wheel with ``patches/pythonfmu3-0.3.4-crash-safe.patch`` applied, links the
-result against the running interpreter's shared libpython, and installs it into
-built FMUs together with a record of the Python environment
-(``resources/tcp_muscle_python.json``).  See ``docs/fmu-native.md``.
+pythonfmu3 0.3.4 ships a Linux binary that is not linked against libpython (a non-Python host
+cannot load it), that crashes the host when the slave's Python code raises, and that breaks
+the FMI 3.0 contract in several places (see ``docs/fmu-native.md``). This module compiles the
+C++ sources shipped inside the pythonfmu3 wheel with two patches applied by GNU ``patch``
+(``--fuzz=0``, so a patch that does not match exactly fails):
+
+* ``patches/0001-pythonfmu3-generic-fixes.patch``: fixes of pythonfmu3 itself, independent of
+  this project (could be offered upstream);
+* ``patches/0002-tcp-muscle-environment.patch``: the project-specific environment discovery
+  for an embedded interpreter (``TCP_MUSCLE_PYTHONHOME`` / ``TCP_MUSCLE_PYTHONPATH``).
+
+The result is linked against the running interpreter's shared libpython and installed into
+built FMUs with a record of the Python environment (``resources/tcp_muscle_python.json``).
+The patches apply to exactly :data:`PYTHONFMU3_VERSION` (pinned in ``pyproject.toml``).
 """
 
 from __future__ import annotations
@@ -25,7 +32,8 @@ import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-__all__ = ["ENV_FILE", "TOKEN_FILE", "build_binary", "environment_record", "install_binary"]
+__all__ = ["ENV_FILE", "PATCHES", "PYTHONFMU3_VERSION", "TOKEN_FILE", "apply_patches",
+           "build_binary", "environment_record", "install_binary"]
 
 #: Name of the environment file written into an FMU's ``resources/``.
 ENV_FILE = "tcp_muscle_python.json"
@@ -33,15 +41,31 @@ ENV_FILE = "tcp_muscle_python.json"
 #: fmpy extract only ``binaries/`` and ``resources/``, not ``modelDescription.xml``).
 TOKEN_FILE = "instantiationToken.txt"
 
-PATCH = Path(__file__).with_name("patches") / "pythonfmu3-0.3.4-crash-safe.patch"
+#: The pythonfmu3 release the patches apply to (pinned in pyproject.toml).
+PYTHONFMU3_VERSION = "0.3.4"
+#: Applied in this order: the generic pythonfmu3 fixes, then the project's environment code.
+PATCHES = tuple(Path(__file__).with_name("patches") / name for name in (
+    "0001-pythonfmu3-generic-fixes.patch", "0002-tcp-muscle-environment.patch"))
 _SOURCES = ("cppfmu/cppfmu_cs.cpp", "cppfmu/fmi_functions.cpp", "pythonfmu/PySlaveInstance.cpp")
-_CXXFLAGS = ("-std=c++17", "-O2", "-fPIC", "-w")
-_BUILD_REVISION = "1"  # bump when the compile/link recipe below changes
+# Warnings on and fatal, except two kinds that belong to upstream's interface: unused parameters
+# of the FMI functions pythonfmu3 does not implement (the signatures are the standard's) and
+# Py_SetProgramName, deprecated since Python 3.11 (its PyConfig replacement is a larger change).
+#: Compiler flags of the patched binary.
+CXXFLAGS = ("-std=c++17", "-O2", "-fPIC", "-Wall", "-Wextra", "-Werror",
+            "-Wno-unused-parameter", "-Wno-deprecated-declarations")
+_BUILD_REVISION = "2"  # bump when the compile/link recipe below changes
 
 
 def _upstream_src() -> Path:
+    import importlib.metadata
+
     import pythonfmu3
 
+    version = importlib.metadata.version("pythonfmu3")
+    if version != PYTHONFMU3_VERSION:
+        raise RuntimeError(f"pythonfmu3 {version} is installed, but the binary patches apply to "
+                           f"pythonfmu3 {PYTHONFMU3_VERSION} only: pip install "
+                           f"pythonfmu3=={PYTHONFMU3_VERSION}")
     src = Path(pythonfmu3.__file__).parent / "pythonfmu-export" / "src"
     if not src.is_dir():
         raise RuntimeError(f"pythonfmu3 export sources not found at {src}")
@@ -70,58 +94,34 @@ def _libpython() -> tuple[str, str]:
     return libdir, f"python{ver}"
 
 
-def apply_patch(src_dir: Path, patch: Path = PATCH) -> None:
-    """Apply a unified diff (``diff -ruN a b`` form) in place, without fuzz.
-
-    Parameters
-    ----------
-    src_dir : Path
-        Directory the diff's ``a/``/``b/`` paths are relative to.
-    patch : Path
-        The patch file.
+def apply_patches(src_dir: Path, patches: tuple[Path, ...] = PATCHES) -> None:
+    """Apply the unified diffs with GNU ``patch -p1 --fuzz=0`` in ``src_dir``, in order.
 
     Raises
     ------
     RuntimeError
-        If a hunk's context does not match the sources exactly.
+        If ``patch`` is not installed or a hunk does not apply exactly.
     """
-    files = re.split(r"(?m)^diff .*\n", patch.read_text())
-    for chunk in filter(str.strip, files):
-        lines = chunk.splitlines(keepends=True)
-        target = src_dir / lines[1][4:].strip().split("/", 1)[1]
-        old = target.read_text().splitlines(keepends=True) if target.exists() else []
-        out: list[str] = []
-        pos = 0
-        i = 2
-        while i < len(lines):
-            m = re.match(r"@@ -(\d+)(?:,(\d+))? \+\d+(?:,\d+)? @@", lines[i])
-            if not m:
-                raise RuntimeError(f"bad hunk header in {patch}: {lines[i]!r}")
-            start = int(m.group(1)) - (0 if m.group(2) == "0" else 1)
-            out += old[pos:start]
-            pos = start
-            i += 1
-            while i < len(lines) and not lines[i].startswith("@@"):
-                tag, text = lines[i][0], lines[i][1:]
-                if tag in " -":
-                    if pos >= len(old) or old[pos] != text:
-                        where = f"{target} near line {pos + 1}"
-                        raise RuntimeError(f"{patch.name} does not apply to {where}")
-                    pos += 1
-                if tag in " +":
-                    out.append(text)
-                i += 1
-        out += old[pos:]
-        target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text("".join(out))
+    tool = shutil.which("patch")
+    if tool is None:
+        raise RuntimeError("the GNU 'patch' tool is needed to build the FMU binary "
+                           "(Debian/Ubuntu: apt-get install patch)")
+    for patch in patches:
+        res = subprocess.run([tool, "-p1", "--fuzz=0", "--forward", "--batch",
+                              "--no-backup-if-mismatch", "-d", str(src_dir), "-i", str(patch)],
+                             capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"{patch.name} does not apply to pythonfmu3 "
+                               f"{PYTHONFMU3_VERSION}'s sources:\n{res.stdout}{res.stderr}")
 
 
 def _cache_key(src: Path) -> str:
     h = hashlib.sha256()
     for f in sorted(p for p in src.rglob("*") if p.is_file()):
         h.update(f.relative_to(src).as_posix().encode() + b"\0" + f.read_bytes())
-    h.update(PATCH.read_bytes())
-    h.update(f"{sys.version}|{sys.base_prefix}|{_CXXFLAGS}|{_BUILD_REVISION}".encode())
+    for patch in PATCHES:
+        h.update(patch.read_bytes())
+    h.update(f"{sys.version}|{sys.base_prefix}|{CXXFLAGS}|{_BUILD_REVISION}".encode())
     return h.hexdigest()[:16]
 
 
@@ -160,14 +160,14 @@ def build_binary(build_dir: Path | None = None) -> Path:
     with tempfile.TemporaryDirectory(dir=build_dir) as tmp:
         work = Path(tmp) / "src"
         shutil.copytree(src, work)
-        apply_patch(work)
+        apply_patches(work)
 
         def compile_one(rel: str) -> Path:
             obj = Path(tmp) / (Path(rel).stem + ".o")
             _run(
                 [
                     cxx,
-                    *_CXXFLAGS,
+                    *CXXFLAGS,
                     f"-I{work}",
                     f"-I{include}",
                     "-c",
@@ -258,8 +258,10 @@ def install_binary(fmu_path: Path, model_identifier: str) -> None:
         for item in zin.infolist():
             if item.filename in (so_name, env_name, token_name):
                 continue
-            if item.filename.startswith("binaries/"):
-                continue  # other platforms carry pythonfmu3's unpatched binary: dropped
+            if item.filename.startswith(("binaries/", "sources/")):
+                # other platforms carry pythonfmu3's unpatched binary, and sources/ holds the
+                # unpatched sources: both dropped (the FMU carries what it was tested with)
+                continue
             zout.writestr(item, zin.read(item.filename))
         zout.write(binary, so_name)
         zout.writestr(env_name, json.dumps(environment_record(), indent=2) + "\n")

@@ -326,3 +326,40 @@ def test_c_host_missing_numpy_names_interpreter_and_settings(host: Path, muscle_
     # the setting named in the message fixes it: the build's environment holds numpy
     out = _run_host(host, d, "--runs", "1", env=_clean_env(TCP_MUSCLE_PYTHONHOME=sys.prefix))
     assert "RUN 0 instantiated" in out
+
+
+# ------------------------------------------------------------------ the patches themselves
+
+
+def test_patches_apply_exactly_to_the_pinned_pythonfmu3(tmp_path: Path) -> None:
+    import importlib.metadata
+
+    pyproject = (HERE.parent / "pyproject.toml").read_text()
+    pins = re.findall(r'"(pythonfmu3[^"]*)"', pyproject)
+    assert pins == [f"pythonfmu3=={native.PYTHONFMU3_VERSION}"]
+    assert importlib.metadata.version("pythonfmu3") == native.PYTHONFMU3_VERSION
+    work = tmp_path / "src"
+    subprocess.run(["cp", "-r", str(native._upstream_src()), str(work)], check=True)
+    native.apply_patches(work)
+    with pytest.raises(RuntimeError, match="0001-pythonfmu3-generic-fixes.patch does not apply"):
+        native.apply_patches(work)  # a second time: the hunks no longer match
+
+
+def test_generic_patch_stands_alone_and_compiles_without_warnings(tmp_path: Path) -> None:
+    """The generic pythonfmu3 fixes apply and compile (warnings fatal) without the project's
+    environment code, which lives only in the second patch."""
+    import sysconfig
+
+    work = tmp_path / "src"
+    subprocess.run(["cp", "-r", str(native._upstream_src()), str(work)], check=True)
+    native.apply_patches(work, native.PATCHES[:1])
+    text = "".join(p.read_text() for p in work.rglob("*.?pp"))
+    assert "tcp_env" not in text and "TCP_MUSCLE" not in text and "tcp-muscle" not in text
+    include = sysconfig.get_paths()["include"]
+    for rel in ("cppfmu/cppfmu_cs.cpp", "cppfmu/fmi_functions.cpp",
+                "pythonfmu/PySlaveInstance.cpp"):
+        res = subprocess.run(["c++", *native.CXXFLAGS, "-fsyntax-only", f"-I{work}",
+                              f"-I{include}", str(work / rel)], capture_output=True, text=True)
+        assert res.returncode == 0 and not res.stderr, res.stderr
+    project = native.PATCHES[1].read_text()
+    assert "TcpMuscleEnv.hpp" in project and "fmi_functions.cpp" not in project
