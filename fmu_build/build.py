@@ -10,7 +10,7 @@
 2. runs ``python -m pythonfmu3 build -f script -d DIR --handle-state --serialize-state <files>``;
 3. patches ``modelDescription.xml`` (:mod:`.xml_post`);
 4. installs the crash-safe, libpython-linked binary from :mod:`tcp_muscle.fmu_build.native`
-   when that module exists;
+   (the only platform binary the FMU then carries);
 5. checks the result with ``fmpy.validation.validate_fmu``.
 """
 
@@ -28,6 +28,7 @@ from pathlib import Path
 import tcp_muscle
 from tcp_muscle.model import Params, presets
 
+from .native import install_binary
 from .variables import default_experiment, variable_table
 from .variables import start_values as _start_values
 from .xml_post import rewrite_fmu
@@ -87,24 +88,14 @@ def _requirements(stage: Path, package: str) -> dict[str, str]:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def _native():
-    """The native-binary module of the other half of issue 4, or None while it does not exist."""
-    try:
-        return importlib.import_module("tcp_muscle.fmu_build.native")
-    except ModuleNotFoundError as e:
-        if e.name != "tcp_muscle.fmu_build.native":
-            raise
-        return None
-
-
 def build_fmu(out: Path, params: Params | None = None, causality: str = "isotonic",
               *, native: bool = True, validate: bool = True) -> Path:
     """Write the FMU to ``out`` and return its path.
 
     ``params`` sets the parameter start values (default :func:`presets.paper_3x3`);
     ``causality`` is ``"isotonic"`` (input ``F_load``) or ``"isometric"`` (input
-    ``length_set``, output ``force``). ``native=False`` keeps pythonfmu3's stock binary even
-    when :mod:`tcp_muscle.fmu_build.native` exists (for comparisons only: it is not crash-safe).
+    ``length_set``, output ``force``). ``native=False`` keeps pythonfmu3's stock binaries (for
+    comparisons only: they are not crash-safe and not FMI 3.0 conformant).
     """
     if causality not in IDENTIFIERS:
         raise ValueError(f"causality = {causality!r} is unknown; allowed: 'isotonic', "
@@ -163,9 +154,8 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
                                                            bundled_package=package)),
         }
         rewrite_fmu(built, table, annotations)
-        nat = _native() if native else None
-        if nat is not None:
-            nat.install_binary(built, identifier)
+        if native:
+            install_binary(built, identifier)
         if validate:
             from fmpy.validation import validate_fmu
 
@@ -178,5 +168,6 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
 
 
 def uses_native_binary() -> bool:
-    """True when :mod:`tcp_muscle.fmu_build.native` exists (builds install its binary)."""
-    return _native() is not None
+    """True: builds install the patched binary of :mod:`tcp_muscle.fmu_build.native` (kept for
+    callers that report which binary a build carries)."""
+    return True
