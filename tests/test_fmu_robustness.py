@@ -13,7 +13,7 @@ Step Mode of a Co-Simulation instance, ``fmi3GetContinuousStates``/``...Derivati
 Initialization Mode on, ``fmi3Set*`` in Event/Continuous-Time Mode only on inputs and tunable
 parameters).
 
-Where the FMU (pythonfmu3 0.3.4 with the crash-safe patch) cannot give the prescribed status, the
+Where the FMU (pythonfmu3 0.3.4 with the patched binary) cannot give the prescribed status, the
 case carries a :class:`Known` defect: the test then checks that the observed behaviour is exactly
 the recorded one and reports it as ``xfail`` with call, observed and prescribed status; any other
 outcome fails, including the defect being fixed (then move the case to the conforming list).
