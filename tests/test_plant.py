@@ -294,6 +294,10 @@ def test_declared_ranges_and_failed_initialisation(real):
         FMUPlant(real, start={**START, "T": 100.0})
     with pytest.raises(ValueError, match="declared range"):
         FMUPlant(real, parameters={"h_conv": -1.0}, start=START)
-    # inside the declared [0, 1e5] but invalid for the model (open interval): the FMU refuses
-    with pytest.raises(RuntimeError, match="failed to initialise"):
+    # the open end of the library's (0, 1e5) is outside the declared (closed) range
+    with pytest.raises(ValueError, match="declared range"):
         FMUPlant(real, parameters={"h_conv": 0.0}, start=START)
+    # inside every declared range but invalid for the model as a whole (a degenerate rope
+    # section): the FMU refuses at initialisation
+    with pytest.raises(RuntimeError, match="failed to initialise"):
+        FMUPlant(real, parameters={"filament_radius": 1e-300}, start=START)
