@@ -372,6 +372,25 @@ probe("call", f.fmi3FreeFMUState, f.component, ctypes.byref(st))
 assert st.value is None, st.value
 f.freeFMUState(st)   # *FMUState == NULL: ignored (fmi3OK)
 """, OK),
+    # ---------------------------------------------------------------------- derivatives
+    Case("directional_derivative_by_a_parameter",
+         "fmi3GetDirectionalDerivative of length by a parameter (coil_length; not a known)",
+         _me() + 'probe("call", f.getDirectionalDerivative, [vr["length"]], '
+         '[vr["coil_length"]], [1.0])\n', ERROR,
+         ("fmi3GetDirectionalDerivative", "(coil_length) is not one of", "F_load")),
+    Case("directional_derivative_wrong_seed_size",
+         "fmi3GetDirectionalDerivative with 2 knowns and nSeed = 1",
+         _me() + """
+from fmpy.fmi3 import fmi3Float64, fmi3ValueReference
+u = (fmi3ValueReference * 1)(vr["length"]); k = (fmi3ValueReference * 2)(vr["T"], vr["F_load"])
+seed = (fmi3Float64 * 1)(1.0); out = (fmi3Float64 * 1)()
+probe("call", f.fmi3GetDirectionalDerivative, f.component, u, 1, k, 2, seed, 1, out, 1)
+""", ERROR, ("fmi3GetDirectionalDerivative: nSeed = 1, nSensitivity = 1 but 1 unknowns and "
+             "2 knowns (scalars) need nSeed = 2, nSensitivity = 1",)),
+    Case("directional_derivative_instantiated",
+         "fmi3GetDirectionalDerivative in Instantiated state",
+         _me("") + 'probe("call", f.getDirectionalDerivative, [vr["length"]], [vr["T"]], '
+         '[1.0])\n', ERROR, ("fmi3GetDirectionalDerivative", "not allowed in state Instantiated")),
     # --------------------------------------------------------------------- free(NULL)
     Case("free_null_instance", "fmi3FreeInstance(NULL) (the standard: the call is ignored)",
          _me("") + 'probe("call", f.fmi3FreeInstance, None)\n'
