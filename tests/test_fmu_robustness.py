@@ -337,7 +337,41 @@ assert f.getFloat64([vr["time"], vr["T"], vr["length"]]) == before
 """, ERROR, ("DeSerializeFMUstate", "belongs to another FMU", "isometric")),
     Case("deserialize_garbage", "fmi3DeserializeFMUState with 16 bytes that are no state",
          _me() + 'probe("call", f.deserializeFMUState, bytes(range(16)))\n', ERROR,
-         ("not a serialized tcp-muscle FMU state",)),
+         ("fmi3DeserializeFMUState: the 16 bytes are not an FMU state serialized by this "
+          "binary",)),
+    Case("deserialize_slave_bytes_that_are_no_state",
+         "fmi3DeserializeFMUState with the binary's header but a body that is no state",
+         _me() + """
+buf = f.serializeFMUState(f.getFMUState())
+probe("call", f.deserializeFMUState, bytes(buf[:8]) + b"not json")
+""", ERROR, ("not a serialized tcp-muscle FMU state",)),
+    Case("set_state_restores_the_mode",
+         "fmi3SetFMUState in Terminated with a state taken in Step Mode (the mode comes back)",
+         _cs() + """
+f.setFloat64([vr["P_heat"]], [2.0])
+f.doStep(0.0, 1.0)
+st = f.getFMUState()
+T1 = f.getFloat64([vr["T"]])[0]
+f.doStep(1.0, 1.0)
+f.terminate()
+probe("call", f.setFMUState, st)
+assert f.getFloat64([vr["time"], vr["T"]]) == [1.0, T1]
+f.doStep(1.0, 1.0)   # Step Mode again
+buf = f.serializeFMUState(st)   # and through a serialized state
+f.terminate()
+f.setFMUState(f.deserializeFMUState(buf))
+f.doStep(1.0, 1.0)
+""", OK, kind="cs"),
+    Case("free_state_passed_by_value",
+         "fmi3FreeFMUState given the state instead of its address (an importer's type slip)",
+         _me() + """
+from fmpy.fmi3 import fmi3FMUState
+st = f.getFMUState()
+stale = fmi3FMUState(st.value)
+probe("call", f.fmi3FreeFMUState, f.component, ctypes.cast(st, ctypes.POINTER(fmi3FMUState)))
+assert logged("fmi3FreeFMUState: FMUState is an FMU state, not the address of one")
+assert status(f.setFMUState, stale) == 3   # freed
+""", OK),
     Case("set_state_foreign_pointer", "fmi3SetFMUState with a pointer that is no state (0x3039)",
          _me() + """
 from fmpy.fmi3 import fmi3FMUState
