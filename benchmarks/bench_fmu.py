@@ -79,7 +79,7 @@ class Trivial(Fmi3SlaveBase, ModelExchange, CoSimulation):
 '''
 
 
-def _build_trivial(dest: Path, table: list[dict]) -> Path:
+def build_trivial(dest: Path, table: list[dict]) -> Path:
     stage = dest / "trivial_stage"
     stage.mkdir(parents=True, exist_ok=True)
     from tcp_muscle.model import presets, thermal
@@ -101,7 +101,7 @@ def _build_trivial(dest: Path, table: list[dict]) -> Path:
     return fmu
 
 
-def _heating_signal():
+def heating_signal():
     """P_heat = 1.5 (1 + sin(2 pi t / 60 s)) W, sampled every second (fmpy interpolates)."""
     import numpy as np
 
@@ -113,10 +113,10 @@ def _heating_signal():
     return sig
 
 
-def _simulate(fmu: Path, repeats: int, scenario: str = "heating") -> list[float]:
+def simulate(fmu: Path, repeats: int, scenario: str = "heating") -> list[float]:
     from fmpy import simulate_fmu
 
-    sig = _heating_signal() if scenario == "heating" else None
+    sig = heating_signal() if scenario == "heating" else None
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -127,7 +127,7 @@ def _simulate(fmu: Path, repeats: int, scenario: str = "heating") -> list[float]
     return times
 
 
-def _per_call(fmu: Path, n: int = 3000) -> dict[str, float]:
+def per_call(fmu: Path, n: int = 3000) -> dict[str, float]:
     """Median microseconds of the ME cycle pieces through fmpy's low-level API."""
     from fmpy import extract, read_model_description
     from fmpy.fmi3 import FMU3Model
@@ -172,14 +172,14 @@ def run(repeats: int = 3) -> list[dict]:
         td = Path(td)
         ours = build_fmu(td / "TCPMuscle.fmu")
         table = variable_table(presets.paper_3x3())
-        trivial = _build_trivial(td, table)
-        calls = {"trivial": _per_call(trivial), "tcp-muscle": _per_call(ours)}
+        trivial = build_trivial(td, table)
+        calls = {"trivial": per_call(trivial), "tcp-muscle": per_call(ours)}
         rows = []
         for scenario in ("heating", "idle"):
             pair = []
             for name, fmu in (("trivial", trivial), ("tcp-muscle", ours)):
-                _simulate(fmu, 1, scenario)                 # warm-up (imports, caches)
-                times = _simulate(fmu, repeats, scenario)
+                simulate(fmu, 1, scenario)                 # warm-up (imports, caches)
+                times = simulate(fmu, repeats, scenario)
                 pair.append(dict(scenario=scenario, fmu=name, variables=len(table),
                                  wall_s=min(times), wall_median_s=statistics.median(times),
                                  per_output_point_us=1e6 * min(times) / 10001, **calls[name]))
