@@ -201,6 +201,21 @@ def test_contact_and_non_convergence_as_python_backed(fmus):
     assert a["cs no convergence:rollback"] == b["cs no convergence:rollback"] == [True, True, 0]
 
 
+def test_cs_step_leaving_the_temperature_range_is_discarded_as_python_backed(fmus):
+    """A step whose end temperature is above 453.15 K: fmi3Discard in both backends, rolled back,
+    and a smaller step then succeeds."""
+    p = presets.paper_3x3()
+    P470 = thermal.power_for_temperature(p, 470.0, 298.15)
+    cases = [dict(name="cs T out", kind="cs", set={"P_heat": P470}, h=600.0, retry=1.0)]
+    a = run("errors", fmus["native"], dict(cases=cases))
+    b = run("errors", fmus["python"], dict(cases=cases))
+    assert a["cs T out"][0] == b["cs T out"][0] == 2, (a, b)          # fmi3Discard
+    for msg in (a["cs T out"][1], b["cs T out"][1]):
+        assert "discarded" in msg and "470 K" in msg and "453.15" in msg, msg
+    for r in (a, b):
+        assert r["cs T out:rollback"] == [True, True, 0], r            # T, time kept; retry OK
+
+
 # ----------------------------------------------------------------------- fmpy runs
 
 

@@ -35,9 +35,11 @@ from .description import IDENTIFIER, model_description2, model_description3
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-#: Co-Simulation: the error classes whose failed step is fmi3Discard (retry with a smaller
-#: step); the others are fmi3Error, as in the Python-backed FMU.
-_CS_DISCARD = ("TCPM_CONVERGENCE",)
+#: Co-Simulation: the error classes whose failed step is fmi3Discard (the state is rolled back;
+#: a master may retry with a smaller step): a step that takes T out of the model's range or
+#: whose equilibrium does not converge. Overload and contact are fmi3Error, as in the
+#: Python-backed FMU.
+_CS_DISCARD = ("TCPM_CONVERGENCE", "TCPM_RANGE")
 
 
 def _c(x: float) -> str:
