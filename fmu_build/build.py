@@ -9,7 +9,8 @@
    ``tcp_muscle_fmu.json`` (parameters, start values, variable table) and ``requirements.txt``;
 2. runs ``python -m pythonfmu3 build -f script -d DIR --handle-state --serialize-state <files>``;
 3. patches ``modelDescription.xml`` (:mod:`.xml_post`);
-4. installs the crash-safe, libpython-linked binary of :mod:`tcp_muscle.fmu_build.native`;
+4. installs the crash-safe, libpython-linked binary from :mod:`tcp_muscle.fmu_build.native`
+   (the only platform binary the FMU then carries);
 5. checks the result with ``fmpy.validation.validate_fmu``.
 """
 
@@ -28,8 +29,9 @@ import tcp_muscle
 import tcp_muscle.model
 from tcp_muscle.model import Params, presets
 
+from .native import install_binary
+from .variables import default_experiment, variable_table
 from .variables import start_values as _start_values
-from .variables import variable_table
 from .xml_post import rewrite_fmu
 
 HERE = Path(__file__).resolve().parent
@@ -114,9 +116,8 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
 
     ``params`` sets the parameter start values (default :func:`presets.paper_3x3`);
     ``causality`` is ``"isotonic"`` (input ``F_load``) or ``"isometric"`` (input
-    ``length_set``, output ``force``). ``native=False`` keeps pythonfmu3's stock binary instead
-    of the one of :mod:`tcp_muscle.fmu_build.native` (for comparisons only: it is not
-    crash-safe).
+    ``length_set``, output ``force``). ``native=False`` keeps pythonfmu3's stock binaries (for
+    comparisons only: they are not crash-safe and not FMI 3.0 conformant).
     """
     if causality not in IDENTIFIERS:
         raise ValueError(f"causality = {causality!r} is unknown; allowed: 'isotonic', "
@@ -152,8 +153,7 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
             model_identifier=identifier, causality=causality, package=package,
             version=tcp_muscle.__version__, description=description,
             author="tcp-muscle", license="MIT",
-            default_experiment=dict(start_time=0.0, stop_time=100.0, step_size=0.1,
-                                    tolerance=1e-6),
+            default_experiment=default_experiment(p),
             params=p.to_dict(), start=_start_values(p, causality),
             requirements=reqs, python=py, variables=table,
             parameters=[r for r in table if r["causality"] == "parameter"],
@@ -177,8 +177,6 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
         }
         rewrite_fmu(built, table, annotations)
         if native:
-            from .native import install_binary
-
             install_binary(built, identifier)
         if validate:
             from fmpy.validation import validate_fmu

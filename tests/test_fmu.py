@@ -22,7 +22,14 @@ from fmpy.validation import validate_fmu
 
 from tcp_muscle.fmu_build import native
 from tcp_muscle.fmu_build.variables import variable_table
-from tcp_muscle.model import coil_equilibrium, coil_isometric, parameter_table, presets, thermal
+from tcp_muscle.model import (
+    OverloadError,
+    coil_equilibrium,
+    coil_isometric,
+    parameter_table,
+    presets,
+    thermal,
+)
 
 OUTPUTS = ["length", "contraction", "actuation_strain", "stiffness", "recovery_torque",
            "bending_moment", "end_torque", "heat_loss"]
@@ -97,7 +104,11 @@ def test_model_description_variables(fmus):
             assert v.get("variability") == "fixed", row["name"]
         if v.tag == "Float64":
             assert v.get("unit") == row["unit"] and v.get("unit") in units
-            assert float(v.get("min")) == row["lo"] and float(v.get("max")) == row["hi"]
+            lo, hi = float(v.get("min")), float(v.get("max"))
+            # FMI min/max are inclusive: the library's bound, or the next double inside it
+            # where the library's interval is open
+            assert lo == (np.nextafter(row["lo"], np.inf) if row["lo_open"] else row["lo"])
+            assert hi == (np.nextafter(row["hi"], -np.inf) if row["hi_open"] else row["hi"])
             assert float(v.get("start")) == row["default"] or row["name"] == "coil_radius"
     assert float(vars_["coil_radius"].get("start")) == presets.paper_3x3().coil_radius
     assert vars_["h_conv"].get("variability") == "tunable"
@@ -109,17 +120,54 @@ def test_model_description_variables(fmus):
     assert used <= units
 
 
+def test_declared_min_and_start_values_are_accepted(fmus):
+    """An engine may initialise a variable with its start or min: the model accepts the start
+    values together and the isometric ``length_set`` at its min (which was 0, refused); the
+    default experiment spans five thermal time constants. (Parameter min/max are the
+    library's per-parameter ranges, closed: see test_model_description_variables; coupled
+    constraints such as a non-degenerate section are checked at initialisation.)"""
+    for causality in ("isotonic", "isometric"):
+        root = _md_root(fmus[causality])
+        vars_ = {v.get("name"): v for v in root.find("ModelVariables")}
+        given = {}
+        for name, v in vars_.items():
+            if v.get("causality") == "parameter" and v.tag == "Float64":
+                given[name] = float(v.get("start"))
+        p = presets.paper_3x3(**given)   # all start values at once
+        assert p.coil_length == given["coil_length"]
+    iso = {v.get("name"): v for v in _md_root(fmus["isometric"]).find("ModelVariables")}
+    p = presets.paper_3x3(**ISO_PARAMS)
+    lo, hi = float(iso["length_set"].get("min")), float(iso["length_set"].get("max"))
+    assert 0.0 < lo < float(iso["length_set"].get("start")) < hi
+    assert coil_isometric(p, p.T_ref, lo).load < 0     # accepted (the coil is pushed)
+    with pytest.raises(OverloadError, match="not below the rope length"):
+        coil_isometric(p, p.T_ref, np.nextafter(hi, np.inf))   # max: the last length below
+    root = _md_root(fmus["isotonic"])
+    exp = root.find("DefaultExperiment")
+    tau = thermal.time_constant(presets.paper_3x3())
+    assert 5 * tau <= float(exp.get("stopTime")) < 5 * tau + 1
+    assert float(exp.get("stepSize")) <= tau / 20
+
+
 def test_model_structure_and_requirements(fmus):
     root = _md_root(fmus["isotonic"])
     vr = {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
     ms = root.find("ModelStructure")
     outs = [e.get("valueReference") for e in ms.findall("Output")]
-    assert outs == [vr[n] for n in OUTPUTS]
+    assert outs == [vr[n] for n in ["T", *OUTPUTS]]     # T (the state) is an output too
+    assert ms.find("Output").get("dependencies") == vr["T"]
     der = ms.findall("ContinuousStateDerivative")
     assert [e.get("valueReference") for e in der] == [vr["der(T)"]]
     assert set(der[0].get("dependencies").split()) == {vr["T"], vr["P_heat"], vr["T_amb"]}
     init = {e.get("valueReference") for e in ms.findall("InitialUnknown")}
-    assert init == set(outs) | {vr["der(T)"]}
+    assert init == set(outs) - {vr["T"]} | {vr["der(T)"]}   # T is initial = exact: known
+    for tag in ("ModelExchange", "CoSimulation"):
+        assert root.find(tag).get("providesDirectionalDerivatives") == "true"
+        assert root.find(tag).get("providesAdjointDerivatives") == "true"
+    # only the platform with the patched binary is carried
+    with zipfile.ZipFile(fmus["isotonic"]) as z:
+        platforms = {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")}
+    assert platforms == {"x86_64-linux"}
     # the description names the host's third-party packages with versions
     import numpy
 
@@ -268,6 +316,13 @@ def healthy(path, kind="me"):
         sys.stdout.flush(); sys.stderr.flush()
         import os
         os._exit(0)
+def pytest_approx(x, rel=1e-9):
+    class _A:
+        def __eq__(self, y):
+            return abs(y - x) <= rel * abs(x)
+        def __repr__(self):
+            return f"{x!r} +- {rel:g}"
+    return _A()
 FMU = sys.argv[1]
 CLEAN_EXIT = len(sys.argv) > 2 and sys.argv[2] == "clean-exit"
 '''
@@ -377,6 +432,144 @@ def test_non_convergence_co_simulation_is_discard(fmus):
         f.freeInstance()
         healthy(FMU, "cs")
     """)
+
+
+def test_step_leaving_temperature_range_is_discard(fmus):
+    """A CS step that would take T past the model's range is fmi3Discard (the master may retry
+    with a smaller step), the state is unchanged, lastSuccessfulTime is the step start; the
+    retried smaller step succeeds."""
+    _run(fmus["isotonic"], """
+        import ctypes
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+        from tcp_muscle.model import presets, thermal
+        p = presets.paper_3x3()
+        md, f, vr = open_fmu(FMU, "cs")
+        start(f, "cs")
+        f.setFloat64([vr["P_heat"]], [thermal.power_for_temperature(p, 600.0, 298.15)])
+        f.doStep(0.0, 1.0)
+        before = f.getFloat64([vr["time"], vr["T"], vr["length"]])
+        flags = [fmi3Boolean(True) for _ in range(3)]
+        last = fmi3Float64(-1.0)
+        st = status(f.fmi3DoStep, f.component, 1.0, 100.0, fmi3Boolean(True),
+                    *map(ctypes.byref, flags), ctypes.byref(last))
+        assert st == 2, st                                   # fmi3Discard
+        assert last.value == 1.0 and not any(b.value for b in flags), (last, flags)
+        assert logged("discarded", "outside the model's range", "smaller step"), LOG
+        assert f.getFloat64([vr["time"], vr["T"], vr["length"]]) == before
+        # the retry: a step that the closed form says ends at 420 K succeeds
+        T_inf = thermal.steady_temperature(p, f.getFloat64([vr["P_heat"]])[0], 298.15)
+        h = thermal.time_constant(p) * math.log((T_inf - before[1]) / (T_inf - 420.0))
+        assert status(f.doStep, 1.0, h) == 0
+        assert f.getFloat64([vr["T"]])[0] == pytest_approx(420.0)
+        assert f.getFloat64([vr["time"]])[0] == 1.0 + h
+        assert status(f.doStep, 1.0 + h, 100.0) == 2         # and past T_MAX it is discarded
+        assert f.getFloat64([vr["T"]])[0] == pytest_approx(420.0)
+        f.freeInstance()
+        healthy(FMU, "cs")
+    """)
+
+
+def _doc_block(begin: str, end: str) -> str:
+    text = (Path(__file__).resolve().parents[1] / "docs" / "fmu.md").read_text("utf-8")
+    block = text.split(begin, 1)[1].split(end, 1)[0]
+    return block.split("```python\n", 1)[1].rsplit("```", 1)[0]
+
+
+@pytest.mark.parametrize("h", [0.01, 0.1])
+def test_coupling_example_of_the_docs(fmus, h):
+    """The docs' master loop (a mass on the isometric muscle) is stable at 10 and 100 ms steps
+    and settles on the isotonic equilibrium at the final temperature; the zero-order-hold
+    coupling it warns about diverges at the same step."""
+    code = _doc_block("<!-- BEGIN COUPLING EXAMPLE -->", "<!-- END COUPLING EXAMPLE -->")
+    r = _run(fmus["isometric"], code + textwrap.dedent(f"""
+        from tcp_muscle.model import coil_equilibrium, presets
+        p = presets.paper_3x3(**{ISO_PARAMS!r})
+        m, g = 0.1, 9.81
+        rows = hang_mass(FMU, mass=m, h={h}, t_end=30.0)
+        t, L, F, T = rows[-1]
+        assert t == 30.0 and T > 300.0, rows[-1]
+        assert abs(F - m * g) < 1e-3 * m * g, (F, m * g)   # settled (lags the heating by ~h)
+        L_iso = coil_equilibrium(p, T, m * g).length
+        assert abs(L - L_iso) < 1e-4 * L_iso, (L, L_iso)
+        assert all(abs(r[2] - m * g) < 2 * m * g for r in rows)   # no wild swing on the way
+        # zero-order hold: the force error grows until the model refuses the state
+        try:
+            zoh = hang_mass(FMU, mass=m, h={h}, t_end=30.0, linearised=False)
+            err = [abs(r[2] - m * g) for r in zoh]
+            assert max(err[-10:]) > 10 * max(err[:10]), (err[:10], err[-10:])
+            print("ZOH grew")
+        except FMICallException as e:
+            assert e.status >= 2, e
+            print("ZOH failed", e.status)
+        healthy(FMU, "cs")
+    """))
+    assert "ZOH" in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize("causality", ["isotonic", "isometric"])
+def test_directional_and_adjoint_derivatives_match_finite_differences(fmus, causality):
+    """fmi3GetDirectionalDerivative: the Jacobian of every output and der(T) with respect to the
+    inputs and T, against central differences of the FMU's own outputs, at several
+    temperatures and loads (lengths); zero where the ModelStructure declares no dependency;
+    fmi3GetAdjointDerivative is seed^T J."""
+    r = _run(fmus[causality], """
+        import ctypes
+        import numpy as np
+        md, f, vr = open_fmu(FMU)
+        f.enterInitializationMode(); f.exitInitializationMode(); f.enterContinuousTimeMode()
+        names = {v.valueReference: v.name for v in md.modelVariables}
+        unknowns = [v.name for v in md.modelVariables if v.causality == "output"] + ["der(T)"]
+        knowns = [v.name for v in md.modelVariables if v.causality == "input"] + ["T"]
+        deps = {}
+        for u in md.outputs + md.derivatives:
+            deps[u.variable.name] = {d.name for d in u.dependencies}
+        step = {"T": 1e-2, "P_heat": 1e-3, "T_amb": 1e-2, "F_load": 1e-4, "length_set": 1e-6}
+        U = [vr[n] for n in unknowns]
+        is_iso = "length_set" in vr
+        L_start = f.getFloat64([vr["length_set"]])[0] if is_iso else None
+        loads = [0.97 * L_start, L_start, 1.02 * L_start] if is_iso else [0.3, 0.981, 1.5]
+        rng = np.random.default_rng(7)
+        worst = 0.0
+        for T in (270.0, 300.0, 340.0):
+            for load in loads:
+                point = {"T": T, "P_heat": 0.8, "T_amb": 295.0,
+                         ("length_set" if is_iso else "F_load"): load}
+                def put(values):
+                    f.setFloat64([vr[k] for k in knowns if k != "T"],
+                                 [values[k] for k in knowns if k != "T"])
+                    f.setContinuousStates((ctypes.c_double * 1)(values["T"]), 1)
+                    return np.array(f.getFloat64(U[:-1]) + [derivative()])
+                def derivative():
+                    dx = (ctypes.c_double * 1)()
+                    f.getContinuousStateDerivatives(dx, 1)
+                    return dx[0]
+                put(point)
+                J = np.array([f.getDirectionalDerivative(U, [vr[k]], [1.0]) for k in knowns]).T
+                seed = rng.normal(size=len(U))
+                adj = f.getAdjointDerivative(U, [vr[k] for k in knowns], list(seed),
+                                             nSensitivity=len(knowns))
+                assert np.allclose(adj, seed @ J, rtol=1e-12,
+                                   atol=1e-14 * np.abs(seed) @ np.abs(J)), (adj, seed @ J)
+                FD = np.empty_like(J)
+                for j, k in enumerate(knowns):
+                    hi = dict(point); hi[k] += step[k]
+                    lo = dict(point); lo[k] -= step[k]
+                    FD[:, j] = (put(hi) - put(lo)) / (2 * step[k])
+                put(point)
+                for i, u in enumerate(unknowns):
+                    scale = np.max(np.abs(FD[i])) + 1e-300
+                    err = np.abs(J[i] - FD[i]) / scale
+                    worst = max(worst, float(err.max()))
+                    assert err.max() < 1e-4, (u, T, load, J[i], FD[i])
+                    for j, k in enumerate(knowns):
+                        if k not in deps[u]:
+                            assert J[i, j] == 0.0, (u, k, J[i, j])
+        print("WORST", worst)
+        f.freeInstance()
+        healthy(FMU)
+    """)
+    assert "WORST" in r.stdout, r.stdout
+    print(causality, [ln for ln in r.stdout.splitlines() if ln.startswith("WORST")])
 
 
 def test_overload_co_simulation_is_error(fmus):
