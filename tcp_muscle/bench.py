@@ -2,6 +2,8 @@
 
 Each benchmark module in ``benchmarks/`` exposes ``run(quick: bool = False) -> list[dict]``
 with rows ``name, value, unit, target, baseline, baseline_value, ratio`` measured in one run.
+The optional do-mpc comparison needs the ``bench`` extra; it is checked before anything runs,
+and without it its rows say "not run" and name the extra. Progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -10,9 +12,26 @@ import argparse
 import importlib.util
 import json
 import platform
+import sys
+import warnings
 from pathlib import Path
 
 BENCHMARKS = ("bench_model", "bench_fmu", "bench_mpc")
+
+#: What a row that could not run says instead of a value.
+DOMPC_MISSING = ('not run: do-mpc is not installed; install the `bench` extra '
+                 '(pip install -e ".[bench]")')
+
+
+def dompc_available() -> bool:
+    """True when the optional do-mpc (the ``bench`` extra) imports."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import do_mpc  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _bench_dir() -> Path:
@@ -65,8 +84,9 @@ def _fmu_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _mpc_rows(rows: list[dict]) -> list[dict]:
-    """bench_mpc rows (one per controller) -> common rows."""
+def _mpc_rows(rows: list[dict], dompc: bool = True) -> list[dict]:
+    """bench_mpc rows (one per controller) -> common rows; ``dompc=False``: do-mpc was not
+    run (not installed), and its rows say so."""
     by = {r["name"]: r for r in rows}
     gn, pid = by["mpc-gn"], by["pid"]
     out = [dict(name=f"MPC RMSE, standard scenario ({gn['scenario_s']:g} s)", value=gn["rmse"],
@@ -85,13 +105,20 @@ def _mpc_rows(rows: list[dict]) -> list[dict]:
                                                                      "<= 10")):
         out.append(dict(name=f"MPC solve time {label} (Gauss-Newton + qpOASES)", value=gn[key],
                         unit="ms", target=target,
-                        baseline="do-mpc, same problem" if ref else "",
+                        baseline="do-mpc, same problem" if ref else
+                        "do-mpc: not run" if not dompc else "",
                         baseline_value=ref[key] if ref else None,
                         ratio=ref[key] / gn[key] if ref else None))
     if ref:
         out.append(dict(name="do-mpc RMSE (same problem)", value=ref["rmse"], unit="1",
                         target=">= MPC", baseline="this MPC", baseline_value=gn["rmse"],
                         ratio=ref["rmse"] / gn["rmse"]))
+    elif not dompc:
+        for name, unit in (("do-mpc solve time median (same problem)", "ms"),
+                           ("do-mpc RMSE (same problem)", "1")):
+            out.append(dict(name=name, value=None, unit=unit, target="", baseline="this MPC",
+                            baseline_value=None, ratio=None, status="not run",
+                            note=DOMPC_MISSING))
     for n, label in (("mpc-sqpmethod", "CasADi sqpmethod + qpOASES"), ("mpc-ipopt", "IPOPT")):
         if n in by:
             out.append(dict(name=f"MPC solve median, {label}", value=by[n]["solve_p50_ms"],
@@ -101,24 +128,40 @@ def _mpc_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
-ADAPTERS = {"bench_fmu": _fmu_rows, "bench_mpc": _mpc_rows}
+def run_all(quick: bool = False, progress: bool = True,
+            only: list[str] | None = None) -> list[dict]:
+    """Run the benchmark modules (all, or those named in ``only``) and return the rows in the
+    common format.
 
-
-def run_all(quick: bool = False, progress: bool = True) -> list[dict]:
-    """Run every benchmark module and return the rows in the common format."""
+    do-mpc is checked first: without it the do-mpc rows are reported as not run (a note on
+    stderr says so before anything runs). ``quick``: one repetition, the first 100 s of the MPC
+    scenario and no solver variants. Progress (``progress=True``) goes to stderr.
+    """
     from tqdm import tqdm
 
+    names = list(BENCHMARKS if not only else only)
+    unknown = sorted(set(names) - set(BENCHMARKS))
+    if unknown:
+        raise ValueError(f"benchmark {unknown[0]!r} is unknown; allowed: {list(BENCHMARKS)}")
+    dompc = "bench_mpc" not in names or dompc_available()
+    if not dompc and progress:
+        print(f"bench: do-mpc rows {DOMPC_MISSING}", file=sys.stderr, flush=True)
     rows = []
-    for name in tqdm(BENCHMARKS, desc="bench", unit="module", disable=not progress):
+    bar = tqdm(names, desc="bench", unit="module", disable=not progress, file=sys.stderr)
+    for name in bar:
+        bar.set_postfix_str(name)
         mod = _load(name)
         if mod is None:
             continue
         if name == "bench_fmu":
             out = mod.run(repeats=1 if quick else 3)
+            adapted = _fmu_rows(out)
+        elif name == "bench_mpc":
+            out = mod.run(quick=quick, dompc=dompc, solvers=not quick)
+            adapted = _mpc_rows(out, dompc=dompc)
         else:
-            out = mod.run(quick=quick)
-        for r in ADAPTERS.get(name, lambda x: x)(out):
-            rows.append(dict(benchmark=name, **r))
+            adapted = mod.run(quick=quick)
+        rows += [dict(benchmark=name, **r) for r in adapted]
     return rows
 
 
@@ -129,18 +172,26 @@ def format_table(rows: list[dict]) -> str:
     head = (f"{'figure':46s} {'value':>11s} {'unit':9s} {'target':9s} {'in-run baseline':38s} "
             f"{'baseline':>11s} {'ratio':>7s}")
     lines += [head, "-" * len(head)]
+    notes = []
     for r in rows:
         bv = r.get("baseline_value")
         ratio = r.get("ratio")
-        lines.append(f"{str(r['name'])[:46]:46s} {float(r['value']):11.4g} {r['unit']:9s} "
+        if r.get("value") is None:
+            value = str(r.get("status", "n/a"))
+            if r.get("note") and r["note"] not in notes:
+                notes.append(r["note"])
+        else:
+            value = f"{float(r['value']):11.4g}"
+        lines.append(f"{str(r['name'])[:46]:46s} {value:>11s} {r['unit']:9s} "
                      f"{str(r.get('target', '')):9s} {str(r.get('baseline', ''))[:38]:38s} "
                      f"{(f'{bv:11.4g}' if bv is not None else ''):>11s} "
                      f"{(f'{ratio:7.3g}' if ratio is not None else ''):>7s}")
+    lines += [f"note: {n}" for n in notes]
     return "\n".join(lines)
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    rows = run_all(quick=args.quick, progress=not args.json)
+    rows = run_all(quick=args.quick, progress=True, only=args.only)
     if args.json:
         print(json.dumps(dict(machine=machine(), rows=rows), indent=2, default=float))
     else:
@@ -152,5 +203,8 @@ def register(sub, common) -> None:
     sp = sub.add_parser("bench", help="print every performance figure with its in-run baseline")
     sp.add_argument("--json", action="store_true", help="machine-readable output")
     sp.add_argument("--quick", action="store_true",
-                    help="fewer repetitions and the first 100 s of the MPC scenario")
+                    help="one repetition, the first 100 s of the MPC scenario, no solver "
+                         "variants")
+    sp.add_argument("--only", action="append", choices=BENCHMARKS, metavar="NAME",
+                    help=f"run only this benchmark (repeatable; one of {', '.join(BENCHMARKS)})")
     sp.set_defaults(func=_cmd)

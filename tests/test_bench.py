@@ -45,3 +45,44 @@ def test_table_names_the_machine_and_every_row():
     assert "cores" in text.splitlines()[0]
     for r in rows:
         assert r["name"][:46] in text
+
+
+def test_rows_without_dompc_say_not_run_and_name_the_extra():
+    mpc = [r for r in _mpc_sample() if r["name"] != "do-mpc"]
+    rows = bench._mpc_rows(mpc, dompc=False)
+    missing = [r for r in rows if r["name"].startswith("do-mpc")]
+    assert missing, "the do-mpc rows must be listed, as not run"
+    for r in missing:
+        assert r["value"] is None and r["status"] == "not run"
+        assert "bench" in r["note"] and "do-mpc" in r["note"]
+    text = bench.format_table(rows)
+    assert "not run" in text and "pip install" in text
+
+
+def test_bench_json_without_dompc_checks_first_and_shows_progress(tmp_path):
+    """``bench --json`` on a machine without do-mpc: the missing extra is named on stderr
+    before any benchmark runs, progress is on stderr, stdout is JSON, no traceback."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    runner = Path(__file__).parent / "fixtures" / "without_dompc.py"
+    env = dict(os.environ)
+    r = subprocess.run([sys.executable, str(runner), "bench", "--json", "--quick", "--only",
+                        "bench_mpc"], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    note = r.stderr.find("install the `bench` extra")
+    bar = r.stderr.find("bench_mpc")
+    assert 0 <= note < bar, r.stderr[:2000]          # checked first, then progress
+    assert "100%" in r.stderr                          # progress shown even with --json
+    out = json.loads(r.stdout)
+    by = {row["name"]: row for row in out["rows"]}
+    assert by["do-mpc RMSE (same problem)"]["status"] == "not run"
+    assert "bench" in by["do-mpc RMSE (same problem)"]["note"]
+    med = by["MPC solve time median (Gauss-Newton + qpOASES)"]
+    assert med["value"] > 0 and med["baseline_value"] is None
+    rmse = next(v for k, v in by.items() if k.startswith("MPC RMSE"))
+    assert 0 < rmse["value"] < rmse["baseline_value"]   # the MPC beats the PID it is run with
