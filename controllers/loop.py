@@ -332,11 +332,12 @@ def write_png(trace: Trace, path: Path, T_max: float, P_max: float, title: str =
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig, ax = plt.subplots(4, 1, figsize=(9, 9), sharex=True,
+                           gridspec_kw={"height_ratios": [3, 3, 3, 1.4]})
     t = trace.time
-    ax[0].plot(t, trace.reference, "k--", lw=1.2, label="reference")
-    ax[0].plot(t, trace.contraction, "C0", lw=1.2, label="contraction")
-    ax[0].set_ylabel("contraction [1]")
+    ax[0].plot(t, 100 * trace.reference, "k--", lw=1.2, label="reference")
+    ax[0].plot(t, 100 * trace.contraction, "C0", lw=1.2, label="contraction")
+    ax[0].set_ylabel("contraction [%]")
     ax[0].legend(loc="best")
     ax[0].grid(alpha=0.3)
     ax[1].plot(t, trace.T, "C3", label="temperature")
@@ -349,12 +350,16 @@ def write_png(trace: Trace, path: Path, T_max: float, P_max: float, title: str =
     ax[2].step(t, trace.P, "C2", where="post", label="heating power")
     ax[2].axhline(P_max, color="g", ls="--", lw=1, label=f"P_max = {P_max:.3g} W")
     ax[2].set_ylabel("P [W]")
-    ax[2].set_xlabel("time [s]")
     ax[2].legend(loc="best")
     ax[2].grid(alpha=0.3)
-    ax3 = ax[2].twinx()
-    ax3.plot(t, trace.F_load, "0.5", lw=1)
-    ax3.set_ylabel("load [N]", color="0.5")
+    ax[3].step(t, trace.F_load, "0.3", where="post", label="hanging load (not told to "
+               "the controller)")
+    if np.isfinite(trace.F_est).any():
+        ax[3].plot(t, trace.F_est, "C1:", label="estimate")
+    ax[3].set_ylabel("load [N]")
+    ax[3].set_xlabel("time [s]")
+    ax[3].legend(loc="best", fontsize=8)
+    ax[3].grid(alpha=0.3)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

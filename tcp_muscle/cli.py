@@ -38,13 +38,23 @@ def _cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr, exit code 2 (no usage block)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="tcp-muscle", description=__doc__)
+    from tcp_muscle.model import presets
+
+    ap = OneLineParser(prog="tcp-muscle", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
+    names = ", ".join(presets.PRESETS)
 
     def common(sp):
         sp.add_argument("--preset", default="paper_3x3",
-                        help="parameter preset: paper_3x3, fem_single_fiber, monofilament")
+                        help=f"parameter preset, one of: {names} (default: paper_3x3)")
         sp.add_argument("--params", help="parameter JSON file (overrides --preset)")
 
     sp = sub.add_parser("equilibrium", help="isotonic coil equilibrium at T [K] and load [N]")

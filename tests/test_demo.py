@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from tcp_muscle.model import presets
+
 ROOT = Path(__file__).resolve().parents[1]
+#: ``tcp-muscle`` as a subprocess of this interpreter
+CLI = [sys.executable, "-c", "import sys; from tcp_muscle.cli import main; sys.exit(main())"]
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +54,83 @@ def test_demo_numbers_are_consistent(demo):
     assert 0 < mpc["rmse_bound"] <= 1.02 * mpc["rmse"]
     assert f"{mpc['rmse_bound']:.4g}" in md
     # the library stage: heating contracts the homochiral muscle
-    assert s["model"]["actuation_strain_393K"] > 0.0
+    assert s["model"]["actuation_strain_hot"] > 0.0
+
+
+def test_demo_step_table_shows_absolute_contraction_and_the_change(demo):
+    """The step table gives the contraction after heating and, separately, the change the
+    heating caused; the change is the absolute value minus the loaded starting contraction."""
+    out, s = demo
+    st = s["step"]["summary"]
+    c0 = st["operating_point"]["contraction"]
+    assert c0 < -0.05                      # 100 g stretches paper_3x3 beyond its length
+    md = (out / "summary.md").read_text()
+    assert "change by heating" in md and "contraction after heating" in md
+    for r in st["responses"]:
+        after = r["steady_state_contraction"]
+        change = r["step_info"]["contraction"]["SteadyStateChange"]
+        assert change == pytest.approx(after - c0, abs=1e-12)
+        assert f"{after:.2%}" in md and f"{change:+.2%}" in md
+    assert "Preview" in md                 # the MPC caption says why it moves early
+
+
+def test_demo_plan_is_the_standard_scenario_for_paper_3x3():
+    """For the paper's muscle the plan is the standard scenario: 100 g, 1 W and 3 W,
+    393.15 K, and the reference mapping is the identity."""
+    from tcp_muscle.controllers.scenarios import scenario
+    from tcp_muscle.demo import demo_plan, demo_scenario
+    from tcp_muscle.model import presets
+
+    plan = demo_plan(presets.paper_3x3())
+    assert plan.load == pytest.approx(0.981) and plan.T_max == 393.15
+    assert plan.powers == [1.0, 3.0]
+    ref, duration = demo_scenario(plan)
+    std = scenario("standard")
+    t = np.linspace(0.0, std.duration, 1201)
+    assert duration == std.duration
+    assert np.allclose(ref(t), std.reference(t), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", sorted(presets.PRESETS))
+def test_demo_plan_stays_inside_the_model_for_every_preset(name):
+    """The plan of every preset: the step powers do not heat past T_max in steady state, and
+    the mapped reference is reachable (between the contraction at ambient and at T_max) under
+    the load hanging at each time, checked with the library."""
+    from tcp_muscle.demo import demo_plan, demo_scenario
+    from tcp_muscle.model import coil_equilibrium, thermal
+
+    p = presets.get(name)
+    plan = demo_plan(p)
+    assert plan.T_amb + 20.0 <= plan.T_max <= 393.15
+    for w in plan.powers:
+        assert thermal.steady_temperature(p, w, plan.T_amb) <= plan.T_max + 1e-9
+    ref, duration = demo_scenario(plan)
+    t = np.linspace(0.0, duration, 2401)
+    loads = np.where(t >= plan.load_steps[0][0] - 1e-9, plan.load_steps[0][1], plan.load)
+    for F in np.unique(loads):
+        lo = coil_equilibrium(p, plan.T_amb, float(F)).contraction
+        hi = coil_equilibrium(p, plan.T_max, float(F)).contraction
+        r = ref(t[loads == F])
+        assert lo - 1e-9 <= r.min() and r.max() <= hi + 1e-9, (F, lo, hi, r.min(), r.max())
+        # the reference uses most of that range, as the standard one does on paper_3x3
+        assert r.max() - r.min() > 0.5 * (hi - lo)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(presets.PRESETS))
+def test_demo_runs_for_every_preset(name, tmp_path):
+    """``tcp-muscle demo --preset NAME --quick`` ends with its summary for every preset it
+    offers: exit 0, no traceback, tracking within the preset's temperature limit."""
+    r = subprocess.run([*CLI, "demo", "--quick", "--preset", name, "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "Traceback" not in r.stderr + r.stdout
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["params"] == f"preset {name}"
+    for c in ("mpc", "pid"):
+        assert s[c]["summary"]["max_temperature"] <= s["plan"]["T_max_K"] + 1.0, c
+        assert np.isfinite(s[c]["summary"]["rmse"])
+    assert (tmp_path / "out" / "summary.md").is_file()
 
 
 def _readme_command(marker: str) -> str:
