@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 
 def _cmd_step(args: argparse.Namespace) -> int:
     from tcp_muscle.cli import _params_from
 
+    from .plant import check_fmu_file
     from .step import run_step_experiment
 
     # cheap argument checks first, before any FMU is built
@@ -23,8 +25,13 @@ def _cmd_step(args: argparse.Namespace) -> int:
                     ("--dt", args.dt)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ValueError(f"{flag} {v!r}: must be a positive number of seconds")
-    if args.fmu and not Path(args.fmu).is_file():
-        raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
+    if args.fmu:
+        if not Path(args.fmu).is_file():
+            raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
+        try:
+            check_fmu_file(args.fmu)
+        except ValueError as e:
+            raise ValueError(f"--fmu {args.fmu!r}: {str(e).split(': ', 1)[-1]}") from None
     p = _params_from(args)
     source = f"file {args.params}" if args.params else f"preset {args.preset}"
     summary = run_step_experiment(
@@ -32,11 +39,17 @@ def _cmd_step(args: argparse.Namespace) -> int:
         cool_duration=args.cooldown, dt=args.dt, ambient=args.ambient,
         fmu_path=Path(args.fmu) if args.fmu else None, interface=args.interface,
         params_source=source)
-    brief = [{k: r[k] for k in ("power_W", "rise_time_s", "settling_time_s",
-                                "overshoot_percent", "steady_state_contraction")}
+    brief = [{k: r[k] for k in ("power_W", "status", "rise_time_s", "settling_time_s",
+                                "overshoot_percent", "steady_state_contraction",
+                                "steady_state_contraction_change")}
              | {"first_order": r["first_order"]["contraction"]}
-             for r in summary["responses"]]
-    print(json.dumps({"out": str(Path(args.out)), "responses": brief}, indent=2))
+             if r["status"] == "ok" else r for r in summary["responses"]]
+    print(json.dumps({"out": str(Path(args.out)), "status": summary["status"],
+                      "responses": brief}, indent=2))
+    if summary["status"] != "ok":
+        print(f"tcp-muscle step: error: {summary['error']}; wrote what was recorded to "
+              f"{args.out} (summary.json status {summary['status']!r})", file=sys.stderr)
+        return 1
     return 0
 
 

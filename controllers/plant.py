@@ -19,9 +19,13 @@ Example
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
+import re
 import shutil
+import zipfile
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FMUPlant", "PlantState", "PlantClosedError", "run_open_loop", "INTERFACES"]
+__all__ = ["FMUPlant", "PlantState", "PlantClosedError", "PlantError", "check_fmu_file",
+           "run_open_loop", "INTERFACES"]
 
 INTERFACES = ("ModelExchange", "CoSimulation")
 
@@ -39,6 +44,73 @@ _INT_TYPES = ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "U
 
 class PlantClosedError(RuntimeError):
     """The plant was used after :meth:`FMUPlant.close`."""
+
+
+#: Model limits named from the FMU's error message: (pattern, name); the first match names it.
+_LIMITS = (("temperature = .* out of range", "temperature_limit"),
+           ("OverloadError|cannot carry|pulled straight|stretched straight", "overload"),
+           ("CoilContactError|coil turns touch", "coil_contact"),
+           ("ConvergenceError|did not converge", "no_convergence"))
+
+
+_LIMIT_TEXT = {"temperature_limit": "the model's temperature range was left",
+               "overload": "overload", "coil_contact": "coil contact",
+               "no_convergence": "no converged equilibrium"}
+
+
+class PlantError(RuntimeError):
+    """An FMI call of the plant failed: the model reached one of its limits, or failed.
+
+    The message is one line: what failed, at which time, with which inputs, and the FMU's own
+    error message (which names the limit and the values).
+
+    Attributes
+    ----------
+    time : float
+        Simulation time of the failed call [s].
+    inputs : dict
+        The inputs held at that time, in their units.
+    function : str
+        The FMI function that failed (e.g. ``"fmi3GetFloat64"``).
+    fmu_message : str
+        First line of the FMU's error log message ("" if it logged none).
+    limit : str
+        ``"temperature_limit"``, ``"overload"``, ``"coil_contact"``, ``"no_convergence"`` or
+        ``"plant_error"`` (anything else).
+    partial : dict or None
+        Set by :func:`run_open_loop`: the samples recorded before the failure.
+    """
+
+    def __init__(self, message: str, time: float, inputs: Mapping[str, float],
+                 function: str = "", fmu_message: str = "", limit: str = "plant_error"):
+        super().__init__(message)
+        self.time = float(time)
+        self.inputs = dict(inputs)
+        self.function = function
+        self.fmu_message = fmu_message
+        self.limit = limit
+        self.partial: dict[str, np.ndarray] | None = None
+
+
+def check_fmu_file(path: str | Path) -> Path:
+    """``path`` as a Path if it is an FMU file (a zip archive holding ``modelDescription.xml``).
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        The file is not an FMU (names the path and what is wrong).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"FMU {str(p)!r} does not exist")
+    if not zipfile.is_zipfile(p):
+        raise ValueError(f"FMU {str(p)!r} is not an FMU: not a zip archive")
+    with zipfile.ZipFile(p) as z:
+        if "modelDescription.xml" not in z.namelist():
+            raise ValueError(f"FMU {str(p)!r} is not an FMU: no modelDescription.xml in it")
+    return p
 
 
 @dataclass(frozen=True)
@@ -132,16 +204,18 @@ class FMUPlant:
         self._handles: list = []
         self._closed = True
 
-        path = Path(fmu_path)
-        if not path.is_file():
-            raise FileNotFoundError(f"FMU {str(path)!r} does not exist")
+        path = check_fmu_file(fmu_path)
         if interface not in INTERFACES:
             raise ValueError(f"interface = {interface!r} is unknown; allowed: {list(INTERFACES)}")
         if not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and 0 < rtol < 1):
             raise ValueError(f"rtol = {rtol!r} must be a number in (0, 1)")
 
-        md = read_model_description(str(path), validate=False)
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as e:  # fmpy raises plain Exceptions for an unreadable description
+            raise ValueError(f"FMU {str(path)!r} is not a readable FMU: {e}") from None
         self._md = md
+        self._log: deque = deque(maxlen=100)
         self._vars = {v.name: v for v in md.modelVariables}
         impl = md.modelExchange if interface == "ModelExchange" else md.coSimulation
         if impl is None:
@@ -243,7 +317,9 @@ class FMUPlant:
     def _open(self, parameters: dict, start: dict) -> None:
         from fmpy.simulation import instantiate_fmu
 
-        self._fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface)
+        self._logger = _logger(self._log)  # kept alive as long as the instance
+        self._fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface,
+                                    logger=self._logger)
         self._closed = False
         try:
             values = {**parameters, **start}
@@ -420,6 +496,9 @@ class FMUPlant:
         ------
         ValueError
             ``dt`` not a finite positive number (a negative ``dt`` would step backwards).
+        PlantError
+            An FMI call failed, e.g. the model left its temperature range (one-line message
+            with the time, the inputs and the FMU's error).
         PlantClosedError
             The plant is closed.
         """
@@ -432,7 +511,8 @@ class FMUPlant:
                              f"(t = {self._time!r} s)")
         if dt == 0:
             raise ValueError("dt = 0 s: the sample time must be positive")
-        self._advance(self._time + float(dt))
+        with self._fmi_calls("step"):
+            self._advance(self._time + float(dt))
         return self.measure()
 
     def step_to(self, t: float) -> dict[str, float]:
@@ -448,7 +528,8 @@ class FMUPlant:
         if t <= self._time:
             raise ValueError(f"t = {t!r} s: cannot step backwards or stand still "
                              f"(the plant is at t = {self._time!r} s)")
-        self._advance(t)
+        with self._fmi_calls("step"):
+            self._advance(t)
         return self.measure()
 
     def _advance(self, t_next: float) -> None:
@@ -489,7 +570,8 @@ class FMUPlant:
     def measure(self) -> dict[str, float]:
         """The measurement at the current time, without advancing (noise drawn if configured)."""
         self._check_open("measure")
-        y = np.array(self._fmu.getFloat64(self._out_vrs), dtype=float)
+        with self._fmi_calls("measure"):
+            y = np.array(self._fmu.getFloat64(self._out_vrs), dtype=float)
         if self._has_noise:
             y = y + self._noise_sd * self._rng.standard_normal(len(y))
         out = {"time": self._time}
@@ -506,8 +588,34 @@ class FMUPlant:
         for v in vars_:
             if v.type not in _FLOAT_TYPES:
                 raise ValueError(f"variable {v.name!r} is a {v.type}, not real-valued")
-        vals = self._fmu.getFloat64([v.valueReference for v in vars_]) if vars_ else []
+        with self._fmi_calls("read"):
+            vals = self._fmu.getFloat64([v.valueReference for v in vars_]) if vars_ else []
         return dict(zip(names, (float(x) for x in vals), strict=True))
+
+    @property
+    def log_messages(self) -> list[tuple[str, str]]:
+        """The FMU's log messages so far (last 100), as ``(status, message)``."""
+        return list(self._log)
+
+    @contextlib.contextmanager
+    def _fmi_calls(self, action: str):
+        """Turn a failed FMI call into a one-line :class:`PlantError`."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            yield
+        except FMICallException as e:
+            errors = [m for st, m in self._log if st in ("ERROR", "FATAL", "DISCARD")]
+            fmu_message = _first_line(errors[-1]) if errors else ""
+            limit = next((name for pat, name in _LIMITS if re.search(pat, fmu_message)),
+                         "plant_error")
+            held = ", ".join(f"{k} = {v:.6g}{_unit(self._vars[k])}"
+                             for k, v in self._held.items())
+            what = _LIMIT_TEXT.get(limit, f"{e.function} failed during {action}")
+            text = re.sub(r"^[A-Z]\w*Error: ", "", fmu_message) if limit != "plant_error" \
+                else fmu_message or str(e)
+            raise PlantError(f"{what} at t = {self._time:.6g} s ({held}): {text}", self._time,
+                             self._held, e.function, fmu_message, limit) from None
 
     # ------------------------------------------------------------------------------------
     # state save / restore
@@ -573,6 +681,31 @@ class FMUPlant:
         self._needs_reset = True
 
 
+def _logger(log: deque):
+    """An FMI 3 log callback that keeps ``(status, message)`` in ``log`` (nothing printed)."""
+    labels = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+
+    def log_message(env, status, category, message):
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        log.append((labels[status] if 0 <= status < len(labels) else str(status), text))
+
+    return log_message
+
+
+def _unit(var) -> str:
+    unit = getattr(var, "unit", None) or getattr(getattr(var, "declaredType", None), "unit",
+                                                  None)
+    return f" {unit}" if unit and unit != "1" else ""
+
+
+def _first_line(message: str) -> str:
+    """The first line of an FMU log message, without the wrapper's "Python exception in ..."
+    prefix: ``"ValueError: temperature = ... K is out of range; ..."``."""
+    line = message.strip().splitlines()[0] if message.strip() else ""
+    m = re.search(r"\b([A-Z]\w*(?:Error|Exception)): (.*)", line)
+    return f"{m.group(1)}: {m.group(2)}" if m else line
+
+
 def _finite(name: str, value: Any) -> float:
     if isinstance(value, bool):
         raise ValueError(f"{name} = {value!r} must be a finite number")
@@ -606,6 +739,12 @@ def run_open_loop(plant: FMUPlant, schedule: Sequence[tuple[float, Mapping[str, 
     dict of str to numpy.ndarray
         ``"time"``, every measured output, and every input (the value held from that sample
         on), each of length ``duration / dt + 1`` (the initial sample included).
+
+    Raises
+    ------
+    PlantError
+        An FMI call failed (a model limit reached); its ``partial`` holds the samples recorded
+        before the failure, in the same format as the return value.
 
     Notes
     -----
@@ -658,17 +797,25 @@ def run_open_loop(plant: FMUPlant, schedule: Sequence[tuple[float, Mapping[str, 
         for key in names:
             rec[key][k] = m[key] if key in m else held.get(key, np.nan)
 
-    apply_until(0.0)
-    record(0, plant.measure())
-    for k in range(n):
-        t_end = (k + 1) * dt
-        while i_ev < len(events) and events[i_ev][0] < t_end - eps:
-            # an input change between samples: integrate to it without taking a measurement
-            if events[i_ev][0] > plant.time - t0 + eps:
-                plant._check_open("step")
-                plant._advance(t0 + events[i_ev][0])
-            apply_until(events[i_ev][0])
-        m = plant.step_to(t0 + t_end)
-        apply_until(t_end)
-        record(k + 1, m)
+    done = 0
+    try:
+        apply_until(0.0)
+        record(0, plant.measure())
+        done = 1
+        for k in range(n):
+            t_end = (k + 1) * dt
+            while i_ev < len(events) and events[i_ev][0] < t_end - eps:
+                # an input change between samples: integrate to it without a measurement
+                if events[i_ev][0] > plant.time - t0 + eps:
+                    plant._check_open("step")
+                    with plant._fmi_calls("step"):
+                        plant._advance(t0 + events[i_ev][0])
+                apply_until(events[i_ev][0])
+            m = plant.step_to(t0 + t_end)
+            apply_until(t_end)
+            record(k + 1, m)
+            done = k + 2
+    except PlantError as e:
+        e.partial = {k: v[:done].copy() for k, v in rec.items()}
+        raise
     return rec

@@ -32,7 +32,7 @@ import numpy as np
 
 from tcp_muscle.model import Params, coil_equilibrium, coil_sensitivity, section_constants, thermal
 
-from .plant import FMUPlant, run_open_loop
+from .plant import FMUPlant, PlantError, check_fmu_file, run_open_loop
 
 __all__ = ["StepCase", "linearise", "first_order_fit", "step_metrics", "simulate_step",
            "run_step_experiment", "cached_fmu", "default_cache_dir"]
@@ -201,6 +201,8 @@ class StepCase:
     metrics: dict[str, dict]             # step_info of "contraction" and "T" (heating phase)
     first_order: dict[str, dict]         # fit of "contraction" and "T" (heating phase)
     wall_time: float                     # [s] of the FMU run
+    status: str = "ok"                   # "ok" or the model limit that ended the run early
+    error: str = ""                      # the one-line error of a run ended early
 
 
 def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_duration: float,
@@ -211,6 +213,10 @@ def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_dur
 
     The muscle starts at ``T = ambient`` [K] under ``load`` [N]; samples every ``dt`` [s].
     ``fmu_parameters`` are passed to :class:`FMUPlant` (FMU parameters by name).
+
+    A run that reaches a model limit (the FMU fails, :class:`PlantError`) ends there: the case
+    holds the samples recorded until then, ``status`` names the limit and ``error`` is the
+    one-line message; metrics and models are then left empty.
     """
     import control
 
@@ -218,9 +224,13 @@ def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_dur
     wall = time.perf_counter()
     with FMUPlant(fmu_path, parameters=fmu_parameters, interface=interface, start=start,
                   outputs=("length", "contraction", "T")) as plant:
-        data = run_open_loop(plant, [(0.0, {"P_heat": power}),
-                                     (heat_duration, {"P_heat": 0.0})],
-                             heat_duration + cool_duration, dt)
+        try:
+            data = run_open_loop(plant, [(0.0, {"P_heat": power}),
+                                         (heat_duration, {"P_heat": 0.0})],
+                                 heat_duration + cool_duration, dt)
+        except PlantError as e:
+            return StepCase(float(power), dict(e.partial or {}), {}, {},
+                            time.perf_counter() - wall, e.limit, str(e))
     wall = time.perf_counter() - wall
     t = data["time"]
     n_heat = int(round(heat_duration / dt))
@@ -290,7 +300,10 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
     Returns
     -------
     dict
-        The summary written to ``summary.json``.
+        The summary written to ``summary.json``. ``status`` is ``"ok"``, or the model limit
+        (``"temperature_limit"``, ``"overload"``, ``"coil_contact"``, ``"no_convergence"``,
+        ``"plant_error"``) that ended a response early, with ``error`` its one-line message;
+        such a response holds what was recorded (CSV rows, last values), not metrics.
 
     Raises
     ------
@@ -324,6 +337,8 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
         raise ValueError(f"ambient = {ambient!r} K must be finite")
     lin, lin_info = linearise(p, ambient, load)  # also checks the operating point
 
+    if fmu_path is not None:
+        check_fmu_file(fmu_path)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = Path(fmu_path) if fmu_path is not None else cached_fmu(p)
@@ -335,16 +350,21 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
         w = csv.writer(f)
         w.writerow([c for c, _ in _CSV_COLUMNS])
         for case in cases:
-            cols = [case.data[k] for _, k in _CSV_COLUMNS[1:]]
+            n = len(case.data.get("time", ()))
+            cols = [case.data.get(k, np.full(n, np.nan)) for _, k in _CSV_COLUMNS[1:]]
             for row in zip(*cols, strict=True):
                 w.writerow([repr(case.power)] + [repr(float(x)) for x in row])
     png_path = out_dir / "step_response.png"
     if plot:
         _plot(cases, heat_duration, png_path)
 
-    simulated = sum(heat_duration + cool_duration for _ in cases)
+    simulated = sum(float(c.data["time"][-1]) if len(c.data.get("time", ())) else 0.0
+                    for c in cases)
     wall = sum(c.wall_time for c in cases)
+    failed = [c for c in cases if c.status != "ok"]
     summary = {
+        "status": failed[0].status if failed else "ok",
+        "error": failed[0].error if failed else None,
         "fmu": str(fmu), "interface": interface, "params": params_source,
         "load_N": load, "ambient_K": ambient, "dt_s": dt,
         "heating_duration_s": heat_duration, "cooldown_duration_s": cool_duration,
@@ -363,17 +383,27 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
             "conductance_W_per_K": lin_info["conductance"]},
         "responses": [],
         "wall_time_s": wall,
-        "wall_time_per_simulated_s": wall / simulated,
+        "wall_time_per_simulated_s": wall / simulated if simulated > 0 else None,
         "files": {"csv": csv_path.name, "png": png_path.name if plot else None},
     }
     for case in cases:
+        if case.status != "ok":
+            rec = case.data.get("time", np.zeros(0))
+            summary["responses"].append({
+                "power_W": case.power, "status": case.status, "error": case.error,
+                "recorded_until_s": float(rec[-1]) if len(rec) else None,
+                "last_T_K": float(case.data["T"][-1]) if len(rec) else None,
+                "last_contraction": float(case.data["contraction"][-1]) if len(rec) else None,
+                "wall_time_s": case.wall_time})
+            continue
         m = case.metrics["contraction"]
         summary["responses"].append({
-            "power_W": case.power,
+            "power_W": case.power, "status": "ok",
             "step_info": case.metrics,
             "rise_time_s": m["RiseTime"], "settling_time_s": m["SettlingTime"],
             "overshoot_percent": m["Overshoot"],
             "steady_state_contraction": m["SteadyStateValue"],
+            "steady_state_contraction_change": m["SteadyStateChange"],
             "steady_state_T_K": case.metrics["T"]["SteadyStateValue"],
             "first_order": {
                 "contraction": {"gain_per_W": case.first_order["contraction"]["gain"],
@@ -397,16 +427,25 @@ def _plot(cases: Sequence[StepCase], heat_duration: float, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax_c, ax_t) = plt.subplots(2, 1, sharex=True, figsize=(8, 6.5))
+    labelled = False
     for i, case in enumerate(cases):
         d = case.data
         col = f"C{i}"
+        if len(d.get("time", ())) == 0:
+            continue
         ax_c.plot(d["time"], d["contraction"] * 100, color=col, lw=2,
                   label=f"FMU, P = {case.power:g} W")
-        ax_c.plot(d["time"], d["lin_contraction"] * 100, color=col, ls="--", lw=1,
-                  label="linearisation" if i == 0 else None)
-        ax_c.plot(d["time"], d["fo_contraction"] * 100, color=col, ls=":", lw=1.5,
-                  label="first-order fit" if i == 0 else None)
+        if case.status != "ok":
+            ax_c.plot(d["time"][-1:], d["contraction"][-1:] * 100, "x", color=col, ms=9,
+                      label=f"{case.status.replace('_', ' ')} at {d['time'][-1]:g} s")
         ax_t.plot(d["time"], d["T"], color=col, lw=2)
+        if "lin_T" not in d:
+            continue
+        ax_c.plot(d["time"], d["lin_contraction"] * 100, color=col, ls="--", lw=1,
+                  label=None if labelled else "linearisation")
+        ax_c.plot(d["time"], d["fo_contraction"] * 100, color=col, ls=":", lw=1.5,
+                  label=None if labelled else "first-order fit")
+        labelled = True
         ax_t.plot(d["time"], d["lin_T"], color=col, ls="--", lw=1)
         ax_t.plot(d["time"], d["fo_T"], color=col, ls=":", lw=1.5)
     for ax in (ax_c, ax_t):

@@ -217,10 +217,74 @@ def test_cli_argparse_errors_exit_2(capsys):
     assert e.value.code == 2
 
 
+#: ``tcp-muscle`` as a subprocess of this interpreter
+CLI = [sys.executable, "-c", "import sys; from tcp_muscle.cli import main; sys.exit(main())"]
+
+
 def test_cli_error_in_a_subprocess_has_no_traceback(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "step", "--power", "-2",
-                        "--load", "1", "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*CLI, "step", "--power", "-2", "--load", "1", "--out", str(tmp_path)],
+                       capture_output=True, text=True)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_cli_step_past_the_temperature_range_ends_with_one_line_and_writes_what_it_has(
+        real, tmp_path):
+    """5 W under 0.5 N heats paper_3x3 towards 454 K, above the model's 453.15 K: the run ends
+    where the thermal solution crosses 453.15 K, with a one-line error naming the limit, the
+    time and the values, exit 1, CSV and summary of what was recorded, no traceback."""
+    power, load, T_top = 5.0, 0.5, 453.15
+    out = tmp_path / "out"
+    r = subprocess.run([*CLI, "step", "--power", str(power), "--load", str(load), "--fmu",
+                        str(real), "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("tcp-muscle step: error:"), r.stderr
+    assert "temperature" in err[0] and "453.15" in err[0] and "P_heat = 5 W" in err[0]
+    # the time named is the first sample after the analytic crossing of 453.15 K
+    T_inf = P.T_ref + power / G
+    t_cross = -TAU * math.log(1.0 - (T_top - P.T_ref) / (T_inf - P.T_ref))
+    t_err = float(err[0].split("at t = ")[1].split(" s")[0])
+    assert t_cross <= t_err <= t_cross + 0.1 + 1e-9, (t_cross, t_err)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "temperature_limit" and s["responses"][0]["status"] == s["status"]
+    with open(out / "step_response.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    T = np.array([float(x["T_K"]) for x in rows])
+    assert len(rows) == round(t_err / 0.1)            # every sample before the failure
+    assert T.max() <= T_top and T[-1] > T_top - 0.5   # it stopped at the limit, not before
+    assert s["responses"][0]["recorded_until_s"] == pytest.approx(float(rows[-1]["time_s"]))
+    assert (out / "step_response.png").is_file()
+
+
+def test_cli_step_overload_names_the_strain_limit(real, tmp_path):
+    """Heating under 1.5 N reaches the strain limit (library: OverloadError); the CLI names
+    it, with the load, and exits 1; the other power's response is complete."""
+    from tcp_muscle.model import OverloadError
+
+    with pytest.raises(OverloadError):
+        coil_equilibrium(P, 420.0, 1.5)
+    r = subprocess.run([*CLI, "step", "--power", "1", "--power", "5", "--load", "1.5",
+                        "--duration", "30", "--fmu", str(real), "--out", str(tmp_path)],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "Traceback" not in r.stderr + r.stdout
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and "overload" in err[0] and "strain_limit" in err[0], r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert [x["status"] for x in s["responses"]] == ["ok", "overload"]
+    assert s["responses"][0]["rise_time_s"] > 0
+
+
+@pytest.mark.parametrize("content", [b"not an fmu", b"PK\x05\x06" + b"\0" * 18])
+def test_cli_step_fmu_that_is_not_an_fmu_exits_2(tmp_path, content):
+    bad = tmp_path / "bad.fmu"
+    bad.write_bytes(content)     # a text file, and an empty zip archive
+    r = subprocess.run([*CLI, "step", "--power", "1", "--load", "0.5", "--fmu", str(bad),
+                        "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and "--fmu" in err[0] and "bad.fmu" in err[0], r.stderr
+    assert not (tmp_path / "out").exists()
