@@ -1,4 +1,4 @@
-"""Benchmark of the mechanics library (issue 2 targets), each figure next to an in-run baseline.
+"""Benchmark of the mechanics library against its targets, each figure next to an in-run baseline.
 
 Run: ``python benchmarks/bench_model.py`` (prints a table). ``run()`` returns the rows.
 Targets: warm-started coil equilibrium <= 20 us median; >= 1e6 points/s vectorised;

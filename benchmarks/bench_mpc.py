@@ -1,4 +1,4 @@
-"""Benchmark of the contraction NMPC (issue 6 targets), against do-mpc in the same run.
+"""Benchmark of the contraction NMPC against its targets, and against do-mpc in the same run.
 
 Run: ``python benchmarks/bench_mpc.py [--quick] [--no-dompc]`` (prints a table); ``run()``
 returns the rows for ``tcp-muscle bench``. Every controller runs the same closed loop (standard

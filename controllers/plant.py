@@ -7,8 +7,8 @@ Inputs are held constant between calls (sample-and-hold). The Model-Exchange int
 integrated with SUNDIALS CVode (through :class:`fmpy.sundials.CVodeSolver`) driving the FMU's
 continuous states and derivatives; the integrator is re-initialised (``solver.reset``) whenever
 an input changes, because CVode's step-size and order history is only valid for the right-hand
-side it was built on (see ``shared/design/fmu-notes.md``: without the reset the error after an
-input jump was 100x larger). The Co-Simulation interface calls ``fmi3DoStep``.
+side it was built on (without the reset the error after an input jump was 100x larger). The
+Co-Simulation interface calls ``fmi3DoStep``.
 
 Example
 -------

@@ -88,7 +88,7 @@ def _requirements(stage: Path, package: str) -> dict[str, str]:
 
 
 def _native():
-    """The native-binary module of the other half of issue 4, or None while it does not exist."""
+    """The native-binary module (``tcp_muscle.fmu_build.native``), or None without it."""
     try:
         return importlib.import_module("tcp_muscle.fmu_build.native")
     except ModuleNotFoundError as e:

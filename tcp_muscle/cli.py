@@ -100,11 +100,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
         return 2
     except Exception as e:  # model failures (TCPModelError) and others: one line, no traceback
+        from tcp_muscle.controllers.plant import PlantError
         from tcp_muscle.model import TCPModelError
 
         if isinstance(e, TCPModelError):
             print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
             return 2
+        if isinstance(e, PlantError):  # a run reached a model limit: not a bad argument
+            print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
+            return 1
         raise
 
 
