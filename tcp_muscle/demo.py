@@ -353,11 +353,17 @@ def summary_markdown(s: dict) -> str:
     lines += ["", f"Linearised library model at {_g(st, 'operating_point', 'T_K')} K: gain "
               f"{_g(lin, 'gain_contraction_per_W')} 1/W, time constant "
               f"{_g(lin, 'time_constant_s')} s (plotted over the FMU response)."]
-    lines += ["", f"## 4. Tracking the standard scenario ({plan['load_N']:.4g} N, unannounced "
-              "load change)", "",
+    dur = mpc.get("duration_s", math.inf)
+    inside = [(t, F) for t, F in plan["load_steps"] if t < dur]
+    lines += ["", f"## 4. Tracking the standard scenario ({plan['load_N']:.4g} N"
+              + (", unannounced load change" if inside else "") + ")", "",
               "The standard scenario's reference, mapped onto the contraction range this muscle "
               "reaches between ambient and the temperature limit under the load hanging at "
-              "each time (for `paper_3x3` it is the standard scenario itself).", "",
+              "each time (for `paper_3x3` it is the standard scenario itself). "
+              + (("Unannounced load change: " + ", ".join(f"{F:.4g} N at {t:g} s"
+                                                          for t, F in inside) + ".")
+                 if inside else f"The shortened run ({dur:g} s) ends before the load change."),
+              "",
               "| | MPC | PID |", "|---|---|---|"]
     for key, unit in (("rmse", ""), ("max_abs_error_settled", ""), ("max_temperature", " K"),
                       ("limit_violations", ""), ("energy_J", " J"), ("solve_p50_ms", " ms"),
