@@ -20,12 +20,13 @@ CLI = [sys.executable, "-c", "import sys; from tcp_muscle.cli import main; sys.e
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    from tcp_muscle.demo import run_demo
+    from tcp_muscle.experiments.demo import run_demo
 
     out = tmp_path_factory.mktemp("demo")
     return out, run_demo(out, quick=True)
 
 
+@pytest.mark.slow
 def test_demo_summary_has_every_section(demo):
     out, s = demo
     md = (out / "summary.md").read_text()
@@ -40,6 +41,7 @@ def test_demo_summary_has_every_section(demo):
     assert "no problems" in md
 
 
+@pytest.mark.slow
 def test_demo_numbers_are_consistent(demo):
     out, s = demo
     mpc, pid = s["mpc"]["summary"], s["pid"]["summary"]
@@ -77,8 +79,8 @@ def test_demo_step_table_shows_absolute_contraction_and_the_change(demo):
 def test_demo_plan_is_the_standard_scenario_for_paper_3x3():
     """For the paper's muscle the plan is the standard scenario: 100 g, 1 W and 3 W,
     393.15 K, and the reference mapping is the identity."""
-    from tcp_muscle.controllers.scenarios import scenario
-    from tcp_muscle.demo import demo_plan, demo_scenario
+    from tcp_muscle.experiments.demo import demo_plan, demo_scenario
+    from tcp_muscle.experiments.scenarios import scenario
     from tcp_muscle.model import presets
 
     plan = demo_plan(presets.paper_3x3())
@@ -96,7 +98,7 @@ def test_demo_plan_stays_inside_the_model_for_every_preset(name):
     """The plan of every preset: the step powers do not heat past T_max in steady state, and
     the mapped reference is reachable (between the contraction at ambient and at T_max) under
     the load hanging at each time, checked with the library."""
-    from tcp_muscle.demo import demo_plan, demo_scenario
+    from tcp_muscle.experiments.demo import demo_plan, demo_scenario
     from tcp_muscle.model import coil_equilibrium, thermal
 
     p = presets.get(name)

@@ -1,6 +1,6 @@
-"""``tcp-muscle bench``: every performance figure of the project in one table.
+"""Every performance figure of the project in one table (run by ``tcp-muscle bench``).
 
-Each benchmark module in ``benchmarks/`` exposes ``run(quick: bool = False) -> list[dict]``
+Each benchmark module of this package exposes ``run(quick: bool = False) -> list[dict]``
 with rows ``name, value, unit, target, baseline, baseline_value, ratio`` measured in one run.
 The optional do-mpc comparison needs the ``bench`` extra; it is checked before anything runs,
 and without it its rows say "not run" and name the extra. Progress goes to stderr.
@@ -8,13 +8,10 @@ and without it its rows say "not run" and name the extra. Progress goes to stder
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import json
+import importlib
 import platform
 import sys
 import warnings
-from pathlib import Path
 
 BENCHMARKS = ("bench_model", "bench_fmu", "bench_mpc")
 
@@ -34,22 +31,8 @@ def dompc_available() -> bool:
     return True
 
 
-def _bench_dir() -> Path:
-    here = Path(__file__).resolve().parents[1] / "benchmarks"
-    if not here.is_dir():
-        raise FileNotFoundError(f"benchmarks folder not found at {here}: run from a source "
-                                "checkout (pip install -e .)")
-    return here
-
-
 def _load(name: str):
-    path = _bench_dir() / f"{name}.py"
-    if not path.exists():
-        return None
-    spec = importlib.util.spec_from_file_location(f"tcp_muscle_benchmarks.{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module(f"tcp_muscle.benchmarks.{name}")
 
 
 def machine() -> dict:
@@ -188,23 +171,3 @@ def format_table(rows: list[dict]) -> str:
                      f"{(f'{ratio:7.3g}' if ratio is not None else ''):>7s}")
     lines += [f"note: {n}" for n in notes]
     return "\n".join(lines)
-
-
-def _cmd(args: argparse.Namespace) -> int:
-    rows = run_all(quick=args.quick, progress=True, only=args.only)
-    if args.json:
-        print(json.dumps(dict(machine=machine(), rows=rows), indent=2, default=float))
-    else:
-        print(format_table(rows))
-    return 0
-
-
-def register(sub, common) -> None:
-    sp = sub.add_parser("bench", help="print every performance figure with its in-run baseline")
-    sp.add_argument("--json", action="store_true", help="machine-readable output")
-    sp.add_argument("--quick", action="store_true",
-                    help="one repetition, the first 100 s of the MPC scenario, no solver "
-                         "variants")
-    sp.add_argument("--only", action="append", choices=BENCHMARKS, metavar="NAME",
-                    help=f"run only this benchmark (repeatable; one of {', '.join(BENCHMARKS)})")
-    sp.set_defaults(func=_cmd)

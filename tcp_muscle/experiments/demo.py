@@ -17,7 +17,6 @@ stretches the coil beyond its fabricated length.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -104,7 +103,7 @@ def demo_plan(p, T_amb: float = 298.15) -> DemoPlan:
         The parameter set cannot be heated by at least 20 K under the demo's load before a
         model limit (the message names the limit).
     """
-    from tcp_muscle.controllers.scenarios import scenario
+    from tcp_muscle.experiments.scenarios import scenario
     from tcp_muscle.model import coil_equilibrium, presets, thermal
 
     ref_p = presets.paper_3x3()
@@ -143,8 +142,8 @@ def demo_plan(p, T_amb: float = 298.15) -> DemoPlan:
 
 def demo_scenario(plan: DemoPlan, duration: float | None = None):
     """The standard scenario's reference mapped by ``plan.mapping`` (a
-    :class:`~tcp_muscle.controllers.scenarios.Reference`), and its duration [s]."""
-    from tcp_muscle.controllers.scenarios import Reference, scenario
+    :class:`~tcp_muscle.experiments.scenarios.Reference`), and its duration [s]."""
+    from tcp_muscle.experiments.scenarios import Reference, scenario
 
     sc = scenario("standard", duration)
     base = sc.reference
@@ -214,7 +213,7 @@ def build_and_validate(p, out: Path) -> dict:
 
 
 def step_stage(p, out: Path, fmu: Path, quick: bool, plan: DemoPlan) -> dict:
-    from tcp_muscle.controllers.step import run_step_experiment
+    from tcp_muscle.experiments.step import run_step_experiment
 
     d = out / "step"
     s = run_step_experiment(plan.powers, plan.load, d, p,
@@ -224,7 +223,7 @@ def step_stage(p, out: Path, fmu: Path, quick: bool, plan: DemoPlan) -> dict:
 
 
 def track_stage(p, out: Path, fmu: Path, controller: str, quick: bool, plan: DemoPlan) -> dict:
-    from tcp_muscle.controllers.loop import run_tracking
+    from tcp_muscle.experiments.loop import run_tracking
 
     d = out / f"track_{controller}"
     ref, duration = demo_scenario(plan, 60.0 if quick else None)
@@ -397,20 +396,3 @@ def summary_markdown(s: dict) -> str:
         lines.append(f"| {k} | {s[k]['seconds']} |")
     lines += [f"| total | {s['total_seconds']} |", ""]
     return "\n".join(lines)
-
-
-def _cmd(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
-
-    source = f"parameters from {args.params}" if args.params else f"preset {args.preset}"
-    s = run_demo(Path(args.out), _params_from(args), quick=args.quick, source=source)
-    print(f"demo finished in {s['total_seconds']} s; summary: {Path(args.out) / 'summary.md'}")
-    return 0
-
-
-def register(sub, common) -> None:
-    sp = sub.add_parser("demo", help="the main job: FMU, step response, MPC and PID tracking")
-    common(sp)
-    sp.add_argument("--out", default="results", help="output folder (default: results)")
-    sp.add_argument("--quick", action="store_true", help="shortened scenario (tests)")
-    sp.set_defaults(func=_cmd)

@@ -8,12 +8,12 @@ import math
 import sys
 from pathlib import Path
 
+from .common import params_from
+
 
 def _cmd_step(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
-
-    from .plant import check_fmu_file
-    from .step import run_step_experiment
+    from tcp_muscle.experiments.step import run_step_experiment
+    from tcp_muscle.runtime.plant import check_fmu_file
 
     # cheap argument checks first, before any FMU is built
     for w in args.power:
@@ -32,7 +32,7 @@ def _cmd_step(args: argparse.Namespace) -> int:
             check_fmu_file(args.fmu)
         except ValueError as e:
             raise ValueError(f"--fmu {args.fmu!r}: {str(e).split(': ', 1)[-1]}") from None
-    p = _params_from(args)
+    p = params_from(args)
     source = f"file {args.params}" if args.params else f"preset {args.preset}"
     summary = run_step_experiment(
         args.power, args.load, Path(args.out), p, heat_duration=args.duration,
