@@ -163,3 +163,28 @@ def test_every_command_gives_a_one_line_error_and_exit_2_on_bad_arguments(name, 
         assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in r.stderr, lines
         assert needle in lines[0], lines
     assert not [p for p in tmp_path.iterdir()], "nothing may be written on bad arguments"
+
+
+def _resolves(dotted: str) -> bool:
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for name in parts[i:]:
+            if not hasattr(obj, name):
+                return False
+            obj = getattr(obj, name)
+        return True
+    return False
+
+
+@pytest.mark.parametrize("md", DOCS, ids=lambda p: p.name)
+def test_cited_modules_and_names_exist(md):
+    """Every ``tcp_muscle.x.y`` the docs name is a module or a name in one."""
+    cited = set(re.findall(r"`(tcp_muscle(?:\.\w+)+)", _prose(md)))
+    bad = sorted(c for c in cited if not _resolves(c))
+    assert not bad, f"{md.name} names what does not exist: {bad}"
