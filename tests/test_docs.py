@@ -138,9 +138,16 @@ def test_tests_called_xfail_in_the_docs_are_xfail(md):
         assert "xfail" in before + after, f"{md.name}: {name} is not marked xfail"
 
 
-#: the smallest valid arguments of each command, so that only the bad one is wrong
-_MINIMAL = {"equilibrium": ["--temperature", "300", "--load", "1"], "step": ["--power", "1",
-            "--load", "1"], "track": ["--controller", "pid"], "calibrate": ["--data", "d.csv"]}
+def _minimal(sp) -> list[str]:
+    """Values for a command's required options, so that only the bad argument is wrong."""
+    args = []
+    for a in sp._actions:
+        if a.required and a.option_strings:
+            value = (a.choices[0] if a.choices else "1" if a.type in (int, float)
+                     else "d.csv")
+            args += [a.option_strings[0], str(value)]
+    return args
+
 CLI = ["-c", "import sys; from tcp_muscle.cli import main; sys.exit(main())"]
 
 
@@ -151,7 +158,7 @@ def test_every_command_gives_a_one_line_error_and_exit_2_on_bad_arguments(name, 
     import subprocess
     import sys
 
-    minimal = _MINIMAL.get(name, [])
+    minimal = _minimal(_subcommands()[name])
     cases = [([*minimal, "--no-such-option"], "--no-such-option")]
     if "--preset" in _subcommands()[name]._option_string_actions:
         cases.append(([*minimal, "--preset", "no_such_preset"], "no_such_preset"))
