@@ -176,8 +176,10 @@ def _bound_row(params, sc, mode: str) -> dict:
             "scenario_s": sc.duration}
 
 
-def run(quick: bool = False, dompc: bool = True, solvers: bool = True) -> list[dict]:
-    """Run the comparison; ``quick`` shortens the standard scenario to 100 s."""
+def run(quick: bool = False, dompc: bool = True, solvers: bool = True,
+        progress=None) -> list[dict]:
+    """Run the comparison; ``quick`` shortens the standard scenario to 100 s. ``progress``, if
+    given, is called with the name of each run as it starts."""
     from tcp_muscle.experiments.loop import fmu_for
     from tcp_muscle.experiments.scenarios import scenario
     from tcp_muscle.model import presets
@@ -191,9 +193,13 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True) -> list[d
         names.append("do-mpc")
     rows = []
     for mode in ("causal", "clairvoyant"):
+        if progress:
+            progress(f"bound-{mode}")
         sc = scenario("standard", 100.0 if quick else None)
         rows.append(_bound_row(p, sc, mode))
     for n in names:
+        if progress:
+            progress(n)
         # the sqpmethod / IPOPT variants (the solver choice) always run the first 100 s: they
         # reach the same optimum and are 100-200x slower per solve
         short = quick or n in ("mpc-sqpmethod", "mpc-ipopt")

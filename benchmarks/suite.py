@@ -140,7 +140,8 @@ def run_all(quick: bool = False, progress: bool = True,
             out = mod.run(repeats=1 if quick else 3)
             adapted = _fmu_rows(out)
         elif name == "bench_mpc":
-            out = mod.run(quick=quick, dompc=dompc, solvers=not quick)
+            out = mod.run(quick=quick, dompc=dompc, solvers=not quick,
+                          progress=lambda run, b=bar, n=name: b.set_postfix_str(f"{n}: {run}"))
             adapted = _mpc_rows(out, dompc=dompc)
         else:
             adapted = mod.run(quick=quick)

@@ -78,6 +78,7 @@ def test_bench_json_without_dompc_checks_first_and_shows_progress(tmp_path):
     bar = r.stderr.find("bench_mpc")
     assert 0 <= note < bar, r.stderr[:2000]          # checked first, then progress
     assert "100%" in r.stderr                          # progress shown even with --json
+    assert "bench_mpc: mpc-gn" in r.stderr             # ... down to each run of a module
     out = json.loads(r.stdout)
     by = {row["name"]: row for row in out["rows"]}
     assert by["do-mpc RMSE (same problem)"]["status"] == "not run"
