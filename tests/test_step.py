@@ -281,3 +281,35 @@ def test_cli_step_fmu_that_is_not_an_fmu_exits_2(tmp_path, content):
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and "--fmu" in err[0] and "bad.fmu" in err[0], r.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])
+def test_plant_error_names_the_limit_and_keeps_the_record(real, interface):
+    """Both FMI interfaces: heating under 1.5 N ends in a PlantError that names the strain
+    limit (the library raises OverloadError there), with the time, the inputs and the samples
+    recorded before it; the last recorded temperature is below the library's limit."""
+    from tcp_muscle.model import OverloadError
+    from tcp_muscle.runtime.plant import FMUPlant, PlantError, run_open_loop
+
+    F = 1.5
+    T_fail = next(T for T in np.arange(300.0, 453.0, 0.5)
+                  if _fails(lambda T=T: coil_equilibrium(P, float(T), F), OverloadError))
+    start = {"T": P.T_ref, "T_amb": P.T_ref, "F_load": F, "P_heat": 0.0}
+    with FMUPlant(real, interface=interface, start=start) as plant:
+        with pytest.raises(PlantError) as e:
+            run_open_loop(plant, [(0.0, {"P_heat": 4.5})], 100.0, 0.1)
+    err = e.value
+    assert err.limit == "overload" and "strain_limit" in str(err)
+    assert "F_load = 1.5 N" in str(err) and "\n" not in str(err)
+    rec = err.partial
+    assert len(rec["time"]) >= 2 and rec["time"][-1] <= err.time
+    assert rec["T"][-1] < T_fail <= rec["T"][-1] + 5.0    # it ended at the limit, not before
+    assert np.all(np.isfinite(rec["contraction"]))
+
+
+def _fails(fn, exc) -> bool:
+    try:
+        fn()
+    except exc:
+        return True
+    return False
