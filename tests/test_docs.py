@@ -55,7 +55,12 @@ def test_cited_files_exist_in_the_repository(md):
         path = re.split(r"::|:\d|#", cited)[0].rstrip(".,;:)")
         if any(c in path for c in "*<>{}"):
             continue
-        if path.startswith("../") or not (ROOT / path).exists():
+        if path.startswith("../"):
+            # relative to something else (e.g. an FMU's resources/ folder) unless it names a
+            # place outside the repository
+            if path.startswith(("../shared", "../../")):
+                bad.append(cited)
+        elif not (ROOT / path).exists():
             bad.append(cited)
     assert not bad, f"{md.name} cites files that are not in the repository: {bad}"
 
