@@ -2,14 +2,33 @@
 
 Each benchmark module of this package exposes ``run(quick: bool = False) -> list[dict]``
 with rows ``name, value, unit, target, baseline, baseline_value, ratio`` measured in one run.
+The optional do-mpc comparison needs the ``bench`` extra; it is checked before anything runs,
+and without it its rows say "not run" and name the extra. Progress goes to stderr.
 """
 
 from __future__ import annotations
 
 import importlib
 import platform
+import sys
+import warnings
 
 BENCHMARKS = ("bench_model", "bench_fmu", "bench_native", "bench_mpc", "bench_identify")
+
+#: What a row that could not run says instead of a value.
+DOMPC_MISSING = ('not run: do-mpc is not installed; install the `bench` extra '
+                 '(pip install -e ".[bench]")')
+
+
+def dompc_available() -> bool:
+    """True when the optional do-mpc (the ``bench`` extra) imports."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import do_mpc  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _load(name: str):
@@ -48,8 +67,9 @@ def _fmu_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _mpc_rows(rows: list[dict]) -> list[dict]:
-    """bench_mpc rows (one per controller) -> common rows."""
+def _mpc_rows(rows: list[dict], dompc: bool = True) -> list[dict]:
+    """bench_mpc rows (one per controller) -> common rows; ``dompc=False``: do-mpc was not
+    run (not installed), and its rows say so."""
     by = {r["name"]: r for r in rows}
     gn, pid = by["mpc-gn"], by["pid"]
     out = [dict(name=f"MPC RMSE, standard scenario ({gn['scenario_s']:g} s)", value=gn["rmse"],
@@ -68,13 +88,20 @@ def _mpc_rows(rows: list[dict]) -> list[dict]:
                                                                      "<= 10")):
         out.append(dict(name=f"MPC solve time {label} (Gauss-Newton + qpOASES)", value=gn[key],
                         unit="ms", target=target,
-                        baseline="do-mpc, same problem" if ref else "",
+                        baseline="do-mpc, same problem" if ref else
+                        "do-mpc: not run" if not dompc else "",
                         baseline_value=ref[key] if ref else None,
                         ratio=ref[key] / gn[key] if ref else None))
     if ref:
         out.append(dict(name="do-mpc RMSE (same problem)", value=ref["rmse"], unit="1",
                         target=">= MPC", baseline="this MPC", baseline_value=gn["rmse"],
                         ratio=ref["rmse"] / gn["rmse"]))
+    elif not dompc:
+        for name, unit in (("do-mpc solve time median (same problem)", "ms"),
+                           ("do-mpc RMSE (same problem)", "1")):
+            out.append(dict(name=name, value=None, unit=unit, target="", baseline="this MPC",
+                            baseline_value=None, ratio=None, status="not run",
+                            note=DOMPC_MISSING))
     for n, label in (("mpc-sqpmethod", "CasADi sqpmethod + qpOASES"), ("mpc-ipopt", "IPOPT")):
         if n in by:
             out.append(dict(name=f"MPC solve median, {label}", value=by[n]["solve_p50_ms"],
@@ -84,24 +111,41 @@ def _mpc_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
-ADAPTERS = {"bench_fmu": _fmu_rows, "bench_mpc": _mpc_rows}
+def run_all(quick: bool = False, progress: bool = True,
+            only: list[str] | None = None) -> list[dict]:
+    """Run the benchmark modules (all, or those named in ``only``) and return the rows in the
+    common format.
 
-
-def run_all(quick: bool = False, progress: bool = True) -> list[dict]:
-    """Run every benchmark module and return the rows in the common format."""
+    do-mpc is checked first: without it the do-mpc rows are reported as not run (a note on
+    stderr says so before anything runs). ``quick``: one repetition, the first 100 s of the MPC
+    scenario and no solver variants. Progress (``progress=True``) goes to stderr.
+    """
     from tqdm import tqdm
 
+    names = list(BENCHMARKS if not only else only)
+    unknown = sorted(set(names) - set(BENCHMARKS))
+    if unknown:
+        raise ValueError(f"benchmark {unknown[0]!r} is unknown; allowed: {list(BENCHMARKS)}")
+    dompc = "bench_mpc" not in names or dompc_available()
+    if not dompc and progress:
+        print(f"bench: do-mpc rows {DOMPC_MISSING}", file=sys.stderr, flush=True)
     rows = []
-    for name in tqdm(BENCHMARKS, desc="bench", unit="module", disable=not progress):
+    bar = tqdm(names, desc="bench", unit="module", disable=not progress, file=sys.stderr)
+    for name in bar:
+        bar.set_postfix_str(name)
         mod = _load(name)
         if mod is None:
             continue
         if name == "bench_fmu":
             out = mod.run(repeats=1 if quick else 3)
+            adapted = _fmu_rows(out)
+        elif name == "bench_mpc":
+            out = mod.run(quick=quick, dompc=dompc, solvers=not quick,
+                          progress=lambda run, b=bar, n=name: b.set_postfix_str(f"{n}: {run}"))
+            adapted = _mpc_rows(out, dompc=dompc)
         else:
-            out = mod.run(quick=quick)
-        for r in ADAPTERS.get(name, lambda x: x)(out):
-            rows.append(dict(benchmark=name, **r))
+            adapted = mod.run(quick=quick)
+        rows += [dict(benchmark=name, **r) for r in adapted]
     return rows
 
 
@@ -112,12 +156,19 @@ def format_table(rows: list[dict]) -> str:
     head = (f"{'figure':46s} {'value':>11s} {'unit':9s} {'target':9s} {'in-run baseline':38s} "
             f"{'baseline':>11s} {'ratio':>7s}")
     lines += [head, "-" * len(head)]
+    notes = []
     for r in rows:
         bv = r.get("baseline_value")
         ratio = r.get("ratio")
-        lines.append(f"{str(r['name'])[:46]:46s} {float(r['value']):11.4g} {r['unit']:9s} "
+        if r.get("value") is None:
+            value = str(r.get("status", "n/a"))
+            if r.get("note") and r["note"] not in notes:
+                notes.append(r["note"])
+        else:
+            value = f"{float(r['value']):11.4g}"
+        lines.append(f"{str(r['name'])[:46]:46s} {value:>11s} {r['unit']:9s} "
                      f"{str(r.get('target', '')):9s} {str(r.get('baseline', ''))[:38]:38s} "
                      f"{(f'{bv:11.4g}' if bv is not None else ''):>11s} "
                      f"{(f'{ratio:7.3g}' if ratio is not None else ''):>7s}")
+    lines += [f"note: {n}" for n in notes]
     return "\n".join(lines)
-

@@ -1,5 +1,5 @@
 """``tcp-muscle bench``: every performance figure with its in-run baseline (the work is in
-:mod:`tcp_muscle.benchmarks.suite`)."""
+:mod:`tcp_muscle.benchmarks.suite`). Progress goes to stderr, also with ``--json``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import json
 def _cmd(args: argparse.Namespace) -> int:
     from tcp_muscle.benchmarks.suite import format_table, machine, run_all
 
-    rows = run_all(quick=args.quick, progress=not args.json)
+    rows = run_all(quick=args.quick, progress=True, only=args.only)
     if args.json:
         print(json.dumps(dict(machine=machine(), rows=rows), indent=2, default=float))
     else:
@@ -22,6 +22,11 @@ def register(sub, common) -> None:
     """Add the ``bench`` subcommand to the ``tcp-muscle`` parser."""
     sp = sub.add_parser("bench", help="print every performance figure with its in-run baseline")
     sp.add_argument("--json", action="store_true", help="machine-readable output")
+    from tcp_muscle.benchmarks.suite import BENCHMARKS
+
     sp.add_argument("--quick", action="store_true",
-                    help="fewer repetitions and the first 100 s of the MPC scenario")
+                    help="one repetition, the first 100 s of the MPC scenario, no solver "
+                         "variants")
+    sp.add_argument("--only", action="append", choices=BENCHMARKS, metavar="NAME",
+                    help=f"run only this benchmark (repeatable; one of {', '.join(BENCHMARKS)})")
     sp.set_defaults(func=_cmd)

@@ -12,7 +12,8 @@ from .common import params_from
 def _cmd(args: argparse.Namespace) -> int:
     from tcp_muscle.experiments.demo import run_demo
 
-    s = run_demo(Path(args.out), params_from(args), quick=args.quick)
+    source = f"parameters from {args.params}" if args.params else f"preset {args.preset}"
+    s = run_demo(Path(args.out), params_from(args), quick=args.quick, source=source)
     print(f"demo finished in {s['total_seconds']} s; summary: {Path(args.out) / 'summary.md'}")
     return 0
 

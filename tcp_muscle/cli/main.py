@@ -25,13 +25,23 @@ COMMANDS = (equilibrium, params, build_fmu, step, track, demo, bench, reproduce,
             identify)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr, exit code 2 (no usage block)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="tcp-muscle", description=__doc__.split("\n\n")[0])
+    from tcp_muscle.model import presets
+
+    ap = OneLineParser(prog="tcp-muscle", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
+    names = ", ".join(presets.PRESETS)
 
     def common(sp):
         sp.add_argument("--preset", default="paper_3x3",
-                        help="parameter preset: paper_3x3, fem_single_fiber, monofilament")
+                        help=f"parameter preset, one of: {names} (default: paper_3x3)")
         sp.add_argument("--params", help="parameter JSON file (overrides --preset)")
 
     for command in COMMANDS:
@@ -49,9 +59,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except Exception as e:  # model failures (TCPModelError) and others: one line, no traceback
         from tcp_muscle.model import TCPModelError
+        from tcp_muscle.runtime.plant import PlantError
 
         if isinstance(e, TCPModelError):
             print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
             return 2
+        if isinstance(e, PlantError):  # a run reached a model limit: not a bad argument
+            print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
+            return 1
         raise
 
