@@ -1,53 +1,97 @@
 """``tcp-muscle track``: closed-loop tracking of a contraction reference (MPC or PID) against
-the muscle FMU; writes ``track.csv``, ``track.png`` and ``summary.json``."""
+the muscle FMU; writes ``track.csv``, ``track.png`` and ``summary.json``.
+
+Exit codes: 0 done; 1 the run stopped at a plant error (a model limit such as the strain
+limit; the outputs hold what was recorded and ``summary.json`` its ``status``); 2 bad
+arguments."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 
-def _load_step(text: str) -> tuple[float, float]:
+def _time_value(text: str, what: str, example: str) -> tuple[float, float]:
     try:
-        t, f = text.split(":")
-        t, f = float(t), float(f)
+        t, v = text.split(":")
+        t, v = float(t), float(v)
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected TIME:N, e.g. 60:1.47") from None
-    if not (math.isfinite(t) and t >= 0 and math.isfinite(f) and f >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected {what}, e.g. {example}") from None
+    if not (math.isfinite(t) and t >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{text!r}: time must be a number >= 0 s and the value "
+                                         "finite")
+    return t, v
+
+
+def _load_step(text: str) -> tuple[float, float]:
+    t, f = _time_value(text, "TIME:N", "60:1.47")
+    if f < 0:
         raise argparse.ArgumentTypeError(f"{text!r}: time must be >= 0 s and load >= 0 N")
     return t, f
+
+
+def _ambient_step(text: str) -> tuple[float, float]:
+    return _time_value(text, "TIME:K", "60:318.15")
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
     from tcp_muscle.cli import _params_from
 
-    from .loop import run_tracking
+    from .loop import TrackingSettings, check_fmu_file, run_experiment
 
     for flag, v in (("--duration", args.duration), ("--dt", args.dt)):
         if v is not None and not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{flag} {v!r}: must be a positive number of seconds")
+            raise ValueError(f"--duration/--dt {v!r}: {flag} must be a positive number of "
+                             "seconds")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise ValueError(f"--noise {args.noise!r}: the length noise std must be >= 0 [m]")
     if args.load is not None and not (math.isfinite(args.load) and args.load >= 0):
         raise ValueError(f"--load {args.load!r}: the load must be a number >= 0 [N]")
     if args.reference and not Path(args.reference).is_file():
         raise FileNotFoundError(f"--reference {args.reference!r}: no such file")
-    if args.fmu and not Path(args.fmu).is_file():
-        raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
+    if args.fmu and args.plant == "library":
+        raise ValueError("--plant library with --fmu: the library plant runs --preset/--params, "
+                         "not an FMU; drop one of them")
+    if args.fmu:
+        check_fmu_file(args.fmu, "--fmu")
     p = _params_from(args)
-    summary = run_tracking(
-        args.controller, args.scenario, args.reference, Path(args.out),
+    st = TrackingSettings(
+        controller=args.controller, scenario=args.scenario, reference=args.reference,
         duration=args.duration, load=args.load,
-        load_steps=args.load_step if args.load_step else None, params=p,
-        plant=args.plant, fmu_path=Path(args.fmu) if args.fmu else None, dt=args.dt,
-        T_max=args.t_max, P_max=args.p_max, seed=args.seed, noise_length=args.noise,
+        load_steps=args.load_step if args.load_step else None,
+        ambient_steps=args.ambient_step if args.ambient_step else None,
+        tell_ambient=args.tell_ambient, params=p, plant=args.plant,
+        fmu_path=Path(args.fmu) if args.fmu else None, dt=args.dt, T_max=args.t_max,
+        P_max=args.p_max, seed=args.seed, noise_length=args.noise,
         use_temperature=args.use_temperature, solver=args.solver, bound=args.bound)
-    keys = ("controller", "scenario", "rmse") + (("rmse_bound", "rmse_over_bound")
-                                                 if args.bound else ()) + (
-        "max_abs_error_settled", "max_temperature", "limit_violations", "energy_J",
-        "solve_p50_ms", "solve_p95_ms", "solve_max_ms", "warnings")
-    print(json.dumps({"out": str(Path(args.out))} | {k: summary[k] for k in keys}, indent=2))
+    try:
+        st.check()
+    except ValueError as e:
+        flags = {"T_max": "--t-max", "noise_length": "--noise", "P_max": "--p-max",
+                 "dt": "--dt", "load": "--load", "ambient step": "--ambient-step"}
+        msg = str(e)
+        for k, f in flags.items():
+            if msg.startswith(k):
+                msg = f"{f}: {msg}"
+                break
+        raise ValueError(msg) from None
+    summary = run_experiment(st, Path(args.out))
+    for w in summary["warnings"]:
+        if "after the end of the run" in w:
+            print(f"tcp-muscle track: warning: {w}", file=sys.stderr)
+    keys = ("controller", "scenario", "status", "rmse") + (
+        ("rmse_bound", "rmse_over_bound") if args.bound else ()) + (
+        "max_abs_error_settled", "max_hold_offset", "max_temperature", "limit_violations",
+        "energy_J", "solve_p50_ms", "solve_p95_ms", "solve_max_ms", "warnings")
+    print(json.dumps({"out": str(Path(args.out))} | {k: summary.get(k) for k in keys},
+                     indent=2))
+    if summary["status"] != "ok":
+        print(f"tcp-muscle track: error: {summary['error']} (outputs in {args.out})",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -61,7 +105,8 @@ def register(sub, common) -> None:
     sp.add_argument("--controller", choices=("mpc", "pid"), default="mpc")
     g = sp.add_mutually_exclusive_group()
     g.add_argument("--reference", metavar="FILE.csv",
-                   help="reference CSV with columns time [s], contraction [1]")
+                   help="reference CSV with columns time [s], contraction [1]; the run lasts "
+                   "to its last time unless --duration is given")
     g.add_argument("--scenario", default="standard", choices=sorted(SCENARIOS),
                    help="named scenario (default: standard)")
     sp.add_argument("--load", type=float, metavar="N",
@@ -70,16 +115,21 @@ def register(sub, common) -> None:
     sp.add_argument("--load-step", type=_load_step, action="append", metavar="TIME:N",
                     help="unannounced load change at TIME [s] to N [N] (repeatable; "
                     "replaces the scenario's)")
+    sp.add_argument("--ambient-step", type=_ambient_step, action="append", metavar="TIME:K",
+                    help="ambient temperature change at TIME [s] to K [K] (repeatable; "
+                    "replaces the scenario's); unannounced unless --tell-ambient")
+    sp.add_argument("--tell-ambient", action="store_true",
+                    help="tell the controller the ambient temperature as it changes")
     sp.add_argument("--duration", type=float, metavar="S",
-                    help="run length [s] (default: the scenario's; 60 s for a CSV)")
+                    help="run length [s] (default: the scenario's, or a CSV's last time)")
     sp.add_argument("--dt", type=float, default=0.2, metavar="S",
                     help="sample time [s], <= 0.2 (default 0.2)")
     sp.add_argument("--t-max", type=float, default=393.15, metavar="K",
-                    help="temperature limit [K] (default 393.15)")
+                    help="temperature limit [K] (default 393.15; at most the model's 453.15)")
     sp.add_argument("--p-max", type=float, metavar="W",
                     help="heating power limit [W] (default 1.5 x the power holding T_max)")
     sp.add_argument("--noise", type=float, default=1e-5, metavar="M",
-                    help="length measurement noise std [m] (default 1e-5)")
+                    help="length measurement noise std [m], >= 0 (default 1e-5)")
     sp.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     sp.add_argument("--use-temperature", action="store_true",
                     help="let the controller use the measured temperature as well")
@@ -90,6 +140,7 @@ def register(sub, common) -> None:
                     "under the same limits (rmse_bound in summary.json; ~1-2 s)")
     sp.add_argument("--plant", choices=("fmu", "library"), default="fmu",
                     help="fmu (default) or the library stand-in")
-    sp.add_argument("--fmu", metavar="FILE.fmu", help="a prebuilt FMU (default: cached build)")
+    sp.add_argument("--fmu", metavar="FILE.fmu", help="a prebuilt FMU (default: cached build); "
+                    "may have other parameters than the controller's --preset/--params")
     sp.add_argument("--out", default="track_out", metavar="DIR", help="output directory")
     sp.set_defaults(func=_cmd_track)

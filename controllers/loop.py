@@ -17,7 +17,7 @@ import json
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -108,17 +108,72 @@ def fmu_for(params: Params, cache_dir: Path | None = None) -> Path:
     return cached_fmu(params, "isotonic", cache_dir)
 
 
+def check_fmu_file(path: str | Path, what: str = "--fmu") -> Path:
+    """``path`` as a Path if it is an FMU (a zip archive holding ``modelDescription.xml``);
+    otherwise ``FileNotFoundError`` / ``ValueError`` naming ``what`` and the path."""
+    import zipfile
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} {str(path)!r}: no such file")
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        raise ValueError(f"{what} {str(path)!r}: not an FMU (not a zip archive)") from None
+    if "modelDescription.xml" not in names:
+        raise ValueError(f"{what} {str(path)!r}: not an FMU (no modelDescription.xml)")
+    return path
+
+
+def fmu_params(path: str | Path) -> Params | None:
+    """The muscle parameters an FMU was built with (its parameters' start values), or None
+    if the FMU does not carry a complete parameter set."""
+    import dataclasses
+
+    from fmpy import read_model_description
+
+    md = read_model_description(str(path), validate=False)
+    starts = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
+    values = {}
+    for f in dataclasses.fields(Params):
+        if f.name not in starts or starts[f.name] is None:
+            return None
+        raw = str(starts[f.name])
+        default = f.default
+        try:
+            if isinstance(default, bool):
+                values[f.name] = raw.lower() == "true"
+            elif isinstance(default, int):
+                values[f.name] = int(float(raw))
+            elif isinstance(default, float):
+                values[f.name] = float(raw)
+            else:
+                values[f.name] = raw
+        except ValueError:
+            return None
+    try:
+        return Params.from_dict(values)
+    except (TypeError, ValueError):
+        return None
+
+
 def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,
                noise_length: float, seed: int, fmu_path: Path | None = None):
+    """A :class:`~.protocols.Plant`: ``"fmu"`` (the FMU of ``params``, or ``fmu_path``) or
+    ``"library"`` (:class:`LibraryPlant` of ``params``)."""
     start = {"T": T0, "T_amb": T_amb, "F_load": F0}
     noise = {"length": noise_length} if noise_length > 0 else {}
     if kind == "library":
+        if fmu_path is not None:
+            raise ValueError("plant = 'library' with an FMU file: choose one (the library "
+                             "plant runs the parameters, not an FMU)")
         return LibraryPlant(params, start, noise=noise, seed=seed)
     if kind != "fmu":
         raise ValueError(f"plant = {kind!r} is unknown; allowed: fmu, library")
     from .plant import FMUPlant
 
-    path = fmu_path or fmu_for(params)
+    path = check_fmu_file(fmu_path, "fmu_path") if fmu_path is not None else fmu_for(params)
     return FMUPlant(path, start={**start, "P_heat": 0.0}, noise=noise, seed=seed,
                     outputs=("length", "contraction", "T"))
 
@@ -127,11 +182,19 @@ def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,
 def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = DEFAULT_T_MAX,
                     P_max: float | None = None, T_amb: float = 298.15, F0: float = 0.981,
                     T0_guess: float | None = None, use_temperature: bool = False,
-                    solver: str = "gn", noise_length: float = 1e-5, **mpc_kw):
-    """``"mpc"`` (EKF + NMPC) or ``"pid"`` (SIMC-tuned PI with anti-windup)."""
+                    solver: str = "gn", noise_length: float = 1e-5,
+                    estimator: dict | None = None, strain_limit: bool = True,
+                    k_sigma: float = 2.0, **mpc_kw):
+    """``"mpc"`` (EKF + NMPC) or ``"pid"`` (SIMC-tuned PI with anti-windup), both on the
+    controller's model ``params``; ``strain_limit`` adds the strain limit
+    (:class:`~.limits.StrainLimit`) as a constraint (MPC) or guard (PID); ``estimator``
+    overrides :class:`~.estimator.EKFSettings`."""
+    from .limits import StrainLimit
+
     pr = prediction(params)
     if P_max is None:
         P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
+    strain = StrainLimit(params, min(T_amb, params.T_ref), T_max) if strain_limit else None
     if name == "mpc":
         from .estimator import EKF
         from .mpc import MPC, MPCController
@@ -140,55 +203,89 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                   **mpc_kw)
         ekf = EKF(params, T0=T_amb if T0_guess is None else T0_guess, F0=F0, dt=dt,
                   T_amb=T_amb, use_temperature=use_temperature,
-                  sigma_length=max(noise_length, 1e-7))
-        return MPCController(mpc, ekf)
+                  sigma_length=max(noise_length, 1e-7),
+                  **({"heat_disturbance": True} | (estimator or {})))
+        return MPCController(mpc, ekf, strain=strain, k_sigma=k_sigma)
     if name == "pid":
         from .pid import make_pid_controller
 
-        return make_pid_controller(params, dt, P_max, T_max, T_amb, use_temperature)
+        return make_pid_controller(params, dt, P_max, T_max, T_amb, use_temperature, F0=F0,
+                                   strain=strain)
     raise ValueError(f"controller = {name!r} is unknown; allowed: mpc, pid")
 
 
 # ------------------------------------------------------------------------------ the loop
+ARRAYS = ("time", "reference", "contraction", "measured", "T", "P", "F_load", "T_amb", "T_est",
+          "F_est", "d_est", "solve_ms")
+
+
 @dataclass
 class Trace:
-    time: np.ndarray
-    reference: np.ndarray
-    contraction: np.ndarray        # noise-free plant value
-    measured: np.ndarray           # the measurement's contraction (from the noisy length)
-    T: np.ndarray
-    P: np.ndarray
-    F_load: np.ndarray
-    T_est: np.ndarray
-    F_est: np.ndarray
-    solve_ms: np.ndarray
+    """One closed-loop run, sample by sample (noise-free plant values unless named)."""
+
+    time: np.ndarray               # [s]
+    reference: np.ndarray          # [1]
+    contraction: np.ndarray        # noise-free plant value [1]
+    measured: np.ndarray           # the measurement's contraction (from the noisy length) [1]
+    T: np.ndarray                  # plant temperature [K]
+    P: np.ndarray                  # applied power [W]
+    F_load: np.ndarray             # plant load [N]
+    T_amb: np.ndarray              # plant ambient [K]
+    T_est: np.ndarray              # [K]
+    F_est: np.ndarray              # [N]
+    d_est: np.ndarray              # heat-flow disturbance estimate [W]
+    solve_ms: np.ndarray           # [ms]
+    status: str = "ok"             # "ok" or "plant_error"
+    error: str = ""                # the plant error's one-line message
+    error_time: float = math.nan   # [s]
 
     def as_dict(self):
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        return {k: getattr(self, k) for k in ARRAYS}
+
+
+def _plant_message(e: BaseException) -> str:
+    text = " ".join(str(e).split()) or type(e).__name__
+    return f"{type(e).__name__}: {text}"
 
 
 def run_loop(plant, controller, reference: Reference, duration: float, dt: float = 0.2,
              load=0.981, load_steps: Sequence[tuple[float, float]] = (), T_amb: float = 298.15,
-             L0: float | None = None) -> Trace:
-    """Run the closed loop for ``duration`` [s] and return the :class:`Trace`."""
+             L0: float | None = None, ambient_steps: Sequence[tuple[float, float]] = (),
+             tell_ambient: bool = False) -> Trace:
+    """Run the closed loop for ``duration`` [s] and return the :class:`Trace`.
+
+    The plant's load follows ``load`` [N] and ``load_steps``, its ambient ``T_amb`` [K] and
+    ``ambient_steps`` (``[(time [s], value), ...]``). The controller is told the ambient
+    temperature only with ``tell_ambient`` (otherwise it keeps believing ``T_amb``). A plant
+    error (the FMU or the library refusing a state, e.g. the strain limit) ends the run: the
+    trace holds the samples before it, ``status = "plant_error"`` and the message.
+    """
+    from .scenarios import schedule_value
+
     n = int(round(duration / dt))
     if n < 1:
         raise ValueError(f"duration = {duration!r} s is shorter than one sample ({dt} s)")
-    steps = sorted((float(t), float(F)) for t, F in load_steps)
-    rows = {k: np.full(n, np.nan) for k in Trace.__dataclass_fields__}
-    meas = plant.measure()
-    F = float(load)
+    rows = {k: np.full(n, np.nan) for k in ARRAYS}
+    status, error, t_err = "ok", "", math.nan
+    k_end = n
+    try:
+        meas = plant.measure()
+    except Exception as e:                       # noqa: BLE001 - any plant failure ends the run
+        return Trace(**{k: v[:0] for k, v in rows.items()}, status="plant_error",
+                     error=_plant_message(e), error_time=0.0)
     for k in range(n):
         t = k * dt
-        for ts, Fs in steps:
-            if t >= ts - 1e-9:
-                F = Fs
-        plant.set_inputs(F_load=F, T_amb=T_amb)
-        truth = plant.read("contraction", "T")
-        P = controller.control(t, meas, reference, T_amb)
+        F = schedule_value(load, load_steps, t)
+        Ta = schedule_value(T_amb, ambient_steps, t)
+        try:
+            plant.set_inputs(F_load=F, T_amb=Ta)
+            truth = plant.read("contraction", "T")
+        except Exception as e:                   # noqa: BLE001
+            status, error, t_err, k_end = "plant_error", _plant_message(e), t, k
+            break
+        P = controller.control(t, meas, reference, Ta if tell_ambient else T_amb)
         if not math.isfinite(P):
             P = 0.0
-        plant.set_inputs(P_heat=float(P))
         rows["time"][k] = t
         rows["reference"][k] = float(reference(np.array([t]))[0])
         rows["contraction"][k] = truth["contraction"]
@@ -197,16 +294,73 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
         rows["T"][k] = truth["T"]
         rows["P"][k] = P
         rows["F_load"][k] = F
+        rows["T_amb"][k] = Ta
         lg = controller.log[-1] if getattr(controller, "log", None) else {}
-        rows["T_est"][k] = lg.get("T_est", np.nan)
-        rows["F_est"][k] = lg.get("F_est", np.nan)
+        for col, key in (("T_est", "T_est"), ("F_est", "F_est"), ("d_est", "d_est")):
+            rows[col][k] = lg.get(key, np.nan)
         rows["solve_ms"][k] = 1e3 * controller.solve_times[-1] if controller.solve_times \
             else np.nan
-        meas = plant.step(dt)
-    return Trace(**rows)
+        try:
+            plant.set_inputs(P_heat=float(P))
+            meas = plant.step(dt)
+        except Exception as e:                   # noqa: BLE001
+            status, error, t_err, k_end = "plant_error", _plant_message(e), t, k + 1
+            break
+    return Trace(**{k: v[:k_end] for k, v in rows.items()}, status=status, error=error,
+                 error_time=t_err)
+
+
+def diagnose_plant_error(params: Params, trace: Trace, dt: float) -> tuple[str, str]:
+    """(limit name, one-line message) of a plant error, found by re-running the last sample
+    on the library with ``params`` (the plant's parameters when known): the first state of
+    the sample's heating that the library refuses, with its temperature and load."""
+    from tcp_muscle.model import TCPModelError
+    from tcp_muscle.model.errors import CoilContactError, OverloadError
+
+    def fails(T, F):
+        try:
+            coil_equilibrium(params, T, F)
+        except (TCPModelError, ValueError) as e:
+            return e
+        return None
+
+    if trace.time.size:
+        T0, F, P, Ta = (float(trace.T[-1]), float(trace.F_load[-1]), float(trace.P[-1]),
+                        float(trace.T_amb[-1]))
+        G, C = thermal.conductance(params), thermal.heat_capacity(params)
+        T_inf = Ta + P / G
+        T1 = T_inf + (T0 - T_inf) * math.exp(-dt * G / C)      # exact step of thermal_rhs
+    else:
+        return "plant_error", f"the plant failed before the first sample ({trace.error})"
+    err = fails(T1, F)
+    if err is None:
+        return "plant_error", trace.error
+    lo, hi = T0, T1                              # bisection to the first refused state
+    if fails(lo, F) is None:
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            e = fails(mid, F)
+            if e is None:
+                lo = mid
+            else:
+                hi, err = mid, e
+    text = " ".join(str(err).split())
+    if isinstance(err, OverloadError):
+        name = "strain_limit" if "strain" in text else "overload"
+    elif isinstance(err, CoilContactError):
+        name = "coil_contact"
+    elif isinstance(err, ValueError):
+        name = "temperature_range"
+    else:
+        name = "convergence"
+    return name, text
 
 
 # ------------------------------------------------------------------------------ metrics
+SETTLE_WINDOW = 10.0   # [s] after an event before errors count as settled
+ANTICIPATION = 5.0     # [s] before a reference step (the MPC previews it) not counted as settled
+
+
 def _events(trace: Trace, extra: Sequence[float] = ()) -> list[float]:
     r = trace.reference
     jumps = np.flatnonzero(np.abs(np.diff(r)) > STEP_THRESHOLD) + 1
@@ -215,75 +369,134 @@ def _events(trace: Trace, extra: Sequence[float] = ()) -> list[float]:
     return [t for t in ev if trace.time[0] < t <= trace.time[-1]]
 
 
+def settled_mask(trace: Trace, events: Sequence[float], ref_events: Sequence[float],
+                 window: float = SETTLE_WINDOW, anticipation: float = ANTICIPATION):
+    """Samples counted as settled: at least ``window`` [s] after the start and after every
+    event (reference step, load or ambient step), and more than ``anticipation`` [s] before
+    the next reference step."""
+    t = trace.time
+    m = t >= t[0] + window - 1e-9 if t.size else np.zeros(0, bool)
+    for ts in events:
+        m &= ~((t >= ts - 1e-9) & (t < ts + window - 1e-9))
+    for ts in ref_events:
+        m &= ~((t >= ts - anticipation - 1e-9) & (t < ts))
+    return m
+
+
+def hold_offsets(trace: Trace, events: Sequence[float],
+                 min_hold: float = 2 * SETTLE_WINDOW) -> list[dict]:
+    """Mean error [1] over the middle third of each hold (an interval of at least
+    ``min_hold`` [s] between events, or from the start, in which the reference is constant),
+    with the hold's start and end [s]."""
+    t, r, e = trace.time, trace.reference, trace.contraction - trace.reference
+    if not t.size:
+        return []
+    bounds = [t[0]] + [x for x in events] + [t[-1] + (t[1] - t[0] if t.size > 1 else 0.0)]
+    out = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        seg = (t >= a - 1e-9) & (t < b - 1e-9)
+        if b - a < min_hold - 1e-9 or seg.sum() < 3 or np.ptp(r[seg]) > 1e-12:
+            continue
+        mid = seg & (t >= a + (b - a) / 3 - 1e-9) & (t < a + 2 * (b - a) / 3 - 1e-9)
+        if mid.any():
+            out.append({"start": float(a), "end": float(b),
+                        "mean_error": float(np.mean(e[mid]))})
+    return out
+
+
+def _reach(params: Params, trace: Trace, T_max: float):
+    """(lowest, highest) reachable contraction per sample [1] under the plant's actual load
+    and ambient (the strain limit included)."""
+    from .limits import StrainLimit
+
+    pr = prediction(params)
+    lo_T = float(np.min(trace.T_amb)) if trace.T_amb.size else params.T_ref
+    sl = StrainLimit(params, min(lo_T, params.T_ref), T_max, fraction=1.0)
+    ymin, ymax, strain_cap = [], [], []
+    for F, Ta in zip(trace.F_load, trace.T_amb, strict=True):
+        Ts = sl.temperature(F)
+        T_hi = min(T_max, Ts) if math.isfinite(Ts) else Ta
+        strain_cap.append(Ts < T_max)
+        ymin.append(float(pr.contraction(Ta, F)))
+        ymax.append(float(pr.contraction(max(T_hi, Ta), F)))
+    return np.array(ymin), np.array(ymax), np.array(strain_cap, dtype=bool)
+
+
 def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Params,
               load_steps: Sequence[tuple[float, float]] = (), controller: str = "",
-              settle_tol: float = SETTLE_TOL) -> dict:
-    """The metrics of ``summary.json`` (see :func:`run_tracking`)."""
+              settle_tol: float = SETTLE_TOL, ambient_steps: Sequence[tuple[float, float]] = (),
+              settle_window: float = SETTLE_WINDOW) -> dict:
+    """The metrics of ``summary.json`` (see :func:`run_tracking`); ``params`` is the model
+    the reachability warnings use (the plant's when known)."""
     t, r, y = trace.time, trace.reference, trace.contraction
     e = y - r
     ok = np.isfinite(e)
+    n = len(t)
+    st = trace.solve_ms[np.isfinite(trace.solve_ms)]
+    base = {
+        "controller": controller, "duration_s": float(n * dt), "dt_s": dt,
+        "status": trace.status, "T_max": T_max, "P_max": P_max,
+        "settle_tolerance": settle_tol, "settle_window_s": settle_window,
+    }
+    if n == 0:
+        return base | {"rmse": math.nan, "max_abs_error_settled": math.nan,
+                       "hold_offsets": [], "max_hold_offset": math.nan,
+                       "settling_times": [], "max_temperature": math.nan,
+                       "limit_violations": 0, "energy_J": 0.0, "solve_p50_ms": math.nan,
+                       "solve_p95_ms": math.nan, "solve_max_ms": math.nan, "warnings": [],
+                       "reference_reachable": False}
     rmse = float(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else math.nan
     load_times = [float(ts) for ts, _ in load_steps]
+    amb_times = [float(ts) for ts, _ in ambient_steps]
     ref_events = _events(trace)
-    events = sorted(set(ref_events) | {lt for lt in load_times if t[0] < lt <= t[-1]})
-    n = len(t)
+    other = [x for x in load_times + amb_times if t[0] < x <= t[-1]]
+    events = sorted(set(ref_events) | set(other))
     out = ~(np.abs(e) <= settle_tol)
     ev_idx = [int(np.searchsorted(t, ts - 1e-9)) for ts in events]
-    is_load = [any(abs(ts - lt) < 1e-6 for lt in load_times) for ts in events]
-    # anticipation before a previewed reference step (contiguous out-of-band samples)
-    pre = []
-    for j, k in enumerate(ev_idx):
-        lo = ev_idx[j - 1] if j > 0 else 0
-        m = k
-        if not is_load[j] or any(abs(events[j] - r) < 1e-9 for r in ref_events):
-            while m - 1 > lo and out[m - 1]:
-                m -= 1
-        pre.append(m)
-    transition = np.zeros(n, dtype=bool)
+    # settling times: from each event to the last sample outside the band before the next
+    # event (or the anticipation of the next previewed reference step)
     settling = []
     for j, k in enumerate(ev_idx):
-        transition[pre[j]:k] = True
-        end = pre[j + 1] if j + 1 < len(ev_idx) else n
+        end = ev_idx[j + 1] if j + 1 < len(ev_idx) else n
+        if j + 1 < len(ev_idx) and events[j + 1] in ref_events:
+            m = end
+            while m - 1 > k and out[m - 1]:
+                m -= 1
+            end = m
         seg = np.flatnonzero(out[k:end])
-        if end <= k:
-            t_settle = 0.0
-        elif seg.size == 0:
+        if end <= k or seg.size == 0:
             t_settle = 0.0
         elif k + seg[-1] == end - 1:
             t_settle = None
-            transition[k:end] = True
         else:
             t_settle = float(t[k + seg[-1] + 1] - t[k])
-            transition[k:k + seg[-1] + 1] = True
-        settling.append({"time": float(events[j]),
-                         "kind": "load" if is_load[j] and events[j] not in ref_events
-                         else "reference", "settling_time": t_settle})
-    # the initial transient (from the start state to the first reference value)
-    first_end = pre[0] if ev_idx else n
-    seg = np.flatnonzero(out[:first_end])
-    if seg.size:
-        transition[:seg[-1] + 1] = True
-    settled_mask = ~transition & ok
-    max_err_settled = float(np.max(np.abs(e[settled_mask]))) if settled_mask.any() else math.nan
+        kind = "reference" if events[j] in ref_events else (
+            "load" if any(abs(events[j] - x) < 1e-6 for x in load_times) else "ambient")
+        settling.append({"time": float(events[j]), "kind": kind, "settling_time": t_settle})
+    sm = settled_mask(trace, events, ref_events, settle_window) & ok
+    max_err_settled = float(np.max(np.abs(e[sm]))) if sm.any() else math.nan
+    holds = hold_offsets(trace, events)
     viol = int(np.sum(trace.T > T_max + 1e-6))
     warnings_ = []
-    # reachability of the reference under the load actually hanging (the controller is not
-    # told; the summary is)
-    pr = prediction(params)
-    T_amb = 298.15
-    ymin = np.array([float(pr.contraction(T_amb, F)) for F in trace.F_load])
-    ymax = np.array([float(pr.contraction(T_max, F)) for F in trace.F_load])
+    # reachability under the load and ambient actually present (the controller is not told;
+    # the summary is), with the strain limit
+    ymin, ymax, strain_cap = _reach(params, trace, T_max)
     above = r > ymax + 1e-9
     below = r < ymin - 1e-9
     if above.any():
-        warnings_.append(f"unreachable reference: above the contraction that T_max = {T_max} K "
-                         f"allows during {above.sum() * dt:.4g} s (first at t = "
+        why = "the strain limit" if (above & strain_cap).any() else f"T_max = {T_max} K"
+        warnings_.append(f"unreachable reference: above the contraction that {why} allows "
+                         f"during {above.sum() * dt:.4g} s (first at t = "
                          f"{t[np.argmax(above)]:.4g} s); followed as closely as the limits "
                          "permit")
     if below.any():
         warnings_.append(f"unreachable reference: below the contraction at ambient temperature "
                          f"during {below.sum() * dt:.4g} s (first at t = {t[np.argmax(below)]:.4g}"
                          " s)")
+    for h in holds:
+        seg = (t >= h["start"] - 1e-9) & (t < h["end"] - 1e-9)
+        h["reachable"] = not bool((above | below)[seg].any())
+    reach_holds = [abs(h["mean_error"]) for h in holds if h["reachable"]]
     unsettled = [s for s in settling if s["settling_time"] is None and s["kind"] == "reference"]
     for s in unsettled:
         warnings_.append(f"reference step at t = {s['time']:.4g} s not reached within "
@@ -291,20 +504,15 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
                          f"{P_max:.4g} W, T <= {T_max} K, passive cooling)")
     if viol:
         warnings_.append(f"temperature limit {T_max} K exceeded in {viol} samples")
-    st = trace.solve_ms[np.isfinite(trace.solve_ms)]
-    return {
-        "controller": controller,
-        "duration_s": float(len(t) * dt),
-        "dt_s": dt,
+    return base | {
         "rmse": rmse,
         "max_abs_error_settled": max_err_settled,
-        "settle_tolerance": settle_tol,
+        "hold_offsets": holds,
+        "max_hold_offset": float(max(reach_holds)) if reach_holds else math.nan,
         "settling_times": settling,
         "max_temperature": float(np.nanmax(trace.T)),
-        "T_max": T_max,
         "limit_violations": viol,
         "energy_J": float(np.nansum(trace.P) * dt),
-        "P_max": P_max,
         "solve_p50_ms": float(np.percentile(st, 50)) if st.size else math.nan,
         "solve_p95_ms": float(np.percentile(st, 95)) if st.size else math.nan,
         "solve_max_ms": float(np.max(st)) if st.size else math.nan,
@@ -315,18 +523,20 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
 
 # ------------------------------------------------------------------------------ outputs
 def write_csv(trace: Trace, path: Path):
-    cols = ["time", "reference", "contraction", "measured", "T", "P", "F_load", "T_est",
-            "F_est", "solve_ms"]
+    """``track.csv``: one row per sample (SI units; see :class:`Trace`)."""
+    cols = ["time", "reference", "contraction", "measured", "T", "P", "F_load", "T_amb",
+            "T_est", "F_est", "d_est", "solve_ms"]
     names = {"P": "P_heat", "measured": "contraction_measured"}
     with Path(path).open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([names.get(c, c) for c in cols])
-        arr = np.column_stack([getattr(trace, c) for c in cols])
+        arr = np.column_stack([getattr(trace, c) for c in cols]) if trace.time.size else []
         for row in arr:
             w.writerow([f"{v:.10g}" for v in row])
 
 
 def write_png(trace: Trace, path: Path, T_max: float, P_max: float, title: str = ""):
+    """``track.png``: contraction, temperature, power and load against time."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -343,6 +553,8 @@ def write_png(trace: Trace, path: Path, T_max: float, P_max: float, title: str =
     if np.isfinite(trace.T_est).any():
         ax[1].plot(t, trace.T_est, "C1:", label="estimate")
     ax[1].axhline(T_max, color="r", ls="--", lw=1, label=f"T_max = {T_max:g} K")
+    if t.size and np.ptp(trace.T_amb) > 0:
+        ax[1].step(t, trace.T_amb, "0.4", where="post", lw=1, label="ambient")
     ax[1].set_ylabel("T [K]")
     ax[1].legend(loc="best")
     ax[1].grid(alpha=0.3)
@@ -350,11 +562,16 @@ def write_png(trace: Trace, path: Path, T_max: float, P_max: float, title: str =
     ax[2].axhline(P_max, color="g", ls="--", lw=1, label=f"P_max = {P_max:.3g} W")
     ax[2].set_ylabel("P [W]")
     ax[2].set_xlabel("time [s]")
-    ax[2].legend(loc="best")
-    ax[2].grid(alpha=0.3)
     ax3 = ax[2].twinx()
-    ax3.plot(t, trace.F_load, "0.5", lw=1)
+    ax3.plot(t, trace.F_load, "0.5", lw=1, label="load")
     ax3.set_ylabel("load [N]", color="0.5")
+    h1, l1 = ax[2].get_legend_handles_labels()
+    h2, l2 = ax3.get_legend_handles_labels()
+    ax[2].legend(h1 + h2, l1 + l2, loc="best")
+    ax[2].grid(alpha=0.3)
+    if trace.status != "ok" and t.size:
+        for a in ax:
+            a.axvline(trace.error_time, color="k", lw=0.8, ls=":")
     if title:
         fig.suptitle(title)
     fig.tight_layout()
@@ -363,97 +580,244 @@ def write_png(trace: Trace, path: Path, T_max: float, P_max: float, title: str =
 
 
 # ------------------------------------------------------------------------------ entry point
-def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard",
-                 reference: str | Path | Reference | None = None,
-                 out_dir: str | Path | None = None, *, duration: float | None = None,
-                 load: float | None = None, load_steps: Sequence[tuple[float, float]] | None = None,
-                 params: Params | None = None, plant: str = "fmu", fmu_path: Path | None = None,
-                 dt: float = 0.2, T_max: float = DEFAULT_T_MAX, P_max: float | None = None,
-                 T_amb: float = 298.15, T0: float | None = None, T0_guess: float | None = None,
-                 noise_length: float = 1e-5, seed: int = 0, use_temperature: bool = False,
-                 solver: str = "gn", png: bool = True, return_trace: bool = False,
-                 bound: bool = False, **mpc_kw) -> dict:
-    """Run a closed-loop tracking experiment and return its summary (written to ``out_dir``
-    as ``summary.json`` with ``track.csv`` and ``track.png`` when ``out_dir`` is given).
+@dataclass
+class TrackingSettings:
+    """One closed-loop tracking experiment (SI units). ``run_tracking(**fields)`` builds one.
 
-    ``reference`` (a CSV path or a :class:`Reference`) overrides ``scenario_name``; ``load``
-    [N] is the initial hanging load (the controllers are told it), ``load_steps`` the
-    unannounced changes ``[(time, load), ...]`` (default: the scenario's). ``plant`` is
-    ``"fmu"`` (the FMU through :class:`~tcp_muscle.controllers.plant.FMUPlant`) or
-    ``"library"`` (:class:`LibraryPlant`). ``T0`` is the plant's initial temperature
-    (default ambient), ``T0_guess`` the estimator's.
+    ``reference`` (a CSV path or a :class:`Reference`) overrides ``scenario``; a CSV runs to
+    its last time unless ``duration`` is given. ``load`` [N] is the initial hanging load (the
+    controllers are told it), ``load_steps`` the unannounced changes ``[(time, load), ...]``
+    (default: the scenario's), ``T_amb`` [K] the initial ambient and ``ambient_steps`` its
+    changes ``[(time, K), ...]`` (default: the scenario's), told to the controller only with
+    ``tell_ambient``. ``params`` is the controller's model (default ``paper_3x3``);
+    ``plant`` is ``"fmu"`` (the FMU of ``params``, or ``fmu_path``, which may have other
+    parameters) or ``"library"``. ``T0`` is the plant's initial temperature (default
+    ambient), ``T0_guess`` the estimator's. ``mpc`` and ``estimator`` hold overrides of
+    :class:`~.mpc.MPCSettings` and :class:`~.estimator.EKFSettings`.
+    """
 
+    controller: str = "mpc"
+    scenario: str | None = "standard"
+    reference: str | Path | Reference | None = None
+    duration: float | None = None
+    load: float | None = None
+    load_steps: Sequence[tuple[float, float]] | None = None
+    T_amb: float = 298.15
+    ambient_steps: Sequence[tuple[float, float]] | None = None
+    tell_ambient: bool = False
+    params: Params | None = None
+    plant: str = "fmu"
+    fmu_path: Path | None = None
+    dt: float = 0.2
+    T_max: float = DEFAULT_T_MAX
+    P_max: float | None = None
+    T0: float | None = None
+    T0_guess: float | None = None
+    noise_length: float = 1e-5
+    seed: int = 0
+    use_temperature: bool = False
+    solver: str = "gn"
+    bound: bool = False
+    strain_limit: bool = True
+    k_sigma: float = 2.0
+    mpc: dict = field(default_factory=dict)
+    estimator: dict = field(default_factory=dict)
+
+    def check(self) -> None:
+        """Refuse values out of range (``ValueError`` naming the setting, value and range)."""
+        from tcp_muscle.model.coil import T_MAX as MODEL_T_MAX
+        from tcp_muscle.model.coil import T_MIN as MODEL_T_MIN
+
+        if not (0 < self.dt <= 0.2 + 1e-12):
+            raise ValueError(f"dt = {self.dt!r} s is out of range; allowed: (0, 0.2] s")
+        if not (math.isfinite(self.noise_length) and self.noise_length >= 0):
+            raise ValueError(f"noise_length = {self.noise_length!r} m is out of range; "
+                             "allowed: >= 0 m")
+        if not (math.isfinite(self.T_amb) and MODEL_T_MIN <= self.T_amb <= MODEL_T_MAX):
+            raise ValueError(f"T_amb = {self.T_amb!r} K is out of range; allowed: the model's "
+                             f"[{MODEL_T_MIN}, {MODEL_T_MAX}] K")
+        if not (math.isfinite(self.T_max) and self.T_amb < self.T_max <= MODEL_T_MAX):
+            raise ValueError(f"T_max = {self.T_max!r} K is out of range; allowed: "
+                             f"({self.T_amb}, {MODEL_T_MAX}] K (above ambient, within the "
+                             "model's temperature range)")
+        if self.P_max is not None and not (math.isfinite(self.P_max) and self.P_max > 0):
+            raise ValueError(f"P_max = {self.P_max!r} W is out of range; allowed: > 0 W")
+        if self.load is not None and not (math.isfinite(self.load) and self.load >= 0):
+            raise ValueError(f"load = {self.load!r} N is out of range; allowed: [0, inf) N")
+        for ts, Ta in self.ambient_steps or ():
+            if not (math.isfinite(ts) and ts >= 0 and math.isfinite(Ta)
+                    and MODEL_T_MIN <= Ta < self.T_max):
+                raise ValueError(f"ambient step {ts}:{Ta} is out of range; allowed: time >= 0 "
+                                 f"s, ambient in [{MODEL_T_MIN}, {self.T_max}) K")
+        if self.plant == "library" and self.fmu_path is not None:
+            raise ValueError("plant = 'library' with an FMU file: choose one")
+        if self.plant not in ("fmu", "library"):
+            raise ValueError(f"plant = {self.plant!r} is unknown; allowed: fmu, library")
+        if self.controller not in ("mpc", "pid"):
+            raise ValueError(f"controller = {self.controller!r} is unknown; allowed: mpc, pid")
+
+    def make_scenario(self) -> Scenario:
+        """The :class:`Scenario` these settings run (reference, schedules, duration)."""
+        if self.reference is not None:
+            ref = self.reference if isinstance(self.reference, Reference) \
+                else reference_from_csv(self.reference)
+            last = getattr(ref, "last_time", None)
+            dur = self.duration or (last if last and last > 0 else 60.0)
+            sc = Scenario(ref.name, ref, dur, 0.981, [], self.T_amb)
+        else:
+            sc = scenario(self.scenario or "standard", self.duration)
+            sc.T_amb = self.T_amb if self.T_amb != 298.15 else sc.T_amb
+        if self.load is not None:
+            sc.load = float(self.load)
+        if self.load_steps is not None:
+            sc.load_steps = [(float(a), float(b)) for a, b in self.load_steps]
+        if self.ambient_steps is not None:
+            sc.ambient_steps = [(float(a), float(b)) for a, b in self.ambient_steps]
+        for ts, Fs in sc.load_steps:
+            if not (math.isfinite(Fs) and Fs >= 0 and math.isfinite(ts) and ts >= 0):
+                raise ValueError(f"load step {ts}:{Fs} is out of range (time >= 0 s, "
+                                 "load >= 0 N)")
+        return sc
+
+
+def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None,
+                   png: bool = True, return_trace: bool = False) -> dict:
+    """Run the closed-loop experiment ``settings`` and return its summary (written to
+    ``out_dir`` as ``summary.json`` with ``track.csv`` and ``track.png`` when given).
+
+    The summary's ``status`` is ``"ok"`` or ``"plant_error"``; after a plant error it holds
+    ``error`` (one line naming the limit, the time and the values) and ``plant_error`` (its
+    ``limit``, ``time``, ``message``), with the metrics of the samples recorded before it.
     ``bound=True`` adds ``rmse_bound`` (the best RMSE any controller can reach on this run
     under the same limits, learning of load changes when they happen:
     :func:`~tcp_muscle.controllers.bound.tracking_bound`, ``mode="causal"``; about 1-2 s per
-    240 s) and ``rmse_over_bound``.
+    240 s), computed for the plant's parameters when known (``bound_model``), and
+    ``rmse_over_bound``.
     """
-    p = params or presets.paper_3x3()
-    if not (0 < dt <= 0.2 + 1e-12):
-        raise ValueError(f"dt = {dt!r} s is out of range; allowed: (0, 0.2] s")
-    if reference is not None:
-        ref = reference if isinstance(reference, Reference) else reference_from_csv(reference)
-        sc = Scenario(ref.name, ref, duration or 60.0, 0.981, [], T_amb)
-    else:
-        sc = scenario(scenario_name or "standard", duration)
-    if load is not None:
-        if not (math.isfinite(load) and load >= 0):
-            raise ValueError(f"load = {load!r} N is out of range; allowed: [0, inf) N")
-        sc.load = float(load)
-    if load_steps is not None:
-        sc.load_steps = [(float(a), float(b)) for a, b in load_steps]
-    for ts, Fs in sc.load_steps:
-        if not (math.isfinite(Fs) and Fs >= 0 and math.isfinite(ts) and ts >= 0):
-            raise ValueError(f"load step {ts}:{Fs} is out of range (time >= 0 s, load >= 0 N)")
+    st = settings
+    st.check()
+    p = st.params or presets.paper_3x3()
+    sc = st.make_scenario()
+    # steps the caller gave (not a shortened scenario's own) that fall after the end
+    late = [ts for ts, _ in st.load_steps or () if ts >= sc.duration - 1e-9]
+    late_amb = [ts for ts, _ in st.ambient_steps or () if ts >= sc.duration - 1e-9]
     pr = prediction(p)
-    if P_max is None:
-        P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
-    ctrl = make_controller(controller, p, dt, T_max, P_max, T_amb, sc.load, T0_guess,
-                           use_temperature, solver, noise_length, **mpc_kw)
-    T_start = T_amb if T0 is None else float(T0)
-    pl = make_plant(plant, p, T_start, T_amb, sc.load, noise_length, seed, fmu_path)
+    T_amb = sc.T_amb
+    P_max = st.P_max if st.P_max is not None else 1.5 * pr.power_for_temperature(st.T_max,
+                                                                                   T_amb)
+    ctrl = make_controller(st.controller, p, st.dt, st.T_max, P_max, T_amb, sc.load,
+                           st.T0_guess, st.use_temperature, st.solver, st.noise_length,
+                           estimator=st.estimator, strain_limit=st.strain_limit,
+                           k_sigma=st.k_sigma, **st.mpc)
+    T_start = T_amb if st.T0 is None else float(st.T0)
+    plant_p, plant_model = p, "controller"
+    if st.plant == "fmu" and st.fmu_path is not None:
+        check_fmu_file(st.fmu_path, "fmu_path")
+        fp = fmu_params(st.fmu_path)
+        if fp is not None:
+            plant_p, plant_model = fp, "plant (the FMU's parameter start values)"
+        else:
+            plant_model = "controller (the FMU does not carry its parameters)"
+    elif st.plant == "library":
+        plant_model = "plant (= the controller's model)"
+    else:
+        plant_model = "plant (= the controller's model)"
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            trace = run_loop(pl, ctrl, sc.reference, sc.duration, dt, sc.load, sc.load_steps,
-                             T_amb, L0=pr.L0)
-    finally:
-        pl.close()
-    summary = summarize(trace, T_max, P_max, dt, p, sc.load_steps, controller)
-    summary.update({"scenario": sc.name, "plant": plant, "load_N": sc.load,
-                    "load_steps": [list(x) for x in sc.load_steps]})
-    if bound:
+        pl = make_plant(st.plant, p, T_start, T_amb, sc.load, st.noise_length, st.seed,
+                        st.fmu_path)
+    except (RuntimeError, ArithmeticError) as e:       # the FMU refused its start state
+        pl = None
+        trace = Trace(**{k: np.zeros(0) for k in ARRAYS}, status="plant_error",
+                      error=_plant_message(e), error_time=0.0)
+    if pl is not None:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                trace = run_loop(pl, ctrl, sc.reference, sc.duration, st.dt, sc.load,
+                                 sc.load_steps, T_amb, L0=pr.L0, ambient_steps=sc.ambient_steps,
+                                 tell_ambient=st.tell_ambient)
+        finally:
+            pl.close()
+    summary = summarize(trace, st.T_max, P_max, st.dt, plant_p, sc.load_steps, st.controller,
+                        ambient_steps=sc.ambient_steps)
+    summary.update({"scenario": sc.name, "plant": st.plant, "load_N": sc.load,
+                    "load_steps": [list(x) for x in sc.load_steps], "T_amb": T_amb,
+                    "ambient_steps": [list(x) for x in sc.ambient_steps],
+                    "ambient_told": st.tell_ambient, "use_temperature": st.use_temperature,
+                    "warnings_model": plant_model})
+    for ts in late:
+        summary["warnings"].append(f"load step at t = {ts:g} s is after the end of the run "
+                                   f"({sc.duration:g} s): not applied")
+    for ts in late_amb:
+        summary["warnings"].append(f"ambient step at t = {ts:g} s is after the end of the run "
+                                   f"({sc.duration:g} s): not applied")
+    if trace.status != "ok":
+        limit, msg = diagnose_plant_error(plant_p, trace, st.dt)
+        line = (f"plant error at t = {trace.error_time:.4g} s ({limit}): {msg}; the run "
+                f"stopped, {trace.time.size} samples recorded")
+        summary["error"] = line
+        summary["plant_error"] = {"limit": limit, "time": trace.error_time, "message": msg,
+                                  "plant_message": trace.error}
+        summary["warnings"].append(line)
+    if st.bound:
         from .bound import tracking_bound
 
+        summary["bound_model"] = plant_model
         try:
-            b = tracking_bound(p, sc.reference, sc.duration, dt, sc.load, sc.load_steps,
-                               T_max, P_max, T_amb, T_start)
+            if sc.ambient_steps:
+                raise RuntimeError("the bound assumes a constant ambient temperature")
+            if trace.status != "ok":
+                raise RuntimeError("the run stopped at a plant error")
+            b = tracking_bound(plant_p, sc.reference, sc.duration, st.dt, sc.load,
+                               sc.load_steps, st.T_max, P_max, T_amb, T_start)
             summary["rmse_bound"] = b.rmse
             summary["rmse_over_bound"] = summary["rmse"] / b.rmse if b.rmse > 0 else math.nan
         except RuntimeError as e:
             summary["rmse_bound"] = None
             summary["rmse_over_bound"] = None
             summary["warnings"].append(f"tracking bound not computed: {e}")
-    if controller == "mpc":
-        summary["solver"] = solver
+    if st.controller == "mpc":
+        summary["solver"] = st.solver
         summary["horizon_s"] = float(ctrl.mpc.h.sum())
         summary["control_intervals"] = int(ctrl.mpc.N)
+        summary["estimator"] = {"heat_disturbance": ctrl.estimator.n == 3,
+                                "load_jumps_detected": len(ctrl.estimator.jumps)}
     else:
         tu = ctrl.tuning
-        summary["tuning"] = {"rule": tu.rule, "Kp": tu.Kp, "Ti": tu.Ti, "Td": tu.Td,
-                             "tau_c": tu.tau_c, "gain_margin": tu.gain_margin,
+        summary["tuning"] = {"rule": tu.rule, "model": "controller", "Kp": tu.Kp, "Ti": tu.Ti,
+                             "Td": tu.Td, "tau_c": tu.tau_c, "gain_margin": tu.gain_margin,
                              "phase_margin_deg": tu.phase_margin}
+        if math.isfinite(ctrl.r_max):
+            summary["strain_guard_contraction"] = ctrl.r_max
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         write_csv(trace, out / "track.csv")
         if png:
-            write_png(trace, out / "track.png", T_max, P_max,
-                      f"{controller.upper()} - {sc.name}: RMSE {summary['rmse']:.4g}")
+            write_png(trace, out / "track.png", st.T_max, P_max,
+                      f"{st.controller.upper()} - {sc.name}: RMSE {summary['rmse']:.4g}"
+                      + ("" if trace.status == "ok" else " (stopped: plant error)"))
         (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
     if return_trace:
         summary["_trace"] = trace
     return summary
+
+
+def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard",
+                 reference: str | Path | Reference | None = None,
+                 out_dir: str | Path | None = None, *, png: bool = True,
+                 return_trace: bool = False, **kw) -> dict:
+    """:func:`run_experiment` with :class:`TrackingSettings` given as keywords (its fields);
+    other keywords are :class:`~.mpc.MPCSettings` overrides."""
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(TrackingSettings)}
+    fields_ = {k: v for k, v in kw.items() if k in names}
+    extra = {k: v for k, v in kw.items() if k not in names}
+    fields_["mpc"] = {**fields_.get("mpc", {}), **extra}
+    st = TrackingSettings(controller=controller, scenario=scenario_name, reference=reference,
+                          **fields_)
+    return run_experiment(st, out_dir, png=png, return_trace=return_trace)
 
 
 def _json_default(o):

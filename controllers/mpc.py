@@ -39,6 +39,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -151,16 +152,18 @@ class MPC:
             self._build()
             # the first call creates qpOASES' memory (and prints its banner): do it here
             for soft, f in self._gn.items():
-                f(300.0, 1.0, 300.0, 0.0, np.zeros(self.K), np.zeros(self.N),
-                  np.zeros((2 if soft else 1) * self.N), np.zeros(self._nA[soft]))
+                f(300.0, 1.0, 300.0, 0.0, np.zeros(self.K), np.zeros(self.N), 0.0,
+                  np.full(self.N, 390.0), np.zeros((2 if soft else 1) * self.N),
+                  np.zeros(self._nA[soft]))
 
     # ----------------------------------------------------------------------------- model
-    def _trajectory(self, T0, u, Tamb):
-        """Temperatures at every sample of the horizon (moves held over their blocks)."""
+    def _trajectory(self, T0, u, Tamb, d=0.0):
+        """Temperatures at every sample of the horizon (moves held over their blocks; ``d``
+        the heat-flow disturbance [W] added to every move)."""
         T = T0
         Ts = []
         for i in range(self.M):
-            T = self.pred.step(T, u[int(self.block[i])], Tamb, self.s.dt)
+            T = self.pred.step(T, u[int(self.block[i])] + d, Tamb, self.s.dt)
             Ts.append(T)
         return ca.vertcat(*Ts)
 
@@ -170,35 +173,38 @@ class MPC:
         oi = self.out_idx.tolist()
         u = ca.SX.sym("u", N)
         T0, F, Tamb, up = ca.SX.sym("T0"), ca.SX.sym("F"), ca.SX.sym("Tamb"), ca.SX.sym("up")
+        dd = ca.SX.sym("d")
         r = ca.SX.sym("r", K)
-        Tf = self._trajectory(T0, u, Tamb)           # every sample
+        Tf = self._trajectory(T0, u, Tamb, dd)       # every sample
         Tt = Tf[self.node_idx.tolist()]              # block ends (constraint nodes)
         dcf = self.pred.contraction.map(K, "serial")
         y = dcf(Tf[oi].T, F).T
         e = (y - r) / s.y_scale
         du = (u - ca.vertcat(up, u[:-1])) / s.P_max
-        self._traj = ca.Function("traj", [T0, u, Tamb, F], [Tt, y])
-        Tlim = s.T_max - s.T_margin
+        self._traj = ca.Function("traj", [T0, u, Tamb, F, dd], [Tt, y])
         slew_rows = s.slew is not None
         # slew: |u_j - u_{j-1}| <= slew * max(dt, h_{j-1})
         if slew_rows:
             dmax = s.slew * np.maximum(s.dt, np.concatenate([[s.dt], self.h[:-1]]))
         # ---- Gauss-Newton condensed QP (variables d = u - ubar, slack sl), assembled in MX
         # from constant matrices: the thermal model is affine, T = phi T0 + Gam u + psi T_amb.
-        ztraj = ca.Function("ztraj", [T0, u, Tamb], [ca.jacobian(Tf, T0), ca.jacobian(Tf, u),
-                                                      ca.jacobian(Tf, Tamb)])
-        phi, Gamf, psi = (np.asarray(v) for v in ztraj(300.0, np.ones(N), 300.0))
+        ztraj = ca.Function("ztraj", [T0, u, Tamb, dd],
+                            [ca.jacobian(Tf, T0), ca.jacobian(Tf, u), ca.jacobian(Tf, Tamb)])
+        phi, Gamf, psi = (np.asarray(v) for v in ztraj(300.0, np.ones(N), 300.0, 0.0))
         Gam = Gamf[self.node_idx, :]
         self.Gam = Gam
+        # sensitivities of the node temperatures to T0 and to d (for the back-off tube)
+        self.dT_dT0 = phi.ravel()[self.node_idx]
+        self.dT_dd = Gam.sum(axis=1)
         Dm = np.eye(N) - np.eye(N, k=-1)             # du = (Dm u - e1 up) / P_max
         e1 = np.zeros((N, 1))
         e1[0] = 1.0
         Tm, Fm = ca.SX.sym("T"), ca.SX.sym("F")
         cm = self.pred.contraction(Tm, Fm)
         dc = ca.Function("dc", [Tm, Fm], [cm, ca.jacobian(cm, Tm)]).map(K, "serial")
-        T0x, Fx, Tax, upx = (ca.MX.sym(nm) for nm in ("T0", "F", "Tamb", "up"))
-        rx, ubx_ = ca.MX.sym("r", K), ca.MX.sym("ub", N)
-        Tbf = phi * T0x + ca.mtimes(ca.DM(Gamf), ubx_) + psi * Tax
+        T0x, Fx, Tax, upx, dx = (ca.MX.sym(nm) for nm in ("T0", "F", "Tamb", "up", "d"))
+        rx, ubx_, Tlx = ca.MX.sym("r", K), ca.MX.sym("ub", N), ca.MX.sym("Tlim", N)
+        Tbf = phi * T0x + ca.mtimes(ca.DM(Gamf), ubx_ + dx) + psi * Tax
         Tb = Tbf[self.node_idx.tolist()]
         yb, Db = dc(Tbf[oi].T, Fx)
         e0 = (yb.T - rx) / s.y_scale
@@ -209,7 +215,7 @@ class MPC:
         H_uu = 2 * ca.mtimes(J0.T, J0 * ca.repmat(wd, 1, N)) + ca.DM(Hdu)
         du0 = (ca.mtimes(ca.DM(Dm), ubx_) - ca.DM(e1) * upx) / s.P_max
         g_u = 2 * ca.mtimes(J0.T, wd * e0) + 2 * s.w_du * ca.mtimes(ca.DM(Dm.T), du0) / s.P_max
-        ins = [T0x, Fx, Tax, upx, rx, ubx_]
+        ins = [T0x, Fx, Tax, upx, rx, ubx_, dx, Tlx]
         self._gn = {}
         self._nA = {}
         for soft in (False, True):
@@ -228,7 +234,7 @@ class MPC:
             else:
                 H, g, A = H_uu, g_u, Gam.copy()
                 lbx, ubx = -ubx_, s.P_max - ubx_
-            uba = Tlim - Tb
+            uba = Tlx - Tb
             lba = -ca.inf * ca.DM.ones(N)
             if slew_rows:
                 A = np.vstack([A, np.hstack([Dm, np.zeros((N, nv - N))])])
@@ -251,11 +257,11 @@ class MPC:
         if s.solver in ("sqpmethod", "ipopt"):
             sl = ca.SX.sym("s", N)
             x = ca.vertcat(u, sl)
-            pp = ca.vertcat(T0, F, Tamb, up, r)
+            pp = ca.vertcat(T0, F, Tamb, up, dd, r)
             f = ca.sum1(w * e**2) + s.w_du * ca.sumsqr(du) + s.rho * ca.sum1(sl)
             gg = Tt - sl
             self._lbg = [-np.inf] * N
-            self._ubg = [Tlim] * N
+            self._ubg = [s.T_max - s.T_margin] * N
             if slew_rows:
                 gg = ca.vertcat(gg, du * s.P_max)
                 self._lbg += list(-dmax)
@@ -294,17 +300,42 @@ class MPC:
         return self._plan[idx].copy()
 
     def solve(self, T0: float, F: float, ref: np.ndarray, P_prev: float,
-              T_amb: float | None = None) -> MPCResult:
+              T_amb: float | None = None, d: float = 0.0,
+              T_limit: float | np.ndarray | None = None) -> MPCResult:
+        """One MPC solve.
+
+        Parameters
+        ----------
+        T0 : float
+            Current (estimated) temperature [K].
+        F : float
+            (Estimated) load [N].
+        ref : ndarray
+            Reference contraction [1] at ``t + self.out_times``.
+        P_prev : float
+            Previously applied power [W].
+        T_amb : float, optional
+            Ambient temperature the prediction assumes [K] (default: the settings').
+        d : float
+            Heat-flow disturbance [W] added to the power over the whole horizon.
+        T_limit : float or ndarray of shape (N,), optional
+            Temperature limit at each block end [K] (default ``T_max - T_margin``); the
+            caller's back-off (estimate uncertainty, strain limit) goes here.
+        """
         s = self.s
         Tamb = s.T_amb if T_amb is None else float(T_amb)
         ref = np.asarray(ref, dtype=float).reshape(self.K)
+        Tlim = np.broadcast_to(np.asarray(s.T_max - s.T_margin if T_limit is None else T_limit,
+                                          dtype=float), (self.N,)).copy()
+        d = float(d)
         t0 = time.perf_counter()
         ub = self._warm_plan(P_prev)
         it = 0
         status = "ok"
         if s.solver == "gn":
-            Tlim = s.T_max - s.T_margin
-            soft = s.slew is not None or not (T0 <= Tlim and Tamb <= Tlim)
+            # zero power cools monotonically towards T_amb + d / G: the hard QP is feasible
+            T_inf = Tamb + d / self.pred.G
+            soft = s.slew is not None or not (T0 <= Tlim.min() and T_inf <= Tlim.min())
             for _attempt in range(2):
                 lam = self._lam.get(soft)
                 if lam is None:
@@ -314,22 +345,23 @@ class MPC:
                 failed = False
                 for k in range(1, s.max_iter + 1):
                     it = k
-                    x, lam_a, _, Tb = self._gn[soft](T0, F, Tamb, P_prev, ref, ub, x0, lam)
+                    x, lam_a, _, Tb = self._gn[soft](T0, F, Tamb, P_prev, ref, ub, d, Tlim, x0,
+                                                     lam)
                     x = np.asarray(x).ravel()
-                    d = x[:self.N]
+                    dP = x[:self.N]
                     if not np.all(np.isfinite(x)):
                         failed = True
                         break
                     if not soft:
                         # the QP's T rows are exact (affine model): check feasibility
-                        Tn = np.asarray(Tb).ravel() + self.Gam @ d
-                        if Tn.max() > Tlim + 1e-6 or np.any(ub + d < -1e-6) or \
-                                np.any(ub + d > s.P_max + 1e-6):
+                        Tn = np.asarray(Tb).ravel() + self.Gam @ dP
+                        if np.any(Tn > Tlim + 1e-6) or np.any(ub + dP < -1e-6) or \
+                                np.any(ub + dP > s.P_max + 1e-6):
                             failed = True
                             break
-                    ub = np.clip(ub + d, 0.0, s.P_max)
+                    ub = np.clip(ub + dP, 0.0, s.P_max)
                     lam = np.asarray(lam_a).ravel()
-                    if np.max(np.abs(d)) <= s.tol * s.P_max:
+                    if np.max(np.abs(dP)) <= s.tol * s.P_max:
                         break
                 if failed:
                     self._lam[soft] = None
@@ -342,16 +374,18 @@ class MPC:
                 self._lam[soft] = lam
                 break
         else:
-            pp = np.concatenate([[T0, F, Tamb, P_prev], ref])
+            pp = np.concatenate([[T0, F, Tamb, P_prev, d], ref])
             xg = np.concatenate([ub, np.zeros(self.N)])
             kw = {}
             if getattr(self, "_nlp_lam", None) is not None:
                 kw = {"lam_x0": self._nlp_lam[0], "lam_g0": self._nlp_lam[1]}
             quiet = _quiet_stdout() if not getattr(self, "_nlp_called", False) \
                 else contextlib.nullcontext()
+            ubg = np.asarray(self._ubg, dtype=float).copy()
+            ubg[:self.N] = Tlim
             with quiet:
                 sol = self._nlp(x0=xg, p=pp, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
-                                ubg=self._ubg, **kw)
+                                ubg=ubg, **kw)
             self._nlp_called = True
             st = self._nlp.stats()
             it = int(st.get("iter_count", 0))
@@ -363,10 +397,10 @@ class MPC:
                 self._nlp_lam = (sol["lam_x"], sol["lam_g"])
         elapsed = time.perf_counter() - t0
         self._plan = ub
-        Tt, y = self._traj(T0, ub, Tamb, F)
+        Tt, y = self._traj(T0, ub, Tamb, F, d)
         Tt = np.asarray(Tt).ravel()
         return MPCResult(float(ub[0]), ub.copy(), Tt, np.asarray(y).ravel(), it, elapsed,
-                         status, float(max(0.0, Tt.max() - (s.T_max - s.T_margin))))
+                         status, float(max(0.0, np.max(Tt - Tlim))))
 
 
 @contextlib.contextmanager
@@ -402,15 +436,30 @@ def _quiet_stdout():
 # ------------------------------------------------------------------------------ controller
 @dataclass
 class MPCController:
-    """MPC + estimator as a loop controller: sees only the measurement dict."""
+    """MPC + estimator as a loop controller (a :class:`~.protocols.Controller`): sees only
+    the measurement dict.
+
+    Each sample: the estimator's ``T``, ``F`` and heat-flow disturbance ``d`` go into the
+    prediction; the temperature limit at each block end is
+
+        T_lim_j = min(T_max, T_strain(F + k_sigma std_F)) - max(T_margin, k_sigma sigma_j)
+
+    with ``sigma_j`` the standard deviation of the predicted temperature at node j from the
+    estimate's covariance of (T, d) (a chance constraint: the limit holds for the plant with
+    the one-sided probability of ``k_sigma`` standard deviations, as far as the covariance
+    describes the error) and ``T_strain`` the strain limit (:class:`~.limits.StrainLimit`).
+    """
 
     mpc: MPC
-    estimator: object
+    estimator: Any
     name: str = "mpc"
     solve_times: list = field(default_factory=list)
     last: MPCResult | None = None
     P_prev: float = 0.0
     log: list = field(default_factory=list)
+    strain: Any = None               # StrainLimit or None
+    k_sigma: float = 2.0             # back-off in standard deviations of the prediction
+    backoff_horizon: float = 12.0    # [s] prediction time whose uncertainty sizes the tube
 
     def reset(self):
         self.mpc.reset()
@@ -418,11 +467,40 @@ class MPCController:
         self.log.clear()
         self.P_prev = 0.0
 
+    def temperature_limits(self, est: dict) -> tuple[np.ndarray, float]:
+        """(limit at each block end [K], the strain limit's temperature [K] or inf)."""
+        s = self.mpc.s
+        cov = est.get("cov")
+        # the tube grows with the prediction time up to backoff_horizon, then stays: an error
+        # of d shows in the measured length within about a time constant and is re-planned
+        j = np.minimum(np.arange(self.mpc.N),
+                       int(np.searchsorted(self.mpc.node_times, self.backoff_horizon)))
+        j = np.minimum(j, self.mpc.N - 1)
+        a, g = self.mpc.dT_dT0[j], self.mpc.dT_dd[j]
+        if cov is None:
+            var = (a * est.get("std_T", 0.0)) ** 2
+        elif cov.shape[0] >= 3:
+            var = a * a * cov[0, 0] + 2 * a * g * cov[0, 2] + g * g * cov[2, 2]
+        else:
+            var = a * a * cov[0, 0]
+        back = np.maximum(s.T_margin, self.k_sigma * np.sqrt(np.maximum(var, 0.0)))
+        T_cap = s.T_max
+        T_strain = math.inf
+        if self.strain is not None:
+            F_hi = max(est["F"], 0.0) + self.k_sigma * est.get("std_F", 0.0)
+            T_strain = self.strain.temperature(F_hi)
+            # below ambient nothing helps: keep the limit at ambient (zero power)
+            T_cap = min(T_cap, max(T_strain, self.strain.T_low))
+        return T_cap - back, T_strain
+
     def control(self, t: float, meas: dict, reference: Callable[[np.ndarray], np.ndarray],
                 T_amb: float | None = None) -> float:
         est = self.estimator.update(meas)
         ref = reference(t + self.mpc.out_times)
-        res = self.mpc.solve(est["T"], max(est["F"], 0.0), ref, self.P_prev, T_amb)
+        Tlim, T_strain = self.temperature_limits(est)
+        d = float(est.get("d", 0.0))
+        res = self.mpc.solve(est["T"], max(est["F"], 0.0), ref, self.P_prev, T_amb, d=d,
+                             T_limit=Tlim)
         self.solve_times.append(res.solve_time)
         self.last = res
         P = float(np.clip(res.power, 0.0, self.mpc.s.P_max))
@@ -430,5 +508,7 @@ class MPCController:
             P = 0.0
         self.estimator.predict(P, T_amb)
         self.P_prev = P
-        self.log.append({"T_est": est["T"], "F_est": est["F"], "status": res.status})
+        self.log.append({"T_est": est["T"], "F_est": est["F"], "d_est": d,
+                         "std_T": est.get("std_T", math.nan), "T_limit": float(Tlim[0]),
+                         "T_strain": T_strain, "status": res.status})
         return P

@@ -170,6 +170,8 @@ class PIDController:
     use_temperature: bool = False
     solve_times: list = field(default_factory=list)
     log: list = field(default_factory=list)
+    r_max: float = math.inf          # strain guard: largest contraction asked for [1]
+    tuning: PIDTuning | None = None
 
     def reset(self):
         self.pid.reset()
@@ -185,27 +187,39 @@ class PIDController:
         else:
             y = float(meas["contraction"])
         T = meas.get("T") if self.use_temperature else None
-        r = float(reference(np.array([t]))[0])
+        r = min(float(reference(np.array([t]))[0]), self.r_max)
         u = self.pid.update(r, y, T)
         self.solve_times.append(time.perf_counter() - t0)
-        self.log.append({"T_est": float("nan"), "F_est": float("nan"), "status": "ok"})
+        self.log.append({"T_est": math.nan, "F_est": math.nan, "d_est": math.nan,
+                         "status": "ok"})
         return u
 
 
 def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = None,
                         T_max: float = 393.15, T_amb: float = 298.15,
                         use_temperature: bool = False, tuning: PIDTuning | None = None,
-                        T_margin: float = 1.0) -> PIDController:
-    """A tuned :class:`PIDController` (``tune`` unless ``tuning`` is given)."""
+                        T_margin: float = 1.0, F0: float | None = None,
+                        strain=None) -> PIDController:
+    """A tuned :class:`PIDController` (``tune`` on the controller's model ``params`` unless
+    ``tuning`` is given).
+
+    Strain guard: with a :class:`~.limits.StrainLimit` ``strain`` and the told load ``F0``
+    [N], a strain limit below ``T_max`` caps the temperature guard (with ``use_temperature``)
+    and the reference at the contraction of that temperature under ``F0`` (length only: the
+    PID does not estimate the load, so a heavier unannounced load is not covered)."""
     pr = prediction(params)
     if P_max is None:
         P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
     tu = tuning or tune(params, dt, T_range=(T_amb, T_max))
     T_lim = T_max - T_margin
+    r_max = math.inf
+    if strain is not None and F0 is not None:
+        T_s = strain.temperature(F0)
+        if T_s < T_max:
+            T_lim = min(T_lim, max(T_s - T_margin, T_amb))
+            r_max = float(pr.contraction(T_lim, F0))
     pid = PID(tu.Kp, tu.Ti, tu.Td, dt, 0.0, P_max,
               T_guard=T_lim if use_temperature else None,
               guard_hold=pr.power_for_temperature(T_lim, T_amb),
               guard_gain=pr.C / (2 * dt) / 5.0)
-    c = PIDController(pid, pr.L0, use_temperature=use_temperature)
-    c.tuning = tu
-    return c
+    return PIDController(pid, pr.L0, use_temperature=use_temperature, r_max=r_max, tuning=tu)

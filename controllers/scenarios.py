@@ -24,29 +24,42 @@ class Reference:
     fn: Callable[[np.ndarray], np.ndarray]
     name: str = "reference"
     steps: list[float] = field(default_factory=list)   # times of intended steps [s]
+    last_time: float | None = None                      # last time a CSV defines [s]
 
     def __call__(self, t):
         return np.asarray(self.fn(np.asarray(t, dtype=float)), dtype=float)
 
 
+def schedule_value(initial: float, steps: Sequence[tuple[float, float]], t: float) -> float:
+    """Value at time ``t`` [s] of a piecewise-constant schedule: ``initial`` until the first
+    of ``steps = [(time, value), ...]``, then each value from its time on."""
+    v = float(initial)
+    for ts, vs in sorted(steps):
+        if t >= ts - 1e-9:
+            v = float(vs)
+    return v
+
+
 @dataclass
 class Scenario:
-    """A reference, a load schedule and a duration."""
+    """A reference, a load schedule, an ambient-temperature schedule and a duration."""
 
     name: str
     reference: Reference
     duration: float                      # [s]
     load: float = 0.981                  # initial hanging load [N]
     load_steps: list[tuple[float, float]] = field(default_factory=list)  # (time [s], load [N])
-    T_amb: float = 298.15
+    T_amb: float = 298.15                # initial ambient temperature [K]
     description: str = ""
+    ambient_steps: list[tuple[float, float]] = field(default_factory=list)  # (time [s], [K])
 
     def load_at(self, t: float) -> float:
-        F = self.load
-        for ts, Fs in sorted(self.load_steps):
-            if t >= ts - 1e-9:
-                F = Fs
-        return F
+        """The hanging load [N] at time ``t`` [s]."""
+        return schedule_value(self.load, self.load_steps, t)
+
+    def ambient_at(self, t: float) -> float:
+        """The ambient temperature [K] at time ``t`` [s]."""
+        return schedule_value(self.T_amb, self.ambient_steps, t)
 
 
 def piecewise(segments: Sequence[tuple[float, object]], name: str = "piecewise") -> Reference:
@@ -125,14 +138,23 @@ def _shorten(sc: Scenario, duration: float | None) -> Scenario:
     return sc
 
 
+def _ambient_step(duration: float | None = None) -> Scenario:
+    """Constant reference -0.03 under 100 g; the ambient temperature rises by 20 K at 30 s
+    (unannounced to the controller unless it is told)."""
+    ref = piecewise([(0.0, -0.03)], name="ambient_step")
+    return _shorten(Scenario("ambient_step", ref, 90.0, 0.981, [],
+                             ambient_steps=[(30.0, 318.15)]), duration)
+
+
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "standard": _standard, "step": _step, "load_step": _load_step,
-    "unreachable": _unreachable, "sine": _sine,
+    "unreachable": _unreachable, "sine": _sine, "ambient_step": _ambient_step,
 }
 
 
 def scenario(name: str, duration: float | None = None) -> Scenario:
-    """A named scenario (``standard``, ``step``, ``load_step``, ``unreachable``, ``sine``)."""
+    """A named scenario (``standard``, ``step``, ``load_step``, ``unreachable``, ``sine``,
+    ``ambient_step``)."""
     try:
         make = SCENARIOS[name]
     except KeyError:
@@ -176,4 +198,4 @@ def reference_from_csv(path: str | Path) -> Reference:
         return np.where(tt < t[0], y[0], out)
 
     steps = [float(t[i]) for i in range(1, len(t)) if t[i] == t[i - 1] and y[i] != y[i - 1]]
-    return Reference(fn, path.stem, steps)
+    return Reference(fn, path.stem, steps, float(t[-1]))

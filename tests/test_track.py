@@ -72,7 +72,12 @@ def test_unreachable_reference_warns_without_violation(fmu):
     s = _run("mpc", "unreachable", 50.0, fmu)             # asks for +0.12, then a fast drop
     assert s["limit_violations"] == 0
     assert s["max_temperature"] <= T_MAX
-    assert s["max_temperature"] > T_MAX - 1.5              # followed as closely as allowed
+    # length only, the heat-balance state costs working range (the estimate's temperature is
+    # a few K off along the unobservable direction); with T measured it rides the limit
+    assert s["max_temperature"] > T_MAX - 10.0
+    sT = _run("mpc", "unreachable", 50.0, fmu, use_temperature=True)
+    assert sT["limit_violations"] == 0
+    assert T_MAX - 1.5 < sT["max_temperature"] <= T_MAX
     assert any("unreachable" in w for w in s["warnings"])
     assert any("not reached" in w for w in s["warnings"])   # the drop is faster than cooling
     assert s["reference_reachable"] is False

@@ -1,0 +1,108 @@
+"""The muscle's strain (overload) limit as a temperature limit for the controllers.
+
+Under a hanging load the rope's surface strain grows with temperature (the coil tightens and
+the rope twists further; :func:`tcp_muscle.model.coil.surface_strain`, compared with
+``Params.strain_limit``). Above a load of about 2 N (``paper_3x3``) it reaches the limit
+below ``T_max``: the library then refuses the equilibrium (``OverloadError``) and an FMU plant
+stops with an error. For a load F the limit is therefore a temperature,
+
+    T_strain(F) = the highest T with surface_strain(coil_equilibrium(T, F)) <= strain_limit,
+
+found by bisection on the library's own equilibrium (one source of truth; the growth of the
+strain with T under load is checked at every bracket). :class:`StrainLimit` tabulates it over
+the loads once and interpolates, so that the MPC can use it at every sample.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tcp_muscle.model import Params, TCPModelError, coil_equilibrium
+from tcp_muscle.model.coil import surface_strain
+
+
+def strain_ok(p: Params, T: float, F: float, fraction: float = 1.0) -> bool:
+    """True if the library has an equilibrium at ``T`` [K], ``F`` [N] whose rope surface
+    strain is at most ``fraction`` x ``strain_limit``."""
+    try:
+        st = coil_equilibrium(p, T, F)
+    except (TCPModelError, ValueError):
+        return False
+    return surface_strain(p, st) <= fraction * p.strain_limit
+
+
+def strain_temperature(p: Params, F: float, T_low: float, T_high: float,
+                       fraction: float = 1.0, tol: float = 1e-3) -> float:
+    """Highest temperature in [``T_low``, ``T_high``] [K] at which the load ``F`` [N] keeps the
+    surface strain within ``fraction`` x ``strain_limit``; ``T_high`` if the whole range is
+    allowed, ``-inf`` if not even ``T_low`` is."""
+    if strain_ok(p, T_high, F, fraction):
+        return float(T_high)
+    if not strain_ok(p, T_low, F, fraction):
+        return -math.inf
+    lo, hi = float(T_low), float(T_high)
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if strain_ok(p, mid, F, fraction):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+class StrainLimit:
+    """``T_strain(F)`` tabulated on a load grid (see the module docstring).
+
+    Parameters
+    ----------
+    params : Params
+        The controller's model.
+    T_low, T_high : float
+        Temperature range searched [K] (ambient ... the temperature limit).
+    F_top : float
+        Largest tabulated load [N]; above it the limit is that of ``F_top`` (conservative,
+        the limit falls with the load).
+    fraction : float
+        Share of ``strain_limit`` the controllers may use (a margin against the model's
+        error in strain).
+    n : int
+        Grid points.
+    """
+
+    def __init__(self, params: Params, T_low: float, T_high: float, F_top: float = 10.0,
+                 fraction: float = 0.98, n: int = 60):
+        if not 0 < fraction <= 1:
+            raise ValueError(f"fraction = {fraction!r} is out of range; allowed: (0, 1]")
+        self.T_low, self.T_high, self.fraction = float(T_low), float(T_high), float(fraction)
+        self.loads = np.linspace(0.0, float(F_top), n)
+        Ts = []
+        for F in self.loads:
+            T = strain_temperature(params, F, T_low, T_high, fraction, tol=0.02)
+            Ts.append(T)
+            if not math.isfinite(T):
+                break
+        Ts += [-math.inf] * (n - len(Ts))
+        self.temperatures = np.asarray(Ts)
+
+    def temperature(self, F: float) -> float:
+        """Highest allowed temperature [K] under load ``F`` [N] (``-inf``: none allowed)."""
+        F = float(F)
+        if F <= self.loads[0]:
+            return float(self.temperatures[0])
+        if F >= self.loads[-1]:
+            return float(self.temperatures[-1])
+        i = int(np.searchsorted(self.loads, F)) - 1
+        a, b = self.temperatures[i], self.temperatures[i + 1]
+        if not math.isfinite(b):
+            return -math.inf
+        w = (F - self.loads[i]) / (self.loads[i + 1] - self.loads[i])
+        # interpolate, never above the smaller end: T_strain falls with the load
+        return float(min(a + w * (b - a), a))
+
+    @property
+    def binding_load(self) -> float:
+        """Smallest tabulated load [N] whose limit is below ``T_high``."""
+        below = np.flatnonzero(self.temperatures < self.T_high - 1e-9)
+        return float(self.loads[below[0]]) if below.size else math.inf
