@@ -85,6 +85,15 @@ class StrainLimit:
                 break
         Ts += [-math.inf] * (n - len(Ts))
         self.temperatures = np.asarray(Ts)
+        # linear interpolation of a curved T_strain(F) can lie above it: measure the error at
+        # each interval's midpoint (the largest for a quadratic) and subtract it there
+        self._drop = np.zeros(n - 1)
+        for i in range(n - 1):
+            a, b = self.temperatures[i], self.temperatures[i + 1]
+            if math.isfinite(b) and a < self.T_high and b < a:
+                Fm = 0.5 * (self.loads[i] + self.loads[i + 1])
+                Tm = strain_temperature(params, Fm, T_low, T_high, fraction, tol=0.02)
+                self._drop[i] = max(0.0, 0.5 * (a + b) - Tm) + 0.02
 
     def temperature(self, F: float) -> float:
         """Highest allowed temperature [K] under load ``F`` [N] (``-inf``: none allowed)."""
@@ -98,8 +107,8 @@ class StrainLimit:
         if not math.isfinite(b):
             return -math.inf
         w = (F - self.loads[i]) / (self.loads[i + 1] - self.loads[i])
-        # interpolate, never above the smaller end: T_strain falls with the load
-        return float(min(a + w * (b - a), a))
+        # interpolate, less the interval's curvature error (T_strain falls with the load)
+        return float(min(a + w * (b - a), a) - 4 * w * (1 - w) * self._drop[i])
 
     @property
     def binding_load(self) -> float:
