@@ -12,7 +12,7 @@ import json
 import platform
 from pathlib import Path
 
-BENCHMARKS = ("bench_model", "bench_fmu", "bench_mpc")
+BENCHMARKS = ("bench_model", "bench_fmu", "bench_mpc", "bench_mismatch")
 
 
 def _bench_dir() -> Path:

@@ -1,0 +1,170 @@
+"""Benchmark: tracking against plants unlike the controller's model (model mismatch).
+
+Run: ``python benchmarks/bench_mismatch.py [--quick]`` (prints the case table and the summary
+rows); ``run()`` returns the summary rows for ``tcp-muscle bench``. The controllers (MPC with
+its estimator, PID) always use the nominal ``paper_3x3``; each plant is an FMU built from
+perturbed parameters (heat-loss coefficient, heat capacity, stiffness, coil radius and
+combinations), so the controller is not told the difference. Every case runs the standard
+scenario, an unreachable reference and an unannounced +20 K ambient step, with the length
+alone and with the temperature measured as well (seed 0).
+
+Targets: with the temperature measured, no plant sample above T_max in any case and a mean
+error over the middle of each reachable hold below 1e-3; length only, a plant maximum at most
+T_max + 2 K and the MPC's RMSE at most the PID's in every case; no plant error; nominal plant:
+RMSE within 2 % of 0.0100 on the standard scenario, MPC solve median <= 1.5 ms, p95 <= 5 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+
+T_MAX = 393.15
+
+#: plant parameter multipliers, by case name
+CASES: dict[str, dict[str, float]] = {
+    "nominal": {},
+    "h_conv x0.6": {"h_conv": 0.6},
+    "h_conv x1.5": {"h_conv": 1.5},
+    "c_p x0.7": {"specific_heat": 0.7},
+    "c_p x1.3": {"specific_heat": 1.3},
+    "E1 x0.85": {"E1": 0.85},
+    "E1 x1.15": {"E1": 1.15},
+    "R_c x0.9": {"coil_radius": 0.9},
+    "R_c x1.1": {"coil_radius": 1.1},
+    "h x0.7 c_p x1.3 R_c x1.1 E1 x0.85": {"h_conv": 0.7, "specific_heat": 1.3,
+                                          "coil_radius": 1.1, "E1": 0.85},
+    "h x1.4 c_p x0.7 R_c x0.9 E1 x1.15": {"h_conv": 1.4, "specific_heat": 0.7,
+                                          "coil_radius": 0.9, "E1": 1.15},
+}
+QUICK = ("nominal", "h_conv x0.6", "h_conv x1.5", "h x0.7 c_p x1.3 R_c x1.1 E1 x0.85")
+SCENARIOS = ("standard", "unreachable", "ambient_step")
+
+
+def plant_params(base, factors: dict[str, float]):
+    """``base`` with each named parameter multiplied by its factor."""
+    return dataclasses.replace(base, **{k: getattr(base, k) * f for k, f in factors.items()})
+
+
+def run_cases(quick: bool = False, progress=None) -> list[dict]:
+    """One row per (case, scenario, measurement) with MPC and PID metrics."""
+    from tcp_muscle.controllers.loop import fmu_for, run_tracking
+    from tcp_muscle.model import presets
+
+    p = presets.paper_3x3()
+    names = QUICK if quick else tuple(CASES)
+    rows = []
+    for name in names:
+        fmu = fmu_for(plant_params(p, CASES[name]))
+        for sc in SCENARIOS:
+            dur = 100.0 if (quick and sc == "standard") else None
+            for use_T in (False, True):
+                row = {"case": name, "scenario": sc, "use_temperature": use_T}
+                for ctrl in ("mpc", "pid"):
+                    t0 = time.perf_counter()
+                    s = run_tracking(ctrl, sc, params=p, fmu_path=fmu, duration=dur,
+                                     use_temperature=use_T, png=False)
+                    row[ctrl] = {k: s.get(k) for k in (
+                        "status", "rmse", "max_hold_offset", "max_abs_error_settled",
+                        "max_temperature", "limit_violations", "solve_p50_ms",
+                        "solve_p95_ms")}
+                    row[ctrl]["wall_s"] = time.perf_counter() - t0
+                rows.append(row)
+                if progress:
+                    progress(row)
+    return rows
+
+
+def _max(xs):
+    xs = [x for x in xs if x is not None and math.isfinite(x)]
+    return max(xs) if xs else math.nan
+
+
+def summary_rows(rows: list[dict]) -> list[dict]:
+    """The figures against the targets (rows in the ``tcp-muscle bench`` format)."""
+    nom = next(r for r in rows if r["case"] == "nominal" and r["scenario"] == "standard"
+               and not r["use_temperature"])
+    withT = [r for r in rows if r["use_temperature"]]
+    lenonly = [r for r in rows if not r["use_temperature"]]
+    errors = sum(r[c]["status"] != "ok" for r in rows for c in ("mpc", "pid"))
+    worse = [r for r in lenonly if r["mpc"]["rmse"] > r["pid"]["rmse"]]
+    reach = [r for r in withT if r["scenario"] != "unreachable"]
+    return [
+        dict(name="nominal plant: MPC RMSE, standard scenario", value=nom["mpc"]["rmse"],
+             unit="1", target="0.0100+-2%", baseline="PID, same run",
+             baseline_value=nom["pid"]["rmse"], ratio=nom["mpc"]["rmse"] / nom["pid"]["rmse"]),
+        dict(name="nominal plant: MPC solve median", value=nom["mpc"]["solve_p50_ms"],
+             unit="ms", target="<= 1.5", baseline="", baseline_value=None, ratio=None),
+        dict(name="nominal plant: MPC solve p95", value=nom["mpc"]["solve_p95_ms"],
+             unit="ms", target="<= 5", baseline="", baseline_value=None, ratio=None),
+        dict(name="with T: MPC samples above T_max (all cases)",
+             value=sum(r["mpc"]["limit_violations"] for r in withT), unit="samples",
+             target="0", baseline="PID with T guard",
+             baseline_value=sum(r["pid"]["limit_violations"] for r in withT), ratio=None),
+        dict(name="with T: MPC worst plant maximum", value=_max(r["mpc"]["max_temperature"]
+                                                               for r in withT),
+             unit="K", target=f"<= {T_MAX}", baseline="PID with T guard",
+             baseline_value=_max(r["pid"]["max_temperature"] for r in withT), ratio=None),
+        dict(name="with T: MPC worst hold mean error", value=_max(
+            abs(r["mpc"]["max_hold_offset"]) for r in reach
+            if r["mpc"]["max_hold_offset"] is not None), unit="1", target="< 1e-3",
+             baseline="PID", baseline_value=_max(abs(r["pid"]["max_hold_offset"])
+                                                 for r in reach), ratio=None),
+        dict(name="length only: MPC worst plant maximum", value=_max(
+            r["mpc"]["max_temperature"] for r in lenonly), unit="K",
+             target=f"<= {T_MAX + 2:.2f}", baseline="PID",
+             baseline_value=_max(r["pid"]["max_temperature"] for r in lenonly), ratio=None),
+        dict(name="length only: cases with MPC RMSE > PID RMSE", value=len(worse),
+             unit="cases", target="0", baseline=f"of {len(lenonly)} cases",
+             baseline_value=len(lenonly), ratio=None),
+        dict(name="runs ending in a plant error", value=errors, unit="runs", target="0",
+             baseline=f"of {2 * len(rows)} runs", baseline_value=2 * len(rows), ratio=None),
+    ]
+
+
+def format_cases(rows: list[dict]) -> str:
+    head = (f"{'plant':36s} {'scenario':12s} {'T':1s} | {'MPC rmse':>8s} {'PID rmse':>8s} | "
+            f"{'MPC off':>8s} {'PID off':>8s} | {'MPC maxT':>8s} {'viol':>4s} | "
+            f"{'PID maxT':>8s} {'viol':>4s}")
+    out = [head, "-" * len(head)]
+    for r in rows:
+        m, q = r["mpc"], r["pid"]
+        flag = "" if m["status"] == "ok" and q["status"] == "ok" else "  plant error"
+        meas = "T" if r["use_temperature"] else "-"
+        out.append(f"{r['case'][:36]:36s} {r['scenario']:12s} {meas}"
+                   f" | {m['rmse']:8.4f} {q['rmse']:8.4f} | {m['max_hold_offset']:8.1e} "
+                   f"{q['max_hold_offset']:8.1e} | {m['max_temperature']:8.1f} "
+                   f"{m['limit_violations']:4d} | {q['max_temperature']:8.1f} "
+                   f"{q['limit_violations']:4d}{flag}")
+    return "\n".join(out)
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Summary rows for ``tcp-muscle bench`` (progress on stderr)."""
+    def progress(row):
+        print(f"bench_mismatch: {row['case']}, {row['scenario']}, "
+              f"{'T' if row['use_temperature'] else 'length'}", file=sys.stderr, flush=True)
+
+    return summary_rows(run_cases(quick, progress))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="four plants, 100 s standard scenario")
+    args = ap.parse_args(argv)
+    rows = run_cases(args.quick, lambda r: print(".", end="", file=sys.stderr, flush=True))
+    print(file=sys.stderr)
+    print(format_cases(rows))
+    print()
+    for r in summary_rows(rows):
+        bv = r["baseline_value"]
+        print(f"{r['name']:48s} {r['value']:10.4g} {r['unit']:8s} target {r['target']:12s}"
+              + (f" ({r['baseline']}: {bv:.4g})" if bv is not None else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
