@@ -56,9 +56,12 @@ def run_cases(quick: bool = False, progress=None) -> list[dict]:
 
     p = presets.paper_3x3()
     names = QUICK if quick else tuple(CASES)
+    # build every plant before running any: a run imports the FMU's bundled packages into this
+    # interpreter, after which a build could pick those up
+    fmus = {name: fmu_for(plant_params(p, CASES[name])) for name in names}
     rows = []
     for name in names:
-        fmu = fmu_for(plant_params(p, CASES[name]))
+        fmu = fmus[name]
         for sc in SCENARIOS:
             dur = 100.0 if (quick and sc == "standard") else None
             for use_T in (False, True):

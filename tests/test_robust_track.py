@@ -36,26 +36,35 @@ def cache(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def fmu(cache):
-    return fmu_for(P, cache)
+def plants(cache):
+    """Every plant FMU of the module, built before any runs (a run imports the FMU's bundled
+    packages into this interpreter): nominal; ``hot`` cools 30 % worse than the controller's
+    model (heats more easily); ``cool`` cools 40 % better; ``weak`` has a strain limit of
+    0.08 where the controller believes 0.1."""
+    return {"nominal": fmu_for(P, cache),
+            "hot": fmu_for(dataclasses.replace(P, h_conv=0.7 * P.h_conv), cache),
+            "cool": fmu_for(dataclasses.replace(P, h_conv=1.4 * P.h_conv), cache),
+            "weak": fmu_for(dataclasses.replace(P, strain_limit=0.08), cache)}
 
 
 @pytest.fixture(scope="module")
-def fmu_hot(cache):
-    """A plant that cools 30 % worse than the controller's model (heats more easily)."""
-    return fmu_for(dataclasses.replace(P, h_conv=0.7 * P.h_conv), cache)
+def fmu(plants):
+    return plants["nominal"]
 
 
 @pytest.fixture(scope="module")
-def fmu_cool(cache):
-    """A plant that cools 40 % better than the controller's model."""
-    return fmu_for(dataclasses.replace(P, h_conv=1.4 * P.h_conv), cache)
+def fmu_hot(plants):
+    return plants["hot"]
 
 
 @pytest.fixture(scope="module")
-def fmu_weak(cache):
-    """A plant whose strain limit (0.08) is lower than the controller's (0.1)."""
-    return fmu_for(dataclasses.replace(P, strain_limit=0.08), cache)
+def fmu_cool(plants):
+    return plants["cool"]
+
+
+@pytest.fixture(scope="module")
+def fmu_weak(plants):
+    return plants["weak"]
 
 
 def _run(controller, scenario, duration, fmu, **kw):
