@@ -387,7 +387,9 @@ def hold_offsets(trace: Trace, events: Sequence[float],
                  min_hold: float = 2 * SETTLE_WINDOW) -> list[dict]:
     """Mean error [1] over the middle third of each hold (an interval of at least
     ``min_hold`` [s] between events, or from the start, in which the reference is constant),
-    with the hold's start and end [s]."""
+    with the hold's start and end [s]. :func:`summarize` adds whether the hold is reachable:
+    within the limits under the plant's load and ambient, and early enough (by the middle
+    third, at full power or passive cooling)."""
     t, r, e = trace.time, trace.reference, trace.contraction - trace.reference
     if not t.size:
         return []
@@ -420,6 +422,22 @@ def _reach(params: Params, trace: Trace, T_max: float):
         ymin.append(float(pr.contraction(Ta, F)))
         ymax.append(float(pr.contraction(max(T_hi, Ta), F)))
     return np.array(ymin), np.array(ymax), np.array(strain_cap, dtype=bool)
+
+
+def _reached_in_time(pr, trace: Trace, hold: dict, P_max: float, y_cap: float,
+                     tol: float) -> bool:
+    """Whether the hold's reference can be reached (within ``tol``) by the start of its middle
+    third from the plant's temperature at the hold's start: full power (up to the limits'
+    contraction ``y_cap``) or none (passive cooling) on the lumped thermal model of ``pr``."""
+    t = trace.time
+    i = int(np.searchsorted(t, hold["start"] - 1e-9))
+    T0, F, Ta, r = (float(trace.T[i]), float(trace.F_load[i]), float(trace.T_amb[i]),
+                    float(trace.reference[i]))
+    decay = math.exp(-(hold["end"] - hold["start"]) / 3.0 / pr.tau)
+    T_inf = Ta + P_max / pr.G
+    y_cool = float(pr.contraction(Ta + (T0 - Ta) * decay, F))
+    y_heat = min(float(pr.contraction(T_inf + (T0 - T_inf) * decay, F)), y_cap)
+    return y_cool - tol <= r <= y_heat + tol
 
 
 def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Params,
@@ -493,9 +511,11 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
         warnings_.append(f"unreachable reference: below the contraction at ambient temperature "
                          f"during {below.sum() * dt:.4g} s (first at t = {t[np.argmax(below)]:.4g}"
                          " s)")
+    pr = prediction(params)
     for h in holds:
         seg = (t >= h["start"] - 1e-9) & (t < h["end"] - 1e-9)
-        h["reachable"] = not bool((above | below)[seg].any())
+        h["reachable"] = not bool((above | below)[seg].any()) and _reached_in_time(
+            pr, trace, h, P_max, float(np.max(ymax[seg])), settle_tol)
     reach_holds = [abs(h["mean_error"]) for h in holds if h["reachable"]]
     unsettled = [s for s in settling if s["settling_time"] is None and s["kind"] == "reference"]
     for s in unsettled:

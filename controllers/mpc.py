@@ -73,7 +73,8 @@ class MPCSettings:
     dt: float = 0.2
     grid: Sequence[float] | None = None
     T_max: float = 393.15
-    T_margin: float = 1.0          # back-off of the limit used inside the MPC [K]
+    T_margin: float = 1.5          # least back-off of the limit inside the MPC (estimate and
+                                   # transient model error) [K]
     P_max: float | None = None     # default: 1.5 x the power holding T_max at T_amb
     slew: float | None = None      # [W/s], None = no slew limit
     y_scale: float = 2e-3          # contraction error scale [1]

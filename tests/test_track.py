@@ -78,7 +78,7 @@ def test_unreachable_reference_warns_without_violation(fmu):
     assert s["max_temperature"] > T_MAX - 10.0
     sT = _run("mpc", "unreachable", 50.0, fmu, use_temperature=True)
     assert sT["limit_violations"] == 0
-    assert T_MAX - 1.5 < sT["max_temperature"] <= T_MAX
+    assert T_MAX - 2.0 < sT["max_temperature"] <= T_MAX
     assert any("unreachable" in w for w in s["warnings"])
     assert any("not reached" in w for w in s["warnings"])   # the drop is faster than cooling
     assert s["reference_reachable"] is False
