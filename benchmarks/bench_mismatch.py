@@ -51,7 +51,7 @@ def plant_params(base, factors: dict[str, float]):
 
 def run_cases(quick: bool = False, progress=None) -> list[dict]:
     """One row per (case, scenario, measurement) with MPC and PID metrics."""
-    from tcp_muscle.controllers.loop import fmu_for, run_tracking
+    from tcp_muscle.experiments.loop import fmu_for, run_tracking
     from tcp_muscle.model import presets
 
     p = presets.paper_3x3()

@@ -1,6 +1,6 @@
 """The interfaces where plant, controller and estimator meet (structural, ``typing.Protocol``).
 
-* :class:`Plant`: the FMU plant (:class:`~tcp_muscle.controllers.plant.FMUPlant`) and the
+* :class:`Plant`: the FMU plant (:class:`~tcp_muscle.runtime.plant.FMUPlant`) and the
   library stand-in (``LibraryPlant``) implement it.
 * :class:`Controller`: the MPC with its estimator (:class:`~.mpc.MPCController`) and the PID
   (:class:`~.pid.PIDController`).

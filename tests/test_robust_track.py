@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from tcp_muscle.controllers.limits import StrainLimit, strain_temperature
-from tcp_muscle.controllers.loop import (
+from tcp_muscle.experiments.loop import (
     ARRAYS,
     LibraryPlant,
     Trace,
@@ -230,8 +230,8 @@ def test_reachability_uses_the_actual_ambient():
 # ------------------------------------------------------------------------------ interfaces
 def test_protocols_are_implemented(fmu):
     from tcp_muscle.controllers.estimator import EKF
-    from tcp_muscle.controllers.loop import make_controller, make_plant
     from tcp_muscle.controllers.protocols import Controller, Estimator, Plant
+    from tcp_muscle.experiments.loop import make_controller, make_plant
 
     lib = LibraryPlant(P)
     fm = make_plant("fmu", P, 298.15, 298.15, 0.981, 0.0, 0, fmu)

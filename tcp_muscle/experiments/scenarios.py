@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tcp_muscle.controllers.schedule import schedule_value
+
 
 @dataclass
 class Reference:
@@ -28,16 +30,6 @@ class Reference:
 
     def __call__(self, t):
         return np.asarray(self.fn(np.asarray(t, dtype=float)), dtype=float)
-
-
-def schedule_value(initial: float, steps: Sequence[tuple[float, float]], t: float) -> float:
-    """Value at time ``t`` [s] of a piecewise-constant schedule: ``initial`` until the first
-    of ``steps = [(time, value), ...]``, then each value from its time on."""
-    v = float(initial)
-    for ts, vs in sorted(steps):
-        if t >= ts - 1e-9:
-            v = float(vs)
-    return v
 
 
 @dataclass
@@ -55,11 +47,11 @@ class Scenario:
 
     def load_at(self, t: float) -> float:
         """The hanging load [N] at time ``t`` [s]."""
-        return schedule_value(self.load, self.load_steps, t)
+        return schedule_value(t, self.load, self.load_steps)
 
     def ambient_at(self, t: float) -> float:
         """The ambient temperature [K] at time ``t`` [s]."""
-        return schedule_value(self.T_amb, self.ambient_steps, t)
+        return schedule_value(t, self.T_amb, self.ambient_steps)
 
 
 def piecewise(segments: Sequence[tuple[float, object]], name: str = "piecewise") -> Reference:

@@ -13,6 +13,8 @@ import math
 import sys
 from pathlib import Path
 
+from .common import params_from
+
 
 def _time_value(text: str, what: str, example: str) -> tuple[float, float]:
     try:
@@ -38,9 +40,8 @@ def _ambient_step(text: str) -> tuple[float, float]:
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
-    from tcp_muscle.cli import _params_from
-
-    from .loop import TrackingSettings, check_fmu_file, run_experiment
+    from tcp_muscle.experiments.loop import TrackingSettings, run_experiment
+    from tcp_muscle.runtime.fmu_file import check_fmu_file
 
     for flag, v in (("--duration", args.duration), ("--dt", args.dt)):
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -57,7 +58,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
                          "not an FMU; drop one of them")
     if args.fmu:
         check_fmu_file(args.fmu, "--fmu")
-    p = _params_from(args)
+    p = params_from(args)
     st = TrackingSettings(
         controller=args.controller, scenario=args.scenario, reference=args.reference,
         duration=args.duration, load=args.load,
@@ -97,7 +98,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
 
 def register(sub, common) -> None:
     """Add the ``track`` subcommand to the ``tcp-muscle`` parser."""
-    from .scenarios import SCENARIOS
+    from tcp_muscle.experiments.scenarios import SCENARIOS
 
     sp = sub.add_parser("track", help="closed-loop tracking of a contraction reference "
                         "(MPC or PID) against the FMU (CSV, PNG, summary.json)")

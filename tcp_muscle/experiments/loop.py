@@ -1,10 +1,12 @@
 """Closed-loop tracking runtime: plant (FMU or library stand-in), controller, metrics, outputs.
 
-The split follows do-mpc's: *model* (:mod:`.prediction`), *controller* (:mod:`.mpc`,
-:mod:`.pid`), *estimator* (:mod:`.estimator`), *simulator* (the plant). The controller sees
-only the measurement dict returned by ``plant.step`` (``length`` with noise, and ``T`` if it is
-allowed to use it); the hanging load's changes are applied to the plant and never told to the
-controller.
+The split follows do-mpc's: *model* (:mod:`tcp_muscle.controllers.prediction`), *controller*
+(:mod:`tcp_muscle.controllers.mpc`, :mod:`tcp_muscle.controllers.pid`), *estimator*
+(:mod:`tcp_muscle.controllers.estimator`), *simulator* (the plant, :mod:`tcp_muscle.runtime`).
+The controller sees only the measurement dict returned by ``plant.step`` (``length`` with
+noise, and ``T`` if it is allowed to use it); the hanging load's and the ambient temperature's
+changes are applied to the plant and never told to the controller (the ambient only with
+``tell_ambient``).
 
 Sampling: at t_k the controller gets the measurement y(t_k) and returns P_k, held on
 [t_k, t_k + dt) (sample-and-hold). Metrics use the plant's noise-free values at the samples.
@@ -21,12 +23,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
+from tcp_muscle.controllers.prediction import prediction
+from tcp_muscle.controllers.schedule import schedule_value
 from tcp_muscle.model import Params, coil_equilibrium, presets, thermal
+from tcp_muscle.runtime.fmu_file import check_fmu_file, fmu_params
+from tcp_muscle.runtime.library_plant import LibraryPlant
 
-from .prediction import prediction
 from .scenarios import Reference, Scenario, reference_from_csv, scenario
+
+__all__ = ["LibraryPlant", "TrackingSettings", "Trace", "check_fmu_file", "fmu_for",
+           "fmu_params", "make_controller", "make_plant", "run_experiment", "run_loop",
+           "run_tracking", "summarize"]
 
 DEFAULT_T_MAX = 393.15
 SETTLE_TOL = 0.005          # settling band on contraction [1] (0.5 percentage points)
@@ -34,134 +42,18 @@ STEP_THRESHOLD = 0.005      # a reference jump larger than this between samples 
 
 
 # ------------------------------------------------------------------------------ plants
-class LibraryPlant:
-    """Stand-in for :class:`~tcp_muscle.controllers.plant.FMUPlant` with the same interface,
-    integrating the library model directly: ``solve_ivp`` of :func:`thermal.thermal_rhs` over
-    each sample, then :func:`coil_equilibrium` (warm-started) at the new temperature."""
-
-    def __init__(self, params: Params | None = None, start: dict | None = None,
-                 outputs: Sequence[str] = ("length", "contraction", "T"),
-                 noise: dict | None = None, seed: int = 0):
-        self.p = params or presets.paper_3x3()
-        st = {"T": 298.15, "T_amb": 298.15, "F_load": 0.981, "P_heat": 0.0, **(start or {})}
-        self.T = float(st["T"])
-        self._held = {"P_heat": float(st["P_heat"]), "F_load": float(st["F_load"]),
-                      "T_amb": float(st["T_amb"])}
-        self.outputs = tuple(outputs)
-        self.noise = dict(noise or {})
-        self._rng = np.random.default_rng(seed)
-        self.time = 0.0
-        self._state = None
-        self._solve()
-
-    input_names = ("P_heat", "F_load", "T_amb")
-
-    def _solve(self):
-        self._state = coil_equilibrium(self.p, self.T, self._held["F_load"],
-                                       guess=self._state)
-
-    def set_inputs(self, **values):
-        for k, v in values.items():
-            if k not in self._held:
-                raise ValueError(f"unknown input {k!r}; inputs are {list(self._held)}")
-            if not math.isfinite(float(v)):
-                raise ValueError(f"{k} = {v!r} must be a finite number")
-        load_changed = "F_load" in values and float(values["F_load"]) != self._held["F_load"]
-        for k, v in values.items():
-            self._held[k] = float(v)
-        if load_changed:
-            self._solve()          # the length responds to the load at once, as in the FMU
-
-    def _values(self):
-        s = self._state
-        return {"length": s.length, "contraction": s.contraction, "T": self.T}
-
-    def read(self, *names):
-        v = self._values()
-        return {n: float(v[n]) for n in names}
-
-    def measure(self):
-        v = self._values()
-        out = {"time": self.time}
-        for n in self.outputs:
-            out[n] = float(v[n]) + float(self.noise.get(n, 0.0)) * self._rng.standard_normal()
-        return out
-
-    def step(self, dt: float):
-        P, Ta = self._held["P_heat"], self._held["T_amb"]
-        sol = solve_ivp(lambda t, T: thermal.thermal_rhs(self.p, T, P, Ta), (0.0, dt),
-                        [self.T], rtol=1e-10, atol=1e-10)
-        self.T = float(sol.y[0, -1])
-        self.time += dt
-        self._solve()
-        return self.measure()
-
-    def close(self):
-        pass
-
-
 def fmu_for(params: Params, cache_dir: Path | None = None) -> Path:
     """The isotonic FMU of ``params`` (built once, then reused from the shared FMU cache of
-    :func:`tcp_muscle.controllers.step.cached_fmu`)."""
-    from .step import cached_fmu
+    :func:`tcp_muscle.runtime.cache.cached_fmu`)."""
+    from tcp_muscle.runtime.cache import cached_fmu
 
     return cached_fmu(params, "isotonic", cache_dir)
 
 
-def check_fmu_file(path: str | Path, what: str = "--fmu") -> Path:
-    """``path`` as a Path if it is an FMU (a zip archive holding ``modelDescription.xml``);
-    otherwise ``FileNotFoundError`` / ``ValueError`` naming ``what`` and the path."""
-    import zipfile
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{what} {str(path)!r}: no such file")
-    try:
-        with zipfile.ZipFile(path) as z:
-            names = z.namelist()
-    except (zipfile.BadZipFile, OSError):
-        raise ValueError(f"{what} {str(path)!r}: not an FMU (not a zip archive)") from None
-    if "modelDescription.xml" not in names:
-        raise ValueError(f"{what} {str(path)!r}: not an FMU (no modelDescription.xml)")
-    return path
-
-
-def fmu_params(path: str | Path) -> Params | None:
-    """The muscle parameters an FMU was built with (its parameters' start values), or None
-    if the FMU does not carry a complete parameter set."""
-    import dataclasses
-
-    from fmpy import read_model_description
-
-    md = read_model_description(str(path), validate=False)
-    starts = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
-    values = {}
-    for f in dataclasses.fields(Params):
-        if f.name not in starts or starts[f.name] is None:
-            return None
-        raw = str(starts[f.name])
-        default = f.default
-        try:
-            if isinstance(default, bool):
-                values[f.name] = raw.lower() == "true"
-            elif isinstance(default, int):
-                values[f.name] = int(float(raw))
-            elif isinstance(default, float):
-                values[f.name] = float(raw)
-            else:
-                values[f.name] = raw
-        except ValueError:
-            return None
-    try:
-        return Params.from_dict(values)
-    except (TypeError, ValueError):
-        return None
-
-
 def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,
                noise_length: float, seed: int, fmu_path: Path | None = None):
-    """A :class:`~.protocols.Plant`: ``"fmu"`` (the FMU of ``params``, or ``fmu_path``) or
-    ``"library"`` (:class:`LibraryPlant` of ``params``)."""
+    """A :class:`~tcp_muscle.controllers.protocols.Plant`: ``"fmu"`` (the FMU of ``params``,
+    or ``fmu_path``) or ``"library"`` (:class:`LibraryPlant` of ``params``)."""
     start = {"T": T0, "T_amb": T_amb, "F_load": F0}
     noise = {"length": noise_length} if noise_length > 0 else {}
     if kind == "library":
@@ -171,7 +63,7 @@ def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,
         return LibraryPlant(params, start, noise=noise, seed=seed)
     if kind != "fmu":
         raise ValueError(f"plant = {kind!r} is unknown; allowed: fmu, library")
-    from .plant import FMUPlant
+    from tcp_muscle.runtime.plant import FMUPlant
 
     path = check_fmu_file(fmu_path, "fmu_path") if fmu_path is not None else fmu_for(params)
     return FMUPlant(path, start={**start, "P_heat": 0.0}, noise=noise, seed=seed,
@@ -187,17 +79,17 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                     k_sigma: float = 2.0, **mpc_kw):
     """``"mpc"`` (EKF + NMPC) or ``"pid"`` (SIMC-tuned PI with anti-windup), both on the
     controller's model ``params``; ``strain_limit`` adds the strain limit
-    (:class:`~.limits.StrainLimit`) as a constraint (MPC) or guard (PID); ``estimator``
-    overrides :class:`~.estimator.EKFSettings`."""
-    from .limits import StrainLimit
+    (:class:`~tcp_muscle.controllers.limits.StrainLimit`) as a constraint (MPC) or guard
+    (PID); ``estimator`` overrides :class:`~tcp_muscle.controllers.estimator.EKFSettings`."""
+    from tcp_muscle.controllers.limits import StrainLimit
 
     pr = prediction(params)
     if P_max is None:
         P_max = 1.5 * pr.power_for_temperature(T_max, T_amb)
     strain = StrainLimit(params, min(T_amb, params.T_ref), T_max) if strain_limit else None
     if name == "mpc":
-        from .estimator import EKF
-        from .mpc import MPC, MPCController
+        from tcp_muscle.controllers.estimator import EKF
+        from tcp_muscle.controllers.mpc import MPC, MPCController
 
         mpc = MPC(params, dt=dt, T_max=T_max, P_max=P_max, T_amb=T_amb, solver=solver,
                   **mpc_kw)
@@ -207,7 +99,7 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                   **({"heat_disturbance": True, "q_F": 0.003} | (estimator or {})))
         return MPCController(mpc, ekf, strain=strain, k_sigma=k_sigma)
     if name == "pid":
-        from .pid import make_pid_controller
+        from tcp_muscle.controllers.pid import make_pid_controller
 
         return make_pid_controller(params, dt, P_max, T_max, T_amb, use_temperature, F0=F0,
                                    strain=strain)
@@ -260,8 +152,6 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
     error (the FMU or the library refusing a state, e.g. the strain limit) ends the run: the
     trace holds the samples before it, ``status = "plant_error"`` and the message.
     """
-    from .scenarios import schedule_value
-
     n = int(round(duration / dt))
     if n < 1:
         raise ValueError(f"duration = {duration!r} s is shorter than one sample ({dt} s)")
@@ -275,8 +165,8 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
                      error=_plant_message(e), error_time=0.0)
     for k in range(n):
         t = k * dt
-        F = schedule_value(load, load_steps, t)
-        Ta = schedule_value(T_amb, ambient_steps, t)
+        F = schedule_value(t, load, load_steps)
+        Ta = schedule_value(t, T_amb, ambient_steps)
         try:
             plant.set_inputs(F_load=F, T_amb=Ta)
             truth = plant.read("contraction", "T")
@@ -409,7 +299,7 @@ def hold_offsets(trace: Trace, events: Sequence[float],
 def _reach(params: Params, trace: Trace, T_max: float):
     """(lowest, highest) reachable contraction per sample [1] under the plant's actual load
     and ambient (the strain limit included)."""
-    from .limits import StrainLimit
+    from tcp_muscle.controllers.limits import StrainLimit
 
     pr = prediction(params)
     lo_T = float(np.min(trace.T_amb)) if trace.T_amb.size else params.T_ref
@@ -613,7 +503,8 @@ class TrackingSettings:
     ``plant`` is ``"fmu"`` (the FMU of ``params``, or ``fmu_path``, which may have other
     parameters) or ``"library"``. ``T0`` is the plant's initial temperature (default
     ambient), ``T0_guess`` the estimator's. ``mpc`` and ``estimator`` hold overrides of
-    :class:`~.mpc.MPCSettings` and :class:`~.estimator.EKFSettings`.
+    :class:`~tcp_muscle.controllers.mpc.MPCSettings` and
+    :class:`~tcp_muscle.controllers.estimator.EKFSettings`.
     """
 
     controller: str = "mpc"
@@ -780,7 +671,7 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                                   "plant_message": trace.error}
         summary["warnings"].append(line)
     if st.bound:
-        from .bound import tracking_bound
+        from tcp_muscle.controllers.bound import tracking_bound
 
         summary["bound_model"] = plant_model
         try:
@@ -828,7 +719,7 @@ def run_tracking(controller: str = "mpc", scenario_name: str | None = "standard"
                  out_dir: str | Path | None = None, *, png: bool = True,
                  return_trace: bool = False, **kw) -> dict:
     """:func:`run_experiment` with :class:`TrackingSettings` given as keywords (its fields);
-    other keywords are :class:`~.mpc.MPCSettings` overrides."""
+    other keywords are :class:`~tcp_muscle.controllers.mpc.MPCSettings` overrides."""
     import dataclasses
 
     names = {f.name for f in dataclasses.fields(TrackingSettings)}
