@@ -5,11 +5,15 @@ Problem (one solve per sample, ``dt`` <= 0.2 s)::
     min_{P, s}  sum_j  w_j ((c(T_{j+1}, F) - r(t + t_{j+1})) / y_scale)^2          tracking
               + w_du   sum_j ((P_j - P_{j-1}) / P_max)^2                          move size
               + rho    sum_j s_j                                                  exact L1 penalty
-    s.t.  T_{j+1} = step(T_j, P_j, T_amb, h_j)        (exact ZOH of the library's thermal ODE)
+    s.t.  T_{j+1} = step(T_j, P_j + d, T_amb, h_j)    (exact ZOH of the library's thermal ODE;
+                                                        d the estimated heat-flow error)
           0 <= P_j <= P_max,  |P_j - P_{j-1}| <= slew * h   (optional slew limit, W/s)
-          T_{j+1} <= T_max - margin + s_j,  s_j >= 0   (soft temperature limit)
+          T_{j+1} <= T_lim,j + s_j,  s_j >= 0          (soft temperature limit)
 
-with c(T, F) the library's coil equilibrium (:mod:`.prediction`, the unrolled Newton) at the
+with ``T_lim,j`` given per call (default ``T_max - T_margin``; :class:`MPCController` backs it
+off by the estimate's uncertainty and caps it at the strain limit's temperature)
+
+and c(T, F) the library's coil equilibrium (:mod:`.prediction`, the unrolled Newton) at the
 estimated load F. The control grid is non-uniform (blocked): the first intervals are the sample
 time, later ones grow, so the horizon covers >= 2 thermal time constants with few variables
 (default: 10 x dt, 5 x 2 dt, 8 x 1 s, 9 x 2 s = 30 s in 32 moves at dt = 0.2 s). The weights
