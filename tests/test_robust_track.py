@@ -309,3 +309,25 @@ def test_reference_csv_runs_to_its_last_time(fmu, tmp_path):
     s = run_tracking("pid", reference=ref, fmu_path=fmu, png=False, load_steps=[(8.0, 1.2)])
     assert s["duration_s"] == pytest.approx(13.4)
     assert [st["kind"] for st in s["settling_times"]] == ["reference", "load"]
+
+
+def test_told_ambient_needs_no_heat_flow_correction(fmu):
+    """With T measured, an untold +20 K ambient shows as a heat-flow error of G x 20 K (the
+    lumped heat balance); told, the estimate needs none."""
+    from tcp_muscle.model import thermal
+
+    G = thermal.conductance(P)
+    untold = _run("mpc", "ambient_step", 60.0, fmu, use_temperature=True)["_trace"]
+    told = _run("mpc", "ambient_step", 60.0, fmu, use_temperature=True,
+                tell_ambient=True)["_trace"]
+    assert untold.d_est[-1] == pytest.approx(G * 20.0, rel=0.1)
+    assert abs(told.d_est[-1]) < 0.05 * G * 20.0
+
+
+def test_bound_uses_the_plant_parameters(fmu_cool):
+    """Against an FMU with other parameters the bound is computed for the plant (read from the
+    FMU), and it is a bound for the run: no larger than the controller's RMSE."""
+    s = run_tracking("mpc", "step", duration=20.0, fmu_path=fmu_cool, png=False, bound=True)
+    assert s["bound_model"].startswith("plant")
+    assert 0 < s["rmse_bound"] <= s["rmse"] * 1.001
+    assert s["warnings_model"].startswith("plant")
