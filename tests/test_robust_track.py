@@ -255,7 +255,7 @@ def _cli(*argv, env_cache):
 def _one_line_error(proc):
     lines = [x for x in proc.stderr.splitlines() if x.strip() and "[ERROR]" not in x
              and not x.startswith(" ")]
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
     errs = [x for x in lines if ": error: " in x]
     assert len(errs) == 1, proc.stderr
     return errs[0]
@@ -280,7 +280,10 @@ def test_cli_plant_error_exit_1(fmu_weak, tmp_path, cache):
     assert proc.returncode == 1
     line = _one_line_error(proc)
     assert "strain_limit" in line and "t = " in line and "K" in line
-    assert json.loads((out / "summary.json").read_text())["status"] == "plant_error"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "plant_error"
+    # the FMU's own message is kept (its log is captured, not printed)
+    assert "OverloadError" in s["plant_error"]["plant_message"]
     assert (out / "track.csv").is_file() and (out / "track.png").is_file()
 
 
@@ -291,7 +294,7 @@ def test_cli_heavy_load_runs(controller, fmu, tmp_path, cache):
     proc = _cli("--controller", controller, "--load", "5", "--duration", "15", "--fmu",
                 str(fmu), "--out", str(out), env_cache=cache)
     assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["duration_s"] == pytest.approx(15.0)
 

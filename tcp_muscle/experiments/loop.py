@@ -135,9 +135,11 @@ class Trace:
         return {k: getattr(self, k) for k in ARRAYS}
 
 
-def _plant_message(e: BaseException) -> str:
+def _plant_message(e: BaseException, plant=None) -> str:
+    """One line for a plant failure: the FMU's own last error message when it logged one."""
     text = " ".join(str(e).split()) or type(e).__name__
-    return f"{type(e).__name__}: {text}"
+    logged = getattr(plant, "last_error", "")
+    return f"{type(e).__name__}: {text}" + (f" ({logged})" if logged else "")
 
 
 def run_loop(plant, controller, reference: Reference, duration: float, dt: float = 0.2,
@@ -162,7 +164,7 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
         meas = plant.measure()
     except Exception as e:                       # noqa: BLE001 - any plant failure ends the run
         return Trace(**{k: v[:0] for k, v in rows.items()}, status="plant_error",
-                     error=_plant_message(e), error_time=0.0)
+                     error=_plant_message(e, plant), error_time=0.0)
     for k in range(n):
         t = k * dt
         F = schedule_value(t, load, load_steps)
@@ -171,7 +173,7 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
             plant.set_inputs(F_load=F, T_amb=Ta)
             truth = plant.read("contraction", "T")
         except Exception as e:                   # noqa: BLE001
-            status, error, t_err, k_end = "plant_error", _plant_message(e), t, k
+            status, error, t_err, k_end = "plant_error", _plant_message(e, plant), t, k
             break
         P = controller.control(t, meas, reference, Ta if tell_ambient else T_amb)
         if not math.isfinite(P):
@@ -194,7 +196,7 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
             plant.set_inputs(P_heat=float(P))
             meas = plant.step(dt)
         except Exception as e:                   # noqa: BLE001
-            status, error, t_err, k_end = "plant_error", _plant_message(e), t, k + 1
+            status, error, t_err, k_end = "plant_error", _plant_message(e, plant), t, k + 1
             break
     return Trace(**{k: v[:k_end] for k, v in rows.items()}, status=status, error=error,
                  error_time=t_err)

@@ -131,6 +131,8 @@ class FMUPlant:
         self._unzipdir: str | None = None
         self._handles: list = []
         self._closed = True
+        #: the FMU's log messages ``(status, message)``, kept here instead of printed
+        self.log: list[tuple[str, str]] = []
 
         path = Path(fmu_path)
         if not path.is_file():
@@ -243,7 +245,9 @@ class FMUPlant:
     def _open(self, parameters: dict, start: dict) -> None:
         from fmpy.simulation import instantiate_fmu
 
-        self._fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface)
+        fmi3 = str(self._md.fmiVersion).startswith("3")
+        self._fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface,
+                                    logger=self._log_message if fmi3 else None)
         self._closed = False
         try:
             values = {**parameters, **start}
@@ -260,9 +264,9 @@ class FMUPlant:
             try:
                 self._fmu.exitInitializationMode()
             except Exception as e:
-                raise RuntimeError(f"FMU {self._md.modelName!r} failed to initialise ({e}); "
-                                   "the FMU's log above names the cause (often a parameter "
-                                   "or start value out of range)") from e
+                why = self.last_error or "see the FMU's log (plant.log)"
+                raise RuntimeError(f"FMU {self._md.modelName!r} failed to initialise ({e}): "
+                                   f"{why}") from e
             self._time = 0.0
             if self._me:
                 self._update_discrete_states()
@@ -277,6 +281,21 @@ class FMUPlant:
         except BaseException:
             self.close()
             raise
+
+    def _log_message(self, env, status, category, message) -> None:
+        """FMI 3 log callback: keep the message (the last 200), print nothing."""
+        labels = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self.log.append((labels[status] if 0 <= status < len(labels) else str(status), text))
+        del self.log[:-200]
+
+    @property
+    def last_error(self) -> str:
+        """First line of the FMU's last ERROR or FATAL log message ("" if none)."""
+        for status, text in reversed(self.log):
+            if status in ("ERROR", "FATAL"):
+                return text.strip().splitlines()[0] if text.strip() else ""
+        return ""
 
     def _update_discrete_states(self) -> None:
         need_update, terminate = True, False
