@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 import platform
 
-BENCHMARKS = ("bench_model", "bench_fmu", "bench_mpc", "bench_mismatch")
+BENCHMARKS = ("bench_model", "bench_fmu", "bench_mpc", "bench_mismatch", "bench_identify")
 
 
 def _load(name: str):

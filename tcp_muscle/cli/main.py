@@ -13,6 +13,7 @@ from . import (
     calibrate,
     demo,
     equilibrium,
+    identify,
     params,
     reproduce,
     step,
@@ -20,7 +21,8 @@ from . import (
 )
 
 #: the subcommands, in the order of ``tcp-muscle --help``
-COMMANDS = (equilibrium, params, build_fmu, step, track, demo, bench, reproduce, calibrate)
+COMMANDS = (equilibrium, params, build_fmu, step, track, demo, bench, reproduce, calibrate,
+            identify)
 
 
 def build_parser() -> argparse.ArgumentParser:
