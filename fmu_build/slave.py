@@ -71,11 +71,41 @@ def _load_model(resources: Path, package: str, requirements: dict):
         for k in [k for k in sys.modules if k == package or k.startswith(package + ".")]:
             sys.modules.pop(k, None)
         need = ", ".join(f"{k}=={v}" for k, v in requirements.items()) or "see requirements.txt"
+        ver = f"{sys.version_info.major}.{sys.version_info.minor}"
+        if _embedded():
+            fix = (f"install them into that environment, or set TCP_MUSCLE_PYTHONHOME to a "
+                   f"Python {ver} environment (venv or installation) that has them, or add the "
+                   f"directory holding them with TCP_MUSCLE_PYTHONPATH")
+        else:
+            fix = "install them into the host's Python (TCP_MUSCLE_PYTHONHOME/PYTHONPATH are " \
+                  "ignored when the host process runs Python)"
         raise ModuleNotFoundError(
-            f"tcp-muscle FMU: the host Python ({sys.executable or 'embedded'}, "
-            f"{sys.version.split()[0]}) cannot import {e.name!r}, needed by the model; "
-            f"install the FMU's requirements ({need}; resources/requirements.txt): {e}",
+            f"tcp-muscle FMU: {_interpreter()} cannot import {e.name!r}, needed by the model "
+            f"(requirements: {need}; resources/requirements.txt); {fix}: {e}",
             name=e.name) from e
+
+
+def _embedded() -> bool:
+    """True when the interpreter is embedded by the FMU binary in a non-Python host (then
+    ``sys.orig_argv`` is empty: no command line started it)."""
+    return not getattr(sys, "orig_argv", [""])
+
+
+def _interpreter() -> str:
+    """The Python really running: its executable if that exists, else (embedded) the loaded
+    libpython, with version and ``sys.prefix``."""
+    ver = sys.version.split()[0]
+    exe = sys.executable
+    where = "embedded Python" if _embedded() else "the host's Python"
+    if exe and Path(exe).is_file():
+        return f"{where} {exe} ({ver}, sys.prefix={sys.prefix})"
+    lib = None
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            lib = next((ln.split()[-1] for ln in maps if "/libpython" in ln), None)
+    except OSError:
+        pass
+    return f"{where} {ver} (libpython {lib or 'unknown'}, sys.prefix={sys.prefix})"
 
 
 class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
@@ -94,6 +124,17 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.default_experiment = DefaultExperiment(**cfg["default_experiment"])
         self._model = m = _load_model(res, cfg["package"], cfg.get("requirements", {}))
         self._thermal = m.thermal
+        coil = importlib.import_module(cfg["package"] + ".model.coil")
+        self._T_MIN, self._T_MAX = coil.T_MIN, coil.T_MAX
+        # identity of this FMU in its FMU states: a state of another FMU (or of the other
+        # variant) is refused instead of silently taken over
+        token_file = res / "instantiationToken.txt"
+        self._identity = {
+            "model_identifier": cfg["model_identifier"], "causality": cfg["causality"],
+            "package": cfg["package"],
+            "token": token_file.read_text(encoding="utf-8").strip() if token_file.exists()
+            else None,
+        }
         self._isometric = cfg["causality"] == "isometric"
         self._meta = {row["name"]: row for row in cfg["variables"]}
 
@@ -125,7 +166,8 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
                                            description=md["description"], getter=getter,
                                            setter=setter, **kw))
 
-        f64("time", lambda: self.time, None, causality=C.independent, variability=V.continuous)
+        f64("time", lambda: self.time, self._set_time_variable, causality=C.independent,
+            variability=V.continuous)
         f64("P_heat", lambda: self.P_heat, lambda v: self._set_input("P_heat", v),
             causality=C.input, variability=V.continuous, start=self.P_heat)
         if self._isometric:
@@ -137,8 +179,8 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 causality=C.input, variability=V.continuous, start=self.F_load)
         f64("T_amb", lambda: self.T_amb, lambda v: self._set_input("T_amb", v),
             causality=C.input, variability=V.continuous, start=self.T_amb)
-        f64("T", lambda: self.T, self._set_T_variable, causality=C.local, variability=V.continuous,
-            initial=Fmi3Initial.exact, start=self.T)
+        f64("T", lambda: self.T, self._set_T_variable, causality=C.output,
+            variability=V.continuous, initial=Fmi3Initial.exact, start=self.T)
         vr_T = len(self.vars) - 1
         f64("der(T)", self._der_T, None, causality=C.local, variability=V.continuous,
             derivative=vr_T)
@@ -197,7 +239,11 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             if name != "P_heat" and name != "T_amb":
                 self._dirty = True
 
-    _T_MIN, _T_MAX = 233.15, 453.15
+    def _set_time_variable(self, value):
+        # FMI 3.0: the independent variable cannot be set with fmi3SetFloat64
+        raise ValueError(f"fmi3SetFloat64: time is the independent variable (requested "
+                         f"{float(value)!r} s); it is set by fmi3SetTime (Model Exchange) or "
+                         f"advanced by fmi3DoStep (Co-Simulation)")
 
     def _set_T(self, value):
         v = float(value)
@@ -208,10 +254,10 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._dirty = True
 
     def _set_T_variable(self, value):
-        # FMI 3.0: a local variable with initial = exact may be set in Instantiated state and
+        # FMI 3.0: an output with initial = exact may be set in Instantiated state and
         # Initialization Mode only; afterwards T is a continuous state (fmi3SetContinuousStates)
         if self._initialized:
-            raise ValueError(f"fmi3SetFloat64: T (causality local, initial exact) cannot be set "
+            raise ValueError(f"fmi3SetFloat64: T (causality output, initial exact) cannot be set "
                              f"after initialisation (requested {float(value)!r} K); set the "
                              f"continuous state with fmi3SetContinuousStates")
         self._set_T(value)
@@ -298,20 +344,41 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
         return s
 
     # ------------------------------------------------------------------ modes
+    def setup_experiment(self, start_time):
+        # called by fmi3EnterInitializationMode (patched binary) with the checked start time
+        self.time = float(start_time)
+
     def exit_initialization_mode(self):
         self._p = self._model.Params.from_dict(self._pv)   # names the bad parameter and range
         self._initialized = True
         self._dirty = True
 
     def do_step(self, current_time, step_size):
-        """Exact step of the linear thermal ODE with the inputs held, then the equilibrium."""
+        """Exact step of the linear thermal ODE with the inputs held, then the equilibrium.
+
+        The binary has checked that ``step_size`` is finite and > 0 and that the step ends at a
+        finite time. A step that would take ``T`` out of the model's range, or whose
+        equilibrium does not converge, is discarded (``fmi3Discard``; state unchanged), so that
+        the master can retry with a smaller step or other inputs.
+        """
         m = self._model
+        if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+            self.log(f"fmi3DoStep: currentCommunicationPoint = {current_time!r} s differs from "
+                     f"the FMU's time {self.time!r} s", Fmi3Status.error)
+            return Fmi3StepResult(status=Fmi3Status.error)
         T0, eq0, dirty0 = self.T, self._eq, self._dirty
         try:
             p = self._params()
             th = self._thermal
             T_inf = th.steady_temperature(p, self.P_heat, self.T_amb)
-            self._set_T(T_inf + (T0 - T_inf) * math.exp(-step_size / th.time_constant(p)))
+            T1 = T_inf + (T0 - T_inf) * math.exp(-step_size / th.time_constant(p))
+            if not self._T_MIN <= T1 <= self._T_MAX:
+                self.log(f"step from t = {current_time:g} s by {step_size:g} s discarded: T would "
+                         f"reach {T1:.6g} K, outside the model's range [{self._T_MIN:g}, "
+                         f"{self._T_MAX:g}] K (retry with a smaller step or less heating)",
+                         Fmi3Status.discard)
+                return Fmi3StepResult(status=Fmi3Status.discard)
+            self._set_T(T1)
             self._solve()
         except m.ConvergenceError as e:
             self.T, self._eq, self._dirty = T0, eq0, dirty0
@@ -324,11 +391,100 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.time = current_time + step_size
         return Fmi3StepResult()
 
+    # ------------------------------------------------------------------ derivatives
+    def _names(self, vrs, allowed, what):
+        names = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is None or var.name not in allowed:
+                raise ValueError(f"{what}: value reference {vr} "
+                                 f"({'unknown' if var is None else var.name}) is not one of "
+                                 f"{', '.join(sorted(allowed))}")
+            names.append(var.name)
+        return names
+
+    def _jacobian(self, unknowns, knowns, fn):
+        """Rows: the unknowns (outputs, der(T)); columns: the knowns (inputs, T)."""
+        outputs = {name for name, row in self._meta.items() if row["causality"] == "output"}
+        inputs = {name for name, row in self._meta.items() if row["causality"] == "input"}
+        u = self._names(unknowns, outputs | {"der(T)"}, fn)
+        k = self._names(knowns, inputs | {"T"}, fn)
+        part = self._partials(set(u), set(k))
+        return [[part.get((a, b), 0.0) for b in k] for a in u]
+
+    def get_directional_derivative(self, unknowns, knowns, seed):
+        J = self._jacobian(unknowns, knowns, "fmi3GetDirectionalDerivative")
+        return [math.fsum(Jij * s for Jij, s in zip(row, seed, strict=True)) for row in J]
+
+    def get_adjoint_derivative(self, unknowns, knowns, seed):
+        J = self._jacobian(unknowns, knowns, "fmi3GetAdjointDerivative")
+        return [math.fsum(J[i][j] * seed[i] for i in range(len(J))) for j in range(len(knowns))]
+
+    def _partials(self, unknowns, knowns):
+        """Partial derivatives {(unknown, known): value} at the present point (zero entries
+        left out): the thermal ODE (Eq. of thermal.thermal_rhs) and heat loss in closed form,
+        length/contraction/force from the model's implicit sensitivity (coil_sensitivity), the
+        other equilibrium outputs by central differences of warm-started solves."""
+        p = self._params()
+        th = self._thermal
+        G, Cth = th.conductance(p), th.heat_capacity(p)
+        d = {("der(T)", "T"): -G / Cth, ("der(T)", "P_heat"): 1.0 / Cth,
+             ("der(T)", "T_amb"): G / Cth, ("heat_loss", "T"): G, ("heat_loss", "T_amb"): -G,
+             ("T", "T"): 1.0}
+        u_name = "length_set" if self._isometric else "F_load"
+        eq_out = unknowns & set(_FIELDS + ("force",))
+        if not eq_out or not knowns & {"T", u_name}:
+            return d
+        s = self._solve()
+        dLdT, dLdF = self._model.coil_sensitivity(p, s)
+        L0 = p.coil_length
+        if self._isometric:   # L = length_set: dF = (dL - dLdT dT) / dLdF
+            d.update({("length", u_name): 1.0, ("contraction", u_name): -1.0 / L0,
+                      ("force", u_name): 1.0 / dLdF, ("force", "T"): -dLdT / dLdF})
+            exact = {"length", "contraction", "force"}
+        else:
+            d.update({("length", "T"): dLdT, ("length", u_name): dLdF,
+                      ("contraction", "T"): -dLdT / L0, ("contraction", u_name): -dLdF / L0})
+            exact = {"length", "contraction"}
+        for name in eq_out - exact:
+            for known in knowns & {"T", u_name}:
+                d[(name, known)] = self._difference(s, name, known)
+        return d
+
+    def _difference(self, s, name, known):
+        """Central difference of an equilibrium output (one-sided at a limit of the model)."""
+        m, p = self._model, self._params()
+        T, u = s.temperature, (self.length_set if self._isometric else self.F_load)
+        h = 1e-3 if known == "T" else 1e-5 * max(abs(u), self._meta[
+            "length_set" if self._isometric else "F_load"]["nominal"] * 1e-2)
+
+        def value(dx):
+            Tx, ux = (T + dx, u) if known == "T" else (T, u + dx)
+            if self._isometric:
+                r = m.coil_isometric(p, Tx, ux, guess=s)
+                return r.load if name == "force" else getattr(r, name)
+            return getattr(m.coil_equilibrium(p, Tx, ux, guess=s), name)
+
+        base = s.load if name == "force" else getattr(s, name)
+        sides = []
+        for dx in (h, -h):
+            try:
+                sides.append((dx, value(dx)))
+            except (m.TCPModelError, ValueError):
+                pass
+        if len(sides) == 2:
+            return (sides[0][1] - sides[1][1]) / (2.0 * h)
+        if len(sides) == 1:
+            dx, v = sides[0]
+            return (v - base) / dx
+        raise m.ConvergenceError(f"no equilibrium next to T = {T:.6g} K for the derivative of "
+                                 f"{name} by {known}", T, s.load)
+
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self):
         eq = self._eq
         return {
-            "format": "tcp-muscle-fmu-state/1",
+            "format": "tcp-muscle-fmu-state/1", "fmu": dict(self._identity),
             "time": self.time, "T": self.T, "P_heat": self.P_heat, "F_load": self.F_load,
             "length_set": self.length_set, "T_amb": self.T_amb,
             "params": dict(self._pv), "initialized": self._initialized,
@@ -336,9 +492,29 @@ class TCPMuscle(Fmi3SlaveBase, ModelExchange, CoSimulation):
             "eq": None if eq is None else {k: getattr(eq, k) for k in eq.__slots__},
         }
 
+    def _check_state(self, state):
+        """Raise ValueError unless ``state`` is an FMU state of this very FMU (same model
+        identifier, variant, bundled package and instantiation token)."""
+        if not isinstance(state, dict) or state.get("format") != "tcp-muscle-fmu-state/1":
+            raise ValueError("fmi3SetFMUState/fmi3DeserializeFMUState: not a tcp-muscle FMU "
+                             "state")
+        if state.get("fmu") != self._identity:
+            raise ValueError(f"fmi3SetFMUState/fmi3DeserializeFMUState: the FMU state belongs "
+                             f"to another FMU ({state.get('fmu')!r}); this FMU is "
+                             f"{self._identity!r}")
+
+    def _fmu_state_from_bytes(self, data):
+        # the patched binary calls this on the instance, so a buffer of another FMU is refused
+        try:
+            state = json.loads(bytes(data).decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as e:
+            raise ValueError(f"fmi3DeserializeFMUState: the buffer is not a serialized "
+                             f"tcp-muscle FMU state ({type(e).__name__})") from None
+        self._check_state(state)
+        return state
+
     def _set_fmu_state(self, state):
-        if state.get("format") != "tcp-muscle-fmu-state/1":
-            raise ValueError("not a tcp-muscle FMU state")
+        self._check_state(state)
         for k in ("time", "T", "P_heat", "F_load", "length_set", "T_amb"):
             setattr(self, k, float(state[k]))
         pv = dict(state["params"])

@@ -43,7 +43,8 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def host(work: Path) -> Path:
     exe = work / "host"
-    cmd = ["cc", "-Wall", "-Werror", "-O1", f"-I{FMI3_HEADERS}", str(HERE / "c_host" / "host.c")]
+    cmd = ["cc", "-Wall", "-Wextra", "-Werror", "-O1", f"-I{FMI3_HEADERS}",
+           str(HERE / "c_host" / "host.c")]
     subprocess.run([*cmd, "-o", str(exe), "-ldl"], check=True)
     return exe
 
@@ -219,3 +220,146 @@ def test_fmpy_derivative_error_raises(thermal: Path, work: Path) -> None:
     assert float(lines["OK"]) == pytest.approx(expected, rel=1e-4)
     assert float(lines["AGAIN"]) == pytest.approx(float(lines["OK"]))
     assert "RuntimeError: P=2000.0 exceeds P_fail" in res.stdout + res.stderr
+
+
+# ------------------------------------------------------------------ the tcp-muscle FMUs
+
+
+@pytest.fixture(scope="module")
+def muscle_fmus(work: Path) -> dict[str, Path]:
+    """Both variants of the tcp-muscle FMU, built and extracted (directory = identifier)."""
+    from tcp_muscle.fmu_build.build import build_fmu
+
+    out = {}
+    for causality, mid in (("isotonic", "TCPMuscle"), ("isometric", "TCPMuscleIsometric")):
+        fmu = build_fmu(work / "muscle" / f"{mid}.fmu", causality=causality)
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(work / "muscle" / mid)
+        out[causality] = work / "muscle" / mid
+    return out
+
+
+def _vr(fmu_dir: Path, name: str) -> int:
+    xml = (fmu_dir / "modelDescription.xml").read_text()
+    return int(re.search(rf'name="{re.escape(name)}" valueReference="(\d+)"', xml).group(1))
+
+
+def _events(out: str) -> dict[str, int]:
+    line = re.search(r"^EVENTS (.*)$", out, re.M)
+    assert line, out
+    return {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)", line.group(1))}
+
+
+@pytest.mark.parametrize("prefill", ["wrong", "sentinel"])
+@pytest.mark.parametrize("mode", ["events", "cs"])
+@pytest.mark.parametrize("causality", ["isotonic", "isometric"])
+def test_c_host_event_loop_flags_written(host: Path, muscle_fmus: dict, causality: str,
+                                         mode: str, prefill: str) -> None:
+    """The FMI 3.0 ME event loop (and CS stepping) with every output flag pre-filled with the
+    value that derails the host (or a sentinel byte): the loop ends, no flag is unwritten, no
+    event or termination is reported, and T follows the closed form of the integration."""
+    from tcp_muscle.model import presets, thermal
+
+    d = muscle_fmus[causality]
+    P, dt, t_end = 1.0, 0.01, 30.0
+    vr_T = _vr(d, "T")
+    out = _run_host(
+        host, d, "--mode", mode, "--prefill", prefill, "--set", f"{_vr(d, 'P_heat')}={P}",
+        "--get", str(vr_T), "--t-end", str(t_end), "--dt", str(dt), "--runs", "1",
+        "--max-iterations", "20",
+    )  # fmt: skip
+    assert "UNWRITTEN" not in out and "LOOP_BOUND" not in out, out
+    ev = _events(out)
+    assert ev["terminated"] == 0 and ev["entries"] == 0 and ev["bounded"] == 0, ev
+    if mode == "events":
+        assert ev["updates"] == 1, ev  # one fmi3UpdateDiscreteStates after initialisation
+    (r,) = _results(out)
+    assert r["t"] == pytest.approx(t_end, rel=1e-12)
+    p = presets.paper_3x3()
+    T0, T_inf = p.T_ref, thermal.steady_temperature(p, P, p.T_ref)
+    tau = thermal.time_constant(p)
+    n = round(t_end / dt)
+    if mode == "events":  # explicit Euler of the host
+        expected = T_inf + (T0 - T_inf) * (1 - dt / tau) ** n
+    else:  # the FMU's exact step of the linear ODE
+        expected = T_inf + (T0 - T_inf) * math.exp(-t_end / tau)
+    assert r[f"vr{vr_T}"] == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["euler", "cs"])
+def test_c_host_wrong_token_is_refused(host: Path, muscle_fmus: dict, mode: str) -> None:
+    d = muscle_fmus["isotonic"]
+    res = subprocess.run(
+        [str(host), str(d), d.name, "{00000000-wrong-token}", "--mode", mode, "--runs", "1",
+         "--expect", "instantiate-fail"],
+        capture_output=True, text=True, timeout=60, env=_clean_env(),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert re.search(rf"^LOG status={ERROR} .*instantiationToken '{{00000000-wrong-token}}' "
+                     rf"does not match the FMU's '{re.escape(_token(d))}'", res.stdout, re.M), \
+        res.stdout
+    assert "RUN 0 NULL" in res.stdout
+
+
+def test_c_host_missing_numpy_names_interpreter_and_settings(host: Path, muscle_fmus: dict,
+                                                             work: Path) -> None:
+    """numpy missing in the environment the embedded Python uses: a fatal message naming that
+    interpreter (not a made-up one) and the two settings that fix it."""
+    bare = work / "bare-venv"  # a Python of the same version without numpy
+    if not bare.exists():
+        subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(bare)], check=True)
+    d = muscle_fmus["isotonic"]
+    res = subprocess.run(
+        [str(host), str(d), d.name, _token(d), "--runs", "1", "--expect", "instantiate-fail"],
+        capture_output=True, text=True, timeout=60,
+        env=_clean_env(TCP_MUSCLE_PYTHONHOME=str(bare)),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    fatal = [ln for ln in res.stdout.splitlines() if ln.startswith(f"LOG status={FATAL} ")]
+    assert fatal, res.stdout
+    msg = fatal[0]
+    assert "cannot import 'numpy'" in msg, msg
+    assert f"embedded Python {bare}/bin/python3" in msg, msg
+    assert f"sys.prefix={bare}" in msg, msg
+    assert "TCP_MUSCLE_PYTHONHOME" in msg and "TCP_MUSCLE_PYTHONPATH" in msg, msg
+    assert "PythonFMU" not in msg.split("|")[0], msg
+    # the setting named in the message fixes it: the build's environment holds numpy
+    out = _run_host(host, d, "--runs", "1", env=_clean_env(TCP_MUSCLE_PYTHONHOME=sys.prefix))
+    assert "RUN 0 instantiated" in out
+
+
+# ------------------------------------------------------------------ the patches themselves
+
+
+def test_patches_apply_exactly_to_the_pinned_pythonfmu3(tmp_path: Path) -> None:
+    import importlib.metadata
+
+    pyproject = (HERE.parent / "pyproject.toml").read_text()
+    pins = re.findall(r'"(pythonfmu3[^"]*)"', pyproject)
+    assert pins == [f"pythonfmu3=={native.PYTHONFMU3_VERSION}"]
+    assert importlib.metadata.version("pythonfmu3") == native.PYTHONFMU3_VERSION
+    work = tmp_path / "src"
+    subprocess.run(["cp", "-r", str(native._upstream_src()), str(work)], check=True)
+    native.apply_patches(work)
+    with pytest.raises(RuntimeError, match="0001-pythonfmu3-generic-fixes.patch does not apply"):
+        native.apply_patches(work)  # a second time: the hunks no longer match
+
+
+def test_generic_patch_stands_alone_and_compiles_without_warnings(tmp_path: Path) -> None:
+    """The generic pythonfmu3 fixes apply and compile (warnings fatal) without the project's
+    environment code, which lives only in the second patch."""
+    import sysconfig
+
+    work = tmp_path / "src"
+    subprocess.run(["cp", "-r", str(native._upstream_src()), str(work)], check=True)
+    native.apply_patches(work, native.PATCHES[:1])
+    text = "".join(p.read_text() for p in work.rglob("*.?pp"))
+    assert "tcp_env" not in text and "TCP_MUSCLE" not in text and "tcp-muscle" not in text
+    include = sysconfig.get_paths()["include"]
+    for rel in ("cppfmu/cppfmu_cs.cpp", "cppfmu/fmi_functions.cpp",
+                "pythonfmu/PySlaveInstance.cpp"):
+        res = subprocess.run(["c++", *native.CXXFLAGS, "-fsyntax-only", f"-I{work}",
+                              f"-I{include}", str(work / rel)], capture_output=True, text=True)
+        assert res.returncode == 0 and not res.stderr, res.stderr
+    project = native.PATCHES[1].read_text()
+    assert "TcpMuscleEnv.hpp" in project and "fmi_functions.cpp" not in project
