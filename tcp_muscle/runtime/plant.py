@@ -317,9 +317,10 @@ class FMUPlant:
     def _open(self, parameters: dict, start: dict) -> None:
         from fmpy.simulation import instantiate_fmu
 
+        fmi3 = str(self._md.fmiVersion).startswith("3")
         self._logger = _logger(self._log)  # kept alive as long as the instance
         self._fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface,
-                                    logger=self._logger)
+                                    logger=self._logger if fmi3 else None)
         self._closed = False
         try:
             values = {**parameters, **start}
@@ -336,9 +337,9 @@ class FMUPlant:
             try:
                 self._fmu.exitInitializationMode()
             except Exception as e:
-                raise RuntimeError(f"FMU {self._md.modelName!r} failed to initialise ({e}); "
-                                   "the FMU's log above names the cause (often a parameter "
-                                   "or start value out of range)") from e
+                why = self.last_error or "see the FMU's log (plant.log_messages)"
+                raise RuntimeError(f"FMU {self._md.modelName!r} failed to initialise ({e}): "
+                                   f"{why}") from e
             self._time = 0.0
             if self._me:
                 self._update_discrete_states()
@@ -353,6 +354,14 @@ class FMUPlant:
         except BaseException:
             self.close()
             raise
+
+    @property
+    def last_error(self) -> str:
+        """First line of the FMU's last ERROR or FATAL log message ("" if none)."""
+        for status, text in reversed(self._log):
+            if status in ("ERROR", "FATAL"):
+                return text.strip().splitlines()[0] if text.strip() else ""
+        return ""
 
     def _update_discrete_states(self) -> None:
         need_update, terminate = True, False
