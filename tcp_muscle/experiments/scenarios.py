@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tcp_muscle.controllers.schedule import load_at
+from tcp_muscle.controllers.schedule import schedule_value
 
 
 @dataclass
@@ -26,6 +26,7 @@ class Reference:
     fn: Callable[[np.ndarray], np.ndarray]
     name: str = "reference"
     steps: list[float] = field(default_factory=list)   # times of intended steps [s]
+    last_time: float | None = None                      # last time a CSV defines [s]
 
     def __call__(self, t):
         return np.asarray(self.fn(np.asarray(t, dtype=float)), dtype=float)
@@ -33,18 +34,24 @@ class Reference:
 
 @dataclass
 class Scenario:
-    """A reference, a load schedule and a duration."""
+    """A reference, a load schedule, an ambient-temperature schedule and a duration."""
 
     name: str
     reference: Reference
     duration: float                      # [s]
     load: float = 0.981                  # initial hanging load [N]
     load_steps: list[tuple[float, float]] = field(default_factory=list)  # (time [s], load [N])
-    T_amb: float = 298.15
+    T_amb: float = 298.15                # initial ambient temperature [K]
     description: str = ""
+    ambient_steps: list[tuple[float, float]] = field(default_factory=list)  # (time [s], [K])
 
     def load_at(self, t: float) -> float:
-        return load_at(t, self.load, self.load_steps)
+        """The hanging load [N] at time ``t`` [s]."""
+        return schedule_value(t, self.load, self.load_steps)
+
+    def ambient_at(self, t: float) -> float:
+        """The ambient temperature [K] at time ``t`` [s]."""
+        return schedule_value(t, self.T_amb, self.ambient_steps)
 
 
 def piecewise(segments: Sequence[tuple[float, float | Callable[[np.ndarray], np.ndarray]]],
@@ -125,14 +132,23 @@ def _shorten(sc: Scenario, duration: float | None) -> Scenario:
     return sc
 
 
+def _ambient_step(duration: float | None = None) -> Scenario:
+    """Constant reference -0.03 under 100 g; the ambient temperature rises by 20 K at 30 s
+    (unannounced to the controller unless it is told)."""
+    ref = piecewise([(0.0, -0.03)], name="ambient_step")
+    return _shorten(Scenario("ambient_step", ref, 90.0, 0.981, [],
+                             ambient_steps=[(30.0, 318.15)]), duration)
+
+
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "standard": _standard, "step": _step, "load_step": _load_step,
-    "unreachable": _unreachable, "sine": _sine,
+    "unreachable": _unreachable, "sine": _sine, "ambient_step": _ambient_step,
 }
 
 
 def scenario(name: str, duration: float | None = None) -> Scenario:
-    """A named scenario (``standard``, ``step``, ``load_step``, ``unreachable``, ``sine``)."""
+    """A named scenario (``standard``, ``step``, ``load_step``, ``unreachable``, ``sine``,
+    ``ambient_step``)."""
     try:
         make = SCENARIOS[name]
     except KeyError:
@@ -176,4 +192,4 @@ def reference_from_csv(path: str | Path) -> Reference:
         return np.where(tt < t[0], y[0], out)
 
     steps = [float(t[i]) for i in range(1, len(t)) if t[i] == t[i - 1] and y[i] != y[i - 1]]
-    return Reference(fn, path.stem, steps)
+    return Reference(fn, path.stem, steps, float(t[-1]))
