@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import CoilContactError, ConvergenceError, OverloadError
+from .errors import CoilContactError, ConvergenceError, OverloadError, TCPModelError
 from .parameters import Params
 from .section import SectionConstants, rope_thermal_rates, rope_thermal_strains, section_constants
 
@@ -392,9 +392,13 @@ def _reference_length(p: Params, c: SectionConstants, F: float, strain: bool = T
     L = cache.get(key)
     if L is None:
         x, res, _, _ = _solve_isotonic(p, c, c.T_ref, F)
-        if res > RESIDUAL_GUARANTEE:
-            _classify_failure(p, c, c.T_ref, F, x, res)
-        _check_state(c, c.T_ref, F, x, res, strain=strain)
+        try:
+            if res > RESIDUAL_GUARANTEE:
+                _classify_failure(p, c, c.T_ref, F, x, res)
+            _check_state(c, c.T_ref, F, x, res, strain=strain)
+        except TCPModelError as e:   # say which state failed: not the one asked for
+            raise type(e)(f"reference state of the actuation strain (T_ref): {e}",
+                          e.temperature, e.load, e.residual, e.mode, e.length) from None
         L = _length(c, x)
         if len(cache) > 256:
             cache.clear()

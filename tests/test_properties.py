@@ -399,12 +399,20 @@ PULLED_STRAIGHT = Params(**dict(
     coil_angle=0.8643137585415277, nu12=0.0, nu23=0.0, T_ref=274.0,
     thermal_torsion_efficiency=0.0, strain_limit=0.25))
 
+#: A stiff monofilament that 1 N holds as a coil at 234 K but pulls straight at T_ref = 274 K:
+#: the metrics' cold solve then fails in its actuation-strain reference state.
+PULLED_STRAIGHT_AT_T_REF = Params(**dict(
+    structure="monofilament", n_bundles=1, m_filaments=1, filament_radius=0.00016024467130286126,
+    coil_radius=0.0011217126991200288, coil_angle=1.2371249665519253, E1=23510000000.0,
+    nu12=0.0, nu23=0.0, T_ref=274.0, thermal_torsion_efficiency=0.0, strain_limit=0.25))
+
 
 @settings(max_examples=150, **SETTINGS)
 @given(p=any_params(), T_hot=temperatures, T_cold=st.one_of(st.none(), temperatures),
        F=st.floats(1e-6, 1e6))
 @pytest.mark.slow
 @example(p=PULLED_STRAIGHT, T_hot=234.0, T_cold=None, F=1.0)
+@example(p=PULLED_STRAIGHT_AT_T_REF, T_hot=234.0, T_cold=234.0, F=1.0)
 def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
     """Loads >= 1e-6 N (KB1 excludes smaller ones): every metric finite, blocked force state
     consistent, or the documented error of one of its solves."""
@@ -412,8 +420,10 @@ def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
         m = call(actuation_metrics, p, T_hot, F, T_cold)
     except MODEL_ERRORS as e:
         T0 = p.T_ref if T_cold is None else T_cold
-        assert e.temperature in (T0, T_hot)
         msg = str(e).lower()
+        # one of its solves: cold, hot, blocked, or the actuation strain's reference (T_ref)
+        assert e.temperature in (T0, T_hot) or (
+            e.temperature == p.T_ref and "reference state" in msg), (e.temperature, msg)
         assert "temperature" in msg
         if e.mode == "isometric":          # the blocked-force solve at the cold length
             assert math.isfinite(e.length) and e.length > 0.0 and "length" in msg
