@@ -283,7 +283,7 @@ def test_cli_plant_error_exit_1(fmu_weak, tmp_path, cache):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "plant_error"
     # the FMU's own message is kept (its log is captured, not printed)
-    assert "OverloadError" in s["plant_error"]["plant_message"]
+    assert "exceeds strain_limit 0.08" in s["plant_error"]["plant_message"]
     assert (out / "track.csv").is_file() and (out / "track.png").is_file()
 
 
@@ -334,3 +334,18 @@ def test_bound_uses_the_plant_parameters(fmu_cool):
     assert s["bound_model"].startswith("plant")
     assert 0 < s["rmse_bound"] <= s["rmse"] * 1.001
     assert s["warnings_model"].startswith("plant")
+
+
+def test_plant_error_at_an_unannounced_load_step_names_the_limit(fmu, tmp_path):
+    """12 N hung on at t = 4 s overloads the muscle even at ambient (the library refuses
+    12 N at 300 K): the run stops there and names the overload, the time and the load."""
+    with pytest.raises(Exception) as exc:
+        coil_equilibrium(P, 300.0, 12.0)
+    assert "strain" in str(exc.value)
+    s = run_tracking("pid", "standard", out_dir=tmp_path, duration=10.0, load=0.981,
+                     load_steps=[(4.0, 12.0)], fmu_path=fmu)
+    assert s["status"] == "plant_error"
+    pe = s["plant_error"]
+    assert pe["limit"] == "overload", pe
+    assert pe["time"] == pytest.approx(4.0)
+    assert "12 N" in pe["message"] and "t = 4 s" in pe["message"]

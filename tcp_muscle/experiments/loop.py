@@ -130,6 +130,7 @@ class Trace:
     status: str = "ok"             # "ok" or "plant_error"
     error: str = ""                # the plant error's one-line message
     error_time: float = math.nan   # [s]
+    error_limit: str = ""          # the limit the plant named ("overload", ...), "" if none
 
     def as_dict(self):
         return {k: getattr(self, k) for k in ARRAYS}
@@ -138,6 +139,8 @@ class Trace:
 def _plant_message(e: BaseException, plant=None) -> str:
     """One line for a plant failure: the FMU's own last error message when it logged one."""
     text = " ".join(str(e).split()) or type(e).__name__
+    if hasattr(e, "limit"):      # a PlantError: already the limit, time, inputs and message
+        return text
     logged = getattr(plant, "last_error", "")
     return f"{type(e).__name__}: {text}" + (f" ({logged})" if logged else "")
 
@@ -158,13 +161,14 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
     if n < 1:
         raise ValueError(f"duration = {duration!r} s is shorter than one sample ({dt} s)")
     rows = {k: np.full(n, np.nan) for k in ARRAYS}
-    status, error, t_err = "ok", "", math.nan
+    status, error, t_err, limit = "ok", "", math.nan, ""
     k_end = n
     try:
         meas = plant.measure()
     except Exception as e:                       # noqa: BLE001 - any plant failure ends the run
         return Trace(**{k: v[:0] for k, v in rows.items()}, status="plant_error",
-                     error=_plant_message(e, plant), error_time=0.0)
+                     error=_plant_message(e, plant), error_time=0.0,
+                     error_limit=getattr(e, "limit", ""))
     for k in range(n):
         t = k * dt
         F = schedule_value(t, load, load_steps)
@@ -174,6 +178,7 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
             truth = plant.read("contraction", "T")
         except Exception as e:                   # noqa: BLE001
             status, error, t_err, k_end = "plant_error", _plant_message(e, plant), t, k
+            limit = getattr(e, "limit", "")
             break
         P = controller.control(t, meas, reference, Ta if tell_ambient else T_amb)
         if not math.isfinite(P):
@@ -197,9 +202,10 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
             meas = plant.step(dt)
         except Exception as e:                   # noqa: BLE001
             status, error, t_err, k_end = "plant_error", _plant_message(e, plant), t, k + 1
+            limit = getattr(e, "limit", "")
             break
     return Trace(**{k: v[:k_end] for k, v in rows.items()}, status=status, error=error,
-                 error_time=t_err)
+                 error_time=t_err, error_limit=limit)
 
 
 def diagnose_plant_error(params: Params, trace: Trace, dt: float) -> tuple[str, str]:
@@ -669,6 +675,8 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                                    f"({sc.duration:g} s): not applied")
     if trace.status != "ok":
         limit, msg = diagnose_plant_error(plant_p, trace, st.dt)
+        if limit == "plant_error" and trace.error_limit not in ("", "plant_error"):
+            limit, msg = trace.error_limit, trace.error   # e.g. at a load step: the plant's word
         line = (f"plant error at t = {trace.error_time:.4g} s ({limit}): {msg}; the run "
                 f"stopped, {trace.time.size} samples recorded")
         summary["error"] = line
