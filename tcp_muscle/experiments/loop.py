@@ -21,6 +21,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -648,7 +649,8 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                         st.fmu_path)
     except (RuntimeError, ArithmeticError) as e:       # the FMU refused its start state
         pl = None
-        trace = Trace(**{k: np.zeros(0) for k in ARRAYS}, status="plant_error",
+        empty: dict[str, Any] = {k: np.zeros(0) for k in ARRAYS}
+        trace = Trace(**empty, status="plant_error",
                       error=_plant_message(e), error_time=0.0)
     if pl is not None:
         try:
