@@ -51,13 +51,29 @@ void tcpm_init(tcpm_model *m) {
     m->strain_limit = TCPM_STRAIN_LIMIT;
 }
 
+typedef struct { double y[5], surface, contact; } post_t;
+
+/* one gen_full evaluation: residual, Newton step, dx/dT, dx/dF and the outputs at x */
+typedef struct { double r[3], dx[3], dx_dT[3], dx_dF[3]; post_t q; int valid; } full_t;
+
+static double full(const double x[3], double T, double F, full_t *o) {
+    const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
+    double *res[TCPM_SZ_RES] = {o->r, o->dx, o->dx_dT, o->dx_dF, o->q.y, &o->q.surface,
+                                &o->q.contact};
+    call(gen_full, arg, res);
+    o->valid = 1;
+    return pymax3(fabs(o->r[0]), fabs(o->r[1]), fabs(o->r[2]));
+}
+
 /* damped Newton from x (in: start, out: last iterate); returns the largest scaled residual
- * (coil._newton) */
-static double newton(double T, double F, double x[3]) {
+ * (coil._newton). With fo, every iterate after the start is evaluated by gen_full (it is
+ * usually the solution) and fo->valid says that fo belongs to the returned x. */
+static double newton(double T, double F, double x[3], full_t *fo) {
     const double half_pi = 0.5 * M_PI;
     double eps = x[0], th = x[1], R = x[2];
     double r[3], dx[3], xn[3], rn[3], dxn[3];
     double res = resid(x, T, F, r, dx);
+    if (fo) fo->valid = 0;
     for (int it = 0; it < TCPM_MAX_ITER; it++) {
         if (res <= TCPM_NEWTON_TOL) break;
         if (!isfinite(dx[0] + dx[1] + dx[2])) break;   /* singular Jacobian */
@@ -74,11 +90,19 @@ static double newton(double T, double F, double x[3]) {
                 res_n = INFINITY;   /* left the model's domain (runaway) */
                 break;
             }
-            res_n = resid(xn, T, F, rn, dxn);
+            if (fo) {
+                res_n = full(xn, T, F, fo);
+                memcpy(dxn, fo->dx, sizeof dxn);
+            } else {
+                res_n = resid(xn, T, F, rn, dxn);
+            }
             if (res_n < res || lam < 1e-6) break;
             lam *= 0.5;
         }
-        if (!isfinite(res_n)) break;
+        if (!isfinite(res_n)) {
+            if (fo) fo->valid = 0;
+            break;
+        }
         eps = xn[0]; th = xn[1]; R = xn[2];
         memcpy(dx, dxn, sizeof dx);
         res = res_n;
@@ -87,24 +111,50 @@ static double newton(double T, double F, double x[3]) {
     return res;
 }
 
-/* coil._solve_isotonic: warm start, then the stress-free start, then continuation */
-static double solve_isotonic(double T, double F, const double *guess, double x[3]) {
+/* coil._solve_isotonic: warm start (from the predicted start pred, then from guess), then the
+ * stress-free start, then continuation; fo (may be NULL) as in newton() */
+static double solve_isotonic(double T, double F, const double *pred, const double *guess,
+                             double x[3], full_t *fo) {
     const double x_ref[3] = {0.0, TCPM_COIL_ANGLE, TCPM_COIL_RADIUS};
-    memcpy(x, guess ? guess : x_ref, sizeof x_ref);
-    double res = newton(T, F, x);
+    double res = INFINITY;
+    if (pred) {
+        memcpy(x, pred, sizeof x_ref);
+        res = newton(T, F, x, fo);
+    }
+    if (res > TCPM_RESIDUAL_GUARANTEE) {
+        memcpy(x, guess ? guess : x_ref, sizeof x_ref);
+        res = newton(T, F, x, fo);
+    }
     if (res > TCPM_RESIDUAL_GUARANTEE && guess) {
         memcpy(x, x_ref, sizeof x_ref);
-        res = newton(T, F, x);
+        res = newton(T, F, x, fo);
     }
     if (res > TCPM_RESIDUAL_GUARANTEE) {
         memcpy(x, x_ref, sizeof x_ref);
         for (int k = 1; k <= 20; k++) {
             double f = k / 20.0;
-            res = newton(TCPM_T_REF + f * (T - TCPM_T_REF), f * F, x);
+            res = newton(TCPM_T_REF + f * (T - TCPM_T_REF), f * F, x, k == 20 ? fo : NULL);
             if (res > TCPM_RESIDUAL_GUARANTEE) break;
         }
     }
+    if (fo && res > TCPM_RESIDUAL_GUARANTEE) fo->valid = 0;
     return res;
+}
+
+/* the predicted start of the solve at (T, F) from the last solution x: x + dx/dT dT + dx/dF dF,
+ * plus d2x/dT2 dT^2 / 2 with d2x/dT2 from the two last dx/dT at the same load; used if it stays
+ * in the model's domain and differs from x */
+static int predict(const tcpm_model *m, double T, double F, double p[3]) {
+    double dT = T - m->x_T, dF = F - m->x_F;
+    if (!m->have_x || (dT == 0.0 && dF == 0.0)) return 0;
+    int second = m->have_prev && m->prev_F == m->x_F && m->prev_T != m->x_T;
+    double c2 = second ? 0.5 * dT * dT / (m->x_T - m->prev_T) : 0.0;
+    for (int i = 0; i < 3; i++) {
+        p[i] = m->x[i] + m->dx_dT[i] * dT + m->dx_dF[i] * dF;
+        if (second) p[i] += c2 * (m->dx_dT[i] - m->prev_dx_dT[i]);
+    }
+    return isfinite(p[0] + p[1] + p[2]) && -1.0 < p[0] && p[0] < 1.0 && 0.0 < p[1]
+           && p[1] < 0.5 * M_PI && 0.0 < p[2] && p[2] < TCPM_R_RUNAWAY * TCPM_LENGTH_ROPE;
 }
 
 static int classify_failure(const tcpm_model *m, double T, double F, const double x[3],
@@ -115,8 +165,6 @@ static int classify_failure(const tcpm_model *m, double T, double F, const doubl
              over ? "; the coil is pulled straight (load beyond capacity)" : "");
     return over ? TCPM_OVERLOAD : TCPM_CONVERGENCE;
 }
-
-typedef struct { double y[5], surface, contact; } post_t;
 
 static void post(const double x[3], double T, double F, post_t *q) {
     const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
@@ -167,7 +215,7 @@ static int reference_length(tcpm_model *m, double F, char *msg, size_t n) {
     if (m->ref_valid && m->ref_F == F) return TCPM_OK;
     double x[3];
     post_t q;
-    double res = solve_isotonic(TCPM_T_REF, F, NULL, x);
+    double res = solve_isotonic(TCPM_T_REF, F, NULL, NULL, x, NULL);
     if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, TCPM_T_REF, F, x, res, msg, n);
     post(x, TCPM_T_REF, F, &q);
     int e = check_state(m, TCPM_T_REF, F, x, &q, 0, msg, n);
@@ -207,11 +255,13 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
                  TCPM_THERMAL_STRAIN_LIMIT);
         return TCPM_RANGE;
     }
-    double x[3];
-    double res = solve_isotonic(T, F, m->have_x ? m->x : NULL, x);
+    double x[3], pred[3];
+    full_t fo;
+    double res = solve_isotonic(T, F, predict(m, T, F, pred) ? pred : NULL,
+                                m->have_x ? m->x : NULL, x, &fo);
     if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, T, F, x, res, msg, n);
-    post_t q;
-    post(x, T, F, &q);
+    if (!fo.valid) full(x, T, F, &fo);   /* the start was already converged */
+    const post_t q = fo.q;
     int e = check_state(m, T, F, x, &q, 1, msg, n);
     if (e) return e;
     e = reference_length(m, F, msg, n);
@@ -237,7 +287,15 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
     m->y[Y_MT] = q.y[2];
     m->y[Y_MB] = q.y[3];
     m->y[Y_MC] = q.y[4];
+    m->have_prev = m->have_x;
+    m->prev_T = m->x_T;
+    m->prev_F = m->x_F;
+    memcpy(m->prev_dx_dT, m->dx_dT, sizeof x);
     memcpy(m->x, x, sizeof x);
+    memcpy(m->dx_dT, fo.dx_dT, sizeof x);
+    memcpy(m->dx_dF, fo.dx_dF, sizeof x);
+    m->x_T = T;
+    m->x_F = F;
     m->have_x = 1;
     m->eq_valid = 1;
     m->sens_valid = 0;

@@ -23,6 +23,10 @@ typedef struct {
     /* equilibrium cache: valid for (T, F) when eq_valid */
     int eq_valid, have_x, sens_valid;
     double x[3];           /* last solution: warm start of the next solve */
+    double x_T, x_F;       /* the T [K] and F [N] of x */
+    double dx_dT[3], dx_dF[3];   /* dx/dT [1/K], dx/dF [1/N] at x: the next start's predictor */
+    int have_prev;         /* the solution before x: its T [K], F [N] and dx/dT [1/K] */
+    double prev_T, prev_F, prev_dx_dT[3];
     double y[N_Y];
     double dy_dT[N_Y], dy_dF[N_Y];   /* valid when sens_valid (computed on request) */
     /* reference length L(T_ref, F) of the actuation strain, cached per load */
