@@ -24,6 +24,7 @@ void tcpm_init(tcpm_model *m) {
 
 int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
     (void)msg; (void)n;
+    if (m->eq_valid) return TCPM_OK;   /* cached as in the native model core */
     for (int i = 0; i < N_Y; i++) m->y[i] = 1.0 + i;
     m->eq_valid = 1;
     return TCPM_OK;

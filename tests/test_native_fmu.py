@@ -160,6 +160,33 @@ def test_native_equals_python_backed_over_heating_and_cooling(fmus):
             assert rel(va, rb["out"][name]) <= 1e-9 or va == rb["out"][name], (name, ra["t"])
 
 
+def test_outputs_do_not_depend_on_the_warm_start_path(fmus):
+    # a heating ramp in 0.5 K steps, a jump back, load steps and a point beyond the overload:
+    # along the path each solve starts from a prediction of the last solutions; from the state
+    # after initialisation each starts elsewhere. The same equilibrium to the Newton stop (scaled
+    # residual 1e-13: about 2e-12 of its scale in the actuation strain, a difference of two
+    # lengths); an early stop (accepted at 1e-10) or another root would be 1e-9 or more.
+    p = presets.paper_3x3()
+    F_max = _overload(p, 298.15)
+    ramp = [(300.0 + 0.5 * k, 0.981) for k in range(120)]
+    loads = [(340.0 - 0.25 * k, 0.981 + 0.05 * F_max * (k // 10)) for k in range(100)]
+    points = ramp + [(305.0, 0.981), (305.5, 0.981)] + loads + [(320.0, 1.2 * F_max),
+                                                                 (320.5, 2.0)]
+    rows = run("sweep", fmus["native"], dict(points=[list(x) for x in points]))
+    names = [n for n in OUTPUTS if n not in ("T", "der(T)", "heat_loss")]
+    scale = {n: max(abs(r["fresh"][n][1]) for r in rows if r["fresh"][n][0] == 0) for n in names}
+    n_err = 0
+    for r in rows:
+        for n in names:
+            (sa, va), (sb, vb) = r["path"][n], r["fresh"][n]
+            assert sa == sb, (n, r["T"], r["F"], sa, sb)
+            if sa:
+                n_err += 1
+            else:
+                assert abs(va - vb) <= 1e-11 * max(abs(vb), scale[n]), (n, r["T"], r["F"], va, vb)
+    assert n_err > 0   # the overload point is an error on both paths
+
+
 ERROR_CASES = [
     dict(name="overload", set={"F_load": 50.0}),
     dict(name="P<0", set={"P_heat": -1.0}),

@@ -20,9 +20,9 @@ Generated functions (CasADi's calling convention, ``fname(arg, res, iw, w, mem)`
     largest surface strain and the contact margin;
 ``gen_sens(x[3], T, F) -> dy_dT[5], dy_dF[5]``
     their total derivatives by implicit differentiation (dx/dT = -J^-1 dr/dT);
-``gen_full(x[3], T, F) -> r[3], dx[3], dx_dT[3], dx_dF[3], y[5], surface, contact``
-    one evaluation at a Newton iterate that is expected to be the solution: what ``gen_resjac``
-    and ``gen_post`` give there, plus dx/dT [1/K] and dx/dF [1/N] (the predictor of the next
+``gen_full(x[3], T, F) -> r[3], dx_dT[3], dx_dF[3], y[5], surface, contact``
+    one evaluation at a Newton iterate that is expected to be the solution: the residuals and
+    what ``gen_post`` gives there, plus dx/dT [1/K] and dx/dF [1/N] (the predictor of the next
     solve's start);
 ``gen_thermal(T, P, T_amb, th[4]) -> der_T, heat_loss, d_der[3], d_loss[2]``
     with th = (density, specific_heat, h_conv, surface_factor) and derivatives with respect to
@@ -95,10 +95,10 @@ def functions(p: Params) -> list[ca.Function]:
     s1, s2 = surface_strains(c, xs, T, ca)
     f_post = ca.Function("gen_post", [x, T, F], [y, ca.fmax(s1, s2), contact_margin(c, xs, ca)])
     f_sens = ca.Function("gen_sens", [x, T, F], [dy_dT, dy_dF])
-    # the last Newton iterate of a cycle: residual, step, outputs and dx/dT, dx/dF (the next
-    # solve's predictor) from one evaluation of the shared subexpressions and of J
+    # the last Newton iterate of a cycle: residual, outputs and dx/dT, dx/dF (the next solve's
+    # predictor) from one evaluation of the shared subexpressions and of J; no Newton step
     f_full = ca.Function("gen_full", [x, T, F],
-                         [rv, ca.vertcat(*solve3(J, r)), -ca.vertcat(*dxdT), -ca.vertcat(*dxdF),
+                         [rv, -ca.vertcat(*dxdT), -ca.vertcat(*dxdF),
                           y, ca.fmax(s1, s2), contact_margin(c, xs, ca)])
 
     P, Ta, h = ca.SX.sym("P"), ca.SX.sym("T_amb"), ca.SX.sym("h")

@@ -53,13 +53,12 @@ void tcpm_init(tcpm_model *m) {
 
 typedef struct { double y[5], surface, contact; } post_t;
 
-/* one gen_full evaluation: residual, Newton step, dx/dT, dx/dF and the outputs at x */
-typedef struct { double r[3], dx[3], dx_dT[3], dx_dF[3]; post_t q; int valid; } full_t;
+/* one gen_full evaluation: residual, dx/dT, dx/dF and the outputs at x */
+typedef struct { double r[3], dx_dT[3], dx_dF[3]; post_t q; int valid; } full_t;
 
 static double full(const double x[3], double T, double F, full_t *o) {
     const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
-    double *res[TCPM_SZ_RES] = {o->r, o->dx, o->dx_dT, o->dx_dF, o->q.y, &o->q.surface,
-                                &o->q.contact};
+    double *res[TCPM_SZ_RES] = {o->r, o->dx_dT, o->dx_dF, o->q.y, &o->q.surface, &o->q.contact};
     call(gen_full, arg, res);
     o->valid = 1;
     return pymax3(fabs(o->r[0]), fabs(o->r[1]), fabs(o->r[2]));
@@ -67,7 +66,8 @@ static double full(const double x[3], double T, double F, full_t *o) {
 
 /* damped Newton from x (in: start, out: last iterate); returns the largest scaled residual
  * (coil._newton). With fo, every iterate after the start is evaluated by gen_full (it is
- * usually the solution) and fo->valid says that fo belongs to the returned x. */
+ * usually the solution; its Newton step is evaluated only if it is not) and fo->valid says
+ * that fo belongs to the returned x. */
 static double newton(double T, double F, double x[3], full_t *fo) {
     const double half_pi = 0.5 * M_PI;
     double eps = x[0], th = x[1], R = x[2];
@@ -90,12 +90,7 @@ static double newton(double T, double F, double x[3], full_t *fo) {
                 res_n = INFINITY;   /* left the model's domain (runaway) */
                 break;
             }
-            if (fo) {
-                res_n = full(xn, T, F, fo);
-                memcpy(dxn, fo->dx, sizeof dxn);
-            } else {
-                res_n = resid(xn, T, F, rn, dxn);
-            }
+            res_n = fo ? full(xn, T, F, fo) : resid(xn, T, F, rn, dxn);
             if (res_n < res || lam < 1e-6) break;
             lam *= 0.5;
         }
@@ -104,8 +99,9 @@ static double newton(double T, double F, double x[3], full_t *fo) {
             break;
         }
         eps = xn[0]; th = xn[1]; R = xn[2];
-        memcpy(dx, dxn, sizeof dx);
         res = res_n;
+        if (!fo) memcpy(dx, dxn, sizeof dx);
+        else if (res > TCPM_NEWTON_TOL) resid(xn, T, F, rn, dx);   /* not converged: the step */
     }
     x[0] = eps; x[1] = th; x[2] = R;
     return res;
