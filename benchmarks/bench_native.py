@@ -2,9 +2,12 @@
 
 * FMU cycle (fmi3SetTime + fmi3SetContinuousStates with a new T, the derivative, all outputs)
   of the native FMU against a trivial one-state C FMU written for the benchmark (the same FMI
-  layer, variables and linear thermal ODE, constant outputs: ``native_trivial_model.c``),
-  measured by a C driver (``native_cycle.c``: no interpreter in between) and through fmpy's
-  low-level API; the Python-backed FMU's cycle by the same C driver.
+  layer, build and compiler flags, variables and linear thermal ODE, constant outputs:
+  ``native_trivial_model.c``), measured by a C driver (``native_cycle.c``: no interpreter in
+  between; the two FMUs in alternating rounds, the fastest round of each, so that a busy
+  machine slows both alike) and through fmpy's low-level API; the Python-backed FMU's cycle by
+  the same C driver. With valgrind on the PATH also the instructions per cycle (callgrind,
+  repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
 * fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native FMU against
   the trivial C FMU, and the Python-backed FMU against its trivial pythonfmu3 counterpart
   (``bench_fmu.py``).
@@ -14,6 +17,8 @@
 
 from __future__ import annotations
 
+import re
+import shutil
 import subprocess
 import tempfile
 import zipfile
@@ -31,22 +36,47 @@ def _driver(td: Path) -> Path:
     return exe
 
 
-def _cycle_c(exe: Path, fmu: Path, n: int) -> float:
-    """Median ns per cycle of the FMU's ME binary, in C."""
+def _driver_args(fmu: Path) -> tuple[list[str], list[str]]:
+    """The driver's arguments before N and after it (output references) for the ME binary."""
     from fmpy import read_model_description
 
     md = read_model_description(str(fmu))
     d = fmu.with_suffix("")
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(d)
+    if not d.exists():
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(d)
     so = d / "binaries" / "x86_64-linux" / f"{md.modelExchange.modelIdentifier}.so"
     outs = [str(v.valueReference) for v in md.modelVariables if v.causality == "output"]
-    r = subprocess.run([str(exe), str(so), md.guid, (d / "resources").as_uri(), str(n), *outs],
-                       capture_output=True, text=True, timeout=600)
+    return [str(so), md.guid, (d / "resources").as_uri()], outs
+
+
+def _cycle_c(exe: Path, fmu: Path, n: int) -> float:
+    """Median ns per cycle of the FMU's ME binary, in C."""
+    head, outs = _driver_args(fmu)
+    r = subprocess.run([str(exe), *head, str(n), *outs], capture_output=True, text=True,
+                       timeout=600)
     line = next((x for x in r.stdout.splitlines() if x.startswith("CYCLE_NS")), None)
     if r.returncode != 0 or line is None:
         raise RuntimeError(f"cycle driver failed on {fmu.name}: {r.stdout} {r.stderr}")
     return float(line.split()[1])
+
+
+def _instructions(exe: Path, fmu: Path, td: Path) -> float | None:
+    """Instructions per cycle under callgrind: (I(1200) - I(200)) / (5 x 1000), or None."""
+    if not shutil.which("valgrind"):
+        return None
+    head, outs = _driver_args(fmu)
+    total = []
+    for n in (200, 1200):
+        out = td / f"callgrind.{fmu.parent.name}.{n}"
+        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+                            str(exe), *head, str(n), *outs], capture_output=True, text=True,
+                           timeout=600)
+        m = re.search(r"Collected\s*:\s*(\d+)", r.stderr)
+        if r.returncode != 0 or not m:
+            return None
+        total.append(int(m.group(1)))
+    return (total[1] - total[0]) / (5 * 1000)   # the driver runs 5 repeats of N cycles
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -68,8 +98,13 @@ def run(quick: bool = False) -> list[dict]:
         python = build_fmu(td / "python" / "TCPMuscle.fmu")
         trivial_py = bf.build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
         exe = _driver(td)
-        c = {k: _cycle_c(exe, f, n_c if k != "python" else max(n_c // 20, 200))
-             for k, f in (("trivial", trivial), ("native", native), ("python", python))}
+        c = {"trivial": [], "native": []}
+        for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
+            for k, f in (("trivial", trivial), ("native", native)):
+                c[k].append(_cycle_c(exe, f, n_c // 4))
+        c = {k: min(v) for k, v in c.items()}
+        c["python"] = _cycle_c(exe, python, max(n_c // 20, 200))
+        ir = {k: _instructions(exe, f, td) for k, f in (("trivial", trivial), ("native", native))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
@@ -77,7 +112,7 @@ def run(quick: bool = False) -> list[dict]:
                        ("trivial_py", trivial_py)):
             bf.simulate(fmu, 1)                       # warm-up
             sim[k] = min(bf.simulate(fmu, repeats))
-    return [
+    rows = [
         dict(name="native FMU cycle, C driver", value=c["native"], unit="ns", target="<= 3x",
              baseline="trivial 1-state C FMU, same layer", baseline_value=c["trivial"],
              ratio=c["native"] / c["trivial"]),
@@ -97,6 +132,11 @@ def run(quick: bool = False) -> list[dict]:
              target="", baseline="native FMU", baseline_value=sim["native"],
              ratio=sim["python"] / sim["native"]),
     ]
+    if ir["native"] is not None and ir["trivial"] is not None:
+        rows.insert(1, dict(name="native FMU cycle, instructions (callgrind)", value=ir["native"],
+                            unit="instr", target="", baseline="trivial 1-state C FMU, same layer",
+                            baseline_value=ir["trivial"], ratio=ir["native"] / ir["trivial"]))
+    return rows
 
 
 def main() -> int:
