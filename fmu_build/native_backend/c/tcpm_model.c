@@ -137,20 +137,15 @@ static double solve_isotonic(double T, double F, const double *pred, const doubl
     return res;
 }
 
-/* the predicted start of the solve at (T, F) from the last solution x: x + dx/dT dT + dx/dF dF,
- * plus d2x/dT2 dT^2 / 2 with d2x/dT2 from the two last dx/dT at the same load; used if it stays
- * in the model's domain and differs from x */
+/* the predicted start of the solve at (T, F) from the last solution x:
+ * x + (dx/dT + d2x/dT2 dT / 2) dT + dx/dF dF; used if it stays in the model's domain */
 static int predict(const tcpm_model *m, double T, double F, double p[3]) {
     double dT = T - m->x_T, dF = F - m->x_F;
     if (!m->have_x || (dT == 0.0 && dF == 0.0)) return 0;
-    int second = m->have_prev && m->prev_F == m->x_F && m->prev_T != m->x_T;
-    double c2 = second ? 0.5 * dT * dT / (m->x_T - m->prev_T) : 0.0;
-    for (int i = 0; i < 3; i++) {
-        p[i] = m->x[i] + m->dx_dT[i] * dT + m->dx_dF[i] * dF;
-        if (second) p[i] += c2 * (m->dx_dT[i] - m->prev_dx_dT[i]);
-    }
-    return isfinite(p[0] + p[1] + p[2]) && -1.0 < p[0] && p[0] < 1.0 && 0.0 < p[1]
-           && p[1] < 0.5 * M_PI && 0.0 < p[2] && p[2] < TCPM_R_RUNAWAY * TCPM_LENGTH_ROPE;
+    for (int i = 0; i < 3; i++)
+        p[i] = m->x[i] + (m->dx_dT[i] + m->d2x_dT2[i] * dT) * dT + m->dx_dF[i] * dF;
+    return -1.0 < p[0] && p[0] < 1.0 && 0.0 < p[1] && p[1] < 0.5 * M_PI && 0.0 < p[2]
+           && p[2] < TCPM_R_RUNAWAY * TCPM_LENGTH_ROPE;   /* false for NaN */
 }
 
 static int classify_failure(const tcpm_model *m, double T, double F, const double x[3],
@@ -257,36 +252,36 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
                                 m->have_x ? m->x : NULL, x, &fo);
     if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, T, F, x, res, msg, n);
     if (!fo.valid) full(x, T, F, &fo);   /* the start was already converged */
-    const post_t q = fo.q;
-    int e = check_state(m, T, F, x, &q, 1, msg, n);
+    const post_t *q = &fo.q;
+    int e = check_state(m, T, F, x, q, 1, msg, n);
     if (e) return e;
     e = reference_length(m, F, msg, n);
     if (e) return e;
-    double k = q.y[1];
+    double k = q->y[1];
     if (!(isfinite(k) && k > 0.0)) {
         snprintf(msg, n, "temperature = %.6g K, load = %.6g N: the solve did not converge to a "
                  "stable equilibrium (tangent stiffness dF/dL = %.4g N/m)", T, F, k);
         return TCPM_CONVERGENCE;
     }
-    for (int i = 0; i < 5; i++) {
-        if (!isfinite(q.y[i])) {
-            snprintf(msg, n, "coil equilibrium gave a non-finite output (index %d) at T = %.6g "
-                     "K, load = %.6g N", i, T, F);
-            return TCPM_CONVERGENCE;
-        }
+    if (!isfinite(q->y[0] + q->y[1] + q->y[2] + q->y[3] + q->y[4])) {   /* NaN if one is not */
+        int i = 0;
+        while (i < 4 && isfinite(q->y[i])) i++;
+        snprintf(msg, n, "coil equilibrium gave a non-finite output (index %d) at T = %.6g "
+                 "K, load = %.6g N", i, T, F);
+        return TCPM_CONVERGENCE;
     }
-    double L = q.y[0], Lr = m->ref_L;
+    double L = q->y[0], Lr = m->ref_L;
     m->y[Y_LENGTH] = L;
     m->y[Y_CONTRACTION] = (TCPM_L0 - L) / TCPM_L0;
     m->y[Y_ACTUATION] = (Lr - L) / Lr;
     m->y[Y_STIFFNESS] = k;
-    m->y[Y_MT] = q.y[2];
-    m->y[Y_MB] = q.y[3];
-    m->y[Y_MC] = q.y[4];
-    m->have_prev = m->have_x;
-    m->prev_T = m->x_T;
-    m->prev_F = m->x_F;
-    memcpy(m->prev_dx_dT, m->dx_dT, sizeof x);
+    m->y[Y_MT] = q->y[2];
+    m->y[Y_MB] = q->y[3];
+    m->y[Y_MC] = q->y[4];
+    /* the second-order term from the last two dx/dT, at the same load only */
+    int second = m->have_x && m->x_F == F && m->x_T != T;
+    for (int i = 0; i < 3; i++)
+        m->d2x_dT2[i] = second ? 0.5 * (fo.dx_dT[i] - m->dx_dT[i]) / (T - m->x_T) : 0.0;
     memcpy(m->x, x, sizeof x);
     memcpy(m->dx_dT, fo.dx_dT, sizeof x);
     memcpy(m->dx_dF, fo.dx_dF, sizeof x);

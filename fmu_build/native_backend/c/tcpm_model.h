@@ -25,8 +25,7 @@ typedef struct {
     double x[3];           /* last solution: warm start of the next solve */
     double x_T, x_F;       /* the T [K] and F [N] of x */
     double dx_dT[3], dx_dF[3];   /* dx/dT [1/K], dx/dF [1/N] at x: the next start's predictor */
-    int have_prev;         /* the solution before x: its T [K], F [N] and dx/dT [1/K] */
-    double prev_T, prev_F, prev_dx_dT[3];
+    double d2x_dT2[3];     /* half of d2x/dT2 [1/K2] at x (from the last two dx/dT), or 0 */
     double y[N_Y];
     double dy_dT[N_Y], dy_dF[N_Y];   /* valid when sens_valid (computed on request) */
     /* reference length L(T_ref, F) of the actuation strain, cached per load */
