@@ -278,8 +278,9 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
     m->y[Y_MT] = q->y[2];
     m->y[Y_MB] = q->y[3];
     m->y[Y_MC] = q->y[4];
-    /* the second-order term from the last two dx/dT, at the same load only */
-    int second = m->have_x && m->x_F == F && m->x_T != T;
+    /* the second-order term from the last two dx/dT, at the same load and 1 mK apart at least
+     * (closer, their difference is round-off) */
+    int second = m->have_x && m->x_F == F && fabs(T - m->x_T) >= 1e-3;
     for (int i = 0; i < 3; i++)
         m->d2x_dT2[i] = second ? 0.5 * (fo.dx_dT[i] - m->dx_dT[i]) / (T - m->x_T) : 0.0;
     memcpy(m->x, x, sizeof x);
