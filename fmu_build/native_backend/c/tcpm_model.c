@@ -201,16 +201,25 @@ static int check_state(const tcpm_model *m, double T, double F, const double x[3
     return TCPM_OK;
 }
 
+/* a failure of the reference state says so (not the state asked for), as the library does */
+static int reference_failure(int e, char *msg, size_t n) {
+    char tmp[1024];
+    snprintf(tmp, sizeof tmp, "%s", msg);
+    snprintf(msg, n, "reference state of the actuation strain (T_ref): %s", tmp);
+    return e;
+}
+
 /* coil._reference_length: L(T_ref, F) and dL/dF there, from the stress-free start */
 static int reference_length(tcpm_model *m, double F, char *msg, size_t n) {
     if (m->ref_valid && m->ref_F == F) return TCPM_OK;
     double x[3];
     post_t q;
     double res = solve_isotonic(TCPM_T_REF, F, NULL, NULL, x, NULL);
-    if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, TCPM_T_REF, F, x, res, msg, n);
+    if (res > TCPM_RESIDUAL_GUARANTEE)
+        return reference_failure(classify_failure(m, TCPM_T_REF, F, x, res, msg, n), msg, n);
     post(x, TCPM_T_REF, F, &q);
     int e = check_state(m, TCPM_T_REF, F, x, &q, 0, msg, n);
-    if (e) return e;
+    if (e) return reference_failure(e, msg, n);
     double dT[5], dF[5];
     sens(x, TCPM_T_REF, F, dT, dF);
     m->ref_F = F;
