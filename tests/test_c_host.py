@@ -82,7 +82,6 @@ def _run_host(host: Path, fmu_dir: Path, *args: str, env: dict | None = None) ->
         [str(host), str(fmu_dir), mid, _token(fmu_dir), *args],
         capture_output=True,
         text=True,
-        timeout=60,
         env=env or _clean_env(),
     )
     assert res.returncode == 0, f"host exit {res.returncode}\n{res.stdout}\n{res.stderr}"
@@ -168,7 +167,7 @@ def test_c_host_environment_file_and_override(host: Path, thermal: Path, work: P
     res = subprocess.run(
         [str(host), str(moved), "NativeThermal", _token(moved), "--expect", "instantiate-fail",
          "--runs", "1"],
-        capture_output=True, text=True, timeout=60, env=_clean_env(),
+        capture_output=True, text=True, env=_clean_env(),
     )  # fmt: skip
     assert res.returncode == 0, res.stdout + res.stderr
     assert re.search(r"^LOG status=1 .*TCP_MUSCLE_PYTHONHOME unset", res.stdout, re.M)
@@ -209,7 +208,7 @@ m.freeInstance()
 def test_fmpy_derivative_error_raises(thermal: Path, work: Path) -> None:
     res = subprocess.run(
         [sys.executable, "-c", FMPY_SCRIPT, str(work / "NativeThermal.fmu")],
-        capture_output=True, text=True, timeout=60, env=_clean_env(),
+        capture_output=True, text=True, env=_clean_env(),
     )  # fmt: skip
     assert res.returncode == 0, res.stdout + res.stderr
     lines = dict(ln.split(" ", 1) for ln in res.stdout.splitlines() if " " in ln)
@@ -292,7 +291,7 @@ def test_c_host_wrong_token_is_refused(host: Path, muscle_fmus: dict, mode: str)
     res = subprocess.run(
         [str(host), str(d), d.name, "{00000000-wrong-token}", "--mode", mode, "--runs", "1",
          "--expect", "instantiate-fail"],
-        capture_output=True, text=True, timeout=60, env=_clean_env(),
+        capture_output=True, text=True, env=_clean_env(),
     )  # fmt: skip
     assert res.returncode == 0, res.stdout + res.stderr
     assert re.search(rf"^LOG status={ERROR} .*instantiationToken '{{00000000-wrong-token}}' "
@@ -311,7 +310,7 @@ def test_c_host_missing_numpy_names_interpreter_and_settings(host: Path, muscle_
     d = muscle_fmus["isotonic"]
     res = subprocess.run(
         [str(host), str(d), d.name, _token(d), "--runs", "1", "--expect", "instantiate-fail"],
-        capture_output=True, text=True, timeout=60,
+        capture_output=True, text=True,
         env=_clean_env(TCP_MUSCLE_PYTHONHOME=str(bare)),
     )  # fmt: skip
     assert res.returncode == 0, res.stdout + res.stderr

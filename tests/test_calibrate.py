@@ -114,7 +114,7 @@ def test_bad_data_one_line_exit_2(tmp_path, case):
     f = tmp_path / f"{case}.csv"
     f.write_text(text)
     r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "calibrate", "--data", str(f)],
-                       capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr

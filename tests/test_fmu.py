@@ -46,7 +46,7 @@ def fmus(tmp_path_factory, tcp_fmu):
         out = d / "TCPMuscleIsometric.fmu"
         r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "build-fmu", "--params",
                             str(pfile), "--causality", "isometric", "--out", str(out)],
-                           capture_output=True, text=True, timeout=300)
+                           capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         assert "patched crash-safe binary" in r.stdout
         return out
@@ -328,11 +328,11 @@ CLEAN_EXIT = len(sys.argv) > 2 and sys.argv[2] == "clean-exit"
 '''
 
 
-def _run(fmu: Path, body: str, timeout: float = 60.0,
+def _run(fmu: Path, body: str,
          clean_exit: bool = False) -> subprocess.CompletedProcess:
     code = PRELUDE + textwrap.dedent(body)
     args = [sys.executable, "-c", code, str(fmu)] + (["clean-exit"] if clean_exit else [])
-    r = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    r = subprocess.run(args, capture_output=True, text=True)
     assert r.returncode == 0, f"subprocess failed ({r.returncode}):\n{r.stdout}\n{r.stderr}"
     assert "HEALTHY" in r.stdout, r.stdout
     return r

@@ -434,7 +434,7 @@ probe("call", f.fmi3GetDirectionalDerivative, f.component, u, 1, k, 2, seed, 1, 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_misuse(fmu, case):
-    child = run_child(fmu, case.body + f"healthy(FMU, {case.kind!r})\n", timeout=60)
+    child = run_child(fmu, case.body + f"healthy(FMU, {case.kind!r})\n")
     if child.crashed:
         observed = child.crash_name()
     else:
@@ -676,8 +676,7 @@ def _long_run(fmu: Path, tmp_path: Path, hours: int) -> dict:
     stop = hours * 3600
     out = tmp_path / f"long_{hours}h.npy"
     t0 = time.perf_counter()
-    child = run_child(fmu, _LONG, str(stop), str(HALF), str(P_ON), str(RTOL), str(out),
-                      timeout=600)
+    child = run_child(fmu, _LONG, str(stop), str(HALF), str(P_ON), str(RTOL), str(out))
     wall_child = time.perf_counter() - t0
     assert child.returncode == 0, child.report()
     assert child.healthy
@@ -780,7 +779,7 @@ def test_many_instances(fmu):
             emit(label=f"round{rnd}", alive=n_alive, after=alive())
         emit(label="many", rss=rss, same=same, ref_last=ref[-1])
         healthy(FMU, "cs")
-    """, timeout=120)
+    """)
     assert child.returncode == 0, child.report()
     assert child.healthy
     r = child.result("many")

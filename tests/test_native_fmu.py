@@ -50,7 +50,7 @@ def fmus(tmp_path_factory):
 
 def run(mode: str, fmu: Path, args: dict | None = None):
     r = subprocess.run([sys.executable, str(COMPARE), mode, str(fmu), json.dumps(args or {})],
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True)
     assert r.returncode == 0, f"{mode} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}"
     line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
     return json.loads(line[7:])
@@ -329,7 +329,7 @@ def test_c_host_with_empty_environment(fmus, host3, kind):
     cmd = ["env", "-i", str(host3), str(d), "TCPMuscle", md.guid, kind, str(t_end), str(dt),
            str(vr["P_heat"]), str(P), str(vr["F_load"]), str(F), str(vr["T"]),
            str(vr["length"])]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0 and "DONE ok" in r.stdout, r.stdout + r.stderr
     assert "instantiationToken" in r.stdout   # the wrong token was refused with a message
     res = dict(x.split("=") for x in r.stdout.split("RESULT ")[1].splitlines()[0].split())

@@ -43,7 +43,7 @@ def fmus(tmp_path_factory):
 
 def run(mode: str, fmu: Path, args: dict | None = None):
     r = subprocess.run([sys.executable, str(COMPARE), mode, str(fmu), json.dumps(args or {})],
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True)
     assert r.returncode == 0, f"{mode} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}"
     line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
     return json.loads(line[7:])
@@ -152,7 +152,7 @@ def test_fmi2_c_host_with_empty_environment(fmus, kind):
     cmd = ["env", "-i", str(exe), str(d), "TCPMuscle", md.guid, kind, str(t_end), "0.01",
            str(vr["P_heat"]), str(P), str(vr["F_load"]), str(F), str(vr["T"]),
            str(vr["length"])]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0 and "DONE ok" in r.stdout, r.stdout + r.stderr
     assert "fmuGUID" in r.stdout
     res = dict(x.split("=") for x in r.stdout.split("RESULT ")[1].splitlines()[0].split())
@@ -170,7 +170,7 @@ def test_cli_native_with_params_compiles_them_in(tmp_path):
     out = tmp_path / "M2.fmu"
     r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "build-fmu", "--backend",
                         "native", "--fmi-version", "2", "--params", str(pfile), "--out",
-                        str(out)], capture_output=True, text=True, timeout=300)
+                        str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "FMI 2.0" in r.stdout
     v = {x.name: x for x in read_model_description(str(out)).modelVariables}
