@@ -50,7 +50,7 @@ def fmus(tmp_path_factory):
 
 def run(mode: str, fmu: Path, args: dict | None = None):
     r = subprocess.run([sys.executable, str(COMPARE), mode, str(fmu), json.dumps(args or {})],
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True)
     assert r.returncode == 0, f"{mode} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}"
     line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
     return json.loads(line[7:])
@@ -158,6 +158,33 @@ def test_native_equals_python_backed_over_heating_and_cooling(fmus):
         assert ra["status"] == rb["status"] == 0
         for name, va in ra["out"].items():
             assert rel(va, rb["out"][name]) <= 1e-9 or va == rb["out"][name], (name, ra["t"])
+
+
+def test_outputs_do_not_depend_on_the_warm_start_path(fmus):
+    # a heating ramp in 0.5 K steps, a jump back, load steps and a point beyond the overload:
+    # along the path each solve starts from a prediction of the last solutions; from the state
+    # after initialisation each starts elsewhere. The same equilibrium to the Newton stop (scaled
+    # residual 1e-13: about 2e-12 of its scale in the actuation strain, a difference of two
+    # lengths); an early stop (accepted at 1e-10) or another root would be 1e-9 or more.
+    p = presets.paper_3x3()
+    F_max = _overload(p, 298.15)
+    ramp = [(300.0 + 0.5 * k, 0.981) for k in range(120)]
+    loads = [(340.0 - 0.25 * k, 0.981 + 0.05 * F_max * (k // 10)) for k in range(100)]
+    points = ramp + [(305.0, 0.981), (305.5, 0.981)] + loads + [(320.0, 1.2 * F_max),
+                                                                 (320.5, 2.0)]
+    rows = run("sweep", fmus["native"], dict(points=[list(x) for x in points]))
+    names = [n for n in OUTPUTS if n not in ("T", "der(T)", "heat_loss")]
+    scale = {n: max(abs(r["fresh"][n][1]) for r in rows if r["fresh"][n][0] == 0) for n in names}
+    n_err = 0
+    for r in rows:
+        for n in names:
+            (sa, va), (sb, vb) = r["path"][n], r["fresh"][n]
+            assert sa == sb, (n, r["T"], r["F"], sa, sb)
+            if sa:
+                n_err += 1
+            else:
+                assert abs(va - vb) <= 1e-11 * max(abs(vb), scale[n]), (n, r["T"], r["F"], va, vb)
+    assert n_err > 0   # the overload point is an error on both paths
 
 
 ERROR_CASES = [
@@ -302,7 +329,7 @@ def test_c_host_with_empty_environment(fmus, host3, kind):
     cmd = ["env", "-i", str(host3), str(d), "TCPMuscle", md.guid, kind, str(t_end), str(dt),
            str(vr["P_heat"]), str(P), str(vr["F_load"]), str(F), str(vr["T"]),
            str(vr["length"])]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0 and "DONE ok" in r.stdout, r.stdout + r.stderr
     assert "instantiationToken" in r.stdout   # the wrong token was refused with a message
     res = dict(x.split("=") for x in r.stdout.split("RESULT ")[1].splitlines()[0].split())

@@ -51,13 +51,29 @@ void tcpm_init(tcpm_model *m) {
     m->strain_limit = TCPM_STRAIN_LIMIT;
 }
 
+typedef struct { double y[5], surface, contact; } post_t;
+
+/* one gen_full evaluation: residual, dx/dT, dx/dF and the outputs at x */
+typedef struct { double r[3], dx_dT[3], dx_dF[3]; post_t q; int valid; } full_t;
+
+static double full(const double x[3], double T, double F, full_t *o) {
+    const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
+    double *res[TCPM_SZ_RES] = {o->r, o->dx_dT, o->dx_dF, o->q.y, &o->q.surface, &o->q.contact};
+    call(gen_full, arg, res);
+    o->valid = 1;
+    return pymax3(fabs(o->r[0]), fabs(o->r[1]), fabs(o->r[2]));
+}
+
 /* damped Newton from x (in: start, out: last iterate); returns the largest scaled residual
- * (coil._newton) */
-static double newton(double T, double F, double x[3]) {
+ * (coil._newton). With fo, every iterate after the start is evaluated by gen_full (it is
+ * usually the solution; its Newton step is evaluated only if it is not) and fo->valid says
+ * that fo belongs to the returned x. */
+static double newton(double T, double F, double x[3], full_t *fo) {
     const double half_pi = 0.5 * M_PI;
     double eps = x[0], th = x[1], R = x[2];
     double r[3], dx[3], xn[3], rn[3], dxn[3];
     double res = resid(x, T, F, r, dx);
+    if (fo) fo->valid = 0;
     for (int it = 0; it < TCPM_MAX_ITER; it++) {
         if (res <= TCPM_NEWTON_TOL) break;
         if (!isfinite(dx[0] + dx[1] + dx[2])) break;   /* singular Jacobian */
@@ -74,37 +90,62 @@ static double newton(double T, double F, double x[3]) {
                 res_n = INFINITY;   /* left the model's domain (runaway) */
                 break;
             }
-            res_n = resid(xn, T, F, rn, dxn);
+            res_n = fo ? full(xn, T, F, fo) : resid(xn, T, F, rn, dxn);
             if (res_n < res || lam < 1e-6) break;
             lam *= 0.5;
         }
-        if (!isfinite(res_n)) break;
+        if (!isfinite(res_n)) {
+            if (fo) fo->valid = 0;
+            break;
+        }
         eps = xn[0]; th = xn[1]; R = xn[2];
-        memcpy(dx, dxn, sizeof dx);
         res = res_n;
+        if (!fo) memcpy(dx, dxn, sizeof dx);
+        else if (res > TCPM_NEWTON_TOL) resid(xn, T, F, rn, dx);   /* not converged: the step */
     }
     x[0] = eps; x[1] = th; x[2] = R;
     return res;
 }
 
-/* coil._solve_isotonic: warm start, then the stress-free start, then continuation */
-static double solve_isotonic(double T, double F, const double *guess, double x[3]) {
+/* coil._solve_isotonic: warm start (from the predicted start pred, then from guess), then the
+ * stress-free start, then continuation; fo (may be NULL) as in newton() */
+static double solve_isotonic(double T, double F, const double *pred, const double *guess,
+                             double x[3], full_t *fo) {
     const double x_ref[3] = {0.0, TCPM_COIL_ANGLE, TCPM_COIL_RADIUS};
-    memcpy(x, guess ? guess : x_ref, sizeof x_ref);
-    double res = newton(T, F, x);
+    double res = INFINITY;
+    if (pred) {
+        memcpy(x, pred, sizeof x_ref);
+        res = newton(T, F, x, fo);
+    }
+    if (res > TCPM_RESIDUAL_GUARANTEE) {
+        memcpy(x, guess ? guess : x_ref, sizeof x_ref);
+        res = newton(T, F, x, fo);
+    }
     if (res > TCPM_RESIDUAL_GUARANTEE && guess) {
         memcpy(x, x_ref, sizeof x_ref);
-        res = newton(T, F, x);
+        res = newton(T, F, x, fo);
     }
     if (res > TCPM_RESIDUAL_GUARANTEE) {
         memcpy(x, x_ref, sizeof x_ref);
         for (int k = 1; k <= 20; k++) {
             double f = k / 20.0;
-            res = newton(TCPM_T_REF + f * (T - TCPM_T_REF), f * F, x);
+            res = newton(TCPM_T_REF + f * (T - TCPM_T_REF), f * F, x, k == 20 ? fo : NULL);
             if (res > TCPM_RESIDUAL_GUARANTEE) break;
         }
     }
+    if (fo && res > TCPM_RESIDUAL_GUARANTEE) fo->valid = 0;
     return res;
+}
+
+/* the predicted start of the solve at (T, F) from the last solution x:
+ * x + (dx/dT + d2x/dT2 dT / 2) dT + dx/dF dF; used if it stays in the model's domain */
+static int predict(const tcpm_model *m, double T, double F, double p[3]) {
+    double dT = T - m->x_T, dF = F - m->x_F;
+    if (!m->have_x || (dT == 0.0 && dF == 0.0)) return 0;
+    for (int i = 0; i < 3; i++)
+        p[i] = m->x[i] + (m->dx_dT[i] + m->d2x_dT2[i] * dT) * dT + m->dx_dF[i] * dF;
+    return -1.0 < p[0] && p[0] < 1.0 && 0.0 < p[1] && p[1] < 0.5 * M_PI && 0.0 < p[2]
+           && p[2] < TCPM_R_RUNAWAY * TCPM_LENGTH_ROPE;   /* false for NaN */
 }
 
 static int classify_failure(const tcpm_model *m, double T, double F, const double x[3],
@@ -115,8 +156,6 @@ static int classify_failure(const tcpm_model *m, double T, double F, const doubl
              over ? "; the coil is pulled straight (load beyond capacity)" : "");
     return over ? TCPM_OVERLOAD : TCPM_CONVERGENCE;
 }
-
-typedef struct { double y[5], surface, contact; } post_t;
 
 static void post(const double x[3], double T, double F, post_t *q) {
     const double *arg[TCPM_SZ_ARG] = {x, &T, &F};
@@ -162,16 +201,25 @@ static int check_state(const tcpm_model *m, double T, double F, const double x[3
     return TCPM_OK;
 }
 
+/* a failure of the reference state says so (not the state asked for), as the library does */
+static int reference_failure(int e, char *msg, size_t n) {
+    char tmp[1024];
+    snprintf(tmp, sizeof tmp, "%s", msg);
+    snprintf(msg, n, "reference state of the actuation strain (T_ref): %s", tmp);
+    return e;
+}
+
 /* coil._reference_length: L(T_ref, F) and dL/dF there, from the stress-free start */
 static int reference_length(tcpm_model *m, double F, char *msg, size_t n) {
     if (m->ref_valid && m->ref_F == F) return TCPM_OK;
     double x[3];
     post_t q;
-    double res = solve_isotonic(TCPM_T_REF, F, NULL, x);
-    if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, TCPM_T_REF, F, x, res, msg, n);
+    double res = solve_isotonic(TCPM_T_REF, F, NULL, NULL, x, NULL);
+    if (res > TCPM_RESIDUAL_GUARANTEE)
+        return reference_failure(classify_failure(m, TCPM_T_REF, F, x, res, msg, n), msg, n);
     post(x, TCPM_T_REF, F, &q);
     int e = check_state(m, TCPM_T_REF, F, x, &q, 0, msg, n);
-    if (e) return e;
+    if (e) return reference_failure(e, msg, n);
     double dT[5], dF[5];
     sens(x, TCPM_T_REF, F, dT, dF);
     m->ref_F = F;
@@ -207,37 +255,48 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
                  TCPM_THERMAL_STRAIN_LIMIT);
         return TCPM_RANGE;
     }
-    double x[3];
-    double res = solve_isotonic(T, F, m->have_x ? m->x : NULL, x);
+    double x[3], pred[3];
+    full_t fo;
+    double res = solve_isotonic(T, F, predict(m, T, F, pred) ? pred : NULL,
+                                m->have_x ? m->x : NULL, x, &fo);
     if (res > TCPM_RESIDUAL_GUARANTEE) return classify_failure(m, T, F, x, res, msg, n);
-    post_t q;
-    post(x, T, F, &q);
-    int e = check_state(m, T, F, x, &q, 1, msg, n);
+    if (!fo.valid) full(x, T, F, &fo);   /* the start was already converged */
+    const post_t *q = &fo.q;
+    int e = check_state(m, T, F, x, q, 1, msg, n);
     if (e) return e;
     e = reference_length(m, F, msg, n);
     if (e) return e;
-    double k = q.y[1];
+    double k = q->y[1];
     if (!(isfinite(k) && k > 0.0)) {
         snprintf(msg, n, "temperature = %.6g K, load = %.6g N: the solve did not converge to a "
                  "stable equilibrium (tangent stiffness dF/dL = %.4g N/m)", T, F, k);
         return TCPM_CONVERGENCE;
     }
-    for (int i = 0; i < 5; i++) {
-        if (!isfinite(q.y[i])) {
-            snprintf(msg, n, "coil equilibrium gave a non-finite output (index %d) at T = %.6g "
-                     "K, load = %.6g N", i, T, F);
-            return TCPM_CONVERGENCE;
-        }
+    if (!isfinite(q->y[0] + q->y[1] + q->y[2] + q->y[3] + q->y[4])) {   /* NaN if one is not */
+        int i = 0;
+        while (i < 4 && isfinite(q->y[i])) i++;
+        snprintf(msg, n, "coil equilibrium gave a non-finite output (index %d) at T = %.6g "
+                 "K, load = %.6g N", i, T, F);
+        return TCPM_CONVERGENCE;
     }
-    double L = q.y[0], Lr = m->ref_L;
+    double L = q->y[0], Lr = m->ref_L;
     m->y[Y_LENGTH] = L;
     m->y[Y_CONTRACTION] = (TCPM_L0 - L) / TCPM_L0;
     m->y[Y_ACTUATION] = (Lr - L) / Lr;
     m->y[Y_STIFFNESS] = k;
-    m->y[Y_MT] = q.y[2];
-    m->y[Y_MB] = q.y[3];
-    m->y[Y_MC] = q.y[4];
+    m->y[Y_MT] = q->y[2];
+    m->y[Y_MB] = q->y[3];
+    m->y[Y_MC] = q->y[4];
+    /* the second-order term from the last two dx/dT, at the same load and 1 mK apart at least
+     * (closer, their difference is round-off) */
+    int second = m->have_x && m->x_F == F && fabs(T - m->x_T) >= 1e-3;
+    for (int i = 0; i < 3; i++)
+        m->d2x_dT2[i] = second ? 0.5 * (fo.dx_dT[i] - m->dx_dT[i]) / (T - m->x_T) : 0.0;
     memcpy(m->x, x, sizeof x);
+    memcpy(m->dx_dT, fo.dx_dT, sizeof x);
+    memcpy(m->dx_dF, fo.dx_dF, sizeof x);
+    m->x_T = T;
+    m->x_F = F;
     m->have_x = 1;
     m->eq_valid = 1;
     m->sens_valid = 0;
