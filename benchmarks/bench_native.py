@@ -98,13 +98,14 @@ def run(quick: bool = False) -> list[dict]:
         python = build_fmu(td / "python" / "TCPMuscle.fmu")
         trivial_py = bf.build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
         exe = _driver(td)
-        c = {"trivial": [], "native": []}
+        rounds: dict[str, list[float]] = {"trivial": [], "native": []}
         for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
-            for k, f in (("trivial", trivial), ("native", native)):
-                c[k].append(_cycle_c(exe, f, n_c // 4))
-        c = {k: min(v) for k, v in c.items()}
+            for k, fmu_k in (("trivial", trivial), ("native", native)):
+                rounds[k].append(_cycle_c(exe, fmu_k, n_c // 4))
+        c = {k: min(v) for k, v in rounds.items()}
         c["python"] = _cycle_c(exe, python, max(n_c // 20, 200))
-        ir = {k: _instructions(exe, f, td) for k, f in (("trivial", trivial), ("native", native))}
+        ir = {k: _instructions(exe, fmu_k, td)
+              for k, fmu_k in (("trivial", trivial), ("native", native))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}

@@ -98,8 +98,9 @@ def functions(p: Params) -> list[ca.Function]:
     f_sens = ca.Function("gen_sens", [x, T, F], [dy_dT, dy_dF])
     # the last Newton iterate of a cycle: residual, outputs and dx/dT, dx/dF (the next solve's
     # predictor) from one evaluation of the shared subexpressions and of J; no Newton step
+    # casadi's stubs type vertcat of these symbols as a Sparsity; the value is an SX
     f_full = ca.Function("gen_full", [x, T, F],
-                         [rv, -ca.vertcat(*dxdT), -ca.vertcat(*dxdF),
+                         [rv, -ca.vertcat(*dxdT), -ca.vertcat(*dxdF),  # type: ignore[operator]
                           y, ca.fmax(s1, s2), contact_margin(c, xs, ca)])
 
     P, Ta, h = ca.SX.sym("P"), ca.SX.sym("T_amb"), ca.SX.sym("h")
