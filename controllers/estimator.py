@@ -3,7 +3,10 @@ and an unknown heat-balance error.
 
 State ``x = (T [K], F [N], d [W])``:
 
-* ``T_{k+1} = step(T_k, P_k + d_k, T_amb, dt)`` (exact ZOH of the library's thermal ODE) + w_T
+* ``T_{k+1} = step(T_k, P_k + d_k, T_amb, dt)`` (exact ZOH of the library's thermal ODE) + w_T,
+  with std(w_T) = q_T (+) q_T_rel |T_{k+1} - T_k|: a heat capacity unlike the model's scales
+  the rate of change, so the model's error grows with its own step (large in a transient,
+  nil at a steady state)
 * ``F_{k+1} = F_k + w_F`` (the load may change without the controller being told)
 * ``d_{k+1} = d_k + w_d`` (heat-flow disturbance: whatever the model's heat balance misses,
   e.g. a convection coefficient or an ambient temperature that differ from the model's,
@@ -33,6 +36,7 @@ What the filter can tell apart (offset-free design, see ``docs/controllers.md``)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -54,6 +58,7 @@ class EKFSettings:
     q_T: float = 0.02                # [K]: thermal model error
     q_F: float = 0.01                # [N]: load random walk
     q_d: float = 0.004               # [W]: heat-flow disturbance random walk
+    q_T_rel: float = 0.0             # [1]: extra T noise per K of the model's own change
     P0_T: float = 20.0               # [K] initial std of T
     P0_F: float = 0.05               # [N] initial std of F (the nominal load is told)
     P0_d: float = 0.3                # [W] initial std of the heat-flow disturbance
@@ -89,6 +94,8 @@ class EKF:
                  settings: EKFSettings | None = None, **kw):
         s = with_overrides(settings or EKFSettings(), kw, "EKF")
         self.s = s
+        if not (math.isfinite(s.q_T_rel) and s.q_T_rel >= 0):
+            raise ValueError(f"q_T_rel = {s.q_T_rel!r} is out of range; allowed: [0, inf)")
         self.pred = prediction(params)
         self.n = 3 if s.heat_disturbance else 2
         T, F = ca.SX.sym("T"), ca.SX.sym("F")
@@ -187,9 +194,12 @@ class EKF:
         Ta = s.T_amb if T_amb is None else float(T_amb)
         d = self.x[2] if self.n == 3 else 0.0
         Tn, A, B = self._f(self.x[0], power + d, Ta)
+        # a heat capacity unlike the model's scales the rate of change: its error grows
+        # with the model's own step
+        qT = math.hypot(s.q_T, s.q_T_rel * abs(float(Tn) - self.x[0]))
         self.x[0] = float(Tn)
         Fm = np.eye(self.n)
         Fm[0, 0] = float(A)
         if self.n == 3:
             Fm[0, 2] = float(B)
-        self.P = Fm @ self.P @ Fm.T + np.diag([s.q_T**2, s.q_F**2, s.q_d**2][:self.n])
+        self.P = Fm @ self.P @ Fm.T + np.diag([qT**2, s.q_F**2, s.q_d**2][:self.n])

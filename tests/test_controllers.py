@@ -105,6 +105,23 @@ def test_ekf_tracks_unannounced_load_change():
     assert np.abs(est[200:, 0] - est[200:, 2]).max() < 0.5
 
 
+def test_ekf_temperature_noise_grows_with_the_models_step():
+    """``q_T_rel``: the temperature's process noise is q_T (+) q_T_rel |dT| with dT the model's
+    own change over the sample (a heat-capacity error scales the rate of change); at a held
+    steady state it adds nothing."""
+    dt = 0.2
+    for T0, power in ((300.0, 3.0), (360.0, PR.power_for_temperature(360.0, T_AMB))):
+        base = EKF(P, T0=T0, F0=0.981, dt=dt, heat_disturbance=True)
+        rel = EKF(P, T0=T0, F0=0.981, dt=dt, heat_disturbance=True, q_T_rel=0.5)
+        base.predict(power)
+        rel.predict(power)
+        dT = float(PR.step(T0, power, T_AMB, dt)) - T0
+        assert rel.x[0] == pytest.approx(base.x[0])
+        assert rel.P[0, 0] - base.P[0, 0] == pytest.approx((0.5 * dT) ** 2, rel=1e-9, abs=1e-12)
+        assert np.array_equal(rel.P[1:, 1:], base.P[1:, 1:])
+    assert abs(dT) < 1e-9                               # the second case was a steady state
+
+
 def test_ekf_with_measured_temperature():
     plant = LibraryPlant(P, {"T": T_AMB, "F_load": 0.981},
                          noise={"length": 1e-5, "T": 0.1}, seed=3)

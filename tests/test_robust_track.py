@@ -40,8 +40,11 @@ def plants(cache):
     """Every plant FMU of the module, built before any runs (a run imports the FMU's bundled
     packages into this interpreter): nominal; ``hot`` cools 30 % worse than the controller's
     model (heats more easily); ``cool`` cools 40 % better; ``weak`` has a strain limit of
-    0.08 where the controller believes 0.1."""
+    0.08 where the controller believes 0.1; ``fast`` has 30 % less heat capacity (a faster
+    thermal response); ``tight`` a 10 % smaller coil radius (less contraction per K)."""
     return {"nominal": fmu_for(P, cache),
+            "fast": fmu_for(dataclasses.replace(P, specific_heat=0.7 * P.specific_heat), cache),
+            "tight": fmu_for(dataclasses.replace(P, coil_radius=0.9 * P.coil_radius), cache),
             "hot": fmu_for(dataclasses.replace(P, h_conv=0.7 * P.h_conv), cache),
             "cool": fmu_for(dataclasses.replace(P, h_conv=1.4 * P.h_conv), cache),
             "weak": fmu_for(dataclasses.replace(P, strain_limit=0.08), cache)}
@@ -134,12 +137,13 @@ def test_fmu_params_round_trip(fmu_hot):
 # ------------------------------------------------------------------------------ mismatch
 def test_limit_holds_for_a_plant_that_heats_more_easily(fmu_hot):
     """With the temperature measured, the heat-flow state makes the limit hold for the plant;
-    the two-state filter (every error booked to the load) overshoots on the same run."""
+    the two-state filter with a fixed temperature noise (every steady error booked to the
+    load, the measured T trusted little) overshoots on the same run."""
     s = _run("mpc", "unreachable", 30.0, fmu_hot, use_temperature=True)
     assert s["limit_violations"] == 0 and s["max_temperature"] <= T_MAX
     assert s["max_temperature"] > T_MAX - 3.0
     old = _run("mpc", "unreachable", 30.0, fmu_hot, use_temperature=True,
-               estimator={"heat_disturbance": False})
+               estimator={"heat_disturbance": False, "q_T_rel": 0.0})
     assert old["limit_violations"] > 0
 
 
@@ -152,6 +156,39 @@ def test_offset_free_on_a_plant_that_cools_better(fmu_cool):
     assert abs(e.mean()) < 1e-3 and np.abs(e).max() < 3e-3
     hit = (tr.time > 30.0) & (tr.time < 32.0)
     assert np.abs(tr.contraction[hit] - tr.reference[hit]).max() > 0.02
+
+
+# the tracking loop's earlier tuning: a load random walk 10x larger, a heat-flow one 5x
+# smaller, no
+# rate-proportional temperature noise
+OLD_LENGTH_ONLY = {"q_F": 0.003, "q_d": 0.004, "q_T_rel": 0.0}
+
+
+def test_length_only_fast_plant_not_worse_than_pid(plants):
+    """Heat capacity x0.7, length only: the first heating transient runs faster than the
+    model's. Without the rate-proportional temperature noise the filter books it to the load
+    (and the load's random walk keeps it there), believes the muscle hotter than it is and
+    stops short: a steady offset, RMSE above the PID's. With it, the MPC beats the PID."""
+    fast = plants["fast"]
+    new = _run("mpc", "standard", 60.0, fast)
+    pid = _run("pid", "standard", 60.0, fast)
+    old = _run("mpc", "standard", 60.0, fast, estimator=OLD_LENGTH_ONLY)
+    assert new["rmse"] < pid["rmse"] < old["rmse"]
+    tr = new["_trace"]
+    late = (tr.time > 50.0) & (tr.time < 60.0)          # hold of +0.04 from 35 s
+    assert abs((tr.contraction[late] - tr.reference[late]).mean()) < 1e-3
+
+
+def test_length_only_limit_margin_on_a_tighter_coil(plants):
+    """Coil radius x0.9, length only, unreachable reference: the plant contracts less per K
+    than the model, which no single length can tell from a lighter load. Keeping the load
+    nearly constant between detected jumps holds the plant within T_max + 2 K (it was 8 K
+    over with the earlier tuning)."""
+    tight = plants["tight"]
+    s = _run("mpc", "unreachable", 30.0, tight)
+    assert s["max_temperature"] <= T_MAX + 2.0
+    old = _run("mpc", "unreachable", 30.0, tight, estimator=OLD_LENGTH_ONLY)
+    assert old["max_temperature"] > T_MAX + 5.0
 
 
 @pytest.mark.parametrize("use_temperature", [False, True])

@@ -96,7 +96,8 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
         ekf = EKF(params, T0=T_amb if T0_guess is None else T0_guess, F0=F0, dt=dt,
                   T_amb=T_amb, use_temperature=use_temperature,
                   sigma_length=max(noise_length, 1e-7),
-                  **({"heat_disturbance": True, "q_F": 0.003} | (estimator or {})))
+                  **({"heat_disturbance": True, "q_F": 3e-4, "q_d": 0.02, "q_T_rel": 0.5}
+                     | (estimator or {})))
         return MPCController(mpc, ekf, strain=strain, k_sigma=k_sigma)
     if name == "pid":
         from tcp_muscle.controllers.pid import make_pid_controller
