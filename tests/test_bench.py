@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from tcp_muscle.benchmarks import suite as bench
 
 
@@ -59,6 +61,7 @@ def test_rows_without_dompc_say_not_run_and_name_the_extra():
     assert "not run" in text and "pip install" in text
 
 
+@pytest.mark.slow
 def test_bench_json_without_dompc_checks_first_and_shows_progress(tmp_path):
     """``bench --json`` on a machine without do-mpc: the missing extra is named on stderr
     before any benchmark runs, progress is on stderr, stdout is JSON, no traceback."""

@@ -344,6 +344,7 @@ def test_patches_apply_exactly_to_the_pinned_pythonfmu3(tmp_path: Path) -> None:
         native.apply_patches(work)  # a second time: the hunks no longer match
 
 
+@pytest.mark.slow
 def test_generic_patch_stands_alone_and_compiles_without_warnings(tmp_path: Path) -> None:
     """The generic pythonfmu3 fixes apply and compile (warnings fatal) without the project's
     environment code, which lives only in the second patch."""

@@ -729,6 +729,7 @@ CONC_RSS_TOL_KB = 20 * 1024      # plus 3 rounds of 50 instances alive at once, 
 ROUND_RSS_TOL_KB = 3 * 1024      # round 3 vs round 1 (a per-instance leak would add up here)
 
 
+@pytest.mark.slow
 def test_many_instances(fmu):
     """50 instances instantiated, run and freed in one process, sequentially and all alive at
     once (3 rounds): RSS comes back near its level after the first instance, every instance's

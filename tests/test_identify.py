@@ -93,6 +93,7 @@ def test_recovers_moved_parameters_without_temperature(runs):
         assert "correlated" in w and "h_conv" in w, w
 
 
+@pytest.mark.slow
 def test_fitted_fmu_reproduces_a_held_out_run(runs, fmu, tmp_path, capsys):
     files = []
     for r in runs:

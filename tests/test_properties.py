@@ -232,6 +232,7 @@ def test_homochiral_contraction_grows_with_temperature(p, u, v, F):
     assert slope > 0.0 and min(d1, d2) * 0.5 <= slope <= max(d1, d2) * 2.0
 
 
+@pytest.mark.slow
 @settings(max_examples=100, **SETTINGS)
 @given(p=homochiral_defaults(), u=st.floats(0.0, 1.0), F=st.floats(0.0, 0.5))
 def test_heterochiral_mirror_extends_on_heating(p, u, F):
@@ -278,6 +279,7 @@ def test_coil_isometric_ordered_or_documented_error(p, T, frac, check):
 @given(p=any_params(), T=temperatures,
        L=st.one_of(st.floats(allow_nan=True, allow_infinity=True).filter(
            lambda x: not (math.isfinite(x) and x > 0)), st.sampled_from([None, "0.1"])))
+@pytest.mark.slow
 def test_coil_isometric_bad_length_value_error(p, T, L):
     with pytest.raises(ValueError) as exc:
         call(coil_isometric, p, T, L)
@@ -304,6 +306,7 @@ TWISTED_HOT = Params(structure="hierarchical", n_bundles=3, m_filaments=3,
        F=st.lists(st.one_of(st.just(0.0), st.floats(0.0, 2.0), st.floats(0.0, 1e6)),
                   min_size=1, max_size=6),
        outer=st.booleans())
+@pytest.mark.slow
 @example(p=TWISTED_HOT, T=[370.0], F=[0.0], outer=False)                    # KB12
 def test_batch_equals_scalar_or_raises_the_scalar_error(p, T, F, outer):
     """The batch returns finite ordered arrays equal to the scalar solves, or raises the

@@ -164,6 +164,7 @@ def test_offset_free_on_a_plant_that_cools_better(fmu_cool):
 OLD_LENGTH_ONLY = {"q_F": 0.003, "q_d": 0.004, "q_T_rel": 0.0}
 
 
+@pytest.mark.slow
 def test_length_only_fast_plant_not_worse_than_pid(plants):
     """Heat capacity x0.7, length only: the first heating transient runs faster than the
     model's. Without the rate-proportional temperature noise the filter books it to the load
@@ -310,6 +311,7 @@ def test_cli_refuses_bad_arguments(argv, msg, tmp_path, cache):
     assert msg in _one_line_error(proc)
 
 
+@pytest.mark.slow
 def test_cli_plant_error_exit_1(fmu_weak, tmp_path, cache):
     out = tmp_path / "o"
     proc = _cli("--controller", "pid", "--scenario", "unreachable", "--load", "2",
@@ -324,6 +326,7 @@ def test_cli_plant_error_exit_1(fmu_weak, tmp_path, cache):
     assert (out / "track.csv").is_file() and (out / "track.png").is_file()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["pid", "mpc"])
 def test_cli_heavy_load_runs(controller, fmu, tmp_path, cache):
     """--load 5 used to end in a traceback: the strain guard keeps the run alive."""
@@ -336,6 +339,7 @@ def test_cli_heavy_load_runs(controller, fmu, tmp_path, cache):
     assert s["status"] == "ok" and s["duration_s"] == pytest.approx(15.0)
 
 
+@pytest.mark.slow
 def test_cli_warns_about_a_load_step_after_the_end(fmu, tmp_path, cache):
     proc = _cli("--controller", "pid", "--load-step", "500:1.2", "--duration", "2", "--fmu",
                 str(fmu), "--out", str(tmp_path / "w"), env_cache=cache)
@@ -351,6 +355,7 @@ def test_reference_csv_runs_to_its_last_time(fmu, tmp_path):
     assert [st["kind"] for st in s["settling_times"]] == ["reference", "load"]
 
 
+@pytest.mark.slow
 def test_told_ambient_needs_no_heat_flow_correction(fmu):
     """With T measured, an untold +20 K ambient shows as a heat-flow error of G x 20 K (the
     lumped heat balance); told, the estimate needs none."""

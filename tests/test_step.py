@@ -222,6 +222,7 @@ def test_cli_error_in_a_subprocess_has_no_traceback(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_cli_step_past_the_temperature_range_ends_with_one_line_and_writes_what_it_has(
         real, tmp_path):
     """5 W under 0.5 N heats paper_3x3 towards 454 K, above the model's 453.15 K: the run ends
@@ -252,6 +253,7 @@ def test_cli_step_past_the_temperature_range_ends_with_one_line_and_writes_what_
     assert (out / "step_response.png").is_file()
 
 
+@pytest.mark.slow
 def test_cli_step_overload_names_the_strain_limit(real, tmp_path):
     """Heating under 1.5 N reaches the strain limit (library: OverloadError); the CLI names
     it, with the load, and exits 1; the other power's response is complete."""

@@ -81,6 +81,7 @@ def test_mpc_estimator_recovers_wrong_initial_temperature_in_loop(fmu):
     assert np.abs(tr.T_est[-20:] - tr.T[-20:]).max() < 3.0
 
 
+@pytest.mark.slow
 def test_unreachable_reference_warns_without_violation(fmu):
     s = _run("mpc", "unreachable", 50.0, fmu)             # asks for +0.12, then a fast drop
     assert s["limit_violations"] == 0
