@@ -178,12 +178,25 @@ def build_fmu(out: Path, params: Params | None = None, causality: str = "isotoni
         rewrite_fmu(built, table, annotations)
         if native:
             install_binary(built, identifier)
-        if validate:
-            from fmpy.validation import validate_fmu
+        validate_and_place(built, out, validate, "the built FMU")
+    return out
 
-            problems = validate_fmu(str(built))
-            if problems:
-                raise RuntimeError("the built FMU does not validate:\n" + "\n".join(problems))
-        out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(built), str(out))
+
+def validate_and_place(built: Path, out: Path, validate: bool = True,
+                       what: str = "the FMU") -> Path:
+    """Check ``built`` with fmpy's ``validate_fmu`` (when ``validate``), then move it to ``out``.
+
+    Raises
+    ------
+    RuntimeError
+        The FMU does not validate; the message lists fmpy's problems.
+    """
+    if validate:
+        from fmpy.validation import validate_fmu
+
+        problems = validate_fmu(str(built))
+        if problems:
+            raise RuntimeError(f"{what} does not validate:\n" + "\n".join(problems))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    shutil.move(str(built), str(out))
     return out

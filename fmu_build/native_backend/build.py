@@ -29,6 +29,7 @@ from typing import Any
 from tcp_muscle.model import Params, parameter_table, presets
 from tcp_muscle.model import coil as _coil_module
 
+from ..build import validate_and_place
 from ..variables import variable_table
 from . import codegen
 from .description import IDENTIFIER, model_description2, model_description3
@@ -252,12 +253,5 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
             z.write(lib, f"binaries/{platform}/{IDENTIFIER}.so")
             for f in sorted(src.iterdir()):
                 z.write(f, f"sources/{f.name}")
-        if validate:
-            from fmpy.validation import validate_fmu
-
-            problems = validate_fmu(str(built))
-            if problems:
-                raise RuntimeError("the native FMU does not validate:\n" + "\n".join(problems))
-        out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(built), str(out))
+        validate_and_place(built, out, validate, "the native FMU")
     return out
