@@ -105,9 +105,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     NEED(nCategories == 0 || categories, "fmi2SetDebugLogging: categories is NULL");
     for (size_t i = 0; i < nCategories; i++) {
         const char *k = categories[i];
-        NEED(k && (!strcmp(k, "logEvents") || !strcmp(k, "logStatusWarning")
-                   || !strcmp(k, "logStatusDiscard") || !strcmp(k, "logStatusError")),
-             "fmi2SetDebugLogging: unknown log category '%s'", k ? k : "(NULL)");
+        NEED(core_log_category(k), "fmi2SetDebugLogging: unknown log category '%s'",
+             k ? k : "(NULL)");
     }
     S->logging = loggingOn ? 1 : 0;
     return fmi2OK;
@@ -180,11 +179,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     BEGIN("fmi2SetupExperiment", Instantiated);
     const char *fn = "fmi2SetupExperiment";
-    NEED(!toleranceDefined || (isfinite(tolerance) && tolerance > 0.0),
-         "%s: tolerance = %g is not a positive finite number", fn, tolerance);
-    NEED(isfinite(startTime), "%s: startTime = %g is not finite", fn, startTime);
-    NEED(!stopTimeDefined || (!isnan(stopTime) && stopTime >= startTime),
-         "%s: stopTime = %g is before startTime = %g (or NaN)", fn, stopTime, startTime);
+    if (core_check_experiment(toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime,
+                              fn, S->msg, sizeof S->msg))
+        return fail(S, fmi2Error);
     S->c.time = startTime;
     S->stop_defined = stopTimeDefined ? 1 : 0;
     S->stop_time = stopTime;
@@ -312,61 +309,38 @@ SET_OTHER(String, fmi2String, V_STR, 0, value[i])
 
 /* ------------------------------------------------------------------ FMU state */
 
-/* the index of a state this instance created, or -1 with an error logged; the pointer is
- * looked up, never dereferenced */
-static long own_state(Inst *S, const void *q, const char *fn) {
-    long i = states_find(&S->states, q);
-    if (i < 0)
-        logf_(S, fmi2Error, "%s: FMUstate %p is not a state of this instance (it holds %zu: a "
-              "freed one, another instance's, or not an FMU state)", fn, q, S->states.n);
-    return i;
-}
+/* the FMU-state calls of tcpm_core.h; W: the name of the state in their messages */
+#define W "FMUstate"
+#define STATES_FAIL(call) if (call) return fail(S, fmi2Error)
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     BEGIN("fmi2GetFMUstate", ANY);
     NOT_NULL(FMUstate, "fmi2GetFMUstate");
-    tcpm_snapshot *q;
-    if (*FMUstate) {
-        long i = own_state(S, *FMUstate, "fmi2GetFMUstate");
-        if (i < 0) return fmi2Error;
-        q = S->states.items[i];
-    } else if (!(q = states_new(&S->states))) {
-        logf_(S, fmi2Error, "fmi2GetFMUstate: out of memory");
-        return fmi2Error;
-    }
-    memset(q, 0, sizeof *q);
-    q->me = S->me;
-    q->state = S->state;
-    q->c = S->c;
-    *FMUstate = q;
+    STATES_FAIL(states_capture(&S->states, FMUstate, S->me, S->state, &S->c, W,
+                               "fmi2GetFMUstate", S->msg, sizeof S->msg));
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     BEGIN("fmi2SetFMUstate", ANY);
-    long i = own_state(S, FMUstate, "fmi2SetFMUstate");
-    if (i < 0) return fmi2Error;
-    const tcpm_snapshot *q = S->states.items[i];
-    core_restore(&S->c, &q->c);
-    S->state = q->state;
+    STATES_FAIL(states_restore(&S->states, FMUstate, &S->c, &S->state, W, "fmi2SetFMUstate",
+                               S->msg, sizeof S->msg));
     return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     BEGIN("fmi2FreeFMUstate", ANY);
     NOT_NULL(FMUstate, "fmi2FreeFMUstate");
-    if (!*FMUstate) return fmi2OK;
-    long i = own_state(S, *FMUstate, "fmi2FreeFMUstate");
-    if (i < 0) return fmi2Error;
-    states_remove(&S->states, i);
-    *FMUstate = NULL;
+    STATES_FAIL(states_release(&S->states, FMUstate, W, "fmi2FreeFMUstate", S->msg,
+                               sizeof S->msg));
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     BEGIN("fmi2SerializedFMUstateSize", ANY);
     NOT_NULL(size, "fmi2SerializedFMUstateSize");
-    if (own_state(S, FMUstate, "fmi2SerializedFMUstateSize") < 0) return fmi2Error;
+    STATES_FAIL(states_own(&S->states, FMUstate, W, "fmi2SerializedFMUstateSize", S->msg,
+                           sizeof S->msg) < 0);
     *size = core_serialized_size();
     return fmi2OK;
 }
@@ -375,11 +349,9 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
                                  size_t size) {
     BEGIN("fmi2SerializeFMUstate", ANY);
     NOT_NULL(serialized, "fmi2SerializeFMUstate");
-    long i = own_state(S, FMUstate, "fmi2SerializeFMUstate");
-    if (i < 0) return fmi2Error;
-    NEED(size == core_serialized_size(), "fmi2SerializeFMUstate: size = %zu, expected %zu "
-         "(fmi2SerializedFMUstateSize)", size, core_serialized_size());
-    core_serialize(S->states.items[i], (unsigned char *)serialized);
+    STATES_FAIL(states_write(&S->states, FMUstate, (unsigned char *)serialized, size, W,
+                             "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", S->msg,
+                             sizeof S->msg));
     return fmi2OK;
 }
 
@@ -388,22 +360,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[],
     BEGIN("fmi2DeSerializeFMUstate", ANY);
     NOT_NULL(serialized, "fmi2DeSerializeFMUstate");
     NOT_NULL(FMUstate, "fmi2DeSerializeFMUstate");
-    long i = -1;
-    if (*FMUstate && (i = own_state(S, *FMUstate, "fmi2DeSerializeFMUstate")) < 0)
-        return fmi2Error;
-    tcpm_snapshot tmp;
-    if (core_deserialize(&S->c, (const unsigned char *)serialized, size, S->me, ANY, &tmp,
-                         "fmi2DeSerializeFMUstate", S->msg, sizeof S->msg))
-        return fail(S, fmi2Error);
-    tcpm_snapshot *q = i >= 0 ? S->states.items[i] : states_new(&S->states);
-    if (!q) {
-        logf_(S, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
-        return fmi2Error;
-    }
-    *q = tmp;
-    *FMUstate = q;
+    STATES_FAIL(states_read(&S->states, FMUstate, &S->c, (const unsigned char *)serialized,
+                            size, S->me, ANY, W, "fmi2DeSerializeFMUstate", S->msg,
+                            sizeof S->msg));
     return fmi2OK;
 }
+#undef W
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
                                         size_t nUnknown, const fmi2ValueReference vKnown[],
@@ -557,16 +519,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     const char *fn = "fmi2DoStep";
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
     double t = S->c.time, h = communicationStepSize;
-    NEED(isfinite(currentCommunicationPoint), "%s: currentCommunicationPoint = %g is not finite",
-         fn, currentCommunicationPoint);
-    NEED(fabs(currentCommunicationPoint - t) <= 1e-9 * fmax(1.0, fabs(t)),
-         "%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g", fn,
-         currentCommunicationPoint, t);
-    NEED(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t,
-         "%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn, h,
-         t);
-    NEED(!S->stop_defined || t + h <= S->stop_time + 1e-9 * fmax(1.0, fabs(S->stop_time)),
-         "%s: the step from %.17g by %g ends after stopTime = %.17g", fn, t, h, S->stop_time);
+    if (core_check_step(t, currentCommunicationPoint, h, S->stop_defined, S->stop_time, fn,
+                        S->msg, sizeof S->msg))
+        return fail(S, fmi2Error);
     tcpm_core saved = S->c;
     int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);
     if (e) {

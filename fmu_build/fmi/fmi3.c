@@ -101,9 +101,8 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
     NEED(nCategories == 0 || categories, fn, "fmi3SetDebugLogging: categories is NULL");
     for (size_t i = 0; i < nCategories; i++) {
         const char *c = categories[i];
-        NEED(c && (!strcmp(c, "logEvents") || !strcmp(c, "logStatusWarning")
-                   || !strcmp(c, "logStatusDiscard") || !strcmp(c, "logStatusError")),
-             fn, "fmi3SetDebugLogging: unknown log category '%s'", c ? c : "(NULL)");
+        NEED(core_log_category(c), fn, "fmi3SetDebugLogging: unknown log category '%s'",
+             c ? c : "(NULL)");
     }
     S->logging = loggingOn ? 1 : 0;
     return fmi3OK;
@@ -222,11 +221,9 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     BEGIN("fmi3EnterInitializationMode", Instantiated);
     const char *fn = "fmi3EnterInitializationMode";
-    NEED(!toleranceDefined || (isfinite(tolerance) && tolerance > 0.0), fn,
-         "%s: tolerance = %g is not a positive finite number", fn, tolerance);
-    NEED(isfinite(startTime), fn, "%s: startTime = %g is not finite", fn, startTime);
-    NEED(!stopTimeDefined || (!isnan(stopTime) && stopTime >= startTime), fn,
-         "%s: stopTime = %g is before startTime = %g (or NaN)", fn, stopTime, startTime);
+    if (core_check_experiment(toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime,
+                              fn, S->msg, sizeof S->msg))
+        return fail(S, fmi3Error);
     S->c.time = startTime;
     S->stop_defined = stopTimeDefined ? 1 : 0;
     S->stop_time = stopTime;
@@ -461,54 +458,30 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 #define STATE_MASK (Instantiated | InitializationMode | EventMode | ContinuousTimeMode \
                     | StepMode | Terminated)
 
-/* the index of a state this instance created, or -1 with an error logged; the pointer is
- * looked up, never dereferenced */
-static long own_state(Inst *S, const void *q, const char *fn) {
-    long i = states_find(&S->states, q);
-    if (i < 0)
-        logf_(S, fmi3Error, "%s: FMUState %p is not a state of this instance (it holds %zu: a "
-              "freed one, another instance's, or not an FMU state)", fn, q, S->states.n);
-    return i;
-}
+/* the FMU-state calls of tcpm_core.h; W: the name of the state in their messages */
+#define W "FMUState"
+#define STATES_FAIL(call) if (call) return fail(S, fmi3Error)
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN("fmi3GetFMUState", STATE_MASK);
     NOT_NULL(FMUState, "fmi3GetFMUState");
-    tcpm_snapshot *q;
-    if (*FMUState) {   /* overwrite a state of this instance, never one we do not know */
-        long i = own_state(S, *FMUState, "fmi3GetFMUState");
-        if (i < 0) return fmi3Error;
-        q = S->states.items[i];
-    } else if (!(q = states_new(&S->states))) {
-        logf_(S, fmi3Error, "fmi3GetFMUState: out of memory");
-        return fmi3Error;
-    }
-    memset(q, 0, sizeof *q);
-    q->me = S->me;
-    q->state = S->state;
-    q->c = S->c;
-    *FMUState = q;
+    STATES_FAIL(states_capture(&S->states, FMUState, S->me, S->state, &S->c, W,
+                               "fmi3GetFMUState", S->msg, sizeof S->msg));
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     BEGIN("fmi3SetFMUState", STATE_MASK);
-    long i = own_state(S, FMUState, "fmi3SetFMUState");
-    if (i < 0) return fmi3Error;
-    const tcpm_snapshot *q = S->states.items[i];
-    core_restore(&S->c, &q->c);
-    S->state = q->state;
+    STATES_FAIL(states_restore(&S->states, FMUState, &S->c, &S->state, W, "fmi3SetFMUState",
+                               S->msg, sizeof S->msg));
     return fmi3OK;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN("fmi3FreeFMUState", STATE_MASK);
     NOT_NULL(FMUState, "fmi3FreeFMUState");
-    if (!*FMUState) return fmi3OK;
-    long i = own_state(S, *FMUState, "fmi3FreeFMUState");
-    if (i < 0) return fmi3Error;
-    states_remove(&S->states, i);
-    *FMUState = NULL;
+    STATES_FAIL(states_release(&S->states, FMUState, W, "fmi3FreeFMUState", S->msg,
+                               sizeof S->msg));
     return fmi3OK;
 }
 
@@ -516,7 +489,8 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
                                       size_t *size) {
     BEGIN("fmi3SerializedFMUStateSize", STATE_MASK);
     NOT_NULL(size, "fmi3SerializedFMUStateSize");
-    if (own_state(S, FMUState, "fmi3SerializedFMUStateSize") < 0) return fmi3Error;
+    STATES_FAIL(states_own(&S->states, FMUState, W, "fmi3SerializedFMUStateSize", S->msg,
+                           sizeof S->msg) < 0);
     *size = core_serialized_size();
     return fmi3OK;
 }
@@ -525,11 +499,9 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
     BEGIN("fmi3SerializeFMUState", STATE_MASK);
     NOT_NULL(serializedState, "fmi3SerializeFMUState");
-    long i = own_state(S, FMUState, "fmi3SerializeFMUState");
-    if (i < 0) return fmi3Error;
-    NEED(size == core_serialized_size(), fn, "fmi3SerializeFMUState: size = %zu, expected %zu "
-         "(fmi3SerializedFMUStateSize)", size, core_serialized_size());
-    core_serialize(S->states.items[i], serializedState);
+    STATES_FAIL(states_write(&S->states, FMUState, serializedState, size, W,
+                             "fmi3SerializedFMUStateSize", "fmi3SerializeFMUState", S->msg,
+                             sizeof S->msg));
     return fmi3OK;
 }
 
@@ -538,22 +510,11 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
     BEGIN("fmi3DeserializeFMUState", STATE_MASK);
     NOT_NULL(serializedState, "fmi3DeserializeFMUState");
     NOT_NULL(FMUState, "fmi3DeserializeFMUState");
-    long i = -1;
-    if (*FMUState && (i = own_state(S, *FMUState, "fmi3DeserializeFMUState")) < 0)
-        return fmi3Error;
-    tcpm_snapshot tmp;
-    if (core_deserialize(&S->c, serializedState, size, S->me, STATE_MASK, &tmp,
-                         "fmi3DeserializeFMUState", S->msg, sizeof S->msg))
-        return fail(S, fmi3Error);
-    tcpm_snapshot *q = i >= 0 ? S->states.items[i] : states_new(&S->states);
-    if (!q) {
-        logf_(S, fmi3Error, "fmi3DeserializeFMUState: out of memory");
-        return fmi3Error;
-    }
-    *q = tmp;
-    *FMUState = q;
+    STATES_FAIL(states_read(&S->states, FMUState, &S->c, serializedState, size, S->me,
+                            STATE_MASK, W, "fmi3DeserializeFMUState", S->msg, sizeof S->msg));
     return fmi3OK;
 }
+#undef W
 
 /* ------------------------------------------------------------------ derivatives */
 
@@ -819,16 +780,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     if (earlyReturn) *earlyReturn = fmi3False;
     if (lastSuccessfulTime) *lastSuccessfulTime = S->c.time;
     double t = S->c.time, h = communicationStepSize;
-    NEED(isfinite(currentCommunicationPoint), fn, "%s: currentCommunicationPoint = %g is not "
-         "finite", fn, currentCommunicationPoint);
-    NEED(fabs(currentCommunicationPoint - t) <= 1e-9 * fmax(1.0, fabs(t)), fn,
-         "%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g", fn,
-         currentCommunicationPoint, t);
-    NEED(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t, fn,
-         "%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn, h,
-         t);
-    NEED(!S->stop_defined || t + h <= S->stop_time + 1e-9 * fmax(1.0, fabs(S->stop_time)), fn,
-         "%s: the step from %.17g by %g ends after stopTime = %.17g", fn, t, h, S->stop_time);
+    if (core_check_step(t, currentCommunicationPoint, h, S->stop_defined, S->stop_time, fn,
+                        S->msg, sizeof S->msg))
+        return fail(S, fmi3Error);
     tcpm_core saved = S->c;
     int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);
     if (e) {

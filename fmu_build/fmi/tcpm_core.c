@@ -457,3 +457,106 @@ int core_deserialize(tcpm_core *self, const unsigned char *in, size_t size, int 
     *q = tmp;
     return 0;
 }
+
+/* ---- the calls both FMI layers make alike */
+
+int core_log_category(const char *k) {
+    return k && (!strcmp(k, "logEvents") || !strcmp(k, "logStatusWarning")
+                 || !strcmp(k, "logStatusDiscard") || !strcmp(k, "logStatusError"));
+}
+
+int core_check_experiment(int tolerance_defined, double tolerance, double start,
+                          int stop_defined, double stop, const char *fn, char *msg, size_t n) {
+    if (!(!tolerance_defined || (isfinite(tolerance) && tolerance > 0.0)))
+        BAD("%s: tolerance = %g is not a positive finite number", fn, tolerance);
+    if (!isfinite(start)) BAD("%s: startTime = %g is not finite", fn, start);
+    if (!(!stop_defined || (!isnan(stop) && stop >= start)))
+        BAD("%s: stopTime = %g is before startTime = %g (or NaN)", fn, stop, start);
+    return 0;
+}
+
+int core_check_step(double t, double point, double h, int stop_defined, double stop,
+                    const char *fn, char *msg, size_t n) {
+    if (!isfinite(point)) BAD("%s: currentCommunicationPoint = %g is not finite", fn, point);
+    if (!(fabs(point - t) <= 1e-9 * fmax(1.0, fabs(t))))
+        BAD("%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g", fn,
+            point, t);
+    if (!(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t))
+        BAD("%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn,
+            h, t);
+    if (!(!stop_defined || t + h <= stop + 1e-9 * fmax(1.0, fabs(stop))))
+        BAD("%s: the step from %.17g by %g ends after stopTime = %.17g", fn, t, h, stop);
+    return 0;
+}
+
+long states_own(const tcpm_state_list *l, const void *p, const char *what, const char *fn,
+                char *msg, size_t n) {
+    long i = states_find(l, p);
+    if (i < 0)
+        snprintf(msg, n, "%s: %s %p is not a state of this instance (it holds %zu: a freed one, "
+                 "another instance's, or not an FMU state)", fn, what, p, l->n);
+    return i;
+}
+
+int states_capture(tcpm_state_list *l, void **slot, int me, int state, const tcpm_core *c,
+                   const char *what, const char *fn, char *msg, size_t n) {
+    tcpm_snapshot *q;
+    if (*slot) {   /* overwrite a state of this instance, never one we do not know */
+        long i = states_own(l, *slot, what, fn, msg, n);
+        if (i < 0) return E_VALUE;
+        q = l->items[i];
+    } else if (!(q = states_new(l))) {
+        BAD("%s: out of memory", fn);
+    }
+    memset(q, 0, sizeof *q);
+    q->me = me;
+    q->state = state;
+    q->c = *c;
+    *slot = q;
+    return 0;
+}
+
+int states_restore(const tcpm_state_list *l, const void *p, tcpm_core *c, int *state,
+                   const char *what, const char *fn, char *msg, size_t n) {
+    long i = states_own(l, p, what, fn, msg, n);
+    if (i < 0) return E_VALUE;
+    const tcpm_snapshot *q = l->items[i];
+    core_restore(c, &q->c);
+    *state = q->state;
+    return 0;
+}
+
+int states_release(tcpm_state_list *l, void **slot, const char *what, const char *fn,
+                   char *msg, size_t n) {
+    if (!*slot) return 0;
+    long i = states_own(l, *slot, what, fn, msg, n);
+    if (i < 0) return E_VALUE;
+    states_remove(l, i);
+    *slot = NULL;
+    return 0;
+}
+
+int states_write(const tcpm_state_list *l, const void *p, unsigned char *out, size_t size,
+                 const char *what, const char *size_fn, const char *fn, char *msg, size_t n) {
+    long i = states_own(l, p, what, fn, msg, n);
+    if (i < 0) return E_VALUE;
+    if (size != SER_SIZE)
+        BAD("%s: size = %zu, expected %zu (%s)", fn, size, (size_t)SER_SIZE, size_fn);
+    core_serialize(l->items[i], out);
+    return 0;
+}
+
+int states_read(tcpm_state_list *l, void **slot, tcpm_core *self, const unsigned char *in,
+                size_t size, int me, int modes, const char *what, const char *fn, char *msg,
+                size_t n) {
+    long i = -1;
+    if (*slot && (i = states_own(l, *slot, what, fn, msg, n)) < 0) return E_VALUE;
+    tcpm_snapshot tmp;
+    int e = core_deserialize(self, in, size, me, modes, &tmp, fn, msg, n);
+    if (e) return e;
+    tcpm_snapshot *q = i >= 0 ? l->items[i] : states_new(l);
+    if (!q) BAD("%s: out of memory", fn);
+    *q = tmp;
+    *slot = q;
+    return 0;
+}

@@ -114,4 +114,42 @@ void core_serialize(const tcpm_snapshot *q, unsigned char *out);
 int core_deserialize(tcpm_core *self, const unsigned char *in, size_t size, int me, int modes,
                      tcpm_snapshot *q, const char *fn, char *msg, size_t n);
 
+/* ---- the calls both FMI layers make alike; each returns 0, or a code with the message in msg */
+
+/* nonzero when k is one of the FMU's log categories */
+int core_log_category(const char *k);
+/* the experiment of fmi3EnterInitializationMode / fmi2SetupExperiment: a defined tolerance
+ * finite and > 0, a finite start, a defined stop time not before the start */
+int core_check_experiment(int tolerance_defined, double tolerance, double start,
+                          int stop_defined, double stop, const char *fn, char *msg, size_t n);
+/* a Co-Simulation step from the FMU's time t: the communication point at t, h finite and > 0,
+ * the end not after a defined stop time */
+int core_check_step(double t, double point, double h, int stop_defined, double stop,
+                    const char *fn, char *msg, size_t n);
+
+/* the FMU-state functions: what names the state in messages ("FMUState" in FMI 3.0,
+ * "FMUstate" in FMI 2.0); slot is the importer's FMUState argument (a state of the list or
+ * NULL), p a state of the list. Pointers are looked up in the list, never dereferenced. */
+/* the index of p in the list, or -1 with the message */
+long states_own(const tcpm_state_list *l, const void *p, const char *what, const char *fn,
+                char *msg, size_t n);
+/* the instance (its mode, its core) into *slot: a new state when *slot is NULL */
+int states_capture(tcpm_state_list *l, void **slot, int me, int state, const tcpm_core *c,
+                   const char *what, const char *fn, char *msg, size_t n);
+/* the state p back into the instance */
+int states_restore(const tcpm_state_list *l, const void *p, tcpm_core *c, int *state,
+                   const char *what, const char *fn, char *msg, size_t n);
+/* *slot freed and set to NULL (NULL: nothing to do) */
+int states_release(tcpm_state_list *l, void **slot, const char *what, const char *fn,
+                   char *msg, size_t n);
+/* p serialized into out, which has size bytes (exactly core_serialized_size(); size_fn names
+ * the call that tells it) */
+int states_write(const tcpm_state_list *l, const void *p, unsigned char *out, size_t size,
+                 const char *what, const char *size_fn, const char *fn, char *msg, size_t n);
+/* a serialized state checked (core_deserialize) and read into *slot: a new state when *slot is
+ * NULL; nothing changed on an error */
+int states_read(tcpm_state_list *l, void **slot, tcpm_core *self, const unsigned char *in,
+                size_t size, int me, int modes, const char *what, const char *fn, char *msg,
+                size_t n);
+
 #endif
