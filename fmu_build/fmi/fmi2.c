@@ -196,8 +196,6 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     BEGIN("fmi2ExitInitializationMode", InitializationMode);
-    if (core_check_start(&S->c, "fmi2ExitInitializationMode", S->msg, sizeof S->msg))
-        return fail(S, fmi2Error);
     if (core_exit_init(&S->c, "fmi2ExitInitializationMode", S->msg, sizeof S->msg))
         return fail(S, fmi2Error);
     S->state = S->me ? EventMode : StepComplete;
@@ -522,17 +520,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (core_check_step(t, currentCommunicationPoint, h, S->stop_defined, S->stop_time, fn,
                         S->msg, sizeof S->msg))
         return fail(S, fmi2Error);
-    tcpm_core saved = S->c;
-    int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);
+    int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);   /* rolled back on an error */
     if (e) {
-        core_restore(&S->c, &saved);   /* roll back to the step start */
         fmi2Status st = TCPM_CS_STATUS(e) ? fmi2Discard : fmi2Error;
         if (st == fmi2Discard) S->state = StepFailed;   /* until fmi2SetFMUstate or fmi2Reset */
         logf_(S, st, "step from t = %g s %s: %s", t, st == fmi2Discard ? "discarded" : "failed",
               S->msg);
         return st;
     }
-    S->c.time = t + h;
     return fmi2OK;
 }
 

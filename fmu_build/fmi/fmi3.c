@@ -233,8 +233,6 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     BEGIN("fmi3ExitInitializationMode", InitializationMode);
-    if (core_check_start(&S->c, "fmi3ExitInitializationMode", S->msg, sizeof S->msg))
-        return fail(S, fmi3Error);
     if (core_exit_init(&S->c, "fmi3ExitInitializationMode", S->msg, sizeof S->msg))
         return fail(S, fmi3Error);
     S->state = S->me ? EventMode : StepMode;
@@ -783,16 +781,13 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     if (core_check_step(t, currentCommunicationPoint, h, S->stop_defined, S->stop_time, fn,
                         S->msg, sizeof S->msg))
         return fail(S, fmi3Error);
-    tcpm_core saved = S->c;
-    int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);
+    int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);   /* rolled back on an error */
     if (e) {
-        core_restore(&S->c, &saved);   /* roll back to the step start */
         fmi3Status st = TCPM_CS_STATUS(e) ? fmi3Discard : fmi3Error;
         logf_(S, st, "step from t = %g s %s: %s", t, st == fmi3Discard ? "discarded" : "failed",
               S->msg);
         return st;
     }
-    S->c.time = t + h;
     if (lastSuccessfulTime) *lastSuccessfulTime = S->c.time;
     return fmi3OK;
 }

@@ -41,8 +41,10 @@ void core_restore(tcpm_core *c, const tcpm_core *state) {
 }
 
 int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n) {
+    int e = core_check_start(c, fn, msg, n);
+    if (e) return e;
     char inner[TCPM_MSG];
-    int e = tcpm_check_all(&c->m, inner, sizeof inner);
+    e = tcpm_check_all(&c->m, inner, sizeof inner);
     if (e) snprintf(msg, n, "%s: %s", fn, inner);
     return e;
 }
@@ -59,7 +61,7 @@ int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t
     return 0;
 }
 
-int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
+static int cs_step(tcpm_core *c, double h, char *msg, size_t n) {
     double T_next = tcpm_cs_step(&c->m, h);
     if (!isfinite(T_next)) {
         const char *why = tcpm_error(&c->m);
@@ -69,6 +71,18 @@ int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
     }
     core_set_real(c, TCPM_VR_T, T_next);
     return tcpm_solve(&c->m, msg, n);
+}
+
+int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
+    tcpm_core saved = *c;
+    double t = c->time;
+    int e = cs_step(c, h, msg, n);
+    if (e) {
+        core_restore(c, &saved);   /* roll back to the step start */
+        return e;
+    }
+    c->time = t + h;
+    return 0;
 }
 
 const tcpm_var *core_var(unsigned vr, int type, const char *fn, char *msg, size_t n) {

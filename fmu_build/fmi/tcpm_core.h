@@ -49,12 +49,13 @@ int core_open(tcpm_core *c, const char *resources, char *msg, size_t n);
 void core_close(tcpm_core *c);
 /* restore an FMU state into c (keeps what core_open attached) */
 void core_restore(tcpm_core *c, const tcpm_core *state);
-/* end of initialization: the whole parameter set checked */
+/* end of initialization: the start of T in range (core_check_start), then the whole parameter
+ * set checked */
 int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n);
 /* der(T) [K/s], finite, or a code */
 int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n);
-/* one Co-Simulation step of h [s]: T advanced, the equilibrium solved; a TCPM_* code (the
- * caller rolls back) */
+/* one Co-Simulation step of h [s]: T advanced, the equilibrium solved, the time advanced; or a
+ * TCPM_* code with everything rolled back to the step start */
 int core_cs_step(tcpm_core *c, double h, char *msg, size_t n);
 const tcpm_var *core_var(unsigned vr, int type, const char *fn, char *msg, size_t n);
 int core_get_real(tcpm_core *c, unsigned vr, double *v, const char *fn, char *msg, size_t n);
