@@ -1,11 +1,12 @@
-"""Benchmark of the tcp-muscle FMU against a trivial one-state pythonfmu3 FMU.
+"""Benchmark of the Python-backed tcp-muscle FMU against a trivial one-state FMU.
 
 fmpy Model-Exchange simulation (CVode) of 1000 s with output every 0.1 s (10 001 output points,
-all outputs recorded): wall time of the tcp-muscle FMU and of a trivial FMU with the same
-variables (same names, types, causalities; the same linear thermal ODE
+all outputs recorded): wall time of the Python-backed FMU and of a trivial FMU with the same
+variables (same names, types, causalities, value references; the same linear thermal ODE
 der(T) = (P_heat - G (T - T_amb)) / C, so CVode takes the same steps; constant outputs), both
-built in this run with the same binary (the trivial one is :mod:`.thermal_slave`). Also the
-per-call costs through fmpy's low-level API.
+built in this run with the same FMI layer (the trivial one is the native FMU with the model
+core ``native_trivial_model.c``: what is left is the cost of the interface). Also the per-call
+costs through fmpy's low-level API.
 
 Run ``python benchmarks/bench_fmu.py``; ``run()`` returns the rows as dicts.
 """
@@ -21,17 +22,13 @@ from pathlib import Path
 from typing import Any
 
 
-def build_trivial(dest: Path, table: list[dict]) -> Path:
-    """The trivial FMU with the variables of ``table``: :mod:`.thermal_slave` with the preset's
-    heat capacity and conductance, constant outputs, the same binary as the tcp-muscle FMU."""
-    from tcp_muscle.model import presets, thermal
+def build_trivial(dest: Path) -> Path:
+    """The trivial FMU: the FMI layer over ``native_trivial_model.c`` (the variables and the
+    thermal ODE of :func:`tcp_muscle.model.presets.paper_3x3`, constant outputs)."""
+    from tcp_muscle.fmu_build.core_build import build_native_fmu
 
-    from .thermal_slave import build_thermal_fmu
-
-    p = presets.paper_3x3()
-    return build_thermal_fmu(dest / "trivial", table,
-                             dict(C=thermal.heat_capacity(p), G=thermal.conductance(p)),
-                             description="trivial one-state FMU with the tcp-muscle variables")
+    return build_native_fmu(dest / "trivial" / "TCPMuscle.fmu",
+                            model_source=Path(__file__).resolve().parent / "native_trivial_model.c")
 
 
 def heating_signal():
@@ -105,7 +102,7 @@ def run(repeats: int = 3) -> list[dict]:
         td = Path(tmp)
         ours = build_fmu(td / "TCPMuscle.fmu")
         table = variable_table(presets.paper_3x3())
-        trivial = build_trivial(td, table)
+        trivial = build_trivial(td)
         calls = {"trivial": per_call(trivial), "tcp-muscle": per_call(ours)}
         rows: list[dict[str, Any]] = []
         for scenario in ("heating", "idle"):
@@ -136,8 +133,7 @@ def main() -> int:
         cells += [f"{r[k]:>19.4g}" for k in head[3:]]
         print(" | ".join(cells))
     ratio = max(r["wall_s"] for r in rows if r["fmu"] == "ratio")
-    print(f"worst ratio (min wall time) = {ratio:.2f}x (target <= 2x): "
-          f"{'OK' if ratio <= 2.0 else 'ABOVE TARGET'}")
+    print(f"worst ratio (min wall time) = {ratio:.2f}x")
     return 0
 
 

@@ -6,15 +6,12 @@
   ``native_trivial_model.c``), measured by a C driver (``native_cycle.c``: no interpreter in
   between; the two FMUs in alternating rounds, the fastest round of each, so that a busy
   machine slows both alike) and through fmpy's low-level API; the Python-backed FMU's cycle by
-  the same C driver, on both of its cores (the project's FMI layer over the Python core, and
-  pythonfmu3's export layer with the patched binary), in alternating rounds. With valgrind on
-  the PATH also the instructions per cycle (callgrind,
+  the same C driver. With valgrind on the PATH also the instructions per cycle (callgrind,
   repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
 * the same cycle with the natural-convection heat loss (``heat_loss_model="natural"``) against
   the linear one;
-* fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native FMU against
-  the trivial C FMU, and the Python-backed FMU against its trivial pythonfmu3 counterpart
-  (``bench_fmu.py``).
+* fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native and the
+  Python-backed FMU against the trivial C FMU (``bench_fmu.py``).
 
 ``python -m tcp_muscle.benchmarks.bench_native`` prints the table; ``tcp-muscle bench`` includes it.
 """
@@ -87,7 +84,6 @@ def run(quick: bool = False) -> list[dict]:
     """Build the FMUs, time them; rows in the format of ``tcp-muscle bench``."""
     from tcp_muscle.fmu_build.build import build_fmu
     from tcp_muscle.fmu_build.core_build import build_native_fmu
-    from tcp_muscle.fmu_build.variables import variable_table
     from tcp_muscle.model import presets
 
     from . import bench_fmu as bf
@@ -99,29 +95,22 @@ def run(quick: bool = False) -> list[dict]:
         native = build_native_fmu(td / "native" / "TCPMuscle.fmu")
         natural = build_native_fmu(td / "natural" / "TCPMuscle.fmu",
                                    params=presets.paper_3x3(heat_loss_model="natural"))
-        trivial = build_native_fmu(td / "trivial" / "TCPMuscle.fmu",
-                                   model_source=HERE / "native_trivial_model.c")
-        python = build_fmu(td / "python" / "TCPMuscle.fmu", core="python")
-        pythonfmu3 = build_fmu(td / "pythonfmu3" / "TCPMuscle.fmu", core="pythonfmu3")
-        trivial_py = bf.build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
+        trivial = bf.build_trivial(td)
+        python = build_fmu(td / "python" / "TCPMuscle.fmu")
         exe = _driver(td)
         rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": []}
         for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
             for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural)):
                 rounds[k].append(_cycle_c(exe, fmu_k, n_c // 4))
         c = {k: min(v) for k, v in rounds.items()}
-        py_rounds: dict[str, list[float]] = {"python": [], "pythonfmu3": []}
-        for _ in range(3 if quick else 7):
-            for k, fmu_k in (("python", python), ("pythonfmu3", pythonfmu3)):
-                py_rounds[k].append(_cycle_c(exe, fmu_k, max(n_c // 50, 100)))
-        c.update({k: min(v) for k, v in py_rounds.items()})
+        c["python"] = min(_cycle_c(exe, python, max(n_c // 50, 100))
+                          for _ in range(3 if quick else 7))
         ir = {k: _instructions(exe, fmu_k, td)
               for k, fmu_k in (("trivial", trivial), ("native", native))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
-        for k, fmu in (("trivial", trivial), ("native", native), ("python", python),
-                       ("trivial_py", trivial_py)):
+        for k, fmu in (("trivial", trivial), ("native", native), ("python", python)):
             bf.simulate(fmu, 1)                       # warm-up
             sim[k] = min(bf.simulate(fmu, repeats))
     rows = [
@@ -137,15 +126,12 @@ def run(quick: bool = False) -> list[dict]:
         dict(name="Python-backed FMU cycle, C driver", value=c["python"] / 1000.0, unit="us",
              target=">= 5x", baseline="native FMU", baseline_value=c["native"] / 1000.0,
              ratio=c["python"] / c["native"]),
-        dict(name="Python-core FMU cycle, C driver", value=c["python"] / 1000.0, unit="us",
-             target="<= 1.0x", baseline="pythonfmu3-based FMU (patched binary)",
-             baseline_value=c["pythonfmu3"] / 1000.0, ratio=c["python"] / c["pythonfmu3"]),
         dict(name="fmpy ME 1000 s, 0.1 s: native FMU", value=sim["native"], unit="s",
              target="", baseline="trivial 1-state C FMU, same layer",
              baseline_value=sim["trivial"], ratio=sim["native"] / sim["trivial"]),
         dict(name="fmpy ME 1000 s, 0.1 s: Python-backed FMU", value=sim["python"], unit="s",
-             target="", baseline="trivial 1-state pythonfmu3 FMU",
-             baseline_value=sim["trivial_py"], ratio=sim["python"] / sim["trivial_py"]),
+             target="", baseline="trivial 1-state C FMU, same layer",
+             baseline_value=sim["trivial"], ratio=sim["python"] / sim["trivial"]),
         dict(name="fmpy ME 1000 s: Python-backed / native", value=sim["python"], unit="s",
              target="", baseline="native FMU", baseline_value=sim["native"],
              ratio=sim["python"] / sim["native"]),

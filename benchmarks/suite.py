@@ -63,7 +63,7 @@ def _fmu_rows(rows: list[dict]) -> list[dict]:
             continue
         t, o = by["trivial"], by["tcp-muscle"]
         out.append(dict(name=f"FMU ME 1000 s, output 0.1 s ({sc})", value=o["wall_s"],
-                        unit="s", target="<= 2x", baseline="trivial 1-state FMU, same vars",
+                        unit="s", target="", baseline="trivial 1-state FMU, same vars",
                         baseline_value=t["wall_s"], ratio=o["wall_s"] / t["wall_s"]))
     by = {r["fmu"]: r for r in rows if r["scenario"] == "heating"}
     if "trivial" in by:

@@ -16,11 +16,10 @@ import tcp_muscle
 import tcp_muscle.model
 
 HERE = Path(__file__).resolve().parent
-SLAVE = HERE / "slave.py"
 PYTHON_CORE = HERE / "cores" / "python" / "core.py"
 IDENTIFIERS = {"isotonic": "TCPMuscle", "isometric": "TCPMuscleIsometric"}
-#: file endings of the builder's own inputs (sources, C code, patches, data)
-BUILDER_SUFFIXES = (".py", ".c", ".h", ".patch", ".txt", ".json")
+#: file endings of the builder's own inputs (sources, C code, data)
+BUILDER_SUFFIXES = (".py", ".c", ".h", ".txt", ".json")
 
 
 def bundle_sources() -> dict[str, bytes]:
@@ -52,7 +51,7 @@ def content_hash() -> str:
 
 def source_digest() -> str:
     """Hash of everything a build depends on besides its arguments: the bundled package and
-    every builder file (slave, patch, native sources). A changed builder is a new FMU."""
+    every builder file (Python, the C of the FMI layer and the cores). A changed builder is a new FMU."""
     files = {f"package/{rel}": data for rel, data in bundle_sources().items()}
     for f in sorted(HERE.rglob("*")):
         if f.is_file() and f.suffix in BUILDER_SUFFIXES and "__pycache__" not in f.parts:

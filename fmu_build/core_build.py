@@ -45,7 +45,7 @@ from .fmi.description import (
     model_description2,
     model_description3,
 )
-from .native import ENV_FILE, environment_record
+from .environment import ENV_FILE, environment_record
 from .platforms import PLATFORMS, check_binary, compile_for, host_platform, parse_platforms
 from .variables import default_experiment, event_indicator_rows, variable_table
 

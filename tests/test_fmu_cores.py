@@ -27,8 +27,7 @@ def cores(tmp_path_factory) -> dict[tuple[str, int], Path]:
     d = tmp_path_factory.mktemp("cores")
     out = {}
     for v in (3, 2):
-        out[("python", v)] = build_fmu(d / f"python{v}" / "TCPMuscle.fmu", fmi_version=v,
-                                       core="python")
+        out[("python", v)] = build_fmu(d / f"python{v}" / "TCPMuscle.fmu", fmi_version=v)
         out[("native", v)] = build_native_fmu(d / f"native{v}" / "TCPMuscle.fmu", fmi_version=v)
     return out
 

@@ -1,5 +1,5 @@
-"""The natural-convection heat loss in the FMU: every core (native, Python, pythonfmu3) and
-FMI version against the library (model/thermal.py), Model Exchange, Co-Simulation and the
+"""The natural-convection heat loss in the FMU: both cores (native, Python) and
+every FMI version against the library (model/thermal.py), Model Exchange, Co-Simulation and the
 directional derivatives of der(T) and heat_loss.
 
 Each FMU run happens in a subprocess (a crash is a failed assertion, not a dead runner).
@@ -20,7 +20,7 @@ from tcp_muscle.model import presets, thermal
 ROOT = Path(__file__).resolve().parents[1]
 P = presets.paper_3x3(heat_loss_model="natural", orientation="horizontal", emissivity=0.8)
 T_AMB = 298.15
-KINDS = [("native", 3), ("native", 2), ("python", 3), ("python", 2), ("pythonfmu3", 3)]
+KINDS = [("native", 3), ("native", 2), ("python", 3), ("python", 2)]
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +33,7 @@ def fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
     for core, v in KINDS:
         path = d / f"{core}{v}" / "TCPMuscle.fmu"
         out[(core, v)] = (build_native_fmu(path, params=P, fmi_version=v) if core == "native"
-                          else build_fmu(path, params=P, fmi_version=v, core=core))
+                          else build_fmu(path, params=P, fmi_version=v))
     return out
 
 
@@ -142,9 +142,9 @@ except FMICallException as e:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("core", ["python", "pythonfmu3"])
-def test_two_nodes_set_at_instantiation_are_refused(fmus, core):
+@pytest.mark.parametrize("core,v", [("python", 3), ("python", 2)])
+def test_two_nodes_set_at_instantiation_are_refused(fmus, core, v):
     """The Python-backed FMUs take fixed parameters before initialisation: thermal_nodes =
     'two' is refused there with an error, not run as a one-node model."""
-    out = _run(SET_TWO, str(fmus[(core, 3)]), str(ROOT))
+    out = _run(SET_TWO, str(fmus[(core, v)]), str(ROOT))
     assert out.startswith("refused"), out

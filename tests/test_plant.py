@@ -1,4 +1,5 @@
-"""The plant driver (tcp_muscle/runtime/plant.py) against the real FMU and a fixture FMU."""
+"""The plant driver (tcp_muscle/runtime/plant.py) against the Python-backed FMU and the native
+one (the fixture FMU)."""
 
 from __future__ import annotations
 
@@ -78,18 +79,20 @@ def test_parameters_reach_the_fmu(real):
 
 
 def test_fixture_model_exchange_is_exact_first_order(fixture_fmu):
-    """The fixture's linear ODE has a closed form: the CVode loop reproduces it (also with an
-    input change between samples) and the algebraic output follows the state."""
-    C, G, k = 0.036, 0.003, 1e-3
-    tau = C / G
-    with FMUPlant(fixture_fmu, start={"T_amb": 298.15, "T": 298.15}) as plant:
+    """The linear ODE of the paper preset's thermal law has a closed form: the CVode loop
+    reproduces it (also with an input change between samples) and the algebraic output follows
+    the state (the library's coil equilibrium at each sampled T)."""
+    tau = thermal.time_constant(P)
+    rise = thermal.steady_temperature(P, 0.3, 298.15) - 298.15   # K at 0.3 W
+    with FMUPlant(fixture_fmu, start={"T_amb": 298.15, "T": 298.15, "F_load": 0.981}) as plant:
         r = run_open_loop(plant, [(0.0, {"P_heat": 0.3}), (3.05, {"P_heat": 0.0})], 6.0, 0.1)
     t = r["time"]
-    T1 = 298.15 + 0.3 / G * (1 - math.exp(-3.05 / tau))
-    exact = np.where(t <= 3.05, 298.15 + 0.3 / G * (1 - np.exp(-t / tau)),
+    T1 = 298.15 + rise * (1 - math.exp(-3.05 / tau))
+    exact = np.where(t <= 3.05, 298.15 + rise * (1 - np.exp(-t / tau)),
                      298.15 + (T1 - 298.15) * np.exp(-(t - 3.05) / tau))
     assert np.max(np.abs(r["T"] - exact)) < 1e-4
-    np.testing.assert_allclose(r["contraction"], k * (r["T"] - 298.15), rtol=0, atol=1e-15)
+    lib = [coil_equilibrium(P, float(T), 0.981).contraction for T in r["T"][::10]]
+    np.testing.assert_allclose(r["contraction"][::10], lib, rtol=1e-9)
 
 
 def test_without_the_reset_the_integration_is_worse(fixture_fmu):
@@ -116,8 +119,8 @@ def test_without_the_reset_the_integration_is_worse(fixture_fmu):
         T, out = 298.15, [298.15]
         for i in range(60):
             P_i = 0.3 if i == 0 else 0.3 * (i % 2)
-            Teq = 298.15 + P_i / 0.003
-            T = Teq + (T - Teq) * math.exp(-0.1 / 12.0)
+            Teq = thermal.steady_temperature(P, P_i, 298.15)
+            T = Teq + (T - Teq) * math.exp(-0.1 / thermal.time_constant(P))
             out.append(T)
         errs.append(float(np.max(np.abs(r["T"] - np.array(out)))))
     assert errs[0] < 1e-4
