@@ -51,7 +51,8 @@ def content_hash() -> str:
 
 def source_digest() -> str:
     """Hash of everything a build depends on besides its arguments: the bundled package and
-    every builder file (Python, the C of the FMI layer and the cores). A changed builder is a new FMU."""
+    every builder file (Python, the C of the FMI layer and of the cores). A changed builder is
+    a new FMU."""
     files = {f"package/{rel}": data for rel, data in bundle_sources().items()}
     for f in sorted(HERE.rglob("*")):
         if f.is_file() and f.suffix in BUILDER_SUFFIXES and "__pycache__" not in f.parts:

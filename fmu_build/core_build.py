@@ -39,13 +39,13 @@ from .bundle import (
     validate_and_place,
 )
 from .cores.native import codegen
+from .environment import ENV_FILE, environment_record
 from .fmi.description import (
     IDENTIFIER,
     build_description3,
     model_description2,
     model_description3,
 )
-from .environment import ENV_FILE, environment_record
 from .platforms import PLATFORMS, check_binary, compile_for, host_platform, parse_platforms
 from .variables import default_experiment, event_indicator_rows, variable_table
 

@@ -1,6 +1,6 @@
 /*
- * Minimal FMI 3.0 Model-Exchange host (a non-Python process) for the patched
- * pythonfmu3 binary.  Build: cc -I<pythonfmu-export/src/fmi> host.c -ldl
+ * Minimal FMI 3.0 host (a non-Python process) for the tcp-muscle FMU on either
+ * model core.  Build: cc -I<directory of fmi3Functions.h> host.c -ldl
  *
  * usage: host FMU_DIR MODEL_ID TOKEN [options]
  *   FMU_DIR           extracted FMU (binaries/x86_64-linux/MODEL_ID.so, resources/)
