@@ -588,12 +588,8 @@ def test_overload_co_simulation_is_error(fmus):
 
 
 def test_clean_process_exit_after_fmu_use(fmus):
-    """The host process exits normally (exit handlers run) after using the FMU.
-
-    Regression: upstream pythonfmu3 reset the namespace-scope shared_ptr ``pyState`` in its ELF
-    destructor after the C++ static destructors had destroyed it (use-after-free at exit);
-    the patch keeps it on the heap (fmu_build/patches).
-    """
+    """The host process exits normally (exit handlers run) after using the FMU: the Python core
+    leaves nothing for the interpreter's shutdown to release twice."""
     for _ in range(3):
         _run(fmus["isotonic"], """
             md, f, vr = open_fmu(FMU, "cs")
@@ -693,7 +689,7 @@ def test_missing_dependency_is_readable_failure_at_instantiation(fmus):
     """)
 
 
-def test_bundled_copy_is_what_the_slave_imports(fmus):
+def test_bundled_copy_is_what_the_python_core_imports(fmus):
     _run(fmus["isotonic"], """
         import os
         md, f, vr = open_fmu(FMU)

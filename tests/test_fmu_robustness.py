@@ -13,10 +13,10 @@ Step Mode of a Co-Simulation instance, ``fmi3GetContinuousStates``/``...Derivati
 Initialization Mode on, ``fmi3Set*`` in Event/Continuous-Time Mode only on inputs and tunable
 parameters).
 
-Where the FMU (pythonfmu3 0.3.4 with the patched binary) cannot give the prescribed status, the
-case carries a :class:`Known` defect: the test then checks that the observed behaviour is exactly
-the recorded one and reports it as ``xfail`` with call, observed and prescribed status; any other
-outcome fails, including the defect being fixed (then move the case to the conforming list).
+Where the FMU cannot give the prescribed status, the case carries a :class:`Known` defect: the
+test then checks that the observed behaviour is exactly the recorded one and reports it as
+``xfail`` with call, observed and prescribed status; any other outcome fails, including the
+defect being fixed (then move the case to the conforming list).
 The wrong status is never asserted as correct.
 
 Double free through a stale pointer is undefined behaviour in any FMI implementation and is not
@@ -44,29 +44,15 @@ from tests.fixtures.fmu_harness import STATUS, run_child
 OK, ERROR = "fmi3OK", "fmi3Error"
 
 
-@pytest.fixture(scope="session", params=["pythonfmu3", "python"])
-def fmu(request, tcp_fmu, tmp_path_factory) -> Path:
-    """The Python-backed FMU on each core: pythonfmu3's export layer with the patched binary,
-    and the project's FMI layer over the Python core; the isometric one next to it (for the
-    FMU-state cases)."""
+@pytest.fixture(scope="session")
+def fmu(tcp_fmu) -> Path:
+    """The Python-backed FMU, the isometric one next to it (for the FMU-state cases)."""
     from tcp_muscle.fmu_build.build import build_fmu
 
-    core = request.param
-    main = tcp_fmu if core == "python" else \
-        build_fmu(tmp_path_factory.mktemp("core_pythonfmu3") / "TCPMuscle.fmu", core=core)
-    iso = main.with_name("TCPMuscleIsometric.fmu")
+    iso = tcp_fmu.with_name("TCPMuscleIsometric.fmu")
     if not iso.exists():
-        build_fmu(iso, causality="isometric", core=core)
-    return main
-
-
-def _core(fmu: Path) -> str:
-    """The model core of the FMU fixture (its binary needs no pythonfmu3 slave module)."""
-    import zipfile
-
-    with zipfile.ZipFile(fmu) as z:
-        return "python" if any(n.startswith("resources/tcp_muscle_core_")
-                               for n in z.namelist()) else "pythonfmu3"
+        build_fmu(iso, causality="isometric")
+    return tcp_fmu
 
 
 # ============================================================================ misuse
@@ -354,7 +340,7 @@ assert f.getFloat64([vr["time"], vr["T"], vr["length"]]) == before
          _me() + 'probe("call", f.deserializeFMUState, bytes(range(16)))\n', ERROR,
          ("fmi3DeserializeFMUState: the 16 bytes are not an FMU state serialized by this "
           "binary",)),
-    Case("deserialize_slave_bytes_that_are_no_state",
+    Case("deserialize_header_bytes_that_are_no_state",
          "fmi3DeserializeFMUState with the binary's header but a body that is no state",
          _me() + """
 buf = f.serializeFMUState(f.getFMUState())
@@ -506,7 +492,7 @@ LAYER_WORDS: dict[str, tuple[str, ...]] = {
         "fmi3DeserializeFMUState", "not a serialized state of this FMU"),
     "deserialize_garbage": (
         "fmi3DeserializeFMUState: size = 16, a serialized state of this FMU has",),
-    "deserialize_slave_bytes_that_are_no_state": (
+    "deserialize_header_bytes_that_are_no_state": (
         "fmi3DeserializeFMUState: size = 16, a serialized state of this FMU has",),
     "set_state_foreign_pointer": (
         "fmi3SetFMUState: FMUState 0x3039 is not a state of this instance",),
@@ -519,7 +505,7 @@ LAYER_WORDS: dict[str, tuple[str, ...]] = {
 }
 #: cases the FMI layer answers differently and still by the standard (case id -> its case):
 #: given a state where the address of one is expected, it looks the bytes up in its list of
-#: states and refuses them (pythonfmu3's patched binary guesses the slip and frees the state)
+#: states and refuses them
 LAYER_CASES: dict[str, Case] = {
     "free_state_passed_by_value": Case(
         "free_state_passed_by_value",
@@ -536,9 +522,7 @@ f.freeFMUState(st)
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_misuse(fmu, case):
-    if _core(fmu) == "python":
-        case = LAYER_CASES.get(case.id) or replace(case, words=LAYER_WORDS.get(case.id,
-                                                                                case.words))
+    case = LAYER_CASES.get(case.id) or replace(case, words=LAYER_WORDS.get(case.id, case.words))
     child = run_child(fmu, case.body + f"healthy(FMU, {case.kind!r})\n")
     if child.crashed:
         observed = child.crash_name()
@@ -636,13 +620,15 @@ def test_terminate_then_free(fmu):
         assert f.getFloat64([vr["T"], vr["length"]]) == before
         probe("free", f.freeInstance)
         gc.collect()
-        n = sum(1 for o in gc.get_objects() if type(o).__name__ == "TCPMuscle")
-        emit(label="slaves", alive=n)
+        n = sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance"
+                and type(o).__module__.startswith("tcp_muscle_core_"))
+        emit(label="instances", alive=n)
         healthy(FMU, "cs")
     """)
     assert child.returncode == 0, child.report()
     assert child.result("terminate")["status"] == 0 and child.result("free")["status"] == 0
-    assert child.result("slaves")["alive"] == 0, "the Python slave survived fmi3FreeInstance"
+    assert child.result("instances")["alive"] == 0, \
+        "the Python core's instance survived fmi3FreeInstance"
     assert child.healthy
 
 
@@ -838,7 +824,8 @@ ROUND_RSS_TOL_KB = 3 * 1024      # round 3 vs round 1 (a per-instance leak would
 def test_many_instances(fmu):
     """50 instances instantiated, run and freed in one process, sequentially and all alive at
     once (3 rounds): RSS comes back near its level after the first instance, every instance's
-    results are bitwise those of a single instance, and no Python slave outlives its free."""
+    results are bitwise those of a single instance, and no Python core instance outlives its
+    free."""
     child = run_child(fmu, """
         import gc
         from fmpy import extract, read_model_description
@@ -859,10 +846,9 @@ def test_many_instances(fmu):
             return f.getFloat64(OUT)
         def alive():
             gc.collect()
-            # the pythonfmu3 slave, or the Python core's per-instance object
-            return sum(1 for o in gc.get_objects() if type(o).__name__ == "TCPMuscle"
-                       or (type(o).__name__ == "Instance"
-                           and type(o).__module__.startswith("tcp_muscle_core_")))
+            # the Python core's per-instance object
+            return sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance"
+                       and type(o).__module__.startswith("tcp_muscle_core_"))
         f = make(0); ref = [step(f, k) for k in range(5)]; f.terminate(); f.freeInstance()
         del f
         rss = {"first": rss_kb()}
