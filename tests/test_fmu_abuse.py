@@ -121,21 +121,20 @@ def _check_sequences(results: list[dict], n: int) -> dict[str, int]:
     return dict(calls=calls, forbidden=forbidden, modes=len(modes))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("v", [3, 2])
-def test_random_call_sequences_native(fmus, v):
-    n = 300   # each in its own process, half Model Exchange, half Co-Simulation
-    stats = _check_sequences(run(f"random{v}", fmus["native", v],
-                                 dict(seed=2026 + v, n=n, length=30)), n)
-    # the sequences reach every mode and hold thousands of forbidden calls
-    assert stats["calls"] > 8000 and stats["forbidden"] > 3000
-    assert stats["modes"] == (6 if v == 3 else 7)
+#: per core: sequences (each in its own process; the Python core starts an interpreter in each,
+#: so it gets fewer), the seed, and the calls and forbidden calls the sequences must hold
+SEQUENCES = {"native": dict(n=300, seed=2026, calls=8000, forbidden=3000),
+             "python": dict(n=24, seed=2126, calls=200, forbidden=200)}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("v", [3, 2])
-def test_random_call_sequences_python_core(fmus, v):
-    n = 24   # the Python core starts an interpreter per process: fewer sequences
-    stats = _check_sequences(run(f"random{v}", fmus["python", v],
-                                 dict(seed=2126 + v, n=n, length=30)), n)
-    assert stats["forbidden"] > 200
+@pytest.mark.parametrize("core,v", KINDS)
+def test_random_call_sequences(fmus, core, v):
+    """Random FMI call sequences, half Model Exchange, half Co-Simulation: no crash, no hang,
+    every forbidden call an Error."""
+    q = SEQUENCES[core]
+    stats = _check_sequences(run(f"random{v}", fmus[core, v],
+                                 dict(seed=q["seed"] + v, n=q["n"], length=30)), q["n"])
+    assert stats["calls"] > q["calls"] and stats["forbidden"] > q["forbidden"], stats
+    if core == "native":   # with 300 sequences every mode of the state machine is reached
+        assert stats["modes"] == (6 if v == 3 else 7), stats

@@ -55,6 +55,26 @@ def fmu(tcp_fmu) -> Path:
     return tcp_fmu
 
 
+@pytest.fixture(scope="session", params=["python", "native"])
+def core_fmu(request, tcp_fmu, tmp_path_factory) -> Path:
+    """The isotonic FMI 3.0 FMU on each model core (the misuse cases above set parameters the
+    native core compiles in, so they run on the Python core; the native core's misuse cases
+    are in tests/test_native_fmu.py and tests/test_fmu_abuse.py)."""
+    if request.param == "python":
+        return tcp_fmu
+    from tcp_muscle.fmu_build.core_build import build_native_fmu
+
+    return build_native_fmu(tmp_path_factory.mktemp("core_native") / "TCPMuscle.fmu")
+
+
+def _is_python_core(fmu: Path) -> bool:
+    """Whether the FMU runs the Python core (its resources hold the core's module)."""
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as z:
+        return any(n.startswith("resources/tcp_muscle_core_") for n in z.namelist())
+
+
 # ============================================================================ misuse
 
 
@@ -185,7 +205,6 @@ assert f.getInt32([vr["n_bundles"]])[0] == 3
     Case("unknown_value_reference_set", "fmi3SetFloat64 with value reference 9999",
          _me() + 'probe("call", f.setFloat64, [9999], [1.0])\n', ERROR, ("KeyError", "9999")),
     Case("value_reference_uint32_max", "fmi3GetFloat64 with value reference 2**32 - 1",
-         # pythonfmu3 converts the VR with Py_BuildValue("i"): the message says -1
          _me() + 'probe("call", f.getFloat64, [2**32 - 1])\n', ERROR, ("KeyError",)),
     Case("value_reference_of_other_type", "fmi3GetFloat64 of an Int32 variable (n_bundles)",
          _me() + 'probe("call", f.getFloat64, [vr["n_bundles"]])\n', ERROR,
@@ -570,10 +589,10 @@ def full_run(f, kind):
 
 
 @pytest.mark.parametrize("kind", ["me", "cs"])
-def test_reset_then_full_run_equals_fresh_instance(fmu, kind):
+def test_reset_then_full_run_equals_fresh_instance(core_fmu, kind):
     """fmi3Reset returns the instance to Instantiated with default values: a full run after the
     reset is bitwise the run of a fresh instance, also after an error and a changed parameter."""
-    child = run_child(fmu, dedent(f"""
+    child = run_child(core_fmu, dedent(f"""
         kind = {kind!r}
         md, fresh, vr = open_fmu(FMU, kind, "fresh")
     """) + _RUN + dedent("""
@@ -607,10 +626,10 @@ def test_reset_then_full_run_equals_fresh_instance(fmu, kind):
     assert child.healthy
 
 
-def test_terminate_then_free(fmu):
+def test_terminate_then_free(core_fmu):
     """fmi3Terminate -> Terminated: getters still answer (allowed there), fmi3FreeInstance
     releases the instance, and the process goes on with new instances."""
-    child = run_child(fmu, """
+    child = run_child(core_fmu, """
         import gc
         md, f, vr = open_fmu(FMU, "cs")
         start(f, "cs")
@@ -632,9 +651,9 @@ def test_terminate_then_free(fmu):
     assert child.healthy
 
 
-def test_free_then_instantiate_again(fmu):
+def test_free_then_instantiate_again(core_fmu):
     """Instantiate, run, free, five times in one process: every run is bitwise the first."""
-    child = run_child(fmu, 'md, f, vr = open_fmu(FMU, "me", "vrs"); f.freeInstance()\n'
+    child = run_child(core_fmu, 'md, f, vr = open_fmu(FMU, "me", "vrs"); f.freeInstance()\n'
                       + _RUN + dedent("""
         runs = []
         for i in range(5):
@@ -800,16 +819,16 @@ def _long_run(fmu: Path, tmp_path: Path, hours: int) -> dict:
     return nums
 
 
-def test_long_run_1h(fmu, tmp_path):
+def test_long_run_1h(core_fmu, tmp_path):
     """1 h of cyclic actuation (30 cycles) through the FMU (FMUPlant, CVode, 1 s samples)."""
-    _long_run(fmu, tmp_path, 1)
+    _long_run(core_fmu, tmp_path, 1)
 
 
 @pytest.mark.slow
-def test_long_run_24h(fmu, tmp_path):
+def test_long_run_24h(core_fmu, tmp_path):
     """24 h of cyclic actuation (720 cycles). Takes about 10 s, so it is in the default suite
     (not marked slow)."""
-    _long_run(fmu, tmp_path, 24)
+    _long_run(core_fmu, tmp_path, 24)
 
 
 # ============================================================================ many instances
@@ -821,11 +840,12 @@ ROUND_RSS_TOL_KB = 3 * 1024      # round 3 vs round 1 (a per-instance leak would
 
 
 @pytest.mark.slow
-def test_many_instances(fmu):
+def test_many_instances(core_fmu):
     """50 instances instantiated, run and freed in one process, sequentially and all alive at
     once (3 rounds): RSS comes back near its level after the first instance, every instance's
     results are bitwise those of a single instance, and no Python core instance outlives its
     free."""
+    fmu = core_fmu
     child = run_child(fmu, """
         import gc
         from fmpy import extract, read_model_description
@@ -881,9 +901,98 @@ def test_many_instances(fmu):
     rss = r["rss"]
     print("many instances:", json.dumps(r))
     assert r["same"], "an instance's results differ from the single instance's"
+    per_instance = 1 if _is_python_core(fmu) else 0    # Python objects of one instance
     for rnd in range(3):
         counts = child.result(f"round{rnd}")
-        assert counts["alive"] == 50 and counts["after"] == 0, counts
+        assert counts["alive"] == 50 * per_instance and counts["after"] == 0, counts
     assert rss["sequential"] - rss["first"] <= SEQ_RSS_TOL_KB, rss
     assert rss["round2"] - rss["first"] <= CONC_RSS_TOL_KB, rss
     assert rss["round2"] - rss["round0"] <= ROUND_RSS_TOL_KB, rss
+
+
+#: RSS growth bounds [kB] of the endurance runs (a leak of 100 bytes per step or per instance
+#: would exceed them: 9e4 steps x 100 B = 8.8 MB, 900 cycles x 10 kB = 8.8 MB)
+STEPS_RSS_TOL_KB = 2 * 1024
+CYCLES_RSS_TOL_KB = 4 * 1024
+
+
+@pytest.mark.slow
+def test_memory_flat_over_1e5_steps_and_1000_instances(core_fmu):
+    """1e5 Co-Simulation steps of one instance (heating switched every 100 steps), then 1000
+    instantiate / initialize / step / free cycles in one process: the resident set after the
+    first tenth of each run is where it stays."""
+    child = run_child(core_fmu, """
+        md, f, vr = open_fmu(FMU, "cs")
+        start(f, "cs")
+        rss = {}
+        for k in range(100000):
+            if k % 100 == 0:
+                f.setFloat64([vr["P_heat"]], [2.0 if (k // 100) % 2 == 0 else 0.0])
+            f.doStep(0.01 * k, 0.01)
+            if k == 9999:
+                rss["steps_tenth"] = rss_kb()
+        rss["steps_end"] = rss_kb()
+        T_end = f.getFloat64([vr["T"]])[0]
+        f.terminate(); f.freeInstance()
+        from fmpy import extract
+        from fmpy.fmi3 import FMU3Slave
+        d = extract(FMU)
+        for i in range(1000):
+            g = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="TCPMuscle",
+                          instanceName=f"c{i}")
+            g.instantiate(loggingOn=True, logMessage=log_message)
+            start(g, "cs")
+            g.doStep(0.0, 0.1)
+            g.terminate(); g.freeInstance()
+            if i == 99:
+                rss["cycles_tenth"] = rss_kb()
+        rss["cycles_end"] = rss_kb()
+        emit(label="memory", rss=rss, T_end=T_end)
+        healthy(FMU, "cs")
+    """)
+    assert child.returncode == 0, child.report()
+    assert child.healthy
+    r = child.result("memory")
+    rss = r["rss"]
+    print("memory:", json.dumps(r))
+    assert 298.15 < r["T_end"] < 400.0, r      # it did heat, and cool, within the range
+    assert rss["steps_end"] - rss["steps_tenth"] <= STEPS_RSS_TOL_KB, rss
+    assert rss["cycles_end"] - rss["cycles_tenth"] <= CYCLES_RSS_TOL_KB, rss
+
+
+@pytest.mark.slow
+def test_instances_in_threads_equal_one_alone(core_fmu):
+    """Four instances, each with its own heating schedule, stepped at the same time in four
+    threads: every one's outputs are bitwise those of the same instance run alone."""
+    child = run_child(core_fmu, """
+        import threading
+        OUT = None
+        def run(i, name):
+            global OUT
+            md, f, vr = open_fmu(FMU, "cs", name)
+            OUT = [vr[n] for n in ("T", "length", "contraction", "stiffness", "heat_loss")]
+            start(f, "cs")
+            rows = []
+            for k in range(150):
+                f.setFloat64([vr["P_heat"]], [0.5 * (i + 1) if k < 100 else 0.0])
+                f.doStep(0.1 * k, 0.1)
+                rows.append(f.getFloat64(OUT))
+            f.terminate(); f.freeInstance()
+            return rows
+        alone = [run(i, f"alone{i}") for i in range(4)]
+        together = [None] * 4
+        def work(i):
+            together[i] = run(i, f"thread{i}")
+        ts = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+        for t in ts: t.start()
+        for t in ts: t.join()
+        emit(label="threads", same=[a == b for a, b in zip(alone, together)],
+             differ=alone[0][-1] != alone[3][-1], done=[b is not None for b in together])
+        healthy(FMU, "cs")
+    """)
+    assert child.returncode == 0, child.report()
+    r = child.result("threads")
+    assert all(r["done"]), r
+    assert r["differ"], r            # the four schedules do give four results
+    assert all(r["same"]), r
+    assert child.healthy

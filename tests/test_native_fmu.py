@@ -43,12 +43,11 @@ STEEP = dict(coil_angle=math.radians(10.0))   # a muscle with contact and non-co
 def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("native")
     with ThreadPoolExecutor(2) as pool:
-        py = pool.submit(build_fmu, d / "python" / "TCPMuscle.fmu")
         # the Python core behind the same FMI layer (the same event indicators)
-        pycore = pool.submit(build_fmu, d / "pycore" / "TCPMuscle.fmu", core="python")
+        py = pool.submit(build_fmu, d / "python" / "TCPMuscle.fmu")
         nat = build_native_fmu(d / "TCPMuscleNative3.fmu")
         steep = build_native_fmu(d / "steep" / "TCPMuscleNative3.fmu", presets.paper_3x3(**STEEP))
-        return dict(native=nat, steep=steep, python=py.result(), pycore=pycore.result(), dir=d)
+        return dict(native=nat, steep=steep, python=py.result(), dir=d)
 
 
 def run(mode: str, fmu: Path, args: dict | None = None):
@@ -282,7 +281,7 @@ def test_python_backed_matches_in_fmpy_model_exchange(fmus):
     kw = dict(fmi_type="ModelExchange", stop_time=60.0, output_interval=0.5, input=sig,
               output=OUTPUTS[:-1])
     a = simulate_fmu(str(fmus["native"]), **kw)
-    b = simulate_fmu(str(fmus["pycore"]), **kw)
+    b = simulate_fmu(str(fmus["python"]), **kw)
     for name in OUTPUTS[:-1]:
         err = np.max(np.abs(a[name] - b[name]) / np.maximum(np.abs(b[name]), 1e-30))
         assert err < 1e-9, (name, err)   # the same ODE, the same CVode steps
