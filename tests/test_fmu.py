@@ -53,6 +53,32 @@ def fmus(tmp_path_factory, tcp_fmu):
     return dict(isotonic=tcp_fmu, isometric=iso(), dir=d)
 
 
+#: the isotonic builds the core-independent tests run on: (model core, FMI version)
+BUILDS = [("python", 3), ("python", 2), ("native", 3), ("native", 2)]
+
+
+@pytest.fixture(scope="session")
+def build(tmp_path_factory, tcp_fmu):
+    """build(core, version, causality="isotonic"): the FMU, built once per session (the
+    native core has no isometric variant yet)."""
+    from tcp_muscle.fmu_build.build import build_fmu
+    from tcp_muscle.fmu_build.core_build import build_native_fmu
+
+    d = tmp_path_factory.mktemp("builds")
+    made = {("python", 3, "isotonic"): tcp_fmu}
+
+    def get(core: str, version: int, causality: str = "isotonic") -> Path:
+        key = (core, version, causality)
+        if key not in made:
+            out = d / f"{core}{version}{causality}" / "TCPMuscle.fmu"
+            made[key] = (build_fmu(out, causality=causality, fmi_version=version)
+                         if core == "python"
+                         else build_native_fmu(out, fmi_version=version, causality=causality))
+        return made[key]
+
+    return get
+
+
 def _md_root(fmu: Path) -> ET.Element:
     with zipfile.ZipFile(fmu) as z:
         return ET.fromstring(z.read("modelDescription.xml"))
@@ -215,9 +241,10 @@ def _rel_err(a, b, scale):
     return np.abs(a - b) / np.maximum(np.abs(b), 1e-6 * scale)
 
 
-def test_outputs_equal_library_along_heating_and_cooling(fmus):
+@pytest.mark.parametrize("core,version", BUILDS)
+def test_outputs_equal_library_along_heating_and_cooling(build, core, version):
     p = presets.paper_3x3()
-    r = simulate_fmu(str(fmus["isotonic"]), fmi_type="ModelExchange", stop_time=80.0,
+    r = simulate_fmu(str(build(core, version)), fmi_type="ModelExchange", stop_time=80.0,
                      output_interval=0.25, input=PROFILE, output=["T", "F_load", *OUTPUTS])
     assert r["T"].max() > 380.0 and r["T"][-1] < 310.0   # heated, then cooled
     ref = {k: [] for k in OUTPUTS}
@@ -235,11 +262,12 @@ def test_outputs_equal_library_along_heating_and_cooling(fmus):
     print(f"max relative error vs library: {worst:.2e}")
 
 
-def test_model_exchange_and_co_simulation_agree(fmus):
+@pytest.mark.parametrize("core,version", BUILDS)
+def test_model_exchange_and_co_simulation_agree(build, core, version):
     kw = dict(stop_time=80.0, output_interval=0.5, input=PROFILE, output=["T", *OUTPUTS])
-    me = simulate_fmu(str(fmus["isotonic"]), fmi_type="ModelExchange", relative_tolerance=1e-8,
-                      **kw)
-    cs = simulate_fmu(str(fmus["isotonic"]), fmi_type="CoSimulation", **kw)
+    fmu = str(build(core, version))
+    me = simulate_fmu(fmu, fmi_type="ModelExchange", relative_tolerance=1e-8, **kw)
+    cs = simulate_fmu(fmu, fmi_type="CoSimulation", **kw)
     # ME adds an after-event row at the input jump; CS samples before applying the new input
     idx = [int(np.flatnonzero(np.isclose(me["time"], t))[0]) for t in cs["time"]]
     dT = np.abs(me["T"][idx] - cs["T"])
@@ -509,13 +537,16 @@ def test_coupling_example_of_the_docs(fmus, h):
     assert "ZOH" in r.stdout, r.stdout
 
 
-@pytest.mark.parametrize("causality", ["isotonic", "isometric"])
-def test_directional_and_adjoint_derivatives_match_finite_differences(fmus, causality):
+@pytest.mark.parametrize("core,causality", [("python", "isotonic"), ("native", "isotonic"),
+                                            ("python", "isometric")])   # no native isometric yet
+def test_directional_and_adjoint_derivatives_match_finite_differences(fmus, build, core,
+                                                                      causality):
     """fmi3GetDirectionalDerivative: the Jacobian of every output and der(T) with respect to the
     inputs and T, against central differences of the FMU's own outputs, at several
     temperatures and loads (lengths); zero where the ModelStructure declares no dependency;
     fmi3GetAdjointDerivative is seed^T J."""
-    r = _run(fmus[causality], """
+    fmu = fmus["isometric"] if causality == "isometric" else build(core, 3)
+    r = _run(fmu, """
         import ctypes
         import numpy as np
         md, f, vr = open_fmu(FMU)
@@ -708,8 +739,9 @@ def test_bundled_copy_is_what_the_python_core_imports(fmus):
 # ------------------------------------------------------------------------- state, instances
 
 
-def test_fmu_state_round_trip_and_serialization(fmus):
-    _run(fmus["isotonic"], """
+@pytest.mark.parametrize("core", ["python", "native"])
+def test_fmu_state_round_trip_and_serialization(build, core):
+    _run(build(core, 3), """
         import ctypes
         md, f, vr = open_fmu(FMU)
         start(f)
