@@ -255,12 +255,13 @@ def test_cs_step_leaving_the_temperature_range_is_discarded_as_python_backed(fmu
 # ----------------------------------------------------------------------- fmpy runs
 
 
-def test_fmpy_model_exchange_and_co_simulation(fmus):
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_fmpy_model_exchange_and_co_simulation(fmus, core):
     sig = np.array([(0.0, 3.0), (40.0, 3.0), (40.0, 0.0), (80.0, 0.0)],
                    dtype=[("time", float), ("P_heat", float)])
     kw = dict(stop_time=80.0, output_interval=0.5, input=sig, output=OUTPUTS[:-1])
-    me = simulate_fmu(str(fmus["native"]), fmi_type="ModelExchange", **kw)
-    cs = simulate_fmu(str(fmus["native"]), fmi_type="CoSimulation", **kw)
+    me = simulate_fmu(str(fmus[core]), fmi_type="ModelExchange", **kw)
+    cs = simulate_fmu(str(fmus[core]), fmi_type="CoSimulation", **kw)
     p = presets.paper_3x3()
     # the thermal ODE in closed form: T(40 s) of a 3 W step from ambient
     tau, G = thermal.time_constant(p), thermal.conductance(p)
@@ -290,10 +291,11 @@ def test_python_backed_matches_in_fmpy_model_exchange(fmus):
 # ----------------------------------------------------------------------- derivatives, state
 
 
-def test_directional_and_adjoint_derivatives_against_finite_differences(fmus):
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_directional_and_adjoint_derivatives_against_finite_differences(fmus, core):
     p = presets.paper_3x3()
     for T, F in ((300.0, 0.5), (350.0, 0.981), (420.0, 1.0)):
-        d = run("derivatives", fmus["native"], dict(
+        d = run("derivatives", fmus[core], dict(
             T=T, F=F, P=1.0, T_amb=300.0,
             h=dict(T=1e-3, F_load=1e-4, P_heat=1e-3, T_amb=1e-3)))
         for k in d["knowns"]:
@@ -308,8 +310,9 @@ def test_directional_and_adjoint_derivatives_against_finite_differences(fmus):
         assert rel(d["dd"]["T"][0], dLdT) < 1e-9 and rel(d["dd"]["F_load"][0], dLdF) < 1e-9
 
 
-def test_fmu_state_round_trip_serialization_and_foreign_buffer(fmus):
-    r = run("states", fmus["native"])
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_fmu_state_round_trip_serialization_and_foreign_buffer(fmus, core):
+    r = run("states", fmus[core])
     assert r["first"] == r["again"] == r["other"]   # bitwise
     assert r["foreign"] == [3, True]
 
