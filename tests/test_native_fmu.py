@@ -354,13 +354,17 @@ def test_c_host_with_empty_environment(fmus, host3, kind):
     assert rel(float(res[f"vr{vr['length']}"]), coil_equilibrium(p, T, F).length) < 1e-9
 
 
-def test_misuse_is_an_error_with_a_message_and_no_change(fmus):
-    r = run("misuse", fmus["native"])
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_misuse_is_an_error_with_a_message_and_no_change(fmus, core):
+    """Arguments and calls the FMI 3.0 state machine forbids: an error with a message, nothing
+    changed. (E1 is a constant compiled into the native core; on the Python core it is a
+    tunable parameter, which may be set in Step Mode.)"""
+    r = run("misuse", fmus[core])
     for name in ("step 0", "step < 0", "step inf", "step that does not advance time",
                  "point nan", "point elsewhere", "step beyond stop time", "set time",
-                 "set T after init", "set constant", "set h_conv < 0", "ME call on CS",
-                 "ME state into CS"):
+                 "set T after init", "set h_conv < 0", "ME call on CS", "ME state into CS"):
         assert r[name] == [3, True, True], (name, r[name])
+    assert r["set constant"] == ([3, True, True] if core == "native" else [0, False, True])
     for name in ("init start nan", "init stop < start", "init tolerance nan", "setTime nan",
                  "CS call on ME"):
         assert r[name] == [3, True], (name, r[name])
