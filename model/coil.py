@@ -34,6 +34,10 @@ Vec3: TypeAlias = tuple[Value, Value, Value]
 Mat3: TypeAlias = tuple[Vec3, Vec3, Vec3]
 #: (residuals, Jacobian, dr/dF, M_B, M_T) of one residual evaluation
 Evaluation: TypeAlias = tuple[Vec3, Mat3, Vec3, Value, Value]
+#: (eps_r, theta_c, R_c, F): the unknowns of the isometric solve, or its four residuals
+Vec4: TypeAlias = tuple[Value, Value, Value, Value]
+#: the rows of its 4x4 Jacobian
+Mat4: TypeAlias = tuple[Vec4, Vec4, Vec4, Vec4]
 
 #: Newton stops when every scaled residual is below this; results are guaranteed below
 #: :data:`RESIDUAL_GUARANTEE` or a :class:`ConvergenceError` is raised.
@@ -500,6 +504,23 @@ def coil_sensitivity(p: Params, state: CoilState) -> tuple[float, float]:
 # ---------------------------------------------------------------------------------------------
 
 
+def isometric_residual_jacobian(c: SectionConstants, eps: Value, th: Value, R: Value, F: Value,
+                                length: Value, eth: Value, tth: Value, e2: Value,
+                                xp: ModuleType = math) -> tuple[Vec4, Mat4]:
+    """Residuals of the isometric solve and their Jacobian rows with respect to (eps, th, R, F).
+
+    The first three are those of :func:`residual_jacobian` with the force ``F`` [N] an
+    unknown; the fourth holds the coil at ``length`` [m]: r4 = (l (1 + eps) sin th - L) / L_c0.
+    Returns ``(r, M)``, ``r`` a 4-tuple and ``M`` a 4-tuple of 4-tuples.
+    """
+    r, J, drdF = residual_jacobian(c, eps, th, R, F, eth, tth, e2, xp)
+    r4 = (coil_length_of(c, (eps, th, R), xp) - length) / c.L0
+    g = (c.length_rope * xp.sin(th) / c.L0, c.length_rope * (1.0 + eps) * xp.cos(th) / c.L0,
+         0.0 * th, 0.0 * th)
+    M = ((*J[0], drdF[0]), (*J[1], drdF[1]), (*J[2], drdF[2]), g)
+    return (r[0], r[1], r[2], r4), M
+
+
 def coil_isometric(p: Params, temperature: float, length: float,
                    guess: CoilState | None = None, check_strain: bool = True) -> CoilState:
     """Isometric equilibrium: the axial force [N] needed to hold the coil at ``length`` [m].
@@ -530,15 +551,14 @@ def coil_isometric(p: Params, temperature: float, length: float,
     res = math.inf
     it = 0
     for it in range(MAX_ITER + 1):  # noqa: B007 (it is reported)
-        r, J, drdF = residual_jacobian(c, eps, th, R, F, eth, tth, e2)
-        r4 = (c.length_rope * (1.0 + eps) * math.sin(th) - Ls) / c.L0
-        res = max(abs(r[0]), abs(r[1]), abs(r[2]), abs(r4))
+        r, M = isometric_residual_jacobian(c, eps, th, R, F, Ls, eth, tth, e2)
+        res = max(abs(r[0]), abs(r[1]), abs(r[2]), abs(r[3]))
         if res <= NEWTON_TOL:
             break
-        M = np.array([[*J[0], drdF[0]], [*J[1], drdF[1]], [*J[2], drdF[2]],
-                      [c.length_rope * math.sin(th) / c.L0,
-                       c.length_rope * (1.0 + eps) * math.cos(th) / c.L0, 0.0, 0.0]])
-        dx = np.linalg.solve(M, np.array([r[0], r[1], r[2], r4]))
+        try:
+            dx = np.linalg.solve(np.array(M), np.array(r))
+        except np.linalg.LinAlgError:
+            break                     # singular Jacobian: a ConvergenceError below
         lam = 1.0
         while lam > 1e-6 and not (0.0 < th - lam * dx[1] < 0.5 * math.pi and R - lam * dx[2] > 0):
             lam *= 0.5

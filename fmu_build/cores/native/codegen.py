@@ -29,6 +29,21 @@ Generated functions (CasADi's calling convention, ``fname(arg, res, iw, w, mem)`
     (T, P_heat, T_amb) and (T, T_amb);
 ``gen_cs_step(T, P, T_amb, h, th[4]) -> T_next``
     the exact zero-order-hold step of the affine thermal ODE over ``h`` [s].
+
+The isometric variant (:func:`isometric_functions`, length prescribed, force out) adds, with
+z = (eps_r, theta_c, R_c, F) the unknowns of :func:`tcp_muscle.model.coil.coil_isometric` and
+``L`` the prescribed length [m]:
+
+``gen_iso_resjac(z[4], T, L) -> r[4], M[16]``
+    its four scaled residuals and their Jacobian (row-major) with respect to z
+    (:func:`tcp_muscle.model.coil.isometric_residual_jacobian`);
+``gen_iso_full(z[4], T, L) -> r[4], y[5], surface, contact, dz_dT[4], dz_dL[4]``
+    at a solution: the residuals, what ``gen_post`` gives at (x, T, F), and dz/dT [.../K],
+    dz/dL [.../m] at fixed length (the predictor of the next solve's start);
+``gen_iso_sens(z[4], T, L) -> dy_dT[5], dy_dL[5]``
+    the total derivatives of y at fixed length and with respect to the length: the force
+    follows F(T, L) with dF/dL = 1 / (dL/dF) and dF/dT = -(dL/dT) / (dL/dF), the isotonic
+    sensitivities by implicit differentiation through r(x, T, F) = 0.
 """
 
 from __future__ import annotations
@@ -44,6 +59,7 @@ from tcp_muscle.model.coil import (
     contact_margin,
     end_torque_of,
     free_thermal_strain,
+    isometric_residual_jacobian,
     residual_jacobian,
     section_resultants,
     solve3,
@@ -149,10 +165,52 @@ def functions(p: Params) -> list[ca.Function]:
                         f.name_in(), f.name_out(), {"cse": True}) for f in fs]
 
 
-def generate(p: Params, directory: Path) -> Path:
-    """Write ``tcpm_gen.c`` and ``tcpm_gen.h`` for ``p`` into ``directory``; return the .c."""
+def isometric_functions(p: Params) -> list[ca.Function]:
+    """The CasADi Functions of the isometric variant (module docstring) for ``p``."""
+    c = section_constants(p)
+    z = ca.SX.sym("z", 4)
+    T, Ls = ca.SX.sym("T"), ca.SX.sym("L")
+    xs, F = (z[0], z[1], z[2]), z[3]
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    r4, M = isometric_residual_jacobian(c, *xs, F, Ls, eth, tth, e2, xp=ca)
+    rv = ca.vertcat(*r4)
+    m_rows = ca.vertcat(*(M[i][j] for i in range(4) for j in range(4)))
+    f_resjac = ca.Function("gen_iso_resjac", [z, T, Ls], [rv, m_rows])
+    # the isotonic quantities at (x, T, F): outputs and their sensitivities (as in functions())
+    r, J, drdF = residual_jacobian(c, *xs, F, eth, tth, e2, xp=ca)
+    _, MB, MT = section_resultants(c, *xs, eth, tth, e2, xp=ca)
+    y = ca.vertcat(coil_length_of(c, xs, ca), tangent_stiffness_of(c, xs, J, drdF, ca), MT, MB,
+                   end_torque_of(c, xs[1], MB, MT, ca))
+    drdT = ca.jacobian(ca.vertcat(*r), T)
+    dxdT = -ca.vertcat(*solve3(J, (drdT[0], drdT[1], drdT[2])))   # type: ignore[operator]
+    dxdF = -ca.vertcat(*solve3(J, drdF))                          # type: ignore[operator]
+    dydz = ca.jacobian(y, z)
+    dy_dT = ca.jacobian(y, T) + dydz[:, 0:3] @ dxdT
+    dy_dF = dydz[:, 3] + dydz[:, 0:3] @ dxdF
+    # at fixed length L(x(T, F)) = L: the force follows F(T, L)
+    dF_dL = 1.0 / dy_dF[0]
+    dF_dT = -dy_dT[0] * dF_dL
+    dz_dT = ca.vertcat(dxdT + dxdF * dF_dT, dF_dT)
+    dz_dL = ca.vertcat(dxdF * dF_dL, dF_dL)
+    s1, s2 = surface_strains(c, xs, T, ca)
+    f_full = ca.Function("gen_iso_full", [z, T, Ls],
+                         [rv, y, ca.fmax(s1, s2), contact_margin(c, xs, ca), dz_dT, dz_dL])
+    f_sens = ca.Function("gen_iso_sens", [z, T, Ls],
+                         [dy_dT + dy_dF * dF_dT, dy_dF * dF_dL])
+    return [ca.Function(f.name(), f.sx_in(), [ca.densify(o) for o in f.call(f.sx_in())],
+                        f.name_in(), f.name_out(), {"cse": True})
+            for f in (f_resjac, f_full, f_sens)]
+
+
+def generate(p: Params, directory: Path, causality: str = "isotonic") -> Path:
+    """Write ``tcpm_gen.c`` and ``tcpm_gen.h`` for ``p`` into ``directory``; return the .c.
+
+    ``causality="isometric"`` adds :func:`isometric_functions`.
+    """
     directory = Path(directory)
     fs = functions(p)
+    if causality == "isometric":
+        fs += isometric_functions(p)
     cg = ca.CodeGenerator("tcpm_gen.c", {"with_header": True, "with_export": False,
                                          "casadi_real": "double", "casadi_int": "long long int"})
     for f in fs:
