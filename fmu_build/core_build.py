@@ -42,6 +42,7 @@ from .cores.native import codegen
 from .fmi.description import (
     IDENTIFIER,
     build_description3,
+    description_text,
     model_description2,
     model_description3,
 )
@@ -70,10 +71,12 @@ def _cstr(s: str) -> str:
     return json.dumps(s)   # a valid C string literal for ASCII text
 
 
-def _token(p: Params, fmi_version: int, extra: bytes = b"") -> str:
+def _token(p: Params, fmi_version: int, extra: bytes = b"", causality: str = "isotonic") -> str:
     h = hashlib.sha256(extra)
     h.update(json.dumps(p.to_dict(), sort_keys=True).encode())
     h.update(f"fmi{fmi_version}".encode())
+    if causality != "isotonic":
+        h.update(causality.encode())
     files = sorted(f for d in C_DIRS for f in d.glob("*.[ch]"))
     for f in files + [NATIVE_CORE_DIR / "codegen.py", HERE / "core_build.py"]:
         h.update(f.read_bytes())
@@ -81,15 +84,16 @@ def _token(p: Params, fmi_version: int, extra: bytes = b"") -> str:
     return "{" + f"{d[:8]}-{d[8:12]}-{d[12:16]}-{d[16:20]}-{d[20:32]}" + "}"
 
 
-def native_table(p: Params) -> list[dict[str, Any]]:
-    """The Python-backed FMU's variable table with the native backend's declarations.
+def native_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any]]:
+    """The Python-backed FMU's variable table (of ``causality``) with the native backend's
+    declarations.
 
     ``T`` is an output (the continuous state, monitored against the material law's range);
     parameters other than :data:`codegen.RUNTIME_PARAMS` are compiled in: causality ``local``,
     variability ``constant``.
     """
     rows = []
-    for r in variable_table(p, "isotonic"):
+    for r in variable_table(p, causality):
         r = dict(r)
         if r["name"] == "T":
             r["causality"] = "output"
@@ -177,12 +181,13 @@ def _config_header(p: Params, table: list[dict[str, Any]], token: str) -> str:
         TCPM_COIL_RADIUS=_c(p.coil_radius), TCPM_LENGTH_ROPE=_c(c.length_rope),
         TCPM_L0=_c(c.L0), TCPM_ENVELOPE_RADIUS=_c(c.a),
         TCPM_START_T=_c(start["T"]), TCPM_START_TAMB=_c(start["T_amb"]),
-        TCPM_START_P=_c(start["P_heat"]), TCPM_START_F=_c(start["F_load"]),
+        TCPM_START_P=_c(start["P_heat"]),
+        TCPM_START_F=_c(start["length_set" if "length_set" in start else "F_load"]),
         TCPM_DENSITY=_c(p.density), TCPM_SPECIFIC_HEAT=_c(p.specific_heat),
         TCPM_H_CONV=_c(p.h_conv), TCPM_SURFACE_FACTOR=_c(p.surface_factor),
         TCPM_STRAIN_LIMIT=_c(p.strain_limit),
         TCPM_T_NOMINAL=_c(next(r["nominal"] for r in table if r["name"] == "T")),
-        TCPM_VR_T=str(vr["T"]), TCPM_ISOMETRIC="0",
+        TCPM_VR_T=str(vr["T"]), TCPM_ISOMETRIC="1" if "length_set" in vr else "0",
         TCPM_TH_LO="{" + ", ".join(_c(md[n]["lo"]) for n in th) + "}",
         TCPM_TH_HI="{" + ", ".join(_c(md[n]["hi"]) for n in th) + "}",
         TCPM_TH_RANGE="{" + ", ".join(_cstr(rng(n)) for n in th) + "}",
@@ -224,8 +229,8 @@ def compile_library(src: Path, fmi_version: int, out: Path,
     return compile_for(name, sources, [src, fmi_headers()], out, libs=flags)
 
 
-def _compile_platforms(src: Path, fmi_version: int, binaries: Path,
-                       names: Sequence[str]) -> list[tuple[str, Path]]:
+def _compile_platforms(src: Path, fmi_version: int, binaries: Path, names: Sequence[str],
+                       identifier: str = IDENTIFIER) -> list[tuple[str, Path]]:
     """Compile one native binary per platform (two at a time); ``(arcname, file)`` of each.
 
     When any platform is cross-compiled, every binary is checked by
@@ -234,8 +239,8 @@ def _compile_platforms(src: Path, fmi_version: int, binaries: Path,
     jobs = []
     for name in names:
         pl = PLATFORMS[name]
-        arc = f"binaries/{pl.folder(fmi_version)}/{IDENTIFIER}{pl.suffix}"
-        jobs.append((name, arc, binaries / name / f"{IDENTIFIER}{pl.suffix}"))
+        arc = f"binaries/{pl.folder(fmi_version)}/{identifier}{pl.suffix}"
+        jobs.append((name, arc, binaries / name / f"{identifier}{pl.suffix}"))
     with ThreadPoolExecutor(2) as pool:
         list(pool.map(lambda j: compile_library(src, fmi_version, j[2], platform=j[0]), jobs))
     if any(name != host_platform() for name in names):
@@ -247,13 +252,14 @@ def _compile_platforms(src: Path, fmi_version: int, binaries: Path,
     return [(arc, lib) for _, arc, lib in jobs]
 
 
-def stage_sources(p: Params, fmi_version: int, src: Path,
-                  model_source: Path | None = None) -> tuple[list[dict[str, Any]], str]:
+def stage_sources(p: Params, fmi_version: int, src: Path, model_source: Path | None = None,
+                  causality: str = "isotonic") -> tuple[list[dict[str, Any]], str]:
     """Write all C sources of one build into ``src``; return the table and the token."""
     src.mkdir(parents=True, exist_ok=True)
-    table = native_table(p)
-    token = _token(p, fmi_version, model_source.read_bytes() if model_source else b"")
-    codegen.generate(p, src)
+    table = native_table(p, causality)
+    token = _token(p, fmi_version, model_source.read_bytes() if model_source else b"",
+                   causality)
+    codegen.generate(p, src, causality)
     (src / "tcpm_vars.h").write_text(_vars_header(table, token, codegen.RUNTIME_PARAMS),
                                      encoding="utf-8")
     (src / "tcpm_config.h").write_text(_config_header(p, table, token), encoding="utf-8")
@@ -281,7 +287,9 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
     fmi_version : int
         3 (Model Exchange + Co-Simulation, FMI 3.0) or 2 (the same, FMI 2.0).
     causality : str
-        Only ``"isotonic"`` (input ``F_load``) is provided by the native backend.
+        ``"isotonic"`` (input ``F_load`` [N]) or ``"isometric"`` (input ``length_set`` [m],
+        outputs ``force`` [N] and ``stiffness``: :func:`tcp_muscle.model.coil_isometric`),
+        model identifier ``TCPMuscle`` or ``TCPMuscleIsometric``.
     model_source : Path, optional
         A replacement of ``cores/native/tcpm_model.c`` (the benchmark's trivial baseline FMU).
     platforms : str or sequence of str, optional
@@ -292,9 +300,9 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
     """
     if fmi_version not in (2, 3):
         raise ValueError(f"fmi_version = {fmi_version!r} is not supported; allowed: 3, 2")
-    if causality != "isotonic":
-        raise ValueError(f"causality = {causality!r} is not provided by the native backend; "
-                         "allowed: 'isotonic' (use --backend python for 'isometric')")
+    if causality not in IDENTIFIERS:
+        raise ValueError(f"causality = {causality!r} is unknown; allowed: 'isotonic', "
+                         "'isometric'")
     p = params if params is not None else presets.paper_3x3()
     if not isinstance(p, Params):
         raise ValueError(f"params must be a tcp_muscle.model.Params, not {type(p).__name__}")
@@ -304,15 +312,18 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
     names = parse_platforms(platforms)
     with tempfile.TemporaryDirectory(prefix="tcpm_native_") as td:
         src = Path(td) / "sources"
-        table, token = stage_sources(p, fmi_version, src, model_source)
-        libs = _compile_platforms(src, fmi_version, Path(td) / "binaries", names)
+        table, token = stage_sources(p, fmi_version, src, model_source, causality)
+        identifier = IDENTIFIERS[causality]
+        libs = _compile_platforms(src, fmi_version, Path(td) / "binaries", names, identifier)
         # a source-code FMU too: the C files an importer compiles, in build order
         units = [f for f in SOURCE_UNITS if f != "fmi.c"] + [f"fmi{fmi_version}.c"]
+        text = description_text(p, fmi_version, causality)
         if fmi_version == 3:
-            md = model_description3(p, table, token)
-            (src / "buildDescription.xml").write_bytes(build_description3(IDENTIFIER, units))
+            md = model_description3(p, table, token, identifier=identifier, description=text)
+            (src / "buildDescription.xml").write_bytes(build_description3(identifier, units))
         else:
-            md = model_description2(p, table, token, source_files=units)
+            md = model_description2(p, table, token, identifier=identifier, description=text,
+                                    source_files=units)
         for f in [f for f in src.iterdir() if f.name.startswith("fmi") and f.suffix == ".c"]:
             if f.name not in units:   # the other FMI version's layer
                 f.unlink()

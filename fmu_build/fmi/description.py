@@ -69,9 +69,9 @@ def _annotations(root: ET.Element, annotations: dict[str, str] | None) -> None:
             ET.SubElement(a, "Info").text = text
 
 
-def description_text(p: Params, fmi_version: int) -> str:
+def description_text(p: Params, fmi_version: int, causality: str = "isotonic") -> str:
     """The modelDescription's ``description``: what the FMU is and what it needs."""
-    return (f"Twisted-and-coiled polymer muscle (tcp-muscle {tcp_muscle.__version__}, isotonic, "
+    return (f"Twisted-and-coiled polymer muscle (tcp-muscle {tcp_muscle.__version__}, {causality}, "
             f"native backend, FMI {fmi_version}.0): lumped thermal ODE for the temperature T "
             "plus the coil equilibrium, compiled C generated from the library's expressions; "
             "needs libc and libm only. Mechanical parameters are compiled in (rebuild for "

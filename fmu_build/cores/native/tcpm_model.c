@@ -237,8 +237,16 @@ double tcpm_thermal_strain(double T) {
     return worst;
 }
 
+#if TCPM_ISOMETRIC
+static int solve_isometric(tcpm_model *m, char *msg, size_t n);
+static int sens_isometric(tcpm_model *m, char *msg, size_t n);
+#endif
+
 int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
     if (m->eq_valid) return TCPM_OK;
+#if TCPM_ISOMETRIC
+    return solve_isometric(m, msg, n);
+#endif
     double T = m->T, F = m->F;
     if (!(isfinite(T) && TCPM_T_MIN <= T && T <= TCPM_T_MAX)) {
         snprintf(msg, n, "temperature = %.17g K is out of range; allowed: [%g, %g] K (validity of "
@@ -310,6 +318,9 @@ int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
 int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
     int e = tcpm_solve(m, msg, n);
     if (e || m->sens_valid) return e;
+#if TCPM_ISOMETRIC
+    return sens_isometric(m, msg, n);
+#endif
     double dT[5], dF[5], L = m->y[Y_LENGTH], Lr = m->ref_L;
     sens(m->x, m->T, m->F, dT, dF);
     for (int i = 0; i < 5; i++) {
@@ -440,13 +451,288 @@ int tcpm_check_state(tcpm_model *self, const tcpm_model *m, char *msg, size_t n)
         snprintf(msg, n, "the solve counter is negative");
         return TCPM_RANGE;
     }
+    if (m->ref_have != 0 && m->ref_have != 1) {
+        snprintf(msg, n, "the equilibrium cache flags are corrupt");
+        return TCPM_RANGE;
+    }
     const double *cache[] = {m->x, &m->x_T, &m->x_F, m->dx_dT, m->dx_dF, m->d2x_dT2, m->y,
-                             m->dy_dT, m->dy_dF, &m->ref_F, &m->ref_L, &m->ref_dL_dF};
-    const int len[] = {3, 1, 1, 3, 3, 3, N_Y, N_Y, N_Y, 1, 1, 1};
-    for (int i = 0; i < 12; i++)
+                             m->dy_dT, m->dy_dF, &m->ref_F, &m->ref_L, &m->ref_dL_dF,
+                             &m->force, &m->dforce_dT, &m->dforce_dL, m->ref_x, m->ref_dx_dF};
+    const int len[] = {3, 1, 1, 3, 3, 3, N_Y, N_Y, N_Y, 1, 1, 1, 1, 1, 1, 3, 3};
+    for (int i = 0; i < 17; i++)
         if (!finite_all(cache[i], len[i])) {
             snprintf(msg, n, "the equilibrium cache holds a non-finite value");
             return TCPM_RANGE;
         }
     return TCPM_OK;
 }
+
+/* ------------------------------------------------------------------ the isometric variant
+ * coil.coil_isometric: the length L = m->F [m] is prescribed and the force an unknown,
+ * z = (eps_r, theta_c, R_c, F); the library's Newton, its checks and error classes, and the
+ * warm start with its fallback to the cold start of the FMU's Python core. */
+#if TCPM_ISOMETRIC
+
+/* Python's max over four values (see pymax3) */
+static double pymax4(const double r[4]) {
+    double m = pymax3(fabs(r[0]), fabs(r[1]), fabs(r[2]));
+    if (fabs(r[3]) > m) m = fabs(r[3]);
+    return m;
+}
+
+/* M dx = r (M row-major, 4x4) by Gaussian elimination with partial pivoting, as LAPACK's
+ * dgesv behind numpy.linalg.solve; nonzero for an exactly singular M (numpy's LinAlgError) */
+static int solve4(const double M[16], const double r[4], double dx[4]) {
+    double a[4][5];
+    for (int i = 0; i < 4; i++) {
+        for (int j = 0; j < 4; j++) a[i][j] = M[4 * i + j];
+        a[i][4] = r[i];
+    }
+    for (int k = 0; k < 4; k++) {
+        int p = k;
+        for (int i = k + 1; i < 4; i++)
+            if (fabs(a[i][k]) > fabs(a[p][k])) p = i;
+        if (a[p][k] == 0.0) return 1;
+        if (p != k)
+            for (int j = 0; j < 5; j++) {
+                double t = a[k][j];
+                a[k][j] = a[p][j];
+                a[p][j] = t;
+            }
+        for (int i = k + 1; i < 4; i++) {
+            double f = a[i][k] / a[k][k];
+            for (int j = k; j < 5; j++) a[i][j] -= f * a[k][j];
+        }
+    }
+    for (int i = 3; i >= 0; i--) {
+        double s = a[i][4];
+        for (int j = i + 1; j < 4; j++) s -= a[i][j] * dx[j];
+        dx[i] = s / a[i][i];
+    }
+    return 0;
+}
+
+/* the Newton iteration of coil_isometric from z (in: start, out: last iterate): a full step,
+ * halved only to keep the angle inside (0, pi/2) and the radius positive; returns the largest
+ * scaled residual of the last evaluated iterate */
+static double iso_newton(double T, double L, double z[4]) {
+    double r[4], M[16], dx[4], res = INFINITY;
+    for (int it = 0; it <= TCPM_MAX_ITER; it++) {
+        const double *arg[TCPM_SZ_ARG] = {z, &T, &L};
+        double *out[TCPM_SZ_RES] = {r, M};
+        call(gen_iso_resjac, arg, out);
+        res = pymax4(r);
+        if (res <= TCPM_NEWTON_TOL) break;
+        if (solve4(M, r, dx)) break;   /* singular: not converged */
+        double lam = 1.0;
+        while (lam > 1e-6 && !(0.0 < z[1] - lam * dx[1] && z[1] - lam * dx[1] < 0.5 * M_PI
+                               && z[2] - lam * dx[2] > 0.0))
+            lam *= 0.5;
+        for (int i = 0; i < 4; i++) z[i] -= lam * dx[i];
+    }
+    return res;
+}
+
+/* gen_iso_full at a solution */
+typedef struct { double r[4]; post_t q; double dz_dT[4], dz_dL[4]; } iso_full_t;
+
+static void iso_full(const double z[4], double T, double L, iso_full_t *o) {
+    const double *arg[TCPM_SZ_ARG] = {z, &T, &L};
+    double *out[TCPM_SZ_RES] = {o->r, o->q.y, &o->q.surface, &o->q.contact, o->dz_dT, o->dz_dL};
+    call(gen_iso_full, arg, out);
+}
+
+/* coil._reference_length at the force F [N]: L(T_ref, F), from the last reference state moved
+ * along dx/dF, then from that state, then as the library (stress-free start, continuation) */
+static int iso_reference(tcpm_model *m, double F, char *msg, size_t n) {
+    if (m->ref_valid && m->ref_F == F) return TCPM_OK;
+    double x[3], pred[3];
+    int use_pred = 0;
+    full_t fo;
+    if (m->ref_have) {
+        for (int i = 0; i < 3; i++) pred[i] = m->ref_x[i] + m->ref_dx_dF[i] * (F - m->ref_F);
+        use_pred = -1.0 < pred[0] && pred[0] < 1.0 && 0.0 < pred[1] && pred[1] < 0.5 * M_PI
+                   && 0.0 < pred[2] && pred[2] < TCPM_R_RUNAWAY * TCPM_LENGTH_ROPE;
+    }
+    double res = solve_isotonic(TCPM_T_REF, F, use_pred ? pred : NULL,
+                                m->ref_have ? m->ref_x : NULL, x, &fo);
+    if (res > TCPM_RESIDUAL_GUARANTEE)
+        return reference_failure(classify_failure(m, TCPM_T_REF, F, x, res, msg, n), msg, n);
+    if (!fo.valid) full(x, TCPM_T_REF, F, &fo);
+    int e = check_state(m, TCPM_T_REF, F, x, &fo.q, 0, msg, n);
+    if (e) return reference_failure(e, msg, n);
+    m->ref_F = F;
+    m->ref_L = fo.q.y[0];
+    memcpy(m->ref_x, x, sizeof x);
+    memcpy(m->ref_dx_dF, fo.dx_dF, sizeof x);
+    m->ref_have = 1;
+    m->ref_valid = 1;
+    return TCPM_OK;
+}
+
+/* coil_isometric from the start z (out: the solution): the solve, the checks of
+ * coil._check_state for a prescribed length, the stable stiffness, the reference length */
+static int iso_attempt(tcpm_model *m, double T, double L, double z[4], iso_full_t *o,
+                       char *msg, size_t n) {
+    double res = iso_newton(T, L, z);
+    if (!(res <= TCPM_RESIDUAL_GUARANTEE)) {
+        snprintf(msg, n, "isometric coil equilibrium did not converge at temperature = %.6g K, "
+                 "length = %.6g m: residual %.3g", T, L, res);
+        return TCPM_CONVERGENCE;
+    }
+    iso_full(z, T, L, o);
+    double F = z[3];
+    char what[160];
+    snprintf(what, sizeof what, "temperature = %.6g K, length = %.6g m (force %.6g N)", T, L, F);
+    if (z[2] <= TCPM_ENVELOPE_RADIUS) {
+        snprintf(msg, n, "%s: the coil is pulled straight (coil radius %.4g m is not above the "
+                 "rope radius %.4g m: the rope would cross the coil axis); the muscle cannot "
+                 "carry this load", what, z[2], TCPM_ENVELOPE_RADIUS);
+        return TCPM_OVERLOAD;
+    }
+    if (o->q.surface > m->strain_limit) {
+        snprintf(msg, n, "%s: rope surface strain %.4g exceeds strain_limit %g; the muscle "
+                 "cannot carry this load", what, o->q.surface, m->strain_limit);
+        return TCPM_OVERLOAD;
+    }
+    if (o->q.contact < 0.0) {
+        snprintf(msg, n, "%s: adjacent coil turns touch (coil angle %.4g deg < contact angle "
+                 "%.4g deg)", what, z[1] * 180.0 / M_PI,
+                 atan(TCPM_ENVELOPE_RADIUS / (M_PI * z[2])) * 180.0 / M_PI);
+        return TCPM_CONTACT;
+    }
+    double k = o->q.y[1];
+    if (!(isfinite(k) && k > 0.0)) {
+        snprintf(msg, n, "%s: the solve did not converge to a stable equilibrium (tangent "
+                 "stiffness dF/dL = %.4g N/m)", what, k);
+        return TCPM_CONVERGENCE;
+    }
+    return F >= 0.0 ? iso_reference(m, F, msg, n) : TCPM_OK;
+}
+
+static int solve_isometric(tcpm_model *m, char *msg, size_t n) {
+    double T = m->T, L = m->F;
+    if (!(isfinite(T) && TCPM_T_MIN <= T && T <= TCPM_T_MAX)) {
+        snprintf(msg, n, "temperature = %.17g K is out of range; allowed: [%g, %g] K (validity of "
+                 "the Table 1 CTE law)", T, TCPM_T_MIN, TCPM_T_MAX);
+        return TCPM_RANGE;
+    }
+    if (!(isfinite(L) && L > 0.0)) {
+        snprintf(msg, n, "length = %.17g m is out of range; allowed: (0, inf) m", L);
+        return TCPM_RANGE;
+    }
+    double worst = tcpm_thermal_strain(T);
+    if (!(worst <= TCPM_THERMAL_STRAIN_LIMIT)) {
+        snprintf(msg, n, "temperature = %.17g K is out of range for these parameters: the rope's "
+                 "free thermal strain %.3g exceeds %g (small-strain model); allowed: a "
+                 "temperature closer to T_ref or smaller expansion coefficients", T, worst,
+                 TCPM_THERMAL_STRAIN_LIMIT);
+        return TCPM_RANGE;
+    }
+    if (L >= TCPM_LENGTH_ROPE) {
+        snprintf(msg, n, "temperature = %.6g K, length = %.6g m: the length is not below the "
+                 "rope length %.6g m; the coil cannot be stretched straight", T, L,
+                 TCPM_LENGTH_ROPE);
+        return TCPM_OVERLOAD;
+    }
+    /* the starts: the last solution moved along dz/dT, dz/dL (at fixed length); the last
+     * solution (the Python core's warm start); the library's cold start. A start that does
+     * not converge (ConvergenceError) hands over to the next. */
+    double starts[3][4];
+    int have[3] = {0, m->have_x, 1};
+    double dT = T - m->x_T, dL = L - m->x_F;
+    if (m->have_x && (dT != 0.0 || dL != 0.0)) {
+        for (int i = 0; i < 3; i++) starts[0][i] = m->x[i] + m->dx_dT[i] * dT + m->dx_dF[i] * dL;
+        starts[0][3] = m->force + m->dforce_dT * dT + m->dforce_dL * dL;
+        double *p = starts[0];
+        have[0] = -1.0 < p[0] && p[0] < 1.0 && 0.0 < p[1] && p[1] < 0.5 * M_PI && 0.0 < p[2]
+                  && p[2] < TCPM_R_RUNAWAY * TCPM_LENGTH_ROPE && isfinite(p[3]);
+    }
+    if (m->have_x) {
+        memcpy(starts[1], m->x, 3 * sizeof(double));
+        starts[1][3] = m->force;
+    }
+    starts[2][0] = 0.0;
+    starts[2][1] = asin(L / TCPM_LENGTH_ROPE < 0.999 ? L / TCPM_LENGTH_ROPE : 0.999);
+    starts[2][2] = TCPM_COIL_RADIUS;
+    starts[2][3] = 0.0;
+    double z[4];
+    iso_full_t o;
+    int e = TCPM_CONVERGENCE;
+    for (int s = 0; s < 3 && e == TCPM_CONVERGENCE; s++) {
+        if (!have[s]) continue;
+        memcpy(z, starts[s], sizeof z);
+        e = iso_attempt(m, T, L, z, &o, msg, n);
+    }
+    if (e) return e;
+    double F = z[3], Lr = m->ref_L;
+    double y[N_Y] = {L, (TCPM_L0 - L) / TCPM_L0, F >= 0.0 ? (Lr - L) / Lr : 0.0, o.q.y[1],
+                     o.q.y[2], o.q.y[3], o.q.y[4], F};
+    static const char *const names[N_Y] = {"length", "contraction", "actuation_strain",
+                                           "stiffness", "recovery_torque", "bending_moment",
+                                           "end_torque", "force"};
+    for (int i = 0; i < N_Y; i++)
+        if (!isfinite(y[i])) {
+            snprintf(msg, n, "coil equilibrium gave a non-finite %s = %g at T = %.6g K", names[i],
+                     y[i], T);
+            return TCPM_CONVERGENCE;
+        }
+    memcpy(m->y, y, sizeof y);
+    memcpy(m->x, z, sizeof m->x);
+    m->force = F;
+    memcpy(m->dx_dT, o.dz_dT, sizeof m->dx_dT);
+    memcpy(m->dx_dF, o.dz_dL, sizeof m->dx_dF);
+    m->dforce_dT = o.dz_dT[3];
+    m->dforce_dL = o.dz_dL[3];
+    memset(m->d2x_dT2, 0, sizeof m->d2x_dT2);
+    m->x_T = T;
+    m->x_F = L;
+    m->have_x = 1;
+    m->eq_valid = 1;
+    m->sens_valid = 0;
+    m->n_solves++;
+    return TCPM_OK;
+}
+
+/* the outputs' derivatives at fixed length (dy_dT) and with respect to it (dy_dF): the length
+ * and contraction follow L alone, the force F(T, L), the rest through x(T, F(T, L)) */
+static int sens_isometric(tcpm_model *m, char *msg, size_t n) {
+    double z[4] = {m->x[0], m->x[1], m->x[2], m->force}, dT[5], dL[5];
+    double T = m->T, L = m->F;
+    const double *arg[TCPM_SZ_ARG] = {z, &T, &L};
+    double *out[TCPM_SZ_RES] = {dT, dL};
+    call(gen_iso_sens, arg, out);
+    double dLr = 0.0;
+    if (m->force >= 0.0) {
+        double a[5], b[5];
+        sens(m->ref_x, TCPM_T_REF, m->ref_F, a, b);
+        dLr = b[0];   /* dL(T_ref, F)/dF [m/N] */
+    }
+    for (int i = 1; i < 5; i++) {
+        if (!(isfinite(dT[i]) && isfinite(dL[i]) && isfinite(dLr))) {
+            snprintf(msg, n, "coil equilibrium gave a non-finite derivative (index %d) at T = "
+                     "%.6g K, length = %.6g m", i, T, L);
+            return TCPM_CONVERGENCE;
+        }
+    }
+    m->dy_dT[Y_LENGTH] = 0.0;
+    m->dy_dF[Y_LENGTH] = 1.0;
+    m->dy_dT[Y_CONTRACTION] = 0.0;
+    m->dy_dF[Y_CONTRACTION] = -1.0 / TCPM_L0;
+    for (int i = 1; i < 5; i++) {
+        m->dy_dT[Y_STIFFNESS + i - 1] = dT[i];
+        m->dy_dF[Y_STIFFNESS + i - 1] = dL[i];
+    }
+    m->dy_dT[Y_FORCE] = m->dforce_dT;
+    m->dy_dF[Y_FORCE] = m->dforce_dL;
+    if (m->force >= 0.0) {   /* (L_ref(F) - L) / L_ref(F) */
+        double Lr = m->ref_L, da_dF = L * dLr / (Lr * Lr);
+        m->dy_dT[Y_ACTUATION] = da_dF * m->dforce_dT;
+        m->dy_dF[Y_ACTUATION] = -1.0 / Lr + da_dF * m->dforce_dL;
+    } else {
+        m->dy_dT[Y_ACTUATION] = m->dy_dF[Y_ACTUATION] = 0.0;
+    }
+    m->sens_valid = 1;
+    return TCPM_OK;
+}
+#endif

@@ -13,8 +13,8 @@
  * TCPM_ERROR: any other failure) */
 enum { TCPM_OK = 0, TCPM_RANGE, TCPM_OVERLOAD, TCPM_CONTACT, TCPM_CONVERGENCE, TCPM_ERROR };
 
-/* outputs of the coil equilibrium, in FMU order */
-enum { Y_LENGTH, Y_CONTRACTION, Y_ACTUATION, Y_STIFFNESS, Y_MT, Y_MB, Y_MC, N_Y };
+/* outputs of the coil equilibrium, in FMU order (Y_FORCE: isometric variant only) */
+enum { Y_LENGTH, Y_CONTRACTION, Y_ACTUATION, Y_STIFFNESS, Y_MT, Y_MB, Y_MC, Y_FORCE, N_Y };
 
 typedef struct {
     /* state, inputs [K, W, N, K] and the run-time parameters */
@@ -33,6 +33,13 @@ typedef struct {
     int ref_valid;
     double ref_F, ref_L, ref_dL_dF;
     long n_solves;
+    /* isometric variant (TCPM_ISOMETRIC; F above is then length_set [m]): the force [N] of the
+     * last solution x and its derivatives at fixed length dF/dT [N/K], dF/dL [N/m] (with
+     * dx_dT, dx_dF: dx/dT and dx/dL at fixed length, the next start's predictor); the unknowns
+     * of the last reference state and their dx/dF (the next reference solve's start) */
+    double force, dforce_dT, dforce_dL;
+    int ref_have;
+    double ref_x[3], ref_dx_dF[3];
 } tcpm_model;
 
 void tcpm_init(tcpm_model *m);
