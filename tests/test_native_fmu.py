@@ -110,9 +110,9 @@ def test_binary_needs_libc_and_libm_only(fmus):
 
 def test_cli_builds_native_and_rejects_bad_combinations(tmp_path):
     cli = [sys.executable, "-m", "tcp_muscle.cli", "build-fmu"]
-    r = subprocess.run([*cli, "--backend", "native", "--causality", "isometric", "--out",
-                        str(tmp_path / "x.fmu")], capture_output=True, text=True)
-    assert r.returncode == 2 and "isotonic only" in r.stderr
+    r = subprocess.run([*cli, "--platforms", "all", "--out", str(tmp_path / "x.fmu")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "needs --backend native" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     # the Python-backed FMU comes in FMI 2.0 too (the FMI layer over the Python core)
     r = subprocess.run([*cli, "--fmi-version", "2", "--out", str(tmp_path / "y.fmu")],

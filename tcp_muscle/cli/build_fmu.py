@@ -31,20 +31,19 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
 def _build_native(args: argparse.Namespace, p) -> int:
     from tcp_muscle.fmu_build.core_build import build_native_fmu
 
-    if args.causality != "isotonic":
-        raise ValueError("--backend native provides --causality isotonic only (use --backend "
-                         "python for isometric)")
-    out = Path(args.out or f"TCPMuscleNative{args.fmi_version}.fmu")
+    kind = "Isometric" if args.causality == "isometric" else ""
+    out = Path(args.out or f"TCPMuscle{kind}Native{args.fmi_version}.fmu")
     try:
-        path = build_native_fmu(out, p, args.fmi_version, platforms=args.platforms)
+        path = build_native_fmu(out, p, args.fmi_version, args.causality,
+                                platforms=args.platforms)
     except RuntimeError as e:   # no compiler, compile or validation failure: one line
         print(f"tcp-muscle build-fmu: error: {str(e).splitlines()[0]}", file=sys.stderr)
         return 1
     from tcp_muscle.fmu_build.platforms import parse_platforms
 
     names = ", ".join(parse_platforms(args.platforms))
-    print(f"wrote {path} (isotonic, native backend, FMI {args.fmi_version}.0, no Python needed; "
-          f"binaries: {names}; C sources)")
+    print(f"wrote {path} ({args.causality}, native backend, FMI {args.fmi_version}.0, no Python "
+          f"needed; binaries: {names}; C sources)")
     return 0
 
 
@@ -55,10 +54,11 @@ def register(sub, common) -> None:
     common(sp)
     sp.add_argument("--out", default=None,
                     help="output .fmu file (default TCPMuscle.fmu, or TCPMuscleIsometric.fmu "
-                         "for --causality isometric)")
+                         "for --causality isometric; --backend native: TCPMuscleNative3.fmu, "
+                         "TCPMuscleIsometricNative3.fmu, ...2.fmu for FMI 2.0)")
     sp.add_argument("--causality", choices=("isotonic", "isometric"), default="isotonic",
                     help="isotonic: input F_load [N]; isometric: input length_set [m], "
-                         "output force [N]")
+                         "outputs force [N] and stiffness [N/m] (either backend)")
     sp.add_argument("--backend", choices=("python", "native"), default="python",
                     help="python: the library itself at run time, embedded CPython (needs "
                          "CPython and numpy on the host); native: compiled C, libc and libm "
