@@ -11,7 +11,8 @@
   the PATH also the instructions per cycle (callgrind,
   repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
 * the same cycle with the natural-convection heat loss (``heat_loss_model="natural"``) against
-  the linear one;
+  the linear one, and of the native isometric FMU (length_set held, the force solved for)
+  against the isotonic one (C driver and callgrind instructions);
 * fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native FMU against
   the trivial C FMU, and the Python-backed FMU against its trivial pythonfmu3 counterpart
   (``bench_fmu.py``).
@@ -99,15 +100,19 @@ def run(quick: bool = False) -> list[dict]:
         native = build_native_fmu(td / "native" / "TCPMuscle.fmu")
         natural = build_native_fmu(td / "natural" / "TCPMuscle.fmu",
                                    params=presets.paper_3x3(heat_loss_model="natural"))
+        isometric = build_native_fmu(td / "isometric" / "TCPMuscleIsometric.fmu",
+                                     causality="isometric")
         trivial = build_native_fmu(td / "trivial" / "TCPMuscle.fmu",
                                    model_source=HERE / "native_trivial_model.c")
         python = build_fmu(td / "python" / "TCPMuscle.fmu", core="python")
         pythonfmu3 = build_fmu(td / "pythonfmu3" / "TCPMuscle.fmu", core="pythonfmu3")
         trivial_py = bf.build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
         exe = _driver(td)
-        rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": []}
+        rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": [],
+                                          "isometric": []}
         for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
-            for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural)):
+            for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural),
+                             ("isometric", isometric)):
                 rounds[k].append(_cycle_c(exe, fmu_k, n_c // 4))
         c = {k: min(v) for k, v in rounds.items()}
         py_rounds: dict[str, list[float]] = {"python": [], "pythonfmu3": []}
@@ -116,7 +121,8 @@ def run(quick: bool = False) -> list[dict]:
                 py_rounds[k].append(_cycle_c(exe, fmu_k, max(n_c // 50, 100)))
         c.update({k: min(v) for k, v in py_rounds.items()})
         ir = {k: _instructions(exe, fmu_k, td)
-              for k, fmu_k in (("trivial", trivial), ("native", native))}
+              for k, fmu_k in (("trivial", trivial), ("native", native),
+                               ("isometric", isometric))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
@@ -131,6 +137,9 @@ def run(quick: bool = False) -> list[dict]:
         dict(name="native FMU cycle, C driver: natural heat loss", value=c["natural"],
              unit="ns", target="<= 1.2x", baseline="native FMU, linear heat loss",
              baseline_value=c["native"], ratio=c["natural"] / c["native"]),
+        dict(name="native FMU cycle, C driver: isometric", value=c["isometric"], unit="ns",
+             target="", baseline="native FMU, isotonic", baseline_value=c["native"],
+             ratio=c["isometric"] / c["native"]),
         dict(name="native FMU cycle, fmpy low-level API", value=f["native"], unit="us",
              target="<= 3x", baseline="trivial 1-state C FMU, same layer",
              baseline_value=f["trivial"], ratio=f["native"] / f["trivial"]),
@@ -154,6 +163,11 @@ def run(quick: bool = False) -> list[dict]:
         rows.insert(1, dict(name="native FMU cycle, instructions (callgrind)", value=ir["native"],
                             unit="instr", target="", baseline="trivial 1-state C FMU, same layer",
                             baseline_value=ir["trivial"], ratio=ir["native"] / ir["trivial"]))
+    if ir["native"] is not None and ir["isometric"] is not None:
+        rows.insert(4, dict(name="native FMU cycle, instructions: isometric",
+                            value=ir["isometric"], unit="instr", target="",
+                            baseline="native FMU, isotonic", baseline_value=ir["native"],
+                            ratio=ir["isometric"] / ir["native"]))
     return rows
 
 

@@ -38,8 +38,8 @@ z = (eps_r, theta_c, R_c, F) the unknowns of :func:`tcp_muscle.model.coil.coil_i
     its four scaled residuals and their Jacobian (row-major) with respect to z
     (:func:`tcp_muscle.model.coil.isometric_residual_jacobian`);
 ``gen_iso_full(z[4], T, L) -> r[4], y[5], surface, contact, dz_dT[4], dz_dL[4]``
-    at a solution: the residuals, what ``gen_post`` gives at (x, T, F), and dz/dT [.../K],
-    dz/dL [.../m] at fixed length (the predictor of the next solve's start);
+    at a solution: the residuals, what ``gen_post`` gives at (x, T, F), and dz/dT (per K),
+    dz/dL (per m) at fixed length (the predictor of the next solve's start);
 ``gen_iso_sens(z[4], T, L) -> dy_dT[5], dy_dL[5]``
     the total derivatives of y at fixed length and with respect to the length: the force
     follows F(T, L) with dF/dL = 1 / (dL/dF) and dF/dT = -(dL/dT) / (dL/dF), the isotonic

@@ -582,20 +582,24 @@ static int iso_attempt(tcpm_model *m, double T, double L, double z[4], iso_full_
     }
     iso_full(z, T, L, o);
     double F = z[3];
-    char what[160];
-    snprintf(what, sizeof what, "temperature = %.6g K, length = %.6g m (force %.6g N)", T, L, F);
+    char what[160];   /* written only on an error: formatting costs more than the solve */
+#define WHAT snprintf(what, sizeof what, "temperature = %.6g K, length = %.6g m (force %.6g N)", \
+                      T, L, F)
     if (z[2] <= TCPM_ENVELOPE_RADIUS) {
+        WHAT;
         snprintf(msg, n, "%s: the coil is pulled straight (coil radius %.4g m is not above the "
                  "rope radius %.4g m: the rope would cross the coil axis); the muscle cannot "
                  "carry this load", what, z[2], TCPM_ENVELOPE_RADIUS);
         return TCPM_OVERLOAD;
     }
     if (o->q.surface > m->strain_limit) {
+        WHAT;
         snprintf(msg, n, "%s: rope surface strain %.4g exceeds strain_limit %g; the muscle "
                  "cannot carry this load", what, o->q.surface, m->strain_limit);
         return TCPM_OVERLOAD;
     }
     if (o->q.contact < 0.0) {
+        WHAT;
         snprintf(msg, n, "%s: adjacent coil turns touch (coil angle %.4g deg < contact angle "
                  "%.4g deg)", what, z[1] * 180.0 / M_PI,
                  atan(TCPM_ENVELOPE_RADIUS / (M_PI * z[2])) * 180.0 / M_PI);
@@ -603,10 +607,12 @@ static int iso_attempt(tcpm_model *m, double T, double L, double z[4], iso_full_
     }
     double k = o->q.y[1];
     if (!(isfinite(k) && k > 0.0)) {
+        WHAT;
         snprintf(msg, n, "%s: the solve did not converge to a stable equilibrium (tangent "
                  "stiffness dF/dL = %.4g N/m)", what, k);
         return TCPM_CONVERGENCE;
     }
+#undef WHAT
     return F >= 0.0 ? iso_reference(m, F, msg, n) : TCPM_OK;
 }
 
