@@ -199,6 +199,37 @@ def test_directional_derivatives_against_finite_differences_and_the_library(fmus
         assert rel(d["dd"]["length_set"][i], s.stiffness) < 1e-9
 
 
+def _coupling(fmu: Path, h: float) -> list:
+    """The docs' coupling loop (a 100 g mass on the isometric FMU, heated with 1 W) in a
+    subprocess; its rows (t, L, force, T)."""
+    text = (HERE.parent / "docs" / "fmu.md").read_text("utf-8")
+    block = text.split("<!-- BEGIN COUPLING EXAMPLE -->", 1)[1].split(
+        "<!-- END COUPLING EXAMPLE -->", 1)[0]
+    code = block.split("```python\n", 1)[1].rsplit("```", 1)[0]
+    code += ("\nimport json, os, sys\n"
+             f"print('RESULT ' + json.dumps(hang_mass({str(fmu)!r}, h={h!r}, t_end=30.0)))\n"
+             "sys.stdout.flush()\nos._exit(0)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return json.loads(next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))[7:])
+
+
+@pytest.mark.parametrize("h", [0.01, 0.1])
+def test_coupling_example_of_the_docs_with_the_native_fmu(fmus, h):
+    """The coupling pattern of docs/fmu.md on the native isometric FMU: the Python-backed
+    FMU's run to 1e-9, settled on the isotonic equilibrium under the weight."""
+    a, b = _coupling(fmus[("native", 3)], h), _coupling(fmus[("python", 3)], h)
+    assert len(a) == len(b) == round(30.0 / h)
+    for ra, rb in zip(a, b, strict=True):
+        assert all(rel(x, y) < 1e-9 for x, y in zip(ra, rb, strict=True)), (ra, rb)
+    t, L, F, T = a[-1]
+    m, g = 0.1, 9.81
+    assert T > 300.0 and abs(F - m * g) < 1e-3 * m * g, a[-1]
+    L_iso = coil_equilibrium(presets.paper_3x3(), T, m * g).length
+    assert abs(L - L_iso) < 1e-4 * L_iso, (L, L_iso)
+
+
 # ----------------------------------------------------------------------- aarch64 under qemu
 
 #: the heating and cooling run at a fixed length: P on for T_OFF s of T_END, step DT
