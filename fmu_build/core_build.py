@@ -47,7 +47,13 @@ from .fmi.description import (
 )
 from .native import ENV_FILE, environment_record
 from .platforms import PLATFORMS, check_binary, compile_for, host_platform, parse_platforms
-from .variables import default_experiment, event_indicator_rows, variable_table
+from .variables import (
+    check_drive,
+    default_experiment,
+    event_indicator_rows,
+    heating_input,
+    variable_table,
+)
 
 HERE = Path(__file__).resolve().parent
 #: the FMI layer (state machines, variable access) and the native model core
@@ -81,20 +87,21 @@ def _token(p: Params, fmi_version: int, extra: bytes = b"") -> str:
     return "{" + f"{d[:8]}-{d[8:12]}-{d[12:16]}-{d[16:20]}-{d[20:32]}" + "}"
 
 
-def native_table(p: Params) -> list[dict[str, Any]]:
+def native_table(p: Params, drive: str = "power") -> list[dict[str, Any]]:
     """The Python-backed FMU's variable table with the native backend's declarations.
 
     ``T`` is an output (the continuous state, monitored against the material law's range);
-    parameters other than :data:`codegen.RUNTIME_PARAMS` are compiled in: causality ``local``,
-    variability ``constant``.
+    parameters other than :func:`codegen.runtime_params` of ``drive`` are compiled in:
+    causality ``local``, variability ``constant``.
     """
     rows = []
-    for r in variable_table(p, "isotonic"):
+    runtime = codegen.runtime_params(drive)
+    for r in variable_table(p, "isotonic", drive):
         r = dict(r)
         if r["name"] == "T":
             r["causality"] = "output"
         if r["causality"] == "parameter":
-            if r["name"] in codegen.RUNTIME_PARAMS:
+            if r["name"] in runtime:
                 r["variability"] = "tunable"
             else:
                 r["causality"], r["variability"] = "local", "constant"
@@ -105,9 +112,13 @@ def native_table(p: Params) -> list[dict[str, Any]]:
     return rows + event_indicator_rows()
 
 
-_KIND = {"time": "K_TIME", "P_heat": "K_P", "F_load": "K_F", "length_set": "K_F",
-         "T_amb": "K_TAMB", "T": "K_T",
-         "der(T)": "K_DER", "heat_loss": "K_LOSS"}
+_KIND = {"time": "K_TIME", "F_load": "K_F", "length_set": "K_F",
+         "T_amb": "K_TAMB", "T": "K_T", "T_surface": "K_TS",
+         "der(T)": "K_DER", "der(T_surface)": "K_DER_TS", "heat_loss": "K_LOSS"}
+#: the heating quantities: the heating input (K_P) or an electrical output (K_ELEC, index)
+_ELEC_IDX = {"P_heat": "E_P", "R": "E_R", "V": "E_V", "I": "E_I"}
+#: the drives in the C code (TCPM_DRIVE)
+_DRIVE_CODE = {"power": 0, "voltage": 1, "current": 2}
 _OUT_IDX = {"length": "Y_LENGTH", "contraction": "Y_CONTRACTION",
             "actuation_strain": "Y_ACTUATION", "stiffness": "Y_STIFFNESS",
             "recovery_torque": "Y_MT", "bending_moment": "Y_MB", "end_torque": "Y_MC",
@@ -126,7 +137,11 @@ def _vars_header(table: list[dict[str, Any]], token: str, runtime: tuple[str, ..
     for r in table:
         name = r["name"]
         idx = "0"
-        if name in _KIND:
+        if name in _ELEC_IDX and r["causality"] == "input":
+            kind = "K_P"
+        elif name in _ELEC_IDX and r["causality"] == "output":
+            kind, idx = "K_ELEC", _ELEC_IDX[name]
+        elif name in _KIND:
             kind = _KIND[name]
         elif name in _OUT_IDX:
             kind, idx = "K_OUT", _OUT_IDX[name]
@@ -151,7 +166,21 @@ def _vars_header(table: list[dict[str, Any]], token: str, runtime: tuple[str, ..
     return "\n".join(lines) + "\n"
 
 
-def _config_header(p: Params, table: list[dict[str, Any]], token: str) -> str:
+def _drive_defs(table: list[dict[str, Any]], drive: str) -> dict[str, str]:
+    """The drive's and the thermal nodes' constants of both cores' ``tcpm_config.h``."""
+    vr = {r["name"]: i for i, r in enumerate(table)}
+    start = {r["name"]: r["start"] for r in table}
+    heat = heating_input(drive)
+    two = "T_surface" in vr
+    return dict(TCPM_DRIVE=str(_DRIVE_CODE[drive]), TCPM_HEAT_NAME=_cstr(heat),
+                TCPM_HEAT_UNIT=_cstr(next(r["unit"] for r in table if r["name"] == heat)),
+                TCPM_START_P=_c(start[heat]), TCPM_NX="2" if two else "1",
+                TCPM_START_TS=_c(start["T_surface"] if two else start["T"]),
+                TCPM_VR_TS=str(vr["T_surface"]) if two else "-1")
+
+
+def _config_header(p: Params, table: list[dict[str, Any]], token: str,
+                   drive: str = "power") -> str:
     from tcp_muscle.model import section_constants
 
     c = section_constants(p)
@@ -166,6 +195,7 @@ def _config_header(p: Params, table: list[dict[str, Any]], token: str) -> str:
         return f"{lo}{m['lo']:g}, {m['hi']:g}{hi} {m['unit']}"
 
     th = codegen.THERMAL_PARAMS
+    el = codegen.ELECTRICAL_PARAMS
     defs = dict(
         TCPM_TOKEN=_cstr(token),
         TCPM_T_MIN=_c(_coil_module.T_MIN), TCPM_T_MAX=_c(_coil_module.T_MAX),
@@ -177,7 +207,7 @@ def _config_header(p: Params, table: list[dict[str, Any]], token: str) -> str:
         TCPM_COIL_RADIUS=_c(p.coil_radius), TCPM_LENGTH_ROPE=_c(c.length_rope),
         TCPM_L0=_c(c.L0), TCPM_ENVELOPE_RADIUS=_c(c.a),
         TCPM_START_T=_c(start["T"]), TCPM_START_TAMB=_c(start["T_amb"]),
-        TCPM_START_P=_c(start["P_heat"]), TCPM_START_F=_c(start["F_load"]),
+        TCPM_START_F=_c(start["F_load"]),
         TCPM_DENSITY=_c(p.density), TCPM_SPECIFIC_HEAT=_c(p.specific_heat),
         TCPM_H_CONV=_c(p.h_conv), TCPM_SURFACE_FACTOR=_c(p.surface_factor),
         TCPM_STRAIN_LIMIT=_c(p.strain_limit),
@@ -186,6 +216,14 @@ def _config_header(p: Params, table: list[dict[str, Any]], token: str) -> str:
         TCPM_TH_LO="{" + ", ".join(_c(md[n]["lo"]) for n in th) + "}",
         TCPM_TH_HI="{" + ", ".join(_c(md[n]["hi"]) for n in th) + "}",
         TCPM_TH_RANGE="{" + ", ".join(_cstr(rng(n)) for n in th) + "}",
+        TCPM_EL_START="{" + ", ".join(_c(getattr(p, n)) for n in el) + "}",
+        TCPM_EL_LO="{" + ", ".join(_c(md[n]["lo"]) for n in el) + "}",
+        TCPM_EL_HI="{" + ", ".join(_c(md[n]["hi"]) for n in el) + "}",
+        TCPM_EL_LO_OPEN="{" + ", ".join(str(int(md[n]["lo_open"])) for n in el) + "}",
+        TCPM_EL_HI_OPEN="{" + ", ".join(str(int(md[n]["hi_open"])) for n in el) + "}",
+        TCPM_EL_NAMES="{" + ", ".join(_cstr(n) for n in el) + "}",
+        TCPM_EL_RANGE="{" + ", ".join(_cstr(rng(n)) for n in el) + "}",
+        **_drive_defs(table, drive),
     )
     lines = ["/* generated by tcp_muscle.fmu_build.core_build: constants of one "
              "build */", "#ifndef TCPM_CONFIG_H", "#define TCPM_CONFIG_H",
@@ -248,15 +286,19 @@ def _compile_platforms(src: Path, fmi_version: int, binaries: Path,
 
 
 def stage_sources(p: Params, fmi_version: int, src: Path,
-                  model_source: Path | None = None) -> tuple[list[dict[str, Any]], str]:
+                  model_source: Path | None = None,
+                  drive: str = "power") -> tuple[list[dict[str, Any]], str]:
     """Write all C sources of one build into ``src``; return the table and the token."""
     src.mkdir(parents=True, exist_ok=True)
-    table = native_table(p)
-    token = _token(p, fmi_version, model_source.read_bytes() if model_source else b"")
-    codegen.generate(p, src)
-    (src / "tcpm_vars.h").write_text(_vars_header(table, token, codegen.RUNTIME_PARAMS),
+    table = native_table(p, drive)
+    extra = (model_source.read_bytes() if model_source else b"") + (
+        b"" if drive == "power" else drive.encode())
+    token = _token(p, fmi_version, extra)
+    codegen.generate(p, src, drive)
+    (src / "tcpm_vars.h").write_text(_vars_header(table, token, codegen.runtime_params(drive)),
                                      encoding="utf-8")
-    (src / "tcpm_config.h").write_text(_config_header(p, table, token), encoding="utf-8")
+    (src / "tcpm_config.h").write_text(_config_header(p, table, token, drive),
+                                       encoding="utf-8")
     for d in C_DIRS:
         for f in d.glob("*.[ch]"):
             shutil.copy2(f, src / f.name)
@@ -268,7 +310,8 @@ def stage_sources(p: Params, fmi_version: int, src: Path,
 def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int = 3,
                      causality: str = "isotonic", *, validate: bool = True,
                      model_source: Path | None = None,
-                     platforms: str | Sequence[str] | None = None) -> Path:
+                     platforms: str | Sequence[str] | None = None,
+                     drive: str = "power") -> Path:
     """Write the native FMU to ``out`` (FMI ``fmi_version`` 3 or 2) and return its path.
 
     Parameters
@@ -289,7 +332,12 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
         host's only). Every binary goes into the one FMU; the cross-compiled ones need the
         ``platforms`` extra (``zig cc``, and LIEF, which checks each binary's exports and
         imports).
+    drive : str
+        The heating input (:data:`.variables.DRIVES`): ``"power"`` (``P_heat`` [W], the
+        default), ``"voltage"`` (``V`` [V]) or ``"current"`` (``I`` [A]); the voltage and
+        current drives add the outputs ``R`` [Ohm], ``P_heat`` [W] and ``I`` or ``V``.
     """
+    check_drive(drive)
     if fmi_version not in (2, 3):
         raise ValueError(f"fmi_version = {fmi_version!r} is not supported; allowed: 3, 2")
     if causality != "isotonic":
@@ -304,7 +352,7 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
     names = parse_platforms(platforms)
     with tempfile.TemporaryDirectory(prefix="tcpm_native_") as td:
         src = Path(td) / "sources"
-        table, token = stage_sources(p, fmi_version, src, model_source)
+        table, token = stage_sources(p, fmi_version, src, model_source, drive)
         libs = _compile_platforms(src, fmi_version, Path(td) / "binaries", names)
         # a source-code FMU too: the C files an importer compiles, in build order
         units = [f for f in SOURCE_UNITS if f != "fmi.c"] + [f"fmi{fmi_version}.c"]
@@ -359,7 +407,8 @@ def python_link_flags() -> tuple[str, tuple[str, ...]]:
         "-Wl,--no-undefined")
 
 
-def _python_config_header(table: list[dict[str, Any]], token: str, module: str) -> str:
+def _python_config_header(table: list[dict[str, Any]], token: str, module: str,
+                          drive: str = "power") -> str:
     from tcp_muscle.model.coil import T_MAX, T_MIN
 
     vr = {r["name"]: i for i, r in enumerate(table)}
@@ -368,12 +417,14 @@ def _python_config_header(table: list[dict[str, Any]], token: str, module: str) 
     defs = dict(
         TCPM_TOKEN=_cstr(token), TCPM_T_MIN=_c(T_MIN), TCPM_T_MAX=_c(T_MAX),
         TCPM_START_T=_c(start["T"]), TCPM_START_TAMB=_c(start["T_amb"]),
-        TCPM_START_P=_c(start["P_heat"]),
         TCPM_START_F=_c(start["length_set" if iso else "F_load"]),
         TCPM_T_NOMINAL=_c(next(r["nominal"] for r in table if r["name"] == "T")),
         TCPM_VR_T=str(vr["T"]), TCPM_ISOMETRIC="1" if iso else "0",
         TCPM_NPARAMS=str(sum(r["causality"] == "parameter" for r in table)),
+        TCPM_PIDX_R_CONTRACTION=str([r["name"] for r in table
+                                     if r["causality"] == "parameter"].index("R_contraction")),
         TCPM_PY_MODULE=_cstr(module),
+        **_drive_defs(table, drive),
     )
     lines = ["/* generated by tcp_muscle.fmu_build.core_build: constants of one Python-core "
              "build */", "#ifndef TCPM_CONFIG_H", "#define TCPM_CONFIG_H"]
@@ -384,7 +435,8 @@ def _python_config_header(table: list[dict[str, Any]], token: str, module: str) 
 
 
 def build_python_fmu(out: Path, params: Params | None = None, causality: str = "isotonic",
-                     fmi_version: int = 3, *, validate: bool = True) -> Path:
+                     fmi_version: int = 3, *, validate: bool = True,
+                     drive: str = "power") -> Path:
     """Write the Python-backed FMU (FMI layer + Python core) to ``out`` and return its path.
 
     Parameters
@@ -399,7 +451,11 @@ def build_python_fmu(out: Path, params: Params | None = None, causality: str = "
         ``force``).
     fmi_version : int
         3 (FMI 3.0) or 2 (FMI 2.0); Model Exchange and Co-Simulation either way.
+    drive : str
+        The heating input: ``"power"`` (``P_heat``), ``"voltage"`` (``V``) or ``"current"``
+        (``I``), as :func:`build_native_fmu`.
     """
+    check_drive(drive)
     if fmi_version not in (2, 3):
         raise ValueError(f"fmi_version = {fmi_version!r} is not supported; allowed: 3, 2")
     if causality not in IDENTIFIERS:
@@ -413,7 +469,7 @@ def build_python_fmu(out: Path, params: Params | None = None, causality: str = "
         raise ValueError(f"--out {str(out)!r} must end in .fmu")
     import sys
 
-    table = variable_table(p, causality) + event_indicator_rows()
+    table = variable_table(p, causality, drive) + event_indicator_rows()
     identifier = IDENTIFIERS[causality]
     bundle = bundle_sources()
     core_py = PYTHON_CORE_DIR / "core.py"
@@ -434,7 +490,9 @@ def build_python_fmu(out: Path, params: Params | None = None, causality: str = "
         reqs = bundle_requirements(res, package)
         py = f"{sys.version_info.major}.{sys.version_info.minor}"
         mech = "length_set" if causality == "isometric" else "F_load"
-        cfg = dict(package=package, causality=causality, requirements=reqs, python=py,
+        cfg = dict(package=package, causality=causality, drive=drive,
+                   thermal_nodes=p.thermal_nodes, requirements=reqs,
+                   python=py,
                    nominal_u=next(r["nominal"] for r in table if r["name"] == mech),
                    parameters=[dict(name=r["name"], fmi_type=r["fmi_type"])
                                for r in table if r["causality"] == "parameter"])
@@ -448,7 +506,7 @@ def build_python_fmu(out: Path, params: Params | None = None, causality: str = "
         for f in c_files:
             shutil.copy2(f, src / f.name)
         (src / "tcpm_vars.h").write_text(_vars_header(table, token), encoding="utf-8")
-        (src / "tcpm_config.h").write_text(_python_config_header(table, token, module),
+        (src / "tcpm_config.h").write_text(_python_config_header(table, token, module, drive),
                                            encoding="utf-8")
         include, link = python_link_flags()
         platform = "x86_64-linux" if fmi_version == 3 else "linux64"

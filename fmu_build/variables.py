@@ -112,16 +112,61 @@ def _accepted(lo, hi, lo_open, hi_open):
     return lo, hi
 
 
-def start_values(p: Params, causality: str = "isotonic") -> dict[str, float]:
-    """Start values of the inputs and the state: T = T_amb = T_ref, P_heat = 0, 100 g load,
-    ``length_set`` = the isotonic length at 100 g and T_ref."""
+#: drive of the FMU -> (heating input, its unit, its description, the electrical outputs);
+#: the power drive has no electrical outputs (its variables are those of the library's plant
+#: :mod:`tcp_muscle.runtime.library_plant`)
+DRIVES: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
+    "power": ("P_heat", "W", "Joule heating power (>= 0)", ()),
+    "voltage": ("V", "V", "terminal voltage across the heater (>= 0); the heating power is "
+                "V^2 / R(T, contraction)", ("I", "R", "P_heat")),
+    "current": ("I", "A", "current through the heater (>= 0); the heating power is "
+                "I^2 R(T, contraction)", ("V", "R", "P_heat")),
+}
+
+#: the electrical outputs of the voltage and current drives: unit and description
+ELECTRICAL_OUTPUTS = {
+    "P_heat": ("W", "Joule heating power P_heat = V I = V^2 / R = I^2 R"),
+    "R": ("Ohm", "heater resistance R = R_ref (1 + alpha_R (T - T_ref)) (1 + R_contraction "
+          "contraction) at the core temperature T"),
+    "V": ("V", "terminal voltage V = I R"),
+    "I": ("A", "current I = V / R"),
+}
+
+
+def check_drive(drive: str) -> str:
+    """``drive`` if it is one of :data:`DRIVES`, else a ValueError naming it."""
+    if drive not in DRIVES:
+        raise ValueError(f"drive = {drive!r} is unknown; allowed: "
+                         f"{', '.join(repr(d) for d in DRIVES)}")
+    return drive
+
+
+def heating_input(drive: str) -> str:
+    """Name of the heating input of ``drive``: ``P_heat``, ``V`` or ``I``."""
+    return DRIVES[check_drive(drive)][0]
+
+
+def start_values(p: Params, causality: str = "isotonic",
+                 drive: str = "power") -> dict[str, float]:
+    """Start values of the inputs and the state: T = T_amb = T_ref (every node), the heating
+    input 0, 100 g load, ``length_set`` = the isotonic length at 100 g and T_ref."""
     s = coil_equilibrium(p, p.T_ref, DEFAULT_LOAD)
-    return dict(T=p.T_ref, T_amb=p.T_ref, P_heat=0.0, F_load=DEFAULT_LOAD, length_set=s.length)
+    st = dict(T=p.T_ref, T_amb=p.T_ref, F_load=DEFAULT_LOAD, length_set=s.length)
+    st[heating_input(drive)] = 0.0
+    if thermal.n_states(p) == 2:
+        st["T_surface"] = p.T_ref
+    return st
 
 
-def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any]]:
+def variable_table(p: Params, causality: str = "isotonic",
+                   drive: str = "power") -> list[dict[str, Any]]:
     """All FMU variables, in value-reference order (time, inputs, state, derivative, outputs,
-    parameters)."""
+    parameters).
+
+    ``drive`` (:data:`DRIVES`) selects the heating input (``P_heat``, ``V`` or ``I``) and the
+    electrical outputs; the power drive's table is the one of every earlier release.
+    """
+    heat, heat_unit, heat_desc, electrical_outputs = DRIVES[check_drive(drive)]
     if causality not in ("isotonic", "isometric"):
         raise ValueError(f"causality = {causality!r} is unknown; allowed: 'isotonic', "
                          "'isometric'")
@@ -129,13 +174,13 @@ def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any
         # the FMU carries one thermal state; the library and its LibraryPlant run two nodes
         raise ValueError(f"parameter 'thermal_nodes' = {p.thermal_nodes!r} is not available in "
                          "the FMU; allowed: 'one'")
-    st = start_values(p, causality)
+    st = start_values(p, causality, drive)
     L0 = p.coil_length
     lo: float | None                  # min and max of the row being written
     hi: float | None
     rows = [_row("time", "independent", "continuous", "s", "simulation time", rng="")]
-    rows += [_row("P_heat", "input", "continuous", "W", "Joule heating power (>= 0)",
-                 st["P_heat"], 0.0, None, 1.0, rng="[0, inf) W")]
+    rows += [_row(heat, "input", "continuous", heat_unit, heat_desc, st[heat], 0.0, None, 1.0,
+                  rng=f"[0, inf) {heat_unit}")]
     if causality == "isometric":
         lo, hi = length_set_range(p)
         rows.append(_row("length_set", "input", "continuous", "m",
@@ -177,6 +222,9 @@ def variable_table(p: Params, causality: str = "isotonic") -> list[dict[str, Any
                     "pushed)", None, None, 1.0))
     out.append(("heat_loss", "W", "heat loss to ambient: h A_s (T - T_amb) (heat_loss_model "
                 "'linear'), natural convection plus radiation ('natural')", None, None, None))
+    for name in electrical_outputs:
+        unit, desc = ELECTRICAL_OUTPUTS[name]
+        out.append((name, unit, desc, None, None, None))
     for name, unit, desc, lo, hi, nom in out:
         rows.append(_row(name, "output", "continuous", unit, desc, None, lo, hi, nom, rng=""))
 

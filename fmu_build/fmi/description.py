@@ -45,13 +45,35 @@ def unit_definitions(parent: ET.Element, table: list[dict[str, Any]]) -> None:
 
 DEPENDS = {"der(T)": ("P_heat", "T_amb", "T"), "heat_loss": ("T_amb", "T")}
 DEFAULT_DEPENDS = ("F_load", "T")
+#: the heating inputs of the drives (:data:`tcp_muscle.fmu_build.variables.DRIVES`)
+HEATING_INPUTS = ("P_heat", "V", "I")
+
+
+def _inputs(table: list[dict[str, Any]]) -> tuple[str, str]:
+    """(heating input, mechanical input) of a table."""
+    names = {r["name"]: r for r in table}
+    heat = next(n for n in HEATING_INPUTS if n in names and names[n]["causality"] == "input")
+    mech = "length_set" if "length_set" in names else "F_load"
+    return heat, mech
 
 
 def _depends(name: str, table: list[dict[str, Any]]) -> tuple[str, ...]:
-    """Inputs and state an output depends on: the mechanical input (F_load or length_set)."""
-    if name in DEPENDS:
+    """Inputs and state an output (or der(T)) depends on. Power drive: der(T) on P_heat,
+    T_amb, T; heat_loss on T_amb, T; the equilibrium outputs on the mechanical input (F_load
+    or length_set) and T. Voltage and current drives: the heating power depends on the
+    resistance R(T, contraction), so der(T) and the electrical outputs also depend on the
+    heating input and the mechanical input."""
+    heat, mech = _inputs(table)
+    if heat == "P_heat":
+        if name in DEPENDS:
+            return DEPENDS[name]
+        return (mech, "T")
+    if name == "der(T)":
+        return (heat, mech, "T_amb", "T")
+    if name == "heat_loss":
         return DEPENDS[name]
-    mech = "length_set" if any(r["name"] == "length_set" for r in table) else "F_load"
+    if name in ("P_heat", "R", "V", "I"):
+        return (heat, mech, "T") if name != "R" else (mech, "T")
     return (mech, "T")
 
 
@@ -157,7 +179,7 @@ def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
         deps = [vr[n] for n in _depends(name, table)]
         ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=" ".join(deps),
                       dependenciesKind=" ".join(["dependent"] * len(deps)))
-    deps = [vr[n] for n in DEPENDS["der(T)"]]
+    deps = [vr[n] for n in _depends("der(T)", table)]
     ET.SubElement(ms, "ContinuousStateDerivative", valueReference=vr["der(T)"],
                   dependencies=" ".join(deps),
                   dependenciesKind=" ".join(["dependent"] * len(deps)))
@@ -266,7 +288,7 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
         ET.SubElement(outs, "Unknown", index=index[name], dependencies=" ".join(d),
                       dependenciesKind=" ".join(["dependent"] * len(d)))
     ders = ET.SubElement(ms, "Derivatives")
-    d = [index[n] for n in DEPENDS["der(T)"]]
+    d = [index[n] for n in _depends("der(T)", table)]
     ET.SubElement(ders, "Unknown", index=index["der(T)"], dependencies=" ".join(d),
                   dependenciesKind=" ".join(["dependent"] * len(d)))
     ini = ET.SubElement(ms, "InitialUnknowns")

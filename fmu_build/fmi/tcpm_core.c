@@ -47,28 +47,98 @@ int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n) {
     return e;
 }
 
-int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n) {
-    double loss;
-    tcpm_thermal(&c->m, der, &loss, NULL, NULL);
-    if (!isfinite(*der)) {
-        const char *why = tcpm_error(&c->m);
-        snprintf(msg, n, "%s: der(T) = %g is not finite at T = %.17g K%s%s", fn, *der, c->m.T,
-                 why ? ": " : "", why ? why : "");
+/* the thermal model at the present state: the contraction it needs (the equilibrium solved,
+ * and its sensitivities with partials: dc[0] = dc/dT, dc[1] = dc/dF, else 0) first */
+static int heat(tcpm_core *c, int partials, tcpm_heat *h, double dc[2], const char *fn,
+                char *msg, size_t n) {
+    tcpm_model *m = &c->m;
+    double cv = 0.0;
+    dc[0] = dc[1] = 0.0;
+    if (tcpm_needs_contraction(m)) {
+        char inner[TCPM_MSG];
+        int e = partials ? tcpm_sensitivities(m, inner, sizeof inner)
+                         : tcpm_solve(m, inner, sizeof inner);
+        if (e) {
+            snprintf(msg, n, "%s: the heating power needs the contraction (R_contraction != 0), "
+                     "and the coil equilibrium failed: %s", fn, inner);
+            return e;
+        }
+        cv = m->y[Y_CONTRACTION];
+        if (partials) {
+            dc[0] = m->dy_dT[Y_CONTRACTION];
+            dc[1] = m->dy_dF[Y_CONTRACTION];
+        }
+    }
+    tcpm_thermal(m, cv, partials, h);
+    if (TCPM_DRIVE != 0 && isfinite(h->e[E_R]) && !(h->e[E_R] > 0.0)) {
+        snprintf(msg, n, "%s: resistance R = %g Ohm at T = %.17g K, contraction = %g is not "
+                 "positive; allowed: R > 0 (1 + alpha_R (T - T_ref) > 0 and 1 + R_contraction "
+                 "c > 0)", fn, h->e[E_R], m->T, cv);
         return TCPM_RANGE;
     }
     return 0;
 }
 
+/* a thermal value that is not finite: the message (naming it) and TCPM_RANGE */
+static int not_finite(const tcpm_core *c, const char *name, double v, const char *fn, char *msg,
+                      size_t n) {
+    const char *why = tcpm_error(&c->m);
+    snprintf(msg, n, "%s: %s = %g is not finite at T = %.17g K%s%s", fn, name, v, c->m.T,
+             why ? ": " : "", why ? why : "");
+    return TCPM_RANGE;
+}
+
+int core_derivatives(tcpm_core *c, double der[], const char *fn, char *msg, size_t n) {
+    tcpm_heat h;
+    double dc[2];
+    int e = heat(c, 0, &h, dc, fn, msg, n);
+    if (e) return e;
+    for (int i = 0; i < TCPM_NX; i++) {
+        der[i] = h.der[i];
+        if (!isfinite(der[i])) return not_finite(c, i ? "der(T_surface)" : "der(T)", der[i], fn,
+                                                 msg, n);
+    }
+    return 0;
+}
+
+int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n) {
+    double d[2];
+    int e = core_derivatives(c, d, fn, msg, n);
+    *der = d[0];
+    return e;
+}
+
+void core_get_states(const tcpm_core *c, double x[]) {
+    x[0] = c->m.T;
+    if (TCPM_NX > 1) x[1] = c->m.Ts;
+}
+
+int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, size_t n) {
+    for (int i = 0; i < TCPM_NX; i++)
+        if (core_state_finite(x[i], fn, msg, n)) return E_VALUE;
+    core_set_real(c, TCPM_VR_T, x[0]);
+    if (TCPM_NX > 1) c->m.Ts = x[1];
+    return 0;
+}
+
 int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
-    double T_next = tcpm_cs_step(&c->m, h);
-    if (!isfinite(T_next)) {
-        const char *why = tcpm_error(&c->m);
+    tcpm_model *m = &c->m;
+    double cv = 0.0, x[2];
+    if (tcpm_needs_contraction(m)) {   /* held over the step at its value at the start */
+        int e = tcpm_solve(m, msg, n);
+        if (e) return e;
+        cv = m->y[Y_CONTRACTION];
+    }
+    tcpm_cs_step(m, cv, h, x);
+    if (!isfinite(x[0]) || (TCPM_NX > 1 && !isfinite(x[1]))) {
+        const char *why = tcpm_error(m);
         snprintf(msg, n, "the temperature after the step is not finite%s%s", why ? ": " : "",
                  why ? why : "");
         return why ? TCPM_ERROR : TCPM_RANGE;
     }
-    core_set_real(c, TCPM_VR_T, T_next);
-    return tcpm_solve(&c->m, msg, n);
+    core_set_real(c, TCPM_VR_T, x[0]);
+    if (TCPM_NX > 1) m->Ts = x[1];
+    return tcpm_solve(m, msg, n);
 }
 
 const tcpm_var *core_var(unsigned vr, int type, const char *fn, char *msg, size_t n) {
@@ -90,7 +160,8 @@ int core_get_real(tcpm_core *c, unsigned vr, double *out, const char *fn, char *
     const tcpm_var *v = core_var(vr, V_F64, fn, msg, n);
     if (!v) return E_VR;
     tcpm_model *m = &c->m;
-    double der, loss;
+    tcpm_heat h;
+    double dc[2];
     int e;
     switch (v->kind) {
     case K_TIME: *out = c->time; return 0;
@@ -98,16 +169,16 @@ int core_get_real(tcpm_core *c, unsigned vr, double *out, const char *fn, char *
     case K_F: *out = m->F; return 0;
     case K_TAMB: *out = m->Tamb; return 0;
     case K_T: *out = m->T; return 0;
+    case K_TS: *out = m->Ts; return 0;
     case K_DER:
+    case K_DER_TS:
     case K_LOSS:
-        tcpm_thermal(m, &der, &loss, NULL, NULL);
-        *out = v->kind == K_DER ? der : loss;
-        if (!isfinite(*out)) {
-            const char *why = tcpm_error(m);
-            snprintf(msg, n, "%s: %s = %g is not finite at T = %.17g K%s%s", fn, v->name, *out,
-                     m->T, why ? ": " : "", why ? why : "");
-            return TCPM_RANGE;
-        }
+    case K_ELEC:
+        e = heat(c, 0, &h, dc, fn, msg, n);
+        if (e) return e;
+        *out = v->kind == K_DER ? h.der[0] : v->kind == K_DER_TS ? h.der[1]
+             : v->kind == K_LOSS ? h.loss : h.e[v->idx];
+        if (!isfinite(*out)) return not_finite(c, v->name, *out, fn, msg, n);
         return 0;
     case K_OUT:
         e = tcpm_solve(m, msg, n);
@@ -175,16 +246,17 @@ int core_check_real(const tcpm_core *c, unsigned vr, double x, tcpm_set_rights r
         }
         return 0;
     case K_T:
+    case K_TS:
         if (!rights.state) {
-            snprintf(msg, n, "%s: T (continuous state, initial exact) cannot be set after "
+            snprintf(msg, n, "%s: %s (continuous state, initial exact) cannot be set after "
                      "initialisation (requested %.17g K); set the continuous state with "
-                     "SetContinuousStates", fn, x);
+                     "SetContinuousStates", fn, v->name, x);
             return E_FORBIDDEN;
         }
         if (!(isfinite(x) && TCPM_T_MIN <= x && x <= TCPM_T_MAX)) {
             char b[32];
-            snprintf(msg, n, "%s: start value T = %s K is out of range; allowed: %s", fn,
-                     repr(x, b), v->range);
+            snprintf(msg, n, "%s: start value %s = %s K is out of range; allowed: %s", fn,
+                     v->name, repr(x, b), v->range);
             return E_VALUE;
         }
         return 0;
@@ -215,6 +287,7 @@ void core_set_real(tcpm_core *c, unsigned vr, double x) {
         if (x != m->T) m->eq_valid = 0;
         m->T = x;
         break;
+    case K_TS: m->Ts = x; break;
     case K_PARAM:
     case K_FIXED: tcpm_set_param(m, v->idx, x, NULL); break;
     default: break;
@@ -267,30 +340,48 @@ void core_set_other(tcpm_core *c, unsigned vr, int x, const char *s) {
         tcpm_set_param(&c->m, v->idx, v->type == V_BOOL ? (x != 0) : (double)x, s);
 }
 
+/* the column J_* of a known's kind (K_F acts through the contraction only: -1) */
+static int known_column(int kind) {
+    switch (kind) {
+    case K_T: return J_T;
+    case K_TS: return J_TS;
+    case K_P: return J_U;
+    case K_TAMB: return J_TAMB;
+    default: return -1;
+    }
+}
+
 int core_partial(tcpm_core *c, unsigned unknown, unsigned known, double *d, const char *fn,
                  char *msg, size_t n) {
     const tcpm_var *u = core_var(unknown, V_F64, fn, msg, n);
     if (!u) return E_VR;
     const tcpm_var *k = core_var(known, V_F64, fn, msg, n);
     if (!k) return E_VR;
-    if (!(k->kind == K_T || k->kind == K_P || k->kind == K_F || k->kind == K_TAMB)) {
+    if (!(k->kind == K_T || k->kind == K_TS || k->kind == K_P || k->kind == K_F
+          || k->kind == K_TAMB)) {
         snprintf(msg, n, "%s: known %s is not an input or a continuous state", fn, k->name);
         return E_VR;
     }
     tcpm_model *m = &c->m;
-    double der, loss, d_der[3], d_loss[2];
+    tcpm_heat h;
+    double dc[2];
+    const double *row;
     int e;
     *d = 0.0;
     switch (u->kind) {
     case K_T: *d = k->kind == K_T ? 1.0 : 0.0; return 0;
+    case K_TS: *d = k->kind == K_TS ? 1.0 : 0.0; return 0;
     case K_DER:
+    case K_DER_TS:
     case K_LOSS:
-        tcpm_thermal(m, &der, &loss, d_der, d_loss);
-        if (u->kind == K_DER)
-            *d = k->kind == K_T ? d_der[0] : k->kind == K_P ? d_der[1]
-               : k->kind == K_TAMB ? d_der[2] : 0.0;
-        else
-            *d = k->kind == K_T ? d_loss[0] : k->kind == K_TAMB ? d_loss[1] : 0.0;
+    case K_ELEC:
+        e = heat(c, 1, &h, dc, fn, msg, n);
+        if (e) return e;
+        row = u->kind == K_DER ? h.d_der[0] : u->kind == K_DER_TS ? h.d_der[1]
+            : u->kind == K_LOSS ? h.d_loss : h.d_e[u->idx];
+        /* the contraction c(T, F) of the resistance: d/dT and d/dF through dc */
+        if (k->kind == K_F) *d = row[J_C] * dc[1];
+        else *d = row[known_column(k->kind)] + (k->kind == K_T ? row[J_C] * dc[0] : 0.0);
         return 0;
     case K_OUT:
         if (k->kind != K_T && k->kind != K_F) return 0;
@@ -419,7 +510,10 @@ static int check_layer_values(const tcpm_core *c, const char *fn, char *msg, siz
     if (!(isfinite(m->T) && m->T > 0.0))
         BAD("%s: the state's T = %g K is not a finite absolute temperature", fn, m->T);
     if (!(isfinite(m->P) && m->P >= 0.0))
-        BAD("%s: the state's input P_heat = %g W is out of range; allowed: [0, inf) W", fn, m->P);
+        BAD("%s: the state's input %s = %g %s is out of range; allowed: [0, inf) %s", fn,
+            TCPM_HEAT_NAME, m->P, TCPM_HEAT_UNIT, TCPM_HEAT_UNIT);
+    if (TCPM_NX > 1 && !(isfinite(m->Ts) && m->Ts > 0.0))
+        BAD("%s: the state's T_surface = %g K is not a finite absolute temperature", fn, m->Ts);
     if (!(isfinite(m->F) && (TCPM_ISOMETRIC ? m->F > 0.0 : m->F >= 0.0)))
         BAD("%s: the state's mechanical input = %g is out of range; allowed: %s", fn, m->F,
             TCPM_ISOMETRIC ? "(0, inf) m" : "[0, inf) N");

@@ -10,10 +10,14 @@
 #include "tcpm_model.h"
 
 /* variable kinds and types (tcpm_vars.h is generated from the Python variable table).
- * K_F is the mechanical input (F_load, or length_set in the isometric variant); K_PARAM a
- * tunable and K_FIXED a fixed parameter of the core (idx: its index in tcpm_param); K_CONST a
- * value compiled into the FMU; K_EVENT an event indicator (idx: its index). */
-enum { K_TIME, K_P, K_F, K_TAMB, K_T, K_DER, K_OUT, K_LOSS, K_PARAM, K_FIXED, K_CONST, K_EVENT };
+ * K_P is the heating input of the drive (P_heat, V or I: TCPM_DRIVE); K_F the mechanical input
+ * (F_load, or length_set in the isometric variant); K_PARAM a tunable and K_FIXED a fixed
+ * parameter of the core (idx: its index in tcpm_param); K_CONST a value compiled into the FMU;
+ * K_EVENT an event indicator (idx: its index); K_ELEC an electrical output of the voltage and
+ * current drives (idx: E_P, E_R, E_V or E_I); K_TS the surface temperature of two thermal nodes
+ * (a continuous state) and K_DER_TS its derivative. */
+enum { K_TIME, K_P, K_F, K_TAMB, K_T, K_DER, K_OUT, K_LOSS, K_PARAM, K_FIXED, K_CONST, K_EVENT,
+       K_ELEC, K_TS, K_DER_TS };
 enum { V_F64, V_I32, V_BOOL, V_STR };
 
 typedef struct {
@@ -53,6 +57,13 @@ void core_restore(tcpm_core *c, const tcpm_core *state);
 int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n);
 /* der(T) [K/s], finite, or a code */
 int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n);
+/* the TCPM_NX state derivatives [K/s] (core T, then T_surface for two nodes), finite, or a
+ * code */
+int core_derivatives(tcpm_core *c, double der[], const char *fn, char *msg, size_t n);
+/* the TCPM_NX continuous states [K] */
+void core_get_states(const tcpm_core *c, double x[]);
+/* set the TCPM_NX continuous states (each checked finite first); 0 or a code */
+int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, size_t n);
 /* one Co-Simulation step of h [s]: T advanced, the equilibrium solved; a TCPM_* code (the
  * caller rolls back) */
 int core_cs_step(tcpm_core *c, double h, char *msg, size_t n);

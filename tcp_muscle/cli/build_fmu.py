@@ -20,11 +20,13 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
                          "Python-backed FMU's binary links this machine's libpython)")
     out = Path(args.out or f"{IDENTIFIERS[args.causality]}.fmu")
     try:
-        path = build_fmu(out, p, args.causality, fmi_version=args.fmi_version)
+        path = build_fmu(out, p, args.causality, fmi_version=args.fmi_version,
+                         drive=args.drive)
     except RuntimeError as e:   # no compiler or shared libpython, validation failure
         print(f"tcp-muscle build-fmu: error: {str(e).splitlines()[0]}", file=sys.stderr)
         return 1
-    print(f"wrote {path} ({args.causality}, Python core, FMI {args.fmi_version}.0)")
+    print(f"wrote {path} ({args.causality}, {args.drive} drive, Python core, "
+          f"FMI {args.fmi_version}.0)")
     return 0
 
 
@@ -36,14 +38,16 @@ def _build_native(args: argparse.Namespace, p) -> int:
                          "python for isometric)")
     out = Path(args.out or f"TCPMuscleNative{args.fmi_version}.fmu")
     try:
-        path = build_native_fmu(out, p, args.fmi_version, platforms=args.platforms)
+        path = build_native_fmu(out, p, args.fmi_version, platforms=args.platforms,
+                                drive=args.drive)
     except RuntimeError as e:   # no compiler, compile or validation failure: one line
         print(f"tcp-muscle build-fmu: error: {str(e).splitlines()[0]}", file=sys.stderr)
         return 1
     from tcp_muscle.fmu_build.platforms import parse_platforms
 
     names = ", ".join(parse_platforms(args.platforms))
-    print(f"wrote {path} (isotonic, native backend, FMI {args.fmi_version}.0, no Python needed; "
+    print(f"wrote {path} (isotonic, {args.drive} drive, native backend, FMI "
+          f"{args.fmi_version}.0, no Python needed; "
           f"binaries: {names}; C sources)")
     return 0
 
@@ -68,6 +72,10 @@ def register(sub, common) -> None:
                          "list of x86_64-linux, aarch64-linux, x86_64-windows, x86_64-darwin, "
                          "aarch64-darwin (default: this machine's only; others are "
                          "cross-compiled by zig cc: pip install 'tcp-muscle[platforms]')")
+    sp.add_argument("--drive", choices=("power", "voltage", "current"), default="power",
+                    help="the heating input: power P_heat [W] (default), voltage V [V] or "
+                         "current I [A]; voltage and current add the outputs R [Ohm], P_heat "
+                         "[W] and I or V (the resistance R(T, contraction), docs/model.md)")
     sp.add_argument("--fmi-version", type=int, choices=(3, 2), default=3,
                     help="FMI version (default 3)")
     sp.set_defaults(func=_cmd_build_fmu)

@@ -16,10 +16,28 @@ enum { TCPM_OK = 0, TCPM_RANGE, TCPM_OVERLOAD, TCPM_CONTACT, TCPM_CONVERGENCE, T
 /* outputs of the coil equilibrium, in FMU order */
 enum { Y_LENGTH, Y_CONTRACTION, Y_ACTUATION, Y_STIFFNESS, Y_MT, Y_MB, Y_MC, N_Y };
 
+/* the heating quantities of the drive (K_ELEC variables): P_heat [W], R [Ohm], V [V], I [A] */
+enum { E_P, E_R, E_V, E_I, N_E };
+/* the knowns of the thermal partials: core temperature T, surface temperature T_surface (two
+ * nodes), the heating input u (P_heat, V or I), T_amb and the contraction c (through R) */
+enum { J_T, J_TS, J_U, J_TAMB, J_C, N_J };
+
+/* the thermal model at one point: state derivatives, heat loss and the heating quantities,
+ * with (on request) their partial derivatives with respect to the knowns J_* */
 typedef struct {
-    /* state, inputs [K, W, N, K] and the run-time parameters */
-    double T, P, F, Tamb;
+    double der[2];      /* dT/dt, dT_surface/dt [K/s] (der[1] = 0 for one node) */
+    double loss;        /* heat loss to ambient [W] */
+    double e[N_E];      /* P_heat, R, V, I (power drive: e[E_P] = P_heat, the others 0) */
+    double d_der[2][N_J], d_loss[N_J], d_e[N_E][N_J];
+} tcpm_heat;
+
+
+typedef struct {
+    /* state, inputs [K, W (V or A: the heating input of the drive), N, K], the surface
+     * temperature of two thermal nodes [K] (unused for one) and the run-time parameters */
+    double T, P, F, Tamb, Ts;
     double th[4];          /* density, specific_heat, h_conv, surface_factor */
+    double el[3];          /* R_ref, alpha_R, R_contraction (run-time for the electrical drives) */
     double strain_limit;
     /* equilibrium cache: valid for (T, F) when eq_valid */
     int eq_valid, have_x, sens_valid;
@@ -40,11 +58,15 @@ void tcpm_init(tcpm_model *m);
 int tcpm_solve(tcpm_model *m, char *msg, size_t n);
 /* the solve plus dy/dT and dy/dF of the outputs (implicit differentiation), on request */
 int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n);
-/* der(T) [K/s], heat_loss [W] and their partial derivatives (T, P, T_amb) and (T, T_amb) */
-void tcpm_thermal(const tcpm_model *m, double *der, double *loss, double d_der[3],
-                  double d_loss[2]);
-/* T after an exact step of h [s] with the inputs held */
-double tcpm_cs_step(const tcpm_model *m, double h);
+/* nonzero when the heating power depends on the contraction (an electrical drive with
+ * R_contraction != 0): the caller then solves the equilibrium for c */
+int tcpm_needs_contraction(const tcpm_model *m);
+/* the thermal model at the present state and inputs and contraction c (values; partials with
+ * partials != 0); NaN values, with tcpm_error saying why, when it fails */
+void tcpm_thermal(const tcpm_model *m, double c, int partials, tcpm_heat *h);
+/* the state (T, T_surface) after a step of h [s] with the inputs and the contraction held; NaN
+ * when it fails */
+void tcpm_cs_step(const tcpm_model *m, double c, double h, double x_next[2]);
 /* a run-time parameter value check: 0 if valid, else a message (names value and range) */
 int tcpm_check_thermal_param(int i, double v, char *msg, size_t n);
 int tcpm_check_strain_limit(double v, char *msg, size_t n);
@@ -59,7 +81,8 @@ void tcpm_close(tcpm_model *m);
 void tcpm_restore(tcpm_model *dst, const tcpm_model *src);
 /* every parameter is checked when it is set: nothing left at the end of initialization */
 int tcpm_check_all(tcpm_model *m, char *msg, size_t n);
-/* the run-time parameters, i = 0..3 the thermal ones (th), 4 strain_limit */
+/* the run-time parameters, i = 0..3 the thermal ones (th), 4 strain_limit, 5..7 the electrical
+ * ones (el; voltage and current drives) */
 double tcpm_param(const tcpm_model *m, int i);
 const char *tcpm_param_string(const tcpm_model *m, int i);
 int tcpm_check_param(tcpm_model *m, int i, double v, const char *s, int initialized, char *msg,

@@ -106,6 +106,7 @@ def load_model(resources: Path, package: str, requirements: dict[str, str], embe
     try:
         model = importlib.import_module(package + ".model")
         importlib.import_module(package + ".model.thermal")
+        importlib.import_module(package + ".model.electrical")
         importlib.import_module(package + ".model.coil")
         return model
     except ImportError as e:
@@ -157,6 +158,8 @@ class Instance:
         self.coil = sys.modules[cfg["package"] + ".model.coil"]
         self.names = [r["name"] for r in cfg["parameters"]]
         self.isometric = cfg["causality"] == "isometric"
+        self.drive = cfg.get("drive", "power")
+        self.nodes = cfg.get("thermal_nodes", "one")
         self.nominal_u = float(cfg["nominal_u"])
         self.p: Any = None
         self._last: tuple[tuple, Any] = ((), None)   # (fields, CoilState) of the last solve
@@ -164,9 +167,9 @@ class Instance:
     # ------------------------------------------------------------------ parameters
     def _params(self, values) -> Any:
         p = self.model.Params.from_dict(dict(zip(self.names, values, strict=True)))
-        if p.thermal_nodes != "one":       # the FMU has one thermal state
-            raise ValueError(f"parameter 'thermal_nodes' = {p.thermal_nodes!r} is not "
-                             "available in the FMU; allowed: 'one'")
+        if p.thermal_nodes != self.nodes:   # structural: the FMU's states were built for it
+            raise ValueError(f"parameter 'thermal_nodes' = {p.thermal_nodes!r}; allowed: "
+                             f"{self.nodes!r} (this FMU was built with that many states)")
         return p
 
     def set_params(self, values: tuple) -> None:
@@ -187,25 +190,86 @@ class Instance:
                 raise
 
     # ------------------------------------------------------------------ thermal model
-    def thermal(self, T: float, P: float, Tamb: float, partials: int) -> tuple[float, ...]:
-        """der(T) [K/s], heat_loss [W], then (with ``partials``, else zeros) d der/d(T, P,
-        T_amb) and d loss/d(T, T_amb) in closed form."""
-        th, p = self.model.thermal, self.p
-        der = th.thermal_rhs(p, T, P, Tamb)
-        if not math.isfinite(der):
-            raise ValueError(f"der(T) = {der!r} K/s is not finite at T = {T!r} K, P_heat = "
-                             f"{P!r} W, T_amb = {Tamb!r} K")
-        loss = th.heat_loss(p, T, Tamb)
-        if not partials:
-            return (float(der), float(loss), 0.0, 0.0, 0.0, 0.0, 0.0)
-        d_T, d_P, d_Ta = th.rhs_partials(p, T, P, Tamb)
-        q_T, q_Ta = th.heat_loss_partials(p, T, Tamb)
-        return (float(der), float(loss), d_T, d_P, d_Ta, q_T, q_Ta)
+    def thermal(self, T: float, Ts: float, u: float, Tamb: float, c: float,
+                partials: int) -> tuple[float, ...]:
+        """The thermal model at core temperature ``T`` [K], surface temperature ``Ts`` [K] (two
+        nodes; ignored for one), heating input ``u`` (P_heat [W], V [V] or I [A]), ambient
+        ``Tamb`` [K] and contraction ``c`` (the resistance's): the values of ``tcpm_heat``
+        (der(T), der(T_surface), heat_loss, P_heat, R, V, I), then (with ``partials``, else
+        zeros) their partials with respect to (T, T_surface, u, T_amb, c), row by row.
 
-    def cs_step(self, T: float, P: float, Tamb: float, h: float) -> tuple[float]:
-        """T [K] after a step of ``h`` [s] of the thermal ODE, inputs held
-        (:func:`thermal.advance`: exact for the linear heat loss)."""
-        return (float(self.model.thermal.advance(self.p, T, P, Tamb, h)),)
+        The power drive with one node takes :func:`thermal.rhs_partials` and
+        :func:`thermal.heat_loss_partials` (closed form); every other variant differentiates
+        the library's functions by the complex step (exact to rounding).
+        """
+        th, p = self.model.thermal, self.p
+        if self.drive == "power" and th.n_states(p) == 1:
+            der = th.thermal_rhs(p, T, u, Tamb)
+            if not math.isfinite(der):
+                raise ValueError(f"der(T) = {der!r} K/s is not finite at T = {T!r} K, P_heat = "
+                                 f"{u!r} W, T_amb = {Tamb!r} K")
+            loss = th.heat_loss(p, T, Tamb)
+            values = [float(der), 0.0, float(loss), float(u), 0.0, 0.0, 0.0]
+            jac = [[0.0] * 5 for _ in values]
+            if partials:
+                jac[0][0], jac[0][2], jac[0][3] = th.rhs_partials(p, T, u, Tamb)
+                jac[2][0], jac[2][3] = th.heat_loss_partials(p, T, Tamb)
+                jac[3][2] = 1.0
+            return (*values, *(x for row in jac for x in row))
+        point = (T, Ts, u, Tamb, c)
+        values = [float(v) for v in self._heat(*point)]
+        for name, v in zip(("der(T)", "der(T_surface)", "heat_loss"), values, strict=False):
+            if not math.isfinite(v):
+                raise ValueError(f"{name} = {v!r} is not finite at T = {T!r} K, T_surface = "
+                                 f"{Ts!r} K, heating input = {u!r}, T_amb = {Tamb!r} K")
+        jac = [[0.0] * 5 for _ in values]
+        if partials:
+            h = 1e-30
+            for j in range(5):
+                z = [complex(x) for x in point]
+                z[j] += 1j * h
+                for i, v in enumerate(self._heat(*z)):
+                    jac[i][j] = float(complex(v).imag / h)
+        return (*values, *(x for row in jac for x in row))
+
+    def _heat(self, T: Any, Ts: Any, u: Any, Tamb: Any, c: Any) -> list[Any]:
+        """(der(T), der(T_surface), heat_loss, P_heat, R, V, I) on floats or complex numbers."""
+        th, el, p = self.model.thermal, self.model.electrical, self.p
+        two = th.n_states(p) == 2
+        P = el.heating_power(p, self.drive, u, T, c)
+        der = th.state_rhs(p, [T, Ts] if two else [T], P, Tamb)
+        loss = th.heat_loss(p, Ts if two else T, Tamb)
+        if self.drive == "power":
+            return [der[0], der[1] if two else 0.0, loss, P, 0.0, 0.0, 0.0]
+        R = el.resistance(p, T, c)
+        V = u if self.drive == "voltage" else el.voltage_from_current(p, u, T, c)
+        current = u if self.drive == "current" else el.current_from_voltage(p, u, T, c)
+        return [der[0], der[1] if two else 0.0, loss, P, R, V, current]
+
+    def cs_step(self, T: float, Ts: float, u: float, Tamb: float, c: float,
+                h: float) -> tuple[float, float]:
+        """(T, T_surface) [K] after a step of ``h`` [s] of the thermal ODE, the inputs and the
+        contraction held: :func:`thermal.advance` for the power drive with one node (exact for
+        the linear heat loss), else an adaptive integration of :func:`thermal.state_rhs` with
+        the drive's heating power (rtol 1e-12)."""
+        th, p = self.model.thermal, self.p
+        if self.drive == "power" and th.n_states(p) == 1:
+            T_next = float(th.advance(p, T, u, Tamb, h))
+            return (T_next, T_next)
+        from scipy.integrate import solve_ivp
+
+        el, two = self.model.electrical, th.n_states(p) == 2
+
+        def rhs(_t, x):
+            return th.state_rhs(p, x, el.heating_power(p, self.drive, u, x[0], c), Tamb)
+
+        sol = solve_ivp(rhs, (0.0, h), [T, Ts] if two else [T], method="LSODA", rtol=1e-12,
+                        atol=1e-10)
+        if not sol.success:
+            raise ValueError(f"the thermal step of {h!r} s from T = {T!r} K did not converge: "
+                             f"{sol.message}")
+        x = [float(v) for v in sol.y[:, -1]]
+        return (x[0], x[1] if two else x[0])
 
     # ------------------------------------------------------------------ equilibrium
     def _state(self, fields) -> Any:

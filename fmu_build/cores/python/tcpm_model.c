@@ -341,6 +341,7 @@ void tcpm_init(tcpm_model *m) {
     m->Tamb = TCPM_START_TAMB;
     m->P = TCPM_START_P;
     m->F = TCPM_START_F;
+    m->Ts = TCPM_START_TS;
     for (int k = 0; k < TCPM_NVARS; k++) {
         const tcpm_var *v = &TCPM_VARS[k];
         if (v->kind != K_PARAM && v->kind != K_FIXED) continue;
@@ -506,45 +507,70 @@ int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
     return TCPM_OK;
 }
 
-/* The FMI layer passes a const model to the thermal calls; the parameter hand-over and the
- * error message are caches of this instance, written through a cast. */
-void tcpm_thermal(const tcpm_model *cm, double *der, double *loss, double d_der[3],
-                  double d_loss[2]) {
+int tcpm_needs_contraction(const tcpm_model *m) {
+    return TCPM_DRIVE != 0 && m->pv[TCPM_PIDX_R_CONTRACTION] != 0.0;
+}
+
+/* the values of Instance.thermal in the order of tcpm_heat: der[2], loss, e[N_E], then the
+ * partials d_der[2][N_J], d_loss[N_J], d_e[N_E][N_J] */
+#define TH_VALUES (3 + N_E)
+#define TH_ALL (TH_VALUES + (3 + N_E) * N_J)
+
+static void heat_from(const double *v, tcpm_heat *h) {
+    h->der[0] = v[0];
+    h->der[1] = v[1];
+    h->loss = v[2];
+    memcpy(h->e, v + 3, sizeof h->e);
+    const double *d = v + TH_VALUES;
+    memcpy(h->d_der, d, sizeof h->d_der);
+    memcpy(h->d_loss, d + 2 * N_J, sizeof h->d_loss);
+    memcpy(h->d_e, d + 3 * N_J, sizeof h->d_e);
+}
+
+/* The FMI layer passes a const model to the thermal calls; the parameter hand-over, the
+ * thermal cache and the error message are caches of this instance, written through a cast. */
+void tcpm_thermal(const tcpm_model *cm, double c, int partials, tcpm_heat *h) {
     tcpm_model *m = (tcpm_model *)cm;
-    double *out = m->th_out;
-    int partials = d_der || d_loss;
-    if (!(m->th_valid && m->synced && m->th_T == m->T && m->th_P == m->P
-          && m->th_Tamb == m->Tamb && (m->th_partials || !partials))) {
+    if (!(m->th_valid && m->synced && m->th_T == m->T && m->th_Ts == m->Ts && m->th_P == m->P
+          && m->th_Tamb == m->Tamb && m->th_c == c && (m->th_partials || !partials))) {
+        double out[TH_ALL];
+        int got = 0;
         m->err[0] = '\0';
         PyGILState_STATE g = PyGILState_Ensure();
-        int e = call(m, "thermal", Py_BuildValue("(dddi)", m->T, m->P, m->Tamb, partials), out,
-                     7, NULL, m->err, sizeof m->err);
+        int e = call(m, "thermal", Py_BuildValue("(dddddi)", m->T, m->Ts, m->P, m->Tamb, c,
+                                                 partials), out, TH_ALL, &got, m->err,
+                     sizeof m->err);
         PyGILState_Release(g);
+        if (!e && got != TH_ALL) {
+            snprintf(m->err, sizeof m->err, "the core module's thermal returned %d values, "
+                     "expected %d", got, TH_ALL);
+            e = TCPM_ERROR;
+        }
         m->th_valid = !e;
         m->th_partials = partials;
         m->th_T = m->T;
+        m->th_Ts = m->Ts;
         m->th_P = m->P;
         m->th_Tamb = m->Tamb;
+        m->th_c = c;
         if (e) {
-            for (int i = 0; i < 7; i++) out[i] = NAN;
+            for (int i = 0; i < TH_ALL; i++) out[i] = NAN;
             if (!m->err[0]) snprintf(m->err, sizeof m->err, "the thermal model failed");
         }
+        heat_from(out, &m->th_out);
     }
-    *der = out[0];
-    *loss = out[1];
-    if (d_der) memcpy(d_der, out + 2, 3 * sizeof(double));
-    if (d_loss) memcpy(d_loss, out + 5, 2 * sizeof(double));
+    *h = m->th_out;
 }
 
-double tcpm_cs_step(const tcpm_model *cm, double h) {
+void tcpm_cs_step(const tcpm_model *cm, double c, double h, double x_next[2]) {
     tcpm_model *m = (tcpm_model *)cm;
-    double T_next = NAN;
+    x_next[0] = x_next[1] = NAN;
     m->err[0] = '\0';
     PyGILState_STATE g = PyGILState_Ensure();
-    int e = call(m, "cs_step", Py_BuildValue("(dddd)", m->T, m->P, m->Tamb, h), &T_next, 1,
-                 NULL, m->err, sizeof m->err);
+    int e = call(m, "cs_step", Py_BuildValue("(dddddd)", m->T, m->Ts, m->P, m->Tamb, c, h),
+                 x_next, 2, NULL, m->err, sizeof m->err);
     PyGILState_Release(g);
-    return e ? NAN : T_next;
+    if (e) x_next[0] = x_next[1] = NAN;
 }
 
 static int finite_all(const double *v, int k) {
@@ -567,7 +593,8 @@ int tcpm_check_state(tcpm_model *self, const tcpm_model *m, char *msg, size_t n)
     if (!finite_all(m->eq, TCPM_NEQ_MAX) || !finite_all(m->y, N_Y)
         || !finite_all(m->dy_dT, N_Y) || !finite_all(m->dy_dF, N_Y)
         || !finite_all(m->pv, TCPM_NPARAMS)
-        || !(isfinite(m->th_T) && isfinite(m->th_P) && isfinite(m->th_Tamb))) {
+        || !(isfinite(m->th_T) && isfinite(m->th_Ts) && isfinite(m->th_P)
+             && isfinite(m->th_Tamb) && isfinite(m->th_c))) {
         snprintf(msg, n, "a cached or parameter value is not finite");
         return TCPM_RANGE;
     }
