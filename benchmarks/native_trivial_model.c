@@ -1,5 +1,5 @@
 /* The trivial model core of the benchmark's baseline FMU: the same FMI layer, variables and
- * linear thermal ODE (gen_thermal, so an integrator takes the same steps) as the native
+ * linear thermal ODE (gen_rhs, gen_heat, gen_cs_step, so an integrator takes the same steps) as the native
  * tcp-muscle FMU, but constant outputs: no equilibrium solve. Implements tcpm_model.h. */
 #include "tcpm_model.h"
 
@@ -20,6 +20,9 @@ void tcpm_init(tcpm_model *m) {
     m->th[2] = TCPM_H_CONV;
     m->th[3] = TCPM_SURFACE_FACTOR;
     m->strain_limit = TCPM_STRAIN_LIMIT;
+    const double el[3] = TCPM_EL_START;
+    memcpy(m->el, el, sizeof m->el);
+    m->Ts = TCPM_START_TS;
 }
 
 int tcpm_solve(tcpm_model *m, char *msg, size_t n) {
@@ -37,24 +40,36 @@ int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
     return e;
 }
 
-void tcpm_thermal(const tcpm_model *m, double *der, double *loss, double d_der[3],
-                  double d_loss[2]) {
-    double a[3], b[2];
-    casadi_int iw[TCPM_SZ_IW];
-    double w[TCPM_SZ_W];
-    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, m->th};
-    double *res[TCPM_SZ_RES] = {der, loss, d_der ? d_der : a, d_loss ? d_loss : b};
-    gen_thermal(arg, res, iw, w, 0);
+int tcpm_needs_contraction(const tcpm_model *m) {
+    (void)m;
+    return 0;
 }
 
-double tcpm_cs_step(const tcpm_model *m, double h) {
-    double T_next;
+void tcpm_thermal(const tcpm_model *m, double c, int partials, tcpm_heat *h) {
+    double x[2] = {m->T, m->Ts}, v[3 + N_E], dv[(3 + N_E) * N_J];
     casadi_int iw[TCPM_SZ_IW];
     double w[TCPM_SZ_W];
-    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, &h, m->th};
-    double *res[TCPM_SZ_RES] = {&T_next};
+    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, m->th, m->el};
+    double *res[TCPM_SZ_RES] = {v, dv};
+    (partials ? gen_heat : gen_rhs)(arg, res, iw, w, 0);
+    h->der[0] = v[0];
+    h->der[1] = v[1];
+    h->loss = v[2];
+    memcpy(h->e, v + 3, sizeof h->e);
+    if (partials) {
+        memcpy(h->d_der, dv, sizeof h->d_der);
+        memcpy(h->d_loss, dv + 2 * N_J, sizeof h->d_loss);
+        memcpy(h->d_e, dv + 3 * N_J, sizeof h->d_e);
+    }
+}
+
+void tcpm_cs_step(const tcpm_model *m, double c, double h, double x_next[2]) {
+    double x[2] = {m->T, m->Ts};
+    casadi_int iw[TCPM_SZ_IW];
+    double w[TCPM_SZ_W];
+    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, &h, m->th, m->el};
+    double *res[TCPM_SZ_RES] = {x_next};
     gen_cs_step(arg, res, iw, w, 0);
-    return T_next;
 }
 
 int tcpm_check_thermal_param(int i, double v, char *msg, size_t n) {

@@ -24,11 +24,19 @@ Generated functions (CasADi's calling convention, ``fname(arg, res, iw, w, mem)`
     one evaluation at a Newton iterate that is expected to be the solution: the residuals and
     what ``gen_post`` gives there, plus dx/dT [1/K] and dx/dF [1/N] (the predictor of the next
     solve's start);
-``gen_thermal(T, P, T_amb, th[4]) -> der_T, heat_loss, d_der[3], d_loss[2]``
-    with th = (density, specific_heat, h_conv, surface_factor) and derivatives with respect to
-    (T, P_heat, T_amb) and (T, T_amb);
-``gen_cs_step(T, P, T_amb, h, th[4]) -> T_next``
-    the exact zero-order-hold step of the affine thermal ODE over ``h`` [s].
+``gen_rhs(x[2], u, T_amb, c, th[4], el[3]) -> v[7]``
+    the thermal model at the state x = (T, T_surface) (T_surface unused for one node), heating
+    input u (P_heat [W], V [V] or I [A] by the drive), ambient T_amb and contraction c:
+    v = (der(T), der(T_surface), heat_loss, P_heat, R, V, I) (for the power drive R, V, I are
+    0; der(T_surface) is 0 for one node), with th = (density, specific_heat, h_conv,
+    surface_factor) and el = (R_ref, alpha_R, R_contraction); the cheap evaluation of every
+    derivative call;
+``gen_heat(x[2], u, T_amb, c, th[4], el[3]) -> v[7], dv[35]``
+    the same plus dv/d(T, T_surface, u, T_amb, c), row by row (the directional derivatives);
+``gen_cs_step(x[2], u, T_amb, c, h, th[4], el[3]) -> x_next[2]``
+    the state after ``h`` [s] with the inputs and c held: the exact step of the linear ODE (the
+    power drive with the linear heat loss), else exponential-Euler substeps (Richardson-
+    extrapolated; :func:`_exponential_euler`).
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from tcp_muscle.model import Params, section_constants, thermal
+from tcp_muscle.model import Params, electrical, section_constants, thermal
 from tcp_muscle.model.coil import (
     coil_length_of,
     contact_margin,
@@ -54,47 +62,133 @@ from tcp_muscle.model.section import rope_thermal_strains
 
 #: The thermal parameters that stay settable in the native FMU (run-time arguments).
 THERMAL_PARAMS = ("density", "specific_heat", "h_conv", "surface_factor")
-#: The parameters checked at run time by the C code (not compiled into the expressions).
+#: The electrical parameters: run-time arguments of every build, settable in the FMUs of the
+#: voltage and current drives (compiled-in constants of the power drive's).
+ELECTRICAL_PARAMS = ("R_ref", "alpha_R", "R_contraction")
+#: The parameters checked at run time by the C code of the power drive's FMU (not compiled
+#: into the expressions).
 RUNTIME_PARAMS = THERMAL_PARAMS + ("strain_limit",)
 #: Outputs of ``gen_post`` in order.
 POST_OUTPUTS = ("length", "stiffness", "recovery_torque", "bending_moment", "end_torque")
 
 
-def _thermal_proxy(p: Params, th):
-    """A stand-in for ``p`` whose thermal constants are CasADi symbols (read-only use)."""
+def runtime_params(drive: str = "power") -> tuple[str, ...]:
+    """The run-time parameters of the native FMU of ``drive`` (index = position in the C
+    core's ``tcpm_param``): :data:`RUNTIME_PARAMS`, plus :data:`ELECTRICAL_PARAMS` for the
+    voltage and current drives."""
+    return RUNTIME_PARAMS + (ELECTRICAL_PARAMS if drive != "power" else ())
+
+
+def _thermal_proxy(p: Params, th, el=None):
+    """A stand-in for ``p`` whose thermal (and electrical) constants are CasADi symbols
+    (read-only use)."""
     d = p.to_dict()
     d.update(zip(THERMAL_PARAMS, th, strict=True))
+    if el is not None:
+        d.update(zip(ELECTRICAL_PARAMS, el, strict=True))
     return types.SimpleNamespace(**d)
 
 
 #: substeps of the coarser of the two exponential-Euler passes of the Co-Simulation step of
-#: the nonlinear (natural) heat loss
+#: a nonlinear thermal ODE (the natural heat loss, or an electrical drive)
 CS_SUBSTEPS = 16
 
 
-def _exponential_euler(q, T, P, Ta, h, th):
-    """T after ``h`` [s] for the nonlinear heat loss: exponential-Euler substeps
-    T <- T + f (exp(a d) - 1) / a (f = thermal_rhs, a = df/dT < 0: exact for a linear ODE,
-    stable for any step, second order) with :data:`CS_SUBSTEPS` and twice as many substeps,
-    Richardson-extrapolated, (4 T_2n - T_n) / 3. For ``paper_3x3`` heated to about 100 degC
+def _phi1(Z):
+    """phi_1(Z) = Z^-1 (exp(Z) - I) of a 1x1 or 2x2 matrix ``Z`` with real, distinct
+    eigenvalues (Sylvester's formula; the thermal Jacobians here have positive off-diagonal
+    products, hence distinct real eigenvalues)."""
+    if Z.shape == (1, 1):
+        z = Z[0, 0]
+        return (ca.exp(z) - 1.0) / z
+    a, b, c, d = Z[0, 0], Z[0, 1], Z[1, 0], Z[1, 1]
+    root = ((a - d) ** 2 + 4.0 * b * c) ** 0.5
+    l1, l2 = 0.5 * (a + d + root), 0.5 * (a + d - root)
+    f1, f2 = (ca.exp(l1) - 1.0) / l1, (ca.exp(l2) - 1.0) / l2
+    eye = ca.SX.eye(2)
+    return (f1 * (Z - l2 * eye) - f2 * (Z - l1 * eye)) / (l1 - l2)
+
+
+def _exponential_euler(rhs, x0, h, free: list, exact: bool = False):
+    """The state after ``h`` [s] of dx/dt = rhs(x) (x of 1 or 2 temperatures): exponential-
+    Euler substeps x <- x + d phi_1(d J) f (f = rhs(x), J = df/dx: exact for a linear ODE,
+    ``free``: the other symbols rhs uses;
+    stable for any step, second order). ``exact`` (a linear ODE): one step. Otherwise
+    :data:`CS_SUBSTEPS` and twice as many substeps, Richardson-extrapolated,
+    (4 x_2n - x_n) / 3. For ``paper_3x3`` with the natural heat loss heated to about 100 degC
     and cooled, within 4e-6 K of an adaptive integration for steps of 1 s, 3e-4 K for steps
     of 10 s."""
-    z = ca.SX.sym("z")
-    fz = thermal.thermal_rhs(q, z, P, Ta)
-    rate = ca.Function("rate", [z, P, Ta, th], [fz, ca.jacobian(fz, z)])
+    n_x = x0.shape[0]
+    z = ca.SX.sym("z", n_x)
+    fz = ca.vertcat(*rhs(z))
+    rate = ca.Function("rate", [z, *free], [fz, ca.jacobian(fz, z)])
 
     def passes(n):
-        x, d = T, h / n
+        x, d = x0, h / n
         for _ in range(n):
-            f, a = rate(x, P, Ta, th)
-            x = x + f * (ca.exp(a * d) - 1.0) / a
+            f, J = rate(x, *free)
+            x = x + d * (_phi1(d * J) @ f)
         return x
 
+    if exact:
+        return passes(1)
     return (4.0 * passes(2 * CS_SUBSTEPS) - passes(CS_SUBSTEPS)) / 3.0
 
 
-def functions(p: Params) -> list[ca.Function]:
-    """The CasADi Functions of the module docstring for parameter set ``p``."""
+def _heat_values(q, drive: str, x, u, Ta, c) -> list:
+    """(der(T), der(T_surface), heat_loss, P_heat, R, V, I) of the library's thermal and
+    electrical models for the proxy ``q`` (symbols)."""
+    two = thermal.n_states(q) == 2
+    T = x[0]
+    P = electrical.heating_power(q, drive, u, T, c)
+    der = thermal.state_rhs(q, [x[0], x[1]] if two else [T], P, Ta)
+    loss = thermal.heat_loss(q, x[1] if two else T, Ta)
+    if drive == "power":
+        return [der[0], der[1] if two else 0.0, loss, P, 0.0, 0.0, 0.0]
+    R = electrical.resistance(q, T, c)
+    V = u if drive == "voltage" else electrical.voltage_from_current(q, u, T, c)
+    current = u if drive == "current" else electrical.current_from_voltage(q, u, T, c)
+    return [der[0], der[1] if two else 0.0, loss, P, R, V, current]
+
+
+def _thermal_functions(p: Params, drive: str) -> list[ca.Function]:
+    """``gen_rhs``, ``gen_heat`` and ``gen_cs_step`` (module docstring)."""
+    x = ca.SX.sym("x", 2)
+    u, Ta, c, h = ca.SX.sym("u"), ca.SX.sym("T_amb"), ca.SX.sym("c"), ca.SX.sym("h")
+    th = ca.SX.sym("th", len(THERMAL_PARAMS))
+    el = ca.SX.sym("el", len(ELECTRICAL_PARAMS))
+    q = _thermal_proxy(p, [th[i] for i in range(len(THERMAL_PARAMS))],
+                       [el[i] for i in range(len(ELECTRICAL_PARAMS))])
+    v = ca.vertcat(*_heat_values(q, drive, x, u, Ta, c))
+    knowns = ca.vertcat(x[0], x[1], u, Ta, c)
+    dv = ca.jacobian(v, knowns).T   # column-major storage of the transpose: row by row
+    args, names = [x, u, Ta, c, th, el], ["x", "u", "T_amb", "c", "th", "el"]
+    f_rhs = ca.Function("gen_rhs", args, [v], names, ["v"])
+    f_heat = ca.Function("gen_heat", args, [v, ca.reshape(dv, 35, 1)], names, ["v", "dv"])
+    two = thermal.n_states(p) == 2
+    linear = drive == "power" and p.heat_loss_model == "linear"
+    T = x[0]
+    if linear and not two:
+        # today's closed form: T_inf + (T - T_inf) exp(-h / tau)
+        T_inf = thermal.steady_temperature(q, u, Ta)
+        T_next = T_inf + (T - T_inf) * ca.exp(-h / thermal.time_constant(q))
+        x_next = ca.vertcat(T_next, T_next)
+    else:
+        def rhs(z):
+            zz = [z[0], z[1]] if two else [z[0]]
+            P = electrical.heating_power(q, drive, u, z[0], c)
+            return thermal.state_rhs(q, zz, P, Ta)
+
+        xs = _exponential_euler(rhs, x if two else x[0:1], h, [u, Ta, c, th, el],
+                                exact=linear)
+        x_next = xs if two else ca.vertcat(xs[0], xs[0])
+    f_step = ca.Function("gen_cs_step", [x, u, Ta, c, h, th, el], [x_next],
+                         ["x", "u", "T_amb", "c", "h", "th", "el"], ["x_next"])
+    return [f_rhs, f_heat, f_step]
+
+
+def functions(p: Params, drive: str = "power") -> list[ca.Function]:
+    """The CasADi Functions of the module docstring for parameter set ``p`` and ``drive``."""
     c = section_constants(p)
     x = ca.SX.sym("x", 3)
     T, F = ca.SX.sym("T"), ca.SX.sym("F")
@@ -129,30 +223,17 @@ def functions(p: Params) -> list[ca.Function]:
                          [rv, -ca.vertcat(*dxdT), -ca.vertcat(*dxdF),  # type: ignore[operator]
                           y, ca.fmax(s1, s2), contact_margin(c, xs, ca)])
 
-    P, Ta, h = ca.SX.sym("P"), ca.SX.sym("T_amb"), ca.SX.sym("h")
-    th = ca.SX.sym("th", len(THERMAL_PARAMS))
-    q = _thermal_proxy(p, [th[i] for i in range(len(THERMAL_PARAMS))])
-    der = thermal.thermal_rhs(q, T, P, Ta)
-    loss = thermal.heat_loss(q, T, Ta)
-    f_thermal = ca.Function("gen_thermal", [T, P, Ta, th],
-                            [der, loss, ca.jacobian(der, ca.vertcat(T, P, Ta)).T,
-                             ca.jacobian(loss, ca.vertcat(T, Ta)).T])
-    if p.heat_loss_model == "linear":
-        T_inf = thermal.steady_temperature(q, P, Ta)
-        T_next = T_inf + (T - T_inf) * ca.exp(-h / thermal.time_constant(q))
-    else:
-        T_next = _exponential_euler(q, T, P, Ta, h, th)
-    f_step = ca.Function("gen_cs_step", [T, P, Ta, h, th], [T_next])
-    fs = [f_resjac, f_res, f_strain, f_post, f_sens, f_full, f_thermal, f_step]
+    fs = [f_resjac, f_res, f_strain, f_post, f_sens, f_full, *_thermal_functions(p, drive)]
     # dense outputs (the C side reads fixed-size arrays); common subexpressions merged
     return [ca.Function(f.name(), f.sx_in(), [ca.densify(o) for o in f.call(f.sx_in())],
                         f.name_in(), f.name_out(), {"cse": True}) for f in fs]
 
 
-def generate(p: Params, directory: Path) -> Path:
-    """Write ``tcpm_gen.c`` and ``tcpm_gen.h`` for ``p`` into ``directory``; return the .c."""
+def generate(p: Params, directory: Path, drive: str = "power") -> Path:
+    """Write ``tcpm_gen.c`` and ``tcpm_gen.h`` for ``p`` and ``drive`` into ``directory``;
+    return the .c."""
     directory = Path(directory)
-    fs = functions(p)
+    fs = functions(p, drive)
     cg = ca.CodeGenerator("tcpm_gen.c", {"with_header": True, "with_export": False,
                                          "casadi_real": "double", "casadi_int": "long long int"})
     for f in fs:

@@ -49,6 +49,9 @@ void tcpm_init(tcpm_model *m) {
     m->th[2] = TCPM_H_CONV;
     m->th[3] = TCPM_SURFACE_FACTOR;
     m->strain_limit = TCPM_STRAIN_LIMIT;
+    const double el[3] = TCPM_EL_START;
+    memcpy(m->el, el, sizeof m->el);
+    m->Ts = TCPM_START_TS;
 }
 
 typedef struct { double y[5], surface, contact; } post_t;
@@ -333,20 +336,30 @@ int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
     return TCPM_OK;
 }
 
-void tcpm_thermal(const tcpm_model *m, double *der, double *loss, double d_der[3],
-                  double d_loss[2]) {
-    double a[3], b[2];
-    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, m->th};
-    double *res[TCPM_SZ_RES] = {der, loss, d_der ? d_der : a, d_loss ? d_loss : b};
-    call(gen_thermal, arg, res);
+int tcpm_needs_contraction(const tcpm_model *m) { return TCPM_DRIVE != 0 && m->el[2] != 0.0; }
+
+void tcpm_thermal(const tcpm_model *m, double c, int partials, tcpm_heat *h) {
+    double x[2] = {m->T, m->Ts}, v[3 + N_E], dv[(3 + N_E) * N_J];
+    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, m->th, m->el};
+    double *res[TCPM_SZ_RES] = {v, dv};
+    /* the derivative calls take gen_rhs, without the partials */
+    call(partials ? gen_heat : gen_rhs, arg, res);
+    h->der[0] = v[0];
+    h->der[1] = v[1];
+    h->loss = v[2];
+    memcpy(h->e, v + 3, sizeof h->e);
+    if (partials) {
+        memcpy(h->d_der, dv, sizeof h->d_der);
+        memcpy(h->d_loss, dv + 2 * N_J, sizeof h->d_loss);
+        memcpy(h->d_e, dv + 3 * N_J, sizeof h->d_e);
+    }
 }
 
-double tcpm_cs_step(const tcpm_model *m, double h) {
-    double T_next;
-    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, &h, m->th};
-    double *res[TCPM_SZ_RES] = {&T_next};
+void tcpm_cs_step(const tcpm_model *m, double c, double h, double x_next[2]) {
+    double x[2] = {m->T, m->Ts};
+    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, &h, m->th, m->el};
+    double *res[TCPM_SZ_RES] = {x_next};
     call(gen_cs_step, arg, res);
-    return T_next;
 }
 
 static const char *const TH_NAMES[4] = {"density", "specific_heat", "h_conv", "surface_factor"};
@@ -372,6 +385,23 @@ int tcpm_check_strain_limit(double v, char *msg, size_t n) {
     return 0;
 }
 
+static const char *const EL_NAMES[3] = TCPM_EL_NAMES;
+static const double EL_LO[3] = TCPM_EL_LO, EL_HI[3] = TCPM_EL_HI;
+static const int EL_LO_OPEN[3] = TCPM_EL_LO_OPEN, EL_HI_OPEN[3] = TCPM_EL_HI_OPEN;
+static const char *const EL_RANGE[3] = TCPM_EL_RANGE;
+
+/* R_ref, alpha_R, R_contraction (i = 0..2) against the ranges of the parameter table */
+static int check_electrical_param(int i, double v, char *msg, size_t n) {
+    int ok = isfinite(v) && (EL_LO_OPEN[i] ? v > EL_LO[i] : v >= EL_LO[i])
+             && (EL_HI_OPEN[i] ? v < EL_HI[i] : v <= EL_HI[i]);
+    if (!ok) {
+        snprintf(msg, n, "parameter '%s' = %.17g is out of range; allowed: %s", EL_NAMES[i], v,
+                 EL_RANGE[i]);
+        return 1;
+    }
+    return 0;
+}
+
 /* ------------------------------------------------ the rest of the FMI layer's core interface */
 
 int tcpm_open(tcpm_model *m, const char *resources, char *msg, size_t n) {
@@ -389,7 +419,7 @@ int tcpm_check_all(tcpm_model *m, char *msg, size_t n) {
 }
 
 double tcpm_param(const tcpm_model *m, int i) {
-    return i >= 0 && i < 4 ? m->th[i] : m->strain_limit;
+    return i >= 0 && i < 4 ? m->th[i] : i >= 5 && i < 8 ? m->el[i - 5] : m->strain_limit;
 }
 
 const char *tcpm_param_string(const tcpm_model *m, int i) {
@@ -400,14 +430,19 @@ const char *tcpm_param_string(const tcpm_model *m, int i) {
 int tcpm_check_param(tcpm_model *m, int i, double v, const char *s, int initialized, char *msg,
                      size_t n) {
     (void)m; (void)s; (void)initialized;
-    return i >= 0 && i < 4 ? tcpm_check_thermal_param(i, v, msg, n)
-                           : tcpm_check_strain_limit(v, msg, n);
+    return i >= 0 && i < 4   ? tcpm_check_thermal_param(i, v, msg, n)
+           : i >= 5 && i < 8 ? check_electrical_param(i - 5, v, msg, n)
+                             : tcpm_check_strain_limit(v, msg, n);
 }
 
 void tcpm_set_param(tcpm_model *m, int i, double v, const char *s) {
     (void)s;
     if (i >= 0 && i < 4) {
         m->th[i] = v;
+        return;
+    }
+    if (i >= 5 && i < 8) {   /* the resistance: no effect on the equilibrium */
+        m->el[i - 5] = v;
         return;
     }
     if (v != m->strain_limit) m->eq_valid = m->ref_valid = 0;
@@ -430,6 +465,12 @@ int tcpm_check_state(tcpm_model *self, const tcpm_model *m, char *msg, size_t n)
     for (int i = 0; i < 4; i++)
         if (tcpm_check_thermal_param(i, m->th[i], msg, n)) return TCPM_RANGE;
     if (tcpm_check_strain_limit(m->strain_limit, msg, n)) return TCPM_RANGE;
+    for (int i = 0; i < 3; i++)
+        if (check_electrical_param(i, m->el[i], msg, n)) return TCPM_RANGE;
+    if (!isfinite(m->Ts)) {
+        snprintf(msg, n, "the surface temperature T_surface = %g K is not finite", m->Ts);
+        return TCPM_RANGE;
+    }
     int flags[4] = {m->eq_valid, m->have_x, m->sens_valid, m->ref_valid};
     for (int i = 0; i < 4; i++)
         if (flags[i] != 0 && flags[i] != 1) {
