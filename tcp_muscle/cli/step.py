@@ -16,10 +16,18 @@ def _cmd_step(args: argparse.Namespace) -> int:
     from tcp_muscle.runtime.plant import check_fmu_file
 
     # cheap argument checks first, before any FMU is built
-    for w in args.power:
+    given = [(d, getattr(args, d)) for d in ("power", "voltage", "current")
+             if getattr(args, d)]
+    if len(given) != 1:
+        raise ValueError("give the heating steps with exactly one of --power W, --voltage V, "
+                         "--current A (repeatable; --power for an FMU driven by power, the "
+                         "default build)")
+    drive, levels = given[0]
+    unit = {"power": "W", "voltage": "V", "current": "A"}[drive]
+    for w in levels:
         if not (math.isfinite(w) and w >= 0):
-            raise ValueError(f"--power {w!r}: the heating power must be a number >= 0 [W] "
-                             "(0: a baseline run)")
+            raise ValueError(f"--{drive} {w!r}: the heating {drive} must be a number >= 0 "
+                             f"[{unit}] (0: a baseline run)")
     if not (math.isfinite(args.load) and args.load >= 0):
         raise ValueError(f"--load {args.load!r}: the load must be a number >= 0 [N]")
     for flag, v in (("--duration", args.duration), ("--cooldown", args.cooldown),
@@ -36,13 +44,14 @@ def _cmd_step(args: argparse.Namespace) -> int:
     p = params_from(args)
     source = f"file {args.params}" if args.params else f"preset {args.preset}"
     summary = run_step_experiment(
-        args.power, args.load, Path(args.out), p, heat_duration=args.duration,
+        levels, args.load, Path(args.out), p, heat_duration=args.duration,
         cool_duration=args.cooldown, dt=args.dt, ambient=args.ambient,
         fmu_path=Path(args.fmu) if args.fmu else None, interface=args.interface,
-        params_source=source)
-    brief = [{k: r[k] for k in ("power_W", "status", "rise_time_s", "settling_time_s",
-                                "overshoot_percent", "steady_state_contraction",
-                                "steady_state_contraction_change")}
+        params_source=source, drive=drive)
+    keys = (() if drive == "power" else (f"{drive}_{unit}",)) + (
+        "power_W", "status", "rise_time_s", "settling_time_s", "overshoot_percent",
+        "steady_state_contraction", "steady_state_contraction_change")
+    brief = [{k: r[k] for k in keys}
              | {"first_order": r["first_order"]["contraction"]}
              if r["status"] == "ok" else r for r in summary["responses"]]
     print(json.dumps({"out": str(Path(args.out)), "status": summary["status"],
@@ -59,8 +68,15 @@ def register(sub, common) -> None:
     sp = sub.add_parser("step", help="heating-step and cool-down responses of the FMU "
                         "(CSV, PNG, summary.json)")
     common(sp)
-    sp.add_argument("--power", type=float, action="append", required=True, metavar="W",
-                    help="heating power [W] (repeat for several responses; 0 is a baseline run)")
+    sp.add_argument("--power", type=float, action="append", metavar="W",
+                    help="heating power [W] (repeat for several responses; 0 is a baseline "
+                         "run); for an FMU driven by power (the default build)")
+    sp.add_argument("--voltage", type=float, action="append", metavar="V",
+                    help="heating voltage [V] instead of --power, for an FMU driven by voltage "
+                         "(build-fmu --drive voltage; built and cached without --fmu)")
+    sp.add_argument("--current", type=float, action="append", metavar="A",
+                    help="heating current [A] instead of --power, for an FMU driven by current "
+                         "(build-fmu --drive current)")
     sp.add_argument("--load", type=float, required=True, metavar="N", help="hanging load [N]")
     sp.add_argument("--duration", type=float, metavar="S",
                     help="heating phase [s] (default 10 thermal time constants)")

@@ -1,8 +1,13 @@
-"""Step responses of the muscle FMU: a heating step, then cool-down, for each power.
+"""Step responses of the muscle FMU: a heating step, then cool-down, for each power (or
+voltage, or current).
 
-For every power the FMU (through :class:`~tcp_muscle.runtime.plant.FMUPlant`) is started at
-the equilibrium ``T = T_amb`` under the hanging load, heated with ``P`` [W] for the heating
-phase and left to cool with ``P = 0`` for the cool-down phase. The heating phase is summarised
+For every level the FMU (through :class:`~tcp_muscle.runtime.plant.FMUPlant`) is started at
+the equilibrium ``T = T_amb`` under the hanging load, heated with ``P`` [W] (the power drive;
+``V`` [V] for an FMU driven by voltage, ``I`` [A] by current) for the heating phase and left to
+cool with the input at 0 for the cool-down phase. For the voltage and current drives the
+heating power is the FMU's output ``P_heat`` = V^2 / R(T, contraction) (or I^2 R): the
+linearisation is driven by it, and the first-order fit's gain is per watt of the heating power
+at the end of the heating phase. The heating phase is summarised
 with python-control's :func:`control.step_info` (on the deviation from the initial value), a
 first-order model ``K / (tau s + 1)`` identified from the response by least squares, and the
 linearisation of the library model at the initial operating point as a python-control LTI system:
@@ -32,7 +37,24 @@ from tcp_muscle.runtime.cache import cached_fmu
 from tcp_muscle.runtime.plant import FMUPlant, PlantError, check_fmu_file, run_open_loop
 
 __all__ = ["StepCase", "linearise", "first_order_fit", "step_metrics", "simulate_step",
-           "run_step_experiment"]
+           "run_step_experiment", "DRIVE_INPUTS", "fmu_drive"]
+
+#: the heating input of each drive: (name, unit)
+DRIVE_INPUTS = {"power": ("P_heat", "W"), "voltage": ("V", "V"), "current": ("I", "A")}
+
+
+def fmu_drive(fmu_path: Path) -> str:
+    """The drive of an FMU (``"power"``, ``"voltage"`` or ``"current"``): which heating input
+    (``P_heat``, ``V`` or ``I``) it has. ValueError if it has none of them."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path), validate=False)
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    found = [d for d, (name, _) in DRIVE_INPUTS.items() if name in inputs]
+    if len(found) != 1:
+        raise ValueError(f"FMU {str(fmu_path)!r} has inputs {sorted(inputs)}: none (or more than "
+                         "one) of the heating inputs P_heat, V, I")
+    return found[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -145,23 +167,28 @@ def _num(v: Any) -> float | None:
 class StepCase:
     """The response to one power: recorded signals, metrics and the two models."""
 
-    power: float
+    power: float                         # the input level: P [W], V [V] or I [A] by the drive
     data: dict[str, np.ndarray]          # time, P_heat, T, contraction, length, model columns
     metrics: dict[str, dict]             # step_info of "contraction" and "T" (heating phase)
     first_order: dict[str, dict]         # fit of "contraction" and "T" (heating phase)
     wall_time: float                     # [s] of the FMU run
     status: str = "ok"                   # "ok" or the model limit that ended the run early
     error: str = ""                      # the one-line error of a run ended early
+    drive: str = "power"                 # the heating input: power, voltage or current
+    heating_power: float = 0.0           # [W] at the end of the heating phase
 
 
 def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_duration: float,
                   cool_duration: float, dt: float, ambient: float,
                   interface: str = "ModelExchange",
-                  fmu_parameters: dict[str, Any] | None = None) -> StepCase:
+                  fmu_parameters: dict[str, Any] | None = None,
+                  drive: str = "power") -> StepCase:
     """Heat with ``power`` [W] for ``heat_duration`` [s], then cool for ``cool_duration`` [s].
 
     The muscle starts at ``T = ambient`` [K] under ``load`` [N]; samples every ``dt`` [s].
-    ``fmu_parameters`` are passed to :class:`FMUPlant` (FMU parameters by name).
+    ``fmu_parameters`` are passed to :class:`FMUPlant` (FMU parameters by name). ``drive``
+    ``"voltage"`` (``"current"``): ``power`` is the voltage [V] (current [A]) of the step and
+    the FMU's ``P_heat`` and ``R`` are recorded too.
 
     A run that reaches a model limit (the FMU fails, :class:`PlantError`) ends there: the case
     holds the samples recorded until then, ``status`` names the limit and ``error`` is the
@@ -169,30 +196,39 @@ def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_dur
     """
     import control
 
-    start = {"T": ambient, "T_amb": ambient, "F_load": load, "P_heat": 0.0}
+    heat_input = DRIVE_INPUTS[drive][0]
+    electrical = drive != "power"
+    start = {"T": ambient, "T_amb": ambient, "F_load": load, heat_input: 0.0}
+    outputs = ("length", "contraction", "T") + (("P_heat", "R") if electrical else ())
     wall = time.perf_counter()
     with FMUPlant(fmu_path, parameters=fmu_parameters, interface=interface, start=start,
-                  outputs=("length", "contraction", "T")) as plant:
+                  outputs=outputs) as plant:
         try:
-            data = run_open_loop(plant, [(0.0, {"P_heat": power}),
-                                         (heat_duration, {"P_heat": 0.0})],
+            data = run_open_loop(plant, [(0.0, {heat_input: power}),
+                                         (heat_duration, {heat_input: 0.0})],
                                  heat_duration + cool_duration, dt)
         except PlantError as e:
             return StepCase(float(power), dict(e.partial or {}), {}, {},
-                            time.perf_counter() - wall, e.limit, str(e))
+                            time.perf_counter() - wall, e.limit, str(e), drive)
     wall = time.perf_counter() - wall
     t = data["time"]
     n_heat = int(round(heat_duration / dt))
     heat = slice(0, n_heat + 1)
+    # the heating power held from each sample on (an electrical drive: the FMU's P_heat while
+    # the input is on, measured at the sample; 0 after it is switched off)
+    measured = data["P_heat"]
+    u = np.where(data[heat_input] > 0.0, measured, 0.0) if electrical else measured
+    level = float(measured[min(n_heat, len(measured) - 1)]) if electrical else float(power)
+    if electrical:
+        data["P_heat"] = u
     if power == 0.0:      # a baseline run: no step to characterise
         metrics = {k: _baseline_metrics(data[k][heat]) for k in ("contraction", "T")}
         fo = {k: _baseline_fit(data[k][heat]) for k in ("contraction", "T")}
     else:
         metrics = {k: step_metrics(t[heat], data[k][heat]) for k in ("contraction", "T")}
-        fo = {k: first_order_fit(t[heat], data[k][heat], power) for k in ("contraction", "T")}
+        fo = {k: first_order_fit(t[heat], data[k][heat], level) for k in ("contraction", "T")}
 
     # both models over the whole schedule, zero-order hold (exact for sample-and-hold inputs)
-    u = data["P_heat"]
     lin, _ = linearise(p, ambient, load)
     resp = control.forced_response(lin.sample(dt, method="zoh"), timepts=t, inputs=u)
     y = np.atleast_2d(resp.outputs)
@@ -205,7 +241,7 @@ def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_dur
         g = control.tf([fo[k]["gain"]], [fo[k]["time_constant"], 1.0])
         r = control.forced_response(control.c2d(g, dt, method="zoh"), timepts=t, inputs=u)
         data[f"fo_{k}"] = data[k][0] + np.ravel(r.outputs)
-    return StepCase(float(power), data, metrics, fo, wall)
+    return StepCase(float(power), data, metrics, fo, wall, drive=drive, heating_power=level)
 
 
 def _baseline_metrics(y: np.ndarray) -> dict[str, float | None]:
@@ -242,15 +278,17 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
                         dt: float = 0.1, ambient: float | None = None,
                         fmu_path: Path | None = None, interface: str = "ModelExchange",
                         params_source: str = "", plot: bool = True,
-                        fmu_parameters: dict[str, Any] | None = None) -> dict[str, Any]:
+                        fmu_parameters: dict[str, Any] | None = None,
+                        drive: str = "power") -> dict[str, Any]:
     """Run the step responses and write ``step_response.csv``, ``step_response.png`` and
     ``summary.json`` into ``out_dir``.
 
     Parameters
     ----------
     powers : sequence of float
-        Heating powers [W], each >= 0 (0 is a baseline run: metrics and fit of a response
-        without a step are left undefined, ``None``).
+        Heating powers [W] (voltages [V], currents [A] for ``drive`` voltage, current), each
+        >= 0 (0 is a baseline run: metrics and fit of a response without a step are left
+        undefined, ``None``).
     load : float
         Hanging load [N], >= 0.
     out_dir : Path
@@ -271,6 +309,9 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
     fmu_parameters : dict, optional
         FMU parameter values by name, set at instantiation (the cached FMU already carries
         ``p``; this is for other FMUs).
+    drive : str
+        ``"power"`` (input ``P_heat``), ``"voltage"`` (``V``) or ``"current"`` (``I``); the
+        FMU must have that heating input (the cached FMU is built with it).
 
     Returns
     -------
@@ -286,13 +327,18 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
         Negative or non-finite power, non-positive or non-finite duration or dt; a negative
         load.
     """
+    if drive not in DRIVE_INPUTS:
+        raise ValueError(f"drive = {drive!r} is unknown; allowed: "
+                         f"{', '.join(repr(d) for d in DRIVE_INPUTS)}")
+    quantity = drive   # the flag and the quantity: power, voltage, current
+    unit = DRIVE_INPUTS[drive][1]
     powers = [float(w) for w in powers]
     if not powers:
-        raise ValueError("give at least one --power")
+        raise ValueError(f"give at least one --{quantity}")
     for w in powers:
         if not (math.isfinite(w) and w >= 0):
-            raise ValueError(f"power = {w!r} W must be a finite number >= 0 (0: a baseline "
-                             "run without heating)")
+            raise ValueError(f"{quantity} = {w!r} {unit} must be a finite number >= 0 (0: a "
+                             "baseline run without heating)")
     if not (math.isfinite(load) and load >= 0):
         raise ValueError(f"load = {load!r} N must be a finite number >= 0")
     if not (math.isfinite(dt) and dt > 0):
@@ -316,19 +362,31 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
 
     if fmu_path is not None:
         check_fmu_file(fmu_path)
+        has = fmu_drive(Path(fmu_path))
+        if has != drive:
+            name = DRIVE_INPUTS[has][0]
+            raise ValueError(f"--{quantity} steps the heating input {DRIVE_INPUTS[drive][0]}, "
+                             f"but the FMU {str(fmu_path)!r} is driven by {has} (input "
+                             f"{name}); use --{has} with it, or build an FMU with "
+                             f"'tcp-muscle build-fmu --drive {drive}'")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmu = Path(fmu_path) if fmu_path is not None else cached_fmu(p)
+    fmu = Path(fmu_path) if fmu_path is not None else cached_fmu(p, drive=drive)
     cases = [simulate_step(fmu, p, w, load, heat_duration, cool_duration, dt, ambient,
-                           interface, fmu_parameters) for w in powers]
+                           interface, fmu_parameters, drive) for w in powers]
 
     csv_path = out_dir / "step_response.csv"
+    columns = _CSV_COLUMNS
+    if drive != "power":   # the input level, the input and the resistance
+        name = DRIVE_INPUTS[drive][0]
+        columns = ((f"{quantity}_{unit}", None),) + _CSV_COLUMNS[1:] + (
+            (f"{name}_{unit}", name), ("R_Ohm", "R"))
     with open(csv_path, "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow([c for c, _ in _CSV_COLUMNS])
+        writer.writerow([c for c, _ in columns])
         for case in cases:
             n = len(case.data.get("time", ()))
-            cols = [case.data.get(k, np.full(n, np.nan)) for _, k in _CSV_COLUMNS[1:]]
+            cols = [case.data.get(k, np.full(n, np.nan)) for _, k in columns[1:]]
             for row in zip(*cols, strict=True):
                 writer.writerow([repr(case.power)] + [repr(float(x)) for x in row])
     png_path = out_dir / "step_response.png"
@@ -342,7 +400,7 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
     summary: dict[str, Any] = {
         "status": failed[0].status if failed else "ok",
         "error": failed[0].error if failed else None,
-        "fmu": str(fmu), "interface": interface, "params": params_source,
+        "fmu": str(fmu), "interface": interface, "params": params_source, "drive": drive,
         "load_N": load, "ambient_K": ambient, "dt_s": dt,
         "heating_duration_s": heat_duration, "cooldown_duration_s": cool_duration,
         "library_time_constant_s": tau,
@@ -364,10 +422,13 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
         "files": {"csv": csv_path.name, "png": png_path.name if plot else None},
     }
     for case in cases:
+        level = {} if drive == "power" else {f"{quantity}_{unit}": case.power}
         if case.status != "ok":
             rec = case.data.get("time", np.zeros(0))
             summary["responses"].append({
-                "power_W": case.power, "status": case.status, "error": case.error,
+                **level,
+                "power_W": case.power if drive == "power" else None,
+                "status": case.status, "error": case.error,
                 "recorded_until_s": float(rec[-1]) if len(rec) else None,
                 "last_T_K": float(case.data["T"][-1]) if len(rec) else None,
                 "last_contraction": float(case.data["contraction"][-1]) if len(rec) else None,
@@ -375,7 +436,8 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
             continue
         m = case.metrics["contraction"]
         summary["responses"].append({
-            "power_W": case.power, "status": "ok",
+            **level,
+            "power_W": case.power if drive == "power" else case.heating_power, "status": "ok",
             "step_info": case.metrics,
             "rise_time_s": m["RiseTime"], "settling_time_s": m["SettlingTime"],
             "overshoot_percent": m["Overshoot"],
@@ -410,8 +472,10 @@ def _plot(cases: Sequence[StepCase], heat_duration: float, path: Path) -> None:
         col = f"C{i}"
         if len(d.get("time", ())) == 0:
             continue
+        symbol, unit = {"power": ("P", "W"), "voltage": ("V", "V"),
+                        "current": ("I", "A")}[case.drive]
         ax_c.plot(d["time"], d["contraction"] * 100, color=col, lw=2,
-                  label=f"FMU, P = {case.power:g} W")
+                  label=f"FMU, {symbol} = {case.power:g} {unit}")
         if case.status != "ok":
             ax_c.plot(d["time"][-1:], d["contraction"][-1:] * 100, "x", color=col, ms=9,
                       label=f"{case.status.replace('_', ' ')} at {d['time'][-1]:g} s")
