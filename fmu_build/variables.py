@@ -170,10 +170,6 @@ def variable_table(p: Params, causality: str = "isotonic",
     if causality not in ("isotonic", "isometric"):
         raise ValueError(f"causality = {causality!r} is unknown; allowed: 'isotonic', "
                          "'isometric'")
-    if p.thermal_nodes != "one":
-        # the FMU carries one thermal state; the library and its LibraryPlant run two nodes
-        raise ValueError(f"parameter 'thermal_nodes' = {p.thermal_nodes!r} is not available in "
-                         "the FMU; allowed: 'one'")
     st = start_values(p, causality, drive)
     L0 = p.coil_length
     lo: float | None                  # min and max of the row being written
@@ -203,6 +199,22 @@ def variable_table(p: Params, causality: str = "isotonic",
         _row("der(T)", "local", "continuous", "K/s",
              "der(T) = (P_heat - heat_loss) / heat capacity", rng=""),
     ]
+    if thermal.n_states(p) == 2:
+        rows[-2]["description"] = (
+            "core temperature (the continuous state that carries the mechanics, an output to "
+            f"monitor against the limit); outputs need it in [{T_MIN:g}, {T_MAX:g}] K, the "
+            "validity of the material law")
+        rows[-1]["description"] = ("der(T) = (P_heat - internal_conductance (T - T_surface)) / "
+                                   "(core_fraction heat capacity)")
+        rows += [
+            _row("T_surface", "output", "continuous", "K",
+                 "surface temperature (the second continuous state, thermal_nodes 'two'): the "
+                 "node that loses heat to ambient", st["T_surface"], T_MIN, T_MAX, 300.0,
+                 initial="exact"),
+            _row("der(T_surface)", "local", "continuous", "K/s",
+                 "der(T_surface) = (internal_conductance (T - T_surface) - heat_loss) / "
+                 "((1 - core_fraction) heat capacity)", rng=""),
+        ]
     out: list[tuple[str, str, str, float | None, float | None, float | None]] = [
         ("length", "m", "coil length L", 0.0, None, L0),
         ("contraction", "1", "(fabricated length - length) / fabricated length, positive when "
@@ -220,8 +232,10 @@ def variable_table(p: Params, causality: str = "isotonic",
     if causality == "isometric":
         out.append(("force", "N", "axial force holding the coil at length_set (negative: "
                     "pushed)", None, None, 1.0))
-    out.append(("heat_loss", "W", "heat loss to ambient: h A_s (T - T_amb) (heat_loss_model "
-                "'linear'), natural convection plus radiation ('natural')", None, None, None))
+    surface = "T_surface" if thermal.n_states(p) == 2 else "T"
+    out.append(("heat_loss", "W", f"heat loss to ambient: h A_s ({surface} - T_amb) "
+                "(heat_loss_model 'linear'), natural convection plus radiation ('natural')",
+                None, None, None))
     for name in electrical_outputs:
         unit, desc = ELECTRICAL_OUTPUTS[name]
         out.append((name, unit, desc, None, None, None))

@@ -45,6 +45,9 @@ def unit_definitions(parent: ET.Element, table: list[dict[str, Any]]) -> None:
 
 DEPENDS = {"der(T)": ("P_heat", "T_amb", "T"), "heat_loss": ("T_amb", "T")}
 DEFAULT_DEPENDS = ("F_load", "T")
+#: the continuous states (two thermal nodes: T and T_surface) and their derivatives
+STATES = ("T", "T_surface")
+DERIVATIVES = {"der(T)": "T", "der(T_surface)": "T_surface"}
 #: the heating inputs of the drives (:data:`tcp_muscle.fmu_build.variables.DRIVES`)
 HEATING_INPUTS = ("P_heat", "V", "I")
 
@@ -64,6 +67,15 @@ def _depends(name: str, table: list[dict[str, Any]]) -> tuple[str, ...]:
     resistance R(T, contraction), so der(T) and the electrical outputs also depend on the
     heating input and the mechanical input."""
     heat, mech = _inputs(table)
+    if any(r["name"] == "T_surface" for r in table):   # two thermal nodes
+        if name == "der(T_surface)":
+            return ("T_amb", "T", "T_surface")
+        if name == "heat_loss":
+            return ("T_amb", "T_surface")
+        if name == "der(T)" and heat == "P_heat":
+            return ("P_heat", "T", "T_surface")
+        if name == "der(T)":
+            return (heat, mech, "T", "T_surface")
     if heat == "P_heat":
         if name in DEPENDS:
             return DEPENDS[name]
@@ -156,10 +168,10 @@ def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
             for k in ("min", "max"):
                 if r.get(k) is not None:
                     a[k] = str(int(r[k]))
-        if r["name"] == "der(T)":
-            a["derivative"] = vr["T"]
+        if r["name"] in DERIVATIVES:
+            a["derivative"] = vr[DERIVATIVES[r["name"]]]
         if r["causality"] in ("parameter", "input") or r["variability"] == "constant" \
-                or r["name"] == "T":
+                or r["name"] in STATES:
             if r["causality"] in ("parameter", "local", "output"):
                 a["initial"] = "exact"
             if r["fmi_type"] == "String":
@@ -171,20 +183,22 @@ def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
         ET.SubElement(mv, r["fmi_type"], a)
     ms = ET.SubElement(root, "ModelStructure")
     outputs = [r["name"] for r in table if r["causality"] == "output"]
+    derivatives = [d for d in DERIVATIVES if d in vr]
     for name in outputs:
-        if name == "T":   # the state itself
-            ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=vr["T"],
+        if name in STATES:   # the state itself
+            ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=vr[name],
                           dependenciesKind="dependent")
             continue
         deps = [vr[n] for n in _depends(name, table)]
         ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=" ".join(deps),
                       dependenciesKind=" ".join(["dependent"] * len(deps)))
-    deps = [vr[n] for n in _depends("der(T)", table)]
-    ET.SubElement(ms, "ContinuousStateDerivative", valueReference=vr["der(T)"],
-                  dependencies=" ".join(deps),
-                  dependenciesKind=" ".join(["dependent"] * len(deps)))
-    for name in outputs + ["der(T)"]:
-        if name != "T":
+    for der in derivatives:
+        deps = [vr[n] for n in _depends(der, table)]
+        ET.SubElement(ms, "ContinuousStateDerivative", valueReference=vr[der],
+                      dependencies=" ".join(deps),
+                      dependenciesKind=" ".join(["dependent"] * len(deps)))
+    for name in outputs + derivatives:
+        if name not in STATES:
             ET.SubElement(ms, "InitialUnknown", valueReference=vr[name])
     mech = next(r["name"] for r in table if r["name"] in ("F_load", "length_set"))
     for r in table:
@@ -254,7 +268,7 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
         a = dict(name=r["name"], valueReference=str(i), description=r["description"],
                  causality=r["causality"], variability=r["variability"])
         has_start = r["causality"] in ("parameter", "input") or \
-            r["variability"] == "constant" or r["name"] == "T"
+            r["variability"] == "constant" or r["name"] in STATES
         if has_start and r["causality"] != "input":
             a["initial"] = "exact"
         sv = ET.SubElement(mv, "ScalarVariable", a)
@@ -267,8 +281,8 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
             for k in ("min", "max", "nominal"):
                 if r.get(k) is not None:
                     t[k] = repr(float(r[k]))
-            if r["name"] == "der(T)":
-                t["derivative"] = index["T"]
+            if r["name"] in DERIVATIVES:
+                t["derivative"] = index[DERIVATIVES[r["name"]]]
         elif r["fmi_type"] == "Int32":
             for k in ("min", "max"):
                 if r.get(k) is not None:
@@ -279,20 +293,23 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
     ms = ET.SubElement(root, "ModelStructure")
     outs = ET.SubElement(ms, "Outputs")
     outputs = [r["name"] for r in table if r["causality"] == "output"]
+    derivatives = [d for d in DERIVATIVES if d in index]
     for name in outputs:
-        if name == "T":   # the state itself
-            ET.SubElement(outs, "Unknown", index=index[name], dependencies=index["T"],
+        if name in STATES:   # the state itself
+            ET.SubElement(outs, "Unknown", index=index[name], dependencies=index[name],
                           dependenciesKind="dependent")
             continue
         d = [index[n] for n in _depends(name, table)]
         ET.SubElement(outs, "Unknown", index=index[name], dependencies=" ".join(d),
                       dependenciesKind=" ".join(["dependent"] * len(d)))
     ders = ET.SubElement(ms, "Derivatives")
-    d = [index[n] for n in _depends("der(T)", table)]
-    ET.SubElement(ders, "Unknown", index=index["der(T)"], dependencies=" ".join(d),
-                  dependenciesKind=" ".join(["dependent"] * len(d)))
+    for der in derivatives:
+        d = [index[n] for n in _depends(der, table)]
+        ET.SubElement(ders, "Unknown", index=index[der], dependencies=" ".join(d),
+                      dependenciesKind=" ".join(["dependent"] * len(d)))
     ini = ET.SubElement(ms, "InitialUnknowns")
-    for name in sorted((n for n in outputs + ["der(T)"] if n != "T"), key=lambda n: int(index[n])):
+    for name in sorted((n for n in outputs + derivatives if n not in STATES),
+                       key=lambda n: int(index[n])):
         ET.SubElement(ini, "Unknown", index=index[name])
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)

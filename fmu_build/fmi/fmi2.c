@@ -482,23 +482,22 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     BEGIN("fmi2SetContinuousStates", ME(ContinuousTimeMode));
-    NEED(nx == 1, "fmi2SetContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2SetContinuousStates: nx = %zu, the FMU has %d %s (%s)", nx,
+         TCPM_NX, TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(x, "fmi2SetContinuousStates");
-    if (core_state_finite(x[0], "fmi2SetContinuousStates", S->msg, sizeof S->msg))
+    if (core_set_states(&S->c, x, "fmi2SetContinuousStates", S->msg, sizeof S->msg))
         return fail(S, fmi2Error);
-    core_set_real(&S->c, TCPM_VR_T, x[0]);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     BEGIN("fmi2GetDerivatives",
           ME(InitializationMode | EventMode | ContinuousTimeMode | Terminated));
-    NEED(nx == 1, "fmi2GetDerivatives: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2GetDerivatives: nx = %zu, the FMU has %d %s (%s)", nx, TCPM_NX,
+         TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(derivatives, "fmi2GetDerivatives");
-    double der;
-    if (core_derivative(&S->c, &der, "fmi2GetDerivatives", S->msg, sizeof S->msg))
+    if (core_derivatives(&S->c, derivatives, "fmi2GetDerivatives", S->msg, sizeof S->msg))
         return fail(S, fmi2Error);
-    derivatives[0] = der;
     return fmi2OK;
 }
 
@@ -515,17 +514,19 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     BEGIN("fmi2GetContinuousStates",
           ME(InitializationMode | EventMode | ContinuousTimeMode | Terminated));
-    NEED(nx == 1, "fmi2GetContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2GetContinuousStates: nx = %zu, the FMU has %d %s (%s)", nx,
+         TCPM_NX, TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(x, "fmi2GetContinuousStates");
-    x[0] = S->c.m.T;
+    core_get_states(&S->c, x);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     BEGIN("fmi2GetNominalsOfContinuousStates", ME(ANY));
-    NEED(nx == 1, "fmi2GetNominalsOfContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2GetNominalsOfContinuousStates: nx = %zu, the FMU has %d %s (%s)",
+         nx, TCPM_NX, TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(x_nominal, "fmi2GetNominalsOfContinuousStates");
-    x_nominal[0] = TCPM_T_NOMINAL;
+    for (int i = 0; i < TCPM_NX; i++) x_nominal[i] = TCPM_T_NOMINAL;
     return fmi2OK;
 }
 

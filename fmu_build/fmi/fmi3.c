@@ -719,12 +719,12 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance,
                                    const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
     BEGIN("fmi3SetContinuousStates", S->me ? ContinuousTimeMode : 0);
-    NEED(nContinuousStates == 1, fn, "fmi3SetContinuousStates: nContinuousStates = %zu, the FMU "
-         "has 1 (T)", nContinuousStates);
+    NEED(nContinuousStates == TCPM_NX, fn, "fmi3SetContinuousStates: nContinuousStates = %zu, "
+         "the FMU has %d (%s)", nContinuousStates, TCPM_NX, TCPM_STATE_NAMES);
     NOT_NULL(continuousStates, "fmi3SetContinuousStates");
-    if (core_state_finite(continuousStates[0], "fmi3SetContinuousStates", S->msg, sizeof S->msg))
+    if (core_set_states(&S->c, continuousStates, "fmi3SetContinuousStates", S->msg,
+                        sizeof S->msg))
         return fail(S, fmi3Error);
-    core_set_real(&S->c, TCPM_VR_T, continuousStates[0]);
     return fmi3OK;
 }
 
@@ -732,14 +732,13 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 
                                              size_t nContinuousStates) {
     BEGIN("fmi3GetContinuousStateDerivatives",
           S->me ? (InitializationMode | EventMode | ContinuousTimeMode | Terminated) : 0);
-    NEED(nContinuousStates == 1, fn, "fmi3GetContinuousStateDerivatives: nContinuousStates = "
-         "%zu, the FMU has 1 (T)", nContinuousStates);
+    NEED(nContinuousStates == TCPM_NX, fn, "fmi3GetContinuousStateDerivatives: "
+         "nContinuousStates = %zu, the FMU has %d (%s)", nContinuousStates, TCPM_NX,
+         TCPM_STATE_NAMES);
     NOT_NULL(derivatives, "fmi3GetContinuousStateDerivatives");
-    double der;
-    if (core_derivative(&S->c, &der, "fmi3GetContinuousStateDerivatives", S->msg,
-                        sizeof S->msg))
+    if (core_derivatives(&S->c, derivatives, "fmi3GetContinuousStateDerivatives", S->msg,
+                         sizeof S->msg))
         return fail(S, fmi3Error);
-    derivatives[0] = der;
     return fmi3OK;
 }
 
@@ -758,10 +757,10 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuous
                                    size_t nContinuousStates) {
     BEGIN("fmi3GetContinuousStates",
           S->me ? (InitializationMode | EventMode | ContinuousTimeMode | Terminated) : 0);
-    NEED(nContinuousStates == 1, fn, "fmi3GetContinuousStates: nContinuousStates = %zu, the FMU "
-         "has 1 (T)", nContinuousStates);
+    NEED(nContinuousStates == TCPM_NX, fn, "fmi3GetContinuousStates: nContinuousStates = %zu, "
+         "the FMU has %d (%s)", nContinuousStates, TCPM_NX, TCPM_STATE_NAMES);
     NOT_NULL(continuousStates, "fmi3GetContinuousStates");
-    continuousStates[0] = S->c.m.T;
+    core_get_states(&S->c, continuousStates);
     return fmi3OK;
 }
 
@@ -769,10 +768,11 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 
                                              size_t nContinuousStates) {
     BEGIN("fmi3GetNominalsOfContinuousStates",
           S->me ? (Instantiated | EventMode | ContinuousTimeMode | Terminated) : 0);
-    NEED(nContinuousStates == 1, fn, "fmi3GetNominalsOfContinuousStates: nContinuousStates = "
-         "%zu, the FMU has 1 (T)", nContinuousStates);
+    NEED(nContinuousStates == TCPM_NX, fn, "fmi3GetNominalsOfContinuousStates: "
+         "nContinuousStates = %zu, the FMU has %d (%s)", nContinuousStates, TCPM_NX,
+         TCPM_STATE_NAMES);
     NOT_NULL(nominals, "fmi3GetNominalsOfContinuousStates");
-    nominals[0] = TCPM_T_NOMINAL;
+    for (int i = 0; i < TCPM_NX; i++) nominals[i] = TCPM_T_NOMINAL;
     return fmi3OK;
 }
 
@@ -786,7 +786,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
     BEGIN("fmi3GetNumberOfContinuousStates", S->me ? ANY : 0);
     NOT_NULL(nContinuousStates, "fmi3GetNumberOfContinuousStates");
-    *nContinuousStates = 1;
+    *nContinuousStates = TCPM_NX;
     return fmi3OK;
 }
 

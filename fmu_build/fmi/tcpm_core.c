@@ -433,12 +433,15 @@ int core_limit_reached(tcpm_core *c, const char *fn, char *msg, size_t n) {
 }
 
 int core_check_start(const tcpm_core *c, const char *fn, char *msg, size_t n) {
-    double T = c->m.T;
-    if (!(isfinite(T) && TCPM_T_MIN <= T && T <= TCPM_T_MAX)) {
-        snprintf(msg, n, "%s: start value T = %.17g K is out of range; allowed: [%g, %g] K "
-                 "(validity of the Table 1 CTE law)", fn, T, TCPM_T_MIN, TCPM_T_MAX);
-        return E_VALUE;
-    }
+    double x[2];
+    core_get_states(c, x);
+    for (int i = 0; i < TCPM_NX; i++)
+        if (!(isfinite(x[i]) && TCPM_T_MIN <= x[i] && x[i] <= TCPM_T_MAX)) {
+            snprintf(msg, n, "%s: start value %s = %.17g K is out of range; allowed: [%g, %g] K "
+                     "(validity of the Table 1 CTE law)", fn, i ? "T_surface" : "T", x[i],
+                     TCPM_T_MIN, TCPM_T_MAX);
+            return E_VALUE;
+        }
     return 0;
 }
 

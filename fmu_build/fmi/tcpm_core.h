@@ -60,6 +60,8 @@ int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t
 /* the TCPM_NX state derivatives [K/s] (core T, then T_surface for two nodes), finite, or a
  * code */
 int core_derivatives(tcpm_core *c, double der[], const char *fn, char *msg, size_t n);
+/* the names of the continuous states, for messages */
+#define TCPM_STATE_NAMES (TCPM_NX > 1 ? "T, T_surface" : "T")
 /* the TCPM_NX continuous states [K] */
 void core_get_states(const tcpm_core *c, double x[]);
 /* set the TCPM_NX continuous states (each checked finite first); 0 or a code */

@@ -256,6 +256,21 @@ class Instance:
         if self.drive == "power" and th.n_states(p) == 1:
             T_next = float(th.advance(p, T, u, Tamb, h))
             return (T_next, T_next)
+        if self.drive == "power" and p.heat_loss_model == "linear":
+            # the linear 2x2 system, exact: x(h) = x_inf + expm(A h) (x - x_inf), with A the
+            # Jacobian of state_rhs (complex step: exact for a linear right-hand side)
+            from scipy.linalg import expm
+
+            x_inf = [float(v) for v in th.steady_state(p, u, Tamb)]
+            A = [[0.0, 0.0], [0.0, 0.0]]
+            for j in range(2):
+                z = [complex(T), complex(Ts)]
+                z[j] += 1e-30j
+                for i, v in enumerate(th.state_rhs(p, z, u, Tamb)):
+                    A[i][j] = complex(v).imag / 1e-30
+            x = [a + d for a, d in zip(x_inf, expm([[a * h for a in row] for row in A]) @ [
+                T - x_inf[0], Ts - x_inf[1]], strict=True)]
+            return (float(x[0]), float(x[1]))
         from scipy.integrate import solve_ivp
 
         el, two = self.model.electrical, th.n_states(p) == 2
