@@ -114,17 +114,6 @@ def test_natural_directional_derivatives(fmus, core, version):
         np.testing.assert_allclose(row["cols"], want, rtol=1e-9, atol=1e-15)
 
 
-def test_two_nodes_are_refused_by_the_fmu_builders(tmp_path):
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
-    two = presets.paper_3x3(thermal_nodes="two")
-    for build in (lambda: build_fmu(tmp_path / "a.fmu", params=two),
-                  lambda: build_native_fmu(tmp_path / "b.fmu", params=two)):
-        with pytest.raises(ValueError, match="'thermal_nodes' = 'two'"):
-            build()
-
-
 SET_TWO = """
 import sys
 sys.path.insert(0, sys.argv[2])

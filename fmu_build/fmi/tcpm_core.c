@@ -123,13 +123,14 @@ int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, s
 
 int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
     tcpm_model *m = &c->m;
-    double cv = 0.0, x[2];
-    if (tcpm_needs_contraction(m)) {   /* held over the step at its value at the start */
-        int e = tcpm_solve(m, msg, n);
+    double cv = 0.0, dc_dT = 0.0, x[2];
+    if (tcpm_needs_contraction(m)) {   /* linear in T over the step, from its start */
+        int e = tcpm_sensitivities(m, msg, n);
         if (e) return e;
         cv = m->y[Y_CONTRACTION];
+        dc_dT = m->dy_dT[Y_CONTRACTION];
     }
-    tcpm_cs_step(m, cv, h, x);
+    tcpm_cs_step(m, cv, dc_dT, h, x);
     if (!isfinite(x[0]) || (TCPM_NX > 1 && !isfinite(x[1]))) {
         const char *why = tcpm_error(m);
         snprintf(msg, n, "the temperature after the step is not finite%s%s", why ? ": " : "",

@@ -33,8 +33,9 @@ Generated functions (CasADi's calling convention, ``fname(arg, res, iw, w, mem)`
     derivative call;
 ``gen_heat(x[2], u, T_amb, c, th[4], el[3]) -> v[7], dv[35]``
     the same plus dv/d(T, T_surface, u, T_amb, c), row by row (the directional derivatives);
-``gen_cs_step(x[2], u, T_amb, c, h, th[4], el[3]) -> x_next[2]``
-    the state after ``h`` [s] with the inputs and c held: the exact step of the linear ODE (the
+``gen_cs_step(x[2], u, T_amb, c, dc_dT, h, th[4], el[3]) -> x_next[2]``
+    the state after ``h`` [s] with the inputs held and the contraction linear in the core
+    temperature over the step, c + dc_dT (T - T_start): the exact step of the linear ODE (the
     power drive with the linear heat loss), else exponential-Euler substeps (Richardson-
     extrapolated; :func:`_exponential_euler`).
 """
@@ -155,6 +156,7 @@ def _thermal_functions(p: Params, drive: str) -> list[ca.Function]:
     """``gen_rhs``, ``gen_heat`` and ``gen_cs_step`` (module docstring)."""
     x = ca.SX.sym("x", 2)
     u, Ta, c, h = ca.SX.sym("u"), ca.SX.sym("T_amb"), ca.SX.sym("c"), ca.SX.sym("h")
+    dc_dT = ca.SX.sym("dc_dT")
     th = ca.SX.sym("th", len(THERMAL_PARAMS))
     el = ca.SX.sym("el", len(ELECTRICAL_PARAMS))
     q = _thermal_proxy(p, [th[i] for i in range(len(THERMAL_PARAMS))],
@@ -176,14 +178,16 @@ def _thermal_functions(p: Params, drive: str) -> list[ca.Function]:
     else:
         def rhs(z):
             zz = [z[0], z[1]] if two else [z[0]]
-            P = electrical.heating_power(q, drive, u, z[0], c)
+            P = electrical.heating_power(q, drive, u, z[0], c + dc_dT * (z[0] - T0))
             return thermal.state_rhs(q, zz, P, Ta)
 
-        xs = _exponential_euler(rhs, x if two else x[0:1], h, [u, Ta, c, th, el],
+        T0 = ca.SX.sym("T0")   # the core temperature at the start of the step
+        xs = _exponential_euler(rhs, x if two else x[0:1], h, [u, Ta, c, dc_dT, T0, th, el],
                                 exact=linear)
+        xs = ca.substitute(xs, T0, x[0])
         x_next = xs if two else ca.vertcat(xs[0], xs[0])
-    f_step = ca.Function("gen_cs_step", [x, u, Ta, c, h, th, el], [x_next],
-                         ["x", "u", "T_amb", "c", "h", "th", "el"], ["x_next"])
+    f_step = ca.Function("gen_cs_step", [x, u, Ta, c, dc_dT, h, th, el], [x_next],
+                         ["x", "u", "T_amb", "c", "dc_dT", "h", "th", "el"], ["x_next"])
     return [f_rhs, f_heat, f_step]
 
 

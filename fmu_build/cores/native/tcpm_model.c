@@ -355,9 +355,9 @@ void tcpm_thermal(const tcpm_model *m, double c, int partials, tcpm_heat *h) {
     }
 }
 
-void tcpm_cs_step(const tcpm_model *m, double c, double h, double x_next[2]) {
+void tcpm_cs_step(const tcpm_model *m, double c, double dc_dT, double h, double x_next[2]) {
     double x[2] = {m->T, m->Ts};
-    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, &h, m->th, m->el};
+    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, &dc_dT, &h, m->th, m->el};
     double *res[TCPM_SZ_RES] = {x_next};
     call(gen_cs_step, arg, res);
 }

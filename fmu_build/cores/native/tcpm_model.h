@@ -64,9 +64,9 @@ int tcpm_needs_contraction(const tcpm_model *m);
 /* the thermal model at the present state and inputs and contraction c (values; partials with
  * partials != 0); NaN values, with tcpm_error saying why, when it fails */
 void tcpm_thermal(const tcpm_model *m, double c, int partials, tcpm_heat *h);
-/* the state (T, T_surface) after a step of h [s] with the inputs and the contraction held; NaN
- * when it fails */
-void tcpm_cs_step(const tcpm_model *m, double c, double h, double x_next[2]);
+/* the state (T, T_surface) after a step of h [s] with the inputs held and the contraction
+ * linear in the core temperature over the step, c + dc_dT (T - T_start); NaN when it fails */
+void tcpm_cs_step(const tcpm_model *m, double c, double dc_dT, double h, double x_next[2]);
 /* a run-time parameter value check: 0 if valid, else a message (names value and range) */
 int tcpm_check_thermal_param(int i, double v, char *msg, size_t n);
 int tcpm_check_strain_limit(double v, char *msg, size_t n);

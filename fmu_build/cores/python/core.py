@@ -246,12 +246,14 @@ class Instance:
         current = u if self.drive == "current" else el.current_from_voltage(p, u, T, c)
         return [der[0], der[1] if two else 0.0, loss, P, R, V, current]
 
-    def cs_step(self, T: float, Ts: float, u: float, Tamb: float, c: float,
+    def cs_step(self, T: float, Ts: float, u: float, Tamb: float, c: float, dc_dT: float,
                 h: float) -> tuple[float, float]:
-        """(T, T_surface) [K] after a step of ``h`` [s] of the thermal ODE, the inputs and the
-        contraction held: :func:`thermal.advance` for the power drive with one node (exact for
-        the linear heat loss), else an adaptive integration of :func:`thermal.state_rhs` with
-        the drive's heating power (rtol 1e-12)."""
+        """(T, T_surface) [K] after a step of ``h`` [s] of the thermal ODE, the inputs held and
+        the contraction of the resistance linear in T over the step, c + dc_dT (T - T_start):
+        :func:`thermal.advance` for the power drive with one node (exact for the linear heat
+        loss), the matrix exponential for the linear two-node power drive (exact), else an
+        adaptive integration of :func:`thermal.state_rhs` with the drive's heating power
+        (rtol 1e-12)."""
         th, p = self.model.thermal, self.p
         if self.drive == "power" and th.n_states(p) == 1:
             T_next = float(th.advance(p, T, u, Tamb, h))
@@ -276,7 +278,8 @@ class Instance:
         el, two = self.model.electrical, th.n_states(p) == 2
 
         def rhs(_t, x):
-            return th.state_rhs(p, x, el.heating_power(p, self.drive, u, x[0], c), Tamb)
+            return th.state_rhs(p, x, el.heating_power(p, self.drive, u, x[0],
+                                                       c + dc_dT * (x[0] - T)), Tamb)
 
         sol = solve_ivp(rhs, (0.0, h), [T, Ts] if two else [T], method="LSODA", rtol=1e-12,
                         atol=1e-10)

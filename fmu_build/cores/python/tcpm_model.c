@@ -562,12 +562,13 @@ void tcpm_thermal(const tcpm_model *cm, double c, int partials, tcpm_heat *h) {
     *h = m->th_out;
 }
 
-void tcpm_cs_step(const tcpm_model *cm, double c, double h, double x_next[2]) {
+void tcpm_cs_step(const tcpm_model *cm, double c, double dc_dT, double h, double x_next[2]) {
     tcpm_model *m = (tcpm_model *)cm;
     x_next[0] = x_next[1] = NAN;
     m->err[0] = '\0';
     PyGILState_STATE g = PyGILState_Ensure();
-    int e = call(m, "cs_step", Py_BuildValue("(dddddd)", m->T, m->Ts, m->P, m->Tamb, c, h),
+    int e = call(m, "cs_step", Py_BuildValue("(ddddddd)", m->T, m->Ts, m->P, m->Tamb, c, dc_dT,
+                                             h),
                  x_next, 2, NULL, m->err, sizeof m->err);
     PyGILState_Release(g);
     if (e) x_next[0] = x_next[1] = NAN;

@@ -69,9 +69,9 @@ int tcpm_needs_contraction(const tcpm_model *m);
 /* the thermal model at the present state and inputs and contraction c (values; partials with
  * partials != 0); NaN values, with tcpm_error saying why, when it fails */
 void tcpm_thermal(const tcpm_model *m, double c, int partials, tcpm_heat *h);
-/* the state (T, T_surface) after a step of h [s] with the inputs and the contraction held; NaN
- * when it fails */
-void tcpm_cs_step(const tcpm_model *m, double c, double h, double x_next[2]);
+/* the state (T, T_surface) after a step of h [s] with the inputs held and the contraction
+ * linear in the core temperature over the step, c + dc_dT (T - T_start); NaN when it fails */
+void tcpm_cs_step(const tcpm_model *m, double c, double dc_dT, double h, double x_next[2]);
 int tcpm_open(tcpm_model *m, const char *resources, char *msg, size_t n);
 void tcpm_close(tcpm_model *m);
 void tcpm_restore(tcpm_model *dst, const tcpm_model *src);
