@@ -11,7 +11,8 @@
   the PATH also the instructions per cycle (callgrind,
   repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
 * the same cycle with the natural-convection heat loss (``heat_loss_model="natural"``) against
-  the linear one;
+  the linear one, and with the natural heat loss and two thermal nodes (``thermal_nodes="two"``:
+  both states set, both derivatives) against the one-node linear one;
 * fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native FMU against
   the trivial C FMU, and the Python-backed FMU against its trivial pythonfmu3 counterpart
   (``bench_fmu.py``).
@@ -99,15 +100,20 @@ def run(quick: bool = False) -> list[dict]:
         native = build_native_fmu(td / "native" / "TCPMuscle.fmu")
         natural = build_native_fmu(td / "natural" / "TCPMuscle.fmu",
                                    params=presets.paper_3x3(heat_loss_model="natural"))
+        natural_two = build_native_fmu(td / "natural_two" / "TCPMuscle.fmu",
+                                       params=presets.paper_3x3(heat_loss_model="natural",
+                                                                thermal_nodes="two"))
         trivial = build_native_fmu(td / "trivial" / "TCPMuscle.fmu",
                                    model_source=HERE / "native_trivial_model.c")
         python = build_fmu(td / "python" / "TCPMuscle.fmu", core="python")
         pythonfmu3 = build_fmu(td / "pythonfmu3" / "TCPMuscle.fmu", core="pythonfmu3")
         trivial_py = bf.build_trivial(td / "trivial_py", variable_table(presets.paper_3x3()))
         exe = _driver(td)
-        rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": []}
+        rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": [],
+                                          "natural_two": []}
         for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
-            for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural)):
+            for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural),
+                             ("natural_two", natural_two)):
                 rounds[k].append(_cycle_c(exe, fmu_k, n_c // 4))
         c = {k: min(v) for k, v in rounds.items()}
         py_rounds: dict[str, list[float]] = {"python": [], "pythonfmu3": []}
@@ -131,6 +137,10 @@ def run(quick: bool = False) -> list[dict]:
         dict(name="native FMU cycle, C driver: natural heat loss", value=c["natural"],
              unit="ns", target="<= 1.2x", baseline="native FMU, linear heat loss",
              baseline_value=c["native"], ratio=c["natural"] / c["native"]),
+        dict(name="native FMU cycle, C driver: natural heat loss, two nodes",
+             value=c["natural_two"], unit="ns", target="<= 1.2x",
+             baseline="native FMU, linear heat loss, one node", baseline_value=c["native"],
+             ratio=c["natural_two"] / c["native"]),
         dict(name="native FMU cycle, fmpy low-level API", value=f["native"], unit="us",
              target="<= 3x", baseline="trivial 1-state C FMU, same layer",
              baseline_value=f["trivial"], ratio=f["native"] / f["trivial"]),

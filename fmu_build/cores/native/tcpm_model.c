@@ -338,21 +338,47 @@ int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
 
 int tcpm_needs_contraction(const tcpm_model *m) { return TCPM_DRIVE != 0 && m->el[2] != 0.0; }
 
-void tcpm_thermal(const tcpm_model *m, double c, int partials, tcpm_heat *h) {
+/* the values of a tcpm_heat (without the partials) */
+static void heat_values(tcpm_heat *dst, const tcpm_heat *src) {
+    dst->der[0] = src->der[0];
+    dst->der[1] = src->der[1];
+    dst->loss = src->loss;
+    memcpy(dst->e, src->e, sizeof dst->e);
+}
+
+/* The FMI layer passes a const model to the thermal calls; the thermal cache is written
+ * through a cast (it never changes a result: the key holds every input). Without partials
+ * only the values of h are written. */
+void tcpm_thermal(const tcpm_model *cm, double c, int partials, tcpm_heat *h) {
+    tcpm_model *m = (tcpm_model *)cm;
+    double key[12] = {m->T, m->Ts, m->P, m->Tamb, c, m->th[0], m->th[1], m->th[2], m->th[3],
+                      m->el[0], m->el[1], m->el[2]};
+    if (m->hc_valid && (m->hc_partials || !partials)
+        && memcmp(key, m->hc_key, sizeof key) == 0) {
+        if (partials) *h = m->hc;
+        else heat_values(h, &m->hc);
+        return;
+    }
+    tcpm_heat *o = &m->hc;
     double x[2] = {m->T, m->Ts}, v[3 + N_E], dv[(3 + N_E) * N_J];
     const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, m->th, m->el};
     double *res[TCPM_SZ_RES] = {v, dv};
     /* the derivative calls take gen_rhs, without the partials */
     call(partials ? gen_heat : gen_rhs, arg, res);
-    h->der[0] = v[0];
-    h->der[1] = v[1];
-    h->loss = v[2];
-    memcpy(h->e, v + 3, sizeof h->e);
     if (partials) {
-        memcpy(h->d_der, dv, sizeof h->d_der);
-        memcpy(h->d_loss, dv + 2 * N_J, sizeof h->d_loss);
-        memcpy(h->d_e, dv + 3 * N_J, sizeof h->d_e);
+        memcpy(o->d_der, dv, sizeof o->d_der);
+        memcpy(o->d_loss, dv + 2 * N_J, sizeof o->d_loss);
+        memcpy(o->d_e, dv + 3 * N_J, sizeof o->d_e);
     }
+    o->der[0] = v[0];
+    o->der[1] = v[1];
+    o->loss = v[2];
+    memcpy(o->e, v + 3, sizeof o->e);
+    memcpy(m->hc_key, key, sizeof key);
+    m->hc_partials = partials;
+    m->hc_valid = 1;
+    if (partials) *h = *o;
+    else heat_values(h, o);
 }
 
 void tcpm_cs_step(const tcpm_model *m, double c, double dc_dT, double h, double x_next[2]) {
@@ -411,7 +437,10 @@ int tcpm_open(tcpm_model *m, const char *resources, char *msg, size_t n) {
 
 void tcpm_close(tcpm_model *m) { (void)m; }
 
-void tcpm_restore(tcpm_model *dst, const tcpm_model *src) { *dst = *src; }
+void tcpm_restore(tcpm_model *dst, const tcpm_model *src) {
+    *dst = *src;
+    dst->hc_valid = 0;   /* a restored state's thermal cache is recomputed, never trusted */
+}
 
 int tcpm_check_all(tcpm_model *m, char *msg, size_t n) {
     (void)m; (void)msg; (void)n;
@@ -471,8 +500,9 @@ int tcpm_check_state(tcpm_model *self, const tcpm_model *m, char *msg, size_t n)
         snprintf(msg, n, "the surface temperature T_surface = %g K is not finite", m->Ts);
         return TCPM_RANGE;
     }
-    int flags[4] = {m->eq_valid, m->have_x, m->sens_valid, m->ref_valid};
-    for (int i = 0; i < 4; i++)
+    int flags[6] = {m->eq_valid, m->have_x, m->sens_valid, m->ref_valid, m->hc_valid,
+                    m->hc_partials};
+    for (int i = 0; i < 6; i++)
         if (flags[i] != 0 && flags[i] != 1) {
             snprintf(msg, n, "the equilibrium cache flags are corrupt");
             return TCPM_RANGE;

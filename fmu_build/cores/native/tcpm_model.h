@@ -51,6 +51,12 @@ typedef struct {
     int ref_valid;
     double ref_F, ref_L, ref_dL_dF;
     long n_solves;
+    /* thermal cache: the last tcpm_thermal result (with partials if hc_partials) for the inputs
+     * hc_key = (T, T_surface, heating input, T_amb, c, th[4], el[3]); the derivative call and
+     * the outputs of one cycle share one evaluation */
+    int hc_valid, hc_partials;
+    double hc_key[12];
+    tcpm_heat hc;
 } tcpm_model;
 
 void tcpm_init(tcpm_model *m);
