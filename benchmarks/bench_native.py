@@ -10,7 +10,9 @@
   repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
 * the same cycle with the natural-convection heat loss (``heat_loss_model="natural"``) against
   the linear one, and with the natural heat loss and two thermal nodes (``thermal_nodes="two"``:
-  both states set, both derivatives) against the one-node linear one;
+  both states set, both derivatives) against the one-node linear one, and of the native
+  isometric FMU (length_set held, the force solved for) against the isotonic one (C driver and
+  callgrind instructions);
 * fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native and the
   Python-backed FMU against the trivial C FMU (``bench_fmu.py``).
 
@@ -99,20 +101,23 @@ def run(quick: bool = False) -> list[dict]:
         natural_two = build_native_fmu(td / "natural_two" / "TCPMuscle.fmu",
                                        params=presets.paper_3x3(heat_loss_model="natural",
                                                                 thermal_nodes="two"))
+        isometric = build_native_fmu(td / "isometric" / "TCPMuscleIsometric.fmu",
+                                     causality="isometric")
         trivial = bf.build_trivial(td)
         python = build_fmu(td / "python" / "TCPMuscle.fmu")
         exe = _driver(td)
         rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": [],
-                                          "natural_two": []}
+                                          "natural_two": [], "isometric": []}
         for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
             for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural),
-                             ("natural_two", natural_two)):
+                             ("natural_two", natural_two), ("isometric", isometric)):
                 rounds[k].append(_cycle_c(exe, fmu_k, n_c // 4))
         c = {k: min(v) for k, v in rounds.items()}
         c["python"] = min(_cycle_c(exe, python, max(n_c // 50, 100))
                           for _ in range(3 if quick else 7))
         ir = {k: _instructions(exe, fmu_k, td)
-              for k, fmu_k in (("trivial", trivial), ("native", native))}
+              for k, fmu_k in (("trivial", trivial), ("native", native),
+                               ("isometric", isometric))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
@@ -130,6 +135,9 @@ def run(quick: bool = False) -> list[dict]:
              value=c["natural_two"], unit="ns", target="<= 1.2x",
              baseline="native FMU, linear heat loss, one node", baseline_value=c["native"],
              ratio=c["natural_two"] / c["native"]),
+        dict(name="native FMU cycle, C driver: isometric", value=c["isometric"], unit="ns",
+             target="", baseline="native FMU, isotonic", baseline_value=c["native"],
+             ratio=c["isometric"] / c["native"]),
         dict(name="native FMU cycle, fmpy low-level API", value=f["native"], unit="us",
              target="<= 3x", baseline="trivial 1-state C FMU, same layer",
              baseline_value=f["trivial"], ratio=f["native"] / f["trivial"]),
@@ -150,6 +158,11 @@ def run(quick: bool = False) -> list[dict]:
         rows.insert(1, dict(name="native FMU cycle, instructions (callgrind)", value=ir["native"],
                             unit="instr", target="", baseline="trivial 1-state C FMU, same layer",
                             baseline_value=ir["trivial"], ratio=ir["native"] / ir["trivial"]))
+    if ir["native"] is not None and ir["isometric"] is not None:
+        rows.insert(4, dict(name="native FMU cycle, instructions: isometric",
+                            value=ir["isometric"], unit="instr", target="",
+                            baseline="native FMU, isotonic", baseline_value=ir["native"],
+                            ratio=ir["isometric"] / ir["native"]))
     return rows
 
 
