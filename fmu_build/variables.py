@@ -295,3 +295,29 @@ def markdown_table(p: Params | None = None, causality: str = "isotonic") -> str:
             _cell(r["unit"]), _cell(r["start"]), _cell(r["min"]), _cell(r["max"]),
             _cell(r["description"])]) + " |")
     return "\n".join(lines) + "\n"
+
+
+#: the FMU variants beyond the default (power drive, one thermal node) and what builds them
+VARIANTS = (("drive voltage", dict(drive="voltage"), {}),
+            ("drive current", dict(drive="current"), {}),
+            ("thermal_nodes two", {}, dict(thermal_nodes="two")))
+
+
+def markdown_variant_table(p: Params | None = None) -> str:
+    """The variables of ``docs/fmu.md`` that the variants add or change (generated from
+    :func:`variable_table`): per variant of :data:`VARIANTS`, the rows whose name or causality
+    the default table does not have."""
+    from tcp_muscle.model import presets
+
+    base = p if p is not None else presets.paper_3x3()
+    default = {(r["name"], r["causality"]) for r in variable_table(base)}
+    head = "| variant | name | causality | unit | description |"
+    lines = [head, "|" + "---|" * 5]
+    for label, kw, changes in VARIANTS:
+        q = base.replace(**changes) if changes else base
+        for r in variable_table(q, **kw):
+            if (r["name"], r["causality"]) not in default:
+                lines.append("| " + " | ".join([
+                    label, f"`{r['name']}`", r["causality"], _cell(r["unit"]),
+                    _cell(r["description"])]) + " |")
+    return "\n".join(lines) + "\n"

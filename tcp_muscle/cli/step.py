@@ -15,7 +15,9 @@ def _cmd_step(args: argparse.Namespace) -> int:
     from tcp_muscle.experiments.step import run_step_experiment
     from tcp_muscle.runtime.plant import check_fmu_file
 
-    # cheap argument checks first, before any FMU is built
+    # cheap argument checks first, before any FMU is built (the parameters first: a bad
+    # --preset or --params is named whatever else is missing)
+    p = params_from(args)
     given = [(d, getattr(args, d)) for d in ("power", "voltage", "current")
              if getattr(args, d)]
     if len(given) != 1:
@@ -41,7 +43,6 @@ def _cmd_step(args: argparse.Namespace) -> int:
             check_fmu_file(args.fmu)
         except ValueError as e:
             raise ValueError(f"--fmu {args.fmu!r}: {str(e).split(': ', 1)[-1]}") from None
-    p = params_from(args)
     source = f"file {args.params}" if args.params else f"preset {args.preset}"
     summary = run_step_experiment(
         levels, args.load, Path(args.out), p, heat_duration=args.duration,
