@@ -298,9 +298,10 @@ def markdown_table(p: Params | None = None, causality: str = "isotonic") -> str:
 
 
 #: the FMU variants beyond the default (power drive, one thermal node) and what builds them
-VARIANTS = (("drive voltage", dict(drive="voltage"), {}),
-            ("drive current", dict(drive="current"), {}),
-            ("thermal_nodes two", {}, dict(thermal_nodes="two")))
+VARIANTS: tuple[tuple[str, dict[str, str], dict[str, str]], ...] = (
+    ("drive voltage", dict(drive="voltage"), {}),
+    ("drive current", dict(drive="current"), {}),
+    ("thermal_nodes two", {}, dict(thermal_nodes="two")))
 
 
 def markdown_variant_table(p: Params | None = None) -> str:

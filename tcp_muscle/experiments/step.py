@@ -376,7 +376,7 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
                            interface, fmu_parameters, drive) for w in powers]
 
     csv_path = out_dir / "step_response.csv"
-    columns = _CSV_COLUMNS
+    columns: tuple[tuple[str, str | None], ...] = _CSV_COLUMNS
     if drive != "power":   # the input level, the input and the resistance
         name = DRIVE_INPUTS[drive][0]
         columns = ((f"{quantity}_{unit}", None),) + _CSV_COLUMNS[1:] + (
@@ -386,7 +386,7 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
         writer.writerow([c for c, _ in columns])
         for case in cases:
             n = len(case.data.get("time", ()))
-            cols = [case.data.get(k, np.full(n, np.nan)) for _, k in columns[1:]]
+            cols = [case.data.get(k or "", np.full(n, np.nan)) for _, k in columns[1:]]
             for row in zip(*cols, strict=True):
                 writer.writerow([repr(case.power)] + [repr(float(x)) for x in row])
     png_path = out_dir / "step_response.png"
