@@ -25,8 +25,8 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
     except RuntimeError as e:   # no compiler or shared libpython, validation failure
         print(f"tcp-muscle build-fmu: error: {str(e).splitlines()[0]}", file=sys.stderr)
         return 1
-    print(f"wrote {path} ({args.causality}, {args.drive} drive, Python core, "
-          f"FMI {args.fmi_version}.0)")
+    drive = "" if args.drive == "power" else f", {args.drive} drive"
+    print(f"wrote {path} ({args.causality}{drive}, Python core, FMI {args.fmi_version}.0)")
     return 0
 
 
@@ -44,8 +44,9 @@ def _build_native(args: argparse.Namespace, p) -> int:
     from tcp_muscle.fmu_build.platforms import parse_platforms
 
     names = ", ".join(parse_platforms(args.platforms))
-    print(f"wrote {path} ({args.causality}, {args.drive} drive, native backend, FMI "
-          f"{args.fmi_version}.0, no Python needed; binaries: {names}; C sources)")
+    drive = "" if args.drive == "power" else f", {args.drive} drive"
+    print(f"wrote {path} ({args.causality}{drive}, native backend, FMI {args.fmi_version}.0, no "
+          f"Python needed; binaries: {names}; C sources)")
     return 0
 
 
