@@ -9,8 +9,10 @@
   the same C driver. With valgrind on the PATH also the instructions per cycle (callgrind,
   repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
 * the same cycle with the natural-convection heat loss (``heat_loss_model="natural"``) against
-  the linear one, and of the native isometric FMU (length_set held, the force solved for)
-  against the isotonic one (C driver and callgrind instructions);
+  the linear one, and with the natural heat loss and two thermal nodes (``thermal_nodes="two"``:
+  both states set, both derivatives) against the one-node linear one, and of the native
+  isometric FMU (length_set held, the force solved for) against the isotonic one (C driver and
+  callgrind instructions);
 * fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native and the
   Python-backed FMU against the trivial C FMU (``bench_fmu.py``).
 
@@ -96,16 +98,19 @@ def run(quick: bool = False) -> list[dict]:
         native = build_native_fmu(td / "native" / "TCPMuscle.fmu")
         natural = build_native_fmu(td / "natural" / "TCPMuscle.fmu",
                                    params=presets.paper_3x3(heat_loss_model="natural"))
+        natural_two = build_native_fmu(td / "natural_two" / "TCPMuscle.fmu",
+                                       params=presets.paper_3x3(heat_loss_model="natural",
+                                                                thermal_nodes="two"))
         isometric = build_native_fmu(td / "isometric" / "TCPMuscleIsometric.fmu",
                                      causality="isometric")
         trivial = bf.build_trivial(td)
         python = build_fmu(td / "python" / "TCPMuscle.fmu")
         exe = _driver(td)
         rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": [],
-                                          "isometric": []}
+                                          "natural_two": [], "isometric": []}
         for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
             for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural),
-                             ("isometric", isometric)):
+                             ("natural_two", natural_two), ("isometric", isometric)):
                 rounds[k].append(_cycle_c(exe, fmu_k, n_c // 4))
         c = {k: min(v) for k, v in rounds.items()}
         c["python"] = min(_cycle_c(exe, python, max(n_c // 50, 100))
@@ -126,6 +131,10 @@ def run(quick: bool = False) -> list[dict]:
         dict(name="native FMU cycle, C driver: natural heat loss", value=c["natural"],
              unit="ns", target="<= 1.2x", baseline="native FMU, linear heat loss",
              baseline_value=c["native"], ratio=c["natural"] / c["native"]),
+        dict(name="native FMU cycle, C driver: natural heat loss, two nodes",
+             value=c["natural_two"], unit="ns", target="<= 1.2x",
+             baseline="native FMU, linear heat loss, one node", baseline_value=c["native"],
+             ratio=c["natural_two"] / c["native"]),
         dict(name="native FMU cycle, C driver: isometric", value=c["isometric"], unit="ns",
              target="", baseline="native FMU, isotonic", baseline_value=c["native"],
              ratio=c["isometric"] / c["native"]),
