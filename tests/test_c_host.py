@@ -23,8 +23,9 @@ from tcp_muscle.fmu_build.environment import ENV_FILE
 HERE = Path(__file__).parent
 FMI3_HEADERS = fmi_headers()
 ERROR, FATAL = 3, 4  # fmi3Error, fmi3Fatal
-#: (core, causality) of the FMUs under test; the native core has no isometric variant yet
-KINDS = [("python", "isotonic"), ("native", "isotonic"), ("python", "isometric")]
+#: (core, causality) of the FMUs under test
+KINDS = [("python", "isotonic"), ("native", "isotonic"), ("python", "isometric"),
+         ("native", "isometric")]
 
 
 def _clean_env(**extra: str) -> dict[str, str]:

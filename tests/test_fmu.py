@@ -59,8 +59,7 @@ BUILDS = [("python", 3), ("python", 2), ("native", 3), ("native", 2)]
 
 @pytest.fixture(scope="session")
 def build(tmp_path_factory, tcp_fmu):
-    """build(core, version, causality="isotonic"): the FMU, built once per session (the
-    native core has no isometric variant yet)."""
+    """build(core, version, causality="isotonic"): the FMU, built once per session."""
     from tcp_muscle.fmu_build.build import build_fmu
     from tcp_muscle.fmu_build.core_build import build_native_fmu
 
@@ -538,14 +537,15 @@ def test_coupling_example_of_the_docs(fmus, h):
 
 
 @pytest.mark.parametrize("core,causality", [("python", "isotonic"), ("native", "isotonic"),
-                                            ("python", "isometric")])   # no native isometric yet
+                                            ("python", "isometric"), ("native", "isometric")])
 def test_directional_and_adjoint_derivatives_match_finite_differences(fmus, build, core,
                                                                       causality):
     """fmi3GetDirectionalDerivative: the Jacobian of every output and der(T) with respect to the
     inputs and T, against central differences of the FMU's own outputs, at several
     temperatures and loads (lengths); zero where the ModelStructure declares no dependency;
     fmi3GetAdjointDerivative is seed^T J."""
-    fmu = fmus["isometric"] if causality == "isometric" else build(core, 3)
+    fmu = fmus["isometric"] if (core, causality) == ("python", "isometric") else \
+        build(core, 3, causality)
     r = _run(fmu, """
         import ctypes
         import numpy as np
