@@ -1,5 +1,5 @@
-"""The FMU's variable table: one source for the slave's configuration, the modelDescription
-post-processing and ``docs/fmu.md``.
+"""The FMU's variable table: one source for the FMI layer's variable headers, the
+modelDescription (:mod:`.fmi.description`) and ``docs/fmu.md``.
 
 Each row is a dict with ``name``, ``causality`` (independent/input/local/output/parameter),
 ``variability`` (continuous/fixed/tunable), ``fmi_type`` (Float64/Int32/Boolean/String), ``unit``,
