@@ -41,34 +41,119 @@ void core_restore(tcpm_core *c, const tcpm_core *state) {
 }
 
 int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n) {
+    int e = core_check_start(c, fn, msg, n);
+    if (e) return e;
     char inner[TCPM_MSG];
-    int e = tcpm_check_all(&c->m, inner, sizeof inner);
+    e = tcpm_check_all(&c->m, inner, sizeof inner);
     if (e) snprintf(msg, n, "%s: %s", fn, inner);
     return e;
 }
 
-int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n) {
-    double loss;
-    tcpm_thermal(&c->m, der, &loss, NULL, NULL);
-    if (!isfinite(*der)) {
-        const char *why = tcpm_error(&c->m);
-        snprintf(msg, n, "%s: der(T) = %g is not finite at T = %.17g K%s%s", fn, *der, c->m.T,
-                 why ? ": " : "", why ? why : "");
+/* the thermal model at the present state: the contraction it needs (the equilibrium solved,
+ * and its sensitivities with partials: dc[0] = dc/dT, dc[1] = dc/dF, else 0) first */
+static int heat(tcpm_core *c, int partials, tcpm_heat *h, double dc[2], const char *fn,
+                char *msg, size_t n) {
+    tcpm_model *m = &c->m;
+    double cv = 0.0;
+    dc[0] = dc[1] = 0.0;
+    if (tcpm_needs_contraction(m)) {
+        char inner[TCPM_MSG];
+        int e = partials ? tcpm_sensitivities(m, inner, sizeof inner)
+                         : tcpm_solve(m, inner, sizeof inner);
+        if (e) {
+            snprintf(msg, n, "%s: the heating power needs the contraction (R_contraction != 0), "
+                     "and the coil equilibrium failed: %s", fn, inner);
+            return e;
+        }
+        cv = m->y[Y_CONTRACTION];
+        if (partials) {
+            dc[0] = m->dy_dT[Y_CONTRACTION];
+            dc[1] = m->dy_dF[Y_CONTRACTION];
+        }
+    }
+    tcpm_thermal(m, cv, partials, h);
+    if (TCPM_DRIVE != 0 && isfinite(h->e[E_R]) && !(h->e[E_R] > 0.0)) {
+        snprintf(msg, n, "%s: resistance R = %g Ohm at T = %.17g K, contraction = %g is not "
+                 "positive; allowed: R > 0 (1 + alpha_R (T - T_ref) > 0 and 1 + R_contraction "
+                 "c > 0)", fn, h->e[E_R], m->T, cv);
         return TCPM_RANGE;
     }
     return 0;
 }
 
-int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
-    double T_next = tcpm_cs_step(&c->m, h);
-    if (!isfinite(T_next)) {
-        const char *why = tcpm_error(&c->m);
+/* a thermal value that is not finite: the message (naming it) and TCPM_RANGE */
+static int not_finite(const tcpm_core *c, const char *name, double v, const char *fn, char *msg,
+                      size_t n) {
+    const char *why = tcpm_error(&c->m);
+    snprintf(msg, n, "%s: %s = %g is not finite at T = %.17g K%s%s", fn, name, v, c->m.T,
+             why ? ": " : "", why ? why : "");
+    return TCPM_RANGE;
+}
+
+int core_derivatives(tcpm_core *c, double der[], const char *fn, char *msg, size_t n) {
+    tcpm_heat h;
+    double dc[2];
+    int e = heat(c, 0, &h, dc, fn, msg, n);
+    if (e) return e;
+    for (int i = 0; i < TCPM_NX; i++) {
+        der[i] = h.der[i];
+        if (!isfinite(der[i])) return not_finite(c, i ? "der(T_surface)" : "der(T)", der[i], fn,
+                                                 msg, n);
+    }
+    return 0;
+}
+
+int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n) {
+    double d[2];
+    int e = core_derivatives(c, d, fn, msg, n);
+    *der = d[0];
+    return e;
+}
+
+void core_get_states(const tcpm_core *c, double x[]) {
+    x[0] = c->m.T;
+    if (TCPM_NX > 1) x[1] = c->m.Ts;
+}
+
+int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, size_t n) {
+    for (int i = 0; i < TCPM_NX; i++)
+        if (core_state_finite(x[i], fn, msg, n)) return E_VALUE;
+    core_set_real(c, TCPM_VR_T, x[0]);
+    if (TCPM_NX > 1) c->m.Ts = x[1];
+    return 0;
+}
+
+static int cs_step(tcpm_core *c, double h, char *msg, size_t n) {
+    tcpm_model *m = &c->m;
+    double cv = 0.0, dc_dT = 0.0, x[2];
+    if (tcpm_needs_contraction(m)) {   /* linear in T over the step, from its start */
+        int e = tcpm_sensitivities(m, msg, n);
+        if (e) return e;
+        cv = m->y[Y_CONTRACTION];
+        dc_dT = m->dy_dT[Y_CONTRACTION];
+    }
+    tcpm_cs_step(m, cv, dc_dT, h, x);
+    if (!isfinite(x[0]) || (TCPM_NX > 1 && !isfinite(x[1]))) {
+        const char *why = tcpm_error(m);
         snprintf(msg, n, "the temperature after the step is not finite%s%s", why ? ": " : "",
                  why ? why : "");
         return why ? TCPM_ERROR : TCPM_RANGE;
     }
-    core_set_real(c, TCPM_VR_T, T_next);
-    return tcpm_solve(&c->m, msg, n);
+    core_set_real(c, TCPM_VR_T, x[0]);
+    if (TCPM_NX > 1) m->Ts = x[1];
+    return tcpm_solve(m, msg, n);
+}
+
+int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
+    tcpm_core saved = *c;
+    double t = c->time;
+    int e = cs_step(c, h, msg, n);
+    if (e) {
+        core_restore(c, &saved);   /* roll back to the step start */
+        return e;
+    }
+    c->time = t + h;
+    return 0;
 }
 
 const tcpm_var *core_var(unsigned vr, int type, const char *fn, char *msg, size_t n) {
@@ -90,7 +175,8 @@ int core_get_real(tcpm_core *c, unsigned vr, double *out, const char *fn, char *
     const tcpm_var *v = core_var(vr, V_F64, fn, msg, n);
     if (!v) return E_VR;
     tcpm_model *m = &c->m;
-    double der, loss;
+    tcpm_heat h;
+    double dc[2];
     int e;
     switch (v->kind) {
     case K_TIME: *out = c->time; return 0;
@@ -98,16 +184,16 @@ int core_get_real(tcpm_core *c, unsigned vr, double *out, const char *fn, char *
     case K_F: *out = m->F; return 0;
     case K_TAMB: *out = m->Tamb; return 0;
     case K_T: *out = m->T; return 0;
+    case K_TS: *out = m->Ts; return 0;
     case K_DER:
+    case K_DER_TS:
     case K_LOSS:
-        tcpm_thermal(m, &der, &loss, NULL, NULL);
-        *out = v->kind == K_DER ? der : loss;
-        if (!isfinite(*out)) {
-            const char *why = tcpm_error(m);
-            snprintf(msg, n, "%s: %s = %g is not finite at T = %.17g K%s%s", fn, v->name, *out,
-                     m->T, why ? ": " : "", why ? why : "");
-            return TCPM_RANGE;
-        }
+    case K_ELEC:
+        e = heat(c, 0, &h, dc, fn, msg, n);
+        if (e) return e;
+        *out = v->kind == K_DER ? h.der[0] : v->kind == K_DER_TS ? h.der[1]
+             : v->kind == K_LOSS ? h.loss : h.e[v->idx];
+        if (!isfinite(*out)) return not_finite(c, v->name, *out, fn, msg, n);
         return 0;
     case K_OUT:
         e = tcpm_solve(m, msg, n);
@@ -175,16 +261,17 @@ int core_check_real(const tcpm_core *c, unsigned vr, double x, tcpm_set_rights r
         }
         return 0;
     case K_T:
+    case K_TS:
         if (!rights.state) {
-            snprintf(msg, n, "%s: T (continuous state, initial exact) cannot be set after "
+            snprintf(msg, n, "%s: %s (continuous state, initial exact) cannot be set after "
                      "initialisation (requested %.17g K); set the continuous state with "
-                     "SetContinuousStates", fn, x);
+                     "SetContinuousStates", fn, v->name, x);
             return E_FORBIDDEN;
         }
         if (!(isfinite(x) && TCPM_T_MIN <= x && x <= TCPM_T_MAX)) {
             char b[32];
-            snprintf(msg, n, "%s: start value T = %s K is out of range; allowed: %s", fn,
-                     repr(x, b), v->range);
+            snprintf(msg, n, "%s: start value %s = %s K is out of range; allowed: %s", fn,
+                     v->name, repr(x, b), v->range);
             return E_VALUE;
         }
         return 0;
@@ -215,6 +302,7 @@ void core_set_real(tcpm_core *c, unsigned vr, double x) {
         if (x != m->T) m->eq_valid = 0;
         m->T = x;
         break;
+    case K_TS: m->Ts = x; break;
     case K_PARAM:
     case K_FIXED: tcpm_set_param(m, v->idx, x, NULL); break;
     default: break;
@@ -267,30 +355,48 @@ void core_set_other(tcpm_core *c, unsigned vr, int x, const char *s) {
         tcpm_set_param(&c->m, v->idx, v->type == V_BOOL ? (x != 0) : (double)x, s);
 }
 
+/* the column J_* of a known's kind (K_F acts through the contraction only: -1) */
+static int known_column(int kind) {
+    switch (kind) {
+    case K_T: return J_T;
+    case K_TS: return J_TS;
+    case K_P: return J_U;
+    case K_TAMB: return J_TAMB;
+    default: return -1;
+    }
+}
+
 int core_partial(tcpm_core *c, unsigned unknown, unsigned known, double *d, const char *fn,
                  char *msg, size_t n) {
     const tcpm_var *u = core_var(unknown, V_F64, fn, msg, n);
     if (!u) return E_VR;
     const tcpm_var *k = core_var(known, V_F64, fn, msg, n);
     if (!k) return E_VR;
-    if (!(k->kind == K_T || k->kind == K_P || k->kind == K_F || k->kind == K_TAMB)) {
+    if (!(k->kind == K_T || k->kind == K_TS || k->kind == K_P || k->kind == K_F
+          || k->kind == K_TAMB)) {
         snprintf(msg, n, "%s: known %s is not an input or a continuous state", fn, k->name);
         return E_VR;
     }
     tcpm_model *m = &c->m;
-    double der, loss, d_der[3], d_loss[2];
+    tcpm_heat h;
+    double dc[2];
+    const double *row;
     int e;
     *d = 0.0;
     switch (u->kind) {
     case K_T: *d = k->kind == K_T ? 1.0 : 0.0; return 0;
+    case K_TS: *d = k->kind == K_TS ? 1.0 : 0.0; return 0;
     case K_DER:
+    case K_DER_TS:
     case K_LOSS:
-        tcpm_thermal(m, &der, &loss, d_der, d_loss);
-        if (u->kind == K_DER)
-            *d = k->kind == K_T ? d_der[0] : k->kind == K_P ? d_der[1]
-               : k->kind == K_TAMB ? d_der[2] : 0.0;
-        else
-            *d = k->kind == K_T ? d_loss[0] : k->kind == K_TAMB ? d_loss[1] : 0.0;
+    case K_ELEC:
+        e = heat(c, 1, &h, dc, fn, msg, n);
+        if (e) return e;
+        row = u->kind == K_DER ? h.d_der[0] : u->kind == K_DER_TS ? h.d_der[1]
+            : u->kind == K_LOSS ? h.d_loss : h.d_e[u->idx];
+        /* the contraction c(T, F) of the resistance: d/dT and d/dF through dc */
+        if (k->kind == K_F) *d = row[J_C] * dc[1];
+        else *d = row[known_column(k->kind)] + (k->kind == K_T ? row[J_C] * dc[0] : 0.0);
         return 0;
     case K_OUT:
         if (k->kind != K_T && k->kind != K_F) return 0;
@@ -342,12 +448,15 @@ int core_limit_reached(tcpm_core *c, const char *fn, char *msg, size_t n) {
 }
 
 int core_check_start(const tcpm_core *c, const char *fn, char *msg, size_t n) {
-    double T = c->m.T;
-    if (!(isfinite(T) && TCPM_T_MIN <= T && T <= TCPM_T_MAX)) {
-        snprintf(msg, n, "%s: start value T = %.17g K is out of range; allowed: [%g, %g] K "
-                 "(validity of the Table 1 CTE law)", fn, T, TCPM_T_MIN, TCPM_T_MAX);
-        return E_VALUE;
-    }
+    double x[2];
+    core_get_states(c, x);
+    for (int i = 0; i < TCPM_NX; i++)
+        if (!(isfinite(x[i]) && TCPM_T_MIN <= x[i] && x[i] <= TCPM_T_MAX)) {
+            snprintf(msg, n, "%s: start value %s = %.17g K is out of range; allowed: [%g, %g] K "
+                     "(validity of the Table 1 CTE law)", fn, i ? "T_surface" : "T", x[i],
+                     TCPM_T_MIN, TCPM_T_MAX);
+            return E_VALUE;
+        }
     return 0;
 }
 
@@ -419,7 +528,10 @@ static int check_layer_values(const tcpm_core *c, const char *fn, char *msg, siz
     if (!(isfinite(m->T) && m->T > 0.0))
         BAD("%s: the state's T = %g K is not a finite absolute temperature", fn, m->T);
     if (!(isfinite(m->P) && m->P >= 0.0))
-        BAD("%s: the state's input P_heat = %g W is out of range; allowed: [0, inf) W", fn, m->P);
+        BAD("%s: the state's input %s = %g %s is out of range; allowed: [0, inf) %s", fn,
+            TCPM_HEAT_NAME, m->P, TCPM_HEAT_UNIT, TCPM_HEAT_UNIT);
+    if (TCPM_NX > 1 && !(isfinite(m->Ts) && m->Ts > 0.0))
+        BAD("%s: the state's T_surface = %g K is not a finite absolute temperature", fn, m->Ts);
     if (!(isfinite(m->F) && (TCPM_ISOMETRIC ? m->F > 0.0 : m->F >= 0.0)))
         BAD("%s: the state's mechanical input = %g is out of range; allowed: %s", fn, m->F,
             TCPM_ISOMETRIC ? "(0, inf) m" : "[0, inf) N");
@@ -455,5 +567,108 @@ int core_deserialize(tcpm_core *self, const unsigned char *in, size_t size, int 
     if (tcpm_check_state(&self->m, &tmp.c.m, inner, sizeof inner))
         BAD("%s: in the state: %s", fn, inner);
     *q = tmp;
+    return 0;
+}
+
+/* ---- the calls both FMI layers make alike */
+
+int core_log_category(const char *k) {
+    return k && (!strcmp(k, "logEvents") || !strcmp(k, "logStatusWarning")
+                 || !strcmp(k, "logStatusDiscard") || !strcmp(k, "logStatusError"));
+}
+
+int core_check_experiment(int tolerance_defined, double tolerance, double start,
+                          int stop_defined, double stop, const char *fn, char *msg, size_t n) {
+    if (!(!tolerance_defined || (isfinite(tolerance) && tolerance > 0.0)))
+        BAD("%s: tolerance = %g is not a positive finite number", fn, tolerance);
+    if (!isfinite(start)) BAD("%s: startTime = %g is not finite", fn, start);
+    if (!(!stop_defined || (!isnan(stop) && stop >= start)))
+        BAD("%s: stopTime = %g is before startTime = %g (or NaN)", fn, stop, start);
+    return 0;
+}
+
+int core_check_step(double t, double point, double h, int stop_defined, double stop,
+                    const char *fn, char *msg, size_t n) {
+    if (!isfinite(point)) BAD("%s: currentCommunicationPoint = %g is not finite", fn, point);
+    if (!(fabs(point - t) <= 1e-9 * fmax(1.0, fabs(t))))
+        BAD("%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g", fn,
+            point, t);
+    if (!(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t))
+        BAD("%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn,
+            h, t);
+    if (!(!stop_defined || t + h <= stop + 1e-9 * fmax(1.0, fabs(stop))))
+        BAD("%s: the step from %.17g by %g ends after stopTime = %.17g", fn, t, h, stop);
+    return 0;
+}
+
+long states_own(const tcpm_state_list *l, const void *p, const char *what, const char *fn,
+                char *msg, size_t n) {
+    long i = states_find(l, p);
+    if (i < 0)
+        snprintf(msg, n, "%s: %s %p is not a state of this instance (it holds %zu: a freed one, "
+                 "another instance's, or not an FMU state)", fn, what, p, l->n);
+    return i;
+}
+
+int states_capture(tcpm_state_list *l, void **slot, int me, int state, const tcpm_core *c,
+                   const char *what, const char *fn, char *msg, size_t n) {
+    tcpm_snapshot *q;
+    if (*slot) {   /* overwrite a state of this instance, never one we do not know */
+        long i = states_own(l, *slot, what, fn, msg, n);
+        if (i < 0) return E_VALUE;
+        q = l->items[i];
+    } else if (!(q = states_new(l))) {
+        BAD("%s: out of memory", fn);
+    }
+    memset(q, 0, sizeof *q);
+    q->me = me;
+    q->state = state;
+    q->c = *c;
+    *slot = q;
+    return 0;
+}
+
+int states_restore(const tcpm_state_list *l, const void *p, tcpm_core *c, int *state,
+                   const char *what, const char *fn, char *msg, size_t n) {
+    long i = states_own(l, p, what, fn, msg, n);
+    if (i < 0) return E_VALUE;
+    const tcpm_snapshot *q = l->items[i];
+    core_restore(c, &q->c);
+    *state = q->state;
+    return 0;
+}
+
+int states_release(tcpm_state_list *l, void **slot, const char *what, const char *fn,
+                   char *msg, size_t n) {
+    if (!*slot) return 0;
+    long i = states_own(l, *slot, what, fn, msg, n);
+    if (i < 0) return E_VALUE;
+    states_remove(l, i);
+    *slot = NULL;
+    return 0;
+}
+
+int states_write(const tcpm_state_list *l, const void *p, unsigned char *out, size_t size,
+                 const char *what, const char *size_fn, const char *fn, char *msg, size_t n) {
+    long i = states_own(l, p, what, fn, msg, n);
+    if (i < 0) return E_VALUE;
+    if (size != SER_SIZE)
+        BAD("%s: size = %zu, expected %zu (%s)", fn, size, (size_t)SER_SIZE, size_fn);
+    core_serialize(l->items[i], out);
+    return 0;
+}
+
+int states_read(tcpm_state_list *l, void **slot, tcpm_core *self, const unsigned char *in,
+                size_t size, int me, int modes, const char *what, const char *fn, char *msg,
+                size_t n) {
+    long i = -1;
+    if (*slot && (i = states_own(l, *slot, what, fn, msg, n)) < 0) return E_VALUE;
+    tcpm_snapshot tmp;
+    int e = core_deserialize(self, in, size, me, modes, &tmp, fn, msg, n);
+    if (e) return e;
+    tcpm_snapshot *q = i >= 0 ? l->items[i] : states_new(l);
+    if (!q) BAD("%s: out of memory", fn);
+    *q = tmp;
+    *slot = q;
     return 0;
 }

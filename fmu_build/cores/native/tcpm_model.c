@@ -49,6 +49,9 @@ void tcpm_init(tcpm_model *m) {
     m->th[2] = TCPM_H_CONV;
     m->th[3] = TCPM_SURFACE_FACTOR;
     m->strain_limit = TCPM_STRAIN_LIMIT;
+    const double el[3] = TCPM_EL_START;
+    memcpy(m->el, el, sizeof m->el);
+    m->Ts = TCPM_START_TS;
 }
 
 typedef struct { double y[5], surface, contact; } post_t;
@@ -344,20 +347,56 @@ int tcpm_sensitivities(tcpm_model *m, char *msg, size_t n) {
     return TCPM_OK;
 }
 
-void tcpm_thermal(const tcpm_model *m, double *der, double *loss, double d_der[3],
-                  double d_loss[2]) {
-    double a[3], b[2];
-    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, m->th};
-    double *res[TCPM_SZ_RES] = {der, loss, d_der ? d_der : a, d_loss ? d_loss : b};
-    call(gen_thermal, arg, res);
+int tcpm_needs_contraction(const tcpm_model *m) { return TCPM_DRIVE != 0 && m->el[2] != 0.0; }
+
+/* the values of a tcpm_heat (without the partials) */
+static void heat_values(tcpm_heat *dst, const tcpm_heat *src) {
+    dst->der[0] = src->der[0];
+    dst->der[1] = src->der[1];
+    dst->loss = src->loss;
+    memcpy(dst->e, src->e, sizeof dst->e);
 }
 
-double tcpm_cs_step(const tcpm_model *m, double h) {
-    double T_next;
-    const double *arg[TCPM_SZ_ARG] = {&m->T, &m->P, &m->Tamb, &h, m->th};
-    double *res[TCPM_SZ_RES] = {&T_next};
+/* The FMI layer passes a const model to the thermal calls; the thermal cache is written
+ * through a cast (it never changes a result: the key holds every input). Without partials
+ * only the values of h are written. */
+void tcpm_thermal(const tcpm_model *cm, double c, int partials, tcpm_heat *h) {
+    tcpm_model *m = (tcpm_model *)cm;
+    double key[12] = {m->T, m->Ts, m->P, m->Tamb, c, m->th[0], m->th[1], m->th[2], m->th[3],
+                      m->el[0], m->el[1], m->el[2]};
+    if (m->hc_valid && (m->hc_partials || !partials)
+        && memcmp(key, m->hc_key, sizeof key) == 0) {
+        if (partials) *h = m->hc;
+        else heat_values(h, &m->hc);
+        return;
+    }
+    tcpm_heat *o = &m->hc;
+    double x[2] = {m->T, m->Ts}, v[3 + N_E], dv[(3 + N_E) * N_J];
+    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, m->th, m->el};
+    double *res[TCPM_SZ_RES] = {v, dv};
+    /* the derivative calls take gen_rhs, without the partials */
+    call(partials ? gen_heat : gen_rhs, arg, res);
+    if (partials) {
+        memcpy(o->d_der, dv, sizeof o->d_der);
+        memcpy(o->d_loss, dv + 2 * N_J, sizeof o->d_loss);
+        memcpy(o->d_e, dv + 3 * N_J, sizeof o->d_e);
+    }
+    o->der[0] = v[0];
+    o->der[1] = v[1];
+    o->loss = v[2];
+    memcpy(o->e, v + 3, sizeof o->e);
+    memcpy(m->hc_key, key, sizeof key);
+    m->hc_partials = partials;
+    m->hc_valid = 1;
+    if (partials) *h = *o;
+    else heat_values(h, o);
+}
+
+void tcpm_cs_step(const tcpm_model *m, double c, double dc_dT, double h, double x_next[2]) {
+    double x[2] = {m->T, m->Ts};
+    const double *arg[TCPM_SZ_ARG] = {x, &m->P, &m->Tamb, &c, &dc_dT, &h, m->th, m->el};
+    double *res[TCPM_SZ_RES] = {x_next};
     call(gen_cs_step, arg, res);
-    return T_next;
 }
 
 static const char *const TH_NAMES[4] = {"density", "specific_heat", "h_conv", "surface_factor"};
@@ -383,6 +422,23 @@ int tcpm_check_strain_limit(double v, char *msg, size_t n) {
     return 0;
 }
 
+static const char *const EL_NAMES[3] = TCPM_EL_NAMES;
+static const double EL_LO[3] = TCPM_EL_LO, EL_HI[3] = TCPM_EL_HI;
+static const int EL_LO_OPEN[3] = TCPM_EL_LO_OPEN, EL_HI_OPEN[3] = TCPM_EL_HI_OPEN;
+static const char *const EL_RANGE[3] = TCPM_EL_RANGE;
+
+/* R_ref, alpha_R, R_contraction (i = 0..2) against the ranges of the parameter table */
+static int check_electrical_param(int i, double v, char *msg, size_t n) {
+    int ok = isfinite(v) && (EL_LO_OPEN[i] ? v > EL_LO[i] : v >= EL_LO[i])
+             && (EL_HI_OPEN[i] ? v < EL_HI[i] : v <= EL_HI[i]);
+    if (!ok) {
+        snprintf(msg, n, "parameter '%s' = %.17g is out of range; allowed: %s", EL_NAMES[i], v,
+                 EL_RANGE[i]);
+        return 1;
+    }
+    return 0;
+}
+
 /* ------------------------------------------------ the rest of the FMI layer's core interface */
 
 int tcpm_open(tcpm_model *m, const char *resources, char *msg, size_t n) {
@@ -392,7 +448,10 @@ int tcpm_open(tcpm_model *m, const char *resources, char *msg, size_t n) {
 
 void tcpm_close(tcpm_model *m) { (void)m; }
 
-void tcpm_restore(tcpm_model *dst, const tcpm_model *src) { *dst = *src; }
+void tcpm_restore(tcpm_model *dst, const tcpm_model *src) {
+    *dst = *src;
+    dst->hc_valid = 0;   /* a restored state's thermal cache is recomputed, never trusted */
+}
 
 int tcpm_check_all(tcpm_model *m, char *msg, size_t n) {
     (void)m; (void)msg; (void)n;
@@ -400,7 +459,7 @@ int tcpm_check_all(tcpm_model *m, char *msg, size_t n) {
 }
 
 double tcpm_param(const tcpm_model *m, int i) {
-    return i >= 0 && i < 4 ? m->th[i] : m->strain_limit;
+    return i >= 0 && i < 4 ? m->th[i] : i >= 5 && i < 8 ? m->el[i - 5] : m->strain_limit;
 }
 
 const char *tcpm_param_string(const tcpm_model *m, int i) {
@@ -411,14 +470,19 @@ const char *tcpm_param_string(const tcpm_model *m, int i) {
 int tcpm_check_param(tcpm_model *m, int i, double v, const char *s, int initialized, char *msg,
                      size_t n) {
     (void)m; (void)s; (void)initialized;
-    return i >= 0 && i < 4 ? tcpm_check_thermal_param(i, v, msg, n)
-                           : tcpm_check_strain_limit(v, msg, n);
+    return i >= 0 && i < 4   ? tcpm_check_thermal_param(i, v, msg, n)
+           : i >= 5 && i < 8 ? check_electrical_param(i - 5, v, msg, n)
+                             : tcpm_check_strain_limit(v, msg, n);
 }
 
 void tcpm_set_param(tcpm_model *m, int i, double v, const char *s) {
     (void)s;
     if (i >= 0 && i < 4) {
         m->th[i] = v;
+        return;
+    }
+    if (i >= 5 && i < 8) {   /* the resistance: no effect on the equilibrium */
+        m->el[i - 5] = v;
         return;
     }
     if (v != m->strain_limit) m->eq_valid = m->ref_valid = 0;
@@ -441,8 +505,15 @@ int tcpm_check_state(tcpm_model *self, const tcpm_model *m, char *msg, size_t n)
     for (int i = 0; i < 4; i++)
         if (tcpm_check_thermal_param(i, m->th[i], msg, n)) return TCPM_RANGE;
     if (tcpm_check_strain_limit(m->strain_limit, msg, n)) return TCPM_RANGE;
-    int flags[4] = {m->eq_valid, m->have_x, m->sens_valid, m->ref_valid};
-    for (int i = 0; i < 4; i++)
+    for (int i = 0; i < 3; i++)
+        if (check_electrical_param(i, m->el[i], msg, n)) return TCPM_RANGE;
+    if (!isfinite(m->Ts)) {
+        snprintf(msg, n, "the surface temperature T_surface = %g K is not finite", m->Ts);
+        return TCPM_RANGE;
+    }
+    int flags[6] = {m->eq_valid, m->have_x, m->sens_valid, m->ref_valid, m->hc_valid,
+                    m->hc_partials};
+    for (int i = 0; i < 6; i++)
         if (flags[i] != 0 && flags[i] != 1) {
             snprintf(msg, n, "the equilibrium cache flags are corrupt");
             return TCPM_RANGE;
