@@ -117,7 +117,7 @@ def run(quick: bool = False) -> list[dict]:
                           for _ in range(3 if quick else 7))
         ir = {k: _instructions(exe, fmu_k, td)
               for k, fmu_k in (("trivial", trivial), ("native", native),
-                               ("isometric", isometric))}
+                               ("isometric", isometric), ("natural_two", natural_two))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
@@ -163,6 +163,11 @@ def run(quick: bool = False) -> list[dict]:
                             value=ir["isometric"], unit="instr", target="",
                             baseline="native FMU, isotonic", baseline_value=ir["native"],
                             ratio=ir["isometric"] / ir["native"]))
+    if ir["native"] is not None and ir["natural_two"] is not None:
+        rows.append(dict(name="native FMU cycle, instructions: natural heat loss, two nodes",
+                         value=ir["natural_two"], unit="instr", target="",
+                         baseline="native FMU, linear heat loss, one node",
+                         baseline_value=ir["native"], ratio=ir["natural_two"] / ir["native"]))
     return rows
 
 
