@@ -43,12 +43,11 @@ STEEP = dict(coil_angle=math.radians(10.0))   # a muscle with contact and non-co
 def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("native")
     with ThreadPoolExecutor(2) as pool:
-        py = pool.submit(build_fmu, d / "python" / "TCPMuscle.fmu")
         # the Python core behind the same FMI layer (the same event indicators)
-        pycore = pool.submit(build_fmu, d / "pycore" / "TCPMuscle.fmu", core="python")
+        py = pool.submit(build_fmu, d / "python" / "TCPMuscle.fmu")
         nat = build_native_fmu(d / "TCPMuscleNative3.fmu")
         steep = build_native_fmu(d / "steep" / "TCPMuscleNative3.fmu", presets.paper_3x3(**STEEP))
-        return dict(native=nat, steep=steep, python=py.result(), pycore=pycore.result(), dir=d)
+        return dict(native=nat, steep=steep, python=py.result(), dir=d)
 
 
 def run(mode: str, fmu: Path, args: dict | None = None):
@@ -110,9 +109,9 @@ def test_binary_needs_libc_and_libm_only(fmus):
 
 def test_cli_builds_native_and_rejects_bad_combinations(tmp_path):
     cli = [sys.executable, "-m", "tcp_muscle.cli", "build-fmu"]
-    r = subprocess.run([*cli, "--backend", "native", "--causality", "isometric", "--out",
-                        str(tmp_path / "x.fmu")], capture_output=True, text=True)
-    assert r.returncode == 2 and "isotonic only" in r.stderr
+    r = subprocess.run([*cli, "--platforms", "all", "--out", str(tmp_path / "x.fmu")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "needs --backend native" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     # the Python-backed FMU comes in FMI 2.0 too (the FMI layer over the Python core)
     r = subprocess.run([*cli, "--fmi-version", "2", "--out", str(tmp_path / "y.fmu")],
@@ -256,12 +255,13 @@ def test_cs_step_leaving_the_temperature_range_is_discarded_as_python_backed(fmu
 # ----------------------------------------------------------------------- fmpy runs
 
 
-def test_fmpy_model_exchange_and_co_simulation(fmus):
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_fmpy_model_exchange_and_co_simulation(fmus, core):
     sig = np.array([(0.0, 3.0), (40.0, 3.0), (40.0, 0.0), (80.0, 0.0)],
                    dtype=[("time", float), ("P_heat", float)])
     kw = dict(stop_time=80.0, output_interval=0.5, input=sig, output=OUTPUTS[:-1])
-    me = simulate_fmu(str(fmus["native"]), fmi_type="ModelExchange", **kw)
-    cs = simulate_fmu(str(fmus["native"]), fmi_type="CoSimulation", **kw)
+    me = simulate_fmu(str(fmus[core]), fmi_type="ModelExchange", **kw)
+    cs = simulate_fmu(str(fmus[core]), fmi_type="CoSimulation", **kw)
     p = presets.paper_3x3()
     # the thermal ODE in closed form: T(40 s) of a 3 W step from ambient
     tau, G = thermal.time_constant(p), thermal.conductance(p)
@@ -282,7 +282,7 @@ def test_python_backed_matches_in_fmpy_model_exchange(fmus):
     kw = dict(fmi_type="ModelExchange", stop_time=60.0, output_interval=0.5, input=sig,
               output=OUTPUTS[:-1])
     a = simulate_fmu(str(fmus["native"]), **kw)
-    b = simulate_fmu(str(fmus["pycore"]), **kw)
+    b = simulate_fmu(str(fmus["python"]), **kw)
     for name in OUTPUTS[:-1]:
         err = np.max(np.abs(a[name] - b[name]) / np.maximum(np.abs(b[name]), 1e-30))
         assert err < 1e-9, (name, err)   # the same ODE, the same CVode steps
@@ -291,10 +291,11 @@ def test_python_backed_matches_in_fmpy_model_exchange(fmus):
 # ----------------------------------------------------------------------- derivatives, state
 
 
-def test_directional_and_adjoint_derivatives_against_finite_differences(fmus):
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_directional_and_adjoint_derivatives_against_finite_differences(fmus, core):
     p = presets.paper_3x3()
     for T, F in ((300.0, 0.5), (350.0, 0.981), (420.0, 1.0)):
-        d = run("derivatives", fmus["native"], dict(
+        d = run("derivatives", fmus[core], dict(
             T=T, F=F, P=1.0, T_amb=300.0,
             h=dict(T=1e-3, F_load=1e-4, P_heat=1e-3, T_amb=1e-3)))
         for k in d["knowns"]:
@@ -309,8 +310,9 @@ def test_directional_and_adjoint_derivatives_against_finite_differences(fmus):
         assert rel(d["dd"]["T"][0], dLdT) < 1e-9 and rel(d["dd"]["F_load"][0], dLdF) < 1e-9
 
 
-def test_fmu_state_round_trip_serialization_and_foreign_buffer(fmus):
-    r = run("states", fmus["native"])
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_fmu_state_round_trip_serialization_and_foreign_buffer(fmus, core):
+    r = run("states", fmus[core])
     assert r["first"] == r["again"] == r["other"]   # bitwise
     assert r["foreign"] == [3, True]
 
@@ -352,13 +354,17 @@ def test_c_host_with_empty_environment(fmus, host3, kind):
     assert rel(float(res[f"vr{vr['length']}"]), coil_equilibrium(p, T, F).length) < 1e-9
 
 
-def test_misuse_is_an_error_with_a_message_and_no_change(fmus):
-    r = run("misuse", fmus["native"])
+@pytest.mark.parametrize("core", ["native", "python"])
+def test_misuse_is_an_error_with_a_message_and_no_change(fmus, core):
+    """Arguments and calls the FMI 3.0 state machine forbids: an error with a message, nothing
+    changed. (E1 is a constant compiled into the native core; on the Python core it is a
+    tunable parameter, which may be set in Step Mode.)"""
+    r = run("misuse", fmus[core])
     for name in ("step 0", "step < 0", "step inf", "step that does not advance time",
                  "point nan", "point elsewhere", "step beyond stop time", "set time",
-                 "set T after init", "set constant", "set h_conv < 0", "ME call on CS",
-                 "ME state into CS"):
+                 "set T after init", "set h_conv < 0", "ME call on CS", "ME state into CS"):
         assert r[name] == [3, True, True], (name, r[name])
+    assert r["set constant"] == ([3, True, True] if core == "native" else [0, False, True])
     for name in ("init start nan", "init stop < start", "init tolerance nan", "setTime nan",
                  "CS call on ME"):
         assert r[name] == [3, True], (name, r[name])

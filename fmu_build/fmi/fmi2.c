@@ -105,9 +105,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     NEED(nCategories == 0 || categories, "fmi2SetDebugLogging: categories is NULL");
     for (size_t i = 0; i < nCategories; i++) {
         const char *k = categories[i];
-        NEED(k && (!strcmp(k, "logEvents") || !strcmp(k, "logStatusWarning")
-                   || !strcmp(k, "logStatusDiscard") || !strcmp(k, "logStatusError")),
-             "fmi2SetDebugLogging: unknown log category '%s'", k ? k : "(NULL)");
+        NEED(core_log_category(k), "fmi2SetDebugLogging: unknown log category '%s'",
+             k ? k : "(NULL)");
     }
     S->logging = loggingOn ? 1 : 0;
     return fmi2OK;
@@ -180,11 +179,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     BEGIN("fmi2SetupExperiment", Instantiated);
     const char *fn = "fmi2SetupExperiment";
-    NEED(!toleranceDefined || (isfinite(tolerance) && tolerance > 0.0),
-         "%s: tolerance = %g is not a positive finite number", fn, tolerance);
-    NEED(isfinite(startTime), "%s: startTime = %g is not finite", fn, startTime);
-    NEED(!stopTimeDefined || (!isnan(stopTime) && stopTime >= startTime),
-         "%s: stopTime = %g is before startTime = %g (or NaN)", fn, stopTime, startTime);
+    if (core_check_experiment(toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime,
+                              fn, S->msg, sizeof S->msg))
+        return fail(S, fmi2Error);
     S->c.time = startTime;
     S->stop_defined = stopTimeDefined ? 1 : 0;
     S->stop_time = stopTime;
@@ -199,8 +196,6 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     BEGIN("fmi2ExitInitializationMode", InitializationMode);
-    if (core_check_start(&S->c, "fmi2ExitInitializationMode", S->msg, sizeof S->msg))
-        return fail(S, fmi2Error);
     if (core_exit_init(&S->c, "fmi2ExitInitializationMode", S->msg, sizeof S->msg))
         return fail(S, fmi2Error);
     S->state = S->me ? EventMode : StepComplete;
@@ -312,61 +307,38 @@ SET_OTHER(String, fmi2String, V_STR, 0, value[i])
 
 /* ------------------------------------------------------------------ FMU state */
 
-/* the index of a state this instance created, or -1 with an error logged; the pointer is
- * looked up, never dereferenced */
-static long own_state(Inst *S, const void *q, const char *fn) {
-    long i = states_find(&S->states, q);
-    if (i < 0)
-        logf_(S, fmi2Error, "%s: FMUstate %p is not a state of this instance (it holds %zu: a "
-              "freed one, another instance's, or not an FMU state)", fn, q, S->states.n);
-    return i;
-}
+/* the FMU-state calls of tcpm_core.h; W: the name of the state in their messages */
+#define W "FMUstate"
+#define STATES_FAIL(call) if (call) return fail(S, fmi2Error)
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     BEGIN("fmi2GetFMUstate", ANY);
     NOT_NULL(FMUstate, "fmi2GetFMUstate");
-    tcpm_snapshot *q;
-    if (*FMUstate) {
-        long i = own_state(S, *FMUstate, "fmi2GetFMUstate");
-        if (i < 0) return fmi2Error;
-        q = S->states.items[i];
-    } else if (!(q = states_new(&S->states))) {
-        logf_(S, fmi2Error, "fmi2GetFMUstate: out of memory");
-        return fmi2Error;
-    }
-    memset(q, 0, sizeof *q);
-    q->me = S->me;
-    q->state = S->state;
-    q->c = S->c;
-    *FMUstate = q;
+    STATES_FAIL(states_capture(&S->states, FMUstate, S->me, S->state, &S->c, W,
+                               "fmi2GetFMUstate", S->msg, sizeof S->msg));
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     BEGIN("fmi2SetFMUstate", ANY);
-    long i = own_state(S, FMUstate, "fmi2SetFMUstate");
-    if (i < 0) return fmi2Error;
-    const tcpm_snapshot *q = S->states.items[i];
-    core_restore(&S->c, &q->c);
-    S->state = q->state;
+    STATES_FAIL(states_restore(&S->states, FMUstate, &S->c, &S->state, W, "fmi2SetFMUstate",
+                               S->msg, sizeof S->msg));
     return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     BEGIN("fmi2FreeFMUstate", ANY);
     NOT_NULL(FMUstate, "fmi2FreeFMUstate");
-    if (!*FMUstate) return fmi2OK;
-    long i = own_state(S, *FMUstate, "fmi2FreeFMUstate");
-    if (i < 0) return fmi2Error;
-    states_remove(&S->states, i);
-    *FMUstate = NULL;
+    STATES_FAIL(states_release(&S->states, FMUstate, W, "fmi2FreeFMUstate", S->msg,
+                               sizeof S->msg));
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     BEGIN("fmi2SerializedFMUstateSize", ANY);
     NOT_NULL(size, "fmi2SerializedFMUstateSize");
-    if (own_state(S, FMUstate, "fmi2SerializedFMUstateSize") < 0) return fmi2Error;
+    STATES_FAIL(states_own(&S->states, FMUstate, W, "fmi2SerializedFMUstateSize", S->msg,
+                           sizeof S->msg) < 0);
     *size = core_serialized_size();
     return fmi2OK;
 }
@@ -375,11 +347,9 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
                                  size_t size) {
     BEGIN("fmi2SerializeFMUstate", ANY);
     NOT_NULL(serialized, "fmi2SerializeFMUstate");
-    long i = own_state(S, FMUstate, "fmi2SerializeFMUstate");
-    if (i < 0) return fmi2Error;
-    NEED(size == core_serialized_size(), "fmi2SerializeFMUstate: size = %zu, expected %zu "
-         "(fmi2SerializedFMUstateSize)", size, core_serialized_size());
-    core_serialize(S->states.items[i], (unsigned char *)serialized);
+    STATES_FAIL(states_write(&S->states, FMUstate, (unsigned char *)serialized, size, W,
+                             "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", S->msg,
+                             sizeof S->msg));
     return fmi2OK;
 }
 
@@ -388,22 +358,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[],
     BEGIN("fmi2DeSerializeFMUstate", ANY);
     NOT_NULL(serialized, "fmi2DeSerializeFMUstate");
     NOT_NULL(FMUstate, "fmi2DeSerializeFMUstate");
-    long i = -1;
-    if (*FMUstate && (i = own_state(S, *FMUstate, "fmi2DeSerializeFMUstate")) < 0)
-        return fmi2Error;
-    tcpm_snapshot tmp;
-    if (core_deserialize(&S->c, (const unsigned char *)serialized, size, S->me, ANY, &tmp,
-                         "fmi2DeSerializeFMUstate", S->msg, sizeof S->msg))
-        return fail(S, fmi2Error);
-    tcpm_snapshot *q = i >= 0 ? S->states.items[i] : states_new(&S->states);
-    if (!q) {
-        logf_(S, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
-        return fmi2Error;
-    }
-    *q = tmp;
-    *FMUstate = q;
+    STATES_FAIL(states_read(&S->states, FMUstate, &S->c, (const unsigned char *)serialized,
+                            size, S->me, ANY, W, "fmi2DeSerializeFMUstate", S->msg,
+                            sizeof S->msg));
     return fmi2OK;
 }
+#undef W
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
                                         size_t nUnknown, const fmi2ValueReference vKnown[],
@@ -482,23 +442,22 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     BEGIN("fmi2SetContinuousStates", ME(ContinuousTimeMode));
-    NEED(nx == 1, "fmi2SetContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2SetContinuousStates: nx = %zu, the FMU has %d %s (%s)", nx,
+         TCPM_NX, TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(x, "fmi2SetContinuousStates");
-    if (core_state_finite(x[0], "fmi2SetContinuousStates", S->msg, sizeof S->msg))
+    if (core_set_states(&S->c, x, "fmi2SetContinuousStates", S->msg, sizeof S->msg))
         return fail(S, fmi2Error);
-    core_set_real(&S->c, TCPM_VR_T, x[0]);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     BEGIN("fmi2GetDerivatives",
           ME(InitializationMode | EventMode | ContinuousTimeMode | Terminated));
-    NEED(nx == 1, "fmi2GetDerivatives: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2GetDerivatives: nx = %zu, the FMU has %d %s (%s)", nx, TCPM_NX,
+         TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(derivatives, "fmi2GetDerivatives");
-    double der;
-    if (core_derivative(&S->c, &der, "fmi2GetDerivatives", S->msg, sizeof S->msg))
+    if (core_derivatives(&S->c, derivatives, "fmi2GetDerivatives", S->msg, sizeof S->msg))
         return fail(S, fmi2Error);
-    derivatives[0] = der;
     return fmi2OK;
 }
 
@@ -515,17 +474,19 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     BEGIN("fmi2GetContinuousStates",
           ME(InitializationMode | EventMode | ContinuousTimeMode | Terminated));
-    NEED(nx == 1, "fmi2GetContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2GetContinuousStates: nx = %zu, the FMU has %d %s (%s)", nx,
+         TCPM_NX, TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(x, "fmi2GetContinuousStates");
-    x[0] = S->c.m.T;
+    core_get_states(&S->c, x);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     BEGIN("fmi2GetNominalsOfContinuousStates", ME(ANY));
-    NEED(nx == 1, "fmi2GetNominalsOfContinuousStates: nx = %zu, the FMU has 1 state (T)", nx);
+    NEED(nx == TCPM_NX, "fmi2GetNominalsOfContinuousStates: nx = %zu, the FMU has %d %s (%s)",
+         nx, TCPM_NX, TCPM_NX > 1 ? "states" : "state", TCPM_STATE_NAMES);
     NOT_NULL(x_nominal, "fmi2GetNominalsOfContinuousStates");
-    x_nominal[0] = TCPM_T_NOMINAL;
+    for (int i = 0; i < TCPM_NX; i++) x_nominal[i] = TCPM_T_NOMINAL;
     return fmi2OK;
 }
 
@@ -557,27 +518,17 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     const char *fn = "fmi2DoStep";
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
     double t = S->c.time, h = communicationStepSize;
-    NEED(isfinite(currentCommunicationPoint), "%s: currentCommunicationPoint = %g is not finite",
-         fn, currentCommunicationPoint);
-    NEED(fabs(currentCommunicationPoint - t) <= 1e-9 * fmax(1.0, fabs(t)),
-         "%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g", fn,
-         currentCommunicationPoint, t);
-    NEED(isfinite(h) && h > 0.0 && isfinite(t + h) && t + h > t,
-         "%s: communicationStepSize = %g is not a positive finite step from time %.17g", fn, h,
-         t);
-    NEED(!S->stop_defined || t + h <= S->stop_time + 1e-9 * fmax(1.0, fabs(S->stop_time)),
-         "%s: the step from %.17g by %g ends after stopTime = %.17g", fn, t, h, S->stop_time);
-    tcpm_core saved = S->c;
-    int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);
+    if (core_check_step(t, currentCommunicationPoint, h, S->stop_defined, S->stop_time, fn,
+                        S->msg, sizeof S->msg))
+        return fail(S, fmi2Error);
+    int e = core_cs_step(&S->c, h, S->msg, sizeof S->msg);   /* rolled back on an error */
     if (e) {
-        core_restore(&S->c, &saved);   /* roll back to the step start */
         fmi2Status st = TCPM_CS_STATUS(e) ? fmi2Discard : fmi2Error;
         if (st == fmi2Discard) S->state = StepFailed;   /* until fmi2SetFMUstate or fmi2Reset */
         logf_(S, st, "step from t = %g s %s: %s", t, st == fmi2Discard ? "discarded" : "failed",
               S->msg);
         return st;
     }
-    S->c.time = t + h;
     return fmi2OK;
 }
 
