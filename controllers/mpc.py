@@ -48,9 +48,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from tcp_muscle.model import Params
+from tcp_muscle.model import Params, thermal
 
-from .prediction import Prediction, prediction
+from .prediction import Prediction, is_affine, prediction
 from .settings import check_sample_time, default_power_limit, with_overrides
 
 
@@ -154,14 +154,20 @@ class MPC:
         self._lam: dict[bool, np.ndarray | None] = {}
         self.nz = self.pred.n_nodes
         self._zstep = self.pred.state_step(s.dt)
+        #: the thermal model is affine (linear heat loss): constant condensed matrices
+        self.affine = is_affine(params)
+        # zero power cools towards T_amb + d / G_low at most (G_low the smallest secant
+        # conductance: the loss is convex in T, so its tangent at ambient)
+        self.G_low = self.pred.G if self.affine else float(
+            thermal.conductance_at(params, s.T_amb + 0.5, s.T_amb))
         with _quiet_stdout():
             self._build()
             # the first call creates qpOASES' memory (and prints its banner): do it here
             for soft, f in self._gn.items():
                 f(np.full(self.nz, 300.0), 1.0, 300.0, 0.0, np.zeros(self.K), np.zeros(self.N),
                   0.0,
-                  np.full(self.N, 390.0), np.zeros((2 if soft else 1) * self.N),
-                  np.zeros(self._nA[soft]))
+                  np.full(self.N, 390.0), np.full(self.N, s.P_max),
+                  np.zeros((2 if soft else 1) * self.N), np.zeros(self._nA[soft]))
 
     # ----------------------------------------------------------------------------- model
     def _trajectory(self, z0, u, Tamb, d=0.0):
@@ -174,6 +180,39 @@ class MPC:
             z = self._zstep(z, u[int(self.block[i])] + d, Tamb)
             Ts.append(z[0])
         return ca.vertcat(*Ts)
+
+    def _linearised_trajectory(self) -> ca.Function:
+        """``(T, dT/du)``: the core temperatures at every sample of the horizon from ``z0``
+        under the moves ``u`` (+ ``d``), by the library's (nonlinear) one-node step, and their
+        sensitivities to the moves by the recursion S_{k+1} = A_k S_k + B_k e_b(k), with
+        A_k = exp(a_k dt), B_k = (A_k - 1) / (a_k C) the zero-order-hold derivatives of the
+        ODE linearised at sample k (a_k = df/dT there, CasADi AD of
+        :func:`thermal.thermal_rhs`): for a heat loss that is not affine, whose sensitivities
+        change along the plan. The temperatures are those of the step itself; the
+        sensitivities, cheaper than differentiating the step, agree with its derivatives to
+        O(dt^2 a' f) and only steer the Gauss-Newton iterations."""
+        N, p, dt = self.N, self.params, self.s.dt
+        z, P, Ta = ca.SX.sym("z"), ca.SX.sym("P"), ca.SX.sym("Ta")
+        fz = thermal.thermal_rhs(p, z, P, Ta)
+        a = ca.jacobian(fz, z)
+        Ad = ca.exp(a * dt)
+        gs = ca.Function("step_sens", [z, P, Ta],
+                         [self._zstep(z, P, Ta), Ad, (Ad - 1.0) / (a * self.pred.C)])
+        z0, u = ca.SX.sym("z0"), ca.SX.sym("u", N)
+        Tamb, d = ca.SX.sym("Tamb"), ca.SX.sym("d")
+        zk = z0
+        S = ca.SX(1, N)
+        Ts, rows = [], []
+        for i in range(self.M):
+            j = int(self.block[i])
+            zn, A, B = gs(zk, u[j] + d, Tamb)
+            S = A * S
+            S[0, j] = S[0, j] + B
+            zk = zn
+            Ts.append(zk)
+            rows.append(S)
+        return ca.Function("trajectory_sens", [z0, u, Tamb, d],
+                           [ca.vertcat(*Ts), ca.vertcat(*rows)])
 
     def _build(self):
         s, N, K = self.s, self.N, self.K
@@ -199,8 +238,14 @@ class MPC:
         # from constant matrices: the thermal model is affine, T = phi T0 + Gam u + psi T_amb.
         ztraj = ca.Function("ztraj", [T0, u, Tamb, dd],
                             [ca.jacobian(Tf, T0), ca.jacobian(Tf, u), ca.jacobian(Tf, Tamb)])
-        phi, Gamf, psi = (np.asarray(v) for v in ztraj(np.full(self.nz, 300.0), np.ones(N),
-                                                       300.0, 0.0))
+        if self.affine:
+            z_op, u_op, Ta_op = np.full(self.nz, 300.0), np.ones(N), 300.0
+        else:
+            # the sensitivities that size the back-off, at a hot operating point
+            T_op = s.T_max - 10.0
+            z_op, Ta_op = np.full(self.nz, T_op), s.T_amb
+            u_op = np.full(N, self.pred.power_for_temperature(T_op, s.T_amb))
+        phi, Gamf, psi = (np.asarray(v) for v in ztraj(z_op, u_op, Ta_op, 0.0))
         phi = phi.reshape(self.M, self.nz)
         Gam = Gamf[self.node_idx, :]
         self.Gam = Gam
@@ -218,18 +263,29 @@ class MPC:
         T0x = ca.MX.sym("T0", self.nz)
         Fx, Tax, upx, dx = (ca.MX.sym(nm) for nm in ("F", "Tamb", "up", "d"))
         rx, ubx_, Tlx = ca.MX.sym("r", K), ca.MX.sym("ub", N), ca.MX.sym("Tlim", N)
-        Tbf = ca.mtimes(ca.DM(phi), T0x) + ca.mtimes(ca.DM(Gamf), ubx_ + dx) + psi * Tax
+        Pux = ca.MX.sym("P_upper", N)
+        if self.affine:
+            Tbf = ca.mtimes(ca.DM(phi), T0x) + ca.mtimes(ca.DM(Gamf), ubx_ + dx) + psi * Tax
+            Gf = ca.DM(Gamf)
+            Gam_x = ca.DM(Gam)
+        else:
+            # the temperatures along the plan ub and their sensitivity to the moves, from the
+            # library's (nonlinear) thermal step: Gauss-Newton on the temperatures as well
+            Tbf, Gf = self._linearised_trajectory()(T0x, ubx_, Tax, dx)
+            Gf = ca.densify(Gf)
+            Gam_x = Gf[self.node_idx.tolist(), :]
         Tb = Tbf[self.node_idx.tolist()]
         yb, Db = dc(Tbf[oi].T, Fx)
         e0 = (yb.T - rx) / s.y_scale
         Jd = Db.T / s.y_scale
-        J0 = ca.DM(Gamf[self.out_idx, :]) * ca.repmat(Jd, 1, N)
+        J0 = (ca.DM(Gamf[self.out_idx, :]) if self.affine else Gf[self.out_idx.tolist(), :]) \
+            * ca.repmat(Jd, 1, N)
         wd = ca.DM(w)
         Hdu = 2 * s.w_du * (Dm.T @ Dm) / s.P_max**2
         H_uu = 2 * ca.mtimes(J0.T, J0 * ca.repmat(wd, 1, N)) + ca.DM(Hdu)
         du0 = (ca.mtimes(ca.DM(Dm), ubx_) - ca.DM(e1) * upx) / s.P_max
         g_u = 2 * ca.mtimes(J0.T, wd * e0) + 2 * s.w_du * ca.mtimes(ca.DM(Dm.T), du0) / s.P_max
-        ins = [T0x, Fx, Tax, upx, rx, ubx_, dx, Tlx]
+        ins = [T0x, Fx, Tax, upx, rx, ubx_, dx, Tlx, Pux]
         self._gn = {}
         self._nA = {}
         for soft in (False, True):
@@ -242,16 +298,18 @@ class MPC:
                 eps_s = 1e-8                             # tiny curvature for the slacks
                 H = ca.blockcat([[H_uu, ca.MX(N, N)], [ca.MX(N, N), eps_s * ca.MX.eye(N)]])
                 g = ca.vertcat(g_u, s.rho * ca.DM.ones(N))
-                A = np.hstack([Gam, -np.eye(N)])
+                A = np.hstack([Gam, -np.eye(N)]) if self.affine else \
+                    ca.horzcat(Gam_x, -ca.DM.eye(N))
                 lbx = ca.vertcat(-ubx_, ca.DM.zeros(N))
-                ubx = ca.vertcat(s.P_max - ubx_, ca.inf * ca.DM.ones(N))
+                ubx = ca.vertcat(Pux - ubx_, ca.inf * ca.DM.ones(N))
             else:
-                H, g, A = H_uu, g_u, Gam.copy()
-                lbx, ubx = -ubx_, s.P_max - ubx_
+                H, g, A = H_uu, g_u, (Gam.copy() if self.affine else Gam_x)
+                lbx, ubx = -ubx_, Pux - ubx_
             uba = Tlx - Tb
             lba = -ca.inf * ca.DM.ones(N)
             if slew_rows:
-                A = np.vstack([A, np.hstack([Dm, np.zeros((N, nv - N))])])
+                slew_A = np.hstack([Dm, np.zeros((N, nv - N))])
+                A = np.vstack([A, slew_A]) if self.affine else ca.vertcat(A, ca.DM(slew_A))
                 dcur = du0 * s.P_max
                 uba = ca.vertcat(uba, ca.DM(dmax) - dcur)
                 lba = ca.vertcat(lba, -ca.DM(dmax) - dcur)
@@ -262,10 +320,10 @@ class MPC:
                            "hessian_type": "posdef", "enableRegularisation": True})
             x0 = ca.MX.sym("x0", nv)
             lam0 = ca.MX.sym("lam_a0", nA)
-            sol = qp(h=ca.densify(H), g=g, a=ca.DM(A), lba=lba, uba=uba, lbx=lbx, ubx=ubx,
-                     x0=x0, lam_a0=lam0)
+            sol = qp(h=ca.densify(H), g=g, a=ca.DM(A) if self.affine else A, lba=lba,
+                     uba=uba, lbx=lbx, ubx=ubx, x0=x0, lam_a0=lam0)
             self._gn[soft] = ca.Function("gn_step", ins + [x0, lam0],
-                                         [sol["x"], sol["lam_a"], sol["cost"], Tb])
+                                         [sol["x"], sol["lam_a"], sol["cost"], Tb, Gam_x])
             self._nA[soft] = nA
         # ---- full NLP for sqpmethod / ipopt
         if s.solver in ("sqpmethod", "ipopt"):
@@ -305,17 +363,20 @@ class MPC:
         self._nlp_lam = None
 
     def _warm_plan(self, P_prev: float) -> np.ndarray:
+        Pu = getattr(self, "_Pu", None)
+        cap = self.s.P_max if Pu is None else Pu
         if self._plan is None:
-            return np.full(self.N, float(np.clip(P_prev, 0.0, self.s.P_max)))
+            return np.minimum(np.full(self.N, float(np.clip(P_prev, 0.0, self.s.P_max))), cap)
         # previous plan as a piecewise-constant function of time, shifted by dt
         prev_starts = self.move_times
         t_new = self.move_times + self.s.dt
         idx = np.clip(np.searchsorted(prev_starts, t_new, side="right") - 1, 0, self.N - 1)
-        return self._plan[idx].copy()
+        return np.minimum(self._plan[idx], cap)
 
     def solve(self, T0: float | np.ndarray, F: float, ref: np.ndarray, P_prev: float,
               T_amb: float | None = None, d: float = 0.0,
-              T_limit: float | np.ndarray | None = None) -> MPCResult:
+              T_limit: float | np.ndarray | None = None,
+              P_upper: float | np.ndarray | None = None) -> MPCResult:
         """One MPC solve.
 
         Parameters
@@ -336,6 +397,9 @@ class MPC:
         T_limit : float or ndarray of shape (N,), optional
             Temperature limit at each block end [K] (default ``T_max - T_margin``); the
             caller's back-off (estimate uncertainty, strain limit) goes here.
+        P_upper : float or ndarray of shape (N,), optional
+            Power limit of each move [W] below ``P_max`` (a voltage limit's power at the
+            predicted resistance, :mod:`.drive`); default ``P_max``.
         """
         s = self.s
         assert s.P_max is not None        # set by __init__
@@ -347,13 +411,16 @@ class MPC:
         Tlim = np.broadcast_to(np.asarray(s.T_max - s.T_margin if T_limit is None else T_limit,
                                           dtype=float), (self.N,)).copy()
         d = float(d)
+        Pu = np.full(self.N, s.P_max) if P_upper is None else np.clip(
+            np.broadcast_to(np.asarray(P_upper, dtype=float), (self.N,)), 0.0, s.P_max)
+        self._Pu = Pu
         t0 = time.perf_counter()
         ub = self._warm_plan(P_prev)
         it = 0
         status = "ok"
         if s.solver == "gn":
             # zero power cools monotonically towards T_amb + d / G: the hard QP is feasible
-            T_inf = Tamb + d / self.pred.G
+            T_inf = Tamb + d / self.G_low
             soft = s.slew is not None or not (z0.max() <= Tlim.min() and T_inf <= Tlim.min())
             for _attempt in range(2):
                 lam = self._lam.get(soft)
@@ -364,8 +431,8 @@ class MPC:
                 failed = False
                 for k in range(1, s.max_iter + 1):
                     it = k
-                    x, lam_a, _, Tb = self._gn[soft](z0, F, Tamb, P_prev, ref, ub, d, Tlim, x0,
-                                                     lam)
+                    x, lam_a, _, Tb, Gam = self._gn[soft](z0, F, Tamb, P_prev, ref, ub, d, Tlim,
+                                                          Pu, x0, lam)
                     x = np.asarray(x).ravel()
                     dP = x[:self.N]
                     if not np.all(np.isfinite(x)):
@@ -373,12 +440,12 @@ class MPC:
                         break
                     if not soft:
                         # the QP's T rows are exact (affine model): check feasibility
-                        Tn = np.asarray(Tb).ravel() + self.Gam @ dP
+                        Tn = np.asarray(Tb).ravel() + np.asarray(Gam) @ dP
                         if np.any(Tn > Tlim + 1e-6) or np.any(ub + dP < -1e-6) or \
-                                np.any(ub + dP > s.P_max + 1e-6):
+                                np.any(ub + dP > Pu + 1e-6):
                             failed = True
                             break
-                    ub = np.clip(ub + dP, 0.0, s.P_max)
+                    ub = np.clip(ub + dP, 0.0, Pu)
                     lam = np.asarray(lam_a).ravel()
                     if np.max(np.abs(dP)) <= s.tol * s.P_max:
                         break
@@ -402,8 +469,9 @@ class MPC:
                 else contextlib.nullcontext()
             ubg = np.asarray(self._ubg, dtype=float).copy()
             ubg[:self.N] = Tlim
+            ubx = np.concatenate([Pu, np.full(self.N, np.inf)])
             with quiet:
-                sol = self._nlp(x0=xg, p=pp, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
+                sol = self._nlp(x0=xg, p=pp, lbx=self._lbx, ubx=ubx, lbg=self._lbg,
                                 ubg=ubg, **kw)
             self._nlp_called = True
             st = self._nlp.stats()
@@ -412,7 +480,7 @@ class MPC:
                 status = str(st.get("return_status", "failed"))
             x = np.asarray(sol["x"]).ravel()
             if np.all(np.isfinite(x)):
-                ub = np.clip(x[:self.N], 0.0, s.P_max)
+                ub = np.clip(x[:self.N], 0.0, Pu)
                 self._nlp_lam = (sol["lam_x"], sol["lam_g"])
         elapsed = time.perf_counter() - t0
         self._plan = ub

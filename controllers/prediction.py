@@ -2,7 +2,9 @@
 estimator and the FMU share one source of truth.
 
 * Thermal part: :func:`tcp_muscle.model.thermal.thermal_rhs` (the lumped capacitance),
-  stepped exactly under a zero-order hold (:func:`thermal_step`; the ODE is affine in T).
+  stepped under a zero-order hold (:func:`thermal_step`): exactly for the ``linear`` heat loss
+  (the ODE is affine in T), by one classical Runge-Kutta step for the ``natural`` one (one
+  node).
 * Output: the isotonic coil equilibrium written as an **unrolled fixed-iteration Newton** on the
   library's residual and analytic Jacobian (:func:`tcp_muscle.model.coil.residual_jacobian`,
   :func:`~tcp_muscle.model.coil.solve3`) from the unloaded reference state
@@ -99,24 +101,45 @@ class Prediction:
         return f
 
 
+def is_affine(p: Params) -> bool:
+    """Whether the thermal model is affine in the temperatures (the ``linear`` heat loss)."""
+    return getattr(p, "heat_loss_model", "linear") == "linear"
+
+
 def check_linear(p: Params) -> None:
-    """The prediction's thermal model is affine (exact ZOH steps, a condensed QP with constant
-    matrices): ``ValueError`` for a heat-loss model that is not."""
-    if getattr(p, "heat_loss_model", "linear") != "linear":
-        raise ValueError(f"heat_loss_model = {p.heat_loss_model!r}: the controllers' "
-                         "prediction model needs an affine thermal model; allowed: 'linear'")
+    """The two-node prediction is affine (exact ZOH steps, a condensed QP with constant
+    matrices): ``ValueError`` for a two-node model whose heat loss is not; one node takes
+    either heat-loss model."""
+    if not is_affine(p) and thermal.n_states(p) != 1:
+        raise ValueError(f"heat_loss_model = {p.heat_loss_model!r} with thermal_nodes = "
+                         f"{p.thermal_nodes!r}: the controllers' two-node prediction model "
+                         "needs an affine thermal model; allowed: heat_loss_model 'linear' "
+                         "(two nodes), or thermal_nodes 'one' (either heat loss)")
 
 
 def thermal_step(p: Params, T, P, T_amb, h):
-    """Exact zero-order-hold step of the lumped thermal model over ``h`` [s].
+    """Zero-order-hold step of the lumped thermal model over ``h`` [s].
 
-    One node: :func:`thermal.thermal_rhs`, affine in T (a = df/dT constant, taken by CasADi AD
-    of the library function), so T(h) = T + f(T) (exp(a h) - 1) / a exactly, for any step
-    length. Two nodes: the lumped equivalent (total heat capacity, core-to-ambient series
+    One node, linear heat loss: :func:`thermal.thermal_rhs`, affine in T (a = df/dT constant,
+    taken by CasADi AD of the library function), so T(h) = T + f(T) (exp(a h) - 1) / a
+    exactly, for any step length. Natural heat loss (one node): one classical fourth-order
+    Runge-Kutta step of :func:`thermal.thermal_rhs` (for ``paper_3x3`` over h = 0.2 s within
+    1.1e-5 K of an adaptive integration from ambient to 400 K and 0-5 W; stable for h up to
+    2.8 time constants, the controllers' h is at most 0.2 s against about 8 s).
+    Two nodes: the lumped equivalent (total heat capacity, core-to-ambient series
     conductance :func:`thermal.conductance`), used where one temperature suffices (the PID's
     model temperature, the tracking bound's initial guess); the MPC and the estimator step
     both nodes (:meth:`Prediction.state_step`).
     """
+    if thermal.n_states(p) == 1 and not is_affine(p):
+        def f(x):
+            return thermal.thermal_rhs(p, x, P, T_amb)
+
+        k1 = f(T)
+        k2 = f(T + 0.5 * h * k1)
+        k3 = f(T + 0.5 * h * k2)
+        k4 = f(T + h * k3)
+        return T + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     if thermal.n_states(p) == 1:
         Ts = ca.SX.sym("T")
         a = float(ca.evalf(ca.jacobian(thermal.thermal_rhs(p, Ts, 0.0, 0.0), Ts)))
