@@ -13,9 +13,16 @@ State ``x = (T [K], F [N], d [W])``:
   expressed as an extra heating power)
 
 Measurement: the length [m] (as contraction ``(L0 - length)/L0``; noise std
-``sigma_length`` / L0), and optionally the temperature. The output map is the same CasADi
-prediction (:mod:`.prediction`) as the MPC's; its Jacobian ``[dc/dT, dc/dF]`` comes from
-CasADi AD.
+``sigma_length`` / L0), and optionally the temperature, or the heater's resistance R [Ohm]
+(self-sensing, ``use_resistance``: noise std ``sigma_R_meas``). The output map is the same
+CasADi prediction (:mod:`.prediction`) as the MPC's; its Jacobian ``[dc/dT, dc/dF]`` comes
+from CasADi AD. The resistance's measurement model is the library's
+:func:`tcp_muscle.model.electrical.resistance` at the core temperature and the model's
+contraction, R(T, c(T, F)): its contraction term makes R depend on the load as well, and
+its Jacobian ``[dR/dT, dR/dF]`` (CasADi AD) carries both. The temperature is then read from
+R through that model (the filter's update inverts it, as
+:func:`~tcp_muscle.model.electrical.temperature_from_resistance` does for a known
+contraction).
 
 What the filter can tell apart (offset-free design, see ``docs/controllers.md``):
 
@@ -53,7 +60,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from tcp_muscle.model import Params
+from tcp_muscle.model import Params, electrical
 
 from .consistency import InnovationMonitor
 from .prediction import prediction
@@ -76,6 +83,8 @@ class EKFSettings:
     P0_F: float = 0.05               # [N] initial std of F (the nominal load is told)
     P0_d: float = 0.3                # [W] initial std of the heat-flow disturbance
     use_temperature: bool = False    # use a measured temperature as well
+    use_resistance: bool = False     # use the measured resistance R [Ohm] (self-sensing)
+    sigma_R_meas: float = 2e-3       # [Ohm], measurement noise std of the resistance
     heat_disturbance: bool = False   # estimate d (three states) or not (two states)
     jump_sigma: float = 6.0          # innovation (in its std) that counts as a load jump
     jump_F: float = 0.5              # [N] std given back to the load after a detected jump
@@ -138,6 +147,14 @@ class EKF:
             raise ValueError(f"sensor_delay = {s.sensor_delay!r} s is not a whole number of "
                              f"samples (dt = {s.dt:g} s); allowed: 0, {s.dt:g}, "
                              f"{2 * s.dt:g}, ... s")
+        if s.use_resistance:
+            if not (isinstance(s.sigma_R_meas, (int, float)) and math.isfinite(s.sigma_R_meas)
+                    and s.sigma_R_meas > 0):
+                raise ValueError(f"sigma_R_meas = {s.sigma_R_meas!r} Ohm is out of range; "
+                                 "allowed: (0, inf) Ohm")
+            if params.alpha_R == 0.0:
+                raise ValueError("use_resistance with parameter 'alpha_R' = 0.0: the "
+                                 "resistance then carries no temperature; allowed: alpha_R != 0")
         self.pred = prediction(params)
         self.thermal = ThermalModel(params, s.dt, sensor_lag=s.T_sensor_lag,
                                     sensor_at=s.T_sensor_at)
@@ -147,6 +164,11 @@ class EKF:
         y = self.pred.contraction(T, F)
         self._h = ca.Function("h", [T, F], [y, ca.jacobian(y, ca.vertcat(T, F))])
         self._dcdT = ca.Function("dcdT", [T, F], [ca.jacobian(y, T)])
+        R = electrical.resistance(params, T, y)
+        #: the resistance's measurement model R(T, c(T, F)) [Ohm] and its Jacobian [dR/dT,
+        #: dR/dF] (the core temperature and the load)
+        self.h_resistance = ca.Function("h_R", [T, F], [R, ca.jacobian(R, ca.vertcat(T, F))],
+                                        ["T", "F"], ["R", "dR_dTF"])
         P, Ta = ca.SX.sym("P"), ca.SX.sym("Ta")
         Tn = self.pred.step(T, P, Ta, s.dt)
         self._f = ca.Function("f", [T, P, Ta], [Tn, ca.jacobian(Tn, T), ca.jacobian(Tn, P)])
@@ -183,6 +205,7 @@ class EKF:
         self._k = 0
         self._inputs: deque[tuple[float, float]] = deque()
         self._T_buf: deque[float | None] = deque()
+        self._R_buf: deque[float | None] = deque()
         self._y_prev: float | None = None
         self._R_scale: dict[str, float] = {}
         #: the run has shown measurements inconsistent with the model (sticky)
@@ -227,13 +250,16 @@ class EKF:
         dc/dT at ``T`` [K], ``F`` [N]), the largest; 0 while consistent."""
         m = self.monitor
         out = 0.0
-        for ch in ("length", "temperature"):
+        for ch in ("length", "temperature", "resistance"):
             if m.mean(ch) <= m.threshold:
                 continue
             r = m.rms(ch)
             if ch == "length":
                 slope = abs(float(self._dcdT(T, max(F, 0.0))))
                 r = r / max(slope, 1e-6)
+            elif ch == "resistance":
+                slope = abs(float(self.h_resistance(T, max(F, 0.0))[1][0]))
+                r = r / max(slope, 1e-12)
             if math.isfinite(r):
                 out = max(out, r)
         return out
@@ -266,7 +292,8 @@ class EKF:
         return abs(yc - self._y_prev) > slope * dT_max + s.jump_sigma * math.sqrt(2.0) * sig
 
     def update(self, meas: dict) -> dict:
-        """Correct with a measurement dict (``length`` [m], optionally ``T`` [K]).
+        """Correct with a measurement dict (``length`` [m], optionally ``T`` [K] and ``R``
+        [Ohm]).
 
         Iterated EKF update (Gauss-Newton on the measurement equation, ``iterations`` times,
         relinearising at each iterate): a plain EKF linearised at a badly wrong prior
@@ -288,11 +315,18 @@ class EKF:
         T_meas = None
         if s.use_temperature and meas.get("T") is not None and np.isfinite(meas["T"]):
             T_meas = float(meas["T"])
+        R_meas = None
+        if s.use_resistance and meas.get("R") is not None and np.isfinite(meas["R"]):
+            R_meas = float(meas["R"])
         if self.delay_samples:
             self._T_buf.append(T_meas)
+            self._R_buf.append(R_meas)
             while len(self._T_buf) > self.delay_samples + 1:
                 self._T_buf.popleft()
-            T_meas = self._T_buf[0] if len(self._T_buf) > self.delay_samples else None
+                self._R_buf.popleft()
+            ready = len(self._T_buf) > self.delay_samples
+            T_meas = self._T_buf[0] if ready else None
+            R_meas = self._R_buf[0] if ready else None
         Rs, names = [], []
         if yc is not None:
             Rs.append((s.sigma_length / self.pred.L0) ** 2)
@@ -300,6 +334,9 @@ class EKF:
         if T_meas is not None:
             Rs.append(s.sigma_T_meas**2)
             names.append("temperature")
+        if R_meas is not None:
+            Rs.append(s.sigma_R_meas**2)
+            names.append("resistance")
         if not Rs:
             self._bring_forward()
             return self.estimate
@@ -331,6 +368,11 @@ class EKF:
                 e[iS] = 1.0
                 res.append(T_meas - xi[iS] - (x0[iS] - xi[iS]))
                 Hs.append(e)
+            if R_meas is not None:
+                Rp, HR = self.h_resistance(xi[0], max(xi[1], 0.0))
+                H = np.r_[np.asarray(HR).ravel(), np.zeros(self.n - 2)]
+                res.append(R_meas - float(Rp) - H @ (x0 - xi))
+                Hs.append(H)
             Hm = np.vstack(Hs)
             S = Hm @ self.P @ Hm.T + R
             if it == 0 and s.monitor:

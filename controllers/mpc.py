@@ -535,6 +535,12 @@ class MPCController:
     estimate's covariance of (T, d) (a chance constraint: the limit holds for the plant with
     the one-sided probability of ``k_sigma`` standard deviations, as far as the covariance
     describes the error) and ``T_strain`` the strain limit (:class:`~.limits.StrainLimit`).
+
+    With a voltage ``drive`` (:class:`~.drive.VoltageDrive`) the MPC still plans in power:
+    each move's power is limited by what the voltage limit delivers at the resistance of the
+    temperatures predicted for it (the previous plan's, or the estimate, the higher), and the
+    first move is applied as the voltage of the model's resistance at the sample's mid-point
+    temperature; ``control`` then returns that voltage (:attr:`drive_input` names the input).
     """
 
     mpc: MPC
@@ -550,6 +556,12 @@ class MPCController:
     widen_max: float = 3.0           # largest widening of k_sigma while inconsistent [1]
     inconsistent_margin: float = 1.0  # [K] least extra back-off while inconsistent
     inconsistent_max: float = 10.0   # [K] largest extra back-off while inconsistent
+    drive: Any = None                # VoltageDrive, or None: the plant takes the power
+
+    @property
+    def drive_input(self) -> str:
+        """The plant input :meth:`control` returns: ``"P_heat"`` [W] or ``"V"`` [V]."""
+        return "P_heat" if self.drive is None else self.drive.input_name
 
     def reset(self):
         self.mpc.reset()
@@ -612,17 +624,31 @@ class MPCController:
         Tlim, T_strain = self.temperature_limits(est)
         d = float(est.get("d", 0.0))
         z = est.get("z", est["T"])
-        res = self.mpc.solve(z, max(est["F"], 0.0), ref, self.P_prev, T_amb, d=d,
-                             T_limit=Tlim)
+        F_hat = max(est["F"], 0.0)
+        P_upper = c_hat = None
+        if self.drive is not None:
+            c_hat = float(self.mpc.pred.contraction(est["T"], F_hat))
+            T_plan = np.full(self.mpc.N, float(est["T"]))
+            if self.last is not None:
+                T_plan = np.maximum(T_plan, self.last.temperatures)
+            P_upper = self.drive.power_cap(T_plan, c_hat)
+        res = self.mpc.solve(z, F_hat, ref, self.P_prev, T_amb, d=d, T_limit=Tlim,
+                             P_upper=P_upper)
         self.solve_times.append(res.solve_time)
         self.last = res
         P = float(np.clip(res.power, 0.0, self.mpc.s.P_max))
         if not math.isfinite(P):
             P = 0.0
+        u = P
+        if self.drive is not None:
+            # the model's resistance at the sample's mid-point temperature
+            T_mid = 0.5 * (float(est["T"]) + float(res.temperatures[0]))
+            u, P = self.drive.voltage(P, T_mid, c_hat)
         self.estimator.predict(P, T_amb)
         self.P_prev = P
         self.log.append({"T_est": est["T"], "F_est": est["F"], "d_est": d,
                          "std_T": est.get("std_T", math.nan), "T_limit": float(Tlim[0]),
                          "T_strain": T_strain, "status": res.status,
-                         "consistent": bool(est.get("consistent", True))})
-        return P
+                         "consistent": bool(est.get("consistent", True)), "P": P,
+                         "u": u})
+        return u

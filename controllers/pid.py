@@ -228,6 +228,12 @@ class PIDController:
     r_max_min: float = math.inf      # smallest r_max of the run
     estimator: Any = None            # with a measured T: the MPC's estimator (sensor model)
     k_sigma: float = 2.0             # guard back-off in standard deviations of the estimate
+    drive: Any = None                # VoltageDrive, or None: the plant takes the power
+
+    @property
+    def drive_input(self) -> str:
+        """The plant input :meth:`control` returns: ``"P_heat"`` [W] or ``"V"`` [V]."""
+        return "P_heat" if self.drive is None else self.drive.input_name
 
     def reset(self):
         self.pid.reset()
@@ -265,11 +271,13 @@ class PIDController:
             y = float(meas["contraction"])
         T = meas.get("T") if self.use_temperature else None
         T_use = float(T) if T is not None and math.isfinite(T) else self.T_model
+        T_best = T_use                    # the temperature the model's resistance is taken at
         est = None
         if self.estimator is not None:
             # the guard acts on the estimated core temperature (the sensor as it sits: lag,
-            # placement, delay), backed off by its uncertainty
+            # placement, delay; or the resistance), backed off by its uncertainty
             est = self.estimator.update(meas)
+            T_best = float(est["T"])
             T_use = float(est["T"]) + self.k_sigma * float(est.get("std_T", 0.0))
             if est.get("wary", False):       # as the MPC: the length's temperature if higher
                 T_use += max(float(est.get("length_temperature_excess", 0.0)), 0.0)
@@ -280,8 +288,15 @@ class PIDController:
             # the estimated heat-flow error d makes the guard's holding power the plant's
             # (the P-override alone would settle (P_hold - P_plant) / gain off the limit)
             self.pid.guard_hold = hold - float(est.get("d", 0.0))
+        u_max = self.pid.u_max
+        if self.drive is not None:        # the voltage limit as a power limit now
+            self.pid.u_max = min(u_max, float(self.drive.power_cap(T_use, y)))
         u = self.pid.update(r, y, T_use if self.pid.T_guard is not None else None)
         self.pid.guard_hold = hold
+        self.pid.u_max = u_max
+        v = u
+        if self.drive is not None:
+            v, u = self.drive.voltage(u, T_best, y)
         Ta = self.T_amb if T_amb is None else float(T_amb)
         if self.params is not None:
             self.T_model = float(prediction(self.params).step(self.T_model, u, Ta, self.pid.dt))
@@ -291,11 +306,12 @@ class PIDController:
         F_est = self.load.F if self.load is not None else math.nan
         if est is not None:
             self.log.append({"T_est": est["T"], "F_est": F_est, "d_est": est["d"],
-                             "status": "ok", "consistent": bool(est.get("consistent", True))})
+                             "status": "ok", "consistent": bool(est.get("consistent", True)),
+                             "P": u, "u": v})
         else:
             self.log.append({"T_est": self.T_model if T is None else math.nan, "F_est": F_est,
-                             "d_est": math.nan, "status": "ok"})
-        return u
+                             "d_est": math.nan, "status": "ok", "P": u, "u": v})
+        return v
 
 
 def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = None,

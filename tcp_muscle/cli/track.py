@@ -70,16 +70,21 @@ def _cmd_track(args: argparse.Namespace) -> int:
         tell_ambient=args.tell_ambient, params=p, plant=args.plant,
         fmu_path=Path(args.fmu) if args.fmu else None, dt=args.dt, T_max=args.t_max,
         P_max=args.p_max, seed=args.seed, noise_length=args.noise,
-        use_temperature=args.use_temperature, solver=args.solver, bound=args.bound,
+        use_temperature=args.use_temperature or args.measure == "temperature",
+        solver=args.solver, bound=args.bound,
         sensor_delay=args.sensor_delay, T_sensor_lag=args.sensor_lag,
-        T_sensor_at=args.sensor_at)
+        T_sensor_at=args.sensor_at, drive=args.drive, V_max=args.voltage_max,
+        measure_resistance=args.measure == "resistance",
+        noise_resistance=args.noise_resistance)
     try:
         st.check()
     except ValueError as e:
         flags = {"T_max": "--t-max", "noise_length": "--noise", "P_max": "--p-max",
                  "dt": "--dt", "load": "--load", "ambient step": "--ambient-step",
                  "sensor_delay": "--sensor-delay", "T_sensor_lag": "--sensor-lag",
-                 "T_sensor_at": "--sensor-at"}
+                 "T_sensor_at": "--sensor-at", "V_max": "--voltage-max", "drive": "--drive",
+                 "noise_resistance": "--noise-resistance",
+                 "measure_resistance": "--measure resistance"}
         msg = str(e)
         for k, f in flags.items():
             if msg.startswith(k):
@@ -93,7 +98,9 @@ def _cmd_track(args: argparse.Namespace) -> int:
     keys = ("controller", "scenario", "status", "rmse") + (
         ("rmse_bound", "rmse_over_bound") if args.bound else ()) + (
         "max_abs_error_settled", "max_hold_offset", "max_temperature", "limit_violations",
-        "energy_J", "solve_p50_ms", "solve_p95_ms", "solve_max_ms", "warnings")
+        "energy_J", "solve_p50_ms", "solve_p95_ms", "solve_max_ms") + (
+        ("V_max", "max_voltage", "voltage_violations") if args.drive == "voltage" else ()) + (
+        "warnings",)
     print(json.dumps({"out": str(Path(args.out))} | {k: summary.get(k) for k in keys},
                      indent=2))
     if summary["status"] != "ok":
@@ -141,6 +148,19 @@ def register(sub, common) -> None:
     sp.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     sp.add_argument("--use-temperature", action="store_true",
                     help="let the controller use the measured temperature as well")
+    sp.add_argument("--measure", choices=("temperature", "resistance"),
+                    help="what the estimator measures besides the length: temperature (a "
+                    "thermocouple, as --use-temperature) or resistance (self-sensing: the "
+                    "heater's resistance R, no thermocouple)")
+    sp.add_argument("--noise-resistance", type=float, default=2e-3, metavar="OHM",
+                    help="resistance measurement noise std [Ohm], >= 0 (default 2e-3)")
+    sp.add_argument("--drive", choices=("power", "voltage"), default="power",
+                    help="the plant's heating input: power P_heat [W] (default) or voltage V "
+                    "[V] (the controller converts its planned power with its model's "
+                    "resistance)")
+    sp.add_argument("--voltage-max", type=float, metavar="V",
+                    help="voltage limit [V] with --drive voltage (default: the voltage that "
+                    "heats with the power limit at T_max)")
     sp.add_argument("--sensor-delay", type=float, default=0.0, metavar="S",
                     help="tell the estimator that the measurements arrive S [s] late (a "
                     "whole number of samples; default 0)")

@@ -48,38 +48,66 @@ FOLLOWED = "; followed as closely as the limits permit"
 
 
 # ------------------------------------------------------------------------------ plants
-def fmu_for(params: Params, cache_dir: Path | None = None) -> Path:
+def fmu_for(params: Params, cache_dir: Path | None = None, drive: str = "power") -> Path:
     """The isotonic FMU of ``params`` (built once, then reused from the shared FMU cache of
-    :func:`tcp_muscle.runtime.cache.cached_fmu`)."""
+    :func:`tcp_muscle.runtime.cache.cached_fmu`); ``drive`` its heating input (``"power"``,
+    ``"voltage"``)."""
     from tcp_muscle.runtime.cache import cached_fmu
 
-    return cached_fmu(params, "isotonic", cache_dir)
+    if drive == "power":
+        return cached_fmu(params, "isotonic", cache_dir)
+    import inspect
+
+    if "drive" not in inspect.signature(cached_fmu).parameters:
+        raise ValueError(f"drive = {drive!r} with plant = 'fmu': this build has no "
+                         "voltage-driven FMU; allowed here: plant = 'library', or an FMU "
+                         "built with drive = 'voltage' (fmu_path)")
+    return cached_fmu(params, "isotonic", cache_dir, drive=drive)
 
 
 def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,
                noise_length: float, seed: int, fmu_path: Path | None = None,
-               plant_params: Params | None = None):
+               plant_params: Params | None = None, drive: str = "power",
+               measure_resistance: bool = False, noise_resistance: float = 0.0):
     """A :class:`~tcp_muscle.controllers.protocols.Plant`: ``"fmu"`` (the FMU of ``params``,
     or ``fmu_path``) or ``"library"`` (:class:`LibraryPlant` of ``params``).
 
     ``plant_params``, when given, are the plant's own parameters: the library plant integrates
     them; the FMU plant gets every value that differs from the FMU's start values set as an FMU
-    parameter before initialisation (the FMU is not rebuilt)."""
+    parameter before initialisation (the FMU is not rebuilt). ``drive`` is the heating input
+    (``"power"``: ``P_heat`` [W], ``"voltage"``: ``V`` [V]). ``measure_resistance``: the plant
+    measures the resistance ``R`` [Ohm] (noise std ``noise_resistance``) instead of the
+    temperature (no thermocouple: ``T`` is not among the measured outputs)."""
+    from tcp_muscle.runtime.library_plant import DRIVE_INPUT
+
+    if drive not in ("power", "voltage"):
+        raise ValueError(f"drive = {drive!r} is unknown; allowed: power, voltage")
+    heat = DRIVE_INPUT[drive]
     start = {"T": T0, "T_amb": T_amb, "F_load": F0}
     noise = {"length": noise_length} if noise_length > 0 else {}
+    outputs: tuple[str, ...] = ("length", "contraction", "T")
+    if measure_resistance:
+        outputs = ("length", "contraction", "R")
+        if noise_resistance > 0:
+            noise["R"] = noise_resistance
     if kind == "library":
         if fmu_path is not None:
             raise ValueError("plant = 'library' with an FMU file: choose one (the library "
                              "plant runs the parameters, not an FMU)")
-        return LibraryPlant(plant_params or params, start, noise=noise, seed=seed)
+        return LibraryPlant(plant_params or params, start, outputs=outputs, noise=noise,
+                            seed=seed, drive=drive)
     if kind != "fmu":
         raise ValueError(f"plant = {kind!r} is unknown; allowed: fmu, library")
     from tcp_muscle.runtime.plant import FMUPlant
 
-    path = check_fmu_file(fmu_path, "fmu_path") if fmu_path is not None else fmu_for(params)
+    if fmu_path is not None:
+        path = check_fmu_file(fmu_path, "fmu_path")
+    elif drive == "power":
+        path = fmu_for(params)
+    else:
+        path = fmu_for(params, drive=drive)
     return FMUPlant(path, parameters=fmu_parameter_changes(path, plant_params),
-                    start={**start, "P_heat": 0.0}, noise=noise, seed=seed,
-                    outputs=("length", "contraction", "T"))
+                    start={**start, heat: 0.0}, noise=noise, seed=seed, outputs=outputs)
 
 
 def fmu_parameter_changes(path: Path, plant_params: Params | None) -> dict[str, Any]:
@@ -102,23 +130,38 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                     solver: str = "gn", noise_length: float = 1e-5,
                     estimator: dict | None = None, strain_limit: bool = True,
                     k_sigma: float = 2.0, sensor_delay: float = 0.0,
-                    T_sensor_lag: float = 0.0, T_sensor_at: str = "core", **mpc_kw):
+                    T_sensor_lag: float = 0.0, T_sensor_at: str = "core",
+                    drive: str = "power", V_max: float | None = None,
+                    use_resistance: bool = False, noise_resistance: float = 2e-3, **mpc_kw):
     """``"mpc"`` (EKF + NMPC) or ``"pid"`` (SIMC-tuned PI with anti-windup), both on the
     controller's model ``params``; ``strain_limit`` adds the strain limit
     (:class:`~tcp_muscle.controllers.limits.StrainLimit`) as a constraint (MPC) or guard
     (PID); ``estimator`` overrides :class:`~tcp_muscle.controllers.estimator.EKFSettings`;
     ``sensor_delay`` [s], ``T_sensor_lag`` [s] and ``T_sensor_at`` tell the estimator the
-    measurement delay and the thermometer's lag and placement."""
+    measurement delay and the thermometer's lag and placement. ``drive = "voltage"``: the
+    controller returns the voltage [V] for its planned power, converted with its model's
+    resistance and limited to ``V_max`` [V] (default
+    :func:`~tcp_muscle.controllers.drive.default_voltage_limit`); ``use_resistance``: the
+    estimator measures the resistance (noise std ``noise_resistance`` [Ohm]) instead of the
+    temperature."""
+    from tcp_muscle.controllers.drive import VoltageDrive, default_voltage_limit
     from tcp_muscle.controllers.limits import StrainLimit
 
     if P_max is None:
         P_max = default_power_limit(params, T_max, T_amb)
+    if drive not in ("power", "voltage"):
+        raise ValueError(f"drive = {drive!r} is unknown; allowed: power, voltage")
+    vdrive = None
+    if drive == "voltage":
+        vdrive = VoltageDrive(params, default_voltage_limit(params, P_max, T_max)
+                              if V_max is None else V_max)
     strain = StrainLimit(params, min(T_amb, params.T_ref), T_max) if strain_limit else None
     from tcp_muscle.controllers.estimator import EKF
 
     def make_ekf():
         return EKF(params, T0=T_amb if T0_guess is None else T0_guess, F0=F0, dt=dt,
-                   T_amb=T_amb, use_temperature=use_temperature,
+                   T_amb=T_amb, use_temperature=use_temperature and not use_resistance,
+                   use_resistance=use_resistance, sigma_R_meas=max(noise_resistance, 1e-6),
                    sigma_length=max(noise_length, 1e-7), sensor_delay=sensor_delay,
                    T_sensor_lag=T_sensor_lag, T_sensor_at=T_sensor_at,
                    **({"heat_disturbance": True, "q_F": 3e-4, "q_d": 0.02, "q_T_rel": 0.5}
@@ -129,14 +172,17 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
 
         mpc = MPC(params, dt=dt, T_max=T_max, P_max=P_max, T_amb=T_amb, solver=solver,
                   **mpc_kw)
-        return MPCController(mpc, make_ekf(), strain=strain, k_sigma=k_sigma)
+        return MPCController(mpc, make_ekf(), strain=strain, k_sigma=k_sigma, drive=vdrive)
     if name == "pid":
         from tcp_muscle.controllers.pid import make_pid_controller
 
-        # with a measured temperature the guard uses the estimator's core temperature
-        return make_pid_controller(params, dt, P_max, T_max, T_amb, use_temperature, F0=F0,
-                                   strain=strain,
-                                   estimator=make_ekf() if use_temperature else None)
+        # with a measured (or sensed) temperature the guard uses the estimator's core
+        # temperature
+        sensed = use_temperature or use_resistance
+        pid = make_pid_controller(params, dt, P_max, T_max, T_amb, sensed, F0=F0,
+                                  strain=strain, estimator=make_ekf() if sensed else None)
+        pid.drive = vdrive
+        return pid
     raise ValueError(f"controller = {name!r} is unknown; allowed: mpc, pid")
 
 
@@ -165,6 +211,7 @@ class Trace:
     error: str = ""                # the plant error's one-line message
     error_time: float = math.nan   # [s]
     error_limit: str = ""          # the limit the plant named ("overload", ...), "" if none
+    V: np.ndarray | None = None    # applied voltage [V] (a voltage drive), else None
 
     def as_dict(self):
         return {k: getattr(self, k) for k in ARRAYS}
@@ -197,8 +244,10 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
     rows = {k: np.full(n, np.nan) for k in ARRAYS}
     status, error, t_err, limit = "ok", "", math.nan, ""
     k_end = n
+    volts = np.full(n, np.nan)
     meas: dict[str, float] = {}
     held: tuple[float, float] | None = None
+    heat = getattr(controller, "drive_input", "P_heat")
     for k in range(n):
         t = k * dt
         F = schedule_value(t, load, load_steps)
@@ -215,9 +264,13 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
             status, error, t_err, k_end = "plant_error", _plant_message(e, plant), t, k
             limit = getattr(e, "limit", "")
             break
-        P = controller.control(t, meas, reference, Ta if tell_ambient else T_amb)
-        if not math.isfinite(P):
-            P = 0.0
+        u = controller.control(t, meas, reference, Ta if tell_ambient else T_amb)
+        if not math.isfinite(u):
+            u = 0.0
+        P = u
+        if heat != "P_heat":           # the power the controller meant to heat with
+            volts[k] = u
+            P = float(controller.log[-1].get("P", math.nan))
         rows["time"][k] = t
         rows["reference"][k] = float(reference(np.array([t]))[0])
         rows["contraction"][k] = truth["contraction"]
@@ -233,14 +286,15 @@ def run_loop(plant, controller, reference: Reference, duration: float, dt: float
         rows["solve_ms"][k] = 1e3 * controller.solve_times[-1] if controller.solve_times \
             else np.nan
         try:
-            plant.set_inputs(P_heat=float(P))
+            plant.set_inputs(**{heat: float(u)})
             meas = plant.step(dt)
         except Exception as e:                   # noqa: BLE001
             status, error, t_err, k_end = "plant_error", _plant_message(e, plant), t, k + 1
             limit = getattr(e, "limit", "")
             break
     return Trace(**{k: v[:k_end] for k, v in rows.items()}, status=status, error=error,
-                 error_time=t_err, error_limit=limit)
+                 error_time=t_err, error_limit=limit,
+                 V=volts[:k_end] if heat != "P_heat" else None)
 
 
 def diagnose_plant_error(params: Params, trace: Trace, dt: float) -> tuple[str, str]:
@@ -496,9 +550,10 @@ def write_csv(trace: Trace, path: Path):
     t_k on, ``contraction`` and ``T`` the plant's noise-free values at t_k under them,
     ``contraction_measured`` the measurement the controller got at t_k, ``T_est``, ``F_est``,
     ``d_est`` its estimate at t_k, ``P_heat`` the power it chose at t_k and held over
-    [t_k, t_k + dt)."""
+    [t_k, t_k + dt) (with a voltage drive: the power it meant, in its model, and ``V`` the
+    voltage applied)."""
     cols = ["time", "reference", "contraction", "measured", "T", "P", "F_load", "T_amb",
-            "T_est", "F_est", "d_est", "solve_ms"]
+            "T_est", "F_est", "d_est", "solve_ms"] + (["V"] if trace.V is not None else [])
     names = {"P": "P_heat", "measured": "contraction_measured"}
     with Path(path).open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -580,7 +635,14 @@ class TrackingSettings:
     the estimator's. ``sensor_delay`` [s]
     tells the estimator a measurement delay (whole samples), ``T_sensor_lag`` [s] and
     ``T_sensor_at`` (``"core"`` or ``"surface"`` of a two-node model) the thermometer's lag and
-    placement. ``mpc`` and ``estimator`` hold overrides of
+    placement. ``drive`` is the plant's heating input: ``"power"`` (``P_heat`` [W]) or
+    ``"voltage"`` (``V`` [V]; the controllers plan in power and convert with their model's
+    resistance, :mod:`tcp_muscle.controllers.drive`), with the voltage limit ``V_max`` [V]
+    (default: the voltage that heats with ``P_max`` at ``T_max``; ``P_max`` still holds).
+    ``measure_resistance`` gives the estimator the heater's measured resistance ``R`` [Ohm]
+    (noise std ``noise_resistance``, also the plant's measurement noise) instead of a
+    thermocouple (self-sensing; the plant then measures no temperature).
+    ``mpc`` and ``estimator`` hold overrides of
     :class:`~tcp_muscle.controllers.mpc.MPCSettings` and
     :class:`~tcp_muscle.controllers.estimator.EKFSettings`.
     """
@@ -613,6 +675,10 @@ class TrackingSettings:
     sensor_delay: float = 0.0
     T_sensor_lag: float = 0.0
     T_sensor_at: str = "core"
+    drive: str = "power"
+    V_max: float | None = None
+    measure_resistance: bool = False
+    noise_resistance: float = 2e-3
     mpc: dict = field(default_factory=dict)
     estimator: dict = field(default_factory=dict)
 
@@ -668,6 +734,26 @@ class TrackingSettings:
         if abs(n * self.dt - self.sensor_delay) > 1e-9:
             raise ValueError(f"sensor_delay = {self.sensor_delay!r} s is not a whole number of "
                              f"samples; allowed: 0, {self.dt:g}, {2 * self.dt:g}, ... s")
+        if self.drive not in ("power", "voltage"):
+            raise ValueError(f"drive = {self.drive!r} is unknown; allowed: power, voltage")
+        if self.V_max is not None:
+            from tcp_muscle.controllers.drive import check_voltage_limit
+
+            check_voltage_limit(self.V_max)
+            if self.drive != "voltage":
+                raise ValueError(f"V_max = {self.V_max!r} V with drive = {self.drive!r}: a "
+                                 "voltage limit needs drive = 'voltage'")
+        if not (isinstance(self.noise_resistance, (int, float))
+                and math.isfinite(self.noise_resistance) and self.noise_resistance >= 0):
+            raise ValueError(f"noise_resistance = {self.noise_resistance!r} Ohm is out of "
+                             "range; allowed: [0, inf) Ohm")
+        if self.measure_resistance:
+            if self.use_temperature:
+                raise ValueError("measure_resistance with use_temperature: the resistance "
+                                 "replaces the thermocouple; choose one")
+            if self.params is not None and self.params.alpha_R == 0.0:
+                raise ValueError("measure_resistance with parameter 'alpha_R' = 0.0: the "
+                                 "resistance carries no temperature; allowed: alpha_R != 0")
         if self.T_sensor_at not in ("core", "surface"):
             raise ValueError(f"T_sensor_at = {self.T_sensor_at!r} is unknown; allowed: core, "
                              "surface")
@@ -764,7 +850,10 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                            st.T0_guess, st.use_temperature, st.solver, st.noise_length,
                            estimator=st.estimator, strain_limit=st.strain_limit,
                            k_sigma=st.k_sigma, sensor_delay=st.sensor_delay,
-                           T_sensor_lag=st.T_sensor_lag, T_sensor_at=st.T_sensor_at, **st.mpc)
+                           T_sensor_lag=st.T_sensor_lag, T_sensor_at=st.T_sensor_at,
+                           drive=st.drive, V_max=st.V_max,
+                           use_resistance=st.measure_resistance,
+                           noise_resistance=st.noise_resistance, **st.mpc)
     T_start = T_amb if st.T0 is None else float(st.T0)
     plant_p, plant_model = p, "controller"
     own_plant = isinstance(st.plant, str)
@@ -785,7 +874,9 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     if own_plant:
         try:
             pl = make_plant(st.plant, p, T_start, T_amb, sc.load, st.noise_length, st.seed,
-                            st.fmu_path, st.plant_params)
+                            st.fmu_path, st.plant_params, drive=st.drive,
+                            measure_resistance=st.measure_resistance,
+                            noise_resistance=st.noise_resistance)
         except (RuntimeError, ArithmeticError) as e:       # the FMU refused its start state
             empty: dict[str, Any] = {k: np.zeros(0) for k in ARRAYS}
             trace = Trace(**empty, status="plant_error",
@@ -809,7 +900,14 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                     "load_steps": [list(x) for x in sc.load_steps], "T_amb": T_amb,
                     "ambient_steps": [list(x) for x in sc.ambient_steps],
                     "ambient_told": st.tell_ambient, "use_temperature": st.use_temperature,
+                    "measure_resistance": st.measure_resistance, "drive": st.drive,
                     "warnings_model": plant_model})
+    drive = getattr(ctrl, "drive", None)
+    if drive is not None:
+        V = trace.V if trace.V is not None else np.zeros(0)
+        summary.update({"V_max": drive.V_max,
+                        "max_voltage": float(np.nanmax(V)) if V.size else math.nan,
+                        "voltage_violations": int(np.sum(V > drive.V_max * (1 + 1e-12)))})
     summary["warnings"] += sc.warnings
     for ts in late:
         summary["warnings"].append(f"load step at t = {ts:g} s is after the end of the run "
