@@ -56,12 +56,6 @@ def fmu_for(params: Params, cache_dir: Path | None = None, drive: str = "power")
 
     if drive == "power":
         return cached_fmu(params, "isotonic", cache_dir)
-    import inspect
-
-    if "drive" not in inspect.signature(cached_fmu).parameters:
-        raise ValueError(f"drive = {drive!r} with plant = 'fmu': this build has no "
-                         "voltage-driven FMU; allowed here: plant = 'library', or an FMU "
-                         "built with drive = 'voltage' (fmu_path)")
     return cached_fmu(params, "isotonic", cache_dir, drive=drive)
 
 
@@ -101,7 +95,14 @@ def make_plant(kind: str, params: Params, T0: float, T_amb: float, F0: float,
     from tcp_muscle.runtime.plant import FMUPlant
 
     if fmu_path is not None:
+        from .step import fmu_drive
+
         path = check_fmu_file(fmu_path, "fmu_path")
+        has = fmu_drive(path)
+        if has != drive:
+            raise ValueError(f"drive = {drive!r} with an FMU whose heating input is "
+                             f"{DRIVE_INPUT[has]} (drive {has!r}): allowed: drive = {has!r} "
+                             f"for this FMU, or an FMU built with drive = {drive!r}")
     elif drive == "power":
         path = fmu_for(params)
     else:
