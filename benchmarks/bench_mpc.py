@@ -7,6 +7,10 @@ scenario, the muscle FMU as plant, the same EKF, seed 0):
 * ``pid``: the SIMC-tuned PI baseline (RMSE reference);
 * ``mpc-gn``: this project's NMPC, Gauss-Newton SQP on the condensed problem with qpOASES
   (the default);
+* ``mpc-gn-natural``: the same MPC with the ``natural`` heat loss (natural convection and
+  radiation, ``Params(heat_loss_model="natural")``) in the prediction and in the FMU plant:
+  the temperatures are then nonlinear in the power, and Gauss-Newton linearises them along
+  the plan as well;
 * ``mpc-sqpmethod`` / ``mpc-ipopt``: the same NLP through CasADi ``sqpmethod`` (qpOASES) and
   IPOPT, for the solver choice;
 * ``bound-causal`` / ``bound-clairvoyant``: not controllers but the offline optimum of the
@@ -19,7 +23,8 @@ scenario, the muscle FMU as plant, the same EKF, seed 0):
   move penalty per move and L1-softened temperature limit, IPOPT as do-mpc sets it up.
 
 Targets: MPC RMSE <= 0.5 x PID RMSE; median solve <= 2 ms, p95 <= 10 ms; >= 5x faster median
-solve than do-mpc at equal or better RMSE; zero temperature-limit violations.
+solve than do-mpc at equal or better RMSE; zero temperature-limit violations; with the natural
+heat loss, median solve <= 1.5 ms (beside the linear one of the same run).
 """
 
 from __future__ import annotations
@@ -132,6 +137,8 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
     P_max = default_power_limit(params, T_max, T_amb)
     if name == "pid":
         ctrl = make_controller("pid", params, dt, T_max, P_max, T_amb, sc.load)
+    elif name == "mpc-gn-natural":
+        ctrl = make_controller("mpc", params, dt, T_max, P_max, T_amb, sc.load, solver="gn")
     elif name.startswith("mpc-"):
         ctrl = make_controller("mpc", params, dt, T_max, P_max, T_amb, sc.load,
                                solver=name[4:])
@@ -186,8 +193,9 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True,
     from tcp_muscle.model import presets
 
     p = presets.paper_3x3()
+    p_natural = p.replace(heat_loss_model="natural")
     fmu = fmu_for(p)
-    names = ["pid", "mpc-gn"]
+    names = ["pid", "mpc-gn", "mpc-gn-natural"]
     if solvers:
         names += ["mpc-sqpmethod", "mpc-ipopt"]
     if dompc:
@@ -205,7 +213,10 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True,
         # reach the same optimum and are 100-200x slower per solve
         short = quick or n in ("mpc-sqpmethod", "mpc-ipopt")
         sc = scenario("standard", 100.0 if short else None)
-        row = _run_one(n, p, sc, fmu)
+        if n == "mpc-gn-natural":
+            row = _run_one(n, p_natural, sc, fmu_for(p_natural))
+        else:
+            row = _run_one(n, p, sc, fmu)
         row["scenario_s"] = sc.duration
         rows.append(row)
     by = {r["name"]: r for r in rows}
@@ -250,6 +261,11 @@ def main(argv=None) -> int:
     print(f"\ntargets: rmse_vs_pid {gn['rmse_vs_pid']:.3f} (<= 0.5); p50 {gn['solve_p50_ms']:.3g}"
           f" ms (<= 2); p95 {gn['solve_p95_ms']:.3g} ms (<= 10); violations "
           f"{gn['limit_violations']} (0)")
+    if "mpc-gn-natural" in by:
+        nat = by["mpc-gn-natural"]
+        print(f"natural heat loss: p50 {nat['solve_p50_ms']:.3g} ms (<= 1.5) = "
+              f"{nat['solve_p50_ms'] / gn['solve_p50_ms']:.2f} x linear; RMSE "
+              f"{nat['rmse']:.4g}; violations {nat['limit_violations']} (0)")
     if "bound-causal" in by:
         b = by["bound-causal"]
         print(f"best any controller can reach (load learnt when it changes): RMSE "

@@ -92,6 +92,15 @@ def _mpc_rows(rows: list[dict], dompc: bool = True) -> list[dict]:
            dict(name="MPC temperature-limit violations", value=gn["limit_violations"],
                 unit="samples", target="0", baseline="tuned PID",
                 baseline_value=pid["limit_violations"], ratio=None)]
+    nat = by.get("mpc-gn-natural")
+    if nat:
+        out.append(dict(name="MPC solve time median, natural heat loss", value=nat["solve_p50_ms"],
+                        unit="ms", target="<= 1.5", baseline="linear heat loss, same run",
+                        baseline_value=gn["solve_p50_ms"],
+                        ratio=nat["solve_p50_ms"] / gn["solve_p50_ms"]))
+        out.append(dict(name="MPC temperature-limit violations, natural heat loss",
+                        value=nat["limit_violations"], unit="samples", target="0",
+                        baseline="", baseline_value=None, ratio=None))
     ref = by.get("do-mpc")
     for key, label, target in (("solve_p50_ms", "median", "<= 2"), ("solve_p95_ms", "p95",
                                                                      "<= 10")):
