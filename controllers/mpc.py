@@ -181,36 +181,42 @@ class MPC:
             Ts.append(z[0])
         return ca.vertcat(*Ts)
 
-    def _linearised_trajectory(self) -> ca.Function:
+    def trajectory_sensitivities(self) -> ca.Function:
         """``(T, dT/du)``: the core temperatures at every sample of the horizon from ``z0``
-        under the moves ``u`` (+ ``d``), by the library's (nonlinear) one-node step, and their
-        sensitivities to the moves by the recursion S_{k+1} = A_k S_k + B_k e_b(k), with
-        A_k = exp(a_k dt), B_k = (A_k - 1) / (a_k C) the zero-order-hold derivatives of the
-        ODE linearised at sample k (a_k = df/dT there, CasADi AD of
-        :func:`thermal.thermal_rhs`): for a heat loss that is not affine, whose sensitivities
-        change along the plan. The temperatures are those of the step itself; the
-        sensitivities, cheaper than differentiating the step, agree with its derivatives to
-        O(dt^2 a' f) and only steer the Gauss-Newton iterations."""
-        N, p, dt = self.N, self.params, self.s.dt
-        z, P, Ta = ca.SX.sym("z"), ca.SX.sym("P"), ca.SX.sym("Ta")
-        fz = thermal.thermal_rhs(p, z, P, Ta)
-        a = ca.jacobian(fz, z)
-        Ad = ca.exp(a * dt)
-        gs = ca.Function("step_sens", [z, P, Ta],
-                         [self._zstep(z, P, Ta), Ad, (Ad - 1.0) / (a * self.pred.C)])
+        under the moves ``u`` (+ ``d``) by the library's (nonlinear) one-node step, and their
+        sensitivities to the moves, for a heat loss that is not affine (whose sensitivities
+        change along the plan).
+
+        Only the samples the QP uses are computed (the output points and the block ends; the
+        others are zero): one step of :attr:`Prediction.step` from each to the next, within
+        one move (block ends are among them), of at most 1 s against a time constant of
+        several seconds. The sensitivities follow S_{k+1} = A_k S_k + B_k e_j, with
+        A_k = exp(a_k h_k), B_k = (A_k - 1) / (a_k C) the zero-order-hold derivatives of the
+        ODE linearised at the start of the step (a_k = df/dT there, CasADi AD of
+        :func:`thermal.thermal_rhs`): cheaper than differentiating the step, they agree with
+        its derivatives to O(h^2 a' f) and only steer the Gauss-Newton iterations (the
+        temperatures themselves are the step's)."""
+        N, p = self.N, self.params
+        z, P, Ta, h = ca.SX.sym("z"), ca.SX.sym("P"), ca.SX.sym("Ta"), ca.SX.sym("h")
+        a = ca.jacobian(thermal.thermal_rhs(p, z, P, Ta), z)
+        Ad = ca.exp(a * h)
+        gs = ca.Function("step_sens", [z, P, Ta, h],
+                         [self.pred.step(z, P, Ta, h), Ad, (Ad - 1.0) / (a * self.pred.C)])
         z0, u = ca.SX.sym("z0"), ca.SX.sym("u", N)
         Tamb, d = ca.SX.sym("Tamb"), ca.SX.sym("d")
+        needed = sorted(set(self.out_idx.tolist()) | set(self.node_idx.tolist()))
         zk = z0
         S = ca.SX(1, N)
-        Ts, rows = [], []
-        for i in range(self.M):
+        Ts = [ca.SX(1, 1)] * self.M
+        rows = [ca.SX(1, N)] * self.M
+        last = -1
+        for i in needed:
             j = int(self.block[i])
-            zn, A, B = gs(zk, u[j] + d, Tamb)
+            zk, A, B = gs(zk, u[j] + d, Tamb, (i - last) * self.s.dt)
             S = A * S
             S[0, j] = S[0, j] + B
-            zk = zn
-            Ts.append(zk)
-            rows.append(S)
+            Ts[i], rows[i] = zk, S
+            last = i
         return ca.Function("trajectory_sens", [z0, u, Tamb, d],
                            [ca.vertcat(*Ts), ca.vertcat(*rows)])
 
@@ -271,7 +277,7 @@ class MPC:
         else:
             # the temperatures along the plan ub and their sensitivity to the moves, from the
             # library's (nonlinear) thermal step: Gauss-Newton on the temperatures as well
-            Tbf, Gf = self._linearised_trajectory()(T0x, ubx_, Tax, dx)
+            Tbf, Gf = self.trajectory_sensitivities()(T0x, ubx_, Tax, dx)
             Gf = ca.densify(Gf)
             Gam_x = Gf[self.node_idx.tolist(), :]
         Tb = Tbf[self.node_idx.tolist()]
