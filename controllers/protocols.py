@@ -54,7 +54,8 @@ class Estimator(Protocol):
 
 @runtime_checkable
 class Controller(Protocol):
-    """A loop controller: one heating power per sample from the measurement."""
+    """A loop controller: one heating input per sample from the measurement (the power
+    ``P_heat`` [W], or the voltage ``V`` [V] when its ``drive_input`` attribute says so)."""
 
     name: str
     solve_times: list[float]       # [s] per sample
@@ -63,8 +64,8 @@ class Controller(Protocol):
     def control(self, t: float, meas: dict[str, float],
                 reference: Callable[[np.ndarray], np.ndarray],
                 T_amb: float | None = None) -> float:
-        """The heating power [W] to hold over the next sample, ``T_amb`` [K] the ambient
-        temperature the controller believes."""
+        """The heating input to hold over the next sample (the power [W], or the voltage [V]
+        of a voltage drive), ``T_amb`` [K] the ambient temperature the controller believes."""
 
     def reset(self) -> None:
         """Forget the run so far."""
