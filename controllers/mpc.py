@@ -370,7 +370,8 @@ class MPC:
 
     def _warm_plan(self, P_prev: float) -> np.ndarray:
         Pu = getattr(self, "_Pu", None)
-        cap = self.s.P_max if Pu is None else Pu
+        assert self.s.P_max is not None          # set by __init__
+        cap: float | np.ndarray = self.s.P_max if Pu is None else Pu
         if self._plan is None:
             return np.minimum(np.full(self.N, float(np.clip(P_prev, 0.0, self.s.P_max))), cap)
         # previous plan as a piecewise-constant function of time, shifted by dt
