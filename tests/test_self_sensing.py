@@ -158,3 +158,18 @@ def test_self_sensing_tracks_as_well_as_a_thermocouple(plant):
     # the estimate from the resistance follows the plant's temperature
     tr = sr["_trace"]
     assert np.max(np.abs(tr.T_est[25:] - tr.T[25:])) < 1.5
+
+
+@pytest.mark.slow
+def test_mpc_plan_respects_per_move_power_limits():
+    """A reference far above reach asks for full power: the plan sits at the per-move limits
+    (a voltage limit's power at the predicted resistance), never above them."""
+    from tcp_muscle.controllers.mpc import MPC
+
+    mpc = MPC(P)
+    cap = np.linspace(2.0, 1.0, mpc.N)
+    res = mpc.solve(320.0, 0.981, np.full(mpc.K, 0.2), 0.0, P_upper=cap)
+    assert np.all(res.plan <= cap + 1e-9)
+    assert res.plan[0] == pytest.approx(cap[0], abs=1e-6)
+    free = mpc.solve(320.0, 0.981, np.full(mpc.K, 0.2), 0.0)
+    assert free.plan[0] > cap[0] + 1.0       # without them the plan uses more power
