@@ -10,7 +10,8 @@ scenario, the muscle FMU as plant, the same EKF, seed 0):
 * ``mpc-gn-natural``: the same MPC with the ``natural`` heat loss (natural convection and
   radiation, ``Params(heat_loss_model="natural")``) in the prediction and in the FMU plant:
   the temperatures are then nonlinear in the power, and Gauss-Newton linearises them along
-  the plan as well;
+  the plan as well; the linear MPC solves the same samples in the same run
+  (:class:`ShadowSolves`), the baseline of its solve time;
 * ``mpc-sqpmethod`` / ``mpc-ipopt``: the same NLP through CasADi ``sqpmethod`` (qpOASES) and
   IPOPT, for the solver choice;
 * ``bound-causal`` / ``bound-clairvoyant``: not controllers but the offline optimum of the
@@ -125,7 +126,30 @@ class DoMPCController:
         return P
 
 
-def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
+class ShadowSolves:
+    """A loop controller that also times a second MPC on the same samples: after each of the
+    controller's solves, ``shadow`` solves the problem of that sample (the controller's
+    estimate, reference, previous power, heat-flow estimate and first temperature limit).
+    The two solve times then come from one run, interleaved sample by sample, so the machine's
+    load weighs on both alike."""
+
+    def __init__(self, ctrl, shadow):
+        self.ctrl, self.shadow = ctrl, shadow
+        self.name, self.solve_times, self.log = ctrl.name, ctrl.solve_times, ctrl.log
+        self.shadow_times: list[float] = []
+
+    def control(self, t, meas, reference, T_amb=None):
+        P_prev = self.ctrl.P_prev
+        u = self.ctrl.control(t, meas, reference, T_amb)
+        lg = self.ctrl.log[-1]
+        res = self.shadow.solve(lg["T_est"], max(lg["F_est"], 0.0),
+                                reference(t + self.shadow.out_times), P_prev, T_amb,
+                                d=lg["d_est"], T_limit=lg["T_limit"])
+        self.shadow_times.append(res.solve_time)
+        return u
+
+
+def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15, shadow=None):
     from tcp_muscle.controllers.estimator import EKF
     from tcp_muscle.controllers.mpc import MPCSettings, default_grid
     from tcp_muscle.controllers.prediction import prediction
@@ -151,6 +175,8 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
                                ekf)
     else:
         raise ValueError(name)
+    if shadow is not None:
+        ctrl = ShadowSolves(ctrl, shadow)
     plant = make_plant("fmu", params, T_amb, T_amb, sc.load, 1e-5, 0, fmu)
     t0 = time.perf_counter()
     try:
@@ -163,7 +189,13 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
     wall = time.perf_counter() - t0
     s = summarize(tr, T_max, P_max, dt, params, sc.load_steps, name)
     st = np.asarray(ctrl.solve_times[1:]) * 1e3        # the first call includes set-up
-    return {"name": name, "rmse": s["rmse"], "max_abs_error_settled": s["max_abs_error_settled"],
+    extra = {}
+    if shadow is not None:
+        sh = np.asarray(ctrl.shadow_times[1:]) * 1e3
+        extra = {"shadow_p50_ms": float(np.median(sh)), "shadow_p95_ms":
+                 float(np.percentile(sh, 95))}
+    return extra | {"name": name, "rmse": s["rmse"],
+                    "max_abs_error_settled": s["max_abs_error_settled"],
             "max_temperature": s["max_temperature"], "limit_violations": s["limit_violations"],
             "energy_J": s["energy_J"], "solve_p50_ms": float(np.median(st)),
             "solve_p95_ms": float(np.percentile(st, 95)), "solve_max_ms": float(st.max()),
@@ -214,7 +246,11 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True,
         short = quick or n in ("mpc-sqpmethod", "mpc-ipopt")
         sc = scenario("standard", 100.0 if short else None)
         if n == "mpc-gn-natural":
-            row = _run_one(n, p_natural, sc, fmu_for(p_natural))
+            # the linear MPC solves the same samples in the same run (interleaved)
+            from tcp_muscle.controllers.mpc import MPC
+
+            linear = MPC(p, T_max=393.15, T_amb=sc.T_amb)
+            row = _run_one(n, p_natural, sc, fmu_for(p_natural), shadow=linear)
         else:
             row = _run_one(n, p, sc, fmu)
         row["scenario_s"] = sc.duration
@@ -264,7 +300,8 @@ def main(argv=None) -> int:
     if "mpc-gn-natural" in by:
         nat = by["mpc-gn-natural"]
         print(f"natural heat loss: p50 {nat['solve_p50_ms']:.3g} ms (<= 1.5) = "
-              f"{nat['solve_p50_ms'] / gn['solve_p50_ms']:.2f} x linear; RMSE "
+              f"{nat['solve_p50_ms'] / nat['shadow_p50_ms']:.2f} x the linear MPC's "
+              f"{nat['shadow_p50_ms']:.3g} ms on the same samples; RMSE "
               f"{nat['rmse']:.4g}; violations {nat['limit_violations']} (0)")
     if "bound-causal" in by:
         b = by["bound-causal"]

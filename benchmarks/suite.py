@@ -94,10 +94,12 @@ def _mpc_rows(rows: list[dict], dompc: bool = True) -> list[dict]:
                 baseline_value=pid["limit_violations"], ratio=None)]
     nat = by.get("mpc-gn-natural")
     if nat:
+        base = nat.get("shadow_p50_ms", gn["solve_p50_ms"])
         out.append(dict(name="MPC solve time median, natural heat loss", value=nat["solve_p50_ms"],
-                        unit="ms", target="<= 1.5", baseline="linear heat loss, same run",
-                        baseline_value=gn["solve_p50_ms"],
-                        ratio=nat["solve_p50_ms"] / gn["solve_p50_ms"]))
+                        unit="ms", target="<= 1.5",
+                        baseline="linear heat loss, same samples interleaved"
+                        if "shadow_p50_ms" in nat else "linear heat loss, same run",
+                        baseline_value=base, ratio=nat["solve_p50_ms"] / base))
         out.append(dict(name="MPC temperature-limit violations, natural heat loss",
                         value=nat["limit_violations"], unit="samples", target="0",
                         baseline="", baseline_value=None, ratio=None))
