@@ -123,13 +123,14 @@ int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, s
 
 int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
     tcpm_model *m = &c->m;
-    double cv = 0.0, x[2];
-    if (tcpm_needs_contraction(m)) {   /* held over the step at its value at the start */
-        int e = tcpm_solve(m, msg, n);
+    double cv = 0.0, dc_dT = 0.0, x[2];
+    if (tcpm_needs_contraction(m)) {   /* linear in T over the step, from its start */
+        int e = tcpm_sensitivities(m, msg, n);
         if (e) return e;
         cv = m->y[Y_CONTRACTION];
+        dc_dT = m->dy_dT[Y_CONTRACTION];
     }
-    tcpm_cs_step(m, cv, h, x);
+    tcpm_cs_step(m, cv, dc_dT, h, x);
     if (!isfinite(x[0]) || (TCPM_NX > 1 && !isfinite(x[1]))) {
         const char *why = tcpm_error(m);
         snprintf(msg, n, "the temperature after the step is not finite%s%s", why ? ": " : "",
@@ -433,12 +434,15 @@ int core_limit_reached(tcpm_core *c, const char *fn, char *msg, size_t n) {
 }
 
 int core_check_start(const tcpm_core *c, const char *fn, char *msg, size_t n) {
-    double T = c->m.T;
-    if (!(isfinite(T) && TCPM_T_MIN <= T && T <= TCPM_T_MAX)) {
-        snprintf(msg, n, "%s: start value T = %.17g K is out of range; allowed: [%g, %g] K "
-                 "(validity of the Table 1 CTE law)", fn, T, TCPM_T_MIN, TCPM_T_MAX);
-        return E_VALUE;
-    }
+    double x[2];
+    core_get_states(c, x);
+    for (int i = 0; i < TCPM_NX; i++)
+        if (!(isfinite(x[i]) && TCPM_T_MIN <= x[i] && x[i] <= TCPM_T_MAX)) {
+            snprintf(msg, n, "%s: start value %s = %.17g K is out of range; allowed: [%g, %g] K "
+                     "(validity of the Table 1 CTE law)", fn, i ? "T_surface" : "T", x[i],
+                     TCPM_T_MIN, TCPM_T_MAX);
+            return E_VALUE;
+        }
     return 0;
 }
 
