@@ -23,8 +23,10 @@ constraints bound the whole trajectory. The exact penalty ``rho`` is far above t
 constraint's multiplier, so the soft limit is met whenever it can be; the slack only keeps the
 QP feasible after an estimation error or a disturbance.
 
-Solver (chosen by measurement, ``benchmarks/bench_mpc.py``, on the standard scenario): the
-thermal model is affine in P, so T(P) is exactly affine and only the output is nonlinear.
+Solver (chosen by measurement, ``benchmarks/bench_mpc.py``, on the standard scenario): with
+the linear heat loss the thermal model is affine in P, so T(P) is exactly affine and only the
+output is nonlinear (with the natural heat loss the temperature rows are linearised along the
+plan as well, :meth:`MPC.trajectory_sensitivities`).
 The default ``solver="gn"`` is a Gauss-Newton SQP on the condensed problem: linearise the
 output along the shifted previous plan (CasADi AD of the prediction), solve the dense QP in
 (P, s) with qpOASES (hot-started from the previous active set, inside one CasADi Function
@@ -50,7 +52,7 @@ import numpy as np
 
 from tcp_muscle.model import Params, thermal
 
-from .prediction import Prediction, is_affine, prediction
+from .prediction import Prediction, exponential_euler_2, is_affine, prediction
 from .settings import check_sample_time, default_power_limit, with_overrides
 
 
@@ -195,7 +197,11 @@ class MPC:
         ODE linearised at the start of the step (a_k = df/dT there, CasADi AD of
         :func:`thermal.thermal_rhs`): cheaper than differentiating the step, they agree with
         its derivatives to O(h^2 a' f) and only steer the Gauss-Newton iterations (the
-        temperatures themselves are the step's)."""
+        temperatures themselves are the step's). Two nodes: every sample, by the
+        exponential-Euler step of both nodes and its sensitivities
+        (:func:`~.prediction.exponential_euler_2`; S a 2 x N matrix, the core's row kept)."""
+        if self.nz == 2:
+            return self._two_node_sensitivities()
         N, p = self.N, self.params
         z, P, Ta, h = ca.SX.sym("z"), ca.SX.sym("P"), ca.SX.sym("Ta"), ca.SX.sym("h")
         a = ca.jacobian(thermal.thermal_rhs(p, z, P, Ta), z)
@@ -217,6 +223,23 @@ class MPC:
             S[0, j] = S[0, j] + B
             Ts[i], rows[i] = zk, S
             last = i
+        return ca.Function("trajectory_sens", [z0, u, Tamb, d],
+                           [ca.vertcat(*Ts), ca.vertcat(*rows)])
+
+    def _two_node_sensitivities(self) -> ca.Function:
+        N, dt = self.N, self.s.dt
+        z0, u = ca.SX.sym("z0", 2), ca.SX.sym("u", N)
+        Tamb, d = ca.SX.sym("Tamb"), ca.SX.sym("d")
+        zk = z0
+        S = ca.SX(2, N)
+        Ts, rows = [], []
+        for i in range(self.M):
+            j = int(self.block[i])
+            zk, E, B = exponential_euler_2(self.params, zk, u[j] + d, Tamb, dt)
+            S = ca.mtimes(E, S)
+            S[:, j] = S[:, j] + B
+            Ts.append(zk[0])
+            rows.append(S[0, :])
         return ca.Function("trajectory_sens", [z0, u, Tamb, d],
                            [ca.vertcat(*Ts), ca.vertcat(*rows)])
 

@@ -83,9 +83,10 @@ class Prediction:
         return int(thermal.n_states(self.params))
 
     def state_step(self, h: float) -> ca.Function:
-        """``z+ = f(z, P, T_amb)``: the exact ZOH step over ``h`` [s] of every thermal node
-        (``z`` of length :attr:`n_nodes`, the core first); for one node the same as
-        :attr:`step`."""
+        """``z+ = f(z, P, T_amb)``: the ZOH step over ``h`` [s] of every thermal node (``z`` of
+        length :attr:`n_nodes`, the core first); for one node the same as :attr:`step`. Two
+        nodes: exact (matrix exponential) for the linear heat loss, the exponential-Euler
+        step :func:`exponential_euler_2` for the natural one."""
         key = round(float(h), 12)
         cache = _STEPS.setdefault(id(self), {})
         f = cache.get(key)
@@ -93,6 +94,8 @@ class Prediction:
             z, P, Ta = ca.SX.sym("z", self.n_nodes), ca.SX.sym("P"), ca.SX.sym("T_amb")
             if self.n_nodes == 1:
                 zn = self.step(z[0], P, Ta, float(h))
+            elif not is_affine(self.params):
+                zn, _, _ = exponential_euler_2(self.params, z, P, Ta, float(h))
             else:
                 Ad, bd, ed = state_matrices(self.params, float(h))
                 zn = ca.mtimes(ca.DM(Ad), z) + ca.DM(bd) * P + ca.DM(ed) * Ta
@@ -107,14 +110,41 @@ def is_affine(p: Params) -> bool:
 
 
 def check_linear(p: Params) -> None:
-    """The two-node prediction is affine (exact ZOH steps, a condensed QP with constant
-    matrices): ``ValueError`` for a two-node model whose heat loss is not; one node takes
-    either heat-loss model."""
+    """The exact two-node discretisation (:func:`state_matrices`) needs an affine thermal
+    model: ``ValueError`` for one whose heat loss is not."""
     if not is_affine(p) and thermal.n_states(p) != 1:
         raise ValueError(f"heat_loss_model = {p.heat_loss_model!r} with thermal_nodes = "
-                         f"{p.thermal_nodes!r}: the controllers' two-node prediction model "
-                         "needs an affine thermal model; allowed: heat_loss_model 'linear' "
-                         "(two nodes), or thermal_nodes 'one' (either heat loss)")
+                         f"{p.thermal_nodes!r}: the exact two-node discretisation needs an "
+                         "affine thermal model; allowed: heat_loss_model 'linear'")
+
+
+def exponential_euler_2(p: Params, z, P, T_amb, h: float):
+    """The exponential-Euler step of the two-node :func:`thermal.state_rhs` over ``h`` [s]
+    (CasADi symbols or floats), with its sensitivities: ``(z+, d z+/d z, d z+/d P)``,
+
+        z+ = z + J^-1 (exp(h J) - I) f(z),
+        d z+/d z ~ exp(h J),   d z+/d P ~ J^-1 (exp(h J) - I) b,
+
+    J = df/dz and b = df/dP at z (CasADi AD of the library's right-hand side). Exact for an
+    affine f (the linear heat loss) and second-order accurate otherwise; stable for the stiff
+    core-surface mode (tens of milliseconds), which an explicit step of 0.2 s is not. The
+    2x2 matrix exponential in closed form: with s = tr(X)/2 and q = (s^2 - det X)^(1/2) (the
+    eigenvalues s +- q of X = h J are real and distinct for two nodes coupled by a
+    conductance), exp(X) = e^s (cosh(q) I + sinh(q)/q (X - s I)) (Putzer, Am. Math. Monthly
+    73 (1966) 2-7)."""
+    zs, Ps, Tas = ca.SX.sym("z", 2), ca.SX.sym("P"), ca.SX.sym("Ta")
+    fz = ca.vertcat(*thermal.state_rhs(p, [zs[0], zs[1]], Ps, Tas))
+    J, b = ca.jacobian(fz, zs), ca.jacobian(fz, Ps)
+    X = h * J
+    sm = 0.5 * (X[0, 0] + X[1, 1])
+    det = X[0, 0] * X[1, 1] - X[0, 1] * X[1, 0]
+    q = ca.sqrt(sm * sm - det)
+    E = ca.exp(sm) * (ca.cosh(q) * ca.SX.eye(2) + ca.sinh(q) / q * (X - sm * ca.SX.eye(2)))
+    adj = ca.vertcat(ca.horzcat(J[1, 1], -J[0, 1]), ca.horzcat(-J[1, 0], J[0, 0]))
+    Phi = ca.mtimes(adj / (J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]), E - ca.SX.eye(2))
+    step = ca.Function("exp_euler_2", [zs, Ps, Tas],
+                       [zs + ca.mtimes(Phi, fz), E, ca.mtimes(Phi, b)])
+    return step(z, P, T_amb)
 
 
 def thermal_step(p: Params, T, P, T_amb, h):
@@ -168,7 +198,6 @@ def state_matrices(p: Params, h: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def _build(p: Params) -> Prediction:
-    check_linear(p)
     T, F = ca.SX.sym("T"), ca.SX.sym("F")
     y, x, r = contraction_expr(p, T, F)
     c = section_constants(p)
