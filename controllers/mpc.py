@@ -7,10 +7,11 @@ Problem (one solve per sample, ``dt`` <= 0.2 s)::
               + rho    sum_j s_j                                                  exact L1 penalty
     s.t.  T_{j+1} = step(T_j, P_j + d, T_amb, h_j)    (exact ZOH of the library's thermal ODE;
                                                         d the estimated heat-flow error)
-          0 <= P_j <= P_max,  |P_j - P_{j-1}| <= slew * h   (optional slew limit, W/s)
+          0 <= P_j <= min(P_max, P_up,j),  |P_j - P_{j-1}| <= slew * h   (optional slew, W/s)
           T_{j+1} <= T_lim,j + s_j,  s_j >= 0          (soft temperature limit)
 
-with ``T_lim,j`` given per call (default ``T_max - T_margin``; :class:`MPCController` backs it
+with ``P_up,j`` (a voltage limit's power, :mod:`.drive`) and ``T_lim,j`` given per call
+(default ``T_max - T_margin``; :class:`MPCController` backs it
 off by the estimate's uncertainty and caps it at the strain limit's temperature)
 
 and c(T, F) the library's coil equilibrium (:mod:`.prediction`, the unrolled Newton) at the

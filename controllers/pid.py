@@ -207,7 +207,12 @@ class PIDController:
     applied power (``T_model``). When that load's strain limit lies below ``T_max``, the
     guard temperature becomes that limit less ``T_margin`` (acting on the same temperature)
     and the reference is capped at the contraction of that temperature under the estimated
-    load (``r_max``), so a heavier unannounced load is covered."""
+    load (``r_max``), so a heavier unannounced load is covered.
+
+    With a voltage ``drive`` (:class:`~.drive.VoltageDrive`) the output limit is lowered to
+    the power the voltage limit delivers at the model's resistance of the guard's temperature,
+    and the power is applied as the voltage of the model's resistance at the estimate;
+    ``control`` then returns that voltage."""
 
     pid: PID
     L0: float
