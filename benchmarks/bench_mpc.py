@@ -7,6 +7,11 @@ scenario, the muscle FMU as plant, the same EKF, seed 0):
 * ``pid``: the SIMC-tuned PI baseline (RMSE reference);
 * ``mpc-gn``: this project's NMPC, Gauss-Newton SQP on the condensed problem with qpOASES
   (the default);
+* ``mpc-gn-natural``: the same MPC with the ``natural`` heat loss (natural convection and
+  radiation, ``Params(heat_loss_model="natural")``) in the prediction and in the FMU plant:
+  the temperatures are then nonlinear in the power, and Gauss-Newton linearises them along
+  the plan as well; the linear MPC solves the same samples in the same run
+  (:class:`ShadowSolves`), the baseline of its solve time;
 * ``mpc-sqpmethod`` / ``mpc-ipopt``: the same NLP through CasADi ``sqpmethod`` (qpOASES) and
   IPOPT, for the solver choice;
 * ``bound-causal`` / ``bound-clairvoyant``: not controllers but the offline optimum of the
@@ -19,7 +24,8 @@ scenario, the muscle FMU as plant, the same EKF, seed 0):
   move penalty per move and L1-softened temperature limit, IPOPT as do-mpc sets it up.
 
 Targets: MPC RMSE <= 0.5 x PID RMSE; median solve <= 2 ms, p95 <= 10 ms; >= 5x faster median
-solve than do-mpc at equal or better RMSE; zero temperature-limit violations.
+solve than do-mpc at equal or better RMSE; zero temperature-limit violations; with the natural
+heat loss, median solve <= 1.5 ms (beside the linear one of the same run).
 """
 
 from __future__ import annotations
@@ -120,7 +126,30 @@ class DoMPCController:
         return P
 
 
-def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
+class ShadowSolves:
+    """A loop controller that also times a second MPC on the same samples: after each of the
+    controller's solves, ``shadow`` solves the problem of that sample (the controller's
+    estimate, reference, previous power, heat-flow estimate and first temperature limit).
+    The two solve times then come from one run, interleaved sample by sample, so the machine's
+    load weighs on both alike."""
+
+    def __init__(self, ctrl, shadow):
+        self.ctrl, self.shadow = ctrl, shadow
+        self.name, self.solve_times, self.log = ctrl.name, ctrl.solve_times, ctrl.log
+        self.shadow_times: list[float] = []
+
+    def control(self, t, meas, reference, T_amb=None):
+        P_prev = self.ctrl.P_prev
+        u = self.ctrl.control(t, meas, reference, T_amb)
+        lg = self.ctrl.log[-1]
+        res = self.shadow.solve(lg["T_est"], max(lg["F_est"], 0.0),
+                                reference(t + self.shadow.out_times), P_prev, T_amb,
+                                d=lg["d_est"], T_limit=lg["T_limit"])
+        self.shadow_times.append(res.solve_time)
+        return u
+
+
+def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15, shadow=None):
     from tcp_muscle.controllers.estimator import EKF
     from tcp_muscle.controllers.mpc import MPCSettings, default_grid
     from tcp_muscle.controllers.prediction import prediction
@@ -132,6 +161,8 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
     P_max = default_power_limit(params, T_max, T_amb)
     if name == "pid":
         ctrl = make_controller("pid", params, dt, T_max, P_max, T_amb, sc.load)
+    elif name == "mpc-gn-natural":
+        ctrl = make_controller("mpc", params, dt, T_max, P_max, T_amb, sc.load, solver="gn")
     elif name.startswith("mpc-"):
         ctrl = make_controller("mpc", params, dt, T_max, P_max, T_amb, sc.load,
                                solver=name[4:])
@@ -144,6 +175,8 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
                                ekf)
     else:
         raise ValueError(name)
+    if shadow is not None:
+        ctrl = ShadowSolves(ctrl, shadow)
     plant = make_plant("fmu", params, T_amb, T_amb, sc.load, 1e-5, 0, fmu)
     t0 = time.perf_counter()
     try:
@@ -156,7 +189,13 @@ def _run_one(name, params, sc, fmu, dt=0.2, T_max=393.15):
     wall = time.perf_counter() - t0
     s = summarize(tr, T_max, P_max, dt, params, sc.load_steps, name)
     st = np.asarray(ctrl.solve_times[1:]) * 1e3        # the first call includes set-up
-    return {"name": name, "rmse": s["rmse"], "max_abs_error_settled": s["max_abs_error_settled"],
+    extra = {}
+    if shadow is not None:
+        sh = np.asarray(ctrl.shadow_times[1:]) * 1e3
+        extra = {"shadow_p50_ms": float(np.median(sh)), "shadow_p95_ms":
+                 float(np.percentile(sh, 95))}
+    return extra | {"name": name, "rmse": s["rmse"],
+                    "max_abs_error_settled": s["max_abs_error_settled"],
             "max_temperature": s["max_temperature"], "limit_violations": s["limit_violations"],
             "energy_J": s["energy_J"], "solve_p50_ms": float(np.median(st)),
             "solve_p95_ms": float(np.percentile(st, 95)), "solve_max_ms": float(st.max()),
@@ -186,8 +225,9 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True,
     from tcp_muscle.model import presets
 
     p = presets.paper_3x3()
+    p_natural = p.replace(heat_loss_model="natural")
     fmu = fmu_for(p)
-    names = ["pid", "mpc-gn"]
+    names = ["pid", "mpc-gn", "mpc-gn-natural"]
     if solvers:
         names += ["mpc-sqpmethod", "mpc-ipopt"]
     if dompc:
@@ -205,7 +245,14 @@ def run(quick: bool = False, dompc: bool = True, solvers: bool = True,
         # reach the same optimum and are 100-200x slower per solve
         short = quick or n in ("mpc-sqpmethod", "mpc-ipopt")
         sc = scenario("standard", 100.0 if short else None)
-        row = _run_one(n, p, sc, fmu)
+        if n == "mpc-gn-natural":
+            # the linear MPC solves the same samples in the same run (interleaved)
+            from tcp_muscle.controllers.mpc import MPC
+
+            linear = MPC(p, T_max=393.15, T_amb=sc.T_amb)
+            row = _run_one(n, p_natural, sc, fmu_for(p_natural), shadow=linear)
+        else:
+            row = _run_one(n, p, sc, fmu)
         row["scenario_s"] = sc.duration
         rows.append(row)
     by = {r["name"]: r for r in rows}
@@ -250,6 +297,12 @@ def main(argv=None) -> int:
     print(f"\ntargets: rmse_vs_pid {gn['rmse_vs_pid']:.3f} (<= 0.5); p50 {gn['solve_p50_ms']:.3g}"
           f" ms (<= 2); p95 {gn['solve_p95_ms']:.3g} ms (<= 10); violations "
           f"{gn['limit_violations']} (0)")
+    if "mpc-gn-natural" in by:
+        nat = by["mpc-gn-natural"]
+        print(f"natural heat loss: p50 {nat['solve_p50_ms']:.3g} ms (<= 1.5) = "
+              f"{nat['solve_p50_ms'] / nat['shadow_p50_ms']:.2f} x the linear MPC's "
+              f"{nat['shadow_p50_ms']:.3g} ms on the same samples; RMSE "
+              f"{nat['rmse']:.4g}; violations {nat['limit_violations']} (0)")
     if "bound-causal" in by:
         b = by["bound-causal"]
         print(f"best any controller can reach (load learnt when it changes): RMSE "

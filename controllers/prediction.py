@@ -2,7 +2,9 @@
 estimator and the FMU share one source of truth.
 
 * Thermal part: :func:`tcp_muscle.model.thermal.thermal_rhs` (the lumped capacitance),
-  stepped exactly under a zero-order hold (:func:`thermal_step`; the ODE is affine in T).
+  stepped under a zero-order hold (:func:`thermal_step`): exactly for the ``linear`` heat loss
+  (the ODE is affine in T), by one classical Runge-Kutta step for the ``natural`` one (one
+  node).
 * Output: the isotonic coil equilibrium written as an **unrolled fixed-iteration Newton** on the
   library's residual and analytic Jacobian (:func:`tcp_muscle.model.coil.residual_jacobian`,
   :func:`~tcp_muscle.model.coil.solve3`) from the unloaded reference state
@@ -81,9 +83,10 @@ class Prediction:
         return int(thermal.n_states(self.params))
 
     def state_step(self, h: float) -> ca.Function:
-        """``z+ = f(z, P, T_amb)``: the exact ZOH step over ``h`` [s] of every thermal node
-        (``z`` of length :attr:`n_nodes`, the core first); for one node the same as
-        :attr:`step`."""
+        """``z+ = f(z, P, T_amb)``: the ZOH step over ``h`` [s] of every thermal node (``z`` of
+        length :attr:`n_nodes`, the core first); for one node the same as :attr:`step`. Two
+        nodes: exact (matrix exponential) for the linear heat loss, the exponential-Euler
+        step :func:`exponential_euler_2` for the natural one."""
         key = round(float(h), 12)
         cache = _STEPS.setdefault(id(self), {})
         f = cache.get(key)
@@ -91,6 +94,8 @@ class Prediction:
             z, P, Ta = ca.SX.sym("z", self.n_nodes), ca.SX.sym("P"), ca.SX.sym("T_amb")
             if self.n_nodes == 1:
                 zn = self.step(z[0], P, Ta, float(h))
+            elif not is_affine(self.params):
+                zn, _, _ = exponential_euler_2(self.params, z, P, Ta, float(h))
             else:
                 Ad, bd, ed = state_matrices(self.params, float(h))
                 zn = ca.mtimes(ca.DM(Ad), z) + ca.DM(bd) * P + ca.DM(ed) * Ta
@@ -99,24 +104,72 @@ class Prediction:
         return f
 
 
+def is_affine(p: Params) -> bool:
+    """Whether the thermal model is affine in the temperatures (the ``linear`` heat loss)."""
+    return getattr(p, "heat_loss_model", "linear") == "linear"
+
+
 def check_linear(p: Params) -> None:
-    """The prediction's thermal model is affine (exact ZOH steps, a condensed QP with constant
-    matrices): ``ValueError`` for a heat-loss model that is not."""
-    if getattr(p, "heat_loss_model", "linear") != "linear":
-        raise ValueError(f"heat_loss_model = {p.heat_loss_model!r}: the controllers' "
-                         "prediction model needs an affine thermal model; allowed: 'linear'")
+    """The exact two-node discretisation (:func:`state_matrices`) needs an affine thermal
+    model: ``ValueError`` for one whose heat loss is not."""
+    if not is_affine(p) and thermal.n_states(p) != 1:
+        raise ValueError(f"heat_loss_model = {p.heat_loss_model!r} with thermal_nodes = "
+                         f"{p.thermal_nodes!r}: the exact two-node discretisation needs an "
+                         "affine thermal model; allowed: heat_loss_model 'linear'")
+
+
+def exponential_euler_2(p: Params, z, P, T_amb, h: float):
+    """The exponential-Euler step of the two-node :func:`thermal.state_rhs` over ``h`` [s]
+    (CasADi symbols or floats), with its sensitivities: ``(z+, d z+/d z, d z+/d P)``,
+
+        z+ = z + J^-1 (exp(h J) - I) f(z),
+        d z+/d z ~ exp(h J),   d z+/d P ~ J^-1 (exp(h J) - I) b,
+
+    J = df/dz and b = df/dP at z (CasADi AD of the library's right-hand side). Exact for an
+    affine f (the linear heat loss) and second-order accurate otherwise; stable for the stiff
+    core-surface mode (tens of milliseconds), which an explicit step of 0.2 s is not. The
+    2x2 matrix exponential in closed form: with s = tr(X)/2 and q = (s^2 - det X)^(1/2) (the
+    eigenvalues s +- q of X = h J are real and distinct for two nodes coupled by a
+    conductance), exp(X) = e^s (cosh(q) I + sinh(q)/q (X - s I)) (Putzer, Am. Math. Monthly
+    73 (1966) 2-7)."""
+    zs, Ps, Tas = ca.SX.sym("z", 2), ca.SX.sym("P"), ca.SX.sym("Ta")
+    fz = ca.vertcat(*thermal.state_rhs(p, [zs[0], zs[1]], Ps, Tas))
+    J, b = ca.jacobian(fz, zs), ca.jacobian(fz, Ps)
+    X = h * J
+    sm = 0.5 * (X[0, 0] + X[1, 1])
+    det = X[0, 0] * X[1, 1] - X[0, 1] * X[1, 0]
+    q = ca.sqrt(sm * sm - det)
+    E = ca.exp(sm) * (ca.cosh(q) * ca.SX.eye(2) + ca.sinh(q) / q * (X - sm * ca.SX.eye(2)))
+    adj = ca.vertcat(ca.horzcat(J[1, 1], -J[0, 1]), ca.horzcat(-J[1, 0], J[0, 0]))
+    Phi = ca.mtimes(adj / (J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]), E - ca.SX.eye(2))
+    step = ca.Function("exp_euler_2", [zs, Ps, Tas],
+                       [zs + ca.mtimes(Phi, fz), E, ca.mtimes(Phi, b)])
+    return step(z, P, T_amb)
 
 
 def thermal_step(p: Params, T, P, T_amb, h):
-    """Exact zero-order-hold step of the lumped thermal model over ``h`` [s].
+    """Zero-order-hold step of the lumped thermal model over ``h`` [s].
 
-    One node: :func:`thermal.thermal_rhs`, affine in T (a = df/dT constant, taken by CasADi AD
-    of the library function), so T(h) = T + f(T) (exp(a h) - 1) / a exactly, for any step
-    length. Two nodes: the lumped equivalent (total heat capacity, core-to-ambient series
+    One node, linear heat loss: :func:`thermal.thermal_rhs`, affine in T (a = df/dT constant,
+    taken by CasADi AD of the library function), so T(h) = T + f(T) (exp(a h) - 1) / a
+    exactly, for any step length. Natural heat loss (one node): one classical fourth-order
+    Runge-Kutta step of :func:`thermal.thermal_rhs` (for ``paper_3x3`` over h = 0.2 s within
+    1.1e-5 K of an adaptive integration from ambient to 400 K and 0-5 W; stable for h up to
+    2.8 time constants, the controllers' h is at most 0.2 s against about 8 s).
+    Two nodes: the lumped equivalent (total heat capacity, core-to-ambient series
     conductance :func:`thermal.conductance`), used where one temperature suffices (the PID's
     model temperature, the tracking bound's initial guess); the MPC and the estimator step
     both nodes (:meth:`Prediction.state_step`).
     """
+    if thermal.n_states(p) == 1 and not is_affine(p):
+        def f(x):
+            return thermal.thermal_rhs(p, x, P, T_amb)
+
+        k1 = f(T)
+        k2 = f(T + 0.5 * h * k1)
+        k3 = f(T + 0.5 * h * k2)
+        k4 = f(T + h * k3)
+        return T + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     if thermal.n_states(p) == 1:
         Ts = ca.SX.sym("T")
         a = float(ca.evalf(ca.jacobian(thermal.thermal_rhs(p, Ts, 0.0, 0.0), Ts)))
@@ -145,7 +198,6 @@ def state_matrices(p: Params, h: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def _build(p: Params) -> Prediction:
-    check_linear(p)
     T, F = ca.SX.sym("T"), ca.SX.sym("F")
     y, x, r = contraction_expr(p, T, F)
     c = section_constants(p)
