@@ -2,23 +2,32 @@
 
 A run is a CSV file with a header row and the columns
 
-=========  ====  ========  =====================================================================
-column     unit  required  meaning
-=========  ====  ========  =====================================================================
-time       s     yes       sample time, strictly increasing
-P_heat     W     yes (*)   heating power, held from this sample to the next (zero-order hold)
-voltage    V     (*)       with ``current``, instead of ``P_heat``: P_heat = voltage * current
-current    A     (*)       see ``voltage``
-length     m     yes       measured coil length at this sample
-T          K     no        measured muscle temperature (thermocouple)
-F_load     N     no        hanging load (or a constant ``load`` argument, ``--load``)
-T_amb      K     no        ambient temperature (or a constant ``ambient``, ``--ambient``)
-=========  ====  ========  =====================================================================
+=============  ====  ========  =================================================================
+column         unit  required  meaning
+=============  ====  ========  =================================================================
+time           s     yes       sample time, strictly increasing
+P_heat         W     yes (*)   heating power, held from this sample to the next (zero-order hold)
+voltage (V)    V     (*)       terminal voltage of the heater
+current (I)    A     (*)       heater current
+resistance (R) Ohm   no        measured heater resistance (a blank cell: not measured there)
+length         m     yes       measured coil length at this sample
+T              K     no        measured muscle temperature (thermocouple)
+F_load         N     no        hanging load (or a constant ``load`` argument, ``--load``)
+T_amb          K     no        ambient temperature (or a constant ``ambient``, ``--ambient``)
+=============  ====  ========  =================================================================
 
-(*) ``P_heat``, or both ``voltage`` and ``current``. Column names are matched regardless of
-case (``Length``, ``t_AMB``). A header may carry its unit in brackets (``length [m]``); an
+(*) ``P_heat``, or two of ``voltage``, ``current`` and ``resistance``: without a ``P_heat``
+column the heating power is computed (``voltage x current``, ``voltage^2 / resistance`` or
+``current^2 x resistance``) and a note says so. The measured resistance, an output the fit can
+use (``R_ref``, ``alpha_R``, ``R_contraction``), is the ``resistance`` column, else
+``voltage / current`` (or ``voltage^2 / P_heat``, ``P_heat / current^2``) at the samples where
+both factors exceed :data:`SENSE_NOISE_FACTOR` times their noise (no current, no resistance
+reading), with a note. Column names are matched regardless of
+case (``Length``, ``t_AMB``; ``V``, ``I`` and ``R`` are the short names of the electrical
+columns). A header may carry its unit in brackets (``length [m]``); an
 unambiguous other unit of the same quantity is converted to SI with a note (:data:`CONVERT`:
-``length [mm]``, ``T [degC]``, ``time [ms]``, ``P_heat [mW]`` ...); any other unit is refused.
+``length [mm]``, ``T [degC]``, ``time [ms]``, ``P_heat [mW]``, ``R [mOhm]`` ...); any other unit
+is refused.
 Rows with the same time stamp are a step at that time: the last row's power holds from it,
 the measurements of those rows are averaged (a note says how many). Errors are ``ValueError``
 with one line naming the file, the line, the column with its unit and the allowed range; the
@@ -39,7 +48,7 @@ from tcp_muscle.model.coil import T_MAX, T_MIN
 
 #: column -> unit
 UNITS = {"time": "s", "P_heat": "W", "length": "m", "T": "K", "F_load": "N", "T_amb": "K",
-         "voltage": "V", "current": "A"}
+         "voltage": "V", "current": "A", "resistance": "Ohm"}
 REQUIRED = ("time", "P_heat", "length")
 #: column -> {unit as written: (factor, offset)}: SI value = factor * value + offset
 CONVERT = {
@@ -47,12 +56,19 @@ CONVERT = {
     "P_heat": {"mW": (1e-3, 0.0), "kW": (1e3, 0.0)},
     "voltage": {"mV": (1e-3, 0.0)},
     "current": {"mA": (1e-3, 0.0)},
+    "resistance": {"mOhm": (1e-3, 0.0), "kOhm": (1e3, 0.0), "ohm": (1.0, 0.0), "Ω": (1.0, 0.0),
+                   "mΩ": (1e-3, 0.0), "kΩ": (1e3, 0.0)},
     "length": {"mm": (1e-3, 0.0), "cm": (1e-2, 0.0), "um": (1e-6, 0.0), "µm": (1e-6, 0.0)},
     "F_load": {"mN": (1e-3, 0.0)},
     "T": {"degC": (1.0, 273.15), "°C": (1.0, 273.15), "C": (1.0, 273.15)},
     "T_amb": {"degC": (1.0, 273.15), "°C": (1.0, 273.15), "C": (1.0, 273.15)},
 }
-_CANON = {c.lower(): c for c in UNITS}
+#: short names of the electrical columns (matched regardless of case, like every name)
+ALIASES = {"v": "voltage", "i": "current", "r": "resistance"}
+_CANON = {c.lower(): c for c in UNITS} | ALIASES
+#: a resistance is read from voltage and current only where both exceed this many times their
+#: noise (relative error of the reading below about 7 %) [1]
+SENSE_NOISE_FACTOR = 20.0
 #: fewest samples a run may have
 MIN_SAMPLES = 10
 
@@ -63,7 +79,9 @@ class Run:
 
     ``P_heat[k]`` is held over ``[time[k], time[k+1])``; ``length[k]``, ``T[k]`` are measured
     at ``time[k]`` under the load ``F_load[k]`` and ambient ``T_amb[k]``. ``T`` is ``None``
-    when the run has no temperature column.
+    when the run has no temperature column. ``R`` [Ohm] is the measured heater resistance at
+    the samples ``R_at`` (indices into ``time``; both ``None`` when the run carries no
+    resistance reading).
     """
 
     name: str
@@ -74,6 +92,8 @@ class Run:
     T_amb: np.ndarray
     T: np.ndarray | None = None
     notes: tuple[str, ...] = ()
+    R: np.ndarray | None = None
+    R_at: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.time.size)
@@ -101,21 +121,27 @@ def _header(raw: str, source: str) -> tuple[str, float, float, str]:
         raise ValueError(f"{source}: column {raw.strip()!r} is in {unit!r}; {name} must be in "
                          f"one of {allowed}{hint}")
     k, off = conv[unit]
+    if k == 1.0 and off == 0.0:          # another spelling of the SI unit
+        return name, 1.0, 0.0, ""
     how = f"x {k:g}" if off == 0 else f"+ {off:g}"
     return name, k, off, (f"{source}: column {raw.strip()!r} converted from {unit} to "
                           f"{UNITS[name]} ({how})")
 
 
 def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *,
+             voltage=None, current=None, resistance=None,
              load: float | None = None, ambient: float | None = None,
              first_line: int | None = None, source: str | None = None,
              notes: tuple[str, ...] = ()) -> Run:
     """Validate arrays (and the constant ``load`` [N] / ``ambient`` [K] when a column is
     missing) and build a :class:`Run`; ``ValueError`` with one line on bad values.
 
-    Errors start with ``source`` (default ``name``) and name the row (1-based), or the file
-    line when ``first_line`` (the line of the first data row) is given. Rows sharing a time
-    stamp are merged into a step (module docstring), with a note.
+    ``P_heat`` may be ``None`` when two of ``voltage`` [V], ``current`` [A] and ``resistance``
+    [Ohm] give it; the resistance reading comes from them (module docstring; ``nan`` in
+    ``resistance``: not measured at that sample). Errors start with ``source`` (default
+    ``name``) and name the row (1-based), or the file line when ``first_line`` (the line of the
+    first data row) is given. Rows sharing a time stamp are merged into a step (module
+    docstring), with a note.
     """
     label, name = name, (source or name)
 
@@ -123,7 +149,8 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
         return f"row {i + 1}" if first_line is None else f"line {i + first_line}"
 
     cols: dict[str, np.ndarray] = {}
-    given = dict(time=time, P_heat=P_heat, length=length, F_load=F_load, T_amb=T_amb, T=T)
+    given = dict(time=time, P_heat=P_heat, length=length, F_load=F_load, T_amb=T_amb, T=T,
+                 voltage=voltage, current=current, resistance=resistance)
     for col, v in given.items():
         if v is None:
             continue
@@ -132,7 +159,7 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
         except (TypeError, ValueError):
             raise ValueError(f"{name}: column '{col}' [{UNITS[col]}] holds non-numeric "
                              "values") from None
-        bad = np.flatnonzero(~np.isfinite(a))
+        bad = np.flatnonzero(~(np.isfinite(a) | (np.isnan(a) if col == "resistance" else False)))
         if bad.size:
             raise ValueError(f"{name}: {where(bad[0])}, column '{col}' = {a[bad[0]]} "
                              f"{UNITS[col]} is not a finite number")
@@ -143,6 +170,8 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
     N = cols["time"].size
     if N < MIN_SAMPLES:
         raise ValueError(f"{name}: {N} sample(s); a run needs at least {MIN_SAMPLES}")
+    notes = tuple(notes)
+    notes += _electrical(cols, name, where)
     for col, const, flag, unit in (("F_load", load, "--load", "N"),
                                    ("T_amb", ambient, "--ambient", "K")):
         if col in cols and const is not None:
@@ -162,7 +191,6 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
         raise ValueError(f"{name}: {where(i)}, time = {t[i]:.10g} s is before the previous "
                          f"sample's {t[i - 1]:.10g} s; time must be increasing (repeat a time "
                          "stamp for a step)")
-    notes = tuple(notes)
     same = np.flatnonzero(np.diff(t) == 0.0)
     if same.size:
         cols, merged = _merge_repeated(cols)
@@ -189,8 +217,75 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
         if col in cols:
             check(col, (cols[col] >= T_MIN) & (cols[col] <= T_MAX),
                   f"[{T_MIN}, {T_MAX}] K", " (temperatures are in kelvin)")
+    R, R_at = None, None
+    if "resistance" in cols:
+        R_at = np.flatnonzero(np.isfinite(cols["resistance"]))
+        R = cols["resistance"][R_at]
     return Run(label, t, cols["P_heat"], cols["length"], cols["F_load"], cols["T_amb"],
-               cols.get("T"), notes)
+               cols.get("T"), notes, R, R_at)
+
+
+def _electrical(cols: dict[str, np.ndarray], name: str, where) -> tuple[str, ...]:
+    """Complete ``cols`` in place with ``P_heat`` (when absent) and the ``resistance`` reading
+    from the electrical columns (module docstring); return the notes saying what was
+    computed."""
+    V, Cur, R = cols.pop("voltage", None), cols.pop("current", None), cols.get("resistance")
+    notes: list[str] = []
+    if R is not None:
+        bad = np.flatnonzero(np.isfinite(R) & ~(R > 0.0))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"{name}: {where(i)}, resistance = {R[i]:g} Ohm is out of range; "
+                             "allowed: (0, inf) Ohm (a blank cell: not measured)")
+    if "P_heat" not in cols:
+        if V is not None and Cur is not None:
+            cols["P_heat"], how = V * Cur, "voltage x current"
+        elif R is not None and (V is not None or Cur is not None):
+            gap = np.flatnonzero(~np.isfinite(R))
+            if gap.size:
+                raise ValueError(f"{name}: {where(int(gap[0]))}, resistance is blank; without "
+                                 "P_heat or current the heating power needs the resistance at "
+                                 "every sample")
+            cols["P_heat"], how = ((V * V / R, "voltage^2 / resistance") if V is not None else
+                                   (Cur * Cur * R, "current^2 x resistance"))
+        else:
+            have = [c for c, x in (("voltage", V), ("current", Cur), ("resistance", R))
+                    if x is not None]
+            raise ValueError(f"{name}: no column 'P_heat' [W]; give it, or two of voltage "
+                             f"[V], current [A] and resistance [Ohm] (found {have or 'none'})")
+        notes.append(f"{name}: no P_heat column: the heating power is computed as {how} at "
+                     "each sample and held to the next")
+        neg = cols["P_heat"] < 0.0
+        if np.any(neg):        # opposite signs of V and Cur: the noise of a reading at zero
+            notes.append(f"{name}: {int(neg.sum())} sample(s) with a computed power below 0 "
+                         f"(down to {float(cols['P_heat'].min()):.3g} W: opposite signs of "
+                         "voltage and current) read as 0 W")
+            cols["P_heat"] = np.where(neg, 0.0, cols["P_heat"])
+    if R is None:
+        P = cols["P_heat"]
+        pairs = [(V, Cur, V / np.where(Cur != 0.0, Cur, 1.0) if V is not None and Cur is not None
+                  else None, "voltage / current"),
+                 (V, P, None if V is None else V * V / np.where(P > 0.0, P, 1.0),
+                  "voltage^2 / P_heat"),
+                 (P, Cur, None if Cur is None else P / np.where(Cur != 0.0, Cur * Cur, 1.0),
+                  "P_heat / current^2")]
+        for a, b, ratio, how in pairs:
+            if a is None or b is None or ratio is None:
+                continue
+            ok = (_sensed(a) & _sensed(b)) & (ratio > 0.0)
+            cols["resistance"] = np.where(ok, ratio, np.nan)
+            notes.append(f"{name}: the resistance is read as {how} at {int(ok.sum())} of "
+                         f"{ok.size} samples (where both exceed {SENSE_NOISE_FACTOR:g}x their "
+                         "noise)")
+            break
+    return tuple(notes)
+
+
+def _sensed(x: np.ndarray) -> np.ndarray:
+    """Where ``|x|`` exceeds :data:`SENSE_NOISE_FACTOR` times its noise (and is not zero)."""
+    a = np.abs(x)
+    floor = max(SENSE_NOISE_FACTOR * noise_estimate(x), 1e-9 * float(np.max(a, initial=0.0)))
+    return (a > floor) & (a > 0.0)
 
 
 def _show(x: object) -> str:
@@ -209,6 +304,11 @@ def _merge_repeated(cols: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray],
         if c == "P_heat":
             last = np.r_[np.flatnonzero(first)[1:] - 1, t.size - 1]
             out[c] = v[last]
+        elif c == "resistance":             # blank (nan): not measured in that row
+            ok = np.isfinite(v)
+            k = np.bincount(group, weights=ok.astype(float), minlength=count.size)
+            total = np.bincount(group, weights=np.where(ok, v, 0.0), minlength=count.size)
+            out[c] = np.where(k > 0, total / np.where(k > 0, k, 1.0), np.nan)
         else:
             out[c] = np.bincount(group, weights=v) / count
     return out, int(t.size - count.size)
@@ -234,12 +334,14 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
         if dup:
             raise ValueError(f"{source}: column(s) {dup} appear more than once (names are "
                              "read regardless of case)")
-        electric = "P_heat" not in header and {"voltage", "current"} <= set(header)
+        electric = "P_heat" not in header and len({"voltage", "current", "resistance"}
+                                                   & set(header)) >= 2
         missing = [c for c in REQUIRED if c not in header and not (c == "P_heat" and electric)]
         if missing:
             raise ValueError(f"{source}: missing column(s) {missing}; need "
                              + ", ".join(f"{c} [{UNITS[c]}]" for c in REQUIRED)
-                             + f" (or voltage [V] and current [A] for P_heat), found {header}")
+                             + " (or two of voltage [V], current [A] and resistance [Ohm] for "
+                             f"P_heat), found {header}")
         use = {c: header.index(c) for c in UNITS if c in header}
         rows = []
         for k, raw in enumerate(reader, start=2):
@@ -248,6 +350,9 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
             vals = []
             for c, j in use.items():
                 text = raw[j].strip() if j < len(raw) else ""
+                if c == "resistance" and not text:
+                    vals.append(math.nan)          # no resistance reading at this sample
+                    continue
                 try:
                     vals.append(float(text))
                 except ValueError:
@@ -261,22 +366,27 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
         raise ValueError(f"{source}: no data rows")
     a = np.array(rows, dtype=float)
     data = {c: parsed[use[c]][1] * a[:, i] + parsed[use[c]][2] for i, c in enumerate(use)}
-    if electric:
-        data["P_heat"] = data["voltage"] * data["current"]
-    return make_run(str(path), data["time"], data["P_heat"], data["length"], data.get("F_load"),
-                    data.get("T_amb"), data.get("T"), load=load, ambient=ambient,
+    return make_run(str(path), data["time"], data.get("P_heat"), data["length"],
+                    data.get("F_load"), data.get("T_amb"), data.get("T"),
+                    voltage=data.get("voltage"), current=data.get("current"),
+                    resistance=data.get("resistance"), load=load, ambient=ambient,
                     first_line=2, source=source, notes=notes)
 
 
 def write_run(path: str | Path, run: Run) -> None:
     """Write ``run`` as a CSV file :func:`read_run` reads (headers with units)."""
     cols = ["time", "P_heat", "length", "F_load", "T_amb"] + (["T"] if run.T is not None else [])
+    arrays = [getattr(run, c) for c in cols]
+    if run.R is not None and run.R_at is not None:
+        cols.append("resistance")            # blank where not measured
+        R = np.full(len(run), np.nan)
+        R[run.R_at] = run.R
+        arrays.append(R)
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow([f"{c} [{UNITS[c]}]" for c in cols])
-        arrays = [getattr(run, c) for c in cols]
         for row in zip(*arrays, strict=True):
-            w.writerow([repr(float(x)) for x in row])
+            w.writerow([repr(float(x)) if math.isfinite(x) else "" for x in row])
 
 
 def noise_estimate(y: np.ndarray) -> float:
