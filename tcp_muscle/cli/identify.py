@@ -18,10 +18,11 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
     from tcp_muscle.identification import lti
     from tcp_muscle.identification.data import read_run
-    from tcp_muscle.identification.identify import DEFAULT_FIT, identify, validate, write_params
+    from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
     from tcp_muscle.identification.structures import STRUCTURES, compare
 
-    for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T)):
+    for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T),
+                    ("--sigma-R", args.sigma_R)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ValueError(f"{flag} {v!r}: must be a positive number")
     if args.load is not None and not (math.isfinite(args.load) and args.load >= 0):
@@ -36,8 +37,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.operating_point is not None:
         P_op, F_op = args.operating_point
         lti.check_operating_point(P_op, F_op)
-    kw = dict(fit=tuple(args.fit or DEFAULT_FIT), sigma_length=args.sigma_length,
-              sigma_T=args.sigma_T, use_temperature=not args.no_temperature,
+    kw = dict(fit=tuple(args.fit or default_fit(runs)), sigma_length=args.sigma_length,
+              sigma_T=args.sigma_T, sigma_R=args.sigma_R, use_temperature=not args.no_temperature,
               covariance=args.covariance)
     if args.structure == "given":
         ident = identify(runs, p, **kw)
@@ -45,7 +46,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         names = tuple(STRUCTURES) if args.structure == "auto" else (args.structure,)
         ident = compare(runs, p, structures=names, **kw)
     if held:
-        ident = validate(ident, held, sigma_length=args.sigma_length, sigma_T=args.sigma_T)
+        ident = validate(ident, held, sigma_length=args.sigma_length, sigma_T=args.sigma_T,
+                         sigma_R=args.sigma_R)
     if args.operating_point is None:
         P_op = float(np.mean([np.mean(r.P_heat) for r in runs]))
         F_op = float(np.mean([np.mean(r.F_load) for r in runs]))
@@ -75,17 +77,21 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 def register(sub, common) -> None:
     """Add the ``identify`` subcommand to the ``tcp-muscle`` parser."""
     sp = sub.add_parser("identify", help="fit thermal and mechanical parameters to measured "
-                        "time series (CSV: time [s], P_heat [W], length [m], optional T [K], "
-                        "F_load [N], T_amb [K])", description=__doc__)
+                        "time series (CSV: time [s], P_heat [W] (or V [V] and I [A]), length [m], "
+                        "optional T [K], R [Ohm], F_load [N], T_amb [K])", description=__doc__)
     common(sp)
     sp.add_argument("--data", action="append", required=True, metavar="RUN.csv",
                     help="a measured run (repeat for several runs, fitted together)")
     sp.add_argument("--fit", nargs="+", metavar="NAME",
                     help="parameters to fit: h_conv, specific_heat, surface_factor, "
                     "coil_radius, thermal_torsion_efficiency, bias_angle, coil_angle; the "
+                    "thermal options' convection_factor, emissivity, core_fraction, "
+                    "internal_conductance; the resistance's R_ref, alpha_R, R_contraction "
+                    "(runs with a resistance reading: R, or V and I); the "
                     "bench's length_offset [m], T_offset [K], switch_delay [s]; per run T0 "
                     "(initial temperature) and ambient_drift [K/s] [h_conv specific_heat "
-                    "coil_radius thermal_torsion_efficiency T0]")
+                    "coil_radius thermal_torsion_efficiency T0, and R_ref alpha_R when a run "
+                    "has a resistance reading]")
     sp.add_argument("--validate", action="append", metavar="RUN.csv",
                     help="a held-out run to score the fitted model on (repeatable; not fitted)")
     sp.add_argument("--covariance", choices=("auto", "classical", "HAC"), default="auto",
@@ -110,6 +116,9 @@ def register(sub, common) -> None:
                     "estimated from the data)")
     sp.add_argument("--sigma-T", type=float, metavar="K",
                     help="standard deviation of the temperature measurement [K] (default: "
+                    "estimated from the data)")
+    sp.add_argument("--sigma-R", type=float, metavar="OHM",
+                    help="standard deviation of the resistance reading [Ohm] (default: "
                     "estimated from the data)")
     sp.add_argument("--no-temperature", action="store_true",
                     help="ignore the runs' T columns (fit the length only)")

@@ -244,19 +244,33 @@ def _electrical(cols: dict[str, np.ndarray], name: str, where) -> tuple[str, ...
             gap = np.flatnonzero(~np.isfinite(R))
             if gap.size:
                 raise ValueError(f"{name}: {where(int(gap[0]))}, resistance is blank; without "
-                                 "P_heat or current the heating power needs the resistance at "
+                                 "P_heat the heating power from the resistance needs it at "
                                  "every sample")
-            cols["P_heat"], how = ((V * V / R, "voltage^2 / resistance") if V is not None else
-                                   (Cur * Cur * R, "current^2 x resistance"))
+            if V is not None:
+                cols["P_heat"], how = V * V / R, "voltage^2 / resistance"
+            else:
+                assert Cur is not None
+                cols["P_heat"], how = Cur * Cur * R, "current^2 x resistance"
         else:
             have = [c for c, x in (("voltage", V), ("current", Cur), ("resistance", R))
                     if x is not None]
             raise ValueError(f"{name}: no column 'P_heat' [W]; give it, or two of voltage "
                              f"[V], current [A] and resistance [Ohm] (found {have or 'none'})")
-        notes.append(f"{name}: no P_heat column: the heating power is computed as {how} at "
-                     "each sample and held to the next")
+        # under a held voltage (or current) the power changes with the resistance during a
+        # sample interval: its mean over the interval is the trapezoid of the two readings,
+        # except where the drive switches (the power before the switch holds to it)
+        P = cols["P_heat"]
+        smooth = np.ones(P.size - 1, dtype=bool)
+        for x in (V, Cur):
+            if x is not None:
+                smooth &= np.abs(np.diff(x)) <= _jump(x)
+        cols["P_heat"] = np.r_[np.where(smooth, 0.5 * (P[:-1] + P[1:]), P[:-1]), P[-1]]
+        notes.append(f"{name}: no P_heat column: the heating power is computed as {how}, "
+                     "averaged over each sample interval where the drive does not switch "
+                     f"(trapezoid; {int((~smooth).sum())} switch(es) held from the sample "
+                     "before)")
         neg = cols["P_heat"] < 0.0
-        if np.any(neg):        # opposite signs of V and Cur: the noise of a reading at zero
+        if np.any(neg):        # opposite signs of V and I: the noise of a reading at zero
             notes.append(f"{name}: {int(neg.sum())} sample(s) with a computed power below 0 "
                          f"(down to {float(cols['P_heat'].min()):.3g} W: opposite signs of "
                          "voltage and current) read as 0 W")
@@ -279,6 +293,13 @@ def _electrical(cols: dict[str, np.ndarray], name: str, where) -> tuple[str, ...
                          "noise)")
             break
     return tuple(notes)
+
+
+def _jump(x: np.ndarray) -> float:
+    """The step of ``x`` between samples above which it counts as a switch of the drive:
+    :data:`SENSE_NOISE_FACTOR` times its noise."""
+    return max(SENSE_NOISE_FACTOR * noise_estimate(x), 1e-9 * float(np.max(np.abs(x),
+                                                                            initial=0.0)))
 
 
 def _sensed(x: np.ndarray) -> np.ndarray:

@@ -43,7 +43,7 @@ GROSS_RMS_RATIO = 3.0
 #: share of the residual variance a candidate's signature must explain to be suggested [1]
 SUGGEST_R2 = 0.2
 
-UNITS = {"length": "m", "T": "K"}
+UNITS = {"length": "m", "T": "K", "R": "Ohm"}
 
 
 @dataclass(frozen=True)
@@ -138,9 +138,9 @@ def assess(run: str, output: str, y: np.ndarray, y_model: np.ndarray, sigma: flo
     Parameters
     ----------
     run, output : str
-        Names for the messages (``output`` is ``"length"`` or ``"T"``).
+        Names for the messages (``output`` is ``"length"``, ``"T"`` or ``"R"``).
     y, y_model : numpy.ndarray
-        Measured and model output at the samples (n) [m] or [K].
+        Measured and model output at the samples (n) [m], [K] or [Ohm].
     sigma : float
         Measurement noise [m] or [K], > 0.
     P_heat : numpy.ndarray

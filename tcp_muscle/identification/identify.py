@@ -5,14 +5,23 @@ thermal ODE, then the coil equilibrium at every sample). The fit (:mod:`.core`) 
 nonlinear least squares on the length, and on the temperature when a run has a ``T`` column,
 each divided by its measurement standard deviation:
 
-``r = [(L_model + length_offset - L) / sigma_L, (T_model + T_offset - T) / sigma_T]`` over all
-runs and samples.
+``r = [(L_model + length_offset - L) / sigma_L, (T_model + T_offset - T) / sigma_T,
+(R(T_model, c_model) - R) / sigma_R]`` over all runs and samples.
 
-``sigma_L`` [m] and ``sigma_T`` [K] are given, or estimated from the data's second differences
-(:func:`.data.noise_estimate`, pooled over the runs); with estimated sigmas the classical
-covariance is scaled by the residuals' reduced chi-square. When the residuals are not white the
-reported covariance is the Newey-West HAC one over each run's and output's series
-(:func:`.core.fit`). Fitted: the parameters named in ``fit`` (from
+The resistance term enters for the runs that carry a resistance reading (:mod:`.data`: a
+``resistance`` column, or voltage and current) when an electrical parameter
+(:data:`.parameters.ELECTRICAL`: ``R_ref``, ``alpha_R``, ``R_contraction``) is fitted; the
+model's resistance is :func:`tcp_muscle.model.electrical.resistance` at the simulated core
+temperature and contraction. The heating power is the logged one (or the one computed from
+voltage and current, with a note), held over each sample interval, so the electrical
+parameters do not change the thermal response. Otherwise the resistance reading is scored as a
+check of the model (goodness of fit, misfit warning) and not fitted.
+
+``sigma_L`` [m], ``sigma_T`` [K] and ``sigma_R`` [Ohm] are given, or estimated from the data's
+second differences (:func:`.data.noise_estimate`, pooled over the runs); with estimated sigmas
+the classical covariance is scaled by the residuals' reduced chi-square. When the residuals are
+not white the reported covariance is the Newey-West HAC one over each run's and output's
+series (:func:`.core.fit`). Fitted: the parameters named in ``fit`` (from
 :data:`.parameters.FITTABLE`), the bench's nuisance parameters (:data:`.parameters.NUISANCE`:
 ``length_offset`` [m], ``T_offset`` [K], ``switch_delay`` [s]) and, per run k = 1, 2, ...
 (names ``"T0"``, ``"ambient_drift"``), the initial temperature ``T0[k]`` [K] and the ambient
@@ -33,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tcp_muscle.model import Params, TCPModelError, presets
+from tcp_muscle.model import Params, TCPModelError, coil_equilibrium_batch, electrical, presets
 from tcp_muscle.model.coil import T_MAX, T_MIN
 
 from . import core
@@ -41,8 +50,10 @@ from .core import FitWarning
 from .data import Run, noise_estimate
 from .goodness import OutputFit, assess, misfit_warning
 from .parameters import (
+    ELECTRICAL,
     FITTABLE,
     NUISANCE,
+    PARAMETER_SCALE,
     PER_RUN,
     advice,
     bounds_for,
@@ -52,6 +63,8 @@ from .parameters import (
 from .simulate import Simulation, simulate
 
 DEFAULT_FIT = ("h_conv", "specific_heat", "coil_radius", "thermal_torsion_efficiency", "T0")
+#: added to :data:`DEFAULT_FIT` when a run carries a resistance reading
+DEFAULT_ELECTRICAL = ("R_ref", "alpha_R")
 #: every name ``fit`` accepts
 ALLOWED = FITTABLE + NUISANCE + PER_RUN
 #: a measured length further than this factor from the fabricated length is refused
@@ -103,6 +116,11 @@ class Identification:
         Misfit and identifiability verdicts, machine-readable.
     fitted_T : tuple of bool
         Whether each run's ``T`` column was fitted (else its RMS is a check on the model).
+    sigma_R : float
+        Standard deviation of the resistance reading used as weight [Ohm] (``nan`` when no
+        run carries one).
+    fitted_R : tuple of bool
+        Whether each run's resistance reading was fitted (else it is scored as a check).
     bench : Bench
         Sensor offsets, switching delay and ambient drifts (fitted or zero).
     goodness : tuple of OutputFit
@@ -131,6 +149,8 @@ class Identification:
     notes: tuple[str, ...] = ()
     validation: tuple[OutputFit, ...] = ()
     extra: dict = field(default_factory=dict)
+    sigma_R: float = math.nan
+    fitted_R: tuple[bool, ...] = ()
 
     def as_dict(self) -> dict:
         """JSON-ready summary (without the time series)."""
@@ -138,6 +158,7 @@ class Identification:
         return dict(fit=f, runs=[r.name for r in self.runs], T0=self.T0.tolist(),
                     sigma_length=self.sigma_length,
                     sigma_T=None if math.isnan(self.sigma_T) else self.sigma_T,
+                    sigma_R=None if math.isnan(self.sigma_R) else self.sigma_R,
                     rms_length=self.rms_length.tolist(),
                     rms_T=[None if math.isnan(x) else float(x) for x in self.rms_T],
                     covariance=self.fit.covariance, bench=self.bench.as_dict(),
@@ -190,6 +211,19 @@ def _expand(fit: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...], tuple
             tuple(n for n in names if n in PER_RUN))
 
 
+def has_resistance(r: Run) -> bool:
+    """Whether run ``r`` carries a resistance reading (at two samples at least)."""
+    return r.R is not None and r.R.size >= 2
+
+
+def default_fit(runs: Sequence[Run]) -> tuple[str, ...]:
+    """:data:`DEFAULT_FIT`, with :data:`DEFAULT_ELECTRICAL` when a run carries a resistance
+    reading (a log without electrical columns fits exactly as without them)."""
+    if any(has_resistance(r) for r in runs):
+        return DEFAULT_FIT + DEFAULT_ELECTRICAL
+    return DEFAULT_FIT
+
+
 def _check_lengths(p: Params, runs: Sequence[Run]) -> None:
     for r in runs:
         m = float(np.median(r.length))
@@ -206,9 +240,9 @@ def _check_sigma(flag: str, s: float | None) -> None:
         raise ValueError(f"{flag} = {shown} is out of range; allowed: (0, inf)")
 
 
-def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = DEFAULT_FIT,
+def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | None = None,
              sigma_length: float | None = None, sigma_T: float | None = None,
-             use_temperature: bool = True,
+             use_temperature: bool = True, sigma_R: float | None = None,
              simulator: Callable[..., Simulation] = simulate,
              max_nfev: int | None = None, covariance: str = "auto",
              tol: float = 1e-10, stride: int = 1) -> Identification:
@@ -223,13 +257,16 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
         Start and held parameters; ``coil_length`` must be the muscle's fabricated length.
     fit : sequence of str
         Names from :data:`ALLOWED`: model parameters, nuisance parameters, ``"T0"`` and
-        ``"ambient_drift"`` (one per run) (default :data:`DEFAULT_FIT`).
+        ``"ambient_drift"`` (one per run) (default :func:`default_fit`: :data:`DEFAULT_FIT`,
+        with ``R_ref`` and ``alpha_R`` when a run carries a resistance reading).
     sigma_length : float, optional
         Standard deviation of the length measurement [m] (default: estimated).
     sigma_T : float, optional
         Standard deviation of the temperature measurement [K] (default: estimated).
     use_temperature : bool
         Fit the ``T`` columns too (when present; otherwise they are scored as a check).
+    sigma_R : float, optional
+        Standard deviation of the resistance reading [Ohm] (default: estimated).
     simulator : callable
         ``simulator(p, run, T0, delay=..., drift=...) -> Simulation`` (default
         :func:`.simulate.simulate`).
@@ -256,20 +293,32 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
     runs = tuple(runs)
     if not runs:
         raise ValueError("no run given; pass one or more --data files")
-    names, shared, per_run = _expand(fit)
+    names, shared, per_run = _expand(default_fit(runs) if fit is None else fit)
     _check_sigma("sigma_length", sigma_length)
     _check_sigma("sigma_T", sigma_T)
+    _check_sigma("sigma_R", sigma_R)
     _check_lengths(p, runs)
     with_T = [use_temperature and r.T is not None for r in runs]
     if "T_offset" in shared and not any(with_T):
         raise ValueError("T_offset is fitted but no run has a fitted T column")
+    elec = [n for n in names if n in ELECTRICAL]
+    with_R = [bool(elec) and has_resistance(r) for r in runs]
+    if elec and not any(with_R):
+        raise ValueError(f"{elec[0]} is fitted but no run carries a resistance reading (a "
+                         "resistance column, or voltage and current)")
+    sR = math.nan
+    if any(has_resistance(r) for r in runs):
+        sR = sigma_R if sigma_R is not None else _pooled(
+            [noise_estimate(r.R) for r in runs if r.R is not None and has_resistance(r)],
+            1e-9 * p.R_ref)
     sL = sigma_length if sigma_length is not None else _pooled(
         [noise_estimate(r.length) for r in runs], 1e-9 * p.coil_length)
     sT = math.nan
     if any(r.T is not None for r in runs):
         sT = sigma_T if sigma_T is not None else _pooled(
             [noise_estimate(r.T) for r in runs if r.T is not None], 1e-6)
-    known = sigma_length is not None and (sigma_T is not None or not any(with_T))
+    known = (sigma_length is not None and (sigma_T is not None or not any(with_T))
+             and (sigma_R is not None or not any(with_R)))
 
     dt = float(np.median(np.concatenate([np.diff(r.time) for r in runs])))
     T0_start = np.array([float(r.T[0]) if r.T is not None else float(r.T_amb[0])
@@ -280,7 +329,8 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
     bnds = [bounds_for(p, n) for n in names]
     bnds += [nuisance_bounds(p, n, dt, max(float(np.ptp(r.time)) for r in runs))
              for n in shared]
-    scales = [math.nan] * len(names) + [nuisance_scale(p, n, dt, 1.0) for n in shared]
+    scales = [PARAMETER_SCALE.get(n, math.nan) for n in names]
+    scales += [nuisance_scale(p, n, dt, 1.0) for n in shared]
     for n in per_run:
         all_names += [f"{n}[{k + 1}]" for k in range(K)]
         if n == "T0":
@@ -320,15 +370,20 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
     if not (isinstance(stride, int) and stride >= 1):
         raise ValueError(f"stride = {stride!r} is out of range; allowed: integers >= 1")
     k_ = stride
+    # the resistance samples on the fitted (strided) grid: which readings, at which positions
+    R_pick = [strided_readings(r, k_) if wR else None for r, wR in zip(runs, with_R, strict=True)]
     penalty = [np.concatenate([np.asarray(r.length[::k_]) / sL]
-                              + ([np.asarray(r.T[::k_]) / sT] if w and r.T is not None else []))
-               for r, w in zip(runs, with_T, strict=True)]
+                              + ([np.asarray(r.T[::k_]) / sT] if w and r.T is not None else [])
+                              + ([r.R[pk[0]] / sR] if pk is not None and r.R is not None
+                                 else []))
+               for r, w, pk in zip(runs, with_T, R_pick, strict=True)]
     groups, i0 = [], 0
-    for r, w in zip(runs, with_T, strict=True):
+    for r, w, pk in zip(runs, with_T, R_pick, strict=True):
         n_r = len(r.time[::k_])
-        for _ in range(2 if w else 1):
-            groups.append(slice(i0, i0 + n_r))
-            i0 += n_r
+        for n_g in [n_r] * (2 if w else 1) + ([pk[0].size] if pk is not None else []):
+            groups.append(slice(i0, i0 + n_g))
+            i0 += n_g
+    thermal_names = [n for n in names if n not in ELECTRICAL]
 
     def residual(v: np.ndarray) -> np.ndarray:
         try:
@@ -344,7 +399,9 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
     def residual_at(q: Params, T0s: np.ndarray, b: Bench) -> np.ndarray:
         out = []
         for k, (r, T0, w, pen) in enumerate(zip(runs, T0s, with_T, penalty, strict=True)):
-            key = (q, float(T0), b.switch_delay, b.drift(k))
+            # the electrical parameters do not change the simulation: not in the key
+            key = (tuple(getattr(q, n) for n in thermal_names), float(T0), b.switch_delay,
+                   b.drift(k))
             s = memo[k].get(key)
             if s is None:
                 try:
@@ -355,9 +412,17 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
                 if len(memo[k]) >= 16:
                     memo[k].clear()
                 memo[k][key] = s
+            pk = R_pick[k]
+            try:
+                R_model = None if pk is None else model_resistance(q, r, s, k_)[pk[1]]
+            except (TCPModelError, ValueError):
+                out.append(pen)
+                continue
             out.append((s.length + b.length_offset - r.length[::k_]) / sL)
             if w and r.T is not None:
                 out.append((s.T + b.T_offset - r.T[::k_]) / sT)
+            if R_model is not None and pk is not None and r.R is not None:
+                out.append((R_model - r.R[pk[0]]) / sR)
         return np.concatenate(out)
 
     res = core.fit(residual, all_names, start, lo, hi, sigma_known=known, advice=advice,
@@ -371,12 +436,12 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
     rmsT = np.array([math.sqrt(float(np.mean((s.T + bench.T_offset - r.T) ** 2)))
                      if r.T is not None else math.nan for s, r in zip(sims, runs, strict=True)])
     fitted = set(names) | set(shared) | set(per_run)
-    labels = [(r.name, o) for r, w in zip(runs, with_T, strict=True)
-              for o in (("length", "T") if w else ("length",))]
+    labels = [(r.name, o) for r, w, wR in zip(runs, with_T, with_R, strict=True)
+              for o in (("length", "T") if w else ("length",)) + (("R",) if wR else ())]
     scores = nuisance_scores(res, residual_at, q, T0s, bench, fitted, runs, with_T, sL, sT,
                              dict(zip(labels, groups, strict=True)))
     good = tuple(score_runs(q, runs, sims, bench, sigma_length, sigma_T, with_T, fitted, p,
-                            scores=scores))
+                            scores=scores, sigma_R=sigma_R, fitted_R=with_R))
     warns: list[FitWarning] = [m for g in good if (m := misfit_warning(g)) is not None]
     run_of = {f"{n}[{k + 1}]": r.name for n in PER_RUN for k, r in enumerate(runs)}
     for fw in res.warnings:
@@ -384,7 +449,25 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] = 
         warns.append(replace(fw, runs=rn) if rn and not fw.runs else fw)
     notes = tuple(t for r in runs for t in r.notes)
     return Identification(q, res, runs, T0s, sims, float(sL), float(sT), rmsL, rmsT,
-                          tuple(warns), tuple(with_T), bench, good, notes)
+                          tuple(warns), tuple(with_T), bench, good, notes,
+                          sigma_R=float(sR), fitted_R=tuple(with_R))
+
+
+def strided_readings(r: Run, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """The resistance readings of ``r`` at every ``stride``-th sample: their indices into
+    ``r.R`` and their positions on the strided sample grid."""
+    at = np.asarray(r.R_at if r.R_at is not None else [], dtype=int)
+    keep = np.flatnonzero(at % stride == 0)
+    return keep, at[keep] // stride
+
+
+def model_resistance(q: Params, r: Run, s: Simulation, stride: int = 1) -> np.ndarray:
+    """The model's resistance R(T, c) [Ohm] (:func:`electrical.resistance`) at the simulated
+    core temperature and contraction of ``s`` (run ``r`` at every ``stride``-th sample)."""
+    c = s.contraction
+    if c is None or c.size != s.T.size:
+        c = coil_equilibrium_batch(q, s.T, r.F_load[::stride]).contraction
+    return np.asarray(electrical.resistance(q, s.T, c), dtype=float)
 
 
 #: the nuisance parameters the score test proposes, with the advice of their suggestion
@@ -484,13 +567,15 @@ def signatures(r: Run, s: Simulation, output: str, fitted: set[str],
 def score_runs(q: Params, runs: Sequence[Run], sims: Sequence[Simulation], bench: Bench,
                sigma_length: float | None, sigma_T: float | None, fitted_T: Sequence[bool],
                fitted: set[str], p: Params, validation: bool = False,
-               scores: dict | None = None) -> list[OutputFit]:
-    """:func:`.goodness.assess` of every output of every run (length, and ``T`` when the run
-    has it), with the misfit candidates of :func:`signatures` and the score tests
-    ``scores[(run, output)]`` (:func:`nuisance_scores`)."""
+               scores: dict | None = None, sigma_R: float | None = None,
+               fitted_R: Sequence[bool] | None = None) -> list[OutputFit]:
+    """:func:`.goodness.assess` of every output of every run (length, ``T`` and the resistance
+    ``R`` when the run has them), with the misfit candidates of :func:`signatures` and the
+    score tests ``scores[(run, output)]`` (:func:`nuisance_scores`)."""
     scores = scores or {}
     out = []
-    for r, s, wT in zip(runs, sims, fitted_T, strict=True):
+    fR = list(fitted_R) if fitted_R is not None else [False] * len(runs)
+    for r, s, wT, wR in zip(runs, sims, fitted_T, fR, strict=True):
         sL = _noise(sigma_length, r.length, 1e-9 * p.coil_length)
         out.append(assess(r.name, "length", r.length, s.length + bench.length_offset, sL,
                           r.P_heat, fitted=not validation,
@@ -502,11 +587,25 @@ def score_runs(q: Params, runs: Sequence[Run], sims: Sequence[Simulation], bench
                               fitted=bool(wT) and not validation,
                               signatures=signatures(r, s, "T", fitted, p),
                               scores=scores.get((r.name, "T"))))
+        if has_resistance(r) and r.R is not None and r.R_at is not None:
+            try:
+                Rm = model_resistance(q, r, s)[r.R_at]
+            except (TCPModelError, ValueError):
+                continue             # a resistance that is not positive: no score
+            sR = _noise(sigma_R, r.R, 1e-9 * q.R_ref)
+            sig = {}
+            if "R_contraction" not in fitted and s.contraction is not None:
+                sig["a resistance term in the contraction (fit R_contraction)"] = (
+                    s.contraction[r.R_at])
+            out.append(assess(r.name, "R", r.R, Rm, sR, r.P_heat[r.R_at],
+                              fitted=bool(wR) and not validation, signatures=sig,
+                              scores=scores.get((r.name, "R"))))
     return out
 
 
 def validate(ident: Identification, runs: Sequence[Run],
              sigma_length: float | None = None, sigma_T: float | None = None,
+             sigma_R: float | None = None,
              simulator: Callable[..., Simulation] = simulate) -> Identification:
     """Score the fitted model on held-out ``runs`` (not fitted): each starts at its first
     ``T`` sample less the fitted ``T_offset`` (else at its first ambient temperature), with
@@ -525,7 +624,8 @@ def validate(ident: Identification, runs: Sequence[Run],
             raise ValueError(f"{r.name}: the fitted model cannot simulate this validation run "
                              f"({type(e).__name__}: {str(e).split(';')[0]})") from None
     good = score_runs(ident.params, runs, sims, b, sigma_length, sigma_T,
-                      [False] * len(runs), set(ident.fit.names), ident.params, validation=True)
+                      [False] * len(runs), set(ident.fit.names), ident.params, validation=True,
+                      sigma_R=sigma_R)
     warns = [m for g in good if (m := misfit_warning(g, kind="validation")) is not None]
     notes = tuple(t for r in runs for t in r.notes)
     return replace(ident, validation=ident.validation + tuple(good),

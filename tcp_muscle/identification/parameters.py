@@ -15,10 +15,18 @@ name                            meaning                                      bou
 ``emissivity``                  surface emissivity [1]                       [0.01, 1]
 ``core_fraction``               core share of the heat capacity [1]          [0.02, 0.98]
 ``internal_conductance``        core-surface conductance [W/K]               [start/20, 20 start]
+``R_ref``                       heater resistance at T_ref [Ohm]             [start/20, 20 start]
+``alpha_R``                     resistance temperature coefficient [1/K]     [-2e-3, 1e-2]
+``R_contraction``               resistance change per unit contraction [1]   [-1, 1]
 ==============================  ===========================================  =================
 
-The last four belong to the thermal options (``heat_loss_model = "natural"``,
-``thermal_nodes = "two"``); they have no effect otherwise.
+``convection_factor`` to ``internal_conductance`` belong to the thermal options
+(``heat_loss_model = "natural"``, ``thermal_nodes = "two"``); they have no effect otherwise.
+The electrical ones (:data:`ELECTRICAL`) enter only the resistance output
+R(T, c) = R_ref (1 + alpha_R (T - T_ref)) (1 + R_contraction c)
+(:func:`tcp_muscle.model.electrical.resistance`), fitted where a run carries a resistance
+reading (a ``resistance`` column, or voltage and current). ``R_contraction`` is compared with
+0.1 (:data:`PARAMETER_SCALE`) for the excitation warning, since its value may be zero.
 
 Nuisance parameters of ``identify`` (properties of the bench, not of the muscle; start 0):
 
@@ -49,7 +57,11 @@ MECHANICAL = ("coil_radius", "thermal_torsion_efficiency", "bias_angle", "coil_a
 THERMAL = ("h_conv", "specific_heat", "surface_factor")
 #: parameters of the thermal options (natural convection and radiation, two nodes)
 THERMAL_OPTIONS = ("convection_factor", "emissivity", "core_fraction", "internal_conductance")
-FITTABLE = MECHANICAL + THERMAL + THERMAL_OPTIONS
+#: parameters of the heater's resistance (the resistance output only)
+ELECTRICAL = ("R_ref", "alpha_R", "R_contraction")
+FITTABLE = MECHANICAL + THERMAL + THERMAL_OPTIONS + ELECTRICAL
+#: the scale a model parameter's standard error is compared with when its value may be zero
+PARAMETER_SCALE = dict(R_contraction=0.1)
 #: bench parameters shared by the runs, and those with one value per run
 NUISANCE = ("length_offset", "T_offset", "switch_delay")
 PER_RUN = ("T0", "ambient_drift")
@@ -73,7 +85,11 @@ def bounds_for(p: Params, name: str) -> tuple[float, float]:
         return 0.01, 1.0
     if name == "core_fraction":
         return 0.02, 0.98
-    if name in THERMAL or name in THERMAL_OPTIONS:
+    if name == "alpha_R":
+        return -2e-3, 1e-2
+    if name == "R_contraction":
+        return -1.0, 1.0
+    if name in THERMAL or name in THERMAL_OPTIONS or name == "R_ref":
         v = float(getattr(p, name))
         cap = {"surface_factor": 99.0, "convection_factor": 100.0}.get(name, math.inf)
         return v / 20.0, min(20.0 * v, cap)
@@ -126,6 +142,12 @@ def advice(names: tuple[str, ...]) -> str:
     if "specific_heat" in s:
         return ("a power step (a heating and a cooling transient) sets the thermal time "
                 "constant")
+    if "R_contraction" in s:
+        return ("runs at several loads (another contraction at the same temperature) separate "
+                "the contraction term from the temperature coefficient")
+    if s & {"R_ref", "alpha_R"}:
+        return ("a resistance reading over a range of temperatures (heating transients, runs "
+                "at several powers) separates R_ref from alpha_R")
     if s & {"core_fraction", "internal_conductance"}:
         return ("a thermocouple and fast power steps (seconds) separate the core from the "
                 "surface node")

@@ -60,11 +60,13 @@ from .data import Run
 @dataclass(frozen=True)
 class Simulation:
     """Model response of one run: (core) temperature [K] and length [m] at the run's samples,
-    and the surface temperature [K] of a two-node model (else ``None``)."""
+    the surface temperature [K] of a two-node model (else ``None``) and the contraction [1]
+    (``None`` when the simulator did not give it)."""
 
     T: np.ndarray
     length: np.ndarray
     T_surface: np.ndarray | None = None
+    contraction: np.ndarray | None = None
 
 
 class TemperatureRangeError(ValueError):
@@ -206,7 +208,8 @@ def temperature_modal(p: Params, time: np.ndarray, P_a: np.ndarray, T_amb: np.nd
 SYMBOLIC = ("specific_heat", "h_conv", "surface_factor", "convection_factor", "emissivity",
             "core_fraction", "internal_conductance")
 #: parameters that do not enter the thermal model (left out of the map's cache key)
-_NOT_THERMAL = ("coil_radius", "thermal_torsion_efficiency", "bias_angle")
+_NOT_THERMAL = ("coil_radius", "thermal_torsion_efficiency", "bias_angle", "R_ref", "alpha_R",
+                "R_contraction")
 _MAPS: dict[tuple, object] = {}
 
 
@@ -326,7 +329,7 @@ def simulate(p: Params, run: Run, T0: float, *, delay: float = 0.0,
     if stride > 1:
         T, surface = T[::stride], (None if surface is None else surface[::stride])
     b = coil_equilibrium_batch(p, T, run.F_load[::stride])
-    return Simulation(T, b.length, surface)
+    return Simulation(T, b.length, surface, b.contraction)
 
 
 def _check_range(T: np.ndarray, run: Run) -> None:
@@ -371,4 +374,4 @@ def simulate_ivp(p: Params, run: Run, T0: float, *, delay: float = 0.0,
     T = temperature_ivp(p, run.time, run.P_heat, run.T_amb, T0)
     _check_range(T, run)
     b = coil_equilibrium_batch(p, T, run.F_load)
-    return Simulation(T, b.length)
+    return Simulation(T, b.length, None, b.contraction)

@@ -40,7 +40,7 @@ from tcp_muscle.model import Params, TCPModelError, thermal
 
 from .core import FitWarning
 from .data import Run
-from .identify import DEFAULT_FIT, Identification, identify
+from .identify import Identification, default_fit, identify, strided_readings
 from .parameters import bounds_for
 
 #: the comparison fits every k-th sample, k such that at most this many remain [1]
@@ -68,13 +68,26 @@ def structure_of(p: Params) -> str:
     return f"{p.thermal_nodes}-{p.heat_loss_model}"
 
 
+#: parameters without effect in a structure (left out of its fit)
+NATURAL_ONLY = ("convection_factor", "emissivity")
+TWO_ONLY = ("core_fraction", "internal_conductance")
+
+
 def fit_names(structure: str, fit: Sequence[str]) -> tuple[str, ...]:
-    """The names to fit for ``structure`` given the one-node linear list ``fit``."""
+    """The names to fit for ``structure`` given the list ``fit``: the natural heat loss fits
+    ``convection_factor`` for ``h_conv`` (or ``surface_factor``), two nodes add
+    ``core_fraction`` and ``internal_conductance``; a parameter without effect in the
+    structure (``emissivity`` with the linear heat loss, the two-node ones with one node) is
+    left out."""
     names = list(dict.fromkeys(fit))
     if STRUCTURES[structure]["heat_loss_model"] == "natural":
         names = ["convection_factor" if n in ("h_conv", "surface_factor") else n for n in names]
+    else:
+        names = [n for n in names if n not in NATURAL_ONLY]
     if STRUCTURES[structure]["thermal_nodes"] == "two":
-        names += ["core_fraction", "internal_conductance"]
+        names += list(TWO_ONLY)
+    else:
+        names = [n for n in names if n not in TWO_ONLY]
     return tuple(dict.fromkeys(names))
 
 
@@ -113,18 +126,25 @@ def strided_residuals(ident: Identification, stride: int) -> np.ndarray:
     out, i = [], 0
     r = ident.fit.residuals
     fitted = ident.fitted_T or (False,) * len(ident.runs)
-    for run, wT in zip(ident.runs, fitted, strict=True):
+    fitted_R = ident.fitted_R or (False,) * len(ident.runs)
+    for run, wT, wR in zip(ident.runs, fitted, fitted_R, strict=True):
         for _ in range(2 if wT else 1):
             out.append(r[i:i + len(run)][::stride])
             i += len(run)
+        if wR:
+            n_R = run.R.size if run.R is not None else 0
+            out.append(r[i:i + n_R][strided_readings(run, stride)[0]])
+            i += n_R
     return np.concatenate(out)
 
 
-def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] = DEFAULT_FIT,
+def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
             structures: Sequence[str] = tuple(STRUCTURES), **kwargs) -> Identification:
-    """Fit every structure in ``structures`` (``kwargs`` as :func:`.identify.identify`) and
-    return the identification of the one of least BIC, with the comparison in
-    ``extra["structures"]`` (``{chosen, table, summary, markdown}``)."""
+    """Fit every structure in ``structures`` (``fit`` and ``kwargs`` as
+    :func:`.identify.identify`, adapted to each by :func:`fit_names`) and return the
+    identification of the one of least BIC, with the comparison in ``extra["structures"]``
+    (``{chosen, table, summary, markdown}``)."""
+    fit = default_fit(runs) if fit is None else fit
     unknown = [s for s in structures if s not in STRUCTURES]
     if unknown or not structures:
         raise ValueError(f"structure(s) {unknown} unknown; allowed: {list(STRUCTURES)}")
