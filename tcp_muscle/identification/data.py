@@ -258,12 +258,11 @@ def _electrical(cols: dict[str, np.ndarray], name: str, where) -> tuple[str, ...
                              f"[V], current [A] and resistance [Ohm] (found {have or 'none'})")
         # under a held voltage (or current) the power changes with the resistance during a
         # sample interval: its mean over the interval is the trapezoid of the two readings,
-        # except where the drive switches (the power before the switch holds to it)
+        # except where the drive switches (both the voltage and the current step by more than
+        # SENSE_NOISE_FACTOR times their noise): the power before the switch holds to it
         P = cols["P_heat"]
-        smooth = np.ones(P.size - 1, dtype=bool)
-        for x in (V, Cur):
-            if x is not None:
-                smooth &= np.abs(np.diff(x)) <= _jump(x)
+        held = [np.abs(np.diff(x)) <= _jump(x) for x in (V, Cur) if x is not None]
+        smooth = np.any(held, axis=0)       # the voltage or the current held: no switch
         cols["P_heat"] = np.r_[np.where(smooth, 0.5 * (P[:-1] + P[1:]), P[:-1]), P[-1]]
         notes.append(f"{name}: no P_heat column: the heating power is computed as {how}, "
                      "averaged over each sample interval where the drive does not switch "
