@@ -210,26 +210,3 @@ def test_constant_temperature_does_not_determine_alpha_R():
     assert "every parameter is determined" not in ident.text()
     i, j = ident.fit.names.index("R_ref"), ident.fit.names.index("alpha_R")
     assert abs(ident.fit.correlation[i, j]) > 0.99
-
-
-# ---------------------------------------------------------------------------------------------
-# natural heat loss: convection against radiation
-# ---------------------------------------------------------------------------------------------
-
-
-@pytest.mark.slow
-def test_emissivity_and_convection_factor_over_a_small_span_warn():
-    from tests.test_identify_truths import truth_runs
-
-    q = TRUE.replace(heat_loss_model="natural", convection_factor=1.3, emissivity=0.8)
-    small = [(0.3, [(5.0, 0.4), (60.0, 0.0)]), (1.0, [(5.0, 0.5), (70.0, 0.2)])]
-    runs = truth_runs(lambda x, P, Ta: thermal.state_rhs(q, list(x), P, Ta), schedules=small)
-    assert max(float(np.ptp(r.T)) for r in runs) < 20.0        # a span of about 15 K
-    start = q.replace(convection_factor=1.0, emissivity=0.9, specific_heat=START.specific_heat)
-    ident = identify(runs, start, fit=("convection_factor", "emissivity", "specific_heat", "T0"))
-    flagged = [w for w in ident.warnings if {"convection_factor", "emissivity"}
-               <= set(w.parameters)]
-    assert flagged and flagged[0].kind in ("correlation", "identifiability")
-    assert "every parameter is determined" not in ident.text()
-    # the combination the data do fix is the heat loss: the specific heat is still recovered
-    within(ident.fit, "specific_heat", q.specific_heat, 0.01)

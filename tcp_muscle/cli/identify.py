@@ -19,7 +19,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     from tcp_muscle.identification import lti
     from tcp_muscle.identification.data import read_run
     from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
-    from tcp_muscle.identification.structures import STRUCTURES, compare
+    from tcp_muscle.identification.structures import AUTO, compare
 
     for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T),
                     ("--sigma-R", args.sigma_R)):
@@ -43,7 +43,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.structure == "given":
         ident = identify(runs, p, **kw)
     else:
-        names = tuple(STRUCTURES) if args.structure == "auto" else (args.structure,)
+        names = AUTO if args.structure == "auto" else (args.structure,)
         ident = compare(runs, p, structures=names, **kw)
     if held:
         ident = validate(ident, held, sigma_length=args.sigma_length, sigma_T=args.sigma_T,
@@ -99,11 +99,13 @@ def register(sub, common) -> None:
                     "robust to autocorrelated residuals), or auto: HAC when the residuals "
                     "fail the whiteness test [auto]")
     sp.add_argument("--structure", default="auto",
-                    choices=("auto", "one-linear", "one-natural", "two-linear", "given"),
+                    choices=("auto", "one-linear", "one-natural", "two-linear", "two-natural",
+                             "given"),
                     help="thermal structure: auto fits one-linear (one node, linear heat "
                     "loss), one-natural (natural convection and radiation) and two-linear "
                     "(core and surface nodes) and keeps the one of least BIC; a name fits that "
-                    "one; given keeps the start parameters' [auto]")
+                    "one (two-natural: two nodes, natural heat loss; not in auto); given keeps "
+                    "the start parameters' [auto]")
     sp.add_argument("--operating-point", nargs=2, type=float, metavar=("P", "F"),
                     help="heating power [W] and load [N] of the linear (python-control) model "
                     "in the output [mean power and load of the runs]")

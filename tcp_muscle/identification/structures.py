@@ -11,6 +11,9 @@ name             model                                            fitted in addi
                  ``convection_factor`` + radiation                ``h_conv``
 ``two-linear``   a heated core (the mechanics) and a surface      ``core_fraction``,
                  node that loses heat linearly                    ``internal_conductance``
+``two-natural``  core and surface nodes, the surface losing heat  ``convection_factor``,
+                 by natural convection and radiation              ``core_fraction``,
+                                                                  ``internal_conductance``
 ===============  ===============================================  ============================
 
 The first structure is fitted on every sample from the start parameters; the others, a
@@ -57,7 +60,13 @@ STRUCTURES = {
     "one-linear": dict(thermal_nodes="one", heat_loss_model="linear"),
     "one-natural": dict(thermal_nodes="one", heat_loss_model="natural"),
     "two-linear": dict(thermal_nodes="two", heat_loss_model="linear"),
+    "two-natural": dict(thermal_nodes="two", heat_loss_model="natural"),
 }
+
+
+#: the structures ``--structure auto`` compares (``two-natural`` is fitted when named: its
+#: integration costs about as much as the other three together)
+AUTO = ("one-linear", "one-natural", "two-linear")
 
 
 def structure_of(p: Params) -> str:
@@ -103,18 +112,26 @@ def warm_start(first: Identification, structure: str) -> Params:
     if abs(T - Ta) < 1.0:
         return q
     G0 = float(thermal.conductance(p0, T, Ta))
-    G1 = float(thermal.conductance(q, T, Ta))
-    if STRUCTURES[structure]["heat_loss_model"] == "natural" and G1 > 0:
-        lo, hi = bounds_for(q, "convection_factor")
-        return q.replace(convection_factor=float(np.clip(q.convection_factor * G0 / G1,
-                                                         lo * 1.01, hi / 1.01)))
-    if STRUCTURES[structure]["thermal_nodes"] == "two" and p0.thermal_nodes != "two":
+    two = STRUCTURES[structure]["thermal_nodes"] == "two" and p0.thermal_nodes != "two"
+    if two:
         # a core time constant of CORE_STEPS sample steps: visible in the data (the preset's
         # internal conductance may give one far below the sample step, where the fit is flat)
         dt = float(np.median(np.concatenate([np.diff(r.time) for r in first.runs])))
         C_core = thermal.node_capacities(q)[0]
-        G_i = max(C_core / (CORE_STEPS * dt), 2.0 * G0)
-        q = q.replace(internal_conductance=G_i)
+        q = q.replace(internal_conductance=max(C_core / (CORE_STEPS * dt), 2.0 * G0))
+    if STRUCTURES[structure]["heat_loss_model"] == "natural":
+        lo, hi = bounds_for(q, "convection_factor")
+        # the secant conductance is nearly proportional to the factor: a few fixed-point
+        # steps (one for one node, as the series conductance of two nodes is not)
+        for _ in range(3 if two else 1):
+            G1 = float(thermal.conductance(q, T, Ta))
+            if not G1 > 0:
+                break
+            q = q.replace(convection_factor=float(np.clip(q.convection_factor * G0 / G1,
+                                                          lo * 1.01, hi / 1.01)))
+        return q
+    if two:
+        G_i = q.internal_conductance
         G_s = G0 * G_i / (G_i - G0)
         return q.replace(h_conv=q.h_conv * G_s / float(thermal.surface_conductance(q)))
     return q
@@ -139,7 +156,7 @@ def strided_residuals(ident: Identification, stride: int) -> np.ndarray:
 
 
 def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
-            structures: Sequence[str] = tuple(STRUCTURES), **kwargs) -> Identification:
+            structures: Sequence[str] = AUTO, **kwargs) -> Identification:
     """Fit every structure in ``structures`` (``fit`` and ``kwargs`` as
     :func:`.identify.identify`, adapted to each by :func:`fit_names`) and return the
     identification of the one of least BIC, with the comparison in ``extra["structures"]``
@@ -195,11 +212,15 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
         # convergence
         kw = {"tol": REFIT_TOL, **kwargs}
         chosen = identify(runs, chosen.params, fit=fit_names(best["structure"], fit), **kw)
+    # the misfits of the chosen structure as finally fitted (a refit on every sample may
+    # remove those of its screening fit)
+    misfits = sum(g.misfit for g in chosen.goodness)
+    worst = max(g.rms_ratio for g in chosen.goodness)
     second = sorted(r["delta_bic"] for r in rows)[1] if len(rows) > 1 else math.inf
     verdict = (f"thermal structure: the data support {best['structure']} (least BIC"
                + (f" on every {stride}th sample" if stride > 1 else "")
                + (f", next by {second:.4g}" if math.isfinite(second) else "") + ")"
-               + (f"; it still leaves {best['misfits']} misfit(s)" if best["misfits"] else
+               + (f"; it still leaves {misfits} misfit(s)" if misfits else
                   ", its residuals pass the tests"))
     summary = [verdict] + [
         f"  {r['structure']:12s} k {r['k']:2d}  RSS {r['rss']:.6g}  AIC {r['aic']:.6g}  "
@@ -219,9 +240,9 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
     section = dict(chosen=best["structure"], table=rows, failed=failed, summary=summary,
                    markdown=md, stride=stride)
     warns = chosen.warnings
-    if best["misfits"] and len(rows) > 1:
+    if misfits and len(rows) > 1:
         warns = warns + (FitWarning("misfit", (), (), (
             f"none of the thermal structures {list(results)} explains the data: the best "
-            f"({best['structure']}) leaves {best['misfits']} misfit(s), worst residual RMS "
-            f"{best['worst_rms_ratio']:.3g}x the noise; look for offsets, drift or timing")),)
+            f"({best['structure']}) leaves {misfits} misfit(s), worst residual RMS "
+            f"{worst:.3g}x the noise; look for offsets, drift or timing")),)
     return replace(chosen, warnings=warns, extra={**chosen.extra, "structures": section})
