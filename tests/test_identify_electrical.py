@@ -38,13 +38,14 @@ def resistance(T):
     return R_TRUE * (1.0 + ALPHA_TRUE * (T - TRUE.T_ref))
 
 
-def voltage_runs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0, with_T=True):
-    """Noisy logs (time, V, I, length, T) of a muscle driven by held voltages: the heating is
-    V^2 / R(T) along the integration, the current read at each sample is V / R(T)."""
+def voltage_logs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0):
+    """Noisy logs {time, V, I, length, F_load, T_amb, T} of a muscle driven by held voltages:
+    the heating is V^2 / R(T) along the integration, the current read at each sample is
+    V / R(T)."""
     rng = np.random.default_rng(seed)
     t = np.arange(round(DURATION / DT) + 1) * DT
-    runs = []
-    for k, (F, sched) in enumerate(steps, start=1):
+    logs = []
+    for F, sched in steps:
         def volt(tt, sched=sched):
             return ([v for ts, v in sched if tt >= ts] or [0.0])[-1]
         edges = sorted({0.0, DURATION, *[ts for ts, _ in sched]})
@@ -57,12 +58,18 @@ def voltage_runs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0, with_T=True):
             T[m], x = sol.sol(t[m])[0], list(sol.y[:, -1])
         V = np.array([volt(s) for s in t])
         L = coil_equilibrium_batch(TRUE, T, np.full(t.size, F)).length
-        runs.append(make_run(
-            f"run{k}", t, None, L + rng.normal(0.0, SIGMA_L, t.size), np.full(t.size, F),
-            np.full(t.size, T_AMB), (T + rng.normal(0.0, SIGMA_T, t.size)) if with_T else None,
-            voltage=V + rng.normal(0.0, SIGMA_V, t.size),
-            current=V / resistance(T) + rng.normal(0.0, SIGMA_I, t.size)))
-    return runs
+        logs.append(dict(time=t, V=V + rng.normal(0.0, SIGMA_V, t.size),
+                         I=V / resistance(T) + rng.normal(0.0, SIGMA_I, t.size),
+                         length=L + rng.normal(0.0, SIGMA_L, t.size), F_load=np.full(t.size, F),
+                         T_amb=np.full(t.size, T_AMB), T=T + rng.normal(0.0, SIGMA_T, t.size)))
+    return logs
+
+
+def voltage_runs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0, with_T=True):
+    """The runs of :func:`voltage_logs` (no P_heat column: computed from V and I)."""
+    return [make_run(f"run{k}", g["time"], None, g["length"], g["F_load"], g["T_amb"],
+                     g["T"] if with_T else None, voltage=g["V"], current=g["I"])
+            for k, g in enumerate(voltage_logs(steps, T0, seed), start=1)]
 
 
 def within(f, name, true, rel):
@@ -203,10 +210,57 @@ def test_constant_temperature_does_not_determine_alpha_R():
     runs = voltage_runs(steps=[(0.5, [(0.0, V)])], T0=T_ss)
     # the thermal and mechanical parameters known (the truth's), the resistance law not
     ident = identify(runs, TRUE.replace(R_ref=START.R_ref, alpha_R=START.alpha_R),
-                     fit=("R_ref", "alpha_R", "T0"))
+                     fit=("R_ref", "alpha_R"))
     flagged = [w for w in ident.warnings if "alpha_R" in w.parameters
                and w.kind in ("identifiability", "excitation", "correlation")]
     assert flagged, [w.line() for w in ident.warnings]
     assert "every parameter is determined" not in ident.text()
     i, j = ident.fit.names.index("R_ref"), ident.fit.names.index("alpha_R")
     assert abs(ident.fit.correlation[i, j]) > 0.99
+
+
+# ---------------------------------------------------------------------------------------------
+# the command line
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_cli_fits_a_voltage_current_log_and_reports_the_resistance_law(tmp_path, capsys):
+    files = []
+    for k, g in enumerate(voltage_logs(), start=1):
+        # a logger's file: V and I in mV and mA, no P_heat column
+        files.append(_csv(tmp_path / f"run{k}.csv",
+                          ["time [s]", "V [mV]", "I [mA]", "length [mm]", "F_load [N]",
+                           "T_amb [K]", "T [K]"],
+                          [g["time"], g["V"] * 1e3, g["I"] * 1e3, g["length"] * 1e3,
+                           g["F_load"], g["T_amb"], g["T"]]))
+    out = tmp_path / "fitted.json"
+    rc = main(["identify", *[a for f in files for a in ("--data", f)], "--structure",
+               "one-linear", "--out", str(out), "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    names = doc["fit"]["names"]
+    for name, true in (("R_ref", R_TRUE), ("alpha_R", ALPHA_TRUE)):
+        i = names.index(name)
+        v, s = doc["fit"]["values"][i], doc["fit"]["sigma"][i]
+        assert abs(v - true) <= 3 * s and abs(v / true - 1) <= 0.005, (name, v, s)
+    assert doc["sigma_R"] > 0 and any(g["output"] == "R" for g in doc["goodness"])
+    saved = json.loads(out.read_text())
+    assert saved["params"]["R_ref"] == pytest.approx(doc["fit"]["values"][names.index("R_ref")])
+
+
+def test_cli_fmu_refuses_a_two_node_structure_before_fitting(tmp_path, capsys):
+    from tcp_muscle.cli.identify import fmu_refusal
+
+    t, V, Cur, R, L, Ta = _columns()
+    f = _csv(tmp_path / "vi.csv", ["time", "V", "I", "length", "T_amb"], [t, V, Cur, L, Ta])
+    for structure in ("two-linear", "two-natural"):
+        rc = main(["identify", "--data", f, "--load", "0.5", "--structure", structure,
+                   "--fmu", str(tmp_path / "x.fmu")])
+        assert rc == 2
+        err = capsys.readouterr().err
+        assert f"--structure {structure}" in err and "thermal_nodes" in err
+        assert not (tmp_path / "x.fmu").exists()
+    # the natural heat loss is in the FMU: no refusal for it, one for two nodes
+    assert fmu_refusal(START.replace(heat_loss_model="natural")) == ""
+    assert "thermal_nodes" in fmu_refusal(START.replace(thermal_nodes="two"))

@@ -19,7 +19,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     from tcp_muscle.identification import lti
     from tcp_muscle.identification.data import read_run
     from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
-    from tcp_muscle.identification.structures import AUTO, compare
+    from tcp_muscle.identification.structures import AUTO, STRUCTURES, compare, structure_of
 
     for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T),
                     ("--sigma-R", args.sigma_R)):
@@ -32,6 +32,12 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.fmu and Path(args.fmu).suffix != ".fmu":
         raise ValueError(f"--fmu {args.fmu!r}: the output file must end in .fmu")
     p = params_from(args)
+    if args.fmu and args.structure in STRUCTURES:
+        # refuse before the fit a structure the FMU cannot carry
+        why = fmu_refusal(p.replace(**STRUCTURES[args.structure]))
+        if why:
+            raise ValueError(f"--fmu with --structure {args.structure}: {why}; fit a structure "
+                             "the FMU has, or drop --fmu")
     runs = [read_run(f, load=args.load, ambient=args.ambient) for f in args.data]
     held = [read_run(f, load=args.load, ambient=args.ambient) for f in args.validate or ()]
     if args.operating_point is not None:
@@ -61,7 +67,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         from tcp_muscle.identification.report import write_report
 
         written.append(str(write_report(ident, args.report)))
-    if args.fmu:
+    refused = fmu_refusal(ident.params) if args.fmu else ""
+    if args.fmu and not refused:
         from tcp_muscle.fmu_build.build import build_fmu
 
         written.append(str(build_fmu(Path(args.fmu), ident.params)))
@@ -71,7 +78,23 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         print(ident.text())
         for w in written:
             print(f"wrote {w}")
+    if refused:
+        raise ValueError(f"--fmu {args.fmu}: not written: the data support "
+                         f"{structure_of(ident.params)}, and {refused}; the fitted parameters "
+                         "are in --out; for an FMU fit --structure one-linear or one-natural")
     return 0
+
+
+def fmu_refusal(p) -> str:
+    """Why the FMU cannot carry the parameter set ``p`` ('' when it can): the FMU's own
+    variable table decides, so the refusal lifts when the FMU gains an option."""
+    from tcp_muscle.fmu_build.variables import variable_table
+
+    try:
+        variable_table(p)
+    except ValueError as e:
+        return str(e).split(";")[0]
+    return ""
 
 
 def register(sub, common) -> None:
