@@ -33,43 +33,54 @@ VOLTAGE_STEPS = [(0.3, [(5.0, 3.5), (60.0, 0.0)]),
                  (1.0, [(5.0, 4.0), (70.0, 2.0)])]
 
 
-def resistance(T):
-    """The truth's resistance law, written here: R_ref (1 + alpha_R (T - T_ref)) [Ohm]."""
-    return R_TRUE * (1.0 + ALPHA_TRUE * (T - TRUE.T_ref))
+#: temperatures [K] at which the truth's contraction is tabulated for the resistance
+T_GRID = np.linspace(290.0, 420.0, 521)
 
 
-def voltage_logs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0):
+def resistance(T, c=0.0, R_contraction=0.0):
+    """The truth's resistance law, written here: R_ref (1 + alpha_R (T - T_ref))
+    (1 + R_contraction c) [Ohm]."""
+    return R_TRUE * (1.0 + ALPHA_TRUE * (T - TRUE.T_ref)) * (1.0 + R_contraction * c)
+
+
+def voltage_logs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0, R_contraction=0.0):
     """Noisy logs {time, V, I, length, F_load, T_amb, T} of a muscle driven by held voltages:
-    the heating is V^2 / R(T) along the integration, the current read at each sample is
-    V / R(T)."""
+    the heating is V^2 / R along the integration, the current read at each sample is V / R,
+    with R of :func:`resistance` at the temperature and the contraction (tabulated against
+    the temperature for each load, interpolated)."""
     rng = np.random.default_rng(seed)
     t = np.arange(round(DURATION / DT) + 1) * DT
     logs = []
     for F, sched in steps:
+        c_grid = coil_equilibrium_batch(TRUE, T_GRID, np.full(T_GRID.size, F)).contraction
+
+        def R_of(T, c_grid=c_grid):
+            return resistance(T, np.interp(T, T_GRID, c_grid), R_contraction)
+
         def volt(tt, sched=sched):
             return ([v for ts, v in sched if tt >= ts] or [0.0])[-1]
         edges = sorted({0.0, DURATION, *[ts for ts, _ in sched]})
         T, x = np.empty(t.size), [T0]
         for a, b in zip(edges[:-1], edges[1:], strict=True):
             V, m = volt(0.5 * (a + b)), (t >= a) & (t <= b)
-            sol = solve_ivp(lambda _t, y, V=V: [(V * V / resistance(y[0]) - G * (y[0] - T_AMB))
-                                                / C], (a, b), x, method="LSODA", rtol=1e-11,
-                            atol=1e-10, dense_output=True)
+            sol = solve_ivp(lambda _t, y, V=V: [(V * V / R_of(y[0]) - G * (y[0] - T_AMB)) / C],
+                            (a, b), x, method="LSODA", rtol=1e-11, atol=1e-10,
+                            dense_output=True)
             T[m], x = sol.sol(t[m])[0], list(sol.y[:, -1])
         V = np.array([volt(s) for s in t])
         L = coil_equilibrium_batch(TRUE, T, np.full(t.size, F)).length
         logs.append(dict(time=t, V=V + rng.normal(0.0, SIGMA_V, t.size),
-                         I=V / resistance(T) + rng.normal(0.0, SIGMA_I, t.size),
+                         I=V / R_of(T) + rng.normal(0.0, SIGMA_I, t.size),
                          length=L + rng.normal(0.0, SIGMA_L, t.size), F_load=np.full(t.size, F),
                          T_amb=np.full(t.size, T_AMB), T=T + rng.normal(0.0, SIGMA_T, t.size)))
     return logs
 
 
-def voltage_runs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0, with_T=True):
+def voltage_runs(steps=VOLTAGE_STEPS, T0=T_AMB, seed=0, with_T=True, R_contraction=0.0):
     """The runs of :func:`voltage_logs` (no P_heat column: computed from V and I)."""
     return [make_run(f"run{k}", g["time"], None, g["length"], g["F_load"], g["T_amb"],
                      g["T"] if with_T else None, voltage=g["V"], current=g["I"])
-            for k, g in enumerate(voltage_logs(steps, T0, seed), start=1)]
+            for k, g in enumerate(voltage_logs(steps, T0, seed, R_contraction), start=1)]
 
 
 def within(f, name, true, rel):
@@ -188,6 +199,22 @@ def test_resistance_law_recovered_from_a_voltage_driven_log():
         assert doc["fit"]["sigma"][i] is not None and doc["fit"]["sigma"][i] > 0
     assert any("computed as voltage x current" in n for n in doc["notes"])
     assert ident.params.R_ref == pytest.approx(f.value("R_ref"))
+
+
+@pytest.mark.slow
+def test_contraction_term_misfit_then_fitted_from_several_loads():
+    # touching coil turns short part of the heater: R falls by 30 % per unit contraction; the
+    # three loads give other contractions at the same temperature
+    runs = voltage_runs(R_contraction=-0.3)
+    blind = identify(runs, START)
+    R_misfits = [w for w in blind.warnings if w.kind == "misfit" and "R residual" in w.message]
+    assert R_misfits and all("resistance term in the contraction" in w.message
+                             for w in R_misfits)
+    told = identify(runs, START, fit=DEFAULT_FIT + ("R_ref", "alpha_R", "R_contraction"))
+    assert told.warnings == (), [w.line() for w in told.warnings]
+    within(told.fit, "R_contraction", -0.3, 0.01)
+    within(told.fit, "R_ref", R_TRUE, 0.005)
+    within(told.fit, "alpha_R", ALPHA_TRUE, 0.005)
 
 
 @pytest.mark.slow
