@@ -263,7 +263,7 @@ def test_cli_fits_a_voltage_current_log_and_reports_the_resistance_law(tmp_path,
                            g["F_load"], g["T_amb"], g["T"]]))
     out = tmp_path / "fitted.json"
     rc = main(["identify", *[a for f in files for a in ("--data", f)], "--structure",
-               "one-linear", "--out", str(out), "--json"])
+               "one-linear", "--out", str(out), "--report", str(tmp_path / "rep"), "--json"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     names = doc["fit"]["names"]
@@ -272,6 +272,10 @@ def test_cli_fits_a_voltage_current_log_and_reports_the_resistance_law(tmp_path,
         v, s = doc["fit"]["values"][i], doc["fit"]["sigma"][i]
         assert abs(v - true) <= 3 * s and abs(v / true - 1) <= 0.005, (name, v, s)
     assert doc["sigma_R"] > 0 and any(g["output"] == "R" for g in doc["goodness"])
+    # the report plots and tabulates the measured and the fitted resistance
+    head = (tmp_path / "rep" / "run1.csv").read_text().splitlines()[0]
+    assert head.endswith("R [Ohm],R_fit [Ohm]")
+    assert "sigma_R" in (tmp_path / "rep" / "report.md").read_text()
     saved = json.loads(out.read_text())
     assert saved["params"]["R_ref"] == pytest.approx(doc["fit"]["values"][names.index("R_ref")])
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .identify import Identification
+from .identify import Identification, has_resistance, model_resistance
 
 
 def write_report(ident: Identification, out: str | Path) -> Path:
@@ -28,7 +28,10 @@ def write_report(ident: Identification, out: str | Path) -> Path:
     figures = []
     for k, (run, sim) in enumerate(zip(ident.runs, ident.simulations, strict=True), start=1):
         has_T = run.T is not None
-        fig, axes_all = plt.subplots(4 if has_T else 3, 1, figsize=(8, 9.5 if has_T else 7.5),
+        R_fit = (model_resistance(ident.params, run, sim) if has_resistance(run)
+                 and run.R is not None and run.R_at is not None else None)
+        rows = 3 + has_T + (R_fit is not None)
+        fig, axes_all = plt.subplots(rows, 1, figsize=(8, 2 * rows + 1.5),
                                      constrained_layout=True)
         axes = axes_all[:-1]
         ax = axes[0]
@@ -48,6 +51,12 @@ def write_report(ident: Identification, out: str | Path) -> Path:
             ax.plot(run.time, sim.T, "-", color="C1", lw=1.2,
                     label=f"fitted T (RMS {ident.rms_T[k - 1]:.3g} K)")
             ax.set_ylabel("temperature [K]")
+            ax.legend(loc="best")
+        if R_fit is not None and run.R is not None and run.R_at is not None:
+            ax = axes[2 + has_T]
+            ax.plot(run.time[run.R_at], run.R, ".", ms=2, color="0.5", label="measured R")
+            ax.plot(run.time, R_fit, "-", color="C4", lw=1.2, label="fitted R(T, c)")
+            ax.set_ylabel("resistance [Ohm]")
             ax.legend(loc="best")
         ax2 = axes[0].twinx()
         ax2.step(run.time, run.P_heat, where="post", color="C2", lw=0.8, alpha=0.6,
@@ -74,10 +83,14 @@ def write_report(ident: Identification, out: str | Path) -> Path:
         with open(out / f"run{k}.csv", "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["time [s]", "P_heat [W]", "F_load [N]", "length [m]",
-                        "length_fit [m]", "T [K]", "T_fit [K]"])
+                        "length_fit [m]", "T [K]", "T_fit [K]", "R [Ohm]", "R_fit [Ohm]"])
             T = run.T if has_T and run.T is not None else np.full(len(run), math.nan)
+            R = np.full(len(run), math.nan)
+            if R_fit is not None and run.R is not None and run.R_at is not None:
+                R[run.R_at] = run.R
+            Rf = R_fit if R_fit is not None else np.full(len(run), math.nan)
             for row in zip(run.time, run.P_heat, run.F_load, run.length, sim.length, T, sim.T,
-                           strict=True):
+                           R, Rf, strict=True):
                 w.writerow(["" if not math.isfinite(x) else repr(float(x)) for x in row])
     (out / "fit.json").write_text(json.dumps(ident.as_dict(), indent=2) + "\n",
                                   encoding="utf-8")
@@ -93,6 +106,7 @@ def _markdown(ident: Identification, figures: list[str]) -> str:
              f"{'converged' if f.success else 'NOT converged'} after {f.nfev} evaluations. "
              f"Weights: sigma_length = {ident.sigma_length:.3g} m"
              + ("" if math.isnan(ident.sigma_T) else f", sigma_T = {ident.sigma_T:.3g} K")
+             + ("" if math.isnan(ident.sigma_R) else f", sigma_R = {ident.sigma_R:.3g} Ohm")
              + f"; {f.noise}.", "",
              "| parameter | fitted | standard error | relative | start | bounds |",
              "|---|---|---|---|---|---|"]
