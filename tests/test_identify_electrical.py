@@ -280,18 +280,39 @@ def test_cli_fits_a_voltage_current_log_and_reports_the_resistance_law(tmp_path,
     assert saved["params"]["R_ref"] == pytest.approx(doc["fit"]["values"][names.index("R_ref")])
 
 
-def test_cli_fmu_refuses_a_two_node_structure_before_fitting(tmp_path, capsys):
+def test_the_fmu_carries_every_structure_identify_fits():
     from tcp_muscle.cli.identify import fmu_refusal
+    from tcp_muscle.identification.structures import STRUCTURES
 
-    t, V, Cur, R, L, Ta = _columns()
-    f = _csv(tmp_path / "vi.csv", ["time", "V", "I", "length", "T_amb"], [t, V, Cur, L, Ta])
-    for structure in ("two-linear", "two-natural"):
-        rc = main(["identify", "--data", f, "--load", "0.5", "--structure", structure,
-                   "--fmu", str(tmp_path / "x.fmu")])
-        assert rc == 2
-        err = capsys.readouterr().err
-        assert f"--structure {structure}" in err and "thermal_nodes" in err
-        assert not (tmp_path / "x.fmu").exists()
-    # the natural heat loss is in the FMU: no refusal for it, one for two nodes
-    assert fmu_refusal(START.replace(heat_loss_model="natural")) == ""
-    assert "thermal_nodes" in fmu_refusal(START.replace(thermal_nodes="two"))
+    for opts in STRUCTURES.values():
+        assert fmu_refusal(START.replace(**opts)) == "", opts
+
+
+@pytest.mark.slow
+def test_cli_fit_of_a_voltage_log_gives_a_voltage_driven_two_state_fmu(tmp_path, capsys):
+    import zipfile
+    from xml.etree import ElementTree
+
+    files = [_csv(tmp_path / f"run{k}.csv", ["time", "V", "I", "length", "F_load", "T_amb", "T"],
+                  [g[c] for c in ("time", "V", "I", "length", "F_load", "T_amb", "T")])
+             for k, g in enumerate(voltage_logs()[1:], start=1)]
+    # a two-node parameter set given, the resistance law fitted: the FMU carries both
+    two = TRUE.replace(thermal_nodes="two", core_fraction=0.7, internal_conductance=0.5,
+                       R_ref=START.R_ref, alpha_R=START.alpha_R)
+    (tmp_path / "two.json").write_text(json.dumps(two.to_dict()), encoding="utf-8")
+    fmu = tmp_path / "fitted.fmu"
+    rc = main(["identify", *[a for f in files for a in ("--data", f)], "--params",
+               str(tmp_path / "two.json"), "--structure", "given", "--fit", "R_ref", "alpha_R",
+               "--fmu", str(fmu), "--fmu-drive", "voltage", "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    fitted = dict(zip(doc["fit"]["names"], doc["fit"]["values"], strict=True))
+    with zipfile.ZipFile(fmu) as z:
+        md = ElementTree.fromstring(z.read("modelDescription.xml"))
+    var = {v.get("name"): v for v in md.iter() if v.get("valueReference") is not None}
+    assert var["V"].get("causality") == "input" and var["R"].get("causality") == "output"
+    assert "T_surface" in var and "der(T_surface)" in var            # the second state
+    for name in ("R_ref", "alpha_R"):
+        assert float(var[name].get("start")) == pytest.approx(fitted[name], rel=1e-12), name
+    assert abs(fitted["R_ref"] / R_TRUE - 1) < 0.005
+    assert float(var["internal_conductance"].get("start")) == pytest.approx(0.5)

@@ -10,6 +10,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+from tcp_muscle.model.electrical import DRIVES
+
 from .common import params_from
 
 
@@ -71,7 +73,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.fmu and not refused:
         from tcp_muscle.fmu_build.build import build_fmu
 
-        written.append(str(build_fmu(Path(args.fmu), ident.params)))
+        written.append(str(build_fmu(Path(args.fmu), ident.params, drive=args.fmu_drive)))
     if args.json:
         print(json.dumps(ident.as_dict() | {"written": written}, indent=2))
     else:
@@ -151,6 +153,9 @@ def register(sub, common) -> None:
                     help="write the fitted parameter set (loadable with --params) and the "
                     "fit's summary")
     sp.add_argument("--fmu", metavar="OUT.fmu", help="build the FMU of the fitted parameters")
+    sp.add_argument("--fmu-drive", choices=DRIVES, default="power",
+                    help="heating input of the --fmu FMU: power P_heat [W], voltage V [V] or "
+                    "current I [A] (with the fitted R_ref, alpha_R) [power]")
     sp.add_argument("--report", metavar="DIR", help="write plots, residuals and the parameter "
                     "table to DIR")
     sp.add_argument("--json", action="store_true", help="print the fit's summary as JSON")
