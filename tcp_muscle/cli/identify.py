@@ -10,6 +10,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+from tcp_muscle.model.electrical import DRIVES
+
 from .common import params_from
 
 
@@ -18,10 +20,11 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
     from tcp_muscle.identification import lti
     from tcp_muscle.identification.data import read_run
-    from tcp_muscle.identification.identify import DEFAULT_FIT, identify, validate, write_params
-    from tcp_muscle.identification.structures import STRUCTURES, compare
+    from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
+    from tcp_muscle.identification.structures import AUTO, STRUCTURES, compare, structure_of
 
-    for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T)):
+    for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T),
+                    ("--sigma-R", args.sigma_R)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ValueError(f"{flag} {v!r}: must be a positive number")
     if args.load is not None and not (math.isfinite(args.load) and args.load >= 0):
@@ -31,21 +34,28 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.fmu and Path(args.fmu).suffix != ".fmu":
         raise ValueError(f"--fmu {args.fmu!r}: the output file must end in .fmu")
     p = params_from(args)
+    if args.fmu and args.structure in STRUCTURES:
+        # refuse before the fit a structure the FMU cannot carry
+        why = fmu_refusal(p.replace(**STRUCTURES[args.structure]))
+        if why:
+            raise ValueError(f"--fmu with --structure {args.structure}: {why}; fit a structure "
+                             "the FMU has, or drop --fmu")
     runs = [read_run(f, load=args.load, ambient=args.ambient) for f in args.data]
     held = [read_run(f, load=args.load, ambient=args.ambient) for f in args.validate or ()]
     if args.operating_point is not None:
         P_op, F_op = args.operating_point
         lti.check_operating_point(P_op, F_op)
-    kw = dict(fit=tuple(args.fit or DEFAULT_FIT), sigma_length=args.sigma_length,
-              sigma_T=args.sigma_T, use_temperature=not args.no_temperature,
+    kw = dict(fit=tuple(args.fit or default_fit(runs)), sigma_length=args.sigma_length,
+              sigma_T=args.sigma_T, sigma_R=args.sigma_R, use_temperature=not args.no_temperature,
               covariance=args.covariance)
     if args.structure == "given":
         ident = identify(runs, p, **kw)
     else:
-        names = tuple(STRUCTURES) if args.structure == "auto" else (args.structure,)
+        names = AUTO if args.structure == "auto" else (args.structure,)
         ident = compare(runs, p, structures=names, **kw)
     if held:
-        ident = validate(ident, held, sigma_length=args.sigma_length, sigma_T=args.sigma_T)
+        ident = validate(ident, held, sigma_length=args.sigma_length, sigma_T=args.sigma_T,
+                         sigma_R=args.sigma_R)
     if args.operating_point is None:
         P_op = float(np.mean([np.mean(r.P_heat) for r in runs]))
         F_op = float(np.mean([np.mean(r.F_load) for r in runs]))
@@ -59,33 +69,54 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         from tcp_muscle.identification.report import write_report
 
         written.append(str(write_report(ident, args.report)))
-    if args.fmu:
+    refused = fmu_refusal(ident.params) if args.fmu else ""
+    if args.fmu and not refused:
         from tcp_muscle.fmu_build.build import build_fmu
 
-        written.append(str(build_fmu(Path(args.fmu), ident.params)))
+        written.append(str(build_fmu(Path(args.fmu), ident.params, drive=args.fmu_drive)))
     if args.json:
         print(json.dumps(ident.as_dict() | {"written": written}, indent=2))
     else:
         print(ident.text())
         for w in written:
             print(f"wrote {w}")
+    if refused:
+        raise ValueError(f"--fmu {args.fmu}: not written: the data support "
+                         f"{structure_of(ident.params)}, and {refused}; the fitted parameters "
+                         "are in --out; for an FMU fit --structure one-linear or one-natural")
     return 0
+
+
+def fmu_refusal(p) -> str:
+    """Why the FMU cannot carry the parameter set ``p`` ('' when it can): the FMU's own
+    variable table decides, so the refusal lifts when the FMU gains an option."""
+    from tcp_muscle.fmu_build.variables import variable_table
+
+    try:
+        variable_table(p)
+    except ValueError as e:
+        return str(e).split(";")[0]
+    return ""
 
 
 def register(sub, common) -> None:
     """Add the ``identify`` subcommand to the ``tcp-muscle`` parser."""
     sp = sub.add_parser("identify", help="fit thermal and mechanical parameters to measured "
-                        "time series (CSV: time [s], P_heat [W], length [m], optional T [K], "
-                        "F_load [N], T_amb [K])", description=__doc__)
+                        "time series (CSV: time [s], P_heat [W] (or V [V] and I [A]), length [m], "
+                        "optional T [K], R [Ohm], F_load [N], T_amb [K])", description=__doc__)
     common(sp)
     sp.add_argument("--data", action="append", required=True, metavar="RUN.csv",
                     help="a measured run (repeat for several runs, fitted together)")
     sp.add_argument("--fit", nargs="+", metavar="NAME",
                     help="parameters to fit: h_conv, specific_heat, surface_factor, "
                     "coil_radius, thermal_torsion_efficiency, bias_angle, coil_angle; the "
+                    "thermal options' convection_factor, emissivity, core_fraction, "
+                    "internal_conductance; the resistance's R_ref, alpha_R, R_contraction "
+                    "(runs with a resistance reading: R, or V and I); the "
                     "bench's length_offset [m], T_offset [K], switch_delay [s]; per run T0 "
                     "(initial temperature) and ambient_drift [K/s] [h_conv specific_heat "
-                    "coil_radius thermal_torsion_efficiency T0]")
+                    "coil_radius thermal_torsion_efficiency T0, and R_ref alpha_R when a run "
+                    "has a resistance reading]")
     sp.add_argument("--validate", action="append", metavar="RUN.csv",
                     help="a held-out run to score the fitted model on (repeatable; not fitted)")
     sp.add_argument("--covariance", choices=("auto", "classical", "HAC"), default="auto",
@@ -93,11 +124,13 @@ def register(sub, common) -> None:
                     "robust to autocorrelated residuals), or auto: HAC when the residuals "
                     "fail the whiteness test [auto]")
     sp.add_argument("--structure", default="auto",
-                    choices=("auto", "one-linear", "one-natural", "two-linear", "given"),
+                    choices=("auto", "one-linear", "one-natural", "two-linear", "two-natural",
+                             "given"),
                     help="thermal structure: auto fits one-linear (one node, linear heat "
                     "loss), one-natural (natural convection and radiation) and two-linear "
                     "(core and surface nodes) and keeps the one of least BIC; a name fits that "
-                    "one; given keeps the start parameters' [auto]")
+                    "one (two-natural: two nodes, natural heat loss; not in auto); given keeps "
+                    "the start parameters' [auto]")
     sp.add_argument("--operating-point", nargs=2, type=float, metavar=("P", "F"),
                     help="heating power [W] and load [N] of the linear (python-control) model "
                     "in the output [mean power and load of the runs]")
@@ -111,12 +144,18 @@ def register(sub, common) -> None:
     sp.add_argument("--sigma-T", type=float, metavar="K",
                     help="standard deviation of the temperature measurement [K] (default: "
                     "estimated from the data)")
+    sp.add_argument("--sigma-R", type=float, metavar="OHM",
+                    help="standard deviation of the resistance reading [Ohm] (default: "
+                    "estimated from the data)")
     sp.add_argument("--no-temperature", action="store_true",
                     help="ignore the runs' T columns (fit the length only)")
     sp.add_argument("--out", metavar="PARAMS.json",
                     help="write the fitted parameter set (loadable with --params) and the "
                     "fit's summary")
     sp.add_argument("--fmu", metavar="OUT.fmu", help="build the FMU of the fitted parameters")
+    sp.add_argument("--fmu-drive", choices=DRIVES, default="power",
+                    help="heating input of the --fmu FMU: power P_heat [W], voltage V [V] or "
+                    "current I [A] (with the fitted R_ref, alpha_R) [power]")
     sp.add_argument("--report", metavar="DIR", help="write plots, residuals and the parameter "
                     "table to DIR")
     sp.add_argument("--json", action="store_true", help="print the fit's summary as JSON")
