@@ -153,7 +153,7 @@ def test_binary_checks_can_fail(built):
     assert any("exports differ" in m for m in check_binary(linux, "x86_64-linux", 2,
                                                               fmi_headers()))
     # the Python interpreter: exports beyond the FMI functions, imports beyond libc
-    other = Path(shutil.which("python3") or "/usr/bin/python3").resolve()
+    other = Path(sys.executable).resolve()   # an ELF (a PATH entry may be a shell shim)
     assert any("imports" in m or "exports" in m
                for m in check_binary(other, "x86_64-linux", 3, fmi_headers()))
 
