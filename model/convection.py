@@ -63,8 +63,9 @@ class AirProperties(NamedTuple):
 def air_properties(temperature: Value) -> AirProperties:
     """Properties of air at ``temperature`` [K] and atmospheric pressure (module docstring)."""
     t = temperature / SUTHERLAND_T0
-    mu = MU_0 * t**1.5 * (SUTHERLAND_T0 + S_MU) / (temperature + S_MU)
-    k = K_0 * t**1.5 * (SUTHERLAND_T0 + S_K) / (temperature + S_K)
+    t_15 = t * t**0.5   # t^1.5 with a square root (cheaper than a general power in C)
+    mu = MU_0 * t_15 * (SUTHERLAND_T0 + S_MU) / (temperature + S_MU)
+    k = K_0 * t_15 * (SUTHERLAND_T0 + S_K) / (temperature + S_K)
     rho = PRESSURE / (R_AIR * temperature)
     return AirProperties(k, mu / rho, mu * CP_AIR / k)
 
@@ -76,18 +77,25 @@ def grashof(temperature_difference: Value, film_temperature: Value, length: Valu
     return GRAVITY * temperature_difference * length**3 / (film_temperature * nu**2)
 
 
+def _power_9_16(x: Value) -> Value:
+    """x^(9/16) = x^(1/2) x^(1/16) [1] of x > 0, by square roots only (exact algebra; a square
+    root is one machine instruction where a general power is a library call)."""
+    root = x**0.5
+    return root * ((root**0.5)**0.5)**0.5
+
+
 def nusselt_horizontal_cylinder(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a long horizontal cylinder, on the diameter:
     Nu_D = {0.60 + 0.387 Ra_D^(1/6) / [1 + (0.559/Pr)^(9/16)]^(8/27)}^2, Ra_D <= 1e12."""
     return (0.60 + 0.387 * rayleigh**(1.0 / 6.0)
-            / (1.0 + (0.559 / prandtl)**(9.0 / 16.0))**(8.0 / 27.0))**2
+            / (1.0 + _power_9_16(0.559 / prandtl))**(8.0 / 27.0))**2
 
 
 def nusselt_vertical_plate(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a vertical plate, on the height (laminar and turbulent):
     Nu_L = {0.825 + 0.387 Ra_L^(1/6) / [1 + (0.492/Pr)^(9/16)]^(8/27)}^2."""
     return (0.825 + 0.387 * rayleigh**(1.0 / 6.0)
-            / (1.0 + (0.492 / prandtl)**(9.0 / 16.0))**(8.0 / 27.0))**2
+            / (1.0 + _power_9_16(0.492 / prandtl))**(8.0 / 27.0))**2
 
 
 def thin_cylinder_factor(grashof_length: Value, length_over_diameter: Value,
@@ -98,7 +106,8 @@ def thin_cylinder_factor(grashof_length: Value, length_over_diameter: Value,
     + 0.0004809 / Pr (``prandtl`` a float)."""
     B = 0.0571322 + 0.20305 * prandtl**-0.43
     C = 0.9165 - 0.0043 * prandtl**0.5 + 0.01333 * math.log(prandtl) + 0.0004809 / prandtl
-    xi = 32.0**0.5 * grashof_length**-0.25 * length_over_diameter
+    # Gr^-0.25 as 1 / sqrt(sqrt(Gr)) (exact algebra, square roots only)
+    xi = 32.0**0.5 * length_over_diameter / (grashof_length**0.5)**0.5
     return 1.0 + B * xi**C
 
 

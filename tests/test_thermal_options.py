@@ -356,3 +356,43 @@ def test_library_plant_natural_reaches_the_steady_state():
     for _ in range(12):
         m = plant.step(10 * thermal.time_constant(p) / 12 * 1.2)
     assert m["T"] == pytest.approx(T_HOT, abs=1e-3)
+
+
+def _textbook_natural_loss(p, T, Ta):
+    """The natural heat loss written plainly with math.pow, as the literature prints it
+    (White's Sutherland laws, Churchill & Chu 1975, Popiel et al. 2007, grey-body radiation)."""
+    dT = math.pow((T - Ta) ** 2 + thermal.DT_SMOOTH ** 2, 0.5)
+    Tf = 0.5 * (T + Ta)
+    mu = 1.716e-5 * math.pow(Tf / 273.0, 1.5) * (273.0 + 111.0) / (Tf + 111.0)
+    k = 0.0241 * math.pow(Tf / 273.0, 1.5) * (273.0 + 194.0) / (Tf + 194.0)
+    nu = mu / (101325.0 / (287.05 * Tf))
+    Pr = mu * 1007.0 / k
+    D, L = 2.0 * rope_envelope_radius(p), p.coil_length
+    if p.orientation == "horizontal":
+        Ra = 9.80665 * dT * math.pow(D, 3) / (Tf * nu * nu) * Pr
+        Nu = math.pow(0.60 + 0.387 * math.pow(Ra, 1 / 6)
+                      / math.pow(1 + math.pow(0.559 / Pr, 9 / 16), 8 / 27), 2)
+        h = Nu * k / D
+    else:
+        Gr = 9.80665 * dT * math.pow(L, 3) / (Tf * nu * nu)
+        Nu = math.pow(0.825 + 0.387 * math.pow(Gr * Pr, 1 / 6)
+                      / math.pow(1 + math.pow(0.492 / Pr, 9 / 16), 8 / 27), 2)
+        B = 0.0571322 + 0.20305 * math.pow(0.71, -0.43)
+        C = (0.9165 - 0.0043 * math.pow(0.71, 0.5) + 0.01333 * math.log(0.71)
+             + 0.0004809 / 0.71)
+        xi = math.pow(32.0, 0.5) * math.pow(Gr, -0.25) * L / D
+        h = Nu * (1 + B * math.pow(xi, C)) * k / L
+    area = _hand_area(p)
+    return (p.convection_factor * h * area * (T - Ta)
+            + p.emissivity * SIGMA * area * (math.pow(T, 4) - math.pow(Ta, 4)))
+
+
+@pytest.mark.parametrize("orientation", ["vertical", "horizontal"])
+def test_natural_loss_equals_textbook_form(orientation):
+    """The library's natural heat loss (written for few library calls in generated C) is the
+    textbook correlation to rounding, over 250-450 K, below and above ambient."""
+    p = presets.paper_3x3(heat_loss_model="natural", orientation=orientation)
+    for T in np.linspace(250.0, 450.0, 41):
+        ref = _textbook_natural_loss(p, float(T), T_AMB)
+        got = thermal.heat_loss(p, float(T), T_AMB)
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-300), T
