@@ -84,18 +84,33 @@ def _power_9_16(x: Value) -> Value:
     return root * ((root**0.5)**0.5)**0.5
 
 
+def _ninth(x: Value) -> Value:
+    """x^9 by multiplications."""
+    x2 = x * x
+    x4 = x2 * x2
+    return x4 * x4 * x
+
+
+def _rayleigh_term(rayleigh: Value, prandtl: Value, c: float) -> Value:
+    """Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) [1] of the Churchill-Chu correlations, evaluated
+    as the exactly equal (Ra^9 / [1 + (c/Pr)^(9/16)]^16)^(1/54) (1/6 = 9/54, 8/27 = 16/54): one
+    general power instead of two (finite in double precision for 1e-34 < Ra < 1e34)."""
+    denominator = (1.0 + _power_9_16(c / prandtl))**2   # [.]^2, squared three more times
+    denominator = denominator * denominator
+    denominator = denominator * denominator
+    return (_ninth(rayleigh) / (denominator * denominator))**(1.0 / 54.0)
+
+
 def nusselt_horizontal_cylinder(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a long horizontal cylinder, on the diameter:
     Nu_D = {0.60 + 0.387 Ra_D^(1/6) / [1 + (0.559/Pr)^(9/16)]^(8/27)}^2, Ra_D <= 1e12."""
-    return (0.60 + 0.387 * rayleigh**(1.0 / 6.0)
-            / (1.0 + _power_9_16(0.559 / prandtl))**(8.0 / 27.0))**2
+    return (0.60 + 0.387 * _rayleigh_term(rayleigh, prandtl, 0.559))**2
 
 
 def nusselt_vertical_plate(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a vertical plate, on the height (laminar and turbulent):
     Nu_L = {0.825 + 0.387 Ra_L^(1/6) / [1 + (0.492/Pr)^(9/16)]^(8/27)}^2."""
-    return (0.825 + 0.387 * rayleigh**(1.0 / 6.0)
-            / (1.0 + _power_9_16(0.492 / prandtl))**(8.0 / 27.0))**2
+    return (0.825 + 0.387 * _rayleigh_term(rayleigh, prandtl, 0.492))**2
 
 
 def thin_cylinder_factor(grashof_length: Value, length_over_diameter: Value,
