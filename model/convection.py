@@ -2,7 +2,10 @@
 
 Every function is plain arithmetic and powers of positive quantities, so it evaluates on
 floats, elementwise on NumPy arrays and on CasADi SX/MX symbols alike (no branches, no
-``numpy`` functions).
+``numpy`` functions). The code evaluates each formula in an exactly equal form with few general
+powers (square roots where the exponent allows, one power for the Churchill-Chu Rayleigh term),
+because CasADi compiles it into the native FMU's C; the docstrings give the formulas as
+published.
 
 Air at atmospheric pressure, properties at the film temperature T_f = (T_s + T_amb) / 2:
 

@@ -396,3 +396,16 @@ def test_natural_loss_equals_textbook_form(orientation):
         ref = _textbook_natural_loss(p, float(T), T_AMB)
         got = thermal.heat_loss(p, float(T), T_AMB)
         assert got == pytest.approx(ref, rel=1e-12, abs=1e-300), T
+
+
+def test_churchill_chu_equal_textbook_form_over_the_range():
+    """Both Churchill-Chu correlations equal their printed form, math.pow throughout, from
+    Ra = 1e-10 to the stated limit 1e12 and beyond (1e20)."""
+    for Ra in np.logspace(-10.0, 20.0, 61):
+        for Pr in (0.68, 0.71, 0.75):
+            plate = math.pow(0.825 + 0.387 * math.pow(Ra, 1 / 6)
+                             / math.pow(1 + math.pow(0.492 / Pr, 9 / 16), 8 / 27), 2)
+            cyl = math.pow(0.60 + 0.387 * math.pow(Ra, 1 / 6)
+                           / math.pow(1 + math.pow(0.559 / Pr, 9 / 16), 8 / 27), 2)
+            assert convection.nusselt_vertical_plate(Ra, Pr) == pytest.approx(plate, rel=1e-13)
+            assert convection.nusselt_horizontal_cylinder(Ra, Pr) == pytest.approx(cyl, rel=1e-13)
