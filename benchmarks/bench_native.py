@@ -85,11 +85,10 @@ def _instructions(exe: Path, fmu: Path, td: Path) -> float | None:
 
 def run(quick: bool = False) -> list[dict]:
     """Build the FMUs, time them; rows in the format of ``tcp-muscle bench``."""
+    from tcp_muscle.benchmarks import bench_fmu as bf
     from tcp_muscle.fmu_build.build import build_fmu
     from tcp_muscle.fmu_build.core_build import build_native_fmu
     from tcp_muscle.model import presets
-
-    from . import bench_fmu as bf
 
     repeats = 1 if quick else 3
     n_c = 2000 if quick else 20000
@@ -172,7 +171,7 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main() -> int:
-    from .suite import format_table
+    from tcp_muscle.benchmarks.suite import format_table
 
     print(format_table(run()))
     return 0
