@@ -53,6 +53,7 @@ import numpy as np
 
 from tcp_muscle.model import Params, thermal
 
+from .buffered import BufferedFunction
 from .prediction import Prediction, exponential_euler_2, is_affine, prediction
 from .settings import check_sample_time, default_power_limit, with_overrides
 
@@ -259,7 +260,8 @@ class MPC:
         y = dcf(Tf[oi].T, F).T
         e = (y - r) / s.y_scale
         du = (u - ca.vertcat(up, u[:-1])) / s.P_max
-        self._traj = ca.Function("traj", [T0, u, Tamb, F, dd], [Tt, y])
+        self._traj = BufferedFunction(ca.Function("traj", [T0, u, Tamb, F, dd],
+                                                  [ca.densify(Tt), ca.densify(y)]))
         slew_rows = s.slew is not None
         # slew: |u_j - u_{j-1}| <= slew * max(dt, h_{j-1})
         if slew_rows:
@@ -287,9 +289,10 @@ class MPC:
         Dm = np.eye(N) - np.eye(N, k=-1)             # du = (Dm u - e1 up) / P_max
         e1 = np.zeros((N, 1))
         e1[0] = 1.0
+        # contraction and dc/dT at the output points (implicit differentiation)
         Tm, Fm = ca.SX.sym("T"), ca.SX.sym("F")
-        cm = self.pred.contraction(Tm, Fm)
-        dc = ca.Function("dc", [Tm, Fm], [cm, ca.jacobian(cm, Tm)]).map(K, "serial")
+        cm, dcm, _ = self.pred.contraction_slopes(Tm, Fm)
+        dc = ca.Function("dc", [Tm, Fm], [cm, dcm], {"cse": True}).map(K, "serial")
         T0x = ca.MX.sym("T0", self.nz)
         Fx, Tax, upx, dx = (ca.MX.sym(nm) for nm in ("F", "Tamb", "up", "d"))
         rx, ubx_, Tlx = ca.MX.sym("r", K), ca.MX.sym("ub", N), ca.MX.sym("Tlim", N)
@@ -352,8 +355,9 @@ class MPC:
             lam0 = ca.MX.sym("lam_a0", nA)
             sol = qp(h=ca.densify(H), g=g, a=ca.DM(A) if self.affine else A, lba=lba,
                      uba=uba, lbx=lbx, ubx=ubx, x0=x0, lam_a0=lam0)
-            self._gn[soft] = ca.Function("gn_step", ins + [x0, lam0],
-                                         [sol["x"], sol["lam_a"], sol["cost"], Tb, Gam_x])
+            self._gn[soft] = BufferedFunction(ca.Function(
+                "gn_step", ins + [x0, lam0],
+                [ca.densify(v) for v in (sol["x"], sol["lam_a"], sol["cost"], Tb, Gam_x)]))
             self._nA[soft] = nA
         # ---- full NLP for sqpmethod / ipopt
         if s.solver in ("sqpmethod", "ipopt"):
@@ -464,20 +468,19 @@ class MPC:
                     it = k
                     x, lam_a, _, Tb, Gam = self._gn[soft](z0, F, Tamb, P_prev, ref, ub, d, Tlim,
                                                           Pu, x0, lam)
-                    x = np.asarray(x).ravel()
-                    dP = x[:self.N]
+                    dP = x[:self.N].copy()
                     if not np.all(np.isfinite(x)):
                         failed = True
                         break
                     if not soft:
                         # the QP's T rows are exact (affine model): check feasibility
-                        Tn = np.asarray(Tb).ravel() + np.asarray(Gam) @ dP
+                        Tn = Tb + Gam @ dP
                         if np.any(Tn > Tlim + 1e-6) or np.any(ub + dP < -1e-6) or \
                                 np.any(ub + dP > Pu + 1e-6):
                             failed = True
                             break
                     ub = np.clip(ub + dP, 0.0, Pu)
-                    lam = np.asarray(lam_a).ravel()
+                    lam = lam_a.copy()
                     if np.max(np.abs(dP)) <= s.tol * s.P_max:
                         break
                 if failed:
@@ -515,9 +518,8 @@ class MPC:
                 self._nlp_lam = (sol["lam_x"], sol["lam_g"])
         elapsed = time.perf_counter() - t0
         self._plan = ub
-        Tt, y = self._traj(z0, ub, Tamb, F, d)
-        Tt = np.asarray(Tt).ravel()
-        return MPCResult(float(ub[0]), ub.copy(), Tt, np.asarray(y).ravel(), it, elapsed,
+        Tt, y = (v.copy() for v in self._traj(z0, ub, Tamb, F, d))
+        return MPCResult(float(ub[0]), ub.copy(), Tt, y, it, elapsed,
                          status, float(max(0.0, np.max(Tt - Tlim))))
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from tcp_muscle.model import Params, section_constants, thermal
-from tcp_muscle.model.coil import residual_jacobian, solve3
+from tcp_muscle.model.coil import length_sensitivity_of, residual_jacobian, solve3
 from tcp_muscle.model.section import rope_thermal_strains
 
 #: Unrolled Newton iterations (see the module docstring for the convergence table).
@@ -55,12 +55,18 @@ class Prediction:
     """CasADi Functions of one parameter set.
 
     ``contraction(T, F)``, ``length(T, F)``, ``residual(T, F)`` (max |scaled residual|),
+    ``contraction_slopes(T, F)`` (the contraction and its partial derivatives dc/dT [1/K] and
+    dc/dF [1/N] by implicit differentiation at the Newton iterate,
+    :func:`~tcp_muscle.model.coil.length_sensitivity_of`: the derivatives of the equilibrium
+    itself, at the cost of one more residual evaluation where differentiating the unrolled
+    iterations costs about as much again as the iterations),
     ``step(T, P, T_amb, h)`` (exact ZOH step of the thermal ODE over ``h`` [s]) and the
     constants ``L0`` [m], ``C`` [J/K], ``G`` [W/K], ``tau`` [s].
     """
 
     params: Params
     contraction: ca.Function
+    contraction_slopes: ca.Function
     length: ca.Function
     residual: ca.Function
     step: ca.Function
@@ -204,13 +210,16 @@ def _build(p: Params) -> Prediction:
     length = c.length_rope * (1.0 + x[0]) * ca.sin(x[1])
     res = ca.fmax(ca.fmax(ca.fabs(r[0]), ca.fabs(r[1])), ca.fabs(r[2]))
     fc = ca.Function("contraction", [T, F], [y], ["T", "F"], ["contraction"])
+    dLdT, dLdF = length_sensitivity_of(c, x, T, F, xp=ca)
+    fd = ca.Function("contraction_slopes", [T, F], [y, -dLdT / c.L0, -dLdF / c.L0],
+                     ["T", "F"], ["contraction", "dc_dT", "dc_dF"], {"cse": True})
     fl = ca.Function("length", [T, F], [length], ["T", "F"], ["length"])
     fr = ca.Function("residual", [T, F], [res], ["T", "F"], ["residual"])
     P, Ta, h = ca.SX.sym("P"), ca.SX.sym("T_amb"), ca.SX.sym("h")
     tau = thermal.time_constant(p)
     fs = ca.Function("thermal_step", [T, P, Ta, h], [thermal_step(p, T, P, Ta, h)],
                      ["T", "P", "T_amb", "h"], ["T_next"])
-    return Prediction(p, fc, fl, fr, fs, c.L0, thermal.heat_capacity(p), thermal.conductance(p),
+    return Prediction(p, fc, fd, fl, fr, fs, c.L0, thermal.heat_capacity(p), thermal.conductance(p),
                       tau)
 
 

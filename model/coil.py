@@ -489,14 +489,23 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
                      Mc, k, res, it, Lref)
 
 
+def length_sensitivity_of(c: SectionConstants, x: Vec3, T: Value, F: Value,
+                          xp: ModuleType = math) -> tuple[Value, Value]:
+    """(dL/dT [m/K], dL/dF [m/N]) of the coil length at a solution ``x`` of the isotonic
+    residual at temperature ``T`` [K] and load ``F`` [N], by implicit differentiation:
+    dx/dq = -J^-1 dr/dq (floats, arrays or symbols; ``x`` an iterate converged to the
+    residual tolerance)."""
+    eth, tth, e2 = rope_thermal_strains(c, T)
+    _, J, drdF = residual_jacobian(c, x[0], x[1], x[2], F, eth, tth, e2, xp=xp)
+    drdT = residual_temperature_derivative(c, x[0], x[1], x[2], T, xp=xp)
+    return -_dlength(c, x, solve3(J, drdT), xp), -_dlength(c, x, solve3(J, drdF), xp)
+
+
 def coil_sensitivity(p: Params, state: CoilState) -> tuple[float, float]:
     """(dL/dT [m/K], dL/dF [m/N]) at an equilibrium, by implicit differentiation."""
-    c = section_constants(p)
-    x, T, F = state.x, state.temperature, state.load
-    eth, tth, e2 = rope_thermal_strains(c, T)
-    _, J, drdF = residual_jacobian(c, x[0], x[1], x[2], F, eth, tth, e2)
-    drdT = residual_temperature_derivative(c, x[0], x[1], x[2], T)
-    return -_dlength(c, x, solve3(J, drdT)), -_dlength(c, x, solve3(J, drdF))
+    dLdT, dLdF = length_sensitivity_of(section_constants(p), state.x, state.temperature,
+                                       state.load)
+    return float(dLdT), float(dLdF)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,72 @@
+"""CasADi Functions called through fixed NumPy buffers.
+
+A CasADi ``Function`` called from Python converts every NumPy argument to a ``DM`` and every
+result back (tens of microseconds each), which for the MPC's one call per iteration with a
+dozen arguments costs more than the evaluation itself. CasADi's ``Function.buffer()`` binds
+contiguous buffers to the inputs and outputs once; :class:`BufferedFunction` owns those
+buffers as NumPy arrays, copies the arguments in and evaluates (about a microsecond of
+overhead).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+
+class BufferedFunction:
+    """A dense-input, dense-output CasADi ``Function`` evaluated into NumPy arrays.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function. Every input and output must be dense (wrap sparse outputs in
+        ``casadi.densify`` when building it): their nonzeros are then the column-major
+        entries, which is what the buffers hold.
+
+    Calling it with the inputs (floats or arrays of the input's shape, or its number of
+    entries) returns a tuple of the outputs, each a NumPy array of the output's shape
+    (a column or row vector as 1-D; a matrix as 2-D). The arrays are the buffers themselves,
+    overwritten by the next call: copy what must outlive it.
+    """
+
+    def __init__(self, f: ca.Function):
+        self.function = f
+        self._buffer, self._evaluate = f.buffer()
+        self._inputs: list[np.ndarray] = []
+        for i in range(f.n_in()):
+            sp = f.sparsity_in(i)
+            if not sp.is_dense():
+                raise ValueError(f"input {f.name_in(i)!r} of {f.name()!r} is sparse; "
+                                 "allowed: dense inputs")
+            a = np.zeros(sp.nnz())
+            self._buffer.set_arg(i, memoryview(a))
+            self._inputs.append(a)
+        self._outputs: list[np.ndarray] = []
+        self._views: list[np.ndarray] = []
+        for i in range(f.n_out()):
+            sp = f.sparsity_out(i)
+            if not sp.is_dense():
+                raise ValueError(f"output {f.name_out(i)!r} of {f.name()!r} is sparse; "
+                                 "allowed: dense outputs (casadi.densify)")
+            a = np.zeros(sp.nnz())
+            self._buffer.set_res(i, memoryview(a))
+            self._outputs.append(a)
+            rows, cols = sp.size1(), sp.size2()
+            self._views.append(a if min(rows, cols) == 1 else a.reshape(cols, rows).T)
+
+    def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
+        if len(args) != len(self._inputs):
+            raise TypeError(f"{self.function.name()} takes {len(self._inputs)} inputs, "
+                            f"got {len(args)}")
+        for i, (a, v) in enumerate(zip(self._inputs, args, strict=True)):
+            v = np.asarray(v, dtype=float)
+            if v.size != a.size:
+                raise ValueError(f"input {self.function.name_in(i)!r} of "
+                                 f"{self.function.name()} has {v.size} entries; allowed: "
+                                 f"{a.size}")
+            a[...] = v.ravel(order="F") if v.ndim > 1 else v
+        self._evaluate()
+        return tuple(self._views)
