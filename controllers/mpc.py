@@ -167,10 +167,10 @@ class MPC:
         with _quiet_stdout():
             self._build()
             # the first call creates qpOASES' memory (and prints its banner): do it here
-            for soft, f in self._gn.items():
-                f(np.full(self.nz, 300.0), 1.0, 300.0, 0.0, np.zeros(self.K), np.zeros(self.N),
-                  0.0,
-                  np.full(self.N, 390.0), np.full(self.N, s.P_max),
+            lin = self._linearise(np.full(self.nz, 300.0), 1.0, 300.0, np.zeros(self.N), 0.0)
+            for soft, f in self._qp.items():
+                f(*self._qp_data(lin, np.zeros(self.N), np.zeros(self.K), 0.0,
+                                 np.full(self.N, 390.0), np.full(self.N, s.P_max), soft),
                   np.zeros((2 if soft else 1) * self.N), np.zeros(self._nA[soft]))
 
     # ----------------------------------------------------------------------------- model
@@ -287,39 +287,39 @@ class MPC:
         self.dT_dT0 = self.dT_dz0.sum(axis=1)
         self.dT_dd = Gam.sum(axis=1)
         Dm = np.eye(N) - np.eye(N, k=-1)             # du = (Dm u - e1 up) / P_max
-        e1 = np.zeros((N, 1))
-        e1[0] = 1.0
-        # contraction and dc/dT at the output points (implicit differentiation)
+        self._Dm = Dm
+        self._w = w
+        self._Hdu = 2 * s.w_du * (Dm.T @ Dm) / s.P_max**2
+        self._dmax = dmax if slew_rows else None
+        # ---- Gauss-Newton: one CasADi call linearises the prediction along a plan ub (the
+        # block-end temperatures Tb and the outputs y with their sensitivities to the moves);
+        # the condensed QP is assembled from them in NumPy (:meth:`_qp_data`) and solved by a
+        # second call, qpOASES hot-started from the previous sample's active set.
         Tm, Fm = ca.SX.sym("T"), ca.SX.sym("F")
-        cm, dcm, _ = self.pred.contraction_slopes(Tm, Fm)
+        cm, dcm, _ = self.pred.contraction_slopes(Tm, Fm)  # implicit differentiation
         dc = ca.Function("dc", [Tm, Fm], [cm, dcm], {"cse": True}).map(K, "serial")
-        T0x = ca.MX.sym("T0", self.nz)
-        Fx, Tax, upx, dx = (ca.MX.sym(nm) for nm in ("F", "Tamb", "up", "d"))
-        rx, ubx_, Tlx = ca.MX.sym("r", K), ca.MX.sym("ub", N), ca.MX.sym("Tlim", N)
-        Pux = ca.MX.sym("P_upper", N)
         if self.affine:
-            Tbf = ca.mtimes(ca.DM(phi), T0x) + ca.mtimes(ca.DM(Gamf), ubx_ + dx) + psi * Tax
-            Gf = ca.DM(Gamf)
-            Gam_x = ca.DM(Gam)
+            # T = phi z0 + Gam (u + d) + psi T_amb with constant matrices: the block ends'
+            # and the output points' rows, and the outputs along them (:meth:`_linearise`)
+            rows = np.concatenate([self.node_idx, self.out_idx])
+            self._affine_rows = (phi[rows, :], Gamf[rows, :], np.asarray(psi).ravel()[rows])
+            self._contraction_slopes = BufferedFunction(dc)
+            self._lin = None
         else:
             # the temperatures along the plan ub and their sensitivity to the moves, from the
             # library's (nonlinear) thermal step: Gauss-Newton on the temperatures as well
+            T0x = ca.MX.sym("T0", self.nz)
+            Fx, Tax, dx = (ca.MX.sym(nm) for nm in ("F", "Tamb", "d"))
+            ubx_ = ca.MX.sym("ub", N)
             Tbf, Gf = self.trajectory_sensitivities()(T0x, ubx_, Tax, dx)
             Gf = ca.densify(Gf)
-            Gam_x = Gf[self.node_idx.tolist(), :]
-        Tb = Tbf[self.node_idx.tolist()]
-        yb, Db = dc(Tbf[oi].T, Fx)
-        e0 = (yb.T - rx) / s.y_scale
-        Jd = Db.T / s.y_scale
-        J0 = (ca.DM(Gamf[self.out_idx, :]) if self.affine else Gf[self.out_idx.tolist(), :]) \
-            * ca.repmat(Jd, 1, N)
-        wd = ca.DM(w)
-        Hdu = 2 * s.w_du * (Dm.T @ Dm) / s.P_max**2
-        H_uu = 2 * ca.mtimes(J0.T, J0 * ca.repmat(wd, 1, N)) + ca.DM(Hdu)
-        du0 = (ca.mtimes(ca.DM(Dm), ubx_) - ca.DM(e1) * upx) / s.P_max
-        g_u = 2 * ca.mtimes(J0.T, wd * e0) + 2 * s.w_du * ca.mtimes(ca.DM(Dm.T), du0) / s.P_max
-        ins = [T0x, Fx, Tax, upx, rx, ubx_, dx, Tlx, Pux]
-        self._gn = {}
+            yb, Db = dc(Tbf[oi].T, Fx)
+            self._lin = BufferedFunction(ca.Function(
+                "linearise", [T0x, Fx, Tax, ubx_, dx],
+                [ca.densify(v) for v in (Tbf[self.node_idx.tolist()],
+                                         Gf[self.node_idx.tolist(), :], yb.T, Db.T, Gf[oi, :])],
+                ["z0", "F", "T_amb", "ub", "d"], ["Tb", "Gb", "y", "dy", "Go"]))
+        self._qp = {}
         self._nA = {}
         for soft in (False, True):
             # soft: variables (d, slack), L1 penalty rho * sum(slack); hard: variables d only.
@@ -327,37 +327,19 @@ class MPC:
             # monotonically) and, the penalty being exact, has the same solution as the soft
             # one at half the size; otherwise the soft QP is solved.
             nv = 2 * N if soft else N
-            if soft:
-                eps_s = 1e-8                             # tiny curvature for the slacks
-                H = ca.blockcat([[H_uu, ca.MX(N, N)], [ca.MX(N, N), eps_s * ca.MX.eye(N)]])
-                g = ca.vertcat(g_u, s.rho * ca.DM.ones(N))
-                A = np.hstack([Gam, -np.eye(N)]) if self.affine else \
-                    ca.horzcat(Gam_x, -ca.DM.eye(N))
-                lbx = ca.vertcat(-ubx_, ca.DM.zeros(N))
-                ubx = ca.vertcat(Pux - ubx_, ca.inf * ca.DM.ones(N))
-            else:
-                H, g, A = H_uu, g_u, (Gam.copy() if self.affine else Gam_x)
-                lbx, ubx = -ubx_, Pux - ubx_
-            uba = Tlx - Tb
-            lba = -ca.inf * ca.DM.ones(N)
-            if slew_rows:
-                slew_A = np.hstack([Dm, np.zeros((N, nv - N))])
-                A = np.vstack([A, slew_A]) if self.affine else ca.vertcat(A, ca.DM(slew_A))
-                dcur = du0 * s.P_max
-                uba = ca.vertcat(uba, ca.DM(dmax) - dcur)
-                lba = ca.vertcat(lba, -ca.DM(dmax) - dcur)
-            nA = A.shape[0]
+            nA = N * (2 if slew_rows else 1)
             qp = ca.conic("qp_soft" if soft else "qp_hard", "qpoases",
                           {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(nA, nv)},
                           {"printLevel": "none", "error_on_fail": False, "sparse": False,
                            "hessian_type": "posdef", "enableRegularisation": True})
-            x0 = ca.MX.sym("x0", nv)
-            lam0 = ca.MX.sym("lam_a0", nA)
-            sol = qp(h=ca.densify(H), g=g, a=ca.DM(A) if self.affine else A, lba=lba,
-                     uba=uba, lbx=lbx, ubx=ubx, x0=x0, lam_a0=lam0)
-            self._gn[soft] = BufferedFunction(ca.Function(
-                "gn_step", ins + [x0, lam0],
-                [ca.densify(v) for v in (sol["x"], sol["lam_a"], sol["cost"], Tb, Gam_x)]))
+            names = ("h", "g", "a", "lba", "uba", "lbx", "ubx", "x0", "lam_a0")
+            shapes = ((nv, nv), (nv, 1), (nA, nv), (nA, 1), (nA, 1), (nv, 1), (nv, 1),
+                      (nv, 1), (nA, 1))
+            args = {nm: ca.MX.sym(nm, *sh) for nm, sh in zip(names, shapes, strict=True)}
+            sol = qp(**args)
+            self._qp[soft] = BufferedFunction(ca.Function(
+                "qp", list(args.values()), [sol["x"], sol["lam_a"]], list(names),
+                ["x", "lam_a"]))
             self._nA[soft] = nA
         # ---- full NLP for sqpmethod / ipopt
         if s.solver in ("sqpmethod", "ipopt"):
@@ -388,6 +370,51 @@ class MPC:
             self._ubx = [s.P_max] * N + [np.inf] * N
         elif s.solver != "gn":
             raise ValueError(f"solver = {s.solver!r} is unknown; allowed: gn, sqpmethod, ipopt")
+
+    def _linearise(self, z0: np.ndarray, F: float, Tamb: float, ub: np.ndarray, d: float
+                   ) -> tuple[np.ndarray, ...]:
+        """The prediction along the plan ``ub`` and its sensitivities to the moves:
+        ``(Tb, Gb, y, dy, Go)``: block-end core temperatures [K] (N,) and dTb/du (N, N), the
+        outputs [1] (K,), their slopes dc/dT [1/K] (K,) and the output points' dT/du (K, N)."""
+        if self._lin is not None:
+            return self._lin(z0, F, Tamb, ub, d)
+        phi, Gam, psi = self._affine_rows
+        T = phi @ z0 + Gam @ (ub + d) + psi * Tamb
+        N = self.N
+        y, dy = self._contraction_slopes(T[N:], np.full(self.K, F))
+        return T[:N], Gam[:N], y, dy, Gam[N:]
+
+    def _qp_data(self, lin: tuple[np.ndarray, ...], ub: np.ndarray, ref: np.ndarray,
+                 P_prev: float, Tlim: np.ndarray, Pu: np.ndarray, soft: bool
+                 ) -> tuple[np.ndarray, ...]:
+        """The condensed Gauss-Newton QP in the step dP = u - ub (and the slacks if ``soft``)
+        from the linearisation ``lin`` = (Tb, Gb, y, dy, Go) along ``ub``: ``(h, g, a, lba,
+        uba, lbx, ubx)``, the inputs of :attr:`_qp`."""
+        s = self.s
+        assert s.P_max is not None
+        N = self.N
+        Tb, Gb, y, dy, Go = lin
+        J = Go * (dy / s.y_scale)[:, None]            # d(tracking error)/dP at the outputs
+        wJ = self._w[:, None] * J
+        du0 = self._Dm @ ub
+        du0[0] -= P_prev                              # the first move's change [W]
+        H = 2.0 * (J.T @ wJ) + self._Hdu
+        g = 2.0 * (wJ.T @ ((y - ref) / s.y_scale)) + 2.0 * s.w_du * (self._Dm.T @ du0) / s.P_max**2
+        A, uba, lba = Gb, Tlim - Tb, np.full(N, -np.inf)
+        lbx, ubx = -ub, Pu - ub
+        if soft:
+            eps_s = 1e-8                              # tiny curvature for the slacks
+            H = np.block([[H, np.zeros((N, N))], [np.zeros((N, N)), eps_s * np.eye(N)]])
+            g = np.concatenate([g, np.full(N, s.rho)])
+            A = np.hstack([Gb, -np.eye(N)])
+            lbx = np.concatenate([lbx, np.zeros(N)])
+            ubx = np.concatenate([ubx, np.full(N, np.inf)])
+        if self._dmax is not None:
+            # slew: |u_j - u_{j-1}| <= slew * max(dt, h_{j-1})
+            A = np.vstack([A, np.hstack([self._Dm, np.zeros((N, A.shape[1] - N))])])
+            uba = np.concatenate([uba, self._dmax - du0])
+            lba = np.concatenate([lba, -self._dmax - du0])
+        return H, g, A, lba, uba, lbx, ubx
 
     # ----------------------------------------------------------------------------- solve
     def reset(self):
@@ -466,8 +493,10 @@ class MPC:
                 failed = False
                 for k in range(1, s.max_iter + 1):
                     it = k
-                    x, lam_a, _, Tb, Gam = self._gn[soft](z0, F, Tamb, P_prev, ref, ub, d, Tlim,
-                                                          Pu, x0, lam)
+                    lin = self._linearise(z0, F, Tamb, ub, d)
+                    Tb, Gam = lin[0], lin[1]
+                    x, lam_a = self._qp[soft](*self._qp_data(lin, ub, ref, P_prev, Tlim, Pu,
+                                                             soft), x0, lam)
                     dP = x[:self.N].copy()
                     if not np.all(np.isfinite(x)):
                         failed = True
