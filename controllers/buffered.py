@@ -42,7 +42,7 @@ class BufferedFunction:
                 raise ValueError(f"input {f.name_in(i)!r} of {f.name()!r} is sparse; "
                                  "allowed: dense inputs")
             a = np.zeros(sp.nnz())
-            self._buffer.set_arg(i, memoryview(a))
+            self._buffer.set_arg(i, a.data, a.nbytes)
             self._inputs.append(a)
         self._outputs: list[np.ndarray] = []
         self._views: list[np.ndarray] = []
@@ -52,7 +52,7 @@ class BufferedFunction:
                 raise ValueError(f"output {f.name_out(i)!r} of {f.name()!r} is sparse; "
                                  "allowed: dense outputs (casadi.densify)")
             a = np.zeros(sp.nnz())
-            self._buffer.set_res(i, memoryview(a))
+            self._buffer.set_res(i, a.data, a.nbytes)
             self._outputs.append(a)
             rows, cols = sp.size1(), sp.size2()
             self._views.append(a if min(rows, cols) == 1 else a.reshape(cols, rows).T)
