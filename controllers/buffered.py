@@ -34,7 +34,10 @@ class BufferedFunction:
 
     def __init__(self, f: ca.Function):
         self.function = f
-        self._buffer, self._evaluate = f.buffer()
+        # casadi's stubs declare a size argument the binding does not take: untyped here
+        buffer: Any
+        buffer, self._evaluate = f.buffer()
+        self._buffer = buffer
         self._inputs: list[np.ndarray] = []
         for i in range(f.n_in()):
             sp = f.sparsity_in(i)
@@ -42,7 +45,7 @@ class BufferedFunction:
                 raise ValueError(f"input {f.name_in(i)!r} of {f.name()!r} is sparse; "
                                  "allowed: dense inputs")
             a = np.zeros(sp.nnz())
-            self._buffer.set_arg(i, a.data, a.nbytes)
+            buffer.set_arg(i, a.data)
             self._inputs.append(a)
         self._outputs: list[np.ndarray] = []
         self._views: list[np.ndarray] = []
@@ -52,7 +55,7 @@ class BufferedFunction:
                 raise ValueError(f"output {f.name_out(i)!r} of {f.name()!r} is sparse; "
                                  "allowed: dense outputs (casadi.densify)")
             a = np.zeros(sp.nnz())
-            self._buffer.set_res(i, a.data, a.nbytes)
+            buffer.set_res(i, a.data)
             self._outputs.append(a)
             rows, cols = sp.size1(), sp.size2()
             self._views.append(a if min(rows, cols) == 1 else a.reshape(cols, rows).T)
