@@ -28,14 +28,21 @@ Solver (chosen by measurement, ``benchmarks/bench_mpc.py``, on the standard scen
 the linear heat loss the thermal model is affine in P, so T(P) is exactly affine and only the
 output is nonlinear (with the natural heat loss the temperature rows are linearised along the
 plan as well, :meth:`MPC.trajectory_sensitivities`).
-The default ``solver="gn"`` is a Gauss-Newton SQP on the condensed problem: linearise the
-output along the shifted previous plan (CasADi AD of the prediction), solve the dense QP in
-(P, s) with qpOASES (hot-started from the previous active set, inside one CasADi Function
-call), and iterate up to ``max_iter`` times (usually 1-2). Measured on this machine (2 cores,
-standard scenario, 1 GN iteration on average): median ~0.3 ms, p95 ~0.5 ms. The same NLP through
-CasADi ``sqpmethod`` + qpOASES was ~10x slower per solve (its per-call setup dominates), IPOPT
-~50x slower; all three reach the same RMSE (the output nonlinearity is mild). ``solver`` can
-be "gn", "sqpmethod" or "ipopt" to reproduce the comparison.
+The default ``solver="gn"`` is a Gauss-Newton SQP on the condensed problem in the
+real-time-iteration form (Diehl, Bock & Schloeder, SIAM J. Control Optim. 43 (2005)
+1714-1736): each sample linearises the prediction once along the previous plan shifted by
+one sample (:meth:`MPC._linearise`: the contraction's slopes by implicit differentiation of
+the equilibrium, :attr:`Prediction.contraction_slopes`), assembles the dense QP in (P, s)
+(:meth:`MPC._qp_data`) and solves it with qpOASES, hot-started from the previous sample's
+active set. A second iteration follows only a large step (``tol``: max |dP| above 10 % of
+P_max, as after a reference or load step; ``max_iter`` = 2): on the standard scenario one
+sample in five, and the converged iterations (``max_iter=10, tol=1e-8``, 3-8 per sample)
+change the RMSE by 2e-6 of itself (linear and natural heat loss alike); the remaining
+linearisation error is that of a plan that is re-linearised one sample later. The same NLP
+through CasADi ``sqpmethod`` + qpOASES is ~10x slower per solve (its per-call setup
+dominates), IPOPT ~50x slower; all reach the same RMSE (the output nonlinearity is mild).
+``solver`` can be "gn", "sqpmethod" or "ipopt" to reproduce the comparison
+(``benchmarks/bench_mpc.py`` has the timings).
 """
 
 from __future__ import annotations
@@ -89,7 +96,7 @@ class MPCSettings:
     rho: float = 1e3               # L1 penalty per K of violation per node
     solver: str = "gn"             # "gn" | "sqpmethod" | "ipopt"
     max_iter: int = 2              # Gauss-Newton iterations per sample (solver="gn")
-    tol: float = 2e-3              # GN stop: max |dP| / P_max
+    tol: float = 0.1               # GN stop: max |dP| / P_max (module docstring)
     T_amb: float = 298.15
 
 
