@@ -59,9 +59,16 @@ import casadi as ca
 import numpy as np
 
 from tcp_muscle.model import Params, thermal
+from tcp_muscle.model.coil import RESIDUAL_GUARANTEE
 
 from .buffered import BufferedFunction
-from .prediction import Prediction, exponential_euler_2, is_affine, prediction
+from .prediction import (
+    NEWTON_ITERATIONS,
+    Prediction,
+    exponential_euler_2,
+    is_affine,
+    prediction,
+)
 from .settings import check_sample_time, default_power_limit, with_overrides
 
 
@@ -302,30 +309,35 @@ class MPC:
         # block-end temperatures Tb and the outputs y with their sensitivities to the moves);
         # the condensed QP is assembled from them in NumPy (:meth:`_qp_data`) and solved by a
         # second call, qpOASES hot-started from the previous sample's active set.
-        Tm, Fm = ca.SX.sym("T"), ca.SX.sym("F")
-        cm, dcm, _ = self.pred.contraction_slopes(Tm, Fm)  # implicit differentiation
-        dc = ca.Function("dc", [Tm, Fm], [cm, dcm], {"cse": True}).map(K, "serial")
+        # the outputs and their slopes at the output points: the equilibrium continued from
+        # the previous linearisation's (two Newton corrections), or from the reference state
+        # (the first call, or when the continuation's residual is not small enough)
+        self._warm = BufferedFunction(self.pred.contraction_continuation().map(K, "serial"))
+        self._cold = BufferedFunction(
+            self.pred.contraction_continuation(NEWTON_ITERATIONS).map(K, "serial"))
+        self._x_ref = np.tile(np.asarray(self.pred.reference_state)[:, None], (1, K))
+        self._path: tuple[np.ndarray, ...] | None = None
+        #: how often the continuation fell back to the reference start (diagnostics)
+        self.newton_restarts = 0
         if self.affine:
             # T = phi z0 + Gam (u + d) + psi T_amb with constant matrices: the block ends'
-            # and the output points' rows, and the outputs along them (:meth:`_linearise`)
+            # and the output points' rows (:meth:`_linearise`)
             rows = np.concatenate([self.node_idx, self.out_idx])
             self._affine_rows = (phi[rows, :], Gamf[rows, :], np.asarray(psi).ravel()[rows])
-            self._contraction_slopes = BufferedFunction(dc)
             self._lin = None
         else:
             # the temperatures along the plan ub and their sensitivity to the moves, from the
             # library's (nonlinear) thermal step: Gauss-Newton on the temperatures as well
             T0x = ca.MX.sym("T0", self.nz)
-            Fx, Tax, dx = (ca.MX.sym(nm) for nm in ("F", "Tamb", "d"))
+            Tax, dx = ca.MX.sym("Tamb"), ca.MX.sym("d")
             ubx_ = ca.MX.sym("ub", N)
             Tbf, Gf = self.trajectory_sensitivities()(T0x, ubx_, Tax, dx)
             Gf = ca.densify(Gf)
-            yb, Db = dc(Tbf[oi].T, Fx)
             self._lin = BufferedFunction(ca.Function(
-                "linearise", [T0x, Fx, Tax, ubx_, dx],
+                "linearise", [T0x, Tax, ubx_, dx],
                 [ca.densify(v) for v in (Tbf[self.node_idx.tolist()],
-                                         Gf[self.node_idx.tolist(), :], yb.T, Db.T, Gf[oi, :])],
-                ["z0", "F", "T_amb", "ub", "d"], ["Tb", "Gb", "y", "dy", "Go"]))
+                                         Gf[self.node_idx.tolist(), :], Tbf[oi], Gf[oi, :])],
+                ["z0", "T_amb", "ub", "d"], ["Tb", "Gb", "To", "Go"]))
         self._qp = {}
         self._nA = {}
         for soft in (False, True):
@@ -384,12 +396,30 @@ class MPC:
         ``(Tb, Gb, y, dy, Go)``: block-end core temperatures [K] (N,) and dTb/du (N, N), the
         outputs [1] (K,), their slopes dc/dT [1/K] (K,) and the output points' dT/du (K, N)."""
         if self._lin is not None:
-            return self._lin(z0, F, Tamb, ub, d)
-        phi, Gam, psi = self._affine_rows
-        T = phi @ z0 + Gam @ (ub + d) + psi * Tamb
-        N = self.N
-        y, dy = self._contraction_slopes(T[N:], np.full(self.K, F))
-        return T[:N], Gam[:N], y, dy, Gam[N:]
+            Tb, Gb, To, Go = self._lin(z0, Tamb, ub, d)
+        else:
+            phi, Gam, psi = self._affine_rows
+            T = phi @ z0 + Gam @ (ub + d) + psi * Tamb
+            N = self.N
+            Tb, Gb, To, Go = T[:N], Gam[:N], T[N:], Gam[N:]
+        y, dy = self._output_slopes(To, F)
+        return Tb, Gb, y, dy, Go
+
+    def _output_slopes(self, To: np.ndarray, F: float) -> tuple[np.ndarray, np.ndarray]:
+        """Contraction [1] and dc/dT [1/K] at the output points' temperatures ``To`` [K]
+        (:meth:`Prediction.contraction_continuation` from the previous call's equilibria,
+        checked against the library's residual guarantee, else from the reference state)."""
+        Fv = np.full(self.K, float(F))
+        if self._path is not None:
+            y, dy, X, ST, SF, res = self._warm(To, Fv, *self._path)
+            if np.all(res <= RESIDUAL_GUARANTEE):      # also refuses NaN
+                self._path = (To.copy(), Fv, X.copy(), ST.copy(), SF.copy())
+                return y, dy
+            self.newton_restarts += 1
+        zero = np.zeros_like(self._x_ref)
+        y, dy, X, ST, SF, _ = self._cold(To, Fv, To, Fv, self._x_ref, zero, zero)
+        self._path = (To.copy(), Fv, X.copy(), ST.copy(), SF.copy())
+        return y, dy
 
     def _qp_data(self, lin: tuple[np.ndarray, ...], ub: np.ndarray, ref: np.ndarray,
                  P_prev: float, Tlim: np.ndarray, Pu: np.ndarray, soft: bool
@@ -426,6 +456,7 @@ class MPC:
     # ----------------------------------------------------------------------------- solve
     def reset(self):
         self._plan = None
+        self._path = None
         self._lam = {}
         self._nlp_x = None
         self._nlp_lam = None

@@ -25,22 +25,30 @@ import numpy as np
 from scipy.linalg import expm
 
 from tcp_muscle.model import Params, section_constants, thermal
-from tcp_muscle.model.coil import length_sensitivity_of, residual_jacobian, solve3
+from tcp_muscle.model.coil import (
+    length_sensitivity_of,
+    residual_jacobian,
+    solve3,
+    state_sensitivity_of,
+)
 from tcp_muscle.model.section import rope_thermal_strains
 
 #: Unrolled Newton iterations (see the module docstring for the convergence table).
 NEWTON_ITERATIONS = 6
+#: Newton iterations of :meth:`Prediction.contraction_continuation` from a predicted start.
+CONTINUATION_ITERATIONS = 2
 
 
-def contraction_expr(p: Params, T, F, iterations: int = NEWTON_ITERATIONS):
+def contraction_expr(p: Params, T, F, iterations: int = NEWTON_ITERATIONS, start=None):
     """Contraction (L0 - L(T, F)) / L0 [1] as an expression in ``T`` [K] and ``F`` [N].
 
     Works on CasADi SX/MX symbols and on floats. Also returns the Newton iterate
-    ``(eps_r, theta_c, R_c)`` and the final scaled residual (a 3-tuple).
+    ``(eps_r, theta_c, R_c)`` and the final scaled residual (a 3-tuple). ``start`` is the
+    first iterate (default: the unloaded reference state).
     """
     c = section_constants(p)
     eth, tth, e2 = rope_thermal_strains(c, T)
-    x = (0.0, p.coil_angle, p.coil_radius)
+    x = (0.0, p.coil_angle, p.coil_radius) if start is None else tuple(start)
     for _ in range(iterations):
         r, J, _ = residual_jacobian(c, x[0], x[1], x[2], F, eth, tth, e2, xp=ca)
         dx = solve3(J, r)
@@ -78,6 +86,50 @@ class Prediction:
     def power_for_temperature(self, T: float, T_amb: float) -> float:
         """Steady heating power [W] holding ``T`` at ambient ``T_amb``."""
         return float(thermal.power_for_temperature(self.params, T, T_amb))
+
+    def contraction_continuation(self, iterations: int = CONTINUATION_ITERATIONS
+                                 ) -> ca.Function:
+        """The equilibrium continued from a neighbouring one (an Euler predictor along the
+        implicit-function slopes, then ``iterations`` Newton corrections):
+
+            x_start = x_prev + dx/dT_prev (T - T_prev) + dx/dF_prev (F - F_prev),
+
+        ``(T, F, T_prev, F_prev, x_prev, dxdT_prev, dxdF_prev) -> (contraction, dc/dT, x, dx/dT,
+        dx/dF, residual)`` (x the 3-vector (eps_r, theta_c, R_c); residual the largest scaled
+        residual at the result, which the caller compares with
+        :data:`~tcp_muscle.model.coil.RESIDUAL_GUARANTEE` before trusting it). From the
+        reference state (``T_prev = T``, ``F_prev = F``, zero slopes) with
+        :data:`NEWTON_ITERATIONS` it is :attr:`contraction` with its slopes and iterate.
+        Newton converges quadratically, so from a neighbour a few kelvin away the predictor's
+        O(dT^2) start needs two corrections where the reference state needs five.
+        """
+        key = ("continuation", int(iterations))
+        cache = _STEPS.setdefault(id(self), {})
+        f = cache.get(key)
+        if f is None:
+            p = self.params
+            c = section_constants(p)
+            T, F, Tp, Fp = (ca.SX.sym(n) for n in ("T", "F", "T_prev", "F_prev"))
+            xp, sT, sF = (ca.SX.sym(n, 3) for n in ("x_prev", "dxdT_prev", "dxdF_prev"))
+            x0 = xp + sT * (T - Tp) + sF * (F - Fp)
+            y, x, r = contraction_expr(p, T, F, int(iterations), (x0[0], x0[1], x0[2]))
+            dLdT, _ = length_sensitivity_of(c, x, T, F, xp=ca)
+            dxdT, dxdF = state_sensitivity_of(c, x, T, F, xp=ca)
+            res = ca.fmax(ca.fmax(ca.fabs(r[0]), ca.fabs(r[1])), ca.fabs(r[2]))
+            f = ca.Function("contraction_continuation", [T, F, Tp, Fp, xp, sT, sF],
+                            [y, -dLdT / c.L0, ca.vertcat(*x), ca.vertcat(*dxdT),
+                             ca.vertcat(*dxdF), res],
+                            ["T", "F", "T_prev", "F_prev", "x_prev", "dxdT_prev", "dxdF_prev"],
+                            ["contraction", "dc_dT", "x", "dxdT", "dxdF", "residual"],
+                            {"cse": True})
+            cache[key] = f
+        return f
+
+    @property
+    def reference_state(self) -> tuple[float, float, float]:
+        """The unloaded reference state (eps_r, theta_c, R_c) the Newton iterations start
+        from."""
+        return (0.0, float(self.params.coil_angle), float(self.params.coil_radius))
 
     def contraction_of_length(self, length):
         """Contraction from a measured length [m]."""
@@ -224,7 +276,7 @@ def _build(p: Params) -> Prediction:
 
 
 _CACHE: dict[int, Prediction] = {}
-_STEPS: dict[int, dict[float, ca.Function]] = {}
+_STEPS: dict[int, dict] = {}
 
 
 def prediction(p: Params) -> Prediction:

@@ -489,16 +489,25 @@ def coil_equilibrium(p: Params, temperature: float, load: float,
                      Mc, k, res, it, Lref)
 
 
-def length_sensitivity_of(c: SectionConstants, x: Vec3, T: Value, F: Value,
-                          xp: ModuleType = math) -> tuple[Value, Value]:
-    """(dL/dT [m/K], dL/dF [m/N]) of the coil length at a solution ``x`` of the isotonic
-    residual at temperature ``T`` [K] and load ``F`` [N], by implicit differentiation:
-    dx/dq = -J^-1 dr/dq (floats, arrays or symbols; ``x`` an iterate converged to the
-    residual tolerance)."""
+def state_sensitivity_of(c: SectionConstants, x: Vec3, T: Value, F: Value,
+                         xp: ModuleType = math) -> tuple[Vec3, Vec3]:
+    """(dx/dT [1/K], dx/dF [1/N]) of the unknowns x = (eps_r, theta_c, R_c) at a solution of
+    the isotonic residual at temperature ``T`` [K] and load ``F`` [N], by implicit
+    differentiation: dx/dq = -J^-1 dr/dq (floats, arrays or symbols; ``x`` an iterate
+    converged to the residual tolerance)."""
     eth, tth, e2 = rope_thermal_strains(c, T)
     _, J, drdF = residual_jacobian(c, x[0], x[1], x[2], F, eth, tth, e2, xp=xp)
     drdT = residual_temperature_derivative(c, x[0], x[1], x[2], T, xp=xp)
-    return -_dlength(c, x, solve3(J, drdT), xp), -_dlength(c, x, solve3(J, drdF), xp)
+    sT, sF = solve3(J, drdT), solve3(J, drdF)
+    return (-sT[0], -sT[1], -sT[2]), (-sF[0], -sF[1], -sF[2])
+
+
+def length_sensitivity_of(c: SectionConstants, x: Vec3, T: Value, F: Value,
+                          xp: ModuleType = math) -> tuple[Value, Value]:
+    """(dL/dT [m/K], dL/dF [m/N]) of the coil length at a solution ``x`` (the chain rule on
+    :func:`state_sensitivity_of`)."""
+    dxdT, dxdF = state_sensitivity_of(c, x, T, F, xp)
+    return _dlength(c, x, dxdT, xp), _dlength(c, x, dxdF, xp)
 
 
 def coil_sensitivity(p: Params, state: CoilState) -> tuple[float, float]:

@@ -79,3 +79,50 @@ def test_buffered_call_refuses_a_wrong_size_and_a_sparse_function():
     sparse = ca.Function("g", [x], [ca.diag(x)])
     with pytest.raises(ValueError, match="sparse"):
         BufferedFunction(sparse)
+
+
+def _reference_solution(T: float, F: float):
+    z = np.zeros(3)
+    return PR.contraction_continuation(6)(T, F, T, F, np.asarray(PR.reference_state), z, z)
+
+
+def test_continuation_from_the_reference_state_is_the_contraction():
+    for T in (300.0, 350.0, 395.0):
+        for F in (0.0, 1.0, 1.8):
+            y, dT, x, _, _, res = _reference_solution(T, F)
+            _, sT, _ = PR.contraction_slopes(T, F)
+            # the same iterations (in another order of the same operations: round-off)
+            assert float(y) == pytest.approx(float(PR.contraction(T, F)), abs=1e-15)
+            assert float(dT) == pytest.approx(float(sT), rel=1e-12)
+            assert float(res) < 1e-12
+            state = coil_equilibrium(P, T, F)
+            np.testing.assert_allclose(np.asarray(x).ravel(), state.x, rtol=1e-10, atol=1e-13)
+
+
+@pytest.mark.parametrize("dT,dF", [(0.5, 0.0), (5.0, 0.05), (10.0, 0.3), (-10.0, -0.3)])
+def test_two_corrections_from_a_neighbour_reach_the_library_equilibrium(dT, dF):
+    T0, F0 = 340.0, 1.0
+    _, _, x, sT, sF, _ = _reference_solution(T0, F0)
+    warm = PR.contraction_continuation()
+    y, _, _, _, _, res = warm(T0 + dT, F0 + dF, T0, F0, x, sT, sF)
+    assert float(res) < 1e-12
+    assert float(y) == pytest.approx(_contraction(T0 + dT, F0 + dF), abs=1e-12)
+
+
+def test_the_mpc_restarts_the_continuation_when_its_residual_is_not_small():
+    from tcp_muscle.controllers.mpc import MPC
+
+    mpc = MPC(P)
+    K = mpc.K
+    To = np.full(K, 320.0)
+    mpc._output_slopes(To, 0.5)
+    restarts = mpc.newton_restarts
+    # a load far from the previous one: the predictor's start is far off
+    y, dy = (v.copy() for v in mpc._output_slopes(To + 60.0, 2.0))
+    assert mpc.newton_restarts == restarts + 1
+    want, slope, _, _, _, _ = _reference_solution(380.0, 2.0)
+    np.testing.assert_allclose(y, float(want), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(dy, float(slope), rtol=1e-14)
+    # near the previous one it continues
+    mpc._output_slopes(To + 61.0, 2.0)
+    assert mpc.newton_restarts == restarts + 1
