@@ -15,12 +15,13 @@ State ``x = (T [K], F [N], d [W])``:
 Measurement: the length [m] (as contraction ``(L0 - length)/L0``; noise std
 ``sigma_length`` / L0), and optionally the temperature, or the heater's resistance R [Ohm]
 (self-sensing, ``use_resistance``: noise std ``sigma_R_meas``). The output map is the same
-CasADi prediction (:mod:`.prediction`) as the MPC's; its Jacobian ``[dc/dT, dc/dF]`` comes
-from CasADi AD. The resistance's measurement model is the library's
+CasADi prediction (:mod:`.prediction`) as the MPC's; its Jacobian ``[dc/dT, dc/dF]`` is the
+implicit-function derivative of the equilibrium (``Prediction.contraction_slopes``). The
+resistance's measurement model is the library's
 :func:`tcp_muscle.model.electrical.resistance` at the core temperature and the model's
 contraction, R(T, c(T, F)): its contraction term makes R depend on the load as well, and
-its Jacobian ``[dR/dT, dR/dF]`` (CasADi AD) carries both. The temperature is then read from
-R through that model (the filter's update inverts it, as
+its Jacobian ``[dR/dT, dR/dF]`` (the chain rule through c) carries both. The temperature is
+then read from R through that model (the filter's update inverts it, as
 :func:`~tcp_muscle.model.electrical.temperature_from_resistance` does for a known
 contraction).
 
@@ -62,6 +63,7 @@ import numpy as np
 
 from tcp_muscle.model import Params, electrical
 
+from .buffered import BufferedFunction
 from .consistency import InnovationMonitor
 from .prediction import prediction
 from .settings import with_overrides
@@ -161,17 +163,25 @@ class EKF:
         self.n_core = 3 if s.heat_disturbance else 2
         self.n = self.n_core + self.thermal.n_extra
         T, F = ca.SX.sym("T"), ca.SX.sym("F")
-        y = self.pred.contraction(T, F)
-        self._h = ca.Function("h", [T, F], [y, ca.jacobian(y, ca.vertcat(T, F))])
-        self._dcdT = ca.Function("dcdT", [T, F], [ca.jacobian(y, T)])
-        R = electrical.resistance(params, T, y)
+        # the contraction and its slopes by implicit differentiation of the equilibrium
+        y, dydT, dydF = self.pred.contraction_slopes(T, F)
+        self._h = BufferedFunction(ca.Function(
+            "h", [T, F], [ca.densify(y), ca.densify(ca.horzcat(dydT, dydF))], {"cse": True}))
+        cs = ca.SX.sym("c")
+        Rc = electrical.resistance(params, T, cs)
+        R, dRdT, dRdc = ca.Function("R", [T, cs], [Rc, ca.jacobian(Rc, T),
+                                                   ca.jacobian(Rc, cs)])(T, y)
         #: the resistance's measurement model R(T, c(T, F)) [Ohm] and its Jacobian [dR/dT,
-        #: dR/dF] (the core temperature and the load)
-        self.h_resistance = ca.Function("h_R", [T, F], [R, ca.jacobian(R, ca.vertcat(T, F))],
-                                        ["T", "F"], ["R", "dR_dTF"])
+        #: dR/dF] (the core temperature and the load; the chain rule through the contraction)
+        self.h_resistance = ca.Function("h_R", [T, F],
+                                        [ca.densify(R), ca.densify(ca.horzcat(
+                                            dRdT + dRdc * dydT, dRdc * dydF))],
+                                        ["T", "F"], ["R", "dR_dTF"], {"cse": True})
+        self._h_resistance = BufferedFunction(self.h_resistance)
         P, Ta = ca.SX.sym("P"), ca.SX.sym("Ta")
         Tn = self.pred.step(T, P, Ta, s.dt)
-        self._f = ca.Function("f", [T, P, Ta], [Tn, ca.jacobian(Tn, T), ca.jacobian(Tn, P)])
+        self._f = BufferedFunction(ca.Function("f", [T, P, Ta], [Tn, ca.jacobian(Tn, T),
+                                                                 ca.jacobian(Tn, P)]))
         n_win = max(1, int(round(s.consistency_window / s.dt)))
         self.monitor = InnovationMonitor(n_win, s.consistency_alpha)
         self.jumps: list[int] = []
@@ -255,10 +265,10 @@ class EKF:
                 continue
             r = m.rms(ch)
             if ch == "length":
-                slope = abs(float(self._dcdT(T, max(F, 0.0))))
+                slope = abs(float(self._h(T, max(F, 0.0))[1][0]))
                 r = r / max(slope, 1e-6)
             elif ch == "resistance":
-                slope = abs(float(self.h_resistance(T, max(F, 0.0))[1][0]))
+                slope = abs(float(self._h_resistance(T, max(F, 0.0))[1][0]))
                 r = r / max(slope, 1e-12)
             if math.isfinite(r):
                 out = max(out, r)
@@ -287,7 +297,7 @@ class EKF:
         G, C = self.pred.G, self.pred.C
         Ta = s.T_amb
         dT_max = s.dt / C * (P_hi + d + G * max(T_hi - Ta, 0.0) + 3.0 * std_T * G)
-        slope = abs(float(self._dcdT(T_hi, max(float(x0[1]), 0.0))))
+        slope = abs(float(self._h(T_hi, max(float(x0[1]), 0.0))[1][0]))
         sig = s.sigma_length / self.pred.L0
         return abs(yc - self._y_prev) > slope * dT_max + s.jump_sigma * math.sqrt(2.0) * sig
 
@@ -347,9 +357,9 @@ class EKF:
         jumped = False
         if yc is not None and s.jump_sigma > 0:
             yp, H = self._h(x0[0], max(x0[1], 0.0))
-            H = np.r_[np.asarray(H).ravel(), np.zeros(self.n - 2)]
+            H = np.r_[H, np.zeros(self.n - 2)]
             S = float(H @ self.P @ H) + Rs[0]
-            if abs(yc - float(yp)) > s.jump_sigma * np.sqrt(S) and \
+            if abs(yc - float(yp[0])) > s.jump_sigma * np.sqrt(S) and \
                     self._jump_possible(yc, x0, S):
                 self.P[1, 1] += s.jump_F**2
                 self.jumps.append(self._k)
@@ -360,8 +370,8 @@ class EKF:
             res, Hs = [], []
             if yc is not None:
                 yp, H = self._h(xi[0], max(xi[1], 0.0))
-                H = np.r_[np.asarray(H).ravel(), np.zeros(self.n - 2)]
-                res.append(yc - float(yp) - H @ (x0 - xi))
+                H = np.r_[H, np.zeros(self.n - 2)]
+                res.append(yc - float(yp[0]) - H @ (x0 - xi))
                 Hs.append(H)
             if T_meas is not None:
                 e = np.zeros(self.n)
@@ -369,9 +379,9 @@ class EKF:
                 res.append(T_meas - xi[iS] - (x0[iS] - xi[iS]))
                 Hs.append(e)
             if R_meas is not None:
-                Rp, HR = self.h_resistance(xi[0], max(xi[1], 0.0))
-                H = np.r_[np.asarray(HR).ravel(), np.zeros(self.n - 2)]
-                res.append(R_meas - float(Rp) - H @ (x0 - xi))
+                Rp, HR = self._h_resistance(xi[0], max(xi[1], 0.0))
+                H = np.r_[HR, np.zeros(self.n - 2)]
+                res.append(R_meas - float(Rp[0]) - H @ (x0 - xi))
                 Hs.append(H)
             Hm = np.vstack(Hs)
             S = Hm @ self.P @ Hm.T + R
@@ -416,11 +426,11 @@ class EKF:
         contraction ``yc`` [1] (Newton in T from ``T``; c grows with T)."""
         s = self.s
         for _ in range(4):
-            yp, _ = self._h(T, self._F_ref)
-            slope = float(self._dcdT(T, self._F_ref))
+            yp, H = self._h(T, self._F_ref)
+            slope = float(H[0])
             if not slope > 1e-9:
                 break
-            T = float(np.clip(T - (float(yp) - yc) / slope, s.T_min, s.T_max))
+            T = float(np.clip(T - (float(yp[0]) - yc) / slope, s.T_min, s.T_max))
         return T
 
     def _adapt(self, names: list[str]) -> None:
@@ -452,13 +462,12 @@ class EKF:
         x = x.copy()
         Fm = np.eye(self.n)
         if self.thermal.n_extra == 0:
-            Tn, A, B = self._f(x[0], power + d, Ta)
-            Tn, A, B = float(Tn), float(A), float(B)
+            Tn, dTn_dT, dTn_dP = (float(v[0]) for v in self._f(x[0], power + d, Ta))
             dT = Tn - x[0]
             x[0] = Tn
-            Fm[0, 0] = A
+            Fm[0, 0] = dTn_dT
             if self.n_core == 3:
-                Fm[0, 2] = B
+                Fm[0, 2] = dTn_dP
         else:
             th = [0] + list(range(self.n_core, self.n))
             xt, A, B = self.thermal.step(x[th], power + d, Ta)
