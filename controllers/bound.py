@@ -7,9 +7,14 @@ estimation error::
 
     min_P  sum_k (c(T_k, F_k) - r(t_k))^2          k = 0 .. n-1 (the metric's samples)
     s.t.   T_{k+1} = step(T_k, P_k, T_amb, dt),  T_0 given,  0 <= P_k <= P_max,  T_k <= T_max
+           P_k R(T_k, c(T_k, F_k)) <= V_max^2          (a voltage-driven muscle, optional)
 
 with ``c`` and ``step`` the controllers' prediction Functions (:mod:`.prediction`, i.e. the
-library's equilibrium and thermal ODE). Its RMSE is a lower bound for the RMSE of
+library's equilibrium and thermal ODE) and R the heater's resistance
+(:func:`tcp_muscle.model.electrical.resistance`). A voltage limit caps the power at
+V_max^2 / R, which falls as the muscle warms; it is imposed at each sample's start
+temperature, the lower one of the sample while heating, when the cap binds (so it is a
+relaxation: the bound stays a lower bound). Its RMSE is a lower bound for the RMSE of
 :func:`~tcp_muscle.experiments.loop.summarize` on the noise-free plant:
 
 * ``load="clairvoyant"``: the load schedule is known in advance (a bound for every controller,
@@ -36,8 +41,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from tcp_muscle.model import Params
+from tcp_muscle.model import Params, electrical
 
+from .drive import check_voltage_limit
 from .prediction import prediction
 from .schedule import load_at
 from .settings import check_sample_time, default_power_limit
@@ -60,7 +66,7 @@ class Bound:
     load: str
 
 
-def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess):
+def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess, V_max=None):
     n = len(t)
     opti = ca.Opti()
     P = opti.variable(n)
@@ -72,6 +78,9 @@ def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess):
     opti.subject_to(opti.bounded(0.0, P, P_max))
     opti.subject_to(T[1:] <= T_max)
     y = out(T[:-1].T, ca.DM(F).T).T
+    if V_max is not None:
+        R = electrical.resistance(pr.params, T[:-1], y)
+        opti.subject_to(P * R <= V_max**2)
     scale = 1e-2                                   # contraction error scale for conditioning
     opti.minimize(ca.sumsqr((y - ca.DM(r)) / scale))
     Tg = [T0]
@@ -94,7 +103,8 @@ def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess):
 def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
                    load: float = 0.981, load_steps: Sequence[tuple[float, float]] = (),
                    T_max: float = 393.15, P_max: float | None = None, T_amb: float = 298.15,
-                   T0: float | None = None, mode: str = "causal") -> Bound:
+                   T0: float | None = None, mode: str = "causal",
+                   V_max: float | None = None) -> Bound:
     """Lower bound on the tracking RMSE of any controller (see the module docstring).
 
     Parameters
@@ -111,6 +121,8 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
         ambient [K] and initial temperature [K] (default ambient).
     mode : {"causal", "clairvoyant"}
         Whether load changes are known only when they happen, or in advance.
+    V_max : float, optional
+        Voltage limit [V] of a voltage-driven muscle (module docstring); default none.
 
     Returns
     -------
@@ -122,6 +134,8 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
     n = int(round(duration / dt))
     if n < 1:
         raise ValueError(f"duration = {duration!r} s is shorter than one sample ({dt} s)")
+    if V_max is not None:
+        V_max = check_voltage_limit(V_max)
     pr = prediction(params)
     if P_max is None:
         P_max = default_power_limit(params, T_max, T_amb)
@@ -132,7 +146,7 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
     F_true = np.array([load_at(x, float(load), steps) for x in t])
     P_guess = np.full(n, 0.5 * P_max)
     if mode == "clairvoyant":
-        P, T, _ = _solve(pr, t, r, F_true, T_start, T_amb, dt, P_max, T_max, P_guess)
+        P, T, _ = _solve(pr, t, r, F_true, T_start, T_amb, dt, P_max, T_max, P_guess, V_max)
     else:
         # re-solve at every load change with the load then hanging believed constant
         cuts = [0] + sorted({int(math.ceil(ts / dt - 1e-9)) for ts, _ in steps
@@ -141,7 +155,8 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
         T[0] = T_start
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
             Fk = np.full(n - a, F_true[a])
-            Pa, Ta, _ = _solve(pr, t[a:], r[a:], Fk, T[a], T_amb, dt, P_max, T_max, P_guess[a:])
+            Pa, Ta, _ = _solve(pr, t[a:], r[a:], Fk, T[a], T_amb, dt, P_max, T_max, P_guess[a:],
+                               V_max)
             P[a:b], T[a + 1:b + 1] = Pa[:b - a], Ta[1:b - a + 1]
             P_guess[b:] = Pa[b - a:]
     y = np.array([float(pr.contraction(T[k], F_true[k])) for k in range(n)])

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tcp_muscle.model import Params, electrical
+from tcp_muscle.model import Params, electrical, thermal
 
 
 def check_voltage_limit(V_max: float) -> float:
@@ -74,3 +74,27 @@ class VoltageDrive:
         R = float(self.resistance(T, contraction))
         V = min(math.sqrt(max(float(power), 0.0) * R), self.V_max)
         return V, V * V / R
+
+
+def voltage_limited_temperature(params: Params, V_max: float, load: float, T_amb: float,
+                                T_cap: float) -> float:
+    """The highest steady core temperature [K] the voltage limit ``V_max`` [V] can hold under
+    ``load`` [N] at ambient ``T_amb`` [K], at most ``T_cap`` [K]: the root in T of
+    V_max^2 / R(T, c(T, F)) = P_hold(T), P_hold the steady power of
+    :func:`tcp_muscle.model.thermal.power_for_temperature` (it rises with T, the cap falls:
+    one root), or ``T_cap`` when the cap still exceeds the power holding it."""
+    from scipy.optimize import brentq
+
+    from .prediction import prediction
+
+    pr = prediction(params)
+    V2 = check_voltage_limit(V_max) ** 2
+
+    def surplus(T: float) -> float:
+        c = float(pr.contraction(T, load))
+        return V2 / float(electrical.resistance(params, T, c)) - \
+            float(thermal.power_for_temperature(params, T, T_amb))
+
+    if T_cap <= T_amb or surplus(T_cap) >= 0.0:
+        return float(T_cap)
+    return float(brentq(surplus, T_amb, T_cap, xtol=1e-9))

@@ -396,35 +396,49 @@ def hold_offsets(trace: Trace, events: Sequence[float],
     return out
 
 
-def _reach(params: Params, trace: Trace, T_max: float):
+def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = None):
     """(lowest, highest) reachable contraction per sample [1] under the plant's actual load
-    and ambient (the strain limit included)."""
+    and ambient (the strain limit and a voltage limit ``V_max`` [V] included), which limit
+    caps each sample ("strain", "voltage" or "") and the highest temperature [K]."""
+    from tcp_muscle.controllers.drive import voltage_limited_temperature
     from tcp_muscle.controllers.limits import StrainLimit
 
     pr = prediction(params)
     lo_T = float(np.min(trace.T_amb)) if trace.T_amb.size else params.T_ref
     sl = StrainLimit(params, min(lo_T, params.T_ref), T_max, fraction=1.0)
-    ymin, ymax, strain_cap = [], [], []
+    ymin, ymax, cap, T_top = [], [], [], []
+    held: dict[tuple[float, float], tuple[float, str]] = {}
     for F, Ta in zip(trace.F_load, trace.T_amb, strict=True):
-        Ts = sl.temperature(F)
-        T_hi = min(T_max, Ts) if math.isfinite(Ts) else Ta
-        strain_cap.append(Ts < T_max)
+        key = (float(F), float(Ta))
+        if key not in held:
+            Ts = sl.temperature(F)
+            T_hi = min(T_max, Ts) if math.isfinite(Ts) else Ta
+            why = "strain" if Ts < T_max else ""
+            if V_max is not None and T_hi > Ta:
+                T_V = voltage_limited_temperature(params, V_max, float(F), float(Ta), T_hi)
+                if T_V < T_hi:
+                    T_hi, why = T_V, "voltage"
+            held[key] = (T_hi, why)
+        T_hi, why = held[key]
+        cap.append(why)
+        T_top.append(max(T_hi, Ta))
         ymin.append(float(pr.contraction(Ta, F)))
         ymax.append(float(pr.contraction(max(T_hi, Ta), F)))
-    return np.array(ymin), np.array(ymax), np.array(strain_cap, dtype=bool)
+    return np.array(ymin), np.array(ymax), np.array(cap), np.array(T_top)
 
 
 def _reached_in_time(pr, trace: Trace, hold: dict, P_max: float, y_cap: float,
-                     tol: float) -> bool:
+                     tol: float, T_top: float = math.inf) -> bool:
     """Whether the hold's reference can be reached (within ``tol``) by the start of its middle
     third from the plant's temperature at the hold's start: full power (up to the limits'
-    contraction ``y_cap``) or none (passive cooling) on the lumped thermal model of ``pr``."""
+    contraction ``y_cap``, heading for at most ``T_top`` [K], the voltage limit's) or none
+    (passive cooling) on the lumped thermal model of ``pr``."""
     t = trace.time
     i = int(np.searchsorted(t, hold["start"] - 1e-9))
     T0, F, Ta, r = (float(trace.T[i]), float(trace.F_load[i]), float(trace.T_amb[i]),
                     float(trace.reference[i]))
     decay = math.exp(-(hold["end"] - hold["start"]) / 3.0 / pr.tau)
-    T_inf = Ta + P_max / pr.G
+    T_inf = min(Ta + P_max / pr.G, T_top)
     y_cool = float(pr.contraction(Ta + (T0 - Ta) * decay, F))
     y_heat = min(float(pr.contraction(T_inf + (T0 - T_inf) * decay, F)), y_cap)
     return y_cool - tol <= r <= y_heat + tol
@@ -448,9 +462,10 @@ def _runs(mask: np.ndarray, t: np.ndarray, dt: float):
 def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Params,
               load_steps: Sequence[tuple[float, float]] = (), controller: str = "",
               settle_tol: float = SETTLE_TOL, ambient_steps: Sequence[tuple[float, float]] = (),
-              settle_window: float = SETTLE_WINDOW) -> dict:
+              settle_window: float = SETTLE_WINDOW, V_max: float | None = None) -> dict:
     """The metrics of ``summary.json`` (see :func:`run_tracking`); ``params`` is the model
-    the reachability warnings use (the plant's when known)."""
+    the reachability warnings use (the plant's when known), ``V_max`` [V] the voltage limit
+    of a voltage-driven run (part of what the reachability allows)."""
     t, r, y = trace.time, trace.reference, trace.contraction
     e = y - r
     ok = np.isfinite(e)
@@ -503,11 +518,13 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     warnings_ = []
     # reachability under the load and ambient actually present (the controller is not told;
     # the summary is), with the strain limit
-    ymin, ymax, strain_cap = _reach(params, trace, T_max)
+    ymin, ymax, cap, T_top = _reach(params, trace, T_max, V_max)
     above = r > ymax + 1e-9
     below = r < ymin - 1e-9
     for a, b, m in _runs(above, t, dt):
-        why = "the strain limit" if (m & strain_cap).any() else f"T_max = {T_max} K"
+        why = "the strain limit" if (m & (cap == "strain")).any() else \
+            f"the voltage limit V_max = {V_max:.4g} V" if (m & (cap == "voltage")).any() \
+            else f"T_max = {T_max} K"
         warnings_.append(f"unreachable reference: above the contraction that {why} allows "
                          f"from t = {a:.4g} to {b:.4g} s ({b - a:.4g} s){FOLLOWED}")
     for a, b, _ in _runs(below, t, dt):
@@ -517,7 +534,8 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     for h in holds:
         seg = (t >= h["start"] - 1e-9) & (t < h["end"] - 1e-9)
         h["reachable"] = not bool((above | below)[seg].any()) and _reached_in_time(
-            pr, trace, h, P_max, float(np.max(ymax[seg])), settle_tol)
+            pr, trace, h, P_max, float(np.max(ymax[seg])), settle_tol,
+            float(np.max(T_top[seg])) if V_max is not None else math.inf)
     reach_holds = [abs(h["mean_error"]) for h in holds if h["reachable"]]
     unsettled = [s for s in settling if s["settling_time"] is None and s["kind"] == "reference"]
     for s in unsettled:
@@ -894,8 +912,10 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
         finally:
             if own_plant:
                 pl.close()
+    drive = getattr(ctrl, "drive", None)
+    V_max = drive.V_max if drive is not None else None
     summary = summarize(trace, st.T_max, P_max, st.dt, plant_p, sc.load_steps, st.controller,
-                        ambient_steps=sc.ambient_steps)
+                        ambient_steps=sc.ambient_steps, V_max=V_max)
     summary.update({"scenario": sc.name,
                     "plant": st.plant if own_plant else type(st.plant).__name__, "load_N": sc.load,
                     "load_steps": [list(x) for x in sc.load_steps], "T_amb": T_amb,
@@ -903,7 +923,6 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                     "ambient_told": st.tell_ambient, "use_temperature": st.use_temperature,
                     "measure_resistance": st.measure_resistance, "drive": st.drive,
                     "warnings_model": plant_model})
-    drive = getattr(ctrl, "drive", None)
     if drive is not None:
         V = trace.V if trace.V is not None else np.zeros(0)
         summary.update({"V_max": drive.V_max,
@@ -936,7 +955,7 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
             if trace.status != "ok":
                 raise RuntimeError("the run stopped at a plant error")
             b = tracking_bound(plant_p, sc.reference, sc.duration, st.dt, sc.load,
-                               sc.load_steps, st.T_max, P_max, T_amb, T_start)
+                               sc.load_steps, st.T_max, P_max, T_amb, T_start, V_max=V_max)
             summary["rmse_bound"] = b.rmse
             summary["rmse_over_bound"] = summary["rmse"] / b.rmse if b.rmse > 0 else math.nan
         except RuntimeError as e:
