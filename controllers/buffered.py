@@ -38,26 +38,11 @@ class BufferedFunction:
         buffer: Any
         buffer, self._evaluate = f.buffer()
         self._buffer = buffer
-        self._inputs: list[np.ndarray] = []
-        for i in range(f.n_in()):
-            sp = f.sparsity_in(i)
-            if not sp.is_dense():
-                raise ValueError(f"input {f.name_in(i)!r} of {f.name()!r} is sparse; "
-                                 "allowed: dense inputs")
-            a = np.zeros(sp.nnz())
-            buffer.set_arg(i, a.data)
-            self._inputs.append(a)
-        self._outputs: list[np.ndarray] = []
+        self._inputs = [_bind(f, "input", i, buffer.set_arg) for i in range(f.n_in())]
+        self._outputs = [_bind(f, "output", i, buffer.set_res) for i in range(f.n_out())]
         self._views: list[np.ndarray] = []
-        for i in range(f.n_out()):
-            sp = f.sparsity_out(i)
-            if not sp.is_dense():
-                raise ValueError(f"output {f.name_out(i)!r} of {f.name()!r} is sparse; "
-                                 "allowed: dense outputs (casadi.densify)")
-            a = np.zeros(sp.nnz())
-            buffer.set_res(i, a.data)
-            self._outputs.append(a)
-            rows, cols = sp.size1(), sp.size2()
+        for i, a in enumerate(self._outputs):
+            rows, cols = f.size1_out(i), f.size2_out(i)
             self._views.append(a if min(rows, cols) == 1 else a.reshape(cols, rows).T)
 
     def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
@@ -73,3 +58,15 @@ class BufferedFunction:
             a[...] = v.ravel(order="F") if v.ndim > 1 else v
         self._evaluate()
         return tuple(self._views)
+
+
+def _bind(f: ca.Function, kind: str, i: int, bind: Any) -> np.ndarray:
+    """A zeroed array bound as the buffer of input or output ``i`` of ``f``."""
+    sp = f.sparsity_in(i) if kind == "input" else f.sparsity_out(i)
+    name = f.name_in(i) if kind == "input" else f.name_out(i)
+    if not sp.is_dense():
+        raise ValueError(f"{kind} {name!r} of {f.name()!r} is sparse; allowed: dense "
+                         f"{kind}s (casadi.densify)")
+    a = np.zeros(sp.nnz())
+    bind(i, a.data)
+    return a
