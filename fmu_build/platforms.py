@@ -143,7 +143,10 @@ def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path]
         If no compiler is available or compilation fails (with the compiler's messages).
     """
     p = PLATFORMS[name]
-    common = ["-std=gnu11", "-O2", "-shared", "-fvisibility=hidden", "-Wall",
+    # -fno-math-errno: sqrt becomes the bare instruction (no errno branch around it); it
+    # changes no floating-point result (the generated C calls no libm function whose value
+    # depends on it), unlike -ffast-math, which is never used
+    common = ["-std=gnu11", "-O2", "-fno-math-errno", "-shared", "-fvisibility=hidden", "-Wall",
               "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-but-set-variable",
               *(f"-I{d}" for d in include_dirs), *map(str, sources), "-o", str(out)]
     if name == host_platform():

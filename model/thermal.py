@@ -125,8 +125,9 @@ def heat_loss(p: Params, temperature: Value, ambient: Value) -> Value:
             temperature, np.ndarray) else surface_conductance(p) * (temperature - ambient)
     if isinstance(temperature, (list, tuple)):
         temperature = np.asarray(temperature, dtype=float)
-    return (convection_coefficient(p, temperature, ambient) * surface_area(p)
-            * (temperature - ambient) + radiation_loss(p, temperature, ambient))
+    # h last: the factors that do not wait for the correlation are multiplied first
+    return (convection_coefficient(p, temperature, ambient)
+            * (surface_area(p) * (temperature - ambient)) + radiation_loss(p, temperature, ambient))
 
 
 # ---------------------------------------------------------------------------------------------
