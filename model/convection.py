@@ -142,18 +142,19 @@ def _power_9_16(x: Value) -> Value:
 
 
 def _rayleigh_term(rayleigh: Value, prandtl_ratio: Value) -> Value:
-    """Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) [1] of the Churchill-Chu correlations for
+    """0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) [1] of the Churchill-Chu correlations for
     ``prandtl_ratio`` = c/Pr, evaluated as the equal exp(-(8/27) ln[1 + (c/Pr)^(9/16)]
-    + ln(Ra) / 6): the Prandtl chain (four square roots, a logarithm) and ln Ra are independent
-    and meet in one exponential (finite for every Ra > 0)."""
+    + ln(Ra) / 6 + ln 0.387): the Prandtl chain (four square roots, a logarithm) and ln Ra are
+    independent and meet in one exponential (finite for every Ra > 0)."""
     prandtl_term = 1.0 + _power_9_16(prandtl_ratio)
-    return _exp(_log(prandtl_term) * (-8.0 / 27.0) + _log(rayleigh) * (1.0 / 6.0))
+    return _exp(_log(prandtl_term) * (-8.0 / 27.0)
+                + (_log(rayleigh) * (1.0 / 6.0) + math.log(0.387)))
 
 
 def _churchill_chu(rayleigh: Value, prandtl_ratio: Value, offset: float) -> Value:
     """{a + 0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)}^2 for ``prandtl_ratio`` = c/Pr and
     ``offset`` = a."""
-    root = offset + 0.387 * _rayleigh_term(rayleigh, prandtl_ratio)
+    root = offset + _rayleigh_term(rayleigh, prandtl_ratio)
     return root * root
 
 

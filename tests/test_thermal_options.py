@@ -400,8 +400,9 @@ def test_natural_loss_equals_textbook_form(orientation):
 
 def test_churchill_chu_equal_textbook_form_over_the_range():
     """Both Churchill-Chu correlations equal their printed form, math.pow throughout, from
-    Ra = 1e-10 to the stated limit 1e12 and beyond (1e20)."""
-    for Ra in np.logspace(-10.0, 20.0, 61):
+    Ra = 1e-40 to the stated limit 1e12 and far beyond (1e60): the library's form (one
+    exponential of logarithms) is finite for every Ra > 0."""
+    for Ra in np.logspace(-40.0, 60.0, 101):
         for Pr in (0.68, 0.71, 0.75):
             plate = math.pow(0.825 + 0.387 * math.pow(Ra, 1 / 6)
                              / math.pow(1 + math.pow(0.492 / Pr, 9 / 16), 8 / 27), 2)
@@ -409,3 +410,58 @@ def test_churchill_chu_equal_textbook_form_over_the_range():
                            / math.pow(1 + math.pow(0.559 / Pr, 9 / 16), 8 / 27), 2)
             assert convection.nusselt_vertical_plate(Ra, Pr) == pytest.approx(plate, rel=1e-13)
             assert convection.nusselt_horizontal_cylinder(Ra, Pr) == pytest.approx(cyl, rel=1e-13)
+
+
+def _sutherland_air(T):
+    """mu [Pa s], k [W/(m K)] and nu [m^2/s] of air at T [K] as White (2006) prints them:
+    Sutherland's laws with math.pow, ideal-gas density at 101325 Pa."""
+    t15 = math.pow(T / 273.0, 1.5)
+    mu = 1.716e-5 * t15 * (273.0 + 111.0) / (T + 111.0)
+    k = 0.0241 * t15 * (273.0 + 194.0) / (T + 194.0)
+    return mu, k, mu / (101325.0 / (287.05 * T))
+
+
+def test_prandtl_and_grashof_equal_their_definitions():
+    """Pr and Gr, evaluated as rational functions of the film temperature (the Sutherland
+    factors t^1.5 cancel), equal mu c_p / k and g beta dT L^3 / nu^2 (beta = 1/T) of the
+    printed laws over their whole range of validity, 160-2000 K."""
+    for T in np.linspace(160.0, 2000.0, 47):
+        mu, k, nu = _sutherland_air(float(T))
+        assert convection.prandtl_number(T) == pytest.approx(mu * 1007.0 / k, rel=1e-14)
+        assert convection.air_properties(T).prandtl == pytest.approx(mu * 1007.0 / k,
+                                                                     rel=1e-14)
+        assert convection.air_properties(T).kinematic_viscosity == pytest.approx(nu, rel=1e-14)
+        for dT in (1e-3, 1.0, 100.0):
+            for L in (1e-4, 0.1, 10.0):
+                Gr = 9.80665 * dT * math.pow(L, 3) / (T * nu * nu)
+                assert convection.grashof(dT, T, L) == pytest.approx(Gr, rel=1e-13)
+
+
+def test_thin_cylinder_factor_equals_popiel_form():
+    """The thin-cylinder factor, evaluated as (32^0.5 L/D)^C exp(-(C/4) ln Gr), is Popiel's
+    1 + B xi^C, xi = 32^0.5 Gr^-0.25 L/D, with math.pow, over Gr 1e-4-1e14 and L/D 1e-3-1e4."""
+    B = 0.0571322 + 0.20305 * math.pow(0.71, -0.43)
+    C = 0.9165 - 0.0043 * math.pow(0.71, 0.5) + 0.01333 * math.log(0.71) + 0.0004809 / 0.71
+    for Gr in np.logspace(-4.0, 14.0, 37):
+        for lod in (1e-3, 1.0, 71.4, 1e4):
+            xi = math.pow(32.0, 0.5) * math.pow(Gr, -0.25) * lod
+            assert convection.thin_cylinder_factor(Gr, lod) == pytest.approx(
+                1.0 + B * math.pow(xi, C), rel=1e-13)
+
+
+@pytest.mark.parametrize("orientation", ["vertical", "horizontal"])
+def test_natural_loss_on_arrays_and_complex_step(orientation):
+    """The heat loss evaluates elementwise on arrays (equal to the float evaluation) and its
+    complex-step slope (the Python core's partials) equals central differences."""
+    p = presets.paper_3x3(heat_loss_model="natural", orientation=orientation)
+    Ts = np.linspace(250.0, 450.0, 9)
+    np.testing.assert_allclose(thermal.heat_loss(p, Ts, T_AMB),
+                               [thermal.heat_loss(p, float(T), T_AMB) for T in Ts], rtol=1e-15)
+    for T in (260.0, T_AMB + 0.05, T_HOT):
+        dT, dTa = thermal.heat_loss_partials(p, T, T_AMB)
+        h = 1e-4
+        fd = (thermal.heat_loss(p, T + h, T_AMB) - thermal.heat_loss(p, T - h, T_AMB)) / (2 * h)
+        fd_a = (thermal.heat_loss(p, T, T_AMB + h) - thermal.heat_loss(p, T, T_AMB - h)) / (
+            2 * h)
+        assert dT == pytest.approx(fd, rel=1e-6)
+        assert dTa == pytest.approx(fd_a, rel=1e-6)
