@@ -141,39 +141,33 @@ def _power_9_16(x: Value) -> Value:
     return root * ((root**0.5)**0.5)**0.5
 
 
-def _rayleigh_term(log_c_grashof: Value, prandtl_ratio: Value) -> Value:
-    """0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) [1] of the Churchill-Chu correlations from
-    ``log_c_grashof`` = ln(c Gr) = ln(Ra c/Pr) and ``prandtl_ratio`` = c/Pr.
-
-    With y = (c/Pr)^(9/16), Pr^(1/6) = c^(1/6) y^(-8/27), so the term is the equal
-    exp(ln(c Gr) / 6 + ln 0.387 - (8/27) ln[y (1 + y)]): Pr enters only through y (four
-    square roots), the logarithm of Gr is the one the thin-cylinder factor takes too, the
-    two logarithms are independent and one exponential joins them (finite for every Ra > 0).
-    """
-    y = _power_9_16(prandtl_ratio)
-    return _exp(_log(y * (1.0 + y)) * (-8.0 / 27.0)
-                + (log_c_grashof * (1.0 / 6.0) + math.log(0.387)))
+def _rayleigh_term(rayleigh: Value, prandtl_ratio: Value) -> Value:
+    """0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) [1] of the Churchill-Chu correlations for
+    ``prandtl_ratio`` = c/Pr, evaluated as the equal exp(-(8/27) ln[1 + (c/Pr)^(9/16)]
+    + ln(Ra) / 6 + ln 0.387): the Prandtl chain (four square roots, a logarithm) and ln Ra are
+    independent and meet in one exponential (finite for every Ra > 0)."""
+    prandtl_term = 1.0 + _power_9_16(prandtl_ratio)
+    return _exp(_log(prandtl_term) * (-8.0 / 27.0)
+                + (_log(rayleigh) * (1.0 / 6.0) + math.log(0.387)))
 
 
-def _churchill_chu(log_c_grashof: Value, prandtl_ratio: Value, offset: float) -> Value:
-    """{a + 0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)}^2 from ln(c Gr), ``prandtl_ratio`` =
-    c/Pr and ``offset`` = a (:func:`_rayleigh_term`)."""
-    root = offset + _rayleigh_term(log_c_grashof, prandtl_ratio)
+def _churchill_chu(rayleigh: Value, prandtl_ratio: Value, offset: float) -> Value:
+    """{a + 0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)}^2 for ``prandtl_ratio`` = c/Pr and
+    ``offset`` = a."""
+    root = offset + _rayleigh_term(rayleigh, prandtl_ratio)
     return root * root
 
 
 def nusselt_horizontal_cylinder(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a long horizontal cylinder, on the diameter:
     Nu_D = {0.60 + 0.387 Ra_D^(1/6) / [1 + (0.559/Pr)^(9/16)]^(8/27)}^2, Ra_D <= 1e12."""
-    ratio = CYLINDER_C / prandtl
-    return _churchill_chu(_log(rayleigh * ratio), ratio, CYLINDER_A)
+    return _churchill_chu(rayleigh, CYLINDER_C / prandtl, CYLINDER_A)
 
 
 def nusselt_vertical_plate(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a vertical plate, on the height (laminar and turbulent):
     Nu_L = {0.825 + 0.387 Ra_L^(1/6) / [1 + (0.492/Pr)^(9/16)]^(8/27)}^2."""
-    ratio = PLATE_C / prandtl
-    return _churchill_chu(_log(rayleigh * ratio), ratio, PLATE_A)
+    return _churchill_chu(rayleigh, PLATE_C / prandtl, PLATE_A)
 
 
 def thin_cylinder_coefficients(prandtl: float = PR_AIR) -> tuple[float, float]:
@@ -185,20 +179,15 @@ def thin_cylinder_coefficients(prandtl: float = PR_AIR) -> tuple[float, float]:
     return B, C
 
 
-def _thin_cylinder_factor(log_grashof: Value, length_over_diameter: Value,
-                          prandtl: float) -> Value:
-    """:func:`thin_cylinder_factor` from ln Gr_L: 1 + B (32^0.5 L/D)^C exp(-(C/4) ln Gr_L)."""
-    B, C = thin_cylinder_coefficients(prandtl)
-    return 1.0 + B * (32.0**0.5 * length_over_diameter)**C * _exp(log_grashof * (-0.25 * C))
-
-
 def thin_cylinder_factor(grashof_length: Value, length_over_diameter: Value,
                          prandtl: float = PR_AIR) -> Value:
     """Curvature correction Nu_cylinder / Nu_plate of a vertical slender cylinder
     (Popiel, Wojtkowiak & Bober 2007): 1 + B xi^C, xi = 32^0.5 Gr_L^-0.25 L/D, with B and C
     of :func:`thin_cylinder_coefficients` (``prandtl`` a float). Evaluated as the equal
     1 + B (32^0.5 L/D)^C exp(-(C/4) ln Gr_L) (the first power a number for a float L/D)."""
-    return _thin_cylinder_factor(_log(grashof_length), length_over_diameter, prandtl)
+    B, C = thin_cylinder_coefficients(prandtl)
+    return 1.0 + B * (32.0**0.5 * length_over_diameter)**C * _exp(
+        _log(grashof_length) * (-0.25 * C))
 
 
 def natural_convection_coefficient(temperature_difference: Value, film_temperature: Value,
@@ -206,10 +195,8 @@ def natural_convection_coefficient(temperature_difference: Value, film_temperatu
     """Mean natural-convection coefficient h [W/(m^2 K)] of an isothermal cylinder in air.
 
     h = Nu k / l on the length l of the correlation, Ra = Gr Pr, Pr and Gr at the film
-    temperature. Evaluated in the module docstring's short form: c/Pr of the Churchill-Chu
-    Prandtl term as one rational function of T_f, ln Gr once (Churchill-Chu and the
-    thin-cylinder factor), the factors that do not wait for the Churchill-Chu term
-    multiplied first.
+    temperature; c/Pr of the Churchill-Chu Prandtl term is evaluated directly as a rational
+    function of T_f (:func:`prandtl_number`).
 
     Parameters
     ----------
@@ -226,14 +213,15 @@ def natural_convection_coefficient(temperature_difference: Value, film_temperatu
     if orientation not in ("horizontal", "vertical"):
         raise ValueError(f"orientation = {orientation!r} is unknown; allowed: 'vertical', "
                          "'horizontal'")
-    k = air_properties(film_temperature).conductivity
+    air = air_properties(film_temperature)
     if orientation == "horizontal":
         Gr = grashof(temperature_difference, film_temperature, diameter)
-        Nu = _churchill_chu(_log(CYLINDER_C * Gr), _prandtl_ratio(film_temperature, CYLINDER_C),
+        Nu = _churchill_chu(Gr * air.prandtl, _prandtl_ratio(film_temperature, CYLINDER_C),
                             CYLINDER_A)
-        return Nu * (k * (1.0 / diameter))
-    log_gr = _log(grashof(temperature_difference, film_temperature, length))
-    plate = _churchill_chu(log_gr + math.log(PLATE_C), _prandtl_ratio(film_temperature, PLATE_C),
+        return Nu * (air.conductivity * (1.0 / diameter))
+    Gr = grashof(temperature_difference, film_temperature, length)
+    plate = _churchill_chu(Gr * air.prandtl, _prandtl_ratio(film_temperature, PLATE_C),
                            PLATE_A)
-    return plate * (_thin_cylinder_factor(log_gr, length / diameter, PR_AIR)
-                    * (k * (1.0 / length)))
+    # the plate Nusselt number last: the factors that do not wait for it are multiplied first
+    return plate * (thin_cylinder_factor(Gr, length / diameter)
+                    * (air.conductivity * (1.0 / length)))
