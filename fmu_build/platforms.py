@@ -143,9 +143,9 @@ def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path]
         If no compiler is available or compilation fails (with the compiler's messages).
     """
     p = PLATFORMS[name]
-    # -fno-math-errno: sqrt becomes the bare instruction (no errno branch around it); it
-    # changes no floating-point result (the generated C calls no libm function whose value
-    # depends on it), unlike -ffast-math, which is never used
+    # -fno-math-errno: sqrt compiles to the bare instruction (no errno branch on the critical
+    # path of the heat loss); it changes no floating-point value, unlike -ffast-math or
+    # -march, which are never used (the binaries must give the same results everywhere)
     common = ["-std=gnu11", "-O2", "-fno-math-errno", "-shared", "-fvisibility=hidden", "-Wall",
               "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-but-set-variable",
               *(f"-I{d}" for d in include_dirs), *map(str, sources), "-o", str(out)]
