@@ -305,13 +305,12 @@ class MPC:
         self._w = w
         self._Hdu = 2 * s.w_du * (Dm.T @ Dm) / s.P_max**2
         self._dmax = dmax if slew_rows else None
-        # ---- Gauss-Newton: one CasADi call linearises the prediction along a plan ub (the
-        # block-end temperatures Tb and the outputs y with their sensitivities to the moves);
-        # the condensed QP is assembled from them in NumPy (:meth:`_qp_data`) and solved by a
-        # second call, qpOASES hot-started from the previous sample's active set.
-        # the outputs and their slopes at the output points: the equilibrium continued from
-        # the previous linearisation's (two Newton corrections), or from the reference state
-        # (the first call, or when the continuation's residual is not small enough)
+        # ---- Gauss-Newton: :meth:`_linearise` gives the block-end temperatures and the
+        # outputs along a plan with their sensitivities to the moves, :meth:`_qp_data`
+        # assembles the condensed QP from them in NumPy, qpOASES solves it (hot-started).
+        # The outputs and their slopes: each point's equilibrium continued from the previous
+        # linearisation's (two Newton corrections), or solved from the reference state (the
+        # first call, or when the continuation's residual is not small enough).
         self._warm = BufferedFunction(self.pred.contraction_continuation().map(K, "serial"))
         self._cold = BufferedFunction(
             self.pred.contraction_continuation(NEWTON_ITERATIONS).map(K, "serial"))
