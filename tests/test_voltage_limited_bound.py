@@ -65,5 +65,7 @@ def test_summary_names_the_voltage_limit_when_it_makes_the_reference_unreachable
                                         V_max=2.0, duration=40.0))
     msgs = [w for w in s["warnings"] if w.startswith("unreachable reference: above")]
     assert msgs and all("the voltage limit V_max = 2 V" in w for w in msgs)
+    steps = [w for w in s["warnings"] if w.startswith("reference step at")]
+    assert steps and all("V <= 2 V" in w for w in steps)
     free = run_experiment(TrackingSettings(controller="pid", plant="library", duration=40.0))
     assert not any("unreachable reference: above" in w for w in free["warnings"])

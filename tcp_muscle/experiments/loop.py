@@ -538,10 +538,11 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
             float(np.max(T_top[seg])) if V_max is not None else math.inf)
     reach_holds = [abs(h["mean_error"]) for h in holds if h["reachable"]]
     unsettled = [s for s in settling if s["settling_time"] is None and s["kind"] == "reference"]
+    volts = "" if V_max is None else f", V <= {V_max:.4g} V"
     for s in unsettled:
         warnings_.append(f"reference step at t = {s['time']:.4g} s not reached within "
                          f"+-{settle_tol:g} before the next event (limits: 0 <= P <= "
-                         f"{P_max:.4g} W, T <= {T_max} K, passive cooling)")
+                         f"{P_max:.4g} W, T <= {T_max} K{volts}, passive cooling)")
     if viol:
         warnings_.append(f"temperature limit {T_max} K exceeded in {viol} samples")
     return base | {
