@@ -3,14 +3,22 @@
 Every function is plain arithmetic, square roots, exponentials and logarithms of positive
 quantities, so it evaluates on floats, complex numbers (the complex-step derivative),
 elementwise on NumPy arrays and on CasADi SX/MX symbols alike (no branches). The code evaluates
-each formula in an exactly equal form that is short in time, because CasADi compiles it into
-the native FMU's C, where the heat loss sits on the critical path of every model call: the
-Sutherland t^1.5 cancels from Pr and Gr, which are rational functions of the film temperature;
-the Churchill-Chu Prandtl term (c/Pr)^(9/16) is four square roots (one machine instruction
-each); Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) is one exponential of ln(Ra)/6 - (8/27) ln[.]
-(the two logarithms independent, so the processor overlaps them), and the thin-cylinder
-xi^C is a constant times exp(-(C/4) ln Gr). The docstrings give the formulas as published;
-the tests check the forms against them.
+each formula in a form that is short in time, because CasADi compiles it into the native FMU's
+C, where the heat loss sits on the critical path of every model call:
+
+* the Sutherland t^1.5 cancels from Pr and Gr, which are rational functions of the film
+  temperature;
+* with Gr = Ra / Pr, Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) = Gr^(1/6) Phi, where the Prandtl
+  factor Phi = Pr^(1/6) [1 + (c/Pr)^(9/16)]^(-8/27) depends on the film temperature alone:
+  one exponential of ln(Gr)/6, whose ln Gr the thin-cylinder xi^C = const exp(-(C/4) ln Gr)
+  shares;
+* the Sutherland Pr is S / (1 - z), z = (S_k - S_mu) / (T_f + S_k), so Phi is a smooth
+  function of z with 0 < z <= 83/194 for every T_f >= 0 (its only singularity, a branch point,
+  at z = 1); it is evaluated by its [6/6] Pade approximant in z (:func:`prandtl_factor`): two
+  polynomials and one division instead of four square roots, a logarithm and an exponential,
+  within 1.4e-15 relative of the formula for T_f >= 150 K and 1e-11 for every T_f >= 0.
+
+The docstrings give the formulas as published; the tests check the forms against them.
 
 Air at atmospheric pressure, properties at the film temperature T_f = (T_s + T_amb) / 2:
 
@@ -42,6 +50,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numpy.polynomial import polynomial as npoly
+from scipy.interpolate import pade
+from scipy.special import binom
 
 from .values import Value
 
@@ -72,6 +83,49 @@ GRASHOF_SCALE = GRAVITY * (PRESSURE * SUTHERLAND_T0**1.5
 #: Nu^(1/2) = a + 0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)
 PLATE_C, PLATE_A = 0.492, 0.825
 CYLINDER_C, CYLINDER_A = 0.559, 0.60
+
+
+def exact_prandtl_factor(prandtl: Value, c: float) -> Value:
+    """Phi = Pr^(1/6) [1 + (c/Pr)^(9/16)]^(-8/27) [1] of the Churchill-Chu correlations, as
+    printed (powers)."""
+    return prandtl**(1.0 / 6.0) * (1.0 + (c / prandtl)**(9.0 / 16.0))**(-8.0 / 27.0)
+
+
+def prandtl_factor_series(c: float, order: int) -> np.ndarray:
+    """Taylor coefficients (z^0 .. z^order) of Phi(z) = :func:`exact_prandtl_factor` at
+    Pr = S / (1 - z) (module docstring): S^(1/6) (1 - z)^(-1/6) [1 + k (1 - z)^(9/16)]^(-8/27),
+    k = (c/S)^(9/16), from the binomial series, [.] composed as
+    (1 + k)^(-8/27) sum_j binom(-8/27, j) w^j with w = k ((1 - z)^(9/16) - 1) / (1 + k)
+    (no constant term, so ``order`` terms are exact)."""
+    n = np.arange(order + 1)
+    k = (c / PRANDTL_SCALE)**(9.0 / 16.0)
+    w = k * binom(9.0 / 16.0, n) * (-1.0)**n / (1.0 + k)
+    w[0] = 0.0
+    composed = np.zeros(order + 1)
+    for j in range(order + 1):
+        term = npoly.polypow(w, j)[:order + 1]
+        composed[:term.size] += binom(-8.0 / 27.0, j) * term
+    outer = binom(-1.0 / 6.0, n) * (-1.0)**n
+    return (PRANDTL_SCALE**(1.0 / 6.0) * (1.0 + k)**(-8.0 / 27.0)
+            * npoly.polymul(composed, outer)[:order + 1])
+
+
+def _prandtl_factor_coefficients(c: float) -> tuple[float, tuple[float, ...], tuple[float, ...]]:
+    """(Phi_0, numerator, denominator) of the [6/6] Pade approximant of Phi in z
+    (:func:`scipy.interpolate.pade` of :func:`prandtl_factor_series`), as
+    Phi_0 N(d) / D(d) with N, D monic sextics in d = T_f + S_k (d^6 p(dS/d), dS = S_k - S_mu).
+    """
+    n = 6   # :func:`_monic_sextic` evaluates them
+    p, q = pade(prandtl_factor_series(c, 2 * n), n)
+    pz, qz = p.coeffs[::-1], q.coeffs[::-1]        # z^0 .. z^n
+    dS = S_K - S_MU
+    num = tuple(float(pz[i] / pz[0] * dS**i) for i in range(n + 1))
+    den = tuple(float(qz[i] / qz[0] * dS**i) for i in range(n + 1))
+    return float(pz[0] / qz[0]), num, den
+
+
+#: the Pade coefficients of the Prandtl factor for each Churchill-Chu constant c
+_PRANDTL_PADE = {c: _prandtl_factor_coefficients(c) for c in (PLATE_C, CYLINDER_C)}
 
 
 def _exp(x: Value) -> Value:
@@ -120,9 +174,23 @@ def prandtl_number(temperature: Value) -> Value:
     return PRANDTL_SCALE * (temperature + S_K) / (temperature + S_MU)
 
 
-def _prandtl_ratio(temperature: Value, c: float) -> Value:
-    """c / Pr [1] at ``temperature`` [K], as one rational function (no Pr in between)."""
-    return (c / PRANDTL_SCALE) * (temperature + S_MU) / (temperature + S_K)
+def _monic_sextic(c: tuple[float, ...], x: Value) -> Value:
+    """x^6 + c_1 x^5 + ... + c_6 for ``c`` = (1, c_1, ..., c_6), by Estrin's scheme
+    (c_6 + c_5 x) + x^2 (c_4 + c_3 x) + x^4 (c_2 + c_1 x + x^2): three levels deep where
+    Horner's rule is six."""
+    x2 = x * x
+    return (c[6] + c[5] * x) + x2 * (c[4] + c[3] * x) + (x2 * x2) * (c[2] + c[1] * x + x2)
+
+
+def prandtl_factor(film_temperature: Value, c: float) -> Value:
+    """Phi = Pr^(1/6) [1 + (c/Pr)^(9/16)]^(-8/27) [1] at ``film_temperature`` [K] for the
+    Churchill-Chu constant ``c`` (:data:`PLATE_C` or :data:`CYLINDER_C`), Pr of
+    :func:`prandtl_number`: by its [6/6] Pade approximant in z = (S_k - S_mu) / (T_f + S_k)
+    (module docstring), evaluated as Phi_0 N(d) / D(d), d = T_f + S_k (two monic sextics, one
+    division). Relative error below 1.4e-15 for T_f >= 150 K and 1e-11 for every T_f >= 0."""
+    phi0, num, den = _PRANDTL_PADE[c]
+    d = film_temperature + S_K
+    return phi0 * (_monic_sextic(num, d) / _monic_sextic(den, d))
 
 
 def grashof(temperature_difference: Value, film_temperature: Value, length: Value) -> Value:
@@ -134,40 +202,26 @@ def grashof(temperature_difference: Value, film_temperature: Value, length: Valu
             / _sixth(film_temperature))
 
 
-def _power_9_16(x: Value) -> Value:
-    """x^(9/16) = x^(1/2) x^(1/16) [1] of x > 0, by square roots only (exact algebra; a square
-    root is one machine instruction where a general power is a library call)."""
-    root = x**0.5
-    return root * ((root**0.5)**0.5)**0.5
-
-
-def _rayleigh_term(rayleigh: Value, prandtl_ratio: Value) -> Value:
-    """0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) [1] of the Churchill-Chu correlations for
-    ``prandtl_ratio`` = c/Pr, evaluated as the equal exp(-(8/27) ln[1 + (c/Pr)^(9/16)]
-    + ln(Ra) / 6 + ln 0.387): the Prandtl chain (four square roots, a logarithm) and ln Ra are
-    independent and meet in one exponential (finite for every Ra > 0)."""
-    prandtl_term = 1.0 + _power_9_16(prandtl_ratio)
-    return _exp(_log(prandtl_term) * (-8.0 / 27.0)
-                + (_log(rayleigh) * (1.0 / 6.0) + math.log(0.387)))
-
-
-def _churchill_chu(rayleigh: Value, prandtl_ratio: Value, offset: float) -> Value:
-    """{a + 0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)}^2 for ``prandtl_ratio`` = c/Pr and
-    ``offset`` = a."""
-    root = offset + _rayleigh_term(rayleigh, prandtl_ratio)
+def _churchill_chu(log_grashof: Value, prandtl_factor_: Value, offset: float) -> Value:
+    """{a + 0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)}^2 from ``log_grashof`` = ln(Ra/Pr)
+    and ``prandtl_factor_`` = Phi = Pr^(1/6) [1 + (c/Pr)^(9/16)]^(-8/27), ``offset`` = a:
+    {a + Phi exp(ln(Gr)/6 + ln 0.387)}^2 (finite for every Ra > 0)."""
+    root = offset + prandtl_factor_ * _exp(log_grashof * (1.0 / 6.0) + math.log(0.387))
     return root * root
 
 
 def nusselt_horizontal_cylinder(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a long horizontal cylinder, on the diameter:
     Nu_D = {0.60 + 0.387 Ra_D^(1/6) / [1 + (0.559/Pr)^(9/16)]^(8/27)}^2, Ra_D <= 1e12."""
-    return _churchill_chu(rayleigh, CYLINDER_C / prandtl, CYLINDER_A)
+    return _churchill_chu(_log(rayleigh / prandtl), exact_prandtl_factor(prandtl, CYLINDER_C),
+                          CYLINDER_A)
 
 
 def nusselt_vertical_plate(rayleigh: Value, prandtl: Value) -> Value:
     """Churchill & Chu (1975) for a vertical plate, on the height (laminar and turbulent):
     Nu_L = {0.825 + 0.387 Ra_L^(1/6) / [1 + (0.492/Pr)^(9/16)]^(8/27)}^2."""
-    return _churchill_chu(rayleigh, PLATE_C / prandtl, PLATE_A)
+    return _churchill_chu(_log(rayleigh / prandtl), exact_prandtl_factor(prandtl, PLATE_C),
+                          PLATE_A)
 
 
 def thin_cylinder_coefficients(prandtl: float = PR_AIR) -> tuple[float, float]:
@@ -183,20 +237,26 @@ def thin_cylinder_factor(grashof_length: Value, length_over_diameter: Value,
                          prandtl: float = PR_AIR) -> Value:
     """Curvature correction Nu_cylinder / Nu_plate of a vertical slender cylinder
     (Popiel, Wojtkowiak & Bober 2007): 1 + B xi^C, xi = 32^0.5 Gr_L^-0.25 L/D, with B and C
-    of :func:`thin_cylinder_coefficients` (``prandtl`` a float). Evaluated as the equal
+    of :func:`thin_cylinder_coefficients` (``prandtl`` a float)."""
+    return _thin_cylinder_factor(_log(grashof_length), length_over_diameter, prandtl)
+
+
+def _thin_cylinder_factor(log_grashof: Value, length_over_diameter: Value,
+                          prandtl: float = PR_AIR) -> Value:
+    """:func:`thin_cylinder_factor` from ln Gr_L, evaluated as the equal
     1 + B (32^0.5 L/D)^C exp(-(C/4) ln Gr_L) (the first power a number for a float L/D)."""
     B, C = thin_cylinder_coefficients(prandtl)
-    return 1.0 + B * (32.0**0.5 * length_over_diameter)**C * _exp(
-        _log(grashof_length) * (-0.25 * C))
+    return 1.0 + B * (32.0**0.5 * length_over_diameter)**C * _exp(log_grashof * (-0.25 * C))
 
 
 def natural_convection_coefficient(temperature_difference: Value, film_temperature: Value,
-                                   diameter: float, length: float, orientation: str) -> Value:
-    """Mean natural-convection coefficient h [W/(m^2 K)] of an isothermal cylinder in air.
+                                   diameter: float, length: float, orientation: str,
+                                   factor: Value = 1.0) -> Value:
+    """Mean natural-convection coefficient h [W/(m^2 K)] of an isothermal cylinder in air,
+    times ``factor``.
 
     h = Nu k / l on the length l of the correlation, Ra = Gr Pr, Pr and Gr at the film
-    temperature; c/Pr of the Churchill-Chu Prandtl term is evaluated directly as a rational
-    function of T_f (:func:`prandtl_number`).
+    temperature; the Churchill-Chu Prandtl factor by :func:`prandtl_factor`.
 
     Parameters
     ----------
@@ -209,19 +269,21 @@ def natural_convection_coefficient(temperature_difference: Value, film_temperatu
     orientation : str
         ``"horizontal"`` (Churchill-Chu on D) or ``"vertical"`` (Churchill-Chu plate on L times
         the thin-cylinder correction).
+    factor : Value
+        Multiplied into the factors that do not wait for the correlation (a heat flow
+        h A dT / C is ``factor`` = A dT / C): the Nusselt number's exponential is multiplied
+        last. Default 1 (h itself).
     """
     if orientation not in ("horizontal", "vertical"):
         raise ValueError(f"orientation = {orientation!r} is unknown; allowed: 'vertical', "
                          "'horizontal'")
     air = air_properties(film_temperature)
     if orientation == "horizontal":
-        Gr = grashof(temperature_difference, film_temperature, diameter)
-        Nu = _churchill_chu(Gr * air.prandtl, _prandtl_ratio(film_temperature, CYLINDER_C),
-                            CYLINDER_A)
-        return Nu * (air.conductivity * (1.0 / diameter))
-    Gr = grashof(temperature_difference, film_temperature, length)
-    plate = _churchill_chu(Gr * air.prandtl, _prandtl_ratio(film_temperature, PLATE_C),
-                           PLATE_A)
+        log_gr = _log(grashof(temperature_difference, film_temperature, diameter))
+        Nu = _churchill_chu(log_gr, prandtl_factor(film_temperature, CYLINDER_C), CYLINDER_A)
+        return Nu * (air.conductivity * (factor / diameter))
+    log_gr = _log(grashof(temperature_difference, film_temperature, length))
+    plate = _churchill_chu(log_gr, prandtl_factor(film_temperature, PLATE_C), PLATE_A)
     # the plate Nusselt number last: the factors that do not wait for it are multiplied first
-    return plate * (thin_cylinder_factor(Gr, length / diameter)
-                    * (air.conductivity * (1.0 / length)))
+    return plate * (_thin_cylinder_factor(log_gr, length / diameter)
+                    * (air.conductivity * (factor / length)))

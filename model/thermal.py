@@ -101,12 +101,25 @@ def convection_coefficient(p: Params, surface_temperature: Value, ambient: Value
     rope, diameter 2a, and for a vertical muscle its height is the coil length)."""
     if p.heat_loss_model == "linear":
         return p.h_conv
+    return _natural_convection(p, surface_temperature, ambient, p.convection_factor)
+
+
+def _natural_convection(p: Params, surface_temperature: Value, ambient: Value,
+                        factor: Value) -> Value:
+    """The correlation's h at (T_s, T_amb) times ``factor`` (multiplied in before the
+    correlation's last factor: :func:`.convection.natural_convection_coefficient`)."""
     dT = surface_temperature - ambient
     magnitude = (dT * dT + DT_SMOOTH**2)**0.5
     film = 0.5 * (surface_temperature + ambient)
-    h = natural_convection_coefficient(magnitude, film, 2.0 * rope_envelope_radius(p),
-                                       p.coil_length, p.orientation)
-    return p.convection_factor * h
+    return natural_convection_coefficient(magnitude, film, 2.0 * rope_envelope_radius(p),
+                                          p.coil_length, p.orientation, factor)
+
+
+def _natural_convection_loss(p: Params, surface_temperature: Value, ambient: Value,
+                             scale: Value = 1.0) -> Value:
+    """Convective part f_c h A_s (T_s - T_amb) [W] of the natural heat loss, times ``scale``."""
+    return _natural_convection(p, surface_temperature, ambient, p.convection_factor * (
+        surface_area(p) * (surface_temperature - ambient)) * scale)
 
 
 def radiation_loss(p: Params, surface_temperature: Value, ambient: Value) -> Value:
@@ -125,9 +138,8 @@ def heat_loss(p: Params, temperature: Value, ambient: Value) -> Value:
             temperature, np.ndarray) else surface_conductance(p) * (temperature - ambient)
     if isinstance(temperature, (list, tuple)):
         temperature = np.asarray(temperature, dtype=float)
-    # h last: the factors that do not wait for the correlation are multiplied first
-    return (convection_coefficient(p, temperature, ambient)
-            * (surface_area(p) * (temperature - ambient)) + radiation_loss(p, temperature, ambient))
+    return (_natural_convection_loss(p, temperature, ambient)
+            + radiation_loss(p, temperature, ambient))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -146,7 +158,7 @@ def thermal_rhs(p: Params, temperature: Value, power: Value, ambient: Value) -> 
                          f"{p.thermal_nodes!r}: use thermal.state_rhs")
     if p.heat_loss_model == "linear":
         return (power - conductance(p) * (temperature - ambient)) / heat_capacity(p)
-    return (power - heat_loss(p, temperature, ambient)) / heat_capacity(p)
+    return _natural_loss_rate(p, power, temperature, ambient, heat_capacity(p))
 
 
 def state_rhs(p: Params, x: Any, power: Value, ambient: Value) -> list[Value]:
@@ -158,7 +170,18 @@ def state_rhs(p: Params, x: Any, power: Value, ambient: Value) -> list[Value]:
         return [thermal_rhs(p, x[0], power, ambient)]
     C_core, C_surface = node_capacities(p)
     q = p.internal_conductance * (x[0] - x[1])
-    return [(power - q) / C_core, (q - heat_loss(p, x[1], ambient)) / C_surface]
+    if p.heat_loss_model == "linear":
+        return [(power - q) / C_core, (q - heat_loss(p, x[1], ambient)) / C_surface]
+    return [(power - q) / C_core, _natural_loss_rate(p, q, x[1], ambient, C_surface)]
+
+
+def _natural_loss_rate(p: Params, heat_in: Value, temperature: Value, ambient: Value,
+                       capacity: Value) -> Value:
+    """(heat_in - Q) / C [K/s] of the natural heat loss at the (surface) ``temperature``,
+    evaluated as (heat_in - Q_rad) / C - Q_conv / C with the 1/C multiplied into the
+    correlation's early factors (the correlation is the long path of the heat loss)."""
+    return ((heat_in - radiation_loss(p, temperature, ambient)) / capacity
+            - _natural_convection_loss(p, temperature, ambient, 1.0 / capacity))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -449,6 +449,56 @@ def test_thin_cylinder_factor_equals_popiel_form():
                 1.0 + B * math.pow(xi, C), rel=1e-13)
 
 
+def _printed_prandtl_factor(Pr, c):
+    """Pr^(1/6) [1 + (c/Pr)^(9/16)]^(-8/27), the Prandtl dependence of Churchill-Chu's
+    Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27) at fixed Gr = Ra/Pr, with math.pow."""
+    return math.pow(Pr, 1 / 6) * math.pow(1 + math.pow(c / Pr, 9 / 16), -8 / 27)
+
+
+@pytest.mark.parametrize("c", [0.492, 0.559])
+def test_prandtl_factor_against_printed_form(c):
+    """The Pade form of the Churchill-Chu Prandtl factor is the printed power form of the
+    Sutherland Pr (White's laws as printed) within its stated bounds: 1.4e-15 relative (here
+    3e-15, the reference's own rounding included) over 150-5000 K, 1.1e-11 down to 1 K."""
+    for lo, hi, rel in ((150.0, 5000.0, 3e-15), (1.0, 150.0, 1.1e-11)):
+        for Tf in np.linspace(lo, hi, 97):
+            mu, k, _ = _sutherland_air(float(Tf))
+            ref = _printed_prandtl_factor(mu * 1007.0 / k, c)
+            assert convection.prandtl_factor(float(Tf), c) == pytest.approx(ref, rel=rel), Tf
+
+
+@pytest.mark.parametrize("c", [0.492, 0.559])
+def test_prandtl_factor_series_sums_to_the_printed_form(c):
+    """The Taylor series the Pade approximant is built from sums, inside its radius of
+    convergence |z| < 1 (Pr = S / (1 - z), S = Pr as z -> 0, i.e. T -> infinity), to the printed
+    factor: 25 terms at |z| = 0.2 leave a truncation far below 1e-13."""
+    S = 1007.0 * 1.716e-5 * (273.0 + 111.0) / (0.0241 * (273.0 + 194.0))
+    a = convection.prandtl_factor_series(c, 24)
+    for z in (-0.2, -0.05, 0.05, 0.2):
+        got = float(np.polynomial.polynomial.polyval(z, a))
+        assert got == pytest.approx(_printed_prandtl_factor(S / (1 - z), c), rel=1e-13), z
+
+
+@pytest.mark.parametrize("kw", [dict(thermal_nodes=n, orientation=o) for n in ("one", "two")
+                                for o in ("vertical", "horizontal")], ids=_id)
+def test_natural_rates_are_the_heat_balance(kw):
+    """The natural option's rates (the 1/C multiplied into the correlation) equal the heat
+    balance (P - Q) / C and (G_i (T_c - T_s) - Q(T_s)) / C_s of :func:`thermal.heat_loss`
+    to rounding, heating and cooling."""
+    p = presets.paper_3x3(heat_loss_model="natural", **kw)
+    for T, P in ((T_HOT, 0.5), (T_AMB + 3.0, 0.0), (280.0, 1.2)):
+        if kw["thermal_nodes"] == "one":
+            ref = [(P - thermal.heat_loss(p, T, T_AMB)) / thermal.heat_capacity(p)]
+            got = thermal.state_rhs(p, [T], P, T_AMB)
+        else:
+            Ts = T - 0.7
+            Cc, Cs = thermal.node_capacities(p)
+            q = p.internal_conductance * (T - Ts)
+            ref = [(P - q) / Cc, (q - thermal.heat_loss(p, Ts, T_AMB)) / Cs]
+            got = thermal.state_rhs(p, [T, Ts], P, T_AMB)
+        np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-15)
+
+
 @pytest.mark.parametrize("orientation", ["vertical", "horizontal"])
 def test_natural_loss_on_arrays_and_complex_step(orientation):
     """The heat loss evaluates elementwise on arrays (equal to the float evaluation) and its
