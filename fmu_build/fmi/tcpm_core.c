@@ -51,7 +51,7 @@ int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n) {
 
 /* the thermal model at the present state: the contraction it needs (the equilibrium solved,
  * and its sensitivities with partials: dc[0] = dc/dT, dc[1] = dc/dF, else 0) first */
-static int heat(tcpm_core *c, int partials, tcpm_heat *h, double dc[2], const char *fn,
+static inline int heat(tcpm_core *c, int partials, tcpm_heat *h, double dc[2], const char *fn,
                 char *msg, size_t n) {
     tcpm_model *m = &c->m;
     double cv = 0.0;
