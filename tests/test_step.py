@@ -163,6 +163,27 @@ def test_zero_power_is_a_baseline_run(real, tmp_path):
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
 
 
+def test_experiment_with_natural_loss_and_two_nodes_writes_its_summary(tmp_path):
+    """The temperature-dependent options (their time constant a NumPy scalar) give a summary
+    that is valid JSON (plain bools and floats), and the native FMU's two-node response
+    settles at the library's steady core temperature."""
+    from tcp_muscle.fmu_build.core_build import build_native_fmu
+
+    p = presets.paper_3x3(heat_loss_model="natural", thermal_nodes="two")
+    fmu = build_native_fmu(tmp_path / "fmu" / "TCPMuscle.fmu", params=p)
+    out = tmp_path / "out"
+    s = run_step_experiment([0.8], 0.981, out, p, heat_duration=120.0, cool_duration=10.0,
+                            dt=0.5, fmu_path=fmu, params_source="natural, two nodes",
+                            plot=False)
+    js = json.loads((out / "summary.json").read_text())
+    assert js == json.loads(json.dumps(s))
+    (r,) = js["responses"]
+    assert r["status"] == "ok" and r["settled"] is True
+    assert js["library_time_constant_s"] == pytest.approx(thermal.time_constant(p), rel=1e-12)
+    assert r["steady_state_T_K"] == pytest.approx(
+        thermal.steady_temperature(p, 0.8, 298.15), abs=0.05)
+
+
 def test_cached_fmu_is_reused(tmp_path, monkeypatch):
     """The cache builds once per parameter set and reuses the file (build_fmu faked)."""
     import tcp_muscle.fmu_build.build as fb

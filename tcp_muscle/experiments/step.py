@@ -343,7 +343,7 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
         raise ValueError(f"load = {load!r} N must be a finite number >= 0")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt!r} s must be a finite positive number")
-    tau = thermal.time_constant(p)
+    tau = float(thermal.time_constant(p))   # a NumPy scalar for the natural heat loss
     if heat_duration is None:
         heat_duration = dt * math.ceil(10.0 * tau / dt)
     if cool_duration is None:
