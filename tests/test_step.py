@@ -163,25 +163,41 @@ def test_zero_power_is_a_baseline_run(real, tmp_path):
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
 
 
-def test_experiment_with_natural_loss_and_two_nodes_writes_its_summary(tmp_path):
-    """The temperature-dependent options (their time constant a NumPy scalar) give a summary
-    that is valid JSON (plain bools and floats), and the native FMU's two-node response
-    settles at the library's steady core temperature."""
+@pytest.mark.parametrize("kw", [dict(heat_loss_model="natural"),
+                                dict(heat_loss_model="natural", thermal_nodes="two"),
+                                dict(thermal_nodes="two")], ids=lambda kw: "-".join(kw.values()))
+def test_temperature_dependent_options_step_and_linearisation(kw, tmp_path):
+    """The natural heat loss and two nodes: the summary is valid JSON (their time constant is a
+    NumPy scalar); the linearisation is the ODE's at the rest state (its slowest time constant
+    and DC gain those of the library's closed forms at T = T_amb) and the native FMU's response
+    to a small step (0.2 mW, a rise of 0.01 K: the natural h changes fast within the smooth
+    magnitude's 0.1 K of ambient) follows it; a large step settles at the library's steady
+    temperature."""
     from tcp_muscle.fmu_build.core_build import build_native_fmu
 
-    p = presets.paper_3x3(heat_loss_model="natural", thermal_nodes="two")
+    p = presets.paper_3x3(**kw)
+    Ta = 298.15
+    _, info = linearise(p, Ta, 0.981, Ta)
+    assert info["time_constant"] == pytest.approx(thermal.time_constants(p, Ta, Ta)[0],
+                                                  rel=1e-5)
+    assert info["gain_T"] == pytest.approx(1.0 / thermal.conductance_at(p, Ta, Ta), rel=1e-5)
     fmu = build_native_fmu(tmp_path / "fmu" / "TCPMuscle.fmu", params=p)
     out = tmp_path / "out"
-    s = run_step_experiment([0.8], 0.981, out, p, heat_duration=120.0, cool_duration=10.0,
-                            dt=0.5, fmu_path=fmu, params_source="natural, two nodes",
-                            plot=False)
+    s = run_step_experiment([2e-4, 0.8], 0.981, out, p, heat_duration=120.0,
+                            cool_duration=10.0, dt=0.5, fmu_path=fmu, ambient=Ta,
+                            params_source="temperature-dependent options", plot=False)
     js = json.loads((out / "summary.json").read_text())
     assert js == json.loads(json.dumps(s))
-    (r,) = js["responses"]
-    assert r["status"] == "ok" and r["settled"] is True
     assert js["library_time_constant_s"] == pytest.approx(thermal.time_constant(p), rel=1e-12)
-    assert r["steady_state_T_K"] == pytest.approx(
-        thermal.steady_temperature(p, 0.8, 298.15), abs=0.05)
+    small, big = js["responses"]
+    assert small["status"] == big["status"] == "ok" and big["settled"] is True
+    assert big["steady_state_T_K"] == pytest.approx(
+        thermal.steady_temperature(p, 0.8, Ta), abs=0.05)
+    rows = [r for r in csv.DictReader(open(out / "step_response.csv"))
+            if r["power_W"] == "0.0002"]
+    T = np.array([float(r["T_K"]) for r in rows])
+    lin_T = np.array([float(r["lin_T_K"]) for r in rows])
+    assert np.max(np.abs(lin_T - T)) < 0.02 * (T.max() - Ta)
 
 
 def test_cached_fmu_is_reused(tmp_path, monkeypatch):

@@ -62,31 +62,51 @@ def fmu_drive(fmu_path: Path) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-def linearise(p: Params, temperature: float, load: float):
+def linearise(p: Params, temperature: float, load: float, ambient: float | None = None):
     """Linearisation of the library model at ``(temperature [K], load [N])``.
+
+    The linear one-node model is the closed form below; the temperature-dependent options
+    (natural heat loss, two nodes) are the library's thermal ODE linearised at the steady
+    state whose core temperature is ``temperature`` over ``ambient`` [K] (default:
+    ``temperature``, the rest state) by :func:`tcp_muscle.identification.lti.linearise`.
 
     Returns
     -------
     sys : control.StateSpace
-        State ``dT`` [K], input ``dP_heat`` [W], outputs ``(dT [K], d contraction [1])``.
+        States ``dT`` [K] (two nodes: ``dT``, ``dT_surface``), input ``dP_heat`` [W],
+        outputs ``(dT [K], d contraction [1])`` (T the core temperature).
     info : dict
-        ``heat_capacity`` [J/K], ``conductance`` [W/K], ``time_constant`` [s], ``dL_dT`` [m/K],
-        ``dL_dF`` [m/N], ``L0`` [m], ``dcontraction_dT`` [1/K], the DC gains ``gain_T`` [K/W]
-        and ``gain_contraction`` [1/W], and the equilibrium ``contraction`` and ``length``.
+        ``heat_capacity`` [J/K] (all nodes), ``conductance`` [W/K] (the steady tangent
+        dP/dT), ``time_constant`` [s] (the slowest), ``dL_dT`` [m/K], ``dL_dF`` [m/N], ``L0``
+        [m], ``dcontraction_dT`` [1/K], the DC gains ``gain_T`` [K/W] and
+        ``gain_contraction`` [1/W], and the equilibrium ``contraction`` and ``length``.
     """
     import control
 
     C = thermal.heat_capacity(p)
-    G = thermal.conductance(p)
     s = coil_equilibrium(p, temperature, load)
     dLdT, dLdF = coil_sensitivity(p, s)
     L0 = section_constants(p).L0
     dc_dT = -dLdT / L0
-    sys = control.ss([[-G / C]], [[1.0 / C]], [[1.0], [dc_dT]], [[0.0], [0.0]],
-                     inputs=["P_heat"], outputs=["T", "contraction"], states=["T"],
-                     name="linearisation")
+    if p.heat_loss_model == "linear" and thermal.n_states(p) == 1:
+        G = thermal.conductance(p)
+        A, B, tau = [[-G / C]], [[1.0 / C]], C / G
+        states = ["T"]
+    else:
+        from tcp_muscle.identification.lti import linearise as ode_linearisation
+
+        Ta = temperature if ambient is None else ambient
+        power = float(thermal.power_for_temperature(p, temperature, Ta))
+        ode, d = ode_linearisation(p, power, load, Ta)
+        A, B, tau = ode.A, ode.B[:, :1], d["time_constants"][0]
+        G = 1.0 / d["thermal"]["gain"]
+        states = ["T", "T_surface"][:thermal.n_states(p)]
+    n = len(states)
+    Cy = [[1.0] + [0.0] * (n - 1), [dc_dT] + [0.0] * (n - 1)]
+    sys = control.ss(A, B, Cy, [[0.0], [0.0]], inputs=["P_heat"], outputs=["T", "contraction"],
+                     states=states, name="linearisation")
     info = {"temperature": float(temperature), "load": float(load), "heat_capacity": C,
-            "conductance": G, "time_constant": C / G, "dL_dT": dLdT, "dL_dF": dLdF, "L0": L0,
+            "conductance": G, "time_constant": tau, "dL_dT": dLdT, "dL_dF": dLdF, "L0": L0,
             "dcontraction_dT": dc_dT, "gain_T": 1.0 / G, "gain_contraction": dc_dT / G,
             "contraction": s.contraction, "length": s.length}
     return sys, info
@@ -229,7 +249,7 @@ def simulate_step(fmu_path: Path, p: Params, power: float, load: float, heat_dur
         fo = {k: first_order_fit(t[heat], data[k][heat], level) for k in ("contraction", "T")}
 
     # both models over the whole schedule, zero-order hold (exact for sample-and-hold inputs)
-    lin, _ = linearise(p, ambient, load)
+    lin, _ = linearise(p, ambient, load, ambient)
     resp = control.forced_response(lin.sample(dt, method="zoh"), timepts=t, inputs=u)
     y = np.atleast_2d(resp.outputs)
     data["lin_T"] = data["T"][0] + y[0]
@@ -358,7 +378,7 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
     ambient = p.T_ref if ambient is None else float(ambient)
     if not math.isfinite(ambient):
         raise ValueError(f"ambient = {ambient!r} K must be finite")
-    lin, lin_info = linearise(p, ambient, load)  # also checks the operating point
+    lin, lin_info = linearise(p, ambient, load, ambient)  # also checks the operating point
 
     if fmu_path is not None:
         check_fmu_file(fmu_path)
@@ -408,8 +428,9 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
                             "contraction": lin_info["contraction"],
                             "length_m": lin_info["length"]},
         "linearisation": {
-            "description": "python-control StateSpace at the operating point: state dT [K], "
-                           "input dP_heat [W], outputs (dT [K], d contraction [1])",
+            "description": "python-control StateSpace at the operating point: state dT [K] "
+                           "(two nodes: dT, dT_surface), input dP_heat [W], outputs (dT [K], "
+                           "d contraction [1])",
             "A": lin.A.tolist(), "B": lin.B.tolist(), "C": lin.C.tolist(), "D": lin.D.tolist(),
             "time_constant_s": lin_info["time_constant"], "gain_T_K_per_W": lin_info["gain_T"],
             "gain_contraction_per_W": lin_info["gain_contraction"],

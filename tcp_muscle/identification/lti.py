@@ -2,9 +2,9 @@
 
 At an operating point (heating power ``P`` [W], load ``F`` [N], ambient ``T_amb`` [K]) the
 thermal states sit at their steady state ``x*``; the thermal ODE ``dx/dt = f(x, P, T_amb)``
-(:func:`tcp_muscle.model.thermal.state_rhs`) is linearised there by central differences
-(``A = df/dx``, ``B = df/d[P, T_amb]``), and the length, the coil equilibrium at the core
-temperature ``x[0]``, by its sensitivity ``dL/dT``
+(:func:`tcp_muscle.model.thermal.state_rhs`) is linearised there by the complex step
+(``A = df/dx``, ``B = df/d[P, T_amb]``, exact to rounding), and the length, the coil
+equilibrium at the core temperature ``x[0]``, by its sensitivity ``dL/dT``
 (:func:`tcp_muscle.model.coil_sensitivity`): outputs ``y = [T, length]`` with
 ``C = [[1, 0...], [dL/dT, 0...]]``, ``D = 0``. The result is a ``control.StateSpace`` with
 named inputs ``P_heat``, ``T_amb`` and outputs ``T``, ``length``; its transfer functions from
@@ -19,9 +19,18 @@ import numpy as np
 
 from tcp_muscle.model import Params, coil_equilibrium, coil_sensitivity, thermal
 
+#: step of the complex-step derivatives (any tiny step: no subtraction, no cancellation)
+_COMPLEX_STEP = 1e-30
 
-def _rhs(p: Params, x: np.ndarray, P: float, Ta: float) -> np.ndarray:
-    return np.array([float(v) for v in thermal.state_rhs(p, list(x), P, Ta)])
+
+def _rhs_slope(p: Params, x: np.ndarray, P: float, Ta: float, dx: np.ndarray, dP: float,
+               dTa: float) -> np.ndarray:
+    """Directional derivative of the thermal ODE at (x, P, Ta) along (dx, dP, dTa), by the
+    complex step (the library's formulas are analytic in their arguments)."""
+    h = _COMPLEX_STEP
+    z = [complex(v, h * d) for v, d in zip(x, dx, strict=True)]
+    f = thermal.state_rhs(p, z, complex(P, h * dP), complex(Ta, h * dTa))
+    return np.array([complex(v).imag / h for v in f])
 
 
 def check_operating_point(power: float, load: float, ambient: float = 298.15) -> None:
@@ -58,14 +67,9 @@ def linearise(p: Params, power: float, load: float, ambient: float):
     A = np.empty((n, n))
     B = np.empty((n, 2))
     for j in range(n):
-        dx = 1e-4 * max(1.0, abs(x0[j]))
-        e = np.zeros(n)
-        e[j] = dx
-        A[:, j] = (_rhs(p, x0 + e, power, ambient) - _rhs(p, x0 - e, power, ambient)) / (2 * dx)
-    dP = 1e-4 * max(1.0, power)
-    B[:, 0] = (_rhs(p, x0, power + dP, ambient) - _rhs(p, x0, max(power - dP, 0.0), ambient)
-               ) / (power + dP - max(power - dP, 0.0))
-    B[:, 1] = (_rhs(p, x0, power, ambient + 1e-3) - _rhs(p, x0, power, ambient - 1e-3)) / 2e-3
+        A[:, j] = _rhs_slope(p, x0, power, ambient, np.eye(n)[j], 0.0, 0.0)
+    B[:, 0] = _rhs_slope(p, x0, power, ambient, np.zeros(n), 1.0, 0.0)
+    B[:, 1] = _rhs_slope(p, x0, power, ambient, np.zeros(n), 0.0, 1.0)
     state = coil_equilibrium(p, float(x0[0]), load)
     dLdT, _ = coil_sensitivity(p, state)
     C = np.zeros((2, n))
