@@ -188,6 +188,9 @@ def prandtl_factor(film_temperature: Value, c: float) -> Value:
     :func:`prandtl_number`: by its [6/6] Pade approximant in z = (S_k - S_mu) / (T_f + S_k)
     (module docstring), evaluated as Phi_0 N(d) / D(d), d = T_f + S_k (two monic sextics, one
     division). Relative error below 1.4e-15 for T_f >= 150 K and 1e-11 for every T_f >= 0."""
+    if c not in _PRANDTL_PADE:
+        raise ValueError(f"c = {c!r} has no Pade approximant here; allowed: {PLATE_C} (vertical "
+                         f"plate), {CYLINDER_C} (horizontal cylinder)")
     phi0, num, den = _PRANDTL_PADE[c]
     d = film_temperature + S_K
     return phi0 * (_monic_sextic(num, d) / _monic_sextic(den, d))

@@ -467,6 +467,11 @@ def test_prandtl_factor_against_printed_form(c):
             assert convection.prandtl_factor(float(Tf), c) == pytest.approx(ref, rel=rel), Tf
 
 
+def test_prandtl_factor_of_another_constant_is_refused():
+    with pytest.raises(ValueError, match=r"c = 0.5 .*allowed: 0.492 .*0.559"):
+        convection.prandtl_factor(350.0, 0.5)
+
+
 @pytest.mark.parametrize("c", [0.492, 0.559])
 def test_prandtl_factor_series_sums_to_the_printed_form(c):
     """The Taylor series the Pade approximant is built from sums, inside its radius of
