@@ -59,7 +59,7 @@ import casadi as ca
 import numpy as np
 
 from tcp_muscle.model import Params, thermal
-from tcp_muscle.model.coil import RESIDUAL_GUARANTEE
+from tcp_muscle.model.coil import NEWTON_TOL, RESIDUAL_GUARANTEE
 
 from .buffered import BufferedFunction
 from .prediction import (
@@ -274,8 +274,11 @@ class MPC:
         y = dcf(Tf[oi].T, F).T
         e = (y - r) / s.y_scale
         du = (u - ca.vertcat(up, u[:-1])) / s.P_max
-        self._traj = BufferedFunction(ca.Function("traj", [T0, u, Tamb, F, dd],
-                                                  [ca.densify(Tt), ca.densify(y)]))
+        # the result's trajectory along the final plan (:meth:`_planned_outputs`): the
+        # temperatures at the block ends and the output points, the outputs from them
+        self._traj_T = BufferedFunction(ca.Function(
+            "traj_temperatures", [T0, u, Tamb, dd], [ca.densify(Tt), ca.densify(Tf[oi])]))
+        self._traj_cold = BufferedFunction(dcf)
         slew_rows = s.slew is not None
         # slew: |u_j - u_{j-1}| <= slew * max(dt, h_{j-1})
         if slew_rows:
@@ -312,6 +315,10 @@ class MPC:
         # linearisation's (two Newton corrections), or solved from the reference state (the
         # first call, or when the continuation's residual is not small enough).
         self._warm = BufferedFunction(self.pred.contraction_continuation().map(K, "serial"))
+        # the same continuation for the final plan's outputs, the contraction and the residual
+        # only (the slopes and iterates pruned)
+        self._traj_warm = BufferedFunction(_values_and_residual(
+            self.pred.contraction_continuation()).map(K, "serial"))
         self._cold = BufferedFunction(
             self.pred.contraction_continuation(NEWTON_ITERATIONS).map(K, "serial"))
         self._x_ref = np.tile(np.asarray(self.pred.reference_state)[:, None], (1, K))
@@ -419,6 +426,34 @@ class MPC:
         y, dy, X, ST, SF, _ = self._cold(To, Fv, To, Fv, self._x_ref, zero, zero)
         self._path = (To.copy(), Fv, X.copy(), ST.copy(), SF.copy())
         return y, dy
+
+    def _planned_outputs(self, z0: np.ndarray, ub: np.ndarray, Tamb: float, F: float,
+                         d: float, continue_path: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The result's trajectory along the plan ``ub``: the block-end core temperatures [K]
+        (N,) by the thermal step of every sample, and the contraction [1] (K,) at the output
+        points.
+
+        With ``continue_path`` each point's equilibrium is continued from the last
+        linearisation's (:meth:`_output_slopes`: the same predictor and two Newton
+        corrections, the contraction and residual only). A point keeps it only if its residual
+        is within the library's Newton tolerance (:data:`~tcp_muscle.model.coil.NEWTON_TOL`,
+        what the cold solve reaches): a residual just inside the looser guarantee
+        (:data:`~tcp_muscle.model.coil.RESIDUAL_GUARANTEE`) still moves the contraction by
+        about 1e-10, which the result would show. The other points (or NaN) are solved from
+        the reference state, once per call counted in :attr:`newton_restarts`. Without
+        ``continue_path`` (no linearisation this sample) every point is solved from the
+        reference state."""
+        Tt, To = (v.copy() for v in self._traj_T(z0, ub, Tamb, d))
+        Fv = np.full(self.K, float(F))
+        if continue_path and self._path is not None:
+            y, res = (v.copy() for v in self._traj_warm(To, Fv, *self._path))
+            bad = ~(res <= NEWTON_TOL)                  # also catches NaN
+            if not bad.any():
+                return Tt, y
+            self.newton_restarts += 1
+            y[bad] = self._traj_cold(To, Fv)[0][bad]
+            return Tt, y
+        return Tt, self._traj_cold(To, Fv)[0].copy()
 
     def _qp_data(self, lin: tuple[np.ndarray, ...], ub: np.ndarray, ref: np.ndarray,
                  P_prev: float, Tlim: np.ndarray, Pu: np.ndarray, soft: bool
@@ -584,9 +619,21 @@ class MPC:
                 self._nlp_lam = (sol["lam_x"], sol["lam_g"])
         elapsed = time.perf_counter() - t0
         self._plan = ub
-        Tt, y = (v.copy() for v in self._traj(z0, ub, Tamb, F, d))
+        Tt, y = self._planned_outputs(z0, ub, Tamb, F, d, s.solver == "gn")
         return MPCResult(float(ub[0]), ub.copy(), Tt, y, it, elapsed,
                          status, float(max(0.0, np.max(Tt - Tlim))))
+
+
+def _values_and_residual(f: ca.Function) -> ca.Function:
+    """``(T, F, T_prev, F_prev, x_prev, dxdT_prev, dxdF_prev) -> (contraction, residual)``:
+    :meth:`Prediction.contraction_continuation` without the outputs a trajectory does not
+    need (CasADi drops the slopes' and iterates' operations)."""
+    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    out = f.call(args, True, False)
+    return ca.Function("contraction_residual", args,
+                       [out[f.index_out("contraction")], out[f.index_out("residual")]],
+                       [f.name_in(i) for i in range(f.n_in())], ["contraction", "residual"],
+                       {"cse": True})
 
 
 @contextlib.contextmanager
