@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from tcp_muscle.identification.lti import linearise as ode_linearisation
 from tcp_muscle.model import Params, coil_equilibrium, coil_sensitivity, section_constants, thermal
 from tcp_muscle.runtime.cache import cached_fmu
 from tcp_muscle.runtime.plant import FMUPlant, PlantError, check_fmu_file, run_open_loop
@@ -65,10 +66,10 @@ def fmu_drive(fmu_path: Path) -> str:
 def linearise(p: Params, temperature: float, load: float, ambient: float | None = None):
     """Linearisation of the library model at ``(temperature [K], load [N])``.
 
-    The linear one-node model is the closed form below; the temperature-dependent options
-    (natural heat loss, two nodes) are the library's thermal ODE linearised at the steady
-    state whose core temperature is ``temperature`` over ``ambient`` [K] (default:
-    ``temperature``, the rest state) by :func:`tcp_muscle.identification.lti.linearise`.
+    The library's thermal ODE linearised at the steady state whose core temperature is
+    ``temperature`` over ``ambient`` [K] (default: ``temperature``, the rest state) by
+    :func:`tcp_muscle.identification.lti.linearise` (for the linear one-node model
+    A = -h A_s / C, B = 1 / C at any operating point).
 
     Returns
     -------
@@ -88,19 +89,12 @@ def linearise(p: Params, temperature: float, load: float, ambient: float | None 
     dLdT, dLdF = coil_sensitivity(p, s)
     L0 = section_constants(p).L0
     dc_dT = -dLdT / L0
-    if p.heat_loss_model == "linear" and thermal.n_states(p) == 1:
-        G = thermal.conductance(p)
-        A, B, tau = [[-G / C]], [[1.0 / C]], C / G
-        states = ["T"]
-    else:
-        from tcp_muscle.identification.lti import linearise as ode_linearisation
-
-        Ta = temperature if ambient is None else ambient
-        power = float(thermal.power_for_temperature(p, temperature, Ta))
-        ode, d = ode_linearisation(p, power, load, Ta)
-        A, B, tau = ode.A, ode.B[:, :1], d["time_constants"][0]
-        G = 1.0 / d["thermal"]["gain"]
-        states = ["T", "T_surface"][:thermal.n_states(p)]
+    Ta = temperature if ambient is None else ambient
+    power = float(thermal.power_for_temperature(p, temperature, Ta))
+    ode, d = ode_linearisation(p, power, load, Ta)
+    A, B, tau = ode.A, ode.B[:, :1], d["time_constants"][0]
+    G = 1.0 / d["thermal"]["gain"]
+    states = ["T", "T_surface"][:thermal.n_states(p)]
     n = len(states)
     Cy = [[1.0] + [0.0] * (n - 1), [dc_dT] + [0.0] * (n - 1)]
     sys = control.ss(A, B, Cy, [[0.0], [0.0]], inputs=["P_heat"], outputs=["T", "contraction"],
