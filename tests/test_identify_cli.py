@@ -51,8 +51,8 @@ def _swap_times(rows):
     rows[5][0], rows[6][0] = rows[6][0], rows[5][0]
 
 
-def _nan_length(rows):
-    rows[7][2] = "nan"
+def _inf_length(rows):
+    rows[7][2] = "inf"
 
 
 def _text_power(rows):
@@ -62,7 +62,7 @@ def _text_power(rows):
 CASES = {
     "missing column": (dict(length=1), None, None, [], "missing column(s) ['length']"),
     "time not increasing": ({}, None, _swap_times, [], "time must be increasing"),
-    "non-finite length": ({}, None, _nan_length, [], "line 9, column 'length' [m]"),
+    "infinite length": ({}, None, _inf_length, [], "line 9, column 'length' [m]"),
     "non-numeric power": ({}, None, _text_power, [], "'two' is not a number"),
     "unknown unit in header": ({}, ["time", "P_heat", "length [in]", "F_load", "T_amb", "T"],
                                None, [], "length must be in one of ['m', 'mm'"),

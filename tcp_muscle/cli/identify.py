@@ -10,6 +10,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+from tcp_muscle.model import TCPModelError
 from tcp_muscle.model.electrical import DRIVES
 
 from .common import params_from
@@ -19,7 +20,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     import numpy as np
 
     from tcp_muscle.identification import lti
-    from tcp_muscle.identification.data import read_run
+    from tcp_muscle.identification.core import FitWarning
+    from tcp_muscle.identification.data import read_runs
     from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
     from tcp_muscle.identification.structures import AUTO, STRUCTURES, compare, structure_of
 
@@ -40,8 +42,12 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         if why:
             raise ValueError(f"--fmu with --structure {args.structure}: {why}; fit a structure "
                              "the FMU has, or drop --fmu")
-    runs = [read_run(f, load=args.load, ambient=args.ambient) for f in args.data]
-    held = [read_run(f, load=args.load, ambient=args.ambient) for f in args.validate or ()]
+    runs = [r for f in args.data
+            for r in read_runs(f, load=args.load, ambient=args.ambient,
+                               coil_length=p.coil_length)]
+    held = [r for f in args.validate or ()
+            for r in read_runs(f, load=args.load, ambient=args.ambient,
+                               coil_length=p.coil_length)]
     if args.operating_point is not None:
         P_op, F_op = args.operating_point
         lti.check_operating_point(P_op, F_op)
@@ -60,26 +66,52 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         P_op = float(np.mean([np.mean(r.P_heat) for r in runs]))
         F_op = float(np.mean([np.mean(r.F_load) for r in runs]))
     T_op = float(np.mean([np.mean(r.T_amb) for r in runs]))
-    ident = replace(ident, extra={**ident.extra, "lti": lti.export(ident.params, P_op, F_op,
-                                                                    T_op)})
+
+    def failed(stage: str, e: Exception):
+        """A later stage that fails keeps the fit: a warning says what was not done."""
+        return replace(ident, warnings=ident.warnings + (FitWarning(
+            "export", (), (), f"{stage} not done ({type(e).__name__}: "
+            f"{' '.join(str(e).split())}); the fitted parameters stand"),))
+
+    try:
+        ident = replace(ident, extra={**ident.extra,
+                                      "lti": lti.export(ident.params, P_op, F_op, T_op)})
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError, TCPModelError) as e:
+        ident = failed(f"the linear model at P = {P_op:g} W, F = {F_op:g} N", e)
+    refused = fmu_refusal(ident.params) if args.fmu else ""
+    fmu_error = ""
+    if args.fmu and not refused:
+        from tcp_muscle.fmu_build.build import build_fmu
+
+        try:
+            fmu_written = str(build_fmu(Path(args.fmu), ident.params, drive=args.fmu_drive))
+        except (ValueError, OSError, RuntimeError, TCPModelError) as e:
+            ident = failed(f"the FMU {args.fmu}", e)
+            fmu_error = " ".join(str(e).split())
+            fmu_written = ""
     written = []
     if args.out:
         written.append(str(write_params(args.out, ident)))
     if args.report:
         from tcp_muscle.identification.report import write_report
 
-        written.append(str(write_report(ident, args.report)))
-    refused = fmu_refusal(ident.params) if args.fmu else ""
-    if args.fmu and not refused:
-        from tcp_muscle.fmu_build.build import build_fmu
-
-        written.append(str(build_fmu(Path(args.fmu), ident.params, drive=args.fmu_drive)))
+        try:
+            written.append(str(write_report(ident, args.report)))
+        except (ValueError, OSError, RuntimeError, ArithmeticError) as e:
+            ident = failed(f"the report in {args.report}", e)
+            if args.out:          # the parameter file carries the warning too
+                write_params(args.out, ident)
+    if args.fmu and not refused and fmu_written:
+        written.append(fmu_written)
     if args.json:
         print(json.dumps(ident.as_dict() | {"written": written}, indent=2))
     else:
         print(ident.text())
         for w in written:
             print(f"wrote {w}")
+    if fmu_error:
+        raise ValueError(f"--fmu {args.fmu}: not written ({fmu_error}); the fitted parameters "
+                         "are in --out")
     if refused:
         raise ValueError(f"--fmu {args.fmu}: not written: the data support "
                          f"{structure_of(ident.params)}, and {refused}; the fitted parameters "

@@ -50,7 +50,8 @@ BOUND_TOLERANCE = 1e-6
 #: Ljung-Box p-value below which a residual series counts as not white [1]
 WHITENESS_P = 0.01
 #: the kinds of :class:`FitWarning`
-KINDS = ("misfit", "identifiability", "excitation", "bound", "correlation", "validation")
+KINDS = ("misfit", "identifiability", "excitation", "bound", "correlation", "validation",
+         "outlier", "export")
 
 
 @dataclass(frozen=True)

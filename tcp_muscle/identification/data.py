@@ -39,7 +39,7 @@ from __future__ import annotations
 import csv
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -94,6 +94,7 @@ class Run:
     notes: tuple[str, ...] = ()
     R: np.ndarray | None = None
     R_at: np.ndarray | None = None
+    time_unit_given: bool = True
 
     def __len__(self) -> int:
         return int(self.time.size)
@@ -111,6 +112,12 @@ def _header(raw: str, source: str) -> tuple[str, float, float, str]:
     if not m:
         return (raw or "").strip(), 1.0, 0.0, ""
     name, unit = _CANON.get(m.group(1).lower(), m.group(1)), m.group(2)
+    if unit is None and name not in UNITS and "_" in name:
+        # the unit as a suffix, as the project's own writers name columns (time_s, T_K)
+        base, suffix = name.rsplit("_", 1)
+        canon = _CANON.get(base.lower())
+        if canon is not None and (suffix == UNITS[canon] or suffix in CONVERT.get(canon, {})):
+            name, unit = canon, suffix
     if unit is None or name not in UNITS or unit == UNITS[name]:
         return name, 1.0, 0.0, ""
     conv = CONVERT.get(name, {})
@@ -145,8 +152,11 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
     """
     label, name = name, (source or name)
 
+    rows_at = np.arange(0)          # file row of each kept sample (after dropping gaps)
+
     def where(i: int) -> str:
-        return f"row {i + 1}" if first_line is None else f"line {i + first_line}"
+        j = int(rows_at[i]) if i < rows_at.size else i
+        return f"row {j + 1}" if first_line is None else f"line {j + first_line}"
 
     cols: dict[str, np.ndarray] = {}
     given = dict(time=time, P_heat=P_heat, length=length, F_load=F_load, T_amb=T_amb, T=T,
@@ -159,7 +169,7 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
         except (TypeError, ValueError):
             raise ValueError(f"{name}: column '{col}' [{UNITS[col]}] holds non-numeric "
                              "values") from None
-        bad = np.flatnonzero(~(np.isfinite(a) | (np.isnan(a) if col == "resistance" else False)))
+        bad = np.flatnonzero(np.isinf(a))
         if bad.size:
             raise ValueError(f"{name}: {where(bad[0])}, column '{col}' = {a[bad[0]]} "
                              f"{UNITS[col]} is not a finite number")
@@ -167,6 +177,20 @@ def make_run(name: str, time, P_heat, length, F_load=None, T_amb=None, T=None, *
     n = {k: v.size for k, v in cols.items()}
     if len(set(n.values())) != 1:
         raise ValueError(f"{name}: columns have different lengths {n}")
+    rows_at = np.arange(cols["time"].size)
+    # a missing sample (nan, a blank cell) is skipped: the row is dropped, so the power before
+    # it holds over the gap (a blank resistance cell only means: not measured there)
+    gap = {c: np.isnan(v) for c, v in cols.items() if c != "resistance"}
+    drop = np.any(list(gap.values()), axis=0)
+    if np.any(drop):
+        keep = ~drop
+        what = ", ".join(f"{int(g.sum())} in {c}" for c, g in gap.items() if g.any())
+        notes = tuple(notes) + (f"{name}: {int(drop.sum())} row(s) with a missing value "
+                                f"(nan or blank: {what}) skipped, first at "
+                                f"{where(int(np.flatnonzero(drop)[0]))}; the power before a "
+                                "gap holds over it",)
+        cols = {c: v[keep] for c, v in cols.items()}
+        rows_at = rows_at[keep]
     N = cols["time"].size
     if N < MIN_SAMPLES:
         raise ValueError(f"{name}: {N} sample(s); a run needs at least {MIN_SAMPLES}")
@@ -334,8 +358,33 @@ def _merge_repeated(cols: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray],
     return out, int(t.size - count.size)
 
 
-def read_run(path: str | Path, load: float | None = None, ambient: float | None = None) -> Run:
-    """Read one run from a CSV file (columns in the module table)."""
+def read_run(path: str | Path, load: float | None = None, ambient: float | None = None,
+             coil_length: float | None = None) -> Run:
+    """Read one run from a CSV file (columns in the module table); a file holding several
+    runs (:func:`read_runs`) is refused."""
+    runs = read_runs(path, load, ambient, coil_length)
+    if len(runs) > 1:
+        raise ValueError(f"data file {path}: holds {len(runs)} runs (the time starts again); "
+                         "read it with read_runs")
+    return runs[0]
+
+
+#: names of a column of the contraction measured from the fabricated length (``track.csv``)
+CONTRACTION = ("contraction_measured",)
+
+
+def read_runs(path: str | Path, load: float | None = None, ambient: float | None = None,
+              coil_length: float | None = None) -> list[Run]:
+    """Read the runs of a CSV file (columns in the module table).
+
+    A file in which the time goes back to (or before) its first time stamp holds several runs
+    one after the other (``step_response.csv``: one per step level); each is a run named
+    ``path[k]``, with a note. Without a ``length`` column, a ``contraction_measured`` [1]
+    column (``track.csv``) gives the length ``coil_length (1 - contraction)`` [m] at the
+    fabricated ``coil_length`` [m] of the parameter set, with a note. A column given twice
+    that the fit does not need (``voltage`` or ``current`` when ``P_heat`` and
+    ``resistance`` are given) is ignored, with a note.
+    """
     path = Path(path)
     source = f"data file {path}"
     if not path.is_file():
@@ -351,9 +400,29 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
         header = [h[0] for h in parsed]
         notes = tuple(h[3] for h in parsed if h[3])
         dup = sorted({h for h in header if header.count(h) > 1 and h in UNITS})
+        unneeded = [c for c in dup if c in ("voltage", "current")
+                    and "P_heat" in header and "resistance" in header]
+        if unneeded:
+            notes += (f"{source}: column(s) {unneeded} appear more than once and are not "
+                      "needed (P_heat and resistance are given): ignored",)
+            header = [None if h in unneeded else h for h in header]
+            dup = [c for c in dup if c not in unneeded]
         if dup:
             raise ValueError(f"{source}: column(s) {dup} appear more than once (names are "
                              "read regardless of case)")
+        contraction = None
+        if "length" not in header:
+            lower = [h.lower() if isinstance(h, str) else "" for h in head]
+            contraction = next((lower.index(c) for c in CONTRACTION if c in lower), None)
+            if contraction is not None and coil_length is None:
+                raise ValueError(f"{source}: no column 'length' [m]; its column "
+                                 f"{head[contraction]!r} gives the length only with the "
+                                 "fabricated coil_length of the parameter set")
+            if contraction is not None:
+                header[contraction] = "length"
+                notes += (f"{source}: no length column: the length is "
+                          f"coil_length x (1 - {head[contraction].strip()}) with the "
+                          f"parameter set's coil_length = {coil_length:g} m",)
         electric = "P_heat" not in header and len({"voltage", "current", "resistance"}
                                                    & set(header)) >= 2
         missing = [c for c in REQUIRED if c not in header and not (c == "P_heat" and electric)]
@@ -363,34 +432,68 @@ def read_run(path: str | Path, load: float | None = None, ambient: float | None 
                              + " (or two of voltage [V], current [A] and resistance [Ohm] for "
                              f"P_heat), found {header}")
         use = {c: header.index(c) for c in UNITS if c in header}
-        rows = []
+        rows, lines = [], []
         for k, raw in enumerate(reader, start=2):
             if not raw or all(not x.strip() for x in raw):
                 continue
             vals = []
             for c, j in use.items():
                 text = raw[j].strip() if j < len(raw) else ""
-                if c == "resistance" and not text:
-                    vals.append(math.nan)          # no resistance reading at this sample
+                if not text:
+                    vals.append(math.nan)          # a missing sample (a blank cell)
                     continue
                 try:
                     vals.append(float(text))
                 except ValueError:
                     raise ValueError(f"{source}: line {k}, column '{c}' [{UNITS[c]}] = "
                                      f"{text!r} is not a number") from None
-                if not math.isfinite(vals[-1]):
+                if math.isinf(vals[-1]):
                     raise ValueError(f"{source}: line {k}, column '{c}' [{UNITS[c]}] = "
                                      f"{text!r} is not a finite number")
             rows.append(vals)
+            lines.append(k)
     if not rows:
         raise ValueError(f"{source}: no data rows")
     a = np.array(rows, dtype=float)
     data = {c: parsed[use[c]][1] * a[:, i] + parsed[use[c]][2] for i, c in enumerate(use)}
-    return make_run(str(path), data["time"], data.get("P_heat"), data["length"],
-                    data.get("F_load"), data.get("T_amb"), data.get("T"),
-                    voltage=data.get("voltage"), current=data.get("current"),
-                    resistance=data.get("resistance"), load=load, ambient=ambient,
-                    first_line=2, source=source, notes=notes)
+    if contraction is not None:
+        assert coil_length is not None
+        data["length"] = coil_length * (1.0 - a[:, list(use).index("length")])
+    unit_given = head[use["time"]].strip().lower() != "time"     # "time [s]", "time_s"
+    # the time going back to (or before) the first time stamp starts another run
+    t = data["time"]
+    ok_t = np.isfinite(t)
+    starts = [0]
+    t_first = t[0]
+    for i in range(1, t.size):
+        if ok_t[i] and math.isfinite(t_first) and t[i] <= t_first and np.nanmax(
+                t[starts[-1]:i], initial=-math.inf) > t_first:
+            starts.append(i)
+        if i == starts[-1]:
+            t_first = t[i]
+    bounds = starts + [t.size]
+    out = []
+    for k in range(len(starts)):
+        sl = slice(bounds[k], bounds[k + 1])
+        label = str(path) if len(starts) == 1 else f"{path}[{k + 1}]"
+        more = notes if len(starts) == 1 else notes + (
+            f"{source}: holds {len(starts)} runs (the time starts again); {label} is run "
+            f"{k + 1}, from line {lines[bounds[k]]}",)
+        run = make_run(label, data["time"][sl], _part(data.get("P_heat"), sl),
+                       data["length"][sl], _part(data.get("F_load"), sl),
+                       _part(data.get("T_amb"), sl), _part(data.get("T"), sl),
+                       voltage=_part(data.get("voltage"), sl),
+                       current=_part(data.get("current"), sl),
+                       resistance=_part(data.get("resistance"), sl), load=load,
+                       ambient=ambient, first_line=lines[bounds[k]],
+                       source=source if len(starts) == 1 else f"{source} (run {k + 1})",
+                       notes=more)
+        out.append(replace(run, time_unit_given=unit_given))
+    return out
+
+
+def _part(a: np.ndarray | None, sl: slice) -> np.ndarray | None:
+    return None if a is None else a[sl]
 
 
 def write_run(path: str | Path, run: Run) -> None:

@@ -234,6 +234,32 @@ def _check_lengths(p: Params, runs: Sequence[Run]) -> None:
                              "the muscle's coil_length is set with --params")
 
 
+#: a time column without a unit is taken for milliseconds when its median sample spacing is
+#: above the start's thermal time constant, or the run is longer than this many of them [1]
+MS_DURATION = 1000.0
+
+
+def check_time_unit(p: Params, runs: Sequence[Run]) -> None:
+    """Refuse a time column without a unit whose sample spacing says milliseconds: a median
+    spacing above the thermal time constant of ``p`` (no transient would be sampled), or a run
+    longer than :data:`MS_DURATION` time constants; the error names the column and the way to
+    say its unit."""
+    from tcp_muscle.model import thermal
+
+    tau = float(thermal.time_constant(p))
+    for r in runs:
+        if r.time_unit_given or len(r) < 2:
+            continue
+        dt = float(np.median(np.diff(r.time)))
+        span = float(np.ptp(r.time))
+        if dt > max(tau, 1.0) or span > MS_DURATION * tau:
+            raise ValueError(
+                f"{r.name}: column 'time' has no unit and its median sample spacing is "
+                f"{dt:g} (the run {span:g} long), against a thermal time constant of "
+                f"{tau:.3g} s of the start parameters: is the time in milliseconds? name the "
+                "column 'time [ms]' (or 'time_ms'), or 'time [s]' if it is in seconds")
+
+
 def _check_sigma(flag: str, s: float | None) -> None:
     if s is not None and not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
         shown = f"{float(s):g}" if isinstance(s, (int, float)) else repr(s)
@@ -298,6 +324,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
     _check_sigma("sigma_T", sigma_T)
     _check_sigma("sigma_R", sigma_R)
     _check_lengths(p, runs)
+    check_time_unit(p, runs)
     with_T = [use_temperature and r.T is not None for r in runs]
     if "T_offset" in shared and not any(with_T):
         raise ValueError("T_offset is fitted but no run has a fitted T column")

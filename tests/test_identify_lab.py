@@ -1,0 +1,176 @@
+"""identify on the data a lab records: gaps (nan, blank cells), very short logs whose later
+stages fail, time in milliseconds, and the CSV files the project's own commands write (step
+responses driven by power and by voltage, closed-loop ``track.csv``), read as they are."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from tcp_muscle.cli import main
+from tcp_muscle.identification.data import make_run, read_run, read_runs, write_run
+from tcp_muscle.identification.identify import identify
+from tcp_muscle.model import coil_equilibrium_batch, presets, thermal
+
+START = presets.paper_3x3()
+TRUE = START.replace(h_conv=START.h_conv * 1.25, specific_heat=START.specific_heat * 0.8)
+C, G = thermal.heat_capacity(TRUE), thermal.conductance(TRUE)
+T_AMB = 298.15
+
+
+def lab_run(name="run1", F=0.6, steps=((5.0, 2.5), (60.0, 0.0)), dt=0.5, duration=120.0,
+            sigma_L=1e-5, sigma_T=0.2, seed=0):
+    """One noisy run of the one-node ODE written here (``C dT/dt = P - G (T - T_amb)``),
+    integrated by LSODA with the switches exact."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(round(duration / dt) + 1) * dt
+    edges = sorted({0.0, duration, *(s for s, _ in steps)})
+    x, T = [T_AMB], np.empty(t.size)
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        P = ([w for s, w in steps if 0.5 * (a + b) >= s] or [0.0])[-1]
+        m = (t >= a) & (t <= b)
+        sol = solve_ivp(lambda _, y, P=P: [(P - G * (y[0] - T_AMB)) / C], (a, b), x,
+                        method="LSODA", rtol=1e-11, atol=1e-10, dense_output=True)
+        T[m], x = sol.sol(t[m])[0], [sol.y[0, -1]]
+    L = coil_equilibrium_batch(TRUE, T, np.full(t.size, F)).length
+    P = np.array([([w for s, w in steps if tt >= s] or [0.0])[-1] for tt in t])
+    return make_run(name, t, P, L + rng.normal(0, sigma_L, t.size), np.full(t.size, F),
+                    np.full(t.size, T_AMB), T + rng.normal(0, sigma_T, t.size))
+
+
+def _csv(path, header, rows):
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(header) + "\n")
+        for row in rows:
+            fh.write(",".join(row) + "\n")
+    return str(path)
+
+
+def _rows(r):
+    return [[repr(float(x)) for x in row]
+            for row in zip(r.time, r.P_heat, r.length, r.F_load, r.T_amb, r.T, strict=True)]
+
+
+HEADER = ["time", "P_heat", "length", "F_load", "T_amb", "T"]
+
+
+def test_nan_and_blank_cells_are_skipped_with_a_counted_note(tmp_path):
+    r = lab_run()
+    rows = _rows(r)
+    rows[10][2] = "nan"          # a dropped length sample
+    rows[20][5] = ""             # a blank thermocouple cell
+    rows[30][1] = "NaN"          # a dropped power sample (the power before it holds)
+    run = read_run(_csv(tmp_path / "gaps.csv", HEADER, rows))
+    assert len(run) == len(r) - 3
+    note = next(n for n in run.notes if "missing value" in n)
+    assert "3 row(s)" in note and "1 in length" in note and "1 in T" in note
+    assert "1 in P_heat" in note and "line 12" in note          # row 10 is line 12
+    ident = identify([run], START, fit=("h_conv", "specific_heat", "T0"))
+    assert any("missing value" in n for n in ident.notes)
+    for name in ("h_conv", "specific_heat"):
+        v, s = ident.fit.value(name), ident.fit.stderr(name)
+        assert abs(v - getattr(TRUE, name)) <= 3 * s, (name, v, s)
+
+
+def test_an_infinite_cell_is_still_an_error(tmp_path):
+    rows = _rows(lab_run())
+    rows[4][2] = "inf"
+    with pytest.raises(ValueError, match="line 6, column 'length'"):
+        read_run(_csv(tmp_path / "inf.csv", HEADER, rows))
+
+
+def test_time_in_ms_without_a_unit_is_named_in_the_error(tmp_path, capsys):
+    rows = _rows(lab_run())
+    for row in rows:
+        row[0] = repr(1e3 * float(row[0]))
+    f = _csv(tmp_path / "ms.csv", HEADER, rows)
+    assert main(["identify", "--data", f, "--structure", "one-linear"]) == 2
+    err = capsys.readouterr().err
+    assert "milliseconds" in err and "time [ms]" in err and "500" in err
+    # with the unit said, it is read and converted
+    g = _csv(tmp_path / "ms_unit.csv", ["time_ms"] + HEADER[1:], rows)
+    run = read_run(g)
+    assert run.time[1] == pytest.approx(0.5)
+    assert any("converted from ms" in n for n in run.notes)
+
+
+def test_twelve_samples_exit_0_with_the_fit_and_its_warnings(tmp_path, capsys):
+    r = lab_run(dt=1.0, duration=11.0, steps=((2.0, 2.0),))
+    assert len(r) == 12
+    f = tmp_path / "short.csv"
+    write_run(f, r)
+    out = tmp_path / "p.json"
+    # an operating point far beyond the fitted muscle's range: the linear model fails, the fit
+    # stands, a warning says what was not done
+    rc = main(["identify", "--data", str(f), "--operating-point", "40", "0.6", "--out",
+               str(out), "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    kinds = [w["kind"] for w in doc["warnings"]]
+    assert "export" in kinds and "lti" not in doc
+    w = next(w for w in doc["warnings"] if w["kind"] == "export")
+    assert "linear model" in w["message"] and "fitted parameters stand" in w["message"]
+    saved = json.loads(out.read_text())
+    assert saved["params"]["h_conv"] > 0
+    assert "export" in [w["kind"] for w in saved["identification"]["warnings"]]
+
+
+def test_several_runs_in_one_file_when_the_time_starts_again(tmp_path):
+    a, b = lab_run(seed=1), lab_run(seed=2, steps=((5.0, 1.0),))
+    f = _csv(tmp_path / "two.csv", HEADER, _rows(a) + _rows(b))
+    runs = read_runs(f)
+    assert [len(x) for x in runs] == [len(a), len(b)]
+    assert np.array_equal(runs[1].P_heat, b.P_heat)
+    assert any("time starts again" in n for n in runs[1].notes)
+    with pytest.raises(ValueError, match="holds 2 runs"):
+        read_run(f)
+
+
+# ------------------------------------------------------------------ the project's own files
+def _fitted_within(doc, p, names, rel):
+    f = doc["fit"]
+    for n in names:
+        v = f["values"][f["names"].index(n)]
+        assert abs(v / getattr(p, n) - 1) < rel, (n, v, getattr(p, n))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("drive", ["power", "voltage"])
+def test_step_response_csv_round_trip(drive, tmp_path, capsys, tcp_fmu):
+    from tcp_muscle.experiments.step import run_step_experiment
+
+    kw = dict(fmu_path=tcp_fmu) if drive == "power" else dict(drive="voltage")
+    level = [1.5, 3.0] if drive == "power" else [3.0]
+    run_step_experiment(level, 0.6, tmp_path, START, heat_duration=30.0, cool_duration=20.0,
+                        dt=0.2, plot=False, **kw)
+    f = tmp_path / "step_response.csv"
+    head = f.read_text().splitlines()[0]
+    assert "time_s" in head and "length_m" in head           # the writer's names, untouched
+    rc = main(["identify", "--data", str(f), "--load", "0.6", "--ambient", str(START.T_ref),
+               "--structure", "one-linear", "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert len(doc["runs"]) == len(level)
+    # the data are the preset's own response: the fit stays at the preset
+    _fitted_within(doc, START, ("h_conv", "specific_heat", "coil_radius"), 0.01)
+    if drive == "voltage":
+        assert "R_ref" in doc["fit"]["names"]
+        assert any("not needed" in n for n in doc["notes"])      # voltage_V and V_V
+
+
+@pytest.mark.slow
+def test_track_csv_round_trip(tmp_path, capsys):
+    out = tmp_path / "track"
+    assert main(["track", "--controller", "pid", "--scenario", "step", "--duration", "60",
+                 "--plant", "library", "--out", str(out)]) == 0
+    capsys.readouterr()
+    f = out / "track.csv"
+    assert "contraction_measured" in f.read_text().splitlines()[0]
+    rc = main(["identify", "--data", str(f), "--structure", "one-linear", "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert any("coil_length x (1 - contraction_measured)" in n for n in doc["notes"])
+    _fitted_within(doc, START, ("h_conv", "specific_heat", "coil_radius"), 0.01)
