@@ -22,11 +22,17 @@ T_AMB = 298.15
 
 
 def lab_run(name="run1", F=0.6, steps=((5.0, 2.5), (60.0, 0.0)), dt=0.5, duration=120.0,
-            sigma_L=1e-5, sigma_T=0.2, seed=0):
+            sigma_L=1e-5, sigma_T=0.2, seed=0, rho=0.0, relay=False, true=None):
     """One noisy run of the one-node ODE written here (``C dT/dt = P - G (T - T_amb)``),
-    integrated by LSODA with the switches exact."""
+    integrated by LSODA with the switches exact. ``rho``: AR(1) sensor noise of that lag-1
+    correlation (same marginal sigma); ``relay``: the power switches every 4 s on average to
+    a random level at random instants between the samples, the log holding the power at each
+    sample instant."""
     rng = np.random.default_rng(seed)
     t = np.arange(round(duration / dt) + 1) * dt
+    if relay:
+        times = np.sort(rng.uniform(0.0, duration, int(duration / 4)))
+        steps = tuple(zip(times, rng.choice([0.0, 1.0, 2.0, 3.0], times.size), strict=True))
     edges = sorted({0.0, duration, *(s for s, _ in steps)})
     x, T = [T_AMB], np.empty(t.size)
     for a, b in zip(edges[:-1], edges[1:], strict=True):
@@ -34,11 +40,42 @@ def lab_run(name="run1", F=0.6, steps=((5.0, 2.5), (60.0, 0.0)), dt=0.5, duratio
         m = (t >= a) & (t <= b)
         sol = solve_ivp(lambda _, y, P=P: [(P - G * (y[0] - T_AMB)) / C], (a, b), x,
                         method="LSODA", rtol=1e-11, atol=1e-10, dense_output=True)
-        T[m], x = sol.sol(t[m])[0], [sol.y[0, -1]]
+        if m.any():
+            T[m] = sol.sol(t[m])[0]
+        x = [sol.y[0, -1]]
     L = coil_equilibrium_batch(TRUE, T, np.full(t.size, F)).length
     P = np.array([([w for s, w in steps if tt >= s] or [0.0])[-1] for tt in t])
-    return make_run(name, t, P, L + rng.normal(0, sigma_L, t.size), np.full(t.size, F),
-                    np.full(t.size, T_AMB), T + rng.normal(0, sigma_T, t.size))
+
+    def noise(sigma):
+        a = rng.normal(0.0, sigma * np.sqrt(1.0 - rho**2), t.size)
+        e = np.empty(t.size)
+        e[0] = rng.normal(0.0, sigma)
+        for i in range(1, t.size):
+            e[i] = rho * e[i - 1] + a[i]
+        return e
+
+    return make_run(name, t, P, L + noise(sigma_L), np.full(t.size, F),
+                    np.full(t.size, T_AMB), T + noise(sigma_T))
+
+
+SCHEDULES = [(0.3, ((5.0, 2.5), (60.0, 0.0))), (0.6, ((5.0, 1.5), (50.0, 3.0), (90.0, 0.5))),
+             (1.0, ((5.0, 3.0), (70.0, 1.0)))]
+FIT = ("h_conv", "specific_heat", "coil_radius", "thermal_torsion_efficiency")
+MOVED = ("h_conv", "specific_heat")
+
+
+def three_runs(seed=0, **kw):
+    return [lab_run(f"run{k}", F, st, seed=100 * seed + k, **kw)
+            for k, (F, st) in enumerate(SCHEDULES, start=1)]
+
+
+def sigma_distance(ident):
+    f = ident.fit
+    return {n: abs(f.value(n) - getattr(TRUE, n)) / f.stderr(n) for n in MOVED}
+
+
+def misfits(ident):
+    return [w for w in ident.warnings if w.kind == "misfit"]
 
 
 def _csv(path, header, rows):
@@ -174,3 +211,68 @@ def test_track_csv_round_trip(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert any("coil_length x (1 - contraction_measured)" in n for n in doc["notes"])
     _fitted_within(doc, START, ("h_conv", "specific_heat", "coil_radius"), 0.01)
+
+
+# ------------------------------------------------------------- outliers, colour, switching
+@pytest.mark.slow
+def test_outliers_are_counted_and_the_robust_loss_keeps_the_estimates():
+    runs = []
+    rng = np.random.default_rng(7)
+    for r in three_runs(dt=0.2):
+        n, m = len(r), max(1, round(0.005 * len(r)))          # 0.5 % at 30 sigma
+        L, T = r.length.copy(), r.T.copy()
+        L[rng.choice(n, m, replace=False)] += 30 * 1e-5 * rng.choice([-1, 1], m)
+        T[rng.choice(n, m, replace=False)] += 30 * 0.2 * rng.choice([-1, 1], m)
+        runs.append(make_run(r.name, r.time, r.P_heat, L, r.F_load, r.T_amb, T))
+    plain = identify(runs, START)
+    out = [w for w in plain.warnings if w.kind == "outlier"]
+    assert len(out) == 6                                     # every run and output
+    assert all(f"{m} " in w.message and "--loss huber" in w.message for w in out)
+    assert not misfits(plain)               # the gross errors are not a model misfit
+    robust = identify(runs, START, loss="huber")
+    assert "Huber" in robust.fit.noise
+    assert max(sigma_distance(robust).values()) <= 2.0
+    for n in MOVED:
+        assert abs(robust.fit.value(n) / getattr(TRUE, n) - 1) < 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_coloured_noise_with_the_right_model_is_no_misfit(seed):
+    runs = three_runs(seed, dt=0.2, rho=0.9)
+    ident = identify(runs, START)
+    assert not misfits(ident), [w.message for w in misfits(ident)]
+    assert all(g.coloured for g in ident.goodness)
+    assert all(abs(g.ar[0] - 0.9) < 0.1 for g in ident.goodness)
+    assert any("prewhitened" in n for n in ident.notes)
+    assert max(sigma_distance(ident).values()) <= 3.0
+
+
+@pytest.mark.slow
+def test_a_missing_node_is_not_taken_for_coloured_noise():
+    q = TRUE.replace(thermal_nodes="two", core_fraction=0.6, internal_conductance=0.08)
+    from tcp_muscle.identification.simulate import simulate
+
+    runs = []
+    for r in three_runs(dt=0.2):
+        s = simulate(q, r, T_AMB)
+        rng = np.random.default_rng(3)
+        runs.append(make_run(r.name, r.time, r.P_heat, s.length + rng.normal(0, 1e-5, len(r)),
+                             r.F_load, r.T_amb, s.T + rng.normal(0, 0.2, len(r))))
+    ident = identify(runs, START)
+    assert len(misfits(ident)) == 6
+    assert not any(g.coloured for g in ident.goodness)
+
+
+@pytest.mark.slow
+def test_relay_switching_between_samples_warns_with_zoh_and_fits_with_switch_unknown():
+    from tcp_muscle.identification.data import intersample
+
+    runs = [lab_run(f"run{k}", F, dt=0.2, relay=True, seed=40 + k)
+            for k, (F, _) in enumerate(SCHEDULES, start=1)]
+    zoh = identify(runs, START)
+    assert misfits(zoh)
+    assert any("correlated with the power changes" in w.message for w in misfits(zoh))
+    told = identify([intersample(r, "switch-unknown") for r in runs], START)
+    assert max(sigma_distance(told).values()) <= 3.0
+    assert any("intersample switch-unknown" in n for n in told.notes)

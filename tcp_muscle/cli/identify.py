@@ -21,7 +21,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
     from tcp_muscle.identification import lti
     from tcp_muscle.identification.core import FitWarning
-    from tcp_muscle.identification.data import read_runs
+    from tcp_muscle.identification.data import intersample, read_runs
     from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
     from tcp_muscle.identification.structures import AUTO, STRUCTURES, compare, structure_of
 
@@ -48,12 +48,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     held = [r for f in args.validate or ()
             for r in read_runs(f, load=args.load, ambient=args.ambient,
                                coil_length=p.coil_length)]
+    runs = [intersample(r, args.intersample) for r in runs]
+    held = [intersample(r, args.intersample) for r in held]
     if args.operating_point is not None:
         P_op, F_op = args.operating_point
         lti.check_operating_point(P_op, F_op)
     kw = dict(fit=tuple(args.fit or default_fit(runs)), sigma_length=args.sigma_length,
               sigma_T=args.sigma_T, sigma_R=args.sigma_R, use_temperature=not args.no_temperature,
-              covariance=args.covariance)
+              covariance=args.covariance, loss=args.loss, noise_model=args.noise_model)
     if args.structure == "given":
         ident = identify(runs, p, **kw)
     else:
@@ -155,6 +157,19 @@ def register(sub, common) -> None:
                     help="parameter covariance: classical (J^T J)^-1 s^2, HAC (Newey-West, "
                     "robust to autocorrelated residuals), or auto: HAC when the residuals "
                     "fail the whiteness test [auto]")
+    sp.add_argument("--intersample", choices=("zoh", "foh", "switch-unknown"), default="zoh",
+                    help="how the logged power behaves between samples: zoh (held from its "
+                    "sample to the next), switch-unknown (a switch at an unknown instant "
+                    "within the interval: a relay or PWM not synchronised with the logger), "
+                    "foh (varying linearly, e.g. a held voltage on a changing resistance) "
+                    "[zoh]")
+    sp.add_argument("--noise-model", choices=("auto", "white"), default="auto",
+                    help="measurement noise: auto (an output whose residuals are coloured "
+                    "noise, explained by an AR(p) model chosen by BIC and not answering the "
+                    "power, is refitted prewhitened by it) or white [auto]")
+    sp.add_argument("--loss", choices=("linear", "huber"), default="linear",
+                    help="fit loss: linear (least squares) or huber (robust: a gross error in "
+                    "the data, an outlier, pulls with a bounded force) [linear]")
     sp.add_argument("--structure", default="auto",
                     choices=("auto", "one-linear", "one-natural", "two-linear", "two-natural",
                              "given"),

@@ -49,6 +49,11 @@ RELATIVE_SIGMA_LIMIT = 0.5
 BOUND_TOLERANCE = 1e-6
 #: Ljung-Box p-value below which a residual series counts as not white [1]
 WHITENESS_P = 0.01
+#: the losses :func:`fit` offers
+LOSSES = ("linear", "huber")
+#: Huber's loss is quadratic within this many standard deviations of zero (95 % efficiency
+#: on Gaussian noise) [1]
+HUBER_SCALE = 1.345
 #: the kinds of :class:`FitWarning`
 KINDS = ("misfit", "identifiability", "excitation", "bound", "correlation", "validation",
          "outlier", "export")
@@ -188,7 +193,8 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         upper, *, sigma_known: bool = False,
         advice: Callable[[tuple[str, ...]], str] | None = None,
         max_nfev: int | None = None, tol: float = 1e-10, scales=None,
-        groups: Sequence[slice] | None = None, covariance: str = "auto") -> FitResult:
+        groups: Sequence[slice] | None = None, covariance: str = "auto",
+        loss: str = "linear") -> FitResult:
     """Bounded least squares of ``residual(values)`` over ``names`` with statistics.
 
     Parameters
@@ -217,6 +223,10 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         the HAC covariance.
     covariance : {"auto", "classical", "HAC"}
         Which covariance to report (see the module docstring).
+    loss : {"linear", "huber"}
+        ``"linear"``: least squares; ``"huber"``: Huber's robust loss (quadratic within
+        :data:`HUBER_SCALE` of zero, linear beyond, so a gross error pulls with a bounded
+        force), with Huber's covariance (module docstring).
 
     Returns
     -------
@@ -235,6 +245,8 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         raise ValueError(f"fit parameters {list(names)} repeat a name")
     if covariance not in ("auto", "classical", "HAC"):
         raise ValueError(f"covariance = {covariance!r}; allowed: 'auto', 'classical', 'HAC'")
+    if loss not in LOSSES:
+        raise ValueError(f"loss = {loss!r}; allowed: {list(LOSSES)}")
     start, lo, hi = (np.asarray(v, dtype=float).ravel() for v in (start, lower, upper))
     if not (start.size == lo.size == hi.size == P):
         raise ValueError(f"start, lower and upper must have {P} entries each")
@@ -256,25 +268,40 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         return residual(x * scale)
 
     res = least_squares(fun, x0, bounds=(lo / scale, hi / scale), method="trf", x_scale="jac",
-                        xtol=tol, ftol=tol, gtol=tol, max_nfev=max_nfev or 100 * P)
+                        xtol=tol, ftol=tol, gtol=tol, max_nfev=max_nfev or 100 * P,
+                        loss=loss, f_scale=HUBER_SCALE)
     r = np.asarray(res.fun, dtype=float)
     dof = N - P
     rss = float(r @ r)
-    if sigma_known:
+    J = np.asarray(res.jac, dtype=float) / scale[None, :]
+    values = res.x * scale
+    if loss == "huber":
+        # the solver's Jacobian is the loss-weighted one (zero rows beyond the scale): the
+        # covariance needs the model's own, by forward differences at the solution
+        J = _forward_jacobian(fun, res.x, r, lo / scale, hi / scale) / scale[None, :]
+        psi = np.clip(r, -HUBER_SCALE, HUBER_SCALE)
+        inside = float(np.mean(np.abs(r) <= HUBER_SCALE))
+        # Huber (1981, Robust Statistics, eq. 7.6.5 without the small-sample factor K):
+        # cov = [sum psi^2 / (N - P)] / mean(psi')^2 (J^T J)^-1
+        s2 = float(psi @ psi) / dof / max(inside, 1.0 / N) ** 2
+        noise = (f"s = {math.sqrt(s2):.3g} from the Huber residuals (scale {HUBER_SCALE:g}, "
+                 f"{100 * (1 - inside):.3g} % of the residuals beyond it)")
+        r_cov = psi / max(inside, 1.0 / N)
+    elif sigma_known:
         s2 = 1.0
         noise = "s = 1 (residuals divided by the given measurement sigma)"
+        r_cov = r
     else:
         s2 = rss / dof
         noise = f"s = sqrt(RSS/(N-P)) = {math.sqrt(s2):.3g} from the residuals"
-    J = np.asarray(res.jac, dtype=float) / scale[None, :]
-    values = res.x * scale
+        r_cov = r
     cov, singular = covariance_matrix(J, s2)
     sd_classical = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     kind = "classical"
     if groups and covariance != "classical":
         white = all(whiteness_p(r[g]) >= WHITENESS_P for g in groups if r[g].size > 10)
         if covariance == "HAC" or not white:
-            cov_h, lags = hac_covariance(J, r, groups)
+            cov_h, lags = hac_covariance(J, r_cov, groups)
             dead = ~np.isfinite(np.diag(cov))      # no effect: keep the infinite variance
             cov_h[dead, :], cov_h[:, dead] = cov[dead, :], cov[:, dead]
             cov = cov_h
@@ -296,6 +323,20 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
     return FitResult(names, values, sd, corr, start, lo, hi, r, N, dof, math.sqrt(s2), noise,
                      bool(res.success), str(res.message), int(res.nfev), tuple(warns), kind,
                      sd_classical, J)
+
+
+def _forward_jacobian(fun, x: np.ndarray, f0: np.ndarray, lo: np.ndarray,
+                      hi: np.ndarray) -> np.ndarray:
+    """``d fun / d x`` by forward differences (backward at an upper bound) at ``x``."""
+    J = np.empty((f0.size, x.size))
+    for j in range(x.size):
+        h = 1.4901161193847656e-08 * max(1.0, abs(float(x[j])))
+        if x[j] + h > hi[j]:
+            h = -h
+        xp = x.copy()
+        xp[j] += h
+        J[:, j] = (np.asarray(fun(xp), dtype=float) - f0) / h
+    return J
 
 
 def covariance_matrix(J: np.ndarray, s2: float) -> tuple[np.ndarray, bool]:

@@ -318,6 +318,48 @@ def _electrical(cols: dict[str, np.ndarray], name: str, where) -> tuple[str, ...
     return tuple(notes)
 
 
+#: how the heating power behaves between two samples (:func:`intersample`)
+INTERSAMPLE = ("zoh", "foh", "switch-unknown")
+
+
+def intersample(run: Run, mode: str) -> Run:
+    """``run`` with the power of each sample interval as declared by ``mode``.
+
+    * ``"zoh"``: the logged power holds from its sample to the next (as logged; unchanged).
+    * ``"switch-unknown"``: the power switched at an unknown instant within the interval
+      whose two samples differ (a relay or PWM not synchronised with the logger): the
+      interval gets the mean of its two samples, the expected power for a switch instant
+      uniform over the interval; the model's response to it is that to the switch at the
+      interval's middle, exact to first order in ``h / tau``. Intervals without a change
+      are unchanged.
+    * ``"foh"``: the power varies linearly between samples (a held voltage heating a
+      resistance that changes with temperature): each interval gets the mean of its two
+      samples (trapezoid), except where the power switches (a step above
+      :data:`SENSE_NOISE_FACTOR` times its noise), where the power before the switch holds.
+
+    A note says how many intervals changed.
+    """
+    if mode not in INTERSAMPLE:
+        raise ValueError(f"intersample = {mode!r} is unknown; allowed: {list(INTERSAMPLE)}")
+    P = run.P_heat
+    if mode == "zoh" or P.size < 2:
+        return run
+    step = np.abs(np.diff(P))
+    mean = 0.5 * (P[:-1] + P[1:])
+    if mode == "switch-unknown":
+        change = step > 0.0
+        how = "switched at an unknown instant within the interval: its two samples' mean"
+    else:
+        change = step <= _jump(P)
+        change &= step > 0.0
+        how = ("varying linearly between samples: the trapezoid, the power before a switch "
+               "held")
+    new = np.r_[np.where(change, mean, P[:-1]), P[-1]]
+    note = (f"{run.name}: intersample {mode}: {int(change.sum())} of {P.size - 1} sample "
+            f"interval(s) get the power {how}")
+    return replace(run, P_heat=new, notes=run.notes + (note,))
+
+
 def _jump(x: np.ndarray) -> float:
     """The step of ``x`` between samples above which it counts as a switch of the drive:
     :data:`SENSE_NOISE_FACTOR` times its noise."""

@@ -48,7 +48,7 @@ from tcp_muscle.model.coil import T_MAX, T_MIN
 from . import core
 from .core import FitWarning
 from .data import Run, noise_estimate
-from .goodness import OutputFit, assess, misfit_warning
+from .goodness import OutputFit, assess, misfit_warning, outlier_warning, prewhiten
 from .parameters import (
     ELECTRICAL,
     FITTABLE,
@@ -67,6 +67,8 @@ DEFAULT_FIT = ("h_conv", "specific_heat", "coil_radius", "thermal_torsion_effici
 DEFAULT_ELECTRICAL = ("R_ref", "alpha_R")
 #: every name ``fit`` accepts
 ALLOWED = FITTABLE + NUISANCE + PER_RUN
+#: the noise models ``identify`` offers
+NOISE_MODELS = ("auto", "white")
 #: a measured length further than this factor from the fabricated length is refused
 LENGTH_FACTOR = 2.0
 
@@ -271,7 +273,8 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
              use_temperature: bool = True, sigma_R: float | None = None,
              simulator: Callable[..., Simulation] = simulate,
              max_nfev: int | None = None, covariance: str = "auto",
-             tol: float = 1e-10, stride: int = 1) -> Identification:
+             tol: float = 1e-10, stride: int = 1, loss: str = "linear",
+             noise_model: str = "auto") -> Identification:
     """Fit ``fit`` of ``p`` (default ``presets.paper_3x3()``, also the start and the held
     values) and the named nuisance parameters to the ``runs``.
 
@@ -305,6 +308,13 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
     stride : int
         Fit every ``stride``-th sample only (the model still steps over every sample
         interval); the goodness of fit is scored on all samples. For screening fits.
+    loss : {"linear", "huber"}
+        Least squares, or Huber's robust loss (:func:`.core.fit`): gross errors (outliers)
+        pull with a bounded force.
+    noise_model : {"auto", "white"}
+        ``"auto"``: an output whose residuals are coloured noise (an AR(p) noise model by BIC
+        explains them and they do not answer the input, :attr:`.goodness.OutputFit.coloured`)
+        is refitted prewhitened by that model; ``"white"``: the noise is taken as white.
 
     Returns
     -------
@@ -454,27 +464,67 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
 
     res = core.fit(residual, all_names, start, lo, hi, sigma_known=known, advice=advice,
                    max_nfev=max_nfev, scales=scales, groups=groups, covariance=covariance,
-                   tol=tol)
-    q, T0s, bench = unpack(res.values)
-    sims = tuple(_run_sim(simulator, q, r, float(T0), bench, k)
-                 for k, (r, T0) in enumerate(zip(runs, T0s, strict=True)))
+                   tol=tol, loss=loss)
+    fitted = set(names) | set(shared) | set(per_run)
+    labels = [(r.name, o) for r, w, wR in zip(runs, with_T, with_R, strict=True)
+              for o in (("length", "T") if w else ("length",)) + (("R",) if wR else ())]
+
+    def assess_at(res_: core.FitResult, raw: core.FitResult):
+        q, T0s, bench = unpack(res_.values)
+        sims = tuple(_run_sim(simulator, q, r, float(T0), bench, k)
+                     for k, (r, T0) in enumerate(zip(runs, T0s, strict=True)))
+        scores = nuisance_scores(raw, residual_at, q, T0s, bench, fitted, runs, with_T, sL, sT,
+                                 dict(zip(labels, groups, strict=True)))
+        good = tuple(score_runs(q, runs, sims, bench, sigma_length, sigma_T, with_T, fitted, p,
+                                scores=scores, sigma_R=sigma_R, fitted_R=with_R))
+        return q, T0s, bench, sims, good
+
+    q, T0s, bench, sims, good = assess_at(res, res)
+    notes = tuple(t for r in runs for t in r.notes)
+    if noise_model not in NOISE_MODELS:
+        raise ValueError(f"noise_model = {noise_model!r}; allowed: {list(NOISE_MODELS)}")
+    if noise_model == "auto" and stride == 1:
+        # coloured residual noise (an AR(p) noise model explains the residuals, which do not
+        # answer the input): refit with each such series prewhitened by its noise model and
+        # divided by its innovations' standard deviation (generalised least squares, the
+        # prediction-error fit with the noise model held), so that the classical covariance
+        # of the white prewhitened residuals holds
+        by_label = {(g.run, g.output): g for g in good if g.fitted}
+        filters = []
+        for lab, g in zip(labels, groups, strict=True):
+            gf = by_label.get(lab)
+            if gf is not None and gf.coloured:
+                r_g = res.residuals[g]
+                s_a = math.sqrt(gf.innovation_ratio * float(np.mean(r_g * r_g)))
+                filters.append((g, np.asarray(gf.ar), 1.0 / s_a if s_a > 0 else 1.0))
+                notes += (f"{lab[0]}: {lab[1]} residuals are coloured noise, AR({len(gf.ar)}) "
+                          f"with coefficients {', '.join(f'{a:.3g}' for a in gf.ar)} (long-run "
+                          f"variance {gf.kappa:.3g}x the white noise's): refitted with them "
+                          "prewhitened by it",)
+        if filters:
+            def residual_w(v: np.ndarray) -> np.ndarray:
+                r_ = np.array(residual(v), dtype=float)
+                for g, phi, k in filters:
+                    r_[g] = prewhiten(r_[g], phi) * k
+                return r_
+
+            res_w = core.fit(residual_w, all_names, res.values, lo, hi, sigma_known=False,
+                             advice=advice, max_nfev=max_nfev, scales=scales, groups=groups,
+                             covariance=covariance, tol=tol, loss=loss)
+            raw = replace(res, values=res_w.values)
+            q, T0s, bench, sims, good = assess_at(res_w, raw)
+            res = replace(res_w, noise=res_w.noise + "; coloured series prewhitened by their "
+                          "AR noise models")
     rmsL = np.array([math.sqrt(float(np.mean((s.length + bench.length_offset - r.length) ** 2)))
                      for s, r in zip(sims, runs, strict=True)])
     rmsT = np.array([math.sqrt(float(np.mean((s.T + bench.T_offset - r.T) ** 2)))
                      if r.T is not None else math.nan for s, r in zip(sims, runs, strict=True)])
-    fitted = set(names) | set(shared) | set(per_run)
-    labels = [(r.name, o) for r, w, wR in zip(runs, with_T, with_R, strict=True)
-              for o in (("length", "T") if w else ("length",)) + (("R",) if wR else ())]
-    scores = nuisance_scores(res, residual_at, q, T0s, bench, fitted, runs, with_T, sL, sT,
-                             dict(zip(labels, groups, strict=True)))
-    good = tuple(score_runs(q, runs, sims, bench, sigma_length, sigma_T, with_T, fitted, p,
-                            scores=scores, sigma_R=sigma_R, fitted_R=with_R))
     warns: list[FitWarning] = [m for g in good if (m := misfit_warning(g)) is not None]
+    warns += [m for g in good if (m := outlier_warning(g, loss)) is not None]
     run_of = {f"{n}[{k + 1}]": r.name for n in PER_RUN for k, r in enumerate(runs)}
     for fw in res.warnings:
         rn = tuple(dict.fromkeys(run_of[x] for x in fw.parameters if x in run_of))
         warns.append(replace(fw, runs=rn) if rn and not fw.runs else fw)
-    notes = tuple(t for r in runs for t in r.notes)
     return Identification(q, res, runs, T0s, sims, float(sL), float(sT), rmsL, rmsT,
                           tuple(warns), tuple(with_T), bench, good, notes,
                           sigma_R=float(sR), fitted_R=tuple(with_R))

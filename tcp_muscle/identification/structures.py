@@ -174,7 +174,9 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
         # the first structure starts at p; the others at its fit (fewer iterations), with at
         # most WARM_NFEV evaluations per parameter
         q = p.replace(**STRUCTURES[s]) if first is None else warm_start(first, s)
-        kw = dict(kwargs, stride=1 if first is None else stride)
+        # the comparison on the same (white-noise) weights for all; the chosen one's noise
+        # model comes in its final fit
+        kw = dict(kwargs, stride=1 if first is None else stride, noise_model="white")
         if first is not None and kw.get("max_nfev") is None:
             kw["max_nfev"] = WARM_NFEV * len(names)
         try:
@@ -207,7 +209,13 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
         r["delta_bic"] = r["bic"] - best["bic"]
         r["delta_aic"] = r["aic"] - min(x["aic"] for x in rows)
     chosen = results[best["structure"]]
-    if chosen is not first:
+    coloured = kwargs.get("noise_model", "auto") == "auto" and any(
+        g.coloured and g.fitted for g in chosen.goodness)
+    if chosen is first and coloured:
+        # the noise model of the chosen structure: a refit from its own result
+        chosen = identify(runs, chosen.params, fit=fit_names(best["structure"], fit),
+                          **{"tol": REFIT_TOL, **kwargs})
+    elif chosen is not first:
         # the comparison was a screening: refit the chosen structure on every sample, to
         # convergence
         kw = {"tol": REFIT_TOL, **kwargs}
