@@ -276,3 +276,32 @@ def test_relay_switching_between_samples_warns_with_zoh_and_fits_with_switch_unk
     told = identify([intersample(r, "switch-unknown") for r in runs], START)
     assert max(sigma_distance(told).values()) <= 3.0
     assert any("intersample switch-unknown" in n for n in told.notes)
+
+
+# ------------------------------------------------------------------------------ validation
+@pytest.mark.slow
+def test_validation_names_the_cause_or_none_of_the_candidates():
+    from tcp_muscle.identification.identify import validate
+
+    ident = identify(three_runs(), START, fit=FIT + ("T0",))
+    base = lab_run("held", 0.8, ((5.0, 2.0), (70.0, 0.5)), seed=77)
+    # the coil radius 3 % larger on the held-out run (another muscle of the batch)
+    moved = TRUE.replace(coil_radius=TRUE.coil_radius * 1.03)
+    L = coil_equilibrium_batch(moved, base.T, base.F_load).length     # T: as measured
+    L = L + (base.length - coil_equilibrium_batch(TRUE, base.T, base.F_load).length)
+    cases = {
+        "coil_radius differs": make_run("radius", base.time, base.P_heat, L, base.F_load,
+                                        base.T_amb, base.T),
+        "thermocouple zero error": make_run("offset", base.time, base.P_heat, base.length,
+                                            base.F_load, base.T_amb, base.T + 1.0),
+        "none of the candidates": make_run(
+            "vibration", base.time, base.P_heat,
+            base.length + 2e-4 * np.sin(2 * np.pi * base.time / 7.0), base.F_load,
+            base.T_amb, base.T),
+    }
+    for cause, run in cases.items():
+        v = validate(ident, [run])
+        w = [x for x in v.warnings if x.kind == "validation"]
+        assert w, cause
+        first = w[0].message.split("could be missing: ")[1].split(" (leaves")[0]
+        assert cause in first, (cause, first)

@@ -60,9 +60,10 @@ CCF_LEVEL = 0.01
 MEAN_Z = 4.0
 
 #: a residual further than this many robust standard deviations (1.4826 x the median
-#: absolute deviation) from the residuals' median is a gross error: about 6e-7 of Gaussian
-#: samples are [1]
-OUTLIER_Z = 5.0
+#: absolute deviation) from the residuals' median is a gross error: about 1e-15 of Gaussian
+#: samples are, and a noise whose level varies twofold over a run (a resistance read as
+#: V / I at a changing current) reaches about 6 [1]
+OUTLIER_Z = 8.0
 
 UNITS = {"length": "m", "T": "K", "R": "Ohm"}
 

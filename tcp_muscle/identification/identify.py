@@ -703,10 +703,93 @@ def validate(ident: Identification, runs: Sequence[Run],
     good = score_runs(ident.params, runs, sims, b, sigma_length, sigma_T,
                       [False] * len(runs), set(ident.fit.names), ident.params, validation=True,
                       sigma_R=sigma_R)
+    out = []
+    for g in good:
+        if g.misfit and g.output in ("length", "T"):
+            k = next(i for i, r in enumerate(runs) if r.name == g.run)
+            T0 = (float(runs[k].T[0]) - b.T_offset if runs[k].T is not None
+                  else float(runs[k].T_amb[0]))
+            g = replace(g, suggestions=validation_causes(ident, runs[k], sims[k], b, T0,
+                                                         g.output, g.sigma, simulator))
+        out.append(g)
+    good = out
     warns = [m for g in good if (m := misfit_warning(g, kind="validation")) is not None]
     notes = tuple(t for r in runs for t in r.notes)
     return replace(ident, validation=ident.validation + tuple(good),
                    warnings=ident.warnings + tuple(warns), notes=ident.notes + notes)
+
+
+def validation_causes(ident: Identification, r: Run, s: Simulation, b: Bench, T0: float,
+                      output: str, sigma: float,
+                      simulator: Callable[..., Simulation] = simulate) -> tuple[str, ...]:
+    """What could make the held-out run ``r`` differ from the fitted model's prediction ``s``
+    in ``output``, best first: each candidate's direction (a sensor zero error: a constant;
+    an ambient drift, a switching delay and every fitted model parameter moved: the
+    sensitivity of the simulated output, by finite differences; heat loss rising with the
+    temperature and a second node: their signatures with a constant) is fitted to the
+    residual by least squares, and candidates are ranked by the RMS they leave, in units of
+    the noise ``sigma``. When even the best leaves more than
+    :data:`.goodness.MISFIT_RMS_RATIO` times the noise, the answer is that none of them
+    explains it (naming the best), never a wrong cause."""
+    from .goodness import MISFIT_RMS_RATIO
+
+    q = ident.params
+    y = r.length if output == "length" else r.T
+    assert y is not None
+    off = b.length_offset if output == "length" else b.T_offset
+
+    def out_of(sim: Simulation) -> np.ndarray:
+        return (sim.length if output == "length" else sim.T) + off
+
+    e = y - out_of(s)
+    dirs: dict[str, tuple[np.ndarray, bool]] = {}
+    if output == "length":
+        dirs["a length sensor zero error (length_offset)"] = (np.ones_like(e), False)
+    dt = float(np.median(np.diff(r.time)))
+    # (parameters, bench, start temperature, constant added to T): a thermocouple zero error
+    # also moves the start, taken from the first T sample less the offset
+    h_T = 0.01
+    trials: dict[str, tuple[Params, Bench, float, float]] = {
+        "a thermocouple zero error (T_offset)": (q, b, T0 - h_T, h_T),
+        "an unlogged ambient drift (ambient_drift)":
+            (q, replace(b, ambient_drift=(1e-3 / max(float(np.ptp(r.time)), dt),)), T0, 0.0),
+        "a switching delay (switch_delay)": (q, replace(b, switch_delay=0.05 * dt), T0, 0.0)}
+    if r.T is None:
+        trials.pop("a thermocouple zero error (T_offset)")
+    for n in ident.fit.names:
+        if n in FITTABLE and n not in ELECTRICAL:
+            v = float(getattr(q, n))
+            h = 1e-4 * (abs(v) if v != 0 else 1.0)
+            try:
+                trials[f"{n} differs on this run"] = (q.replace(**{n: v + h}), b, T0, 0.0)
+            except (TCPModelError, ValueError):
+                continue
+    for text, (qq, bb, T0_, add) in trials.items():
+        try:
+            x = out_of(_run_sim(simulator, qq, r, T0_, bb, 0)) - out_of(s)
+        except (TCPModelError, ValueError):
+            continue
+        if output == "T":
+            x = x + add
+        if np.any(x != 0):
+            dirs[text] = (x, False)
+    for text, x in signatures(r, s, output, set(ident.fit.names), q).items():
+        dirs[text] = (x, True)
+    ranked = []
+    for text, (x, with_const) in dirs.items():
+        A = np.column_stack([np.ones_like(x), x]) if with_const and np.ptp(x) > 0 else x[:, None]
+        coef, *_ = np.linalg.lstsq(A, e, rcond=None)
+        left = e - A @ coef
+        ranked.append((math.sqrt(float(np.mean(left * left))) / sigma, text))
+    ranked.sort()
+    if not ranked:
+        return ()
+    shown = [f"{t} (leaves {v:.3g}x the noise)" for v, t in ranked[:3]
+             if v <= MISFIT_RMS_RATIO]
+    if ranked[0][0] > MISFIT_RMS_RATIO:
+        return (f"none of the candidates explains it (the best, {ranked[0][1]}, leaves "
+                f"{ranked[0][0]:.3g}x the noise)",)
+    return tuple(shown)
 
 
 def _pooled(estimates: list[float], floor: float) -> float:
