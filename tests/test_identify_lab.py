@@ -305,3 +305,52 @@ def test_validation_names_the_cause_or_none_of_the_candidates():
         assert w, cause
         first = w[0].message.split("could be missing: ")[1].split(" (leaves")[0]
         assert cause in first, (cause, first)
+
+
+# ------------------------------------------------------------------- a surface thermometer
+def surface_runs(q, seed=0, dt=0.2):
+    """Runs of a two-node truth (the ODE written here: a heated core and a surface losing
+    heat linearly), the thermometer on the surface node; LSODA, switches exact."""
+    Cc, Cs = thermal.node_capacities(q)
+    Gi, Gs = q.internal_conductance, float(thermal.surface_conductance(q))
+    rng = np.random.default_rng(seed)
+    t = np.arange(round(120.0 / dt) + 1) * dt
+    runs = []
+    for k, (F, steps) in enumerate(SCHEDULES, start=1):
+        edges = sorted({0.0, 120.0, *(s for s, _ in steps)})
+        x, Tc, Ts = [T_AMB, T_AMB], np.empty(t.size), np.empty(t.size)
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            P = ([w for s, w in steps if 0.5 * (a + b) >= s] or [0.0])[-1]
+            m = (t >= a) & (t <= b)
+
+            def rhs(_, y, P=P):
+                return [(P - Gi * (y[0] - y[1])) / Cc,
+                        (Gi * (y[0] - y[1]) - Gs * (y[1] - T_AMB)) / Cs]
+            sol = solve_ivp(rhs, (a, b), x, method="LSODA", rtol=1e-11, atol=1e-10,
+                            dense_output=True)
+            Tc[m], Ts[m] = sol.sol(t[m])
+            x = list(sol.y[:, -1])
+        L = coil_equilibrium_batch(q, Tc, np.full(t.size, F)).length      # the core's
+        P = np.array([([w for s, w in steps if tt >= s] or [0.0])[-1] for tt in t])
+        runs.append(make_run(f"run{k}", t, P, L + rng.normal(0, 1e-5, t.size),
+                             np.full(t.size, F), np.full(t.size, T_AMB),
+                             Ts + rng.normal(0, 0.2, t.size)))
+    return runs
+
+
+@pytest.mark.slow
+def test_a_surface_thermometer_is_represented():
+    q = TRUE.replace(thermal_nodes="two", core_fraction=0.6, internal_conductance=0.12)
+    runs = surface_runs(q)
+    start = START.replace(thermal_nodes="two", core_fraction=0.5, internal_conductance=0.08)
+    fit = ("h_conv", "specific_heat", "core_fraction", "internal_conductance", "T0")
+    core = identify(runs, start, fit=fit)
+    assert misfits(core)                     # read as the core's temperature: a misfit
+    surf = identify(runs, start, fit=fit, thermometer="surface")
+    assert not misfits(surf), [w.message for w in misfits(surf)]
+    f = surf.fit
+    for n in ("h_conv", "specific_heat", "core_fraction", "internal_conductance"):
+        v, s, true = f.value(n), f.stderr(n), getattr(q, n)
+        assert abs(v - true) <= 3 * s and abs(v / true - 1) < 0.02, (n, v, true, s)
+    with pytest.raises(ValueError, match="surface thermometer needs a two-node"):
+        identify(runs, START, fit=fit[:2], thermometer="surface")

@@ -55,7 +55,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         lti.check_operating_point(P_op, F_op)
     kw = dict(fit=tuple(args.fit or default_fit(runs)), sigma_length=args.sigma_length,
               sigma_T=args.sigma_T, sigma_R=args.sigma_R, use_temperature=not args.no_temperature,
-              covariance=args.covariance, loss=args.loss, noise_model=args.noise_model)
+              covariance=args.covariance, loss=args.loss, noise_model=args.noise_model,
+              thermometer=args.thermometer)
     if args.structure == "given":
         ident = identify(runs, p, **kw)
     else:
@@ -167,6 +168,10 @@ def register(sub, common) -> None:
                     help="measurement noise: auto (an output whose residuals are coloured "
                     "noise, explained by an AR(p) model chosen by BIC and not answering the "
                     "power, is refitted prewhitened by it) or white [auto]")
+    sp.add_argument("--thermometer", choices=("core", "surface"), default="core",
+                    help="the node the T column measures: core (the heater) or surface (a "
+                    "two-node structure's surface node; auto then compares the two-node "
+                    "structures only) [core]")
     sp.add_argument("--loss", choices=("linear", "huber"), default="linear",
                     help="fit loss: linear (least squares) or huber (robust: a gross error in "
                     "the data, an outlier, pulls with a bounded force) [linear]")

@@ -67,6 +67,8 @@ DEFAULT_FIT = ("h_conv", "specific_heat", "coil_radius", "thermal_torsion_effici
 DEFAULT_ELECTRICAL = ("R_ref", "alpha_R")
 #: every name ``fit`` accepts
 ALLOWED = FITTABLE + NUISANCE + PER_RUN
+#: the nodes a thermometer may read
+THERMOMETERS = ("core", "surface")
 #: the noise models ``identify`` offers
 NOISE_MODELS = ("auto", "white")
 #: a measured length further than this factor from the fabricated length is refused
@@ -153,6 +155,7 @@ class Identification:
     extra: dict = field(default_factory=dict)
     sigma_R: float = math.nan
     fitted_R: tuple[bool, ...] = ()
+    thermometer: str = "core"
 
     def as_dict(self) -> dict:
         """JSON-ready summary (without the time series)."""
@@ -167,7 +170,8 @@ class Identification:
                     goodness=[g.as_dict() for g in self.goodness],
                     validation=[g.as_dict() for g in self.validation],
                     notes=list(self.notes),
-                    warnings=[w.as_dict() for w in self.warnings], **self.extra)
+                    warnings=[w.as_dict() for w in self.warnings],
+                    thermometer=self.thermometer, **self.extra)
 
     def text(self) -> str:
         """The fit as printed by ``tcp-muscle identify``."""
@@ -274,7 +278,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
              simulator: Callable[..., Simulation] = simulate,
              max_nfev: int | None = None, covariance: str = "auto",
              tol: float = 1e-10, stride: int = 1, loss: str = "linear",
-             noise_model: str = "auto") -> Identification:
+             noise_model: str = "auto", thermometer: str = "core") -> Identification:
     """Fit ``fit`` of ``p`` (default ``presets.paper_3x3()``, also the start and the held
     values) and the named nuisance parameters to the ``runs``.
 
@@ -315,6 +319,10 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
         ``"auto"``: an output whose residuals are coloured noise (an AR(p) noise model by BIC
         explains them and they do not answer the input, :attr:`.goodness.OutputFit.coloured`)
         is refitted prewhitened by that model; ``"white"``: the noise is taken as white.
+    thermometer : {"core", "surface"}
+        The node the ``T`` column measures: the core (the heater, which carries the
+        mechanics), or the surface node of a two-node structure (a thermocouple on the
+        surface, an infrared camera).
 
     Returns
     -------
@@ -327,6 +335,12 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
     """
     p = presets.paper_3x3() if p is None else p
     runs = tuple(runs)
+    if thermometer not in THERMOMETERS:
+        raise ValueError(f"thermometer = {thermometer!r}; allowed: {list(THERMOMETERS)}")
+    if thermometer == "surface" and p.thermal_nodes != "two":
+        raise ValueError("a surface thermometer needs a two-node thermal structure "
+                         f"(thermal_nodes = 'two', got {p.thermal_nodes!r}): fit --structure "
+                         "two-linear or two-natural")
     if not runs:
         raise ValueError("no run given; pass one or more --data files")
     names, shared, per_run = _expand(default_fit(runs) if fit is None else fit)
@@ -442,7 +456,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
             s = memo[k].get(key)
             if s is None:
                 try:
-                    s = _run_sim(simulator, q, r, float(T0), b, k, k_)
+                    s = _run_sim(simulator, q, r, float(T0), b, k, k_, thermometer)
                 except (TCPModelError, ValueError):
                     out.append(pen)        # as if the model predicted nothing: 100 % error
                     continue
@@ -471,7 +485,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
 
     def assess_at(res_: core.FitResult, raw: core.FitResult):
         q, T0s, bench = unpack(res_.values)
-        sims = tuple(_run_sim(simulator, q, r, float(T0), bench, k)
+        sims = tuple(_run_sim(simulator, q, r, float(T0), bench, k, 1, thermometer)
                      for k, (r, T0) in enumerate(zip(runs, T0s, strict=True)))
         scores = nuisance_scores(raw, residual_at, q, T0s, bench, fitted, runs, with_T, sL, sT,
                                  dict(zip(labels, groups, strict=True)))
@@ -527,7 +541,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
         warns.append(replace(fw, runs=rn) if rn and not fw.runs else fw)
     return Identification(q, res, runs, T0s, sims, float(sL), float(sT), rmsL, rmsT,
                           tuple(warns), tuple(with_T), bench, good, notes,
-                          sigma_R=float(sR), fitted_R=tuple(with_R))
+                          sigma_R=float(sR), fitted_R=tuple(with_R), thermometer=thermometer)
 
 
 def strided_readings(r: Run, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -541,10 +555,11 @@ def strided_readings(r: Run, stride: int) -> tuple[np.ndarray, np.ndarray]:
 def model_resistance(q: Params, r: Run, s: Simulation, stride: int = 1) -> np.ndarray:
     """The model's resistance R(T, c) [Ohm] (:func:`electrical.resistance`) at the simulated
     core temperature and contraction of ``s`` (run ``r`` at every ``stride``-th sample)."""
+    T = s.T if s.T_core is None else s.T_core
     c = s.contraction
-    if c is None or c.size != s.T.size:
-        c = coil_equilibrium_batch(q, s.T, r.F_load[::stride]).contraction
-    return np.asarray(electrical.resistance(q, s.T, c), dtype=float)
+    if c is None or c.size != T.size:
+        c = coil_equilibrium_batch(q, T, r.F_load[::stride]).contraction
+    return np.asarray(electrical.resistance(q, T, c), dtype=float)
 
 
 #: the nuisance parameters the score test proposes, with the advice of their suggestion
@@ -615,11 +630,20 @@ def nuisance_scores(res: core.FitResult, residual_at: Callable[..., np.ndarray],
 
 
 def _run_sim(simulator, q: Params, r: Run, T0: float, b: Bench, k: int,
-             stride: int = 1) -> Simulation:
+             stride: int = 1, thermometer: str = "core") -> Simulation:
     kw: dict = {} if stride == 1 else dict(stride=stride)
     if b.switch_delay == 0.0 and b.drift(k) == 0.0:
-        return simulator(q, r, T0, **kw)
-    return simulator(q, r, T0, delay=b.switch_delay, drift=b.drift(k), **kw)
+        s = simulator(q, r, T0, **kw)
+    else:
+        s = simulator(q, r, T0, delay=b.switch_delay, drift=b.drift(k), **kw)
+    if thermometer == "surface":
+        # the thermometer reads the surface node: ``T`` is what it sees, the core (the
+        # heater, the mechanics) stays in ``T_core``
+        if s.T_surface is None:
+            raise ValueError("a surface thermometer needs a two-node thermal structure "
+                             "(thermal_nodes = 'two')")
+        s = replace(s, T=s.T_surface, T_surface=s.T, T_core=s.T)
+    return s
 
 
 def _noise(given: float | None, y: np.ndarray, floor: float) -> float:
@@ -696,7 +720,7 @@ def validate(ident: Identification, runs: Sequence[Run],
     for r in runs:
         T0 = float(r.T[0]) - b.T_offset if r.T is not None else float(r.T_amb[0])
         try:
-            sims.append(_run_sim(simulator, ident.params, r, T0, b, 0))
+            sims.append(_run_sim(simulator, ident.params, r, T0, b, 0, 1, ident.thermometer))
         except (TCPModelError, ValueError) as e:
             raise ValueError(f"{r.name}: the fitted model cannot simulate this validation run "
                              f"({type(e).__name__}: {str(e).split(';')[0]})") from None
@@ -766,7 +790,7 @@ def validation_causes(ident: Identification, r: Run, s: Simulation, b: Bench, T0
                 continue
     for text, (qq, bb, T0_, add) in trials.items():
         try:
-            x = out_of(_run_sim(simulator, qq, r, T0_, bb, 0)) - out_of(s)
+            x = out_of(_run_sim(simulator, qq, r, T0_, bb, 0, 1, ident.thermometer)) - out_of(s)
         except (TCPModelError, ValueError):
             continue
         if output == "T":

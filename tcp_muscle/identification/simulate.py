@@ -67,6 +67,7 @@ class Simulation:
     length: np.ndarray
     T_surface: np.ndarray | None = None
     contraction: np.ndarray | None = None
+    T_core: np.ndarray | None = None       # the core when ``T`` is another node's reading
 
 
 class TemperatureRangeError(ValueError):

@@ -53,6 +53,19 @@ WARM_NFEV = 2
 #: solver tolerance of the refit of the chosen structure (a change of the weighted RSS of
 #: 1e-8 relative is far below the chi-square's own spread)
 REFIT_TOL = 1e-8
+#: a BIC lead below this is no verdict (Kass & Raftery 1995, JASA 90: a difference above 10
+#: is very strong evidence) [1]
+DECISIVE_BIC = 10.0
+#: an unconverged screening fit within this of the best BIC is named as not ruled out [1]
+UNCONVERGED_BIC = 100.0
+
+
+def _ordinal(k: int) -> str:
+    """``2nd``, ``3rd``, ``4th``, ``11th``, ``21st``."""
+    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
+    return f"{k}{suffix}"
+
+
 #: the two-node fit starts with a core time constant of this many sample steps [1]
 CORE_STEPS = 5.0
 
@@ -162,6 +175,10 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
     identification of the one of least BIC, with the comparison in ``extra["structures"]``
     (``{chosen, table, summary, markdown}``)."""
     fit = default_fit(runs) if fit is None else fit
+    if kwargs.get("thermometer", "core") == "surface":
+        # a surface thermometer exists in the two-node structures only
+        structures = tuple(s for s in structures if STRUCTURES.get(s, {}).get(
+            "thermal_nodes") == "two") or ("two-linear",)
     unknown = [s for s in structures if s not in STRUCTURES]
     if unknown or not structures:
         raise ValueError(f"structure(s) {unknown} unknown; allowed: {list(STRUCTURES)}")
@@ -204,10 +221,18 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
                          worst_rms_ratio=max(g.rms_ratio for g in ident.goodness),
                          white=sum(g.white for g in ident.goodness),
                          outputs=len(ident.goodness), converged=f.success))
-    best = min(rows, key=lambda r: r["bic"])
+    least = min(rows, key=lambda r: r["bic"])
     for r in rows:
-        r["delta_bic"] = r["bic"] - best["bic"]
+        r["delta_bic"] = r["bic"] - least["bic"]
         r["delta_aic"] = r["aic"] - min(x["aic"] for x in rows)
+    # a BIC lead below DECISIVE_BIC is no verdict: of the structures that close, the one
+    # with the fewest parameters (the first listed on a tie) is kept
+    close = [r for r in rows if r["delta_bic"] < DECISIVE_BIC]
+    best = min(close, key=lambda r: (r["k"], rows.index(r)))
+    undecided = [r["structure"] for r in close if r is not best]
+    # a screening fit that did not converge and came close is not ruled out by its BIC
+    open_ = [r["structure"] for r in rows if not r["converged"] and r is not best
+             and r["delta_bic"] < UNCONVERGED_BIC]
     chosen = results[best["structure"]]
     coloured = kwargs.get("noise_model", "auto") == "auto" and any(
         g.coloured and g.fitted for g in chosen.goodness)
@@ -224,12 +249,21 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
     # remove those of its screening fit)
     misfits = sum(g.misfit for g in chosen.goodness)
     worst = max(g.rms_ratio for g in chosen.goodness)
-    second = sorted(r["delta_bic"] for r in rows)[1] if len(rows) > 1 else math.inf
-    verdict = (f"thermal structure: the data support {best['structure']} (least BIC"
-               + (f" on every {stride}th sample" if stride > 1 else "")
-               + (f", next by {second:.4g}" if math.isfinite(second) else "") + ")"
-               + (f"; it still leaves {misfits} misfit(s)" if misfits else
-                  ", its residuals pass the tests"))
+    others = [r["bic"] - best["bic"] for r in rows if r is not best]
+    second = min(others) if others else math.inf
+    on = f" on every {_ordinal(stride)} sample" if stride > 1 else ""
+    if undecided:
+        verdict = (f"thermal structure: the data do not distinguish {best['structure']} from "
+                   f"{', '.join(undecided)} (BIC within {DECISIVE_BIC:g}{on}): kept "
+                   f"{best['structure']}, the one with the fewest parameters")
+    else:
+        verdict = (f"thermal structure: the data support {best['structure']} (least BIC{on}"
+                   + (f", next by {second:.4g}" if math.isfinite(second) else "") + ")")
+    if open_:
+        verdict += (f"; the screening fit of {', '.join(open_)} did not converge: not ruled "
+                    "out")
+    verdict += (f"; it still leaves {misfits} misfit(s)" if misfits else
+                ", its residuals pass the tests")
     summary = [verdict] + [
         f"  {r['structure']:12s} k {r['k']:2d}  RSS {r['rss']:.6g}  AIC {r['aic']:.6g}  "
         f"BIC {r['bic']:.6g} (+{r['delta_bic']:.4g})  misfits {r['misfits']}/{r['outputs']}, "
