@@ -21,6 +21,10 @@ the solution, ``N`` residuals and ``P`` parameters:
   with ``rho`` the lag-1 autocorrelation of the group's residuals). With ``covariance="auto"``
   the HAC covariance is reported when any group's residuals fail the Ljung-Box whiteness test
   (p < :data:`WHITENESS_P`), the classical one otherwise; ``FitResult.covariance`` says which.
+* with Huber's robust loss (``loss="huber"``, quadratic within :data:`HUBER_SCALE` of zero,
+  linear beyond): ``cov = [sum psi^2 / (N - P)] / mean(psi')^2 (J^T J)^-1`` with ``psi`` the
+  residuals clipped to the scale and ``J`` the model's Jacobian by forward differences at the
+  solution (Huber 1981, Robust Statistics, sec. 7.6);
 * ``sigma_i = sqrt(cov_ii)``, ``corr_ij = cov_ij / (sigma_i sigma_j)``.
 
 Warnings (:func:`fit_warnings`), each a :class:`FitWarning` ``{kind, parameters, runs,

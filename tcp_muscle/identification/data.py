@@ -28,6 +28,10 @@ columns). A header may carry its unit in brackets (``length [m]``); an
 unambiguous other unit of the same quantity is converted to SI with a note (:data:`CONVERT`:
 ``length [mm]``, ``T [degC]``, ``time [ms]``, ``P_heat [mW]``, ``R [mOhm]`` ...); any other unit
 is refused.
+A unit may also be a suffix (``time_s``, ``P_heat_W``, ``length_m``, ``T_K``, ``R_Ohm``: the
+names the project's own writers use). A missing sample (a blank cell, ``nan``) drops its row,
+with a note counting them (the power before a gap holds over it). A file whose time goes back
+to its first time stamp holds several runs (:func:`read_runs`).
 Rows with the same time stamp are a step at that time: the last row's power holds from it,
 the measurements of those rows are averaged (a note says how many). Errors are ``ValueError``
 with one line naming the file, the line, the column with its unit and the allowed range; the

@@ -13,9 +13,17 @@ independently of the model):
   :data:`MAX_LAG` (residual after the change; ``statsmodels.tsa.stattools.ccf``), with the same
   band: a residual that answers the input is model error, not noise.
 
-A **misfit** (:func:`misfit_warning`): the RMS is above :data:`MISFIT_RMS_RATIO` times the
-noise and the residuals are not white (Ljung-Box p < ``core.WHITENESS_P``), or the RMS is
-above :data:`GROSS_RMS_RATIO` times the noise. The warning names the run, the output and the
+* the AR(p) noise model of the residuals (:func:`noise_model`), the cross-correlation of the
+  residuals with the power changes both prewhitened by it (:func:`input_correlation`, a
+  family-wise band), and the count of gross errors (:data:`OUTLIER_Z`; clipped for the tests).
+
+The residuals are **coloured noise** (:attr:`OutputFit.coloured`) when the noise model
+whitens them, is fast against the run, and neither the input, a constant, a ramp nor a
+candidate signature stands out of it. A **misfit** (:func:`misfit_warning`): residuals that
+are not white and answer the input, whatever the RMS; otherwise, unless they are coloured
+noise, the RMS is above :data:`MISFIT_RMS_RATIO` times the noise and the residuals are not
+white (Ljung-Box p < ``core.WHITENESS_P``), or the RMS is above :data:`GROSS_RMS_RATIO` times
+the noise. The warning names the run, the output and the
 figures, and lists what could be missing, ordered by the share of the residual sum of squares
 each candidate would remove: for a nuisance parameter that is not fitted, the score
 (Lagrange-multiplier) test of adding it, ``r^T Pc (Pc^T Pc)^-1 Pc^T r`` with ``Pc`` its
