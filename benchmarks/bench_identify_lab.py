@@ -116,21 +116,21 @@ def _outliers(seed=7):
 
 
 def _twelve_samples() -> int:
+    """Exit code of ``tcp-muscle identify`` (a subprocess) on a 12-sample log whose linear
+    model at the operating point fails."""
+    import subprocess
     import tempfile
     from pathlib import Path
 
-    from tcp_muscle.cli import main
     from tcp_muscle.identification.data import write_run
 
     r = make_runs(dt=1.0, duration=11.0, schedules=[(0.6, [(2.0, 2.0)])])[0]
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "short.csv"
         write_run(f, r)
-        import contextlib
-        import io
-
-        with contextlib.redirect_stdout(io.StringIO()):
-            return main(["identify", "--data", str(f), "--operating-point", "40", "0.6"])
+        return subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "identify", "--data",
+                               str(f), "--operating-point", "40", "0.6"],
+                              capture_output=True, text=True).returncode
 
 
 def run(quick: bool = False) -> list[dict]:

@@ -196,6 +196,14 @@ def test_step_response_csv_round_trip(drive, tmp_path, capsys, tcp_fmu):
     if drive == "voltage":
         assert "R_ref" in doc["fit"]["names"]
         assert any("not needed" in n for n in doc["notes"])      # voltage_V and V_V
+        # the power falls with the rising resistance between samples: held, it misfits;
+        # declared linear between samples (foh), the noise-free log fits
+        assert any(w["kind"] == "misfit" for w in doc["warnings"])
+        assert main(["identify", "--data", str(f), "--load", "0.6", "--ambient",
+                     str(START.T_ref), "--structure", "one-linear", "--json",
+                     "--intersample", "foh"]) == 0
+        foh = json.loads(capsys.readouterr().out)
+        assert not [w for w in foh["warnings"] if w["kind"] in ("misfit", "outlier")]
 
 
 @pytest.mark.slow

@@ -339,7 +339,8 @@ def intersample(run: Run, mode: str) -> Run:
     * ``"foh"``: the power varies linearly between samples (a held voltage heating a
       resistance that changes with temperature): each interval gets the mean of its two
       samples (trapezoid), except where the power switches (a step above
-      :data:`SENSE_NOISE_FACTOR` times its noise), where the power before the switch holds.
+      :data:`SENSE_NOISE_FACTOR` times its noise, or times the median change between
+      samples), where the power before the switch holds.
 
     A note says how many intervals changed.
     """
@@ -354,8 +355,10 @@ def intersample(run: Run, mode: str) -> Run:
         change = step > 0.0
         how = "switched at an unknown instant within the interval: its two samples' mean"
     else:
-        change = step <= _jump(P)
-        change &= step > 0.0
+        # a switch: a step above SENSE_NOISE_FACTOR times the noise, or times the typical
+        # (median) change between samples of a smooth, noise-free log
+        typical = float(np.median(step[step > 0])) if np.any(step > 0) else 0.0
+        change = (step <= max(_jump(P), SENSE_NOISE_FACTOR * typical)) & (step > 0.0)
         how = ("varying linearly between samples: the trapezoid, the power before a switch "
                "held")
     new = np.r_[np.where(change, mean, P[:-1]), P[-1]]
@@ -451,14 +454,14 @@ def read_runs(path: str | Path, load: float | None = None, ambient: float | None
         if unneeded:
             notes += (f"{source}: column(s) {unneeded} appear more than once and are not "
                       "needed (P_heat and resistance are given): ignored",)
-            header = [None if h in unneeded else h for h in header]
+            header = ["" if h in unneeded else h for h in header]
             dup = [c for c in dup if c not in unneeded]
         if dup:
             raise ValueError(f"{source}: column(s) {dup} appear more than once (names are "
                              "read regardless of case)")
         contraction = None
         if "length" not in header:
-            lower = [h.lower() if isinstance(h, str) else "" for h in head]
+            lower = [h.strip().lower() for h in head]
             contraction = next((lower.index(c) for c in CONTRACTION if c in lower), None)
             if contraction is not None and coil_length is None:
                 raise ValueError(f"{source}: no column 'length' [m]; its column "

@@ -20,7 +20,8 @@ independently of the model):
 The residuals are **coloured noise** (:attr:`OutputFit.coloured`) when the noise model
 whitens them, is fast against the run, and neither the input, a constant, a ramp nor a
 candidate signature stands out of it. A **misfit** (:func:`misfit_warning`): residuals that
-are not white and answer the input, whatever the RMS; otherwise, unless they are coloured
+are not white and answer the input, at an RMS above :data:`INPUT_RMS_RATIO` of the noise;
+otherwise, unless they are coloured
 noise, the RMS is above :data:`MISFIT_RMS_RATIO` times the noise and the residuals are not
 white (Ljung-Box p < ``core.WHITENESS_P``), or the RMS is above :data:`GROSS_RMS_RATIO` times
 the noise. The warning names the run, the output and the
@@ -46,6 +47,9 @@ MAX_LAG = 20
 BAND_Z = 2.576
 #: RMS / noise above which non-white residuals are a misfit [1]
 MISFIT_RMS_RATIO = 1.5
+#: RMS / noise above which non-white residuals that answer the input are a misfit (far below
+#: the noise they are rounding, or the noise estimate of noise-free data) [1]
+INPUT_RMS_RATIO = 0.5
 #: RMS / noise above which residuals are a misfit whatever their whiteness [1]
 GROSS_RMS_RATIO = 3.0
 #: share of the residual variance a candidate's signature must explain to be suggested [1]
@@ -68,7 +72,8 @@ CCF_LEVEL = 0.01
 MEAN_Z = 4.0
 
 #: a residual further than this many robust standard deviations (1.4826 x the median
-#: absolute deviation) from the residuals' median is a gross error: about 1e-15 of Gaussian
+#: absolute deviation, at least the measurement noise) from the residuals' median is a gross
+#: error: about 1e-15 of Gaussian
 #: samples are, and a noise whose level varies twofold over a run (a resistance read as
 #: V / I at a changing current) reaches about 6 [1]
 OUTLIER_Z = 8.0
@@ -165,7 +170,7 @@ class OutputFit:
         """The residuals are not explained by the noise (module docstring)."""
         ratio = self.rms_inlier_ratio if math.isfinite(self.rms_inlier_ratio) \
             else self.rms_ratio
-        if not self.white and self.input_correlated:
+        if not self.white and self.input_correlated and ratio > INPUT_RMS_RATIO:
             return True
         if self.coloured:
             return False
@@ -247,7 +252,9 @@ def assess(run: str, output: str, y: np.ndarray, y_model: np.ndarray, sigma: flo
         c_max = float(c[c_lag])
     med = float(np.median(e))
     dev = np.abs(e - med)
-    robust = 1.482602218505602 * float(np.median(dev))
+    # gross against both the residuals' robust spread and the measurement noise (residuals
+    # far below the noise have no outliers)
+    robust = max(1.482602218505602 * float(np.median(dev)), float(sigma))
     z = dev / robust if robust > 0 else np.zeros(n)
     # the tests below see the gross errors clipped (they are counted and warned about apart)
     ec = np.clip(e, med - OUTLIER_Z * robust, med + OUTLIER_Z * robust) if robust > 0 else e

@@ -731,8 +731,8 @@ def validate(ident: Identification, runs: Sequence[Run],
     for g in good:
         if g.misfit and g.output in ("length", "T"):
             k = next(i for i, r in enumerate(runs) if r.name == g.run)
-            T0 = (float(runs[k].T[0]) - b.T_offset if runs[k].T is not None
-                  else float(runs[k].T_amb[0]))
+            T_k = runs[k].T
+            T0 = float(T_k[0]) - b.T_offset if T_k is not None else float(runs[k].T_amb[0])
             g = replace(g, suggestions=validation_causes(ident, runs[k], sims[k], b, T0,
                                                          g.output, g.sigma, simulator))
         out.append(g)
