@@ -175,12 +175,12 @@ def _fitted_within(doc, p, names, rel):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("drive", ["power", "voltage"])
+@pytest.mark.parametrize("drive", ["power", "voltage", "current"])
 def test_step_response_csv_round_trip(drive, tmp_path, capsys, tcp_fmu):
     from tcp_muscle.experiments.step import run_step_experiment
 
-    kw = dict(fmu_path=tcp_fmu) if drive == "power" else dict(drive="voltage")
-    level = [1.5, 3.0] if drive == "power" else [3.0]
+    kw = dict(fmu_path=tcp_fmu) if drive == "power" else dict(drive=drive)
+    level = {"power": [1.5, 3.0], "voltage": [3.0], "current": [0.7]}[drive]
     run_step_experiment(level, 0.6, tmp_path, START, heat_duration=30.0, cool_duration=20.0,
                         dt=0.2, plot=False, **kw)
     f = tmp_path / "step_response.csv"
@@ -193,7 +193,7 @@ def test_step_response_csv_round_trip(drive, tmp_path, capsys, tcp_fmu):
     assert len(doc["runs"]) == len(level)
     # the data are the preset's own response: the fit stays at the preset
     _fitted_within(doc, START, ("h_conv", "specific_heat", "coil_radius"), 0.01)
-    if drive == "voltage":
+    if drive != "power":
         assert "R_ref" in doc["fit"]["names"]
         assert any("not needed" in n for n in doc["notes"])      # voltage_V and V_V
         # the power falls with the rising resistance between samples: held, it misfits;
