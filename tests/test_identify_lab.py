@@ -362,3 +362,18 @@ def test_a_surface_thermometer_is_represented():
         assert abs(v - true) <= 3 * s and abs(v / true - 1) < 0.02, (n, v, true, s)
     with pytest.raises(ValueError, match="surface thermometer needs a two-node"):
         identify(runs, START, fit=fit[:2], thermometer="surface")
+
+
+@pytest.mark.slow
+def test_block_bootstrap_intervals_agree_with_the_classical_ones_and_repeat():
+    runs = three_runs(seed=5)
+    fit = FIT + ("T0",)
+    classical = identify(runs, START, fit=fit, covariance="classical")
+    boot = identify(runs, START, fit=fit, covariance="bootstrap", bootstrap=20)
+    assert boot.fit.covariance.startswith("block bootstrap (20 replicates")
+    assert np.allclose(boot.fit.values, classical.fit.values)
+    for n in MOVED:
+        ratio = boot.fit.stderr(n) / classical.fit.stderr(n)
+        assert 0.6 < ratio < 1.6, (n, ratio)
+    again = identify(runs, START, fit=fit, covariance="bootstrap", bootstrap=20)
+    assert np.array_equal(again.fit.sigma, boot.fit.sigma)              # seeded

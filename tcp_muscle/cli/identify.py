@@ -154,10 +154,12 @@ def register(sub, common) -> None:
                     "has a resistance reading]")
     sp.add_argument("--validate", action="append", metavar="RUN.csv",
                     help="a held-out run to score the fitted model on (repeatable; not fitted)")
-    sp.add_argument("--covariance", choices=("auto", "classical", "HAC"), default="auto",
+    sp.add_argument("--covariance", choices=("auto", "classical", "HAC", "bootstrap"),
+                    default="auto",
                     help="parameter covariance: classical (J^T J)^-1 s^2, HAC (Newey-West, "
-                    "robust to autocorrelated residuals), or auto: HAC when the residuals "
-                    "fail the whiteness test [auto]")
+                    "robust to autocorrelated residuals), bootstrap (a moving-block bootstrap "
+                    "of the residuals: 50 refits), or auto: HAC when the residuals fail the "
+                    "whiteness test [auto]")
     sp.add_argument("--intersample", choices=("zoh", "foh", "switch-unknown"), default="zoh",
                     help="how the logged power behaves between samples: zoh (held from its "
                     "sample to the next), switch-unknown (a switch at an unknown instant "

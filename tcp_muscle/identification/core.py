@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -53,6 +53,8 @@ RELATIVE_SIGMA_LIMIT = 0.5
 BOUND_TOLERANCE = 1e-6
 #: Ljung-Box p-value below which a residual series counts as not white [1]
 WHITENESS_P = 0.01
+#: replicates of the block bootstrap (:func:`block_bootstrap`)
+BOOTSTRAP_REPLICATES = 50
 #: the losses :func:`fit` offers
 LOSSES = ("linear", "huber")
 #: Huber's loss is quadratic within this many standard deviations of zero (95 % efficiency
@@ -341,6 +343,57 @@ def _forward_jacobian(fun, x: np.ndarray, f0: np.ndarray, lo: np.ndarray,
         xp[j] += h
         J[:, j] = (np.asarray(fun(xp), dtype=float) - f0) / h
     return J
+
+
+def block_bootstrap(residual: Callable[[np.ndarray], np.ndarray], res: FitResult,
+                    groups: Sequence[slice], replicates: int = BOOTSTRAP_REPLICATES,
+                    seed: int = 0, advice: Callable[[tuple[str, ...]], str] | None = None,
+                    scales=None, loss: str = "linear", tol: float = 1e-8) -> FitResult:
+    """``res`` with the covariance of a moving-block bootstrap of its residuals.
+
+    Each replicate resamples, within every group (a run's output series), blocks of
+    consecutive residuals of the length of Andrews' rule (:func:`andrews_lags`, at least 1,
+    at most a quarter of the series) with replacement, ``r*``, and refits the residual
+    function ``residual(v) - r_hat + r*`` (the data the fitted model plus the resampled
+    residuals would be) from the solution; the covariance is the sample covariance of the
+    ``replicates`` estimates (Kuensch 1989, Ann. Stat. 17). Seeded: the same inputs give the
+    same intervals. The identifiability warnings of ``res`` are kept, the others recomputed
+    from the bootstrap's standard errors.
+    """
+    rng = np.random.default_rng(seed)
+    r_hat = res.residuals
+    P = len(res.names)
+    est = []
+    for _ in range(replicates):
+        star = r_hat.copy()
+        for g in groups:
+            rg = r_hat[g]
+            n = rg.size
+            if n < 4:
+                continue
+            L = min(max(1, andrews_lags(rg)), max(1, n // 4))
+            starts = rng.integers(0, n - L + 1, size=math.ceil(n / L))
+            star[g] = np.concatenate([rg[i:i + L] for i in starts])[:n]
+        shift = star - r_hat
+
+        def fun(v, shift=shift):
+            return np.asarray(residual(v), dtype=float) + shift
+
+        b = fit(fun, res.names, res.values, res.lower, res.upper, sigma_known=True,
+                max_nfev=20 * P, tol=tol, covariance="classical", loss=loss)
+        est.append(b.values)
+    E = np.asarray(est)
+    cov = np.cov(E, rowvar=False).reshape(P, P)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    sc = np.full(P, np.nan) if scales is None else np.asarray(scales, dtype=float).ravel()
+    warns = [w for w in res.warnings if w.kind == "identifiability"]
+    warns += fit_warnings(res.names, res.values, sd, corr, res.lower, res.upper, advice=advice,
+                          scales=sc)
+    return replace(res, sigma=sd, correlation=corr, warnings=tuple(warns),
+                    covariance=f"block bootstrap ({replicates} replicates, moving blocks of "
+                    "Andrews' length)")
 
 
 def covariance_matrix(J: np.ndarray, s2: float) -> tuple[np.ndarray, bool]:

@@ -67,6 +67,8 @@ DEFAULT_FIT = ("h_conv", "specific_heat", "coil_radius", "thermal_torsion_effici
 DEFAULT_ELECTRICAL = ("R_ref", "alpha_R")
 #: every name ``fit`` accepts
 ALLOWED = FITTABLE + NUISANCE + PER_RUN
+#: the covariances ``identify`` offers
+COVARIANCES = ("auto", "classical", "HAC", "bootstrap")
 #: the nodes a thermometer may read
 THERMOMETERS = ("core", "surface")
 #: the noise models ``identify`` offers
@@ -278,7 +280,8 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
              simulator: Callable[..., Simulation] = simulate,
              max_nfev: int | None = None, covariance: str = "auto",
              tol: float = 1e-10, stride: int = 1, loss: str = "linear",
-             noise_model: str = "auto", thermometer: str = "core") -> Identification:
+             noise_model: str = "auto", thermometer: str = "core",
+             bootstrap: int = core.BOOTSTRAP_REPLICATES) -> Identification:
     """Fit ``fit`` of ``p`` (default ``presets.paper_3x3()``, also the start and the held
     values) and the named nuisance parameters to the ``runs``.
 
@@ -305,8 +308,11 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
         :func:`.simulate.simulate`).
     max_nfev : int, optional
         Limit on model evaluations of the fit.
-    covariance : {"auto", "classical", "HAC"}
-        See :func:`.core.fit`.
+    covariance : {"auto", "classical", "HAC", "bootstrap"}
+        See :func:`.core.fit`; ``"bootstrap"``: a moving-block bootstrap of the final fit's
+        residuals (:func:`.core.block_bootstrap`, ``bootstrap`` refits).
+    bootstrap : int
+        Replicates of the block bootstrap (``covariance="bootstrap"``).
     tol : float
         Tolerances of the solver (:func:`.core.fit`).
     stride : int
@@ -476,9 +482,14 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
                 out.append((R_model - r.R[pk[0]]) / sR)
         return np.concatenate(out)
 
+    if covariance not in COVARIANCES:
+        raise ValueError(f"covariance = {covariance!r}; allowed: {list(COVARIANCES)}")
+    boot = covariance == "bootstrap"
+    cov_fit = "classical" if boot else covariance
     res = core.fit(residual, all_names, start, lo, hi, sigma_known=known, advice=advice,
-                   max_nfev=max_nfev, scales=scales, groups=groups, covariance=covariance,
+                   max_nfev=max_nfev, scales=scales, groups=groups, covariance=cov_fit,
                    tol=tol, loss=loss)
+    final_residual: Callable[[np.ndarray], np.ndarray] = residual
     fitted = set(names) | set(shared) | set(per_run)
     labels = [(r.name, o) for r, w, wR in zip(runs, with_T, with_R, strict=True)
               for o in (("length", "T") if w else ("length",)) + (("R",) if wR else ())]
@@ -524,11 +535,15 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
 
             res_w = core.fit(residual_w, all_names, res.values, lo, hi, sigma_known=False,
                              advice=advice, max_nfev=max_nfev, scales=scales, groups=groups,
-                             covariance=covariance, tol=tol, loss=loss)
+                             covariance=cov_fit, tol=tol, loss=loss)
+            final_residual = residual_w
             raw = replace(res, values=res_w.values)
             q, T0s, bench, sims, good = assess_at(res_w, raw)
             res = replace(res_w, noise=res_w.noise + "; coloured series prewhitened by their "
                           "AR noise models")
+    if boot:
+        res = core.block_bootstrap(final_residual, res, groups, replicates=bootstrap,
+                                   advice=advice, scales=scales, loss=loss)
     rmsL = np.array([math.sqrt(float(np.mean((s.length + bench.length_offset - r.length) ** 2)))
                      for s, r in zip(sims, runs, strict=True)])
     rmsT = np.array([math.sqrt(float(np.mean((s.T + bench.T_offset - r.T) ** 2)))

@@ -194,6 +194,8 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
         # the comparison on the same (white-noise) weights for all; the chosen one's noise
         # model comes in its final fit
         kw = dict(kwargs, stride=1 if first is None else stride, noise_model="white")
+        if kw.get("covariance") == "bootstrap":       # for the chosen one's final fit only
+            kw["covariance"] = "auto"
         if first is not None and kw.get("max_nfev") is None:
             kw["max_nfev"] = WARM_NFEV * len(names)
         try:
@@ -236,8 +238,10 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
     chosen = results[best["structure"]]
     coloured = kwargs.get("noise_model", "auto") == "auto" and any(
         g.coloured and g.fitted for g in chosen.goodness)
+    coloured = coloured or kwargs.get("covariance") == "bootstrap"
     if chosen is first and coloured:
-        # the noise model of the chosen structure: a refit from its own result
+        # the noise model (or the bootstrap) of the chosen structure: a refit from its own
+        # result
         chosen = identify(runs, chosen.params, fit=fit_names(best["structure"], fit),
                           **{"tol": REFIT_TOL, **kwargs})
     elif chosen is not first:
