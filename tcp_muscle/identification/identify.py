@@ -401,8 +401,18 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
     lo, hi = (np.array(b, dtype=float) for b in zip(*bnds, strict=True))
     G, S = len(names), len(shared)
 
+    # the last parameter set built: a Jacobian column of a run's T0, a drift or a nuisance
+    # parameter leaves the model parameters (and their validation, a large share of an
+    # evaluation) unchanged
+    last_q: dict[tuple[float, ...], Params] = {}
+
     def unpack(v: np.ndarray) -> tuple[Params, np.ndarray, Bench]:
-        q = p.replace(**{n: float(x) for n, x in zip(names, v[:G], strict=True)}) if G else p
+        key = tuple(float(x) for x in v[:G])
+        q = last_q.get(key) if G else p
+        if q is None:
+            q = p.replace(**dict(zip(names, key, strict=True)))
+            last_q.clear()
+            last_q[key] = q
         nb = dict(zip(shared, (float(x) for x in v[G:G + S]), strict=True))
         T0s, drift = T0_start, tuple[float, ...]()
         i = G + S
