@@ -313,6 +313,13 @@ def test_validation_names_the_cause_or_none_of_the_candidates():
         assert w, cause
         first = w[0].message.split("could be missing: ")[1].split(" (leaves")[0]
         assert cause in first, (cause, first)
+    # a held-out run the fitted muscle cannot carry: a warning, the fit kept
+    heavy = make_run("heavy", base.time, base.P_heat, base.length, np.full(len(base), 50.0),
+                     base.T_amb, base.T)
+    v = validate(ident, [heavy])
+    w = [x for x in v.warnings if x.kind == "validation"]
+    assert len(w) == 1 and "cannot simulate" in w[0].message and "not scored" in w[0].message
+    assert v.params == ident.params and v.validation == ()
 
 
 # ------------------------------------------------------------------- a surface thermometer

@@ -737,18 +737,24 @@ def validate(ident: Identification, runs: Sequence[Run],
     ``T`` sample less the fitted ``T_offset`` (else at its first ambient temperature), with
     the fitted sensor offsets and switching delay and no ambient drift. Adds the scores to
     ``validation`` and a ``validation`` warning for every output the model does not predict
-    within the noise."""
+    within the noise; a run the fitted model cannot simulate gets a ``validation`` warning
+    saying why and is not scored (the fit stands)."""
     runs = tuple(runs)
     _check_lengths(ident.params, runs)
     b = replace(ident.bench, ambient_drift=())
-    sims = []
+    sims, kept, failed = [], [], []
     for r in runs:
         T0 = float(r.T[0]) - b.T_offset if r.T is not None else float(r.T_amb[0])
         try:
             sims.append(_run_sim(simulator, ident.params, r, T0, b, 0, 1, ident.thermometer))
+            kept.append(r)
         except (TCPModelError, ValueError) as e:
-            raise ValueError(f"{r.name}: the fitted model cannot simulate this validation run "
-                             f"({type(e).__name__}: {str(e).split(';')[0]})") from None
+            # a later stage keeps the fit: the run is not scored, a warning says why
+            failed.append(FitWarning("validation", (), (r.name,), (
+                f"{r.name}: the fitted model cannot simulate this held-out run "
+                f"({type(e).__name__}: {' '.join(str(e).split(';')[0].split())}); not "
+                "scored")))
+    runs = tuple(kept)
     good = score_runs(ident.params, runs, sims, b, sigma_length, sigma_T,
                       [False] * len(runs), set(ident.fit.names), ident.params, validation=True,
                       sigma_R=sigma_R)
@@ -762,7 +768,8 @@ def validate(ident: Identification, runs: Sequence[Run],
                                                          g.output, g.sigma, simulator))
         out.append(g)
     good = out
-    warns = [m for g in good if (m := misfit_warning(g, kind="validation")) is not None]
+    warns = failed + [m for g in good if (m := misfit_warning(g, kind="validation"))
+                      is not None]
     notes = tuple(t for r in runs for t in r.notes)
     return replace(ident, validation=ident.validation + tuple(good),
                    warnings=ident.warnings + tuple(warns), notes=ident.notes + notes)
