@@ -10,6 +10,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+from tcp_muscle.model import TCPModelError
 from tcp_muscle.model.electrical import DRIVES
 
 from .common import params_from
@@ -19,7 +20,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     import numpy as np
 
     from tcp_muscle.identification import lti
-    from tcp_muscle.identification.data import read_run
+    from tcp_muscle.identification.core import FitWarning
+    from tcp_muscle.identification.data import intersample, read_runs
     from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
     from tcp_muscle.identification.structures import AUTO, STRUCTURES, compare, structure_of
 
@@ -40,14 +42,21 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         if why:
             raise ValueError(f"--fmu with --structure {args.structure}: {why}; fit a structure "
                              "the FMU has, or drop --fmu")
-    runs = [read_run(f, load=args.load, ambient=args.ambient) for f in args.data]
-    held = [read_run(f, load=args.load, ambient=args.ambient) for f in args.validate or ()]
+    runs = [r for f in args.data
+            for r in read_runs(f, load=args.load, ambient=args.ambient,
+                               coil_length=p.coil_length)]
+    held = [r for f in args.validate or ()
+            for r in read_runs(f, load=args.load, ambient=args.ambient,
+                               coil_length=p.coil_length)]
+    runs = [intersample(r, args.intersample) for r in runs]
+    held = [intersample(r, args.intersample) for r in held]
     if args.operating_point is not None:
         P_op, F_op = args.operating_point
         lti.check_operating_point(P_op, F_op)
     kw = dict(fit=tuple(args.fit or default_fit(runs)), sigma_length=args.sigma_length,
               sigma_T=args.sigma_T, sigma_R=args.sigma_R, use_temperature=not args.no_temperature,
-              covariance=args.covariance)
+              covariance=args.covariance, loss=args.loss, noise_model=args.noise_model,
+              thermometer=args.thermometer)
     if args.structure == "given":
         ident = identify(runs, p, **kw)
     else:
@@ -60,26 +69,52 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         P_op = float(np.mean([np.mean(r.P_heat) for r in runs]))
         F_op = float(np.mean([np.mean(r.F_load) for r in runs]))
     T_op = float(np.mean([np.mean(r.T_amb) for r in runs]))
-    ident = replace(ident, extra={**ident.extra, "lti": lti.export(ident.params, P_op, F_op,
-                                                                    T_op)})
+
+    def failed(stage: str, e: Exception):
+        """A later stage that fails keeps the fit: a warning says what was not done."""
+        return replace(ident, warnings=ident.warnings + (FitWarning(
+            "export", (), (), f"{stage} not done ({type(e).__name__}: "
+            f"{' '.join(str(e).split())}); the fitted parameters stand"),))
+
+    try:
+        ident = replace(ident, extra={**ident.extra,
+                                      "lti": lti.export(ident.params, P_op, F_op, T_op)})
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError, TCPModelError) as e:
+        ident = failed(f"the linear model at P = {P_op:g} W, F = {F_op:g} N", e)
+    refused = fmu_refusal(ident.params) if args.fmu else ""
+    fmu_error = ""
+    if args.fmu and not refused:
+        from tcp_muscle.fmu_build.build import build_fmu
+
+        try:
+            fmu_written = str(build_fmu(Path(args.fmu), ident.params, drive=args.fmu_drive))
+        except (ValueError, OSError, RuntimeError, TCPModelError) as e:
+            ident = failed(f"the FMU {args.fmu}", e)
+            fmu_error = " ".join(str(e).split())
+            fmu_written = ""
     written = []
     if args.out:
         written.append(str(write_params(args.out, ident)))
     if args.report:
         from tcp_muscle.identification.report import write_report
 
-        written.append(str(write_report(ident, args.report)))
-    refused = fmu_refusal(ident.params) if args.fmu else ""
-    if args.fmu and not refused:
-        from tcp_muscle.fmu_build.build import build_fmu
-
-        written.append(str(build_fmu(Path(args.fmu), ident.params, drive=args.fmu_drive)))
+        try:
+            written.append(str(write_report(ident, args.report)))
+        except (ValueError, OSError, RuntimeError, ArithmeticError) as e:
+            ident = failed(f"the report in {args.report}", e)
+            if args.out:          # the parameter file carries the warning too
+                write_params(args.out, ident)
+    if args.fmu and not refused and fmu_written:
+        written.append(fmu_written)
     if args.json:
         print(json.dumps(ident.as_dict() | {"written": written}, indent=2))
     else:
         print(ident.text())
         for w in written:
             print(f"wrote {w}")
+    if fmu_error:
+        raise ValueError(f"--fmu {args.fmu}: not written ({fmu_error}); the fitted parameters "
+                         "are in --out")
     if refused:
         raise ValueError(f"--fmu {args.fmu}: not written: the data support "
                          f"{structure_of(ident.params)}, and {refused}; the fitted parameters "
@@ -119,10 +154,29 @@ def register(sub, common) -> None:
                     "has a resistance reading]")
     sp.add_argument("--validate", action="append", metavar="RUN.csv",
                     help="a held-out run to score the fitted model on (repeatable; not fitted)")
-    sp.add_argument("--covariance", choices=("auto", "classical", "HAC"), default="auto",
+    sp.add_argument("--covariance", choices=("auto", "classical", "HAC", "bootstrap"),
+                    default="auto",
                     help="parameter covariance: classical (J^T J)^-1 s^2, HAC (Newey-West, "
-                    "robust to autocorrelated residuals), or auto: HAC when the residuals "
-                    "fail the whiteness test [auto]")
+                    "robust to autocorrelated residuals), bootstrap (a moving-block bootstrap "
+                    "of the residuals: 50 refits), or auto: HAC when the residuals fail the "
+                    "whiteness test [auto]")
+    sp.add_argument("--intersample", choices=("zoh", "foh", "switch-unknown"), default="zoh",
+                    help="how the logged power behaves between samples: zoh (held from its "
+                    "sample to the next), switch-unknown (a switch at an unknown instant "
+                    "within the interval: a relay or PWM not synchronised with the logger), "
+                    "foh (varying linearly, e.g. a held voltage on a changing resistance) "
+                    "[zoh]")
+    sp.add_argument("--noise-model", choices=("auto", "white"), default="auto",
+                    help="measurement noise: auto (an output whose residuals are coloured "
+                    "noise, explained by an AR(p) model chosen by BIC and not answering the "
+                    "power, is refitted prewhitened by it) or white [auto]")
+    sp.add_argument("--thermometer", choices=("core", "surface"), default="core",
+                    help="the node the T column measures: core (the heater) or surface (a "
+                    "two-node structure's surface node; auto then compares the two-node "
+                    "structures only) [core]")
+    sp.add_argument("--loss", choices=("linear", "huber"), default="linear",
+                    help="fit loss: linear (least squares) or huber (robust: a gross error in "
+                    "the data, an outlier, pulls with a bounded force) [linear]")
     sp.add_argument("--structure", default="auto",
                     choices=("auto", "one-linear", "one-natural", "two-linear", "two-natural",
                              "given"),

@@ -21,6 +21,10 @@ the solution, ``N`` residuals and ``P`` parameters:
   with ``rho`` the lag-1 autocorrelation of the group's residuals). With ``covariance="auto"``
   the HAC covariance is reported when any group's residuals fail the Ljung-Box whiteness test
   (p < :data:`WHITENESS_P`), the classical one otherwise; ``FitResult.covariance`` says which.
+* with Huber's robust loss (``loss="huber"``, quadratic within :data:`HUBER_SCALE` of zero,
+  linear beyond): ``cov = [sum psi^2 / (N - P)] / mean(psi')^2 (J^T J)^-1`` with ``psi`` the
+  residuals clipped to the scale and ``J`` the model's Jacobian by forward differences at the
+  solution (Huber 1981, Robust Statistics, sec. 7.6);
 * ``sigma_i = sqrt(cov_ii)``, ``corr_ij = cov_ij / (sigma_i sigma_j)``.
 
 Warnings (:func:`fit_warnings`), each a :class:`FitWarning` ``{kind, parameters, runs,
@@ -36,7 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -49,8 +53,16 @@ RELATIVE_SIGMA_LIMIT = 0.5
 BOUND_TOLERANCE = 1e-6
 #: Ljung-Box p-value below which a residual series counts as not white [1]
 WHITENESS_P = 0.01
+#: replicates of the block bootstrap (:func:`block_bootstrap`)
+BOOTSTRAP_REPLICATES = 50
+#: the losses :func:`fit` offers
+LOSSES = ("linear", "huber")
+#: Huber's loss is quadratic within this many standard deviations of zero (95 % efficiency
+#: on Gaussian noise) [1]
+HUBER_SCALE = 1.345
 #: the kinds of :class:`FitWarning`
-KINDS = ("misfit", "identifiability", "excitation", "bound", "correlation", "validation")
+KINDS = ("misfit", "identifiability", "excitation", "bound", "correlation", "validation",
+         "outlier", "export")
 
 
 @dataclass(frozen=True)
@@ -187,7 +199,8 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         upper, *, sigma_known: bool = False,
         advice: Callable[[tuple[str, ...]], str] | None = None,
         max_nfev: int | None = None, tol: float = 1e-10, scales=None,
-        groups: Sequence[slice] | None = None, covariance: str = "auto") -> FitResult:
+        groups: Sequence[slice] | None = None, covariance: str = "auto",
+        loss: str = "linear") -> FitResult:
     """Bounded least squares of ``residual(values)`` over ``names`` with statistics.
 
     Parameters
@@ -216,6 +229,10 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         the HAC covariance.
     covariance : {"auto", "classical", "HAC"}
         Which covariance to report (see the module docstring).
+    loss : {"linear", "huber"}
+        ``"linear"``: least squares; ``"huber"``: Huber's robust loss (quadratic within
+        :data:`HUBER_SCALE` of zero, linear beyond, so a gross error pulls with a bounded
+        force), with Huber's covariance (module docstring).
 
     Returns
     -------
@@ -234,6 +251,8 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         raise ValueError(f"fit parameters {list(names)} repeat a name")
     if covariance not in ("auto", "classical", "HAC"):
         raise ValueError(f"covariance = {covariance!r}; allowed: 'auto', 'classical', 'HAC'")
+    if loss not in LOSSES:
+        raise ValueError(f"loss = {loss!r}; allowed: {list(LOSSES)}")
     start, lo, hi = (np.asarray(v, dtype=float).ravel() for v in (start, lower, upper))
     if not (start.size == lo.size == hi.size == P):
         raise ValueError(f"start, lower and upper must have {P} entries each")
@@ -255,25 +274,40 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
         return residual(x * scale)
 
     res = least_squares(fun, x0, bounds=(lo / scale, hi / scale), method="trf", x_scale="jac",
-                        xtol=tol, ftol=tol, gtol=tol, max_nfev=max_nfev or 100 * P)
+                        xtol=tol, ftol=tol, gtol=tol, max_nfev=max_nfev or 100 * P,
+                        loss=loss, f_scale=HUBER_SCALE)
     r = np.asarray(res.fun, dtype=float)
     dof = N - P
     rss = float(r @ r)
-    if sigma_known:
+    J = np.asarray(res.jac, dtype=float) / scale[None, :]
+    values = res.x * scale
+    if loss == "huber":
+        # the solver's Jacobian is the loss-weighted one (zero rows beyond the scale): the
+        # covariance needs the model's own, by forward differences at the solution
+        J = _forward_jacobian(fun, res.x, r, lo / scale, hi / scale) / scale[None, :]
+        psi = np.clip(r, -HUBER_SCALE, HUBER_SCALE)
+        inside = float(np.mean(np.abs(r) <= HUBER_SCALE))
+        # Huber (1981, Robust Statistics, eq. 7.6.5 without the small-sample factor K):
+        # cov = [sum psi^2 / (N - P)] / mean(psi')^2 (J^T J)^-1
+        s2 = float(psi @ psi) / dof / max(inside, 1.0 / N) ** 2
+        noise = (f"s = {math.sqrt(s2):.3g} from the Huber residuals (scale {HUBER_SCALE:g}, "
+                 f"{100 * (1 - inside):.3g} % of the residuals beyond it)")
+        r_cov = psi / max(inside, 1.0 / N)
+    elif sigma_known:
         s2 = 1.0
         noise = "s = 1 (residuals divided by the given measurement sigma)"
+        r_cov = r
     else:
         s2 = rss / dof
         noise = f"s = sqrt(RSS/(N-P)) = {math.sqrt(s2):.3g} from the residuals"
-    J = np.asarray(res.jac, dtype=float) / scale[None, :]
-    values = res.x * scale
+        r_cov = r
     cov, singular = covariance_matrix(J, s2)
     sd_classical = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     kind = "classical"
     if groups and covariance != "classical":
         white = all(whiteness_p(r[g]) >= WHITENESS_P for g in groups if r[g].size > 10)
         if covariance == "HAC" or not white:
-            cov_h, lags = hac_covariance(J, r, groups)
+            cov_h, lags = hac_covariance(J, r_cov, groups)
             dead = ~np.isfinite(np.diag(cov))      # no effect: keep the infinite variance
             cov_h[dead, :], cov_h[:, dead] = cov[dead, :], cov[:, dead]
             cov = cov_h
@@ -295,6 +329,71 @@ def fit(residual: Callable[[np.ndarray], np.ndarray], names: Sequence[str], star
     return FitResult(names, values, sd, corr, start, lo, hi, r, N, dof, math.sqrt(s2), noise,
                      bool(res.success), str(res.message), int(res.nfev), tuple(warns), kind,
                      sd_classical, J)
+
+
+def _forward_jacobian(fun, x: np.ndarray, f0: np.ndarray, lo: np.ndarray,
+                      hi: np.ndarray) -> np.ndarray:
+    """``d fun / d x`` by forward differences (backward at an upper bound) at ``x``."""
+    J = np.empty((f0.size, x.size))
+    for j in range(x.size):
+        h = 1.4901161193847656e-08 * max(1.0, abs(float(x[j])))
+        if x[j] + h > hi[j]:
+            h = -h
+        xp = x.copy()
+        xp[j] += h
+        J[:, j] = (np.asarray(fun(xp), dtype=float) - f0) / h
+    return J
+
+
+def block_bootstrap(residual: Callable[[np.ndarray], np.ndarray], res: FitResult,
+                    groups: Sequence[slice], replicates: int = BOOTSTRAP_REPLICATES,
+                    seed: int = 0, advice: Callable[[tuple[str, ...]], str] | None = None,
+                    scales=None, loss: str = "linear", tol: float = 1e-8) -> FitResult:
+    """``res`` with the covariance of a moving-block bootstrap of its residuals.
+
+    Each replicate resamples, within every group (a run's output series), blocks of
+    consecutive residuals of the length of Andrews' rule (:func:`andrews_lags`, at least 1,
+    at most a quarter of the series) with replacement, ``r*``, and refits the residual
+    function ``residual(v) - r_hat + r*`` (the data the fitted model plus the resampled
+    residuals would be) from the solution; the covariance is the sample covariance of the
+    ``replicates`` estimates (Kuensch 1989, Ann. Stat. 17). Seeded: the same inputs give the
+    same intervals. The identifiability warnings of ``res`` are kept, the others recomputed
+    from the bootstrap's standard errors.
+    """
+    rng = np.random.default_rng(seed)
+    r_hat = res.residuals
+    P = len(res.names)
+    est = []
+    for _ in range(replicates):
+        star = r_hat.copy()
+        for g in groups:
+            rg = r_hat[g]
+            n = rg.size
+            if n < 4:
+                continue
+            L = min(max(1, andrews_lags(rg)), max(1, n // 4))
+            starts = rng.integers(0, n - L + 1, size=math.ceil(n / L))
+            star[g] = np.concatenate([rg[i:i + L] for i in starts])[:n]
+        shift = star - r_hat
+
+        def fun(v, shift=shift):
+            return np.asarray(residual(v), dtype=float) + shift
+
+        b = fit(fun, res.names, res.values, res.lower, res.upper, sigma_known=True,
+                max_nfev=20 * P, tol=tol, covariance="classical", loss=loss)
+        est.append(b.values)
+    E = np.asarray(est)
+    cov = np.cov(E, rowvar=False).reshape(P, P)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    sc = np.full(P, np.nan) if scales is None else np.asarray(scales, dtype=float).ravel()
+    warns = [w for w in res.warnings if w.kind == "identifiability"]
+    warns += fit_warnings(res.names, res.values, sd, corr, res.lower, res.upper, advice=advice,
+                          scales=sc)
+    return replace(res, sigma=sd, correlation=corr, warnings=tuple(warns),
+                    covariance=f"block bootstrap ({replicates} replicates, moving blocks of "
+                    "Andrews' length)")
 
 
 def covariance_matrix(J: np.ndarray, s2: float) -> tuple[np.ndarray, bool]:

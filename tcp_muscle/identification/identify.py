@@ -48,7 +48,7 @@ from tcp_muscle.model.coil import T_MAX, T_MIN
 from . import core
 from .core import FitWarning
 from .data import Run, noise_estimate
-from .goodness import OutputFit, assess, misfit_warning
+from .goodness import OutputFit, assess, misfit_warning, outlier_warning, prewhiten
 from .parameters import (
     ELECTRICAL,
     FITTABLE,
@@ -67,6 +67,12 @@ DEFAULT_FIT = ("h_conv", "specific_heat", "coil_radius", "thermal_torsion_effici
 DEFAULT_ELECTRICAL = ("R_ref", "alpha_R")
 #: every name ``fit`` accepts
 ALLOWED = FITTABLE + NUISANCE + PER_RUN
+#: the covariances ``identify`` offers
+COVARIANCES = ("auto", "classical", "HAC", "bootstrap")
+#: the nodes a thermometer may read
+THERMOMETERS = ("core", "surface")
+#: the noise models ``identify`` offers
+NOISE_MODELS = ("auto", "white")
 #: a measured length further than this factor from the fabricated length is refused
 LENGTH_FACTOR = 2.0
 
@@ -151,6 +157,7 @@ class Identification:
     extra: dict = field(default_factory=dict)
     sigma_R: float = math.nan
     fitted_R: tuple[bool, ...] = ()
+    thermometer: str = "core"
 
     def as_dict(self) -> dict:
         """JSON-ready summary (without the time series)."""
@@ -165,7 +172,8 @@ class Identification:
                     goodness=[g.as_dict() for g in self.goodness],
                     validation=[g.as_dict() for g in self.validation],
                     notes=list(self.notes),
-                    warnings=[w.as_dict() for w in self.warnings], **self.extra)
+                    warnings=[w.as_dict() for w in self.warnings],
+                    thermometer=self.thermometer, **self.extra)
 
     def text(self) -> str:
         """The fit as printed by ``tcp-muscle identify``."""
@@ -234,6 +242,32 @@ def _check_lengths(p: Params, runs: Sequence[Run]) -> None:
                              "the muscle's coil_length is set with --params")
 
 
+#: a time column without a unit is taken for milliseconds when its median sample spacing is
+#: above the start's thermal time constant, or the run is longer than this many of them [1]
+MS_DURATION = 1000.0
+
+
+def check_time_unit(p: Params, runs: Sequence[Run]) -> None:
+    """Refuse a time column without a unit whose sample spacing says milliseconds: a median
+    spacing above the thermal time constant of ``p`` (no transient would be sampled), or a run
+    longer than :data:`MS_DURATION` time constants; the error names the column and the way to
+    say its unit."""
+    from tcp_muscle.model import thermal
+
+    tau = float(thermal.time_constant(p))
+    for r in runs:
+        if r.time_unit_given or len(r) < 2:
+            continue
+        dt = float(np.median(np.diff(r.time)))
+        span = float(np.ptp(r.time))
+        if dt > max(tau, 1.0) or span > MS_DURATION * tau:
+            raise ValueError(
+                f"{r.name}: column 'time' has no unit and its median sample spacing is "
+                f"{dt:g} (the run {span:g} long), against a thermal time constant of "
+                f"{tau:.3g} s of the start parameters: is the time in milliseconds? name the "
+                "column 'time [ms]' (or 'time_ms'), or 'time [s]' if it is in seconds")
+
+
 def _check_sigma(flag: str, s: float | None) -> None:
     if s is not None and not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
         shown = f"{float(s):g}" if isinstance(s, (int, float)) else repr(s)
@@ -245,7 +279,9 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
              use_temperature: bool = True, sigma_R: float | None = None,
              simulator: Callable[..., Simulation] = simulate,
              max_nfev: int | None = None, covariance: str = "auto",
-             tol: float = 1e-10, stride: int = 1) -> Identification:
+             tol: float = 1e-10, stride: int = 1, loss: str = "linear",
+             noise_model: str = "auto", thermometer: str = "core",
+             bootstrap: int = core.BOOTSTRAP_REPLICATES) -> Identification:
     """Fit ``fit`` of ``p`` (default ``presets.paper_3x3()``, also the start and the held
     values) and the named nuisance parameters to the ``runs``.
 
@@ -272,13 +308,27 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
         :func:`.simulate.simulate`).
     max_nfev : int, optional
         Limit on model evaluations of the fit.
-    covariance : {"auto", "classical", "HAC"}
-        See :func:`.core.fit`.
+    covariance : {"auto", "classical", "HAC", "bootstrap"}
+        See :func:`.core.fit`; ``"bootstrap"``: a moving-block bootstrap of the final fit's
+        residuals (:func:`.core.block_bootstrap`, ``bootstrap`` refits).
+    bootstrap : int
+        Replicates of the block bootstrap (``covariance="bootstrap"``).
     tol : float
         Tolerances of the solver (:func:`.core.fit`).
     stride : int
         Fit every ``stride``-th sample only (the model still steps over every sample
         interval); the goodness of fit is scored on all samples. For screening fits.
+    loss : {"linear", "huber"}
+        Least squares, or Huber's robust loss (:func:`.core.fit`): gross errors (outliers)
+        pull with a bounded force.
+    noise_model : {"auto", "white"}
+        ``"auto"``: an output whose residuals are coloured noise (an AR(p) noise model by BIC
+        explains them and they do not answer the input, :attr:`.goodness.OutputFit.coloured`)
+        is refitted prewhitened by that model; ``"white"``: the noise is taken as white.
+    thermometer : {"core", "surface"}
+        The node the ``T`` column measures: the core (the heater, which carries the
+        mechanics), or the surface node of a two-node structure (a thermocouple on the
+        surface, an infrared camera).
 
     Returns
     -------
@@ -291,6 +341,12 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
     """
     p = presets.paper_3x3() if p is None else p
     runs = tuple(runs)
+    if thermometer not in THERMOMETERS:
+        raise ValueError(f"thermometer = {thermometer!r}; allowed: {list(THERMOMETERS)}")
+    if thermometer == "surface" and p.thermal_nodes != "two":
+        raise ValueError("a surface thermometer needs a two-node thermal structure "
+                         f"(thermal_nodes = 'two', got {p.thermal_nodes!r}): fit --structure "
+                         "two-linear or two-natural")
     if not runs:
         raise ValueError("no run given; pass one or more --data files")
     names, shared, per_run = _expand(default_fit(runs) if fit is None else fit)
@@ -298,6 +354,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
     _check_sigma("sigma_T", sigma_T)
     _check_sigma("sigma_R", sigma_R)
     _check_lengths(p, runs)
+    check_time_unit(p, runs)
     with_T = [use_temperature and r.T is not None for r in runs]
     if "T_offset" in shared and not any(with_T):
         raise ValueError("T_offset is fitted but no run has a fitted T column")
@@ -344,8 +401,18 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
     lo, hi = (np.array(b, dtype=float) for b in zip(*bnds, strict=True))
     G, S = len(names), len(shared)
 
+    # the last parameter set built: a Jacobian column of a run's T0, a drift or a nuisance
+    # parameter leaves the model parameters (and their validation, a large share of an
+    # evaluation) unchanged
+    last_q: dict[tuple[float, ...], Params] = {}
+
     def unpack(v: np.ndarray) -> tuple[Params, np.ndarray, Bench]:
-        q = p.replace(**{n: float(x) for n, x in zip(names, v[:G], strict=True)}) if G else p
+        key = tuple(float(x) for x in v[:G])
+        q = last_q.get(key) if G else p
+        if q is None:
+            q = p.replace(**dict(zip(names, key, strict=True)))
+            last_q.clear()
+            last_q[key] = q
         nb = dict(zip(shared, (float(x) for x in v[G:G + S]), strict=True))
         T0s, drift = T0_start, tuple[float, ...]()
         i = G + S
@@ -405,7 +472,7 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
             s = memo[k].get(key)
             if s is None:
                 try:
-                    s = _run_sim(simulator, q, r, float(T0), b, k, k_)
+                    s = _run_sim(simulator, q, r, float(T0), b, k, k_, thermometer)
                 except (TCPModelError, ValueError):
                     out.append(pen)        # as if the model predicted nothing: 100 % error
                     continue
@@ -425,32 +492,81 @@ def identify(runs: Sequence[Run], p: Params | None = None, fit: Sequence[str] | 
                 out.append((R_model - r.R[pk[0]]) / sR)
         return np.concatenate(out)
 
+    if covariance not in COVARIANCES:
+        raise ValueError(f"covariance = {covariance!r}; allowed: {list(COVARIANCES)}")
+    boot = covariance == "bootstrap"
+    cov_fit = "classical" if boot else covariance
     res = core.fit(residual, all_names, start, lo, hi, sigma_known=known, advice=advice,
-                   max_nfev=max_nfev, scales=scales, groups=groups, covariance=covariance,
-                   tol=tol)
-    q, T0s, bench = unpack(res.values)
-    sims = tuple(_run_sim(simulator, q, r, float(T0), bench, k)
-                 for k, (r, T0) in enumerate(zip(runs, T0s, strict=True)))
+                   max_nfev=max_nfev, scales=scales, groups=groups, covariance=cov_fit,
+                   tol=tol, loss=loss)
+    final_residual: Callable[[np.ndarray], np.ndarray] = residual
+    fitted = set(names) | set(shared) | set(per_run)
+    labels = [(r.name, o) for r, w, wR in zip(runs, with_T, with_R, strict=True)
+              for o in (("length", "T") if w else ("length",)) + (("R",) if wR else ())]
+
+    def assess_at(res_: core.FitResult, raw: core.FitResult):
+        q, T0s, bench = unpack(res_.values)
+        sims = tuple(_run_sim(simulator, q, r, float(T0), bench, k, 1, thermometer)
+                     for k, (r, T0) in enumerate(zip(runs, T0s, strict=True)))
+        scores = nuisance_scores(raw, residual_at, q, T0s, bench, fitted, runs, with_T, sL, sT,
+                                 dict(zip(labels, groups, strict=True)))
+        good = tuple(score_runs(q, runs, sims, bench, sigma_length, sigma_T, with_T, fitted, p,
+                                scores=scores, sigma_R=sigma_R, fitted_R=with_R))
+        return q, T0s, bench, sims, good
+
+    q, T0s, bench, sims, good = assess_at(res, res)
+    notes = tuple(t for r in runs for t in r.notes)
+    if noise_model not in NOISE_MODELS:
+        raise ValueError(f"noise_model = {noise_model!r}; allowed: {list(NOISE_MODELS)}")
+    if noise_model == "auto" and stride == 1:
+        # coloured residual noise (an AR(p) noise model explains the residuals, which do not
+        # answer the input): refit with each such series prewhitened by its noise model and
+        # divided by its innovations' standard deviation (generalised least squares, the
+        # prediction-error fit with the noise model held), so that the classical covariance
+        # of the white prewhitened residuals holds
+        by_label = {(g.run, g.output): g for g in good if g.fitted}
+        filters = []
+        for lab, g in zip(labels, groups, strict=True):
+            gf = by_label.get(lab)
+            if gf is not None and gf.coloured:
+                r_g = res.residuals[g]
+                s_a = math.sqrt(gf.innovation_ratio * float(np.mean(r_g * r_g)))
+                filters.append((g, np.asarray(gf.ar), 1.0 / s_a if s_a > 0 else 1.0))
+                notes += (f"{lab[0]}: {lab[1]} residuals are coloured noise, AR({len(gf.ar)}) "
+                          f"with coefficients {', '.join(f'{a:.3g}' for a in gf.ar)} (long-run "
+                          f"variance {gf.kappa:.3g}x the white noise's): refitted with them "
+                          "prewhitened by it",)
+        if filters:
+            def residual_w(v: np.ndarray) -> np.ndarray:
+                r_ = np.array(residual(v), dtype=float)
+                for g, phi, k in filters:
+                    r_[g] = prewhiten(r_[g], phi) * k
+                return r_
+
+            res_w = core.fit(residual_w, all_names, res.values, lo, hi, sigma_known=False,
+                             advice=advice, max_nfev=max_nfev, scales=scales, groups=groups,
+                             covariance=cov_fit, tol=tol, loss=loss)
+            final_residual = residual_w
+            raw = replace(res, values=res_w.values)
+            q, T0s, bench, sims, good = assess_at(res_w, raw)
+            res = replace(res_w, noise=res_w.noise + "; coloured series prewhitened by their "
+                          "AR noise models")
+    if boot:
+        res = core.block_bootstrap(final_residual, res, groups, replicates=bootstrap,
+                                   advice=advice, scales=scales, loss=loss)
     rmsL = np.array([math.sqrt(float(np.mean((s.length + bench.length_offset - r.length) ** 2)))
                      for s, r in zip(sims, runs, strict=True)])
     rmsT = np.array([math.sqrt(float(np.mean((s.T + bench.T_offset - r.T) ** 2)))
                      if r.T is not None else math.nan for s, r in zip(sims, runs, strict=True)])
-    fitted = set(names) | set(shared) | set(per_run)
-    labels = [(r.name, o) for r, w, wR in zip(runs, with_T, with_R, strict=True)
-              for o in (("length", "T") if w else ("length",)) + (("R",) if wR else ())]
-    scores = nuisance_scores(res, residual_at, q, T0s, bench, fitted, runs, with_T, sL, sT,
-                             dict(zip(labels, groups, strict=True)))
-    good = tuple(score_runs(q, runs, sims, bench, sigma_length, sigma_T, with_T, fitted, p,
-                            scores=scores, sigma_R=sigma_R, fitted_R=with_R))
     warns: list[FitWarning] = [m for g in good if (m := misfit_warning(g)) is not None]
+    warns += [m for g in good if (m := outlier_warning(g, loss)) is not None]
     run_of = {f"{n}[{k + 1}]": r.name for n in PER_RUN for k, r in enumerate(runs)}
     for fw in res.warnings:
         rn = tuple(dict.fromkeys(run_of[x] for x in fw.parameters if x in run_of))
         warns.append(replace(fw, runs=rn) if rn and not fw.runs else fw)
-    notes = tuple(t for r in runs for t in r.notes)
     return Identification(q, res, runs, T0s, sims, float(sL), float(sT), rmsL, rmsT,
                           tuple(warns), tuple(with_T), bench, good, notes,
-                          sigma_R=float(sR), fitted_R=tuple(with_R))
+                          sigma_R=float(sR), fitted_R=tuple(with_R), thermometer=thermometer)
 
 
 def strided_readings(r: Run, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -464,10 +580,11 @@ def strided_readings(r: Run, stride: int) -> tuple[np.ndarray, np.ndarray]:
 def model_resistance(q: Params, r: Run, s: Simulation, stride: int = 1) -> np.ndarray:
     """The model's resistance R(T, c) [Ohm] (:func:`electrical.resistance`) at the simulated
     core temperature and contraction of ``s`` (run ``r`` at every ``stride``-th sample)."""
+    T = s.T if s.T_core is None else s.T_core
     c = s.contraction
-    if c is None or c.size != s.T.size:
-        c = coil_equilibrium_batch(q, s.T, r.F_load[::stride]).contraction
-    return np.asarray(electrical.resistance(q, s.T, c), dtype=float)
+    if c is None or c.size != T.size:
+        c = coil_equilibrium_batch(q, T, r.F_load[::stride]).contraction
+    return np.asarray(electrical.resistance(q, T, c), dtype=float)
 
 
 #: the nuisance parameters the score test proposes, with the advice of their suggestion
@@ -538,11 +655,20 @@ def nuisance_scores(res: core.FitResult, residual_at: Callable[..., np.ndarray],
 
 
 def _run_sim(simulator, q: Params, r: Run, T0: float, b: Bench, k: int,
-             stride: int = 1) -> Simulation:
+             stride: int = 1, thermometer: str = "core") -> Simulation:
     kw: dict = {} if stride == 1 else dict(stride=stride)
     if b.switch_delay == 0.0 and b.drift(k) == 0.0:
-        return simulator(q, r, T0, **kw)
-    return simulator(q, r, T0, delay=b.switch_delay, drift=b.drift(k), **kw)
+        s = simulator(q, r, T0, **kw)
+    else:
+        s = simulator(q, r, T0, delay=b.switch_delay, drift=b.drift(k), **kw)
+    if thermometer == "surface":
+        # the thermometer reads the surface node: ``T`` is what it sees, the core (the
+        # heater, the mechanics) stays in ``T_core``
+        if s.T_surface is None:
+            raise ValueError("a surface thermometer needs a two-node thermal structure "
+                             "(thermal_nodes = 'two')")
+        s = replace(s, T=s.T_surface, T_surface=s.T, T_core=s.T)
+    return s
 
 
 def _noise(given: float | None, y: np.ndarray, floor: float) -> float:
@@ -611,25 +737,115 @@ def validate(ident: Identification, runs: Sequence[Run],
     ``T`` sample less the fitted ``T_offset`` (else at its first ambient temperature), with
     the fitted sensor offsets and switching delay and no ambient drift. Adds the scores to
     ``validation`` and a ``validation`` warning for every output the model does not predict
-    within the noise."""
+    within the noise; a run the fitted model cannot simulate gets a ``validation`` warning
+    saying why and is not scored (the fit stands)."""
     runs = tuple(runs)
     _check_lengths(ident.params, runs)
     b = replace(ident.bench, ambient_drift=())
-    sims = []
+    sims, kept, failed = [], [], []
     for r in runs:
         T0 = float(r.T[0]) - b.T_offset if r.T is not None else float(r.T_amb[0])
         try:
-            sims.append(_run_sim(simulator, ident.params, r, T0, b, 0))
+            sims.append(_run_sim(simulator, ident.params, r, T0, b, 0, 1, ident.thermometer))
+            kept.append(r)
         except (TCPModelError, ValueError) as e:
-            raise ValueError(f"{r.name}: the fitted model cannot simulate this validation run "
-                             f"({type(e).__name__}: {str(e).split(';')[0]})") from None
+            # a later stage keeps the fit: the run is not scored, a warning says why
+            failed.append(FitWarning("validation", (), (r.name,), (
+                f"{r.name}: the fitted model cannot simulate this held-out run "
+                f"({type(e).__name__}: {' '.join(str(e).split(';')[0].split())}); not "
+                "scored")))
+    runs = tuple(kept)
     good = score_runs(ident.params, runs, sims, b, sigma_length, sigma_T,
                       [False] * len(runs), set(ident.fit.names), ident.params, validation=True,
                       sigma_R=sigma_R)
-    warns = [m for g in good if (m := misfit_warning(g, kind="validation")) is not None]
+    out = []
+    for g in good:
+        if g.misfit and g.output in ("length", "T"):
+            k = next(i for i, r in enumerate(runs) if r.name == g.run)
+            T_k = runs[k].T
+            T0 = float(T_k[0]) - b.T_offset if T_k is not None else float(runs[k].T_amb[0])
+            g = replace(g, suggestions=validation_causes(ident, runs[k], sims[k], b, T0,
+                                                         g.output, g.sigma, simulator))
+        out.append(g)
+    good = out
+    warns = failed + [m for g in good if (m := misfit_warning(g, kind="validation"))
+                      is not None]
     notes = tuple(t for r in runs for t in r.notes)
     return replace(ident, validation=ident.validation + tuple(good),
                    warnings=ident.warnings + tuple(warns), notes=ident.notes + notes)
+
+
+def validation_causes(ident: Identification, r: Run, s: Simulation, b: Bench, T0: float,
+                      output: str, sigma: float,
+                      simulator: Callable[..., Simulation] = simulate) -> tuple[str, ...]:
+    """What could make the held-out run ``r`` differ from the fitted model's prediction ``s``
+    in ``output``, best first: each candidate's direction (a sensor zero error: a constant;
+    an ambient drift, a switching delay and every fitted model parameter moved: the
+    sensitivity of the simulated output, by finite differences; heat loss rising with the
+    temperature and a second node: their signatures with a constant) is fitted to the
+    residual by least squares, and candidates are ranked by the RMS they leave, in units of
+    the noise ``sigma``. When even the best leaves more than
+    :data:`.goodness.MISFIT_RMS_RATIO` times the noise, the answer is that none of them
+    explains it (naming the best), never a wrong cause."""
+    from .goodness import MISFIT_RMS_RATIO
+
+    q = ident.params
+    y = r.length if output == "length" else r.T
+    assert y is not None
+    off = b.length_offset if output == "length" else b.T_offset
+
+    def out_of(sim: Simulation) -> np.ndarray:
+        return (sim.length if output == "length" else sim.T) + off
+
+    e = y - out_of(s)
+    dirs: dict[str, tuple[np.ndarray, bool]] = {}
+    if output == "length":
+        dirs["a length sensor zero error (length_offset)"] = (np.ones_like(e), False)
+    dt = float(np.median(np.diff(r.time)))
+    # (parameters, bench, start temperature, constant added to T): a thermocouple zero error
+    # also moves the start, taken from the first T sample less the offset
+    h_T = 0.01
+    trials: dict[str, tuple[Params, Bench, float, float]] = {
+        "a thermocouple zero error (T_offset)": (q, b, T0 - h_T, h_T),
+        "an unlogged ambient drift (ambient_drift)":
+            (q, replace(b, ambient_drift=(1e-3 / max(float(np.ptp(r.time)), dt),)), T0, 0.0),
+        "a switching delay (switch_delay)": (q, replace(b, switch_delay=0.05 * dt), T0, 0.0)}
+    if r.T is None:
+        trials.pop("a thermocouple zero error (T_offset)")
+    for n in ident.fit.names:
+        if n in FITTABLE and n not in ELECTRICAL:
+            v = float(getattr(q, n))
+            h = 1e-4 * (abs(v) if v != 0 else 1.0)
+            try:
+                trials[f"{n} differs on this run"] = (q.replace(**{n: v + h}), b, T0, 0.0)
+            except (TCPModelError, ValueError):
+                continue
+    for text, (qq, bb, T0_, add) in trials.items():
+        try:
+            x = out_of(_run_sim(simulator, qq, r, T0_, bb, 0, 1, ident.thermometer)) - out_of(s)
+        except (TCPModelError, ValueError):
+            continue
+        if output == "T":
+            x = x + add
+        if np.any(x != 0):
+            dirs[text] = (x, False)
+    for text, x in signatures(r, s, output, set(ident.fit.names), q).items():
+        dirs[text] = (x, True)
+    ranked = []
+    for text, (x, with_const) in dirs.items():
+        A = np.column_stack([np.ones_like(x), x]) if with_const and np.ptp(x) > 0 else x[:, None]
+        coef, *_ = np.linalg.lstsq(A, e, rcond=None)
+        left = e - A @ coef
+        ranked.append((math.sqrt(float(np.mean(left * left))) / sigma, text))
+    ranked.sort()
+    if not ranked:
+        return ()
+    shown = [f"{t} (leaves {v:.3g}x the noise)" for v, t in ranked[:3]
+             if v <= MISFIT_RMS_RATIO]
+    if ranked[0][0] > MISFIT_RMS_RATIO:
+        return (f"none of the candidates explains it (the best, {ranked[0][1]}, leaves "
+                f"{ranked[0][0]:.3g}x the noise)",)
+    return tuple(shown)
 
 
 def _pooled(estimates: list[float], floor: float) -> float:
