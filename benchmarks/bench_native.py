@@ -8,11 +8,12 @@
   machine slows both alike) and through fmpy's low-level API; the Python-backed FMU's cycle by
   the same C driver. With valgrind on the PATH also the instructions per cycle (callgrind,
   repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
-* the same cycle with the natural-convection heat loss (``heat_loss_model="natural"``) against
-  the linear one, and with the natural heat loss and two thermal nodes (``thermal_nodes="two"``:
-  both states set, both derivatives) against the one-node linear one, and of the native
-  isometric FMU (length_set held, the force solved for) against the isotonic one (C driver and
-  callgrind instructions);
+* the same cycle with the natural-convection heat loss (``heat_loss_model="natural"`` with its
+  defaults: the blended convection of the coil, radiation with the helix's self view factor)
+  against the linear one (time and instructions), and with the natural heat loss and two
+  thermal nodes (``thermal_nodes="two"``: both states set, both derivatives) against the
+  one-node linear one, and of the native isometric FMU (length_set held, the force solved
+  for) against the isotonic one (C driver and callgrind instructions);
 * fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native and the
   Python-backed FMU against the trivial C FMU (``bench_fmu.py``).
 
@@ -116,7 +117,8 @@ def run(quick: bool = False) -> list[dict]:
                           for _ in range(3 if quick else 7))
         ir = {k: _instructions(exe, fmu_k, td)
               for k, fmu_k in (("trivial", trivial), ("native", native),
-                               ("isometric", isometric), ("natural_two", natural_two))}
+                               ("isometric", isometric), ("natural", natural),
+                               ("natural_two", natural_two))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
@@ -162,6 +164,11 @@ def run(quick: bool = False) -> list[dict]:
                             value=ir["isometric"], unit="instr", target="",
                             baseline="native FMU, isotonic", baseline_value=ir["native"],
                             ratio=ir["isometric"] / ir["native"]))
+    if ir["native"] is not None and ir["natural"] is not None:
+        rows.append(dict(name="native FMU cycle, instructions: natural heat loss",
+                         value=ir["natural"], unit="instr", target="<= 1.2x",
+                         baseline="native FMU, linear heat loss, one node",
+                         baseline_value=ir["native"], ratio=ir["natural"] / ir["native"]))
     if ir["native"] is not None and ir["natural_two"] is not None:
         rows.append(dict(name="native FMU cycle, instructions: natural heat loss, two nodes",
                          value=ir["natural_two"], unit="instr", target="",

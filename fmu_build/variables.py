@@ -204,16 +204,23 @@ def variable_table(p: Params, causality: str = "isotonic",
             "core temperature (the continuous state that carries the mechanics, an output to "
             f"monitor against the limit); outputs need it in [{T_MIN:g}, {T_MAX:g}] K, the "
             "validity of the material law")
-        rows[-1]["description"] = ("der(T) = (P_heat - internal_conductance (T - T_surface)) / "
-                                   "(core_fraction heat capacity)")
+        surface_heated = p.heater_node == "surface"
+        rows[-1]["description"] = (
+            "der(T) = -internal_conductance (T - T_surface) / (core_fraction heat capacity) "
+            "(heater_node 'surface')" if surface_heated else
+            "der(T) = (P_heat - internal_conductance (T - T_surface)) / (core_fraction heat "
+            "capacity)")
         rows += [
             _row("T_surface", "output", "continuous", "K",
                  "surface temperature (the second continuous state, thermal_nodes 'two'): the "
                  "node that loses heat to ambient", st["T_surface"], T_MIN, T_MAX, 300.0,
                  initial="exact"),
             _row("der(T_surface)", "local", "continuous", "K/s",
-                 "der(T_surface) = (internal_conductance (T - T_surface) - heat_loss) / "
-                 "((1 - core_fraction) heat capacity)", rng=""),
+                 ("der(T_surface) = (P_heat + internal_conductance (T - T_surface) - heat_loss) "
+                  "/ ((1 - core_fraction) heat capacity) (heater_node 'surface')"
+                  if surface_heated else
+                  "der(T_surface) = (internal_conductance (T - T_surface) - heat_loss) / "
+                  "((1 - core_fraction) heat capacity)"), rng=""),
         ]
     out: list[tuple[str, str, str, float | None, float | None, float | None]] = [
         ("length", "m", "coil length L", 0.0, None, L0),

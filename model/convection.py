@@ -252,6 +252,23 @@ def _thin_cylinder_factor(log_grashof: Value, length_over_diameter: Value,
     return 1.0 + B * (32.0**0.5 * length_over_diameter)**C * _exp(log_grashof * (-0.25 * C))
 
 
+def nusselt_horizontal(temperature_difference: Value, film_temperature: Value,
+                       diameter: float) -> Value:
+    """Nu_D [1] of a long horizontal cylinder of ``diameter`` [m] (Churchill & Chu 1975, as
+    :func:`nusselt_horizontal_cylinder`) at |dT| ``temperature_difference`` [K] (> 0) and the
+    film temperature [K], with the Prandtl factor of :func:`prandtl_factor`."""
+    log_gr = _log(grashof(temperature_difference, film_temperature, diameter))
+    return _churchill_chu(log_gr, prandtl_factor(film_temperature, CYLINDER_C), CYLINDER_A)
+
+
+def conduction_film_thickness(nusselt: Value, diameter: float) -> Value:
+    """Thickness delta [m] of Langmuir's conduction film around a cylinder of ``diameter``
+    [m] with Nusselt number ``nusselt`` (on the diameter): the stagnant layer that conducts
+    the convected heat, Nu_D = 2 / ln(1 + 2 delta / D), so delta = (D/2) (exp(2/Nu_D) - 1)
+    (I. Langmuir, Convection and conduction of heat in gases, Phys. Rev. 34 (1912) 401-422)."""
+    return 0.5 * diameter * (_exp(2.0 / nusselt) - 1.0)
+
+
 def natural_convection_coefficient(temperature_difference: Value, film_temperature: Value,
                                    diameter: float, length: float, orientation: str,
                                    factor: Value = 1.0) -> Value:

@@ -112,3 +112,58 @@ def temperature_from_resistance(p: Params, resistance_value: Value,
                          "temperature; allowed for temperature_from_resistance: alpha_R != 0")
     R0 = p.R_ref * (1.0 + p.R_contraction * contraction)
     return p.T_ref + (resistance_value / R0 - 1.0) / p.alpha_R
+
+
+# ---------------------------------------------------------------------------------------------
+# current drive: the steady state and its limits
+# ---------------------------------------------------------------------------------------------
+
+
+def critical_current(p: Params, ambient: float | None = None, contraction: float = 0.0) -> float:
+    """The current [A] above which a current drive has no steady state (thermal runaway).
+
+    With the ``linear`` heat loss (conductance G = :func:`thermal.conductance`) the steady
+    state I^2 R_0 (1 + alpha_R (T - T_ref)) = G (T - T_amb), R_0 = R_ref (1 + R_contraction c),
+    exists for I^2 R_0 alpha_R < G only: I_crit = (G / (R_0 alpha_R))^(1/2); ``inf`` for
+    alpha_R <= 0 (the heating falls as the muscle warms). With the ``natural`` heat loss the
+    loss grows faster than the resistance (radiation as T^4): ``inf``, the limit is
+    :func:`safe_current`. ``ambient`` is unused by the linear law (kept for symmetry).
+    """
+    from . import thermal
+
+    del ambient
+    if p.heat_loss_model != "linear" or p.alpha_R <= 0.0:
+        return float("inf")
+    R0 = p.R_ref * (1.0 + p.R_contraction * contraction)
+    return float((float(thermal.conductance(p)) / (R0 * p.alpha_R))**0.5)
+
+
+def steady_current(p: Params, temperature: float, ambient: float | None = None,
+                   contraction: float = 0.0) -> float:
+    """The constant current [A] whose steady state has the (core) temperature
+    ``temperature`` [K] over ``ambient`` [K] (default ``T_ref``):
+    (P_steady(T) / R(T, c))^(1/2), P_steady of :func:`thermal.power_for_temperature`."""
+    from . import thermal
+
+    Ta = p.T_ref if ambient is None else float(ambient)
+    if temperature <= Ta:
+        return 0.0
+    P = float(thermal.power_for_temperature(p, float(temperature), Ta))
+    return float((P / float(resistance(p, float(temperature), contraction)))**0.5)
+
+
+def safe_current(p: Params, ambient: float | None = None, temperature_limit: float | None = None,
+                 contraction: float = 0.0) -> float:
+    """The largest constant current [A] whose steady state stays at or below
+    ``temperature_limit`` [K] (default the material law's upper limit, 453.15 K): the current
+    of :func:`steady_current` there, the steady temperature rising with the current up to it
+    (with the linear heat loss it stays below :func:`critical_current`, which it approaches
+    as the limit grows)."""
+    from .parameters import MATERIAL_T_RANGE
+
+    T_lim = MATERIAL_T_RANGE[1] if temperature_limit is None else float(temperature_limit)
+    Ta = p.T_ref if ambient is None else float(ambient)
+    if not T_lim > Ta:
+        raise ValueError(f"temperature_limit = {T_lim!r} K; allowed: above the ambient "
+                         f"{Ta!r} K")
+    return steady_current(p, T_lim, Ta, contraction)

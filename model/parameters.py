@@ -184,6 +184,25 @@ class Params:
     strain_limit: float = _p(0.1, "1", "largest rope surface strain before the load counts as "
                              "one the muscle cannot carry", lo=0.0, hi=1.0, group="closure")
 
+    # --- thermal options of a coil (appended: the value references of the fields above stay) ---
+    convection_geometry: str = _p("blended", "", "body whose natural convection the "
+                                  "'natural' heat loss computes: 'rope' (the rope as a "
+                                  "straight cylinder of diameter 2a along its length), 'coil' "
+                                  "(the coil's envelope cylinder of outer diameter "
+                                  "2 (R_c0 + a) and length L_c0) or 'blended' (between them by "
+                                  "the ratio of the rope's conduction film to the gap between "
+                                  "turns)", choices=("blended", "coil", "rope"),
+                                  kind="structural", group="thermal")
+    radiation_view: str = _p("helix", "", "what the radiating rope surface sees ('natural' "
+                             "heat loss): 'helix' (the coiled rope sees itself: the self view "
+                             "factor of the fabricated helix lowers the effective emissivity) "
+                             "or 'none' (only the surroundings)", choices=("helix", "none"),
+                             kind="structural", group="thermal")
+    heater_node: str = _p("core", "", "node the heating power enters (thermal_nodes 'two'): "
+                          "'core' (an embedded wire) or 'surface' (a plated or coated "
+                          "surface)", choices=("core", "surface"), kind="structural",
+                          group="thermal")
+
     def __post_init__(self) -> None:
         validate(self)
 
@@ -331,3 +350,17 @@ def validate(p: Params) -> None:
     if p.rope_coupling and c.K11 * c.K22 - 0.25 * (c.K12 + c.K21) ** 2 <= 0.0:
         raise ValueError(f"parameters ({vals}) with rope_coupling = True give an indefinite "
                          "rope stiffness; allowed: K11 K22 > ((K12 + K21)/2)^2")
+    # the self view factor of the helix is tabulated: its geometry must lie in the table
+    if p.heat_loss_model == "natural" and p.radiation_view == "helix":
+        from .helix import VIEW_TABLE_PITCH_RATIO, VIEW_TABLE_SPRING_INDEX
+
+        C = p.coil_radius / a
+        P = 2.0 * math.pi * p.coil_radius * math.tan(p.coil_angle) / a
+        cs, ps = VIEW_TABLE_SPRING_INDEX, VIEW_TABLE_PITCH_RATIO
+        if not (cs[0] <= C <= cs[-1] and ps[0] * (1.0 - 1e-9) <= P):
+            raise ValueError(
+                f"parameters 'coil_radius', 'coil_angle' = ({p.coil_radius!r}, "
+                f"{p.coil_angle!r}) give a spring index R_c0/a = {C:.4g} and pitch/a = "
+                f"{P:.4g} outside the self view factor table of radiation_view = 'helix'; "
+                f"allowed: spring index in [{cs[0]:g}, {cs[-1]:g}], pitch/a >= {ps[0]:g}, or "
+                "radiation_view = 'none'")

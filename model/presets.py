@@ -49,6 +49,12 @@ def monofilament(**changes: Any) -> Params:
     return p.replace(**changes) if changes else p
 
 
+#: Hemispherical total emissivity [1] of the muscle's surface for ``emissivity`` (heat_loss_model
+#: 'natural'; docs/model.md section "Thermal model options" gives the sources): bare nylon
+#: (polymers 0.85-0.95 in the thermal infrared), a silver-plated thread (polished silver 0.02-0.03,
+#: a plated textile surface rougher: 0.02-0.1)
+EMISSIVITY = {"nylon": 0.88, "silver_plated": 0.05}
+
 #: Coil radius R_c0 [m] of ``paper_3x3_fig16``: the least-squares fit of
 #: :func:`tcp_muscle.identification.calibrate.calibrated_fig16` (1.685 +- 0.078 mm), stored so
 #: that the preset runs no fit; a test re-fits it.

@@ -27,7 +27,12 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from .convection import natural_convection_coefficient
+from .convection import (
+    conduction_film_thickness,
+    natural_convection_coefficient,
+    nusselt_horizontal,
+)
+from .helix import coil_self_view_factor
 from .parameters import Params, rope_envelope_radius
 from .values import Value
 
@@ -95,37 +100,117 @@ def surface_conductance(p: Params) -> Value:
 # ---------------------------------------------------------------------------------------------
 
 
-def convection_coefficient(p: Params, surface_temperature: Value, ambient: Value) -> Value:
-    """Convection coefficient [W/(m^2 K)]: ``h_conv`` (linear), or ``convection_factor`` times
-    the natural-convection correlation at the film temperature (natural; the cylinder is the
-    rope, diameter 2a, and for a vertical muscle its height is the coil length)."""
-    if p.heat_loss_model == "linear":
-        return p.h_conv
-    return _natural_convection(p, surface_temperature, ambient, p.convection_factor)
+def coil_outer_diameter(p: Params) -> float:
+    """Outer diameter D_o = 2 (R_c0 + a) [m] of the coil's envelope cylinder (fabricated)."""
+    return 2.0 * (p.coil_radius + rope_envelope_radius(p))
 
 
-def _natural_convection(p: Params, surface_temperature: Value, ambient: Value,
-                        factor: Value) -> Value:
-    """The correlation's h at (T_s, T_amb) times ``factor`` (multiplied in before the
-    correlation's last factor: :func:`.convection.natural_convection_coefficient`)."""
+def coil_envelope_area(p: Params) -> float:
+    """Lateral surface of the coil's envelope cylinder, surface_factor * pi D_o L_c0 [m^2]
+    (the ends left out: L_c0 >> D_o)."""
+    return p.surface_factor * math.pi * coil_outer_diameter(p) * p.coil_length
+
+
+def turn_gap(p: Params) -> float:
+    """Clear gap s = pitch - 2a [m] between adjacent turns along the coil axis, at
+    fabrication (pitch 2 pi R_c0 tan theta_c0); 0 for touching turns."""
+    pitch = 2.0 * math.pi * p.coil_radius * math.tan(p.coil_angle)
+    return max(pitch - 2.0 * rope_envelope_radius(p), 0.0)
+
+
+def coil_weight(p: Params, surface_temperature: Value, ambient: Value) -> Value:
+    """Weight w [1] of the coil envelope in the ``blended`` natural convection:
+    w = delta^2 / (delta^2 + s^2), delta the rope's conduction film
+    (:func:`.convection.conduction_film_thickness` of the horizontal-cylinder Nusselt number
+    on D = 2a: each turn's own boundary layer) and s = :func:`turn_gap`. w -> 0 for turns far
+    apart (each turn loses heat as a rope), w -> 1 where the films of adjacent turns merge
+    (the coil loses heat as a cylinder of its outer diameter, Langmuir's coiled-filament
+    effect); w = 1 for touching turns. Smooth in the temperatures."""
     dT = surface_temperature - ambient
     magnitude = (dT * dT + DT_SMOOTH**2)**0.5
     film = 0.5 * (surface_temperature + ambient)
-    return natural_convection_coefficient(magnitude, film, 2.0 * rope_envelope_radius(p),
-                                          p.coil_length, p.orientation, factor)
+    d = 2.0 * rope_envelope_radius(p)
+    delta = conduction_film_thickness(nusselt_horizontal(magnitude, film, d), d)
+    s = turn_gap(p)
+    d2 = delta * delta
+    return d2 / (d2 + s * s)
+
+
+def convection_coefficient(p: Params, surface_temperature: Value, ambient: Value) -> Value:
+    """Convection coefficient [W/(m^2 K)] on the rope surface A_s: ``h_conv`` (linear), or
+    ``convection_factor`` times the natural convection of ``convection_geometry`` referred to
+    A_s, h_eff = Q_conv / (A_s (T_s - T_amb)) (natural; :func:`_natural_convection_loss`)."""
+    if p.heat_loss_model == "linear":
+        return p.h_conv
+    return _convective_conductance(p, surface_temperature, ambient,
+                                   p.convection_factor / surface_area(p))
+
+
+def _natural_convection(p: Params, surface_temperature: Value, ambient: Value,
+                        factor: Value, body: str = "rope") -> Value:
+    """The correlation's h at (T_s, T_amb) for ``body`` ``"rope"`` (diameter 2a) or
+    ``"coil"`` (diameter D_o), length L_c0 (vertical), times ``factor`` (multiplied in before
+    the correlation's last factor: :func:`.convection.natural_convection_coefficient`)."""
+    dT = surface_temperature - ambient
+    magnitude = (dT * dT + DT_SMOOTH**2)**0.5
+    film = 0.5 * (surface_temperature + ambient)
+    d = 2.0 * rope_envelope_radius(p) if body == "rope" else coil_outer_diameter(p)
+    return natural_convection_coefficient(magnitude, film, d, p.coil_length, p.orientation,
+                                          factor)
+
+
+def _convective_conductance(p: Params, surface_temperature: Value, ambient: Value,
+                            factor: Value) -> Value:
+    """``factor`` times the convective conductance [W/K] of ``convection_geometry``:
+    h_rope A_s (``rope``), h_coil A_coil (``coil``) or (1 - w) h_rope A_s + w h_coil A_coil
+    (``blended``, w = :func:`coil_weight`)."""
+    geometry = p.convection_geometry
+    if geometry == "rope":
+        return _natural_convection(p, surface_temperature, ambient, surface_area(p) * factor)
+    if geometry == "coil":
+        return _natural_convection(p, surface_temperature, ambient,
+                                   coil_envelope_area(p) * factor, "coil")
+    w = coil_weight(p, surface_temperature, ambient)
+    return (_natural_convection(p, surface_temperature, ambient,
+                                surface_area(p) * factor * (1.0 - w))
+            + _natural_convection(p, surface_temperature, ambient,
+                                  coil_envelope_area(p) * factor * w, "coil"))
 
 
 def _natural_convection_loss(p: Params, surface_temperature: Value, ambient: Value,
                              scale: Value = 1.0) -> Value:
-    """Convective part f_c h A_s (T_s - T_amb) [W] of the natural heat loss, times ``scale``."""
-    return _natural_convection(p, surface_temperature, ambient, p.convection_factor * (
-        surface_area(p) * (surface_temperature - ambient)) * scale)
+    """Convective part f_c G_conv (T_s - T_amb) [W] of the natural heat loss, times ``scale``
+    (G_conv of :func:`_convective_conductance`)."""
+    return _convective_conductance(p, surface_temperature, ambient, p.convection_factor * (
+        (surface_temperature - ambient) * scale))
+
+
+def self_view_factor(p: Params) -> float:
+    """Self view factor F_ss [1] of the rope surface: 0 for ``radiation_view = "none"``, else
+    that of the fabricated helix (:func:`.helix.coil_self_view_factor` at spring index
+    R_c0 / a and pitch / a = 2 pi R_c0 tan theta_c0 / a)."""
+    if p.radiation_view == "none":
+        return 0.0
+    a = rope_envelope_radius(p)
+    return coil_self_view_factor(p.coil_radius / a,
+                                 2.0 * math.pi * p.coil_radius * math.tan(p.coil_angle) / a)
+
+
+def effective_emissivity(p: Params) -> Value:
+    """eps_eff = 1 / ((1 - eps)/eps + 1/(1 - F_ss)) = eps (1 - F_ss) / (1 - F_ss + eps F_ss)
+    [1]: the grey, diffuse, isothermal rope surface (emissivity eps, self view factor F_ss
+    of :func:`self_view_factor`) exchanging with black surroundings (the two-surface enclosure:
+    surface resistance (1 - eps)/(eps A) in series with the space resistance 1/(A (1 - F_ss)))."""
+    F = self_view_factor(p)
+    if F == 0.0:
+        return p.emissivity
+    return p.emissivity * (1.0 - F) / (1.0 - F + p.emissivity * F)
 
 
 def radiation_loss(p: Params, surface_temperature: Value, ambient: Value) -> Value:
-    """Radiation to surroundings at ``ambient``: eps sigma A_s (T_s^4 - T_amb^4) [W] (a grey
-    body small against its surroundings)."""
-    return p.emissivity * STEFAN_BOLTZMANN * surface_area(p) * (
+    """Radiation to surroundings at ``ambient``: eps_eff sigma A_s (T_s^4 - T_amb^4) [W]
+    (:func:`effective_emissivity`: eps itself for ``radiation_view = "none"``)."""
+    return effective_emissivity(p) * STEFAN_BOLTZMANN * surface_area(p) * (
         surface_temperature**4 - ambient**4)
 
 
@@ -140,6 +225,65 @@ def heat_loss(p: Params, temperature: Value, ambient: Value) -> Value:
         temperature = np.asarray(temperature, dtype=float)
     return (_natural_convection_loss(p, temperature, ambient)
             + radiation_loss(p, temperature, ambient))
+
+
+# ---------------------------------------------------------------------------------------------
+# internal conductance of a porous rope
+# ---------------------------------------------------------------------------------------------
+
+#: thermal conductivity of nylon 6,6 [W/(m K)] (0.24-0.26 in polymer handbooks)
+NYLON_CONDUCTIVITY = 0.25
+#: first nonzero root of J_1: the slowest radial mode of a cylinder with an insulated
+#: surface decays as exp(-J1_ROOT^2 alpha t / a^2)
+J1_ROOT = 3.8317059702075125
+
+
+def fill_fraction(p: Params) -> float:
+    """Share phi [1] of the rope envelope pi a^2 l filled by nylon: the filament volume
+    (:func:`material_volume`) over the envelope volume; 1 for a monofilament, about 0.45 for
+    ``paper_3x3``."""
+    rope_length = p.coil_length / math.sin(p.coil_angle)
+    return material_volume(p) / (math.pi * rope_envelope_radius(p)**2 * rope_length)
+
+
+def porous_conductivity(p: Params, fibre_conductivity: float = NYLON_CONDUCTIVITY,
+                        temperature: float | None = None) -> float:
+    """Effective transverse conductivity [W/(m K)] of the rope: parallel fibres of
+    ``fibre_conductivity`` filling :func:`fill_fraction` of the envelope, air between them (at
+    ``temperature`` [K], default ``T_ref``), by Rayleigh's formula for a square array of
+    cylinders to its first order (equal to Maxwell's and to the Hashin-Shtrikman lower bound
+    for fibres in a continuous air phase):
+    k = k_a [(1 + phi) k_f + (1 - phi) k_a] / [(1 - phi) k_f + (1 + phi) k_a]
+    (Lord Rayleigh, Phil. Mag. 34 (1892) 481-502; reviewed by Progelhof, Throne & Ruetsch,
+    Polym. Eng. Sci. 16 (1976) 615-625)."""
+    from .convection import air_properties
+
+    phi = fill_fraction(p)
+    k_a = float(air_properties(p.T_ref if temperature is None else temperature).conductivity)
+    k_f = fibre_conductivity
+    return k_a * ((1 + phi) * k_f + (1 - phi) * k_a) / ((1 - phi) * k_f + (1 + phi) * k_a)
+
+
+def porous_internal_conductance(p: Params, fibre_conductivity: float = NYLON_CONDUCTIVITY,
+                                match: str = "mode") -> float:
+    """Core-surface conductance G_i [W/K] of a porous rope of length l (conductivity
+    :func:`porous_conductivity`, heat capacity :func:`heat_capacity`), for
+    ``internal_conductance``.
+
+    ``match = "mode"`` (default): the two-node fast eigenvalue equals the slowest radial mode
+    of the distributed cylinder, G_i = f (1 - f) pi j_1^2 k l (f = ``core_fraction``, j_1 =
+    :data:`J1_ROOT`: the fast mode (G_i / (f (1 - f) C)) equals j_1^2 k / (rho c phi a^2));
+    ``"steady"``: the mean-to-surface conductance of a uniformly heated cylinder,
+    G_i = 8 pi k l.
+    """
+    k = porous_conductivity(p, fibre_conductivity)
+    rope_length = p.coil_length / math.sin(p.coil_angle)
+    if match == "steady":
+        return 8.0 * math.pi * k * rope_length
+    if match == "mode":
+        f = p.core_fraction
+        return f * (1.0 - f) * math.pi * J1_ROOT**2 * k * rope_length
+    raise ValueError(f"match = {match!r} is unknown; allowed: 'mode', 'steady'")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -170,6 +314,10 @@ def state_rhs(p: Params, x: Any, power: Value, ambient: Value) -> list[Value]:
         return [thermal_rhs(p, x[0], power, ambient)]
     C_core, C_surface = node_capacities(p)
     q = p.internal_conductance * (x[0] - x[1])
+    if p.heater_node == "surface":   # the heater on the surface: the core is heated through it
+        if p.heat_loss_model == "linear":
+            return [-q / C_core, (power + q - heat_loss(p, x[1], ambient)) / C_surface]
+        return [-q / C_core, _natural_loss_rate(p, power + q, x[1], ambient, C_surface)]
     if p.heat_loss_model == "linear":
         return [(power - q) / C_core, (q - heat_loss(p, x[1], ambient)) / C_surface]
     return [(power - q) / C_core, _natural_loss_rate(p, q, x[1], ambient, C_surface)]
@@ -253,6 +401,8 @@ def steady_state(p: Params, power: Value, ambient: Value) -> tuple[Value, ...]:
         T_s = _scalar_or_array(lambda P, Ta: _surface_for_loss(p, P, Ta), power, ambient)
     if n_states(p) == 1:
         return (T_s,)
+    if p.heater_node == "surface":   # no heat flows through the core in steady state
+        return (T_s, T_s)
     return (T_s + power / p.internal_conductance, T_s)
 
 
@@ -271,6 +421,8 @@ def power_for_temperature(p: Params, temperature: Value, ambient: Value) -> Valu
         return heat_loss(p, temperature, ambient)
     if p.heat_loss_model == "linear":
         return conductance(p) * (temperature - ambient)
+    if p.heater_node == "surface":
+        return heat_loss(p, temperature, ambient)
     T_s = _scalar_or_array(lambda T, Ta: _surface_for_core(p, T, Ta), temperature, ambient)
     return heat_loss(p, T_s, ambient)
 
@@ -285,13 +437,14 @@ def conductance(p: Params, temperature: Value | None = None,
                 ambient: Value | None = None) -> Value:
     """Core-to-ambient steady conductance P / (T_core - T_amb) [W/K].
 
-    Linear one node: h A_s; linear two nodes: h A_s G_i / (h A_s + G_i) (series); both
+    Linear one node (or two nodes heated at the surface): h A_s; linear two nodes heated in
+    the core: h A_s G_i / (h A_s + G_i) (series); both
     independent of the operating point (any Value). Natural: the secant at core temperature
     ``temperature`` over ``ambient`` (default ``T_ref + OPERATING_RISE`` over ``T_ref``;
     numeric). The tangent is :func:`conductance_at`.
     """
     if p.heat_loss_model == "linear":
-        if n_states(p) == 1:
+        if n_states(p) == 1 or p.heater_node == "surface":
             return p.h_conv * surface_area(p)
         return _series(surface_conductance(p), p.internal_conductance)
     T, Ta = _operating_point(p, temperature, ambient)
@@ -307,7 +460,7 @@ def conductance_at(p: Params, temperature: Value, ambient: Value) -> Value:
     natural)."""
     if p.heat_loss_model == "linear":
         return conductance(p)
-    if n_states(p) == 1:
+    if n_states(p) == 1 or p.heater_node == "surface":
         return _loss_slope(p, temperature, ambient)
     T_s = _scalar_or_array(lambda T, Ta: _surface_for_core(p, T, Ta), temperature, ambient)
     return _series(_loss_slope(p, T_s, ambient), p.internal_conductance)
@@ -328,7 +481,8 @@ def time_constants(p: Params, temperature: Value | None = None,
         T, Ta = _operating_point(p, temperature, ambient)
         if n_states(p) == 1:
             return (heat_capacity(p) / conductance_at(p, T, Ta),)
-        T_s = _scalar_or_array(lambda T, Ta: _surface_for_core(p, T, Ta), T, Ta)
+        T_s = T if p.heater_node == "surface" else _scalar_or_array(
+            lambda T, Ta: _surface_for_core(p, T, Ta), T, Ta)
         G_s = _loss_slope(p, T_s, Ta)
     if n_states(p) == 1:
         return (heat_capacity(p) / conductance(p),)

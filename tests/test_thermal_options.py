@@ -45,7 +45,7 @@ def test_radiation_by_hand():
     """eps sigma A (T^4 - T_amb^4) at 120 degC over 25 degC, eps = 0.9: by hand
     393.15^4 = 2.38907e10, 298.15^4 = 7.90196e9 K^4, so q'' = 0.9 * 5.670374e-8 * 1.59888e10
     = 815.95 W/m^2."""
-    p = presets.paper_3x3(heat_loss_model="natural", emissivity=0.9)
+    p = presets.paper_3x3(heat_loss_model="natural", emissivity=0.9, radiation_view="none")
     A = _hand_area(p)
     assert thermal.radiation_loss(p, T_HOT, T_AMB) == pytest.approx(815.95 * A, rel=1e-4)
     # with the convection switched off (factor -> 0) the loss is the radiation alone
@@ -391,7 +391,8 @@ def _textbook_natural_loss(p, T, Ta):
 def test_natural_loss_equals_textbook_form(orientation):
     """The library's natural heat loss (written for few library calls in generated C) is the
     textbook correlation to rounding, over 250-450 K, below and above ambient."""
-    p = presets.paper_3x3(heat_loss_model="natural", orientation=orientation)
+    p = presets.paper_3x3(heat_loss_model="natural", orientation=orientation,
+                          convection_geometry="rope", radiation_view="none")
     for T in np.linspace(250.0, 450.0, 41):
         ref = _textbook_natural_loss(p, float(T), T_AMB)
         got = thermal.heat_loss(p, float(T), T_AMB)

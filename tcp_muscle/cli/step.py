@@ -77,7 +77,9 @@ def register(sub, common) -> None:
                          "(build-fmu --drive voltage; built and cached without --fmu)")
     sp.add_argument("--current", type=float, action="append", metavar="A",
                     help="heating current [A] instead of --power, for an FMU driven by current "
-                         "(build-fmu --drive current)")
+                         "(build-fmu --drive current); above the safe current (its steady state "
+                         "reaches 453.15 K; summary.json current_limits) the temperature runs "
+                         "away and the run ends with a thermal-runaway error")
     sp.add_argument("--load", type=float, required=True, metavar="N", help="hanging load [N]")
     sp.add_argument("--duration", type=float, metavar="S",
                     help="heating phase [s] (default 10 thermal time constants)")

@@ -15,8 +15,16 @@ linearisation of the library model at the initial operating point as a python-co
     d(dT)/dt = (dP - G dT) / C,     d(contraction) = -(dL/dT) / L0 * dT
 
 with ``C = thermal.heat_capacity``, ``G = thermal.conductance`` and ``dL/dT`` from
-:func:`tcp_muscle.model.coil_sensitivity`. Both models are simulated (zero-order hold, exact for
-the held inputs) over the whole heating and cool-down schedule and plotted over the FMU response.
+:func:`tcp_muscle.model.coil_sensitivity`. Both models are simulated (zero-order hold, exact
+for the held inputs) over the whole heating and cool-down schedule and plotted over the FMU
+response. The summary's ``linearisations`` repeat it at the
+steady state of each step's heating power (:func:`operating_point_linearisation`), with the
+time constant there: the temperature-dependent options (natural heat loss) are faster hot.
+
+A current-driven step above the safe current (:func:`current_limits`: its steady state reaches
+the material law's upper temperature; with the linear heat loss and alpha_R > 0 no steady state
+exists above the critical current) that ends early ends as ``thermal_runaway``, naming the safe
+current, whatever limit of the model (a mechanical overload, the temperature range) stopped it.
 """
 
 from __future__ import annotations
@@ -33,12 +41,21 @@ from typing import Any
 import numpy as np
 
 from tcp_muscle.identification.lti import linearise as ode_linearisation
-from tcp_muscle.model import Params, coil_equilibrium, coil_sensitivity, section_constants, thermal
+from tcp_muscle.model import (
+    Params,
+    coil_equilibrium,
+    coil_sensitivity,
+    electrical,
+    section_constants,
+    thermal,
+)
+from tcp_muscle.model.parameters import MATERIAL_T_RANGE
 from tcp_muscle.runtime.cache import cached_fmu
 from tcp_muscle.runtime.plant import FMUPlant, PlantError, check_fmu_file, run_open_loop
 
 __all__ = ["StepCase", "linearise", "first_order_fit", "step_metrics", "simulate_step",
-           "run_step_experiment", "DRIVE_INPUTS", "fmu_drive"]
+           "run_step_experiment", "DRIVE_INPUTS", "fmu_drive", "operating_point_linearisation",
+           "current_limits"]
 
 #: the heating input of each drive: (name, unit)
 DRIVE_INPUTS = {"power": ("P_heat", "W"), "voltage": ("V", "V"), "current": ("I", "A")}
@@ -100,7 +117,9 @@ def linearise(p: Params, temperature: float, load: float, ambient: float | None 
     sys = control.ss(A, B, Cy, [[0.0], [0.0]], inputs=["P_heat"], outputs=["T", "contraction"],
                      states=states, name="linearisation")
     info = {"temperature": float(temperature), "load": float(load), "heat_capacity": C,
-            "conductance": G, "time_constant": tau, "dL_dT": dLdT, "dL_dF": dLdF, "L0": L0,
+            "conductance": G, "time_constant": tau,
+            "time_constants": [float(t) for t in d["time_constants"]], "dL_dT": dLdT,
+            "dL_dF": dLdF, "L0": L0,
             "dcontraction_dT": dc_dT, "gain_T": 1.0 / G, "gain_contraction": dc_dT / G,
             "contraction": s.contraction, "length": s.length}
     return sys, info
@@ -276,6 +295,55 @@ def _baseline_fit(y: np.ndarray) -> dict[str, Any]:
             "rmse": float(np.sqrt(np.mean((y - y[0]) ** 2)))}
 
 
+def operating_point_linearisation(p: Params, power: float, load: float,
+                                  ambient: float) -> dict[str, Any]:
+    """The linearisation (:func:`linearise`) at the steady state of the heating ``power``
+    [W] over ``ambient`` [K] under ``load`` [N], summarised: ``T_K`` (core), ``power_W``,
+    ``time_constant_s`` (slowest), ``time_constants_s``, ``gain_T_K_per_W``,
+    ``conductance_W_per_K``, ``gain_contraction_per_W``, ``dL_dT_m_per_K``; or ``error`` (the
+    one-line reason) where that steady state is outside the model's range."""
+    try:
+        T = float(thermal.steady_temperature(p, power, ambient))
+        _, info = linearise(p, T, load, ambient)
+    except (ValueError, ArithmeticError, RuntimeError) as e:
+        return {"power_W": float(power), "error": str(e).splitlines()[0]}
+    return {"power_W": float(power), "T_K": T, "time_constant_s": info["time_constant"],
+            "time_constants_s": info["time_constants"], "gain_T_K_per_W": info["gain_T"],
+            "conductance_W_per_K": info["conductance"],
+            "gain_contraction_per_W": info["gain_contraction"],
+            "dL_dT_m_per_K": info["dL_dT"]}
+
+
+def current_limits(p: Params, ambient: float) -> dict[str, Any]:
+    """The current drive's limits over ``ambient`` [K]: ``safe_current_A`` (the steady state
+    reaches the material law's upper temperature, :func:`electrical.safe_current`),
+    ``critical_current_A`` (no steady state above it with the linear heat loss,
+    :func:`electrical.critical_current`; None where there is none) and
+    ``temperature_limit_K``."""
+    crit = electrical.critical_current(p, ambient)
+    return {"safe_current_A": electrical.safe_current(p, ambient),
+            "critical_current_A": crit if math.isfinite(crit) else None,
+            "temperature_limit_K": MATERIAL_T_RANGE[1]}
+
+
+def _runaway(case: StepCase, limits: dict[str, Any]) -> StepCase:
+    """A current-driven response above the safe current that ended early: the thermal runaway
+    is the cause, whatever limit of the model stopped it."""
+    if case.status == "ok" or not case.power > limits["safe_current_A"]:
+        return case
+    crit = limits["critical_current_A"]
+    rec = np.asarray(case.data.get("time", np.zeros(0)))
+    where = (f"; it ended at t = {float(rec[-1]):.4g} s, T = {float(case.data['T'][-1]):.2f} K "
+             f"({case.status})") if len(rec) else f" ({case.status})"
+    case.error = (f"thermal runaway: current I = {case.power:g} A is above the safe current "
+                  f"{limits['safe_current_A']:.4g} A, at which the steady state reaches "
+                  f"{limits['temperature_limit_K']:g} K (the material limit)"
+                  + (f"; no steady state at all above the critical current {crit:.4g} A"
+                     if crit is not None else "") + where)
+    case.status = "thermal_runaway"
+    return case
+
+
 # ---------------------------------------------------------------------------------------------
 # The experiment: several powers, files out
 # ---------------------------------------------------------------------------------------------
@@ -388,6 +456,9 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
     fmu = Path(fmu_path) if fmu_path is not None else cached_fmu(p, drive=drive)
     cases = [simulate_step(fmu, p, w, load, heat_duration, cool_duration, dt, ambient,
                            interface, fmu_parameters, drive) for w in powers]
+    limits = current_limits(p, ambient) if drive == "current" else None
+    if limits is not None:
+        cases = [_runaway(c, limits) for c in cases]
 
     csv_path = out_dir / "step_response.csv"
     columns: tuple[tuple[str, str | None], ...] = _CSV_COLUMNS
@@ -430,12 +501,22 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
             "gain_contraction_per_W": lin_info["gain_contraction"],
             "dL_dT_m_per_K": lin_info["dL_dT"], "dL_dF_m_per_N": lin_info["dL_dF"],
             "heat_capacity_J_per_K": lin_info["heat_capacity"],
-            "conductance_W_per_K": lin_info["conductance"]},
+            "conductance_W_per_K": lin_info["conductance"],
+            "time_constants_s": lin_info["time_constants"]},
+        "linearisations": [{"at": "rest", "power_W": 0.0, "T_K": ambient,
+                            "time_constant_s": lin_info["time_constant"],
+                            "time_constants_s": lin_info["time_constants"],
+                            "gain_T_K_per_W": lin_info["gain_T"],
+                            "conductance_W_per_K": lin_info["conductance"],
+                            "gain_contraction_per_W": lin_info["gain_contraction"],
+                            "dL_dT_m_per_K": lin_info["dL_dT"]}],
         "responses": [],
         "wall_time_s": wall,
         "wall_time_per_simulated_s": wall / simulated if simulated > 0 else None,
         "files": {"csv": csv_path.name, "png": png_path.name if plot else None},
     }
+    if limits is not None:
+        summary["current_limits"] = limits
     for case in cases:
         level = {} if drive == "power" else {f"{quantity}_{unit}": case.power}
         if case.status != "ok":
@@ -450,6 +531,12 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
                 "wall_time_s": case.wall_time})
             continue
         m = case.metrics["contraction"]
+        final = operating_point_linearisation(p, case.heating_power, load, ambient)
+        final_tau = final.get("time_constant_s")
+        summary["linearisations"].append({"at": "final", **level, **final})
+        extra = {}
+        if limits is not None and case.power > limits["safe_current_A"]:
+            extra["above_safe_current"] = True
         summary["responses"].append({
             **level,
             "power_W": case.power if drive == "power" else case.heating_power, "status": "ok",
@@ -468,7 +555,10 @@ def run_step_experiment(powers: Sequence[float], load: float, out_dir: Path, p: 
                       "time_constant_s": case.first_order["T"]["time_constant"],
                       "rmse_K": case.first_order["T"]["rmse"]}},
             "settled": heat_duration >= 5 * tau,
-            "wall_time_s": case.wall_time,
+            "linearisation_final": final,
+            "time_constant_ratio_final_to_rest": (final_tau / lin_info["time_constant"]
+                                                  if final_tau is not None else None),
+            "wall_time_s": case.wall_time, **extra,
         })
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
     return summary
