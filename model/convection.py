@@ -307,3 +307,48 @@ def natural_convection_coefficient(temperature_difference: Value, film_temperatu
     # the plate Nusselt number last: the factors that do not wait for it are multiplied first
     return plate * (_thin_cylinder_factor(log_gr, length / diameter)
                     * (air.conductivity * (factor / length)))
+
+
+def blended_natural_convection(temperature_difference: Value, film_temperature: Value,
+                               rope_diameter: float, coil_diameter: float, length: float,
+                               orientation: str, gap: float, rope_factor: Value,
+                               coil_factor: Value) -> Value:
+    """(1 - w) h_rope ``rope_factor`` + w h_coil ``coil_factor`` [W/(m^2 K) times the factors]
+    of a coil in one pass: h_rope and h_coil the correlations of
+    :func:`natural_convection_coefficient` on the rope (diameter ``rope_diameter``) and on the
+    coil's envelope (``coil_diameter``), both of length ``length``; w = delta^2 /
+    (delta^2 + s^2) with delta the rope's :func:`conduction_film_thickness` of its
+    horizontal-cylinder Nusselt number and s = ``gap`` [m].
+
+    Evaluated with one logarithm and one exponential of the Grashof number for all three
+    correlations: Gr scales as the cube of its length, so Ra_D^(1/6) of another diameter is
+    the same exponential times a constant (D'/D)^(1/2), and the thin-cylinder factors of the
+    two diameters share exp(-(C/4) ln Gr_L)."""
+    if orientation not in ("horizontal", "vertical"):
+        raise ValueError(f"orientation = {orientation!r} is unknown; allowed: 'vertical', "
+                         "'horizontal'")
+    air = air_properties(film_temperature)
+    d, D = rope_diameter, coil_diameter
+    ref = d if orientation == "horizontal" else length
+    log_gr = _log(grashof(temperature_difference, film_temperature, ref))
+    root = _exp(log_gr * (1.0 / 6.0) + math.log(0.387))        # 0.387 Gr_ref^(1/6)
+    phi_c = prandtl_factor(film_temperature, CYLINDER_C)
+    # the rope as a horizontal cylinder: its film
+    rope_root = CYLINDER_A + phi_c * (root if orientation == "horizontal"
+                                      else root * (d / length)**0.5)
+    nu_rope_h = rope_root * rope_root
+    delta = 0.5 * d * (_exp(2.0 / nu_rope_h) - 1.0)
+    d2 = delta * delta
+    w = d2 / (d2 + gap * gap)
+    if orientation == "horizontal":
+        coil_root = CYLINDER_A + phi_c * (root * (D / d)**0.5)
+        nu_coil = coil_root * coil_root
+        return air.conductivity * (nu_rope_h * ((1.0 - w) * rope_factor / d)
+                                   + nu_coil * (w * coil_factor / D))
+    plate_root = PLATE_A + prandtl_factor(film_temperature, PLATE_C) * root
+    B, C = thin_cylinder_coefficients(PR_AIR)
+    xi_c = _exp(log_gr * (-0.25 * C))
+    f_rope = 1.0 + B * (32.0**0.5 * length / d)**C * xi_c
+    f_coil = 1.0 + B * (32.0**0.5 * length / D)**C * xi_c
+    return (plate_root * plate_root) * (air.conductivity / length) * (
+        f_rope * ((1.0 - w) * rope_factor) + f_coil * (w * coil_factor))

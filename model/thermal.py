@@ -28,6 +28,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .convection import (
+    blended_natural_convection,
     conduction_film_thickness,
     natural_convection_coefficient,
     nusselt_horizontal,
@@ -170,11 +171,13 @@ def _convective_conductance(p: Params, surface_temperature: Value, ambient: Valu
     if geometry == "coil":
         return _natural_convection(p, surface_temperature, ambient,
                                    coil_envelope_area(p) * factor, "coil")
-    w = coil_weight(p, surface_temperature, ambient)
-    return (_natural_convection(p, surface_temperature, ambient,
-                                surface_area(p) * factor * (1.0 - w))
-            + _natural_convection(p, surface_temperature, ambient,
-                                  coil_envelope_area(p) * factor * w, "coil"))
+    dT = surface_temperature - ambient
+    magnitude = (dT * dT + DT_SMOOTH**2)**0.5
+    film = 0.5 * (surface_temperature + ambient)
+    return blended_natural_convection(magnitude, film, 2.0 * rope_envelope_radius(p),
+                                      coil_outer_diameter(p), p.coil_length, p.orientation,
+                                      turn_gap(p), surface_area(p) * factor,
+                                      coil_envelope_area(p) * factor)
 
 
 def _natural_convection_loss(p: Params, surface_temperature: Value, ambient: Value,
