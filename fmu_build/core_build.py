@@ -7,7 +7,7 @@
    (``tcpm_vars.h``, from :func:`tcp_muscle.fmu_build.variables.variable_table`, so names, units,
    ranges and value references are those of the Python-backed FMU);
 2. compiles it with the hand-written FMI layer (``fmi/fmi3.c`` or ``fmi/fmi2.c``, and
-   ``fmi/tcpm_core.c``) and the native model core (``cores/native/tcpm_model.c``) by the system
+   ``fmi/tcpm_core.c``, ``fmi/tcpm_common.c``) and the native model core (``cores/native/tcpm_model.c``) by the system
    C compiler into a shared library that needs libc and libm only;
 3. writes ``modelDescription.xml`` (mechanical parameters as constants: they are compiled in),
    zips the FMU (the C sources go into ``sources/``) and checks it with
@@ -250,11 +250,12 @@ def fmi_headers() -> Path:
 
 
 #: the compilation units of the native FMU (with ``fmi{2,3}.c`` for ``fmi.c``)
-SOURCE_UNITS = ("tcpm_gen.c", "tcpm_model.c", "tcpm_core.c", "fmi.c")
+SOURCE_UNITS = ("tcpm_gen.c", "tcpm_model.c", "tcpm_core.c", "tcpm_common.c", "fmi.c")
 
 
 def compile_library(src: Path, fmi_version: int, out: Path,
-                    files: tuple[str, ...] = ("tcpm_gen.c", "tcpm_model.c", "tcpm_core.c"),
+                    files: tuple[str, ...] = ("tcpm_gen.c", "tcpm_model.c", "tcpm_core.c",
+                                              "tcpm_common.c"),
                     flags: tuple[str, ...] = (), platform: str | None = None) -> Path:
     """Compile the generated and hand-written C in ``src`` (the model core's ``files`` and the
     FMI layer) into the shared library ``out``; ``flags`` go last (libraries).
@@ -521,7 +522,7 @@ def build_python_fmu(out: Path, params: Params | None = None, causality: str = "
         include, link = python_link_flags()
         platform = "x86_64-linux" if fmi_version == 3 else "linux64"
         lib = Path(td) / f"{identifier}.so"
-        compile_library(src, fmi_version, lib, ("tcpm_model.c", "tcpm_core.c"),
+        compile_library(src, fmi_version, lib, ("tcpm_model.c", "tcpm_core.c", "tcpm_common.c"),
                         (f"-I{include}", *link))
         req_text = ", ".join(f"{k}=={v}" for k, v in sorted(reqs.items()))
         description = (

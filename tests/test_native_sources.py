@@ -50,7 +50,7 @@ def test_source_fmu_compiles_from_its_build_description_and_runs(tmp_path, v):
         z.extractall(x)
     md = read_model_description(str(fmu))
     units = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    assert units == ["tcpm_gen.c", "tcpm_model.c", "tcpm_core.c", f"fmi{v}.c"]
+    assert units == ["tcpm_gen.c", "tcpm_model.c", "tcpm_core.c", "tcpm_common.c", f"fmi{v}.c"]
     shutil.rmtree(x / "binaries")   # the sources alone
     _compile_from_description(x)
     sig = np.array([(0.0, 2.0), (20.0, 2.0), (20.0, 0.0), (40.0, 0.0)],

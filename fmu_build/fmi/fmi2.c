@@ -15,6 +15,11 @@
 
 #define MAGIC 0x54434d32u   /* "TCM2" */
 
+/* a core without continuous states (the controller's) is Co-Simulation only */
+#ifndef TCPM_HAS_ME
+#define TCPM_HAS_ME 1
+#endif
+
 typedef enum {
     Instantiated = 1 << 0,
     InitializationMode = 1 << 1,
@@ -127,6 +132,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
         if (log) log(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: unknown fmuType");
+        return NULL;
+    }
+    if (fmuType == fmi2ModelExchange && !TCPM_HAS_ME) {
+        if (log) log(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: the FMU provides "
+                     "Co-Simulation only (a sampled controller has no continuous states)");
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, TCPM_TOKEN) != 0) {

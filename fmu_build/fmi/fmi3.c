@@ -14,6 +14,11 @@
 
 #define MAGIC 0x54434d33u   /* "TCM3" */
 
+/* a core without continuous states (the controller's) is Co-Simulation only */
+#ifndef TCPM_HAS_ME
+#define TCPM_HAS_ME 1
+#endif
+
 typedef enum {
     Instantiated = 1 << 0,
     InitializationMode = 1 << 1,
@@ -116,6 +121,12 @@ static fmi3Instance instantiate(int me, fmi3String name, fmi3String token,
                                 fmi3LogMessageCallback log) {
     (void)visible;
     const char *fn = me ? "fmi3InstantiateModelExchange" : "fmi3InstantiateCoSimulation";
+    if (me && !TCPM_HAS_ME) {
+        if (log) log(env, fmi3Error, "logStatusError", "fmi3InstantiateModelExchange: the FMU "
+                     "provides Co-Simulation only (a sampled controller has no continuous "
+                     "states)");
+        return NULL;
+    }
     if (!name || !*name) {
         if (log) log(env, fmi3Error, "logStatusError", "instantiation: instanceName is empty");
         return NULL;

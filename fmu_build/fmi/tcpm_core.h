@@ -1,5 +1,8 @@
 /* tcp-muscle FMI layer: variable access shared by the FMI 3.0 and FMI 2.0 layers, over the
- * model core of tcpm_model.h (the native core or the Python core, chosen at build time).
+ * model core of tcpm_model.h (the native core, the Python core or the controller core, chosen
+ * at build time). tcpm_common.c implements the part that is the same for every core;
+ * tcpm_core.c the rest for the muscle's cores, cores/controller/ctrl_core.c for the
+ * controller's.
  * Every function returns 0 or a nonzero code with a message in msg (which names the variable,
  * its value and the allowed range); the FMI layers map codes to statuses. */
 #ifndef TCPM_CORE_H
@@ -127,6 +130,12 @@ void core_serialize(const tcpm_snapshot *q, unsigned char *out);
  * fields, with self's resources); 0 or E_VALUE with a message */
 int core_deserialize(tcpm_core *self, const unsigned char *in, size_t size, int me, int modes,
                      tcpm_snapshot *q, const char *fn, char *msg, size_t n);
+
+/* the values of a deserialized state checked before it is used (each core's own: the muscle
+ * cores check the layer's values, then the model core's tcpm_check_state); 0 or E_VALUE with a
+ * message */
+int core_check_state(tcpm_core *self, const tcpm_core *state, const char *fn, char *msg,
+                     size_t n);
 
 /* ---- the calls both FMI layers make alike; each returns 0, or a code with the message in msg */
 
