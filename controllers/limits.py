@@ -111,6 +111,12 @@ class StrainLimit:
         return float(min(a + w * (b - a), a) - 4 * w * (1 - w) * self._drop[i])
 
     @property
+    def curvature_drops(self) -> np.ndarray:
+        """Per load interval [K]: what :meth:`temperature` subtracts at the interval's middle
+        (the measured curvature error of the linear interpolation, plus 0.02 K)."""
+        return self._drop.copy()
+
+    @property
     def binding_load(self) -> float:
         """Smallest tabulated load [N] whose limit is below ``T_high``."""
         below = np.flatnonzero(self.temperatures < self.T_high - 1e-9)

@@ -6,9 +6,10 @@
    headers: the constants of the solver (``tcpm_config.h``) and the variable table
    (``tcpm_vars.h``, from :func:`tcp_muscle.fmu_build.variables.variable_table`, so names, units,
    ranges and value references are those of the Python-backed FMU);
-2. compiles it with the hand-written FMI layer (``fmi/fmi3.c`` or ``fmi/fmi2.c``, and
-   ``fmi/tcpm_core.c``, ``fmi/tcpm_common.c``) and the native model core (``cores/native/tcpm_model.c``) by the system
-   C compiler into a shared library that needs libc and libm only;
+2. compiles it with the hand-written FMI layer (``fmi/fmi3.c`` or ``fmi/fmi2.c``,
+   ``fmi/tcpm_core.c`` and ``fmi/tcpm_common.c``) and the native model core
+   (``cores/native/tcpm_model.c``) by the system C compiler into a shared library that needs
+   libc and libm only;
 3. writes ``modelDescription.xml`` (mechanical parameters as constants: they are compiled in),
    zips the FMU (the C sources go into ``sources/``) and checks it with
    ``fmpy.validation.validate_fmu``.

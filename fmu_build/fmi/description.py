@@ -123,8 +123,14 @@ def default_experiment(p: Params) -> dict[str, str]:
 def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
                        identifier: str | None = None, description: str | None = None,
                        tool: str | None = None, experiment: dict[str, str] | None = None,
-                       annotations: dict[str, str] | None = None) -> bytes:
-    """The FMI 3.0 modelDescription.xml (defaults: those of the native FMU)."""
+                       annotations: dict[str, str] | None = None,
+                       sample_time: float | None = None,
+                       dependencies: dict[str, tuple[str, ...]] | None = None) -> bytes:
+    """The FMI 3.0 modelDescription.xml (defaults: those of the native FMU).
+
+    ``sample_time`` [s]: a sampled (controller) core: Co-Simulation only, with a fixed
+    communication step of ``sample_time``, no directional derivatives; ``dependencies``: the
+    knowns each output depends on (by name; default the muscle's)."""
     ident, text, tool = _model(identifier, description, tool, p, 3)
     root = ET.Element("fmiModelDescription", dict(
         fmiVersion="3.0", modelName=ident, instantiationToken=token,
@@ -135,9 +141,15 @@ def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
                 canSerializeFMUState="true", providesDirectionalDerivatives="true",
                 providesAdjointDerivatives="true",
                 canBeInstantiatedOnlyOncePerProcess="false")
-    ET.SubElement(root, "ModelExchange", dict(caps, needsCompletedIntegratorStep="true"))
-    ET.SubElement(root, "CoSimulation", dict(caps, canHandleVariableCommunicationStepSize="true",
-                                             hasEventMode="false"))
+    if sample_time is None:
+        ET.SubElement(root, "ModelExchange", dict(caps, needsCompletedIntegratorStep="true"))
+        ET.SubElement(root, "CoSimulation", dict(
+            caps, canHandleVariableCommunicationStepSize="true", hasEventMode="false"))
+    else:
+        caps.update(providesDirectionalDerivatives="false", providesAdjointDerivatives="false")
+        ET.SubElement(root, "CoSimulation", dict(
+            caps, fixedInternalStepSize=repr(float(sample_time)),
+            canHandleVariableCommunicationStepSize="false", hasEventMode="false"))
     unit_definitions(root, table)
     lc = ET.SubElement(root, "LogCategories")
     for name, d in (("logEvents", "calls and events (with logging on)"),
@@ -151,8 +163,9 @@ def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
         a = dict(name=r["name"], valueReference=vr[r["name"]], description=r["description"],
                  causality=r["causality"], variability=r["variability"])
         if r["fmi_type"] in ("Int32", "Boolean", "String") and \
-                r["causality"] not in ("parameter", "local"):
-            raise ValueError(f"{r['name']}: only parameters and constants may be non-Float64")
+                r["causality"] not in ("parameter", "local", "output"):
+            raise ValueError(f"{r['name']}: only parameters, constants and outputs may be "
+                             "non-Float64")
         if r["causality"] == "independent":
             del a["variability"]
             a["variability"] = "continuous"
@@ -189,7 +202,8 @@ def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
             ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=vr[name],
                           dependenciesKind="dependent")
             continue
-        deps = [vr[n] for n in _depends(name, table)]
+        deps = [vr[n] for n in (dependencies[name] if dependencies is not None
+                                else _depends(name, table))]
         ET.SubElement(ms, "Output", valueReference=vr[name], dependencies=" ".join(deps),
                       dependenciesKind=" ".join(["dependent"] * len(deps)))
     for der in derivatives:
@@ -200,7 +214,7 @@ def model_description3(p: Params, table: list[dict[str, Any]], token: str, *,
     for name in outputs + derivatives:
         if name not in STATES:
             ET.SubElement(ms, "InitialUnknown", valueReference=vr[name])
-    mech = next(r["name"] for r in table if r["name"] in ("F_load", "length_set"))
+    mech = next((r["name"] for r in table if r["name"] in ("F_load", "length_set")), "")
     for r in table:
         if "event_index" in r:   # the limits of the model's range: functions of T (and u)
             deps = [vr["T"]] + ([vr[mech]] if r["depends_on_input"] else [])
@@ -231,10 +245,13 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
                        identifier: str | None = None, description: str | None = None,
                        tool: str | None = None, experiment: dict[str, str] | None = None,
                        annotations: dict[str, str] | None = None,
-                       source_files: list[str] | None = None) -> bytes:
+                       source_files: list[str] | None = None,
+                       sample_time: float | None = None,
+                       dependencies: dict[str, tuple[str, ...]] | None = None) -> bytes:
     """The FMI 2.0 modelDescription.xml (defaults: those of the native FMU; ``annotations``
     are FMI 3.0 only and ignored here; ``source_files``: the C files in ``sources/`` that an
-    importer compiles, listed as ``<SourceFiles>`` of both interfaces)."""
+    importer compiles, listed as ``<SourceFiles>`` of both interfaces; ``sample_time`` and
+    ``dependencies`` as :func:`model_description3`)."""
     ident, text, tool = _model(identifier, description, tool, p, 2)
     root = ET.Element("fmiModelDescription", dict(
         fmiVersion="2.0", modelName=ident, guid=token, description=text,
@@ -245,12 +262,17 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
                 canSerializeFMUstate="true", providesDirectionalDerivative="true",
                 canNotUseMemoryManagementFunctions="true",
                 canBeInstantiatedOnlyOncePerProcess="false")
-    # fmi2CompletedIntegratorStep ends the simulation at the range limits
-    me = ET.SubElement(root, "ModelExchange", dict(caps,
-                                                   completedIntegratorStepNotNeeded="false"))
-    cs = ET.SubElement(root, "CoSimulation", dict(caps,
-                                                  canHandleVariableCommunicationStepSize="true"))
-    for el in (me, cs) if source_files else ():
+    interfaces = []
+    if sample_time is None:
+        # fmi2CompletedIntegratorStep ends the simulation at the range limits
+        interfaces.append(ET.SubElement(root, "ModelExchange", dict(
+            caps, completedIntegratorStepNotNeeded="false")))
+    else:
+        caps.update(providesDirectionalDerivative="false")
+    interfaces.append(ET.SubElement(root, "CoSimulation", dict(
+        caps, canHandleVariableCommunicationStepSize="true" if sample_time is None
+        else "false")))
+    for el in interfaces if source_files else ():
         files = ET.SubElement(el, "SourceFiles")
         for name in source_files or ():
             ET.SubElement(files, "File", name=name)
@@ -299,10 +321,11 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
             ET.SubElement(outs, "Unknown", index=index[name], dependencies=index[name],
                           dependenciesKind="dependent")
             continue
-        d = [index[n] for n in _depends(name, table)]
+        d = [index[n] for n in (dependencies[name] if dependencies is not None
+                                else _depends(name, table))]
         ET.SubElement(outs, "Unknown", index=index[name], dependencies=" ".join(d),
                       dependenciesKind=" ".join(["dependent"] * len(d)))
-    ders = ET.SubElement(ms, "Derivatives")
+    ders = ET.SubElement(ms, "Derivatives") if derivatives else None
     for der in derivatives:
         d = [index[n] for n in _depends(der, table)]
         ET.SubElement(ders, "Unknown", index=index[der], dependencies=" ".join(d),
