@@ -438,6 +438,26 @@ class FMUController:
         self._instantiated = False
         self.reset()
 
+    @classmethod
+    def for_loop(cls, path: Path, dt: float, drive: str = "power") -> FMUController:
+        """The controller FMU ``path`` for a loop of sample time ``dt`` [s] driving a plant by
+        ``drive``; ``ValueError`` naming the FMU's when they differ."""
+        from tcp_muscle.runtime.fmu_file import check_fmu_file
+
+        c = cls(check_fmu_file(path, "controller fmu:"), name=f"fmu:{Path(path).name}")
+        want = "V" if drive == "voltage" else "P_heat"
+        problem = None
+        if abs(c.dt - dt) > 1e-9 * dt:
+            problem = (f"its sample time is {c.dt:g} s, the loop's dt = {dt:g} s; allowed: "
+                       f"--dt {c.dt:g}, or rebuild it with build-controller-fmu --dt {dt:g}")
+        elif c.drive_input != want:
+            problem = (f"it commands {c.drive_input}, the loop's drive {drive!r} takes {want}; "
+                       "allowed: the FMU's drive (build-controller-fmu --drive)")
+        if problem:
+            c.close()
+            raise ValueError(f"controller FMU {str(path)!r}: {problem}")
+        return c
+
     def _get(self, *names: str) -> list[float]:
         return list(self._fmu.getFloat64([self._vr[n] for n in names]) if self._v3
                     else self._fmu.getReal([self._vr[n] for n in names]))

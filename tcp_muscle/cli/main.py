@@ -9,6 +9,7 @@ import sys
 
 from . import (
     bench,
+    build_controller_fmu,
     build_fmu,
     calibrate,
     campaign,
@@ -22,8 +23,8 @@ from . import (
 )
 
 #: the subcommands, in the order of ``tcp-muscle --help``
-COMMANDS = (equilibrium, params, build_fmu, step, track, campaign, demo, bench, reproduce,
-            calibrate, identify)
+COMMANDS = (equilibrium, params, build_fmu, build_controller_fmu, step, track, campaign, demo,
+            bench, reproduce, calibrate, identify)
 
 
 class OneLineParser(argparse.ArgumentParser):

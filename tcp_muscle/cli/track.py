@@ -39,6 +39,12 @@ def _ambient_step(text: str) -> tuple[float, float]:
     return _time_value(text, "TIME:K", "60:318.15")
 
 
+def _controller(text: str) -> str:
+    if text in ("mpc", "pid") or (text.startswith("fmu:") and len(text) > 4):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r}: allowed: mpc, pid, fmu:CTRL.fmu")
+
+
 def _cmd_track(args: argparse.Namespace) -> int:
     from tcp_muscle.experiments.loop import TrackingSettings, run_experiment
     from tcp_muscle.runtime.fmu_file import check_fmu_file
@@ -58,6 +64,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
                          "not an FMU; drop one of them")
     if args.fmu:
         check_fmu_file(args.fmu, "--fmu")
+    if args.controller.startswith("fmu:"):
+        check_fmu_file(args.controller[4:], "--controller fmu:")
     for flag, v in (("--sensor-delay", args.sensor_delay), ("--sensor-lag", args.sensor_lag)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{flag} {v!r}: must be a number of seconds >= 0")
@@ -117,7 +125,9 @@ def register(sub, common) -> None:
     sp = sub.add_parser("track", help="closed-loop tracking of a contraction reference "
                         "(MPC or PID) against the FMU (CSV, PNG, summary.json)")
     common(sp)
-    sp.add_argument("--controller", choices=("mpc", "pid"), default="mpc")
+    sp.add_argument("--controller", type=_controller, default="mpc",
+                    metavar="mpc|pid|fmu:CTRL.fmu",
+                    help="mpc (default), pid, or a controller FMU (build-controller-fmu)")
     g = sp.add_mutually_exclusive_group()
     g.add_argument("--reference", metavar="FILE.csv",
                    help="reference CSV with columns time [s], contraction [1]; the run lasts "

@@ -148,6 +148,10 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
     from tcp_muscle.controllers.drive import VoltageDrive, default_voltage_limit
     from tcp_muscle.controllers.limits import StrainLimit
 
+    if name.startswith("fmu:"):        # a controller FMU (build-controller-fmu)
+        from tcp_muscle.controllers.controller_fmu import FMUController
+
+        return FMUController.for_loop(Path(name[4:]), dt, drive)
     if P_max is None:
         P_max = default_power_limit(params, T_max, T_amb)
     if drive not in ("power", "voltage"):
@@ -745,8 +749,9 @@ class TrackingSettings:
                                  "read and close")
             if self.fmu_path is not None:
                 raise ValueError("plant = a Plant object with an FMU file: choose one")
-        if self.controller not in ("mpc", "pid"):
-            raise ValueError(f"controller = {self.controller!r} is unknown; allowed: mpc, pid")
+        if self.controller not in ("mpc", "pid") and not self.controller.startswith("fmu:"):
+            raise ValueError(f"controller = {self.controller!r} is unknown; allowed: mpc, pid, "
+                             "fmu:CTRL.fmu")
         for name, v in (("sensor_delay", self.sensor_delay), ("T_sensor_lag", self.T_sensor_lag)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} = {v!r} s is out of range; allowed: [0, inf) s")
@@ -913,6 +918,8 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
         finally:
             if own_plant:
                 pl.close()
+            if hasattr(ctrl, "close"):      # a controller FMU
+                ctrl.close()
     drive = getattr(ctrl, "drive", None)
     V_max = drive.V_max if drive is not None else None
     summary = summarize(trace, st.T_max, P_max, st.dt, plant_p, sc.load_steps, st.controller,
@@ -974,7 +981,7 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                                 "sensor_delay_s": st.sensor_delay,
                                 "T_sensor_lag_s": st.T_sensor_lag,
                                 "T_sensor_at": st.T_sensor_at}
-    else:
+    elif st.controller == "pid":
         tu = ctrl.tuning
         summary["tuning"] = {"rule": tu.rule, "model": "controller", "Kp": tu.Kp, "Ti": tu.Ti,
                              "Td": tu.Td, "tau_c": tu.tau_c, "gain_margin": tu.gain_margin,
