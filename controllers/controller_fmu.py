@@ -95,7 +95,8 @@ OUTPUTS = (
 INT_OUTPUTS = (
     ("status", "Int32", "0: the step used the measurement; 1: the measurement was not finite or "
      "outside (0, straight rope length] and was skipped (command, integrator and load estimate "
-     "held)"),
+     "held); 2: a value overflowed (gains or limits far outside any muscle's): the state of "
+     "the step's start kept, zero power commanded"),
     ("n_skipped", "Int32", "measurements skipped so far"),
     ("guard_active", "Boolean", "the strain guard caps the reference and the power"),
 )

@@ -9,7 +9,9 @@
  * naming it): the discrete law, the load filter and the model step are those of CTRL_DT.
  * A measurement that is not finite or outside (0, CTRL_LENGTH_MAX] m is skipped: the command,
  * the integrator and the load estimate are held, the thermal model advances with the held
- * power, and the status output says so. No allocation after instantiation. */
+ * power, and the status output says so. A step whose values overflow (gains or limits far
+ * outside any muscle's) keeps the state of its start and commands zero power (status 2). No
+ * allocation after instantiation. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -211,7 +213,22 @@ int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
                  "FMU with --dt for another)", h, CTRL_DT);
         return TCPM_RANGE;
     }
+    tcpm_model before = c->m;
     sample(&c->m);
+    const tcpm_model *m = &c->m;
+    if (!(isfinite(m->u) && isfinite(m->P) && isfinite(m->I) && isfinite(m->D)
+          && isfinite(m->T_model) && isfinite(m->F) && isfinite(m->F_raw)
+          && isfinite(m->guard_hold) && !isnan(m->r) && !isnan(m->y))) {
+        /* a value overflowed (gains or limits far outside any muscle's): the state of the
+         * step's start, zero power, the status raised; never a NaN out */
+        int skipped = c->m.n_skipped;
+        c->m = before;
+        c->m.n_skipped = skipped;
+        c->m.u = c->m.P = 0.0;
+        c->m.status = ST_FAILED;
+        double T = model_step(c->m.T_model, 0.0, c->m.Tamb);
+        if (isfinite(T)) c->m.T_model = T;
+    }
     c->time += h;
     return 0;
 }
@@ -416,7 +433,8 @@ int core_check_state(tcpm_core *self, const tcpm_core *state, const char *fn, ch
     if (!(m->u >= 0.0 && m->P >= 0.0 && m->F >= 0.0 && m->F_raw >= 0.0 && m->T_model > 0.0))
         BAD("%s: the state's command, load estimate or model temperature is out of range", fn);
     if ((m->have_prev != 0 && m->have_prev != 1) || (m->guarded != 0 && m->guarded != 1)
-        || (m->status != ST_OK && m->status != ST_SKIPPED) || m->n_skipped < 0)
+        || (m->status != ST_OK && m->status != ST_SKIPPED && m->status != ST_FAILED)
+        || m->n_skipped < 0)
         BAD("%s: the state's flags are not those of a controller state", fn);
     if (isnan(m->y) || isnan(m->r) || isnan(m->r_max) || isnan(m->y_prev))
         BAD("%s: the state holds a NaN contraction", fn);

@@ -21,7 +21,7 @@ enum { P_KP, P_TI, P_TD, P_TT, P_ND, P_B, P_PMAX, P_TMARGIN, P_GGAIN, P_FMARGIN,
        CTRL_NP };
 
 /* the status output: what the last step did */
-enum { ST_OK = 0, ST_SKIPPED = 1 };
+enum { ST_OK = 0, ST_SKIPPED = 1, ST_FAILED = 2 };
 
 typedef struct {
     /* inputs: measured length [m], reference contraction [1], ambient temperature told [K] */

@@ -1,0 +1,304 @@
+"""The controller as an FMU (``tcp-muscle build-controller-fmu``): the PID in plain C behind the
+project's FMI layer, FMI 3.0 and 2.0 Co-Simulation.
+
+The same controller, not a second one: closed loops with the FMU controller equal the Python
+PID's sample for sample (the standard scenario against the muscle FMU, and a heavy-load run
+with the strain guard binding, power and voltage drive, that checks the C written again from
+the Python law). Safe: careless inputs are skipped or refused with a message, random call
+sequences never crash or give NaN, a saved state continues bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+from tcp_muscle.cli.main import main
+from tcp_muscle.controllers.controller_fmu import IDENTIFIER, FMUController
+from tcp_muscle.controllers.prediction import prediction
+from tcp_muscle.experiments.loop import TrackingSettings, make_controller, make_plant, run_loop
+from tcp_muscle.model import presets
+
+HERE = Path(__file__).parent
+P = presets.paper_3x3()
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[tuple[int, str], Path]:
+    """Controller FMUs built by the command line: FMI 3.0 and 2.0, power and voltage drive."""
+    d = tmp_path_factory.mktemp("ctrl")
+    out = {}
+    for v in (3, 2):
+        for drive in ("power", "voltage"):
+            path = d / f"c{v}{drive}.fmu"
+            assert main(["build-controller-fmu", "--fmi-version", str(v), "--drive", drive,
+                         "--out", str(path)]) == 0
+            out[v, drive] = path
+    return out
+
+
+def _loop(ctrl, kind: str, steps, drive: str = "power", seed: int = 0, noise: float = 1e-5):
+    sc = TrackingSettings(controller="pid").make_scenario()
+    pl = make_plant(kind, P, sc.T_amb, sc.T_amb, sc.load, noise, seed, drive=drive)
+    try:
+        return run_loop(pl, ctrl, sc.reference, sc.duration, 0.2, sc.load,
+                        sc.load_steps if steps is None else steps, sc.T_amb,
+                        L0=prediction(P).L0)
+    finally:
+        pl.close()
+        if isinstance(ctrl, FMUController):
+            ctrl.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("v", [3, 2])
+def test_closed_loop_with_the_muscle_fmu_equals_the_python_pid(fmus, v):
+    """The standard scenario (240 s, the unannounced load step), length noise 1e-5 m, the
+    muscle FMU as the plant: every command within 1e-6 W of the Python PID's (they are equal)
+    and the same RMSE within 1e-6 relative."""
+    a = _loop(make_controller("pid", P), "fmu", None)
+    b = _loop(FMUController(fmus[v, "power"]), "fmu", None)
+    assert a.status == b.status == "ok" and a.P.size == b.P.size == 1200
+    assert np.max(np.abs(a.P - b.P)) <= 1e-6
+    ra = math.sqrt(np.mean((a.contraction - a.reference) ** 2))
+    rb = math.sqrt(np.mean((b.contraction - b.reference) ** 2))
+    assert abs(ra - rb) <= 1e-6 * ra
+    assert a.P.max() > 1.0   # it heated
+
+
+@pytest.mark.parametrize("drive", ["power", "voltage"])
+def test_the_c_law_equals_the_python_pid_where_the_strain_guard_binds(fmus, drive):
+    """A run no other test makes: an unannounced 2.0 N load at 60 s (above the load whose
+    strain limit lies below T_max), back to 1.2 N at 150 s, noise seed 3. The strain guard
+    caps the reference in the Python PID (its smallest cap is a contraction below the
+    reference), and the FMU's commands, model temperature and load estimate are the Python
+    controller's to 1e-9."""
+    steps = [(60.0, 2.0), (150.0, 1.2)]
+    py = make_controller("pid", P, drive=drive)
+    a = _loop(py, "library", steps, drive, seed=3)
+    b = _loop(FMUController(fmus[3, drive]), "library", steps, drive, seed=3)
+    assert a.status == b.status == "ok"
+    assert py.r_max_min < 0.0   # the guard bound (a cap below any reference)
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9
+    assert np.max(np.abs(a.F_est - b.F_est)) <= 1e-9
+    assert np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
+    if drive == "voltage":
+        assert a.V is not None and b.V is not None
+        assert np.max(np.abs(a.V - b.V)) <= 1e-9 and b.V.max() > 1.0
+
+
+class Slave:
+    """One controller FMU instance through fmpy, FMI 3.0 or 2.0, with its log."""
+
+    def __init__(self, path: Path):
+        md = read_model_description(str(path))
+        self.v3 = md.fmiVersion.startswith("3")
+        self.vr = {x.name: x.valueReference for x in md.modelVariables}
+        self.dt = float(md.defaultExperiment.stepSize)
+        self.log: list[str] = []
+        cls = FMU3Slave if self.v3 else FMU2Slave
+        self.fmu = cls(guid=md.guid, unzipDirectory=extract(str(path)),
+                       modelIdentifier=IDENTIFIER, instanceName="c")
+        if self.v3:
+            self.fmu.instantiate(logMessage=lambda env, st, cat, msg:
+                                 self.log.append(msg.decode()))
+        else:
+            self.fmu.instantiate()
+        if self.v3:
+            self.fmu.enterInitializationMode(startTime=0.0)
+        else:
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.t = 0.0
+
+    def set(self, **values):
+        (self.fmu.setFloat64 if self.v3 else self.fmu.setReal)(
+            [self.vr[k] for k in values], [float(x) for x in values.values()])
+
+    def get(self, *names):
+        return list((self.fmu.getFloat64 if self.v3 else self.fmu.getReal)(
+            [self.vr[k] for k in names]))
+
+    def get_int(self, name):
+        return (self.fmu.getInt32 if self.v3 else self.fmu.getInteger)([self.vr[name]])[0]
+
+    def step(self):
+        self.fmu.doStep(self.t, self.dt)
+        self.t += self.dt
+
+
+OUT = ("P_heat", "T_est", "F_est", "contraction_measured", "contraction_ref_used")
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_a_step_other_than_the_sample_time_is_refused_and_the_fmu_goes_on(fmus, v):
+    s = Slave(fmus[v, "power"])
+    s.set(length=0.0995, contraction_ref=0.02)
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(0.0, 0.1)
+    if v == 3:
+        assert any("communicationStepSize = 0.10000000000000001 s is not the controller's "
+                   "sample time dt = 0.20000000000000001 s" in m for m in s.log), s.log
+    assert s.get("P_heat", "T_est") == [0.0, 298.15]   # nothing changed
+    s.step()
+    assert s.get("P_heat")[0] > 0.0
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_model_exchange_is_refused(fmus, v):
+    path = fmus[v, "power"]
+    md = read_model_description(str(path))
+    assert md.modelExchange is None and md.coSimulation is not None
+    cls = FMU3Model if v == 3 else FMU2Model
+    m = cls(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=IDENTIFIER,
+            instanceName="me")
+    with pytest.raises(Exception, match="nstantiate"):   # fmpy: 'Failed to instantiate'
+        m.instantiate()
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_unusable_measurements_are_skipped_holding_command_integrator_and_load(fmus, v):
+    s = Slave(fmus[v, "power"])
+    L0 = prediction(P).L0
+    for k in range(5):
+        s.set(length=L0 * (1 - 0.004 * k), contraction_ref=0.03)
+        s.step()
+    held = s.get(*OUT)
+    for n, bad in enumerate([math.nan, math.inf, -math.inf, -1e-3, 0.0, 1.0], start=1):
+        s.set(length=bad)
+        s.step()
+        now = s.get(*OUT)
+        assert s.get_int("status") == 1 and s.get_int("n_skipped") == n
+        assert now[0] == held[0] and now[2] == held[2]   # command and load estimate held
+        assert now[1] > held[1]                          # the model heats with the held power
+        assert all(math.isfinite(x) for x in now)
+    # the integrator was held: the next usable sample acts as if the skipped ones were not
+    # there, except for the model temperature they heated; the command is finite and positive
+    s.set(length=L0 * 0.984)
+    s.step()
+    assert s.get_int("status") == 0 and math.isfinite(s.get("P_heat")[0])
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_careless_settings_are_refused_naming_the_variable_and_range(fmus, v):
+    s = Slave(fmus[v, "power"])
+    for name, x in (("Kp", -1.0), ("Ti", 0.0), ("P_max", math.inf), ("T_amb", 1000.0),
+                    ("contraction_ref", math.nan), ("dt", 0.1)):
+        with pytest.raises(FMICallException):
+            s.set(**{name: x})
+    if v == 3:
+        text = "\n".join(s.log)
+        assert "parameter Kp = -1 is out of range; allowed: (0, inf) W" in text
+        assert "input T_amb = 1000 is out of range; allowed: [233.15, 453.15] K" in text
+        assert "dt = 0.20000000000000001 is compiled into this controller FMU" in text
+    s.set(Kp=2.0 * s.get("Kp")[0])   # a valid tunable value is taken
+    s.set(length=0.0995, contraction_ref=0.02)
+    s.step()
+    assert s.get("P_heat")[0] > 0
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_a_saved_state_continues_bit_for_bit(fmus, v):
+    s = Slave(fmus[v, "voltage"])
+    rng = np.random.default_rng(5)
+    lengths = 0.1 * (1 - np.cumsum(rng.uniform(0, 0.002, 60)))
+    lengths[25] = math.nan
+    refs = np.linspace(0.0, 0.06, 60)
+
+    def run(k0, k1):
+        rows = []
+        for k in range(k0, k1):
+            s.set(length=lengths[k], contraction_ref=refs[k])
+            s.step()
+            rows.append(s.get("V", "P_heat_planned", "T_est", "F_est", "contraction_cap"))
+        return np.array(rows)
+
+    run(0, 20)
+    t20 = s.t
+    state = s.fmu.getFMUState() if s.v3 else s.fmu.getFMUstate()
+    blob = bytes(s.fmu.serializeFMUState(state) if s.v3 else s.fmu.serializeFMUstate(state))
+    first = run(20, 60)
+    restored = (s.fmu.deserializeFMUState if s.v3 else s.fmu.deSerializeFMUstate)(blob)
+    (s.fmu.setFMUState if s.v3 else s.fmu.setFMUstate)(restored)
+    s.t = t20
+    again = run(20, 60)
+    assert np.array_equal(first, again) and first[:, 0].max() > 0
+    bad = bytearray(blob)
+    bad[len(bad) // 2] ^= 4
+    with pytest.raises(FMICallException):
+        (s.fmu.deserializeFMUState if s.v3 else s.fmu.deSerializeFMUstate)(bytes(bad))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("v", [3, 2])
+def test_random_call_sequences_never_crash_nor_give_nan(fmus, v):
+    for seed in (1, 2, 3):
+        r = subprocess.run([sys.executable, str(HERE / "fixtures" / "controller_calls.py"),
+                            str(fmus[v, "power"]), str(seed), "400"], capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        res = json.loads(r.stdout.split("RESULT ", 1)[1])
+        assert res["counts"]["ok"] > 50 and res["counts"]["error"] > 50, res["counts"]
+        assert res["read"] and not any(math.isnan(x) for x in res["read"])
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_every_variable_is_documented_with_its_unit_and_sources_ship(fmus, v):
+    path = fmus[v, "voltage"]
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    assert "sources/ctrl_core.c" in names and "sources/ctrl_gen.c" in names
+    assert "sources/tcpm_core.c" not in names   # the muscle cores' access is not in it
+    assert ("sources/buildDescription.xml" in names) == (v == 3)
+    md = read_model_description(str(path))
+    by = {x.name: x for x in md.modelVariables}
+    for name in ("length", "contraction_ref", "T_amb"):
+        assert by[name].causality == "input"
+    for name in ("V", "P_heat_planned", "T_est", "F_est", "status", "guard_active"):
+        assert by[name].causality == "output"
+    for name in ("Kp", "Ti", "P_max", "V_max", "T_margin"):
+        assert by[name].causality == "parameter" and by[name].variability == "tunable"
+    assert by["dt"].variability == "constant" and float(by["dt"].start) == 0.2
+    for x in md.modelVariables:
+        assert x.description, x.name
+        if x.type in ("Float64", "Real") and x.name != "time":
+            assert x.unit, x.name
+    assert root.find("ModelExchange") is None
+
+
+def test_the_command_line_refuses_what_is_not_built_yet(capsys):
+    for args, word in ((["--controller", "mpc"], "not yet available"),
+                       (["--measure", "temperature"], "allowed: length"),
+                       (["--sensor-delay", "0.2"], "allowed: 0"),
+                       (["--dt", "0.5"], "dt = 0.5 s is out of range")):
+        assert main(["build-controller-fmu", *args]) == 2
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_track_runs_a_controller_fmu_and_checks_it_against_the_loop(fmus, tmp_path, capsys):
+    path = fmus[3, "power"]
+    assert main(["track", "--controller", f"fmu:{path}", "--plant", "library", "--duration",
+                 "20", "--out", str(tmp_path / "a")]) == 0
+    fmu = json.loads(capsys.readouterr().out)
+    assert main(["track", "--controller", "pid", "--plant", "library", "--duration", "20",
+                 "--out", str(tmp_path / "b")]) == 0
+    pid = json.loads(capsys.readouterr().out)
+    assert fmu["rmse"] == pid["rmse"] and fmu["controller"] == f"fmu:{path}"
+    assert main(["track", "--controller", f"fmu:{path}", "--plant", "library", "--dt", "0.1",
+                 "--out", str(tmp_path / "c")]) == 2
+    assert "its sample time is 0.2 s, the loop's dt = 0.1 s" in capsys.readouterr().err
