@@ -11,6 +11,7 @@ from . import (
     bench,
     build_controller_fmu,
     build_fmu,
+    build_ssp,
     calibrate,
     campaign,
     demo,
@@ -23,8 +24,8 @@ from . import (
 )
 
 #: the subcommands, in the order of ``tcp-muscle --help``
-COMMANDS = (equilibrium, params, build_fmu, build_controller_fmu, step, track, campaign, demo,
-            bench, reproduce, calibrate, identify)
+COMMANDS = (equilibrium, params, build_fmu, build_controller_fmu, build_ssp, step, track,
+            campaign, demo, bench, reproduce, calibrate, identify)
 
 
 class OneLineParser(argparse.ArgumentParser):
