@@ -518,3 +518,22 @@ class FMUController:
             self._fmu.freeInstance()
             self._instantiated = False
         shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def markdown_table(ctrl: PIDController) -> str:
+    """The variable table of ``docs/controller-fmu.md`` (generated from
+    :func:`variable_table`)."""
+    def cell(x) -> str:
+        if x is None:
+            return ""
+        if isinstance(x, float):
+            return f"{x:.6g}"
+        return str(x).replace("|", "\\|")
+
+    lines = ["| name | causality | variability | type | unit | start | description |",
+             "|" + "---|" * 7]
+    for r in variable_table(ctrl):
+        lines.append("| " + " | ".join([f"`{r['name']}`", r["causality"], r["variability"],
+                                        r["fmi_type"], cell(r["unit"]), cell(r["start"]),
+                                        cell(r["description"])]) + " |")
+    return "\n".join(lines) + "\n"

@@ -302,3 +302,10 @@ def test_track_runs_a_controller_fmu_and_checks_it_against_the_loop(fmus, tmp_pa
     assert main(["track", "--controller", f"fmu:{path}", "--plant", "library", "--dt", "0.1",
                  "--out", str(tmp_path / "c")]) == 2
     assert "its sample time is 0.2 s, the loop's dt = 0.1 s" in capsys.readouterr().err
+
+
+def test_the_docs_variable_table_is_the_generated_one():
+    from tcp_muscle.controllers.controller_fmu import markdown_table
+
+    doc = (HERE.parent / "docs" / "controller-fmu.md").read_text()
+    assert markdown_table(make_controller("pid", P, drive="voltage")) in doc
