@@ -304,14 +304,14 @@ def _stage(ctrl: PIDController, fmi_version: int, src: Path) -> tuple[list[dict]
     src.mkdir(parents=True, exist_ok=True)
     table = variable_table(ctrl)
     _generate(controller_functions(ctrl), src)
-    for f in LAYER_FILES:
-        shutil.copy2(FMI_DIR / f, src / f)
-    for f in CORE_DIR.glob("*.[ch]"):
-        shutil.copy2(f, src / f.name)
+    for name in LAYER_FILES:
+        shutil.copy2(FMI_DIR / name, src / name)
+    for c in CORE_DIR.glob("*.[ch]"):
+        shutil.copy2(c, src / c.name)
     h = hashlib.sha256(f"fmi{fmi_version}".encode())
     h.update(json.dumps(table, sort_keys=True, default=str).encode())
-    for f in sorted(src.iterdir()):
-        h.update(f.name.encode() + f.read_bytes())
+    for c in sorted(src.iterdir()):
+        h.update(c.name.encode() + c.read_bytes())
     if ctrl.strain is not None:
         h.update(np.asarray(ctrl.strain.temperatures).tobytes())
     d = h.hexdigest()
@@ -384,6 +384,7 @@ def build_pid_fmu(out: Path, ctrl: PIDController, fmi_version: int = 3, *,
                                   tool="tcp-muscle controller core (CasADi code generation)",
                                   experiment=experiment, sample_time=dt,
                                   dependencies=dependencies(table))
+        assert ctrl.params is not None   # check_supported
         if fmi_version == 3:
             md = model_description3(ctrl.params, table, token, **kw)
             (src / "buildDescription.xml").write_bytes(build_description3(IDENTIFIER, units))

@@ -325,7 +325,8 @@ def model_description2(p: Params, table: list[dict[str, Any]], token: str, *,
                                 else _depends(name, table))]
         ET.SubElement(outs, "Unknown", index=index[name], dependencies=" ".join(d),
                       dependenciesKind=" ".join(["dependent"] * len(d)))
-    ders = ET.SubElement(ms, "Derivatives") if derivatives else None
+    if derivatives:   # a sampled core has none (the schema wants an Unknown in Derivatives)
+        ders = ET.SubElement(ms, "Derivatives")
     for der in derivatives:
         d = [index[n] for n in _depends(der, table)]
         ET.SubElement(ders, "Unknown", index=index[der], dependencies=" ".join(d),

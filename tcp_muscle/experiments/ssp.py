@@ -23,7 +23,7 @@ import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -152,7 +152,7 @@ def build_ssp(out: Path, params=None, *, fmi_version: int = 3, drive: str = "pow
 
 def run_ecos(ssp: Path, duration: float, dt: float, reference: Callable[[np.ndarray],
                                                                          np.ndarray],
-             load_steps: list[tuple[float, float]] = (), drive: str = "power"
+             load_steps: Sequence[tuple[float, float]] = (), drive: str = "power"
              ) -> dict[str, np.ndarray]:
     """Run ``ssp`` in ecos for ``duration`` [s] at the step ``dt`` [s], setting the
     controller's ``contraction_ref`` and the muscle's ``F_load`` (``load_steps``: ``(time
@@ -233,7 +233,7 @@ def _bindings(ssd: ET.Element) -> dict[str, dict[str, float]]:
 
 def run_jacobi(ssp: Path, duration: float, dt: float,
                reference: Callable[[np.ndarray], np.ndarray],
-               load_steps: list[tuple[float, float]] = (), drive: str = "power"
+               load_steps: Sequence[tuple[float, float]] = (), drive: str = "power"
                ) -> dict[str, np.ndarray]:
     """:func:`run_ecos`'s loop in the project's runtime (fmpy): the archive's FMUs with its
     parameter values, initialised, the measurement of the muscle's start passed to the
@@ -277,7 +277,7 @@ def run_jacobi(ssp: Path, duration: float, dt: float,
 
 def run_libcosim(ssp: Path, duration: float, dt: float,
                  reference: Callable[[np.ndarray], np.ndarray],
-                 load_steps: list[tuple[float, float]] = (), drive: str = "power"
+                 load_steps: Sequence[tuple[float, float]] = (), drive: str = "power"
                  ) -> dict[str, np.ndarray]:
     """:func:`run_ecos` in libcosim (``libcosimpy``; FMI 2.0 archives): its fixed-step
     algorithm, the reference and the load set by an override manipulator before each step,
