@@ -309,3 +309,37 @@ def test_the_docs_variable_table_is_the_generated_one():
 
     doc = (HERE.parent / "docs" / "controller-fmu.md").read_text()
     assert markdown_table(make_controller("pid", P, drive="voltage")) in doc
+
+
+@pytest.mark.slow
+def test_a_step_allocates_nothing_valgrind(fmus, tmp_path):
+    """The C driver (``tests/c_host/controller_driver.c``) under valgrind: the heap
+    allocations of 100 and of 2000 samples are the same count (instantiation only), and
+    valgrind finds no memory error."""
+    import re
+    import shutil
+
+    from tcp_muscle.fmu_build.core_build import fmi_headers
+
+    valgrind = shutil.which("valgrind")
+    assert valgrind, "valgrind is needed (Debian: apt-get install valgrind)"
+    path = fmus[3, "power"]
+    x = tmp_path / "x"
+    with zipfile.ZipFile(path) as z:
+        z.extractall(x)
+    exe = tmp_path / "driver"
+    subprocess.run(["cc", "-O1", f"-I{fmi_headers()}", str(HERE / "c_host" /
+                    "controller_driver.c"), "-o", str(exe), "-ldl", "-lm"], check=True)
+    md = read_model_description(str(path))
+    vr = {m.name: m.valueReference for m in md.modelVariables}
+    lib = x / "binaries" / "x86_64-linux" / f"{IDENTIFIER}.so"
+    allocs = {}
+    for n in (100, 2000):
+        r = subprocess.run([valgrind, "--error-exitcode=9", str(exe), str(lib), md.guid,
+                            str(vr["length"]), str(vr["contraction_ref"]), str(vr["P_heat"]),
+                            str(n)], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0 and f"STEPS {n}" in r.stdout, r.stderr[-2000:]
+        m = re.search(r"total heap usage: ([\d,]+) allocs", r.stderr)
+        assert m, r.stderr[-2000:]
+        allocs[n] = int(m.group(1).replace(",", ""))
+    assert allocs[100] == allocs[2000], allocs
