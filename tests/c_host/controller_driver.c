@@ -15,9 +15,15 @@
 
 #include "fmi3Functions.h"
 
-static int cmp(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
+/* in place (glibc's qsort may allocate, which would count against the FMU) */
+static void shell_sort(double *a, int n) {
+    for (int gap = n / 2; gap > 0; gap /= 2)
+        for (int i = gap; i < n; i++) {
+            double x = a[i];
+            int j = i;
+            for (; j >= gap && a[j - gap] > x; j -= gap) a[j] = a[j - gap];
+            a[j] = x;
+        }
 }
 
 int main(int argc, char **argv) {
@@ -54,7 +60,7 @@ int main(int argc, char **argv) {
         t += 0.2;
         sum += u;
     }
-    qsort(ns, (size_t)n, sizeof *ns, cmp);
+    shell_sort(ns, n);
     printf("STEPS %d %.0f %.0f %.17g\n", n, ns[n / 2], ns[(int)(n * 0.99)], sum);
     free(ns);
     fr(c);
