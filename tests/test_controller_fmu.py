@@ -343,3 +343,38 @@ def test_a_step_allocates_nothing_valgrind(fmus, tmp_path):
         assert m, r.stderr[-2000:]
         allocs[n] = int(m.group(1).replace(",", ""))
     assert allocs[100] == allocs[2000], allocs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("v", [3, 2])
+def test_the_sources_alone_compile_to_the_same_controller(fmus, tmp_path, v):
+    """``sources/`` with its build description (FMI 3.0 ``buildDescription.xml``, FMI 2.0
+    ``<SourceFiles>``) compiled as C99 by the system compiler, in place of the shipped
+    binary: the same commands on the heavy-load run."""
+    import shutil
+
+    from tcp_muscle.fmu_build.core_build import fmi_headers
+
+    x = tmp_path / "x"
+    with zipfile.ZipFile(fmus[v, "power"]) as z:
+        z.extractall(x)
+    md = read_model_description(str(x))
+    (bc,) = md.buildConfigurations
+    (fs,) = bc.sourceFileSets
+    src = x / "sources"
+    shutil.rmtree(x / "binaries")
+    lib = x / "binaries" / ("x86_64-linux" if v == 3 else "linux64") / f"{IDENTIFIER}.so"
+    lib.parent.mkdir(parents=True)
+    r = subprocess.run(["cc", "-std=c99", "-O2", "-fPIC", "-shared", f"-I{src}",
+                        f"-I{fmi_headers()}", *[str(src / f) for f in fs.sourceFiles], "-o",
+                        str(lib), "-lm"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rebuilt = tmp_path / "rebuilt.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as z:
+        for f in sorted(x.rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(x).as_posix())
+    steps = [(60.0, 2.0), (150.0, 1.2)]
+    a = _loop(FMUController(fmus[v, "power"]), "library", steps, seed=3)
+    b = _loop(FMUController(rebuilt), "library", steps, seed=3)
+    assert np.array_equal(a.P, b.P) and a.P.max() > 1.0
