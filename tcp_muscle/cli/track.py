@@ -42,7 +42,8 @@ def _ambient_step(text: str) -> tuple[float, float]:
 def _controller(text: str) -> str:
     if text in ("mpc", "pid") or (text.startswith("fmu:") and len(text) > 4):
         return text
-    raise argparse.ArgumentTypeError(f"{text!r}: allowed: mpc, pid, fmu:CTRL.fmu")
+    raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from 'mpc', 'pid', "
+                                     "'fmu:CTRL.fmu')")
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
