@@ -378,3 +378,31 @@ def test_the_sources_alone_compile_to_the_same_controller(fmus, tmp_path, v):
     a = _loop(FMUController(fmus[v, "power"]), "library", steps, seed=3)
     b = _loop(FMUController(rebuilt), "library", steps, seed=3)
     assert np.array_equal(a.P, b.P) and a.P.max() > 1.0
+
+
+@pytest.mark.parametrize("options", [dict(heat_loss_model="natural"),
+                                     dict(thermal_nodes="two")])
+def test_other_thermal_models_give_the_python_pid_commands(tmp_path, options):
+    """The controller's model with the natural heat loss (its thermal step a Runge-Kutta step
+    of the nonlinear loss) or two thermal nodes (the lumped step): the generated C gives the
+    Python PID's commands on 60 s of the standard scenario."""
+    from tcp_muscle.controllers.controller_fmu import build_pid_fmu
+
+    p = P.replace(**options)
+    sc = TrackingSettings(controller="pid", params=p).make_scenario()
+    path = build_pid_fmu(tmp_path / "c.fmu", make_controller("pid", p))
+
+    def run(c):
+        pl = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
+        try:
+            return run_loop(pl, c, sc.reference, 60.0, 0.2, sc.load, [], sc.T_amb,
+                            L0=prediction(p).L0)
+        finally:
+            pl.close()
+
+    a = run(make_controller("pid", p))
+    c = FMUController(path)
+    b = run(c)
+    c.close()
+    assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9
