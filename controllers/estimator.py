@@ -70,6 +70,46 @@ from .settings import with_overrides
 from .thermal_model import ThermalModel
 
 
+def innovation_gate() -> ca.Function:
+    """The robust weight of one measurement's innovation, as a CasADi Function (the code a
+    generated filter runs is this one).
+
+    Inputs ``r`` (innovation, measured minus predicted, in the channel's unit), ``S`` (its
+    predicted variance), ``run`` (signed count of the consecutive samples before this one whose
+    innovation was gated, positive for positive innovations), ``gate`` [std], ``k`` [std]
+    (Huber threshold) and ``n`` (samples that make a run persistent). With ``nu = r /
+    sqrt(S)``:
+
+    * a non-finite ``r`` (a lost sample) has weight 0 and ``r0 = 0``;
+    * ``|nu| > gate`` is gated: weight 0 (an isolated outlier), unless it continues a run of the
+      same sign to ``n`` samples (a persistent change: a load step, an unmodelled delay), which
+      is then weighted as below;
+    * otherwise the Huber weight ``w = min(1, k / |nu|)``.
+
+    Outputs ``sw = sqrt(w)`` (the measurement row and innovation are scaled by it: the same
+    update as the noise variance ``R / w``, and a nil update at ``w = 0``), ``r0`` (the
+    innovation, 0 when not finite), ``nis = nu^2``, ``run_next`` (the updated count) and
+    ``rejected`` (1 when the sample was gated as an outlier).
+    """
+    r, S, run, gate, k, n = (ca.SX.sym(v) for v in ("r", "S", "run", "gate", "k", "n"))
+    valid = ca.logic_and(ca.fabs(r) < ca.inf, S > 0)
+    r0 = ca.if_else(valid, r, 0.0)
+    nu = r0 / ca.sqrt(ca.if_else(valid, S, 1.0))
+    anu = ca.fabs(nu)
+    big = ca.logic_and(valid, ca.logic_and(gate > 0, anu > gate))
+    sgn = ca.sign(nu)
+    same = ca.logic_or(run == 0, ca.sign(run) == sgn)
+    run_new = ca.if_else(big, ca.if_else(same, run + sgn, sgn), 0.0)
+    persistent = ca.fabs(run_new) >= n
+    w_huber = ca.if_else(anu > k, k / ca.fmax(anu, 1e-300), 1.0)
+    w = ca.if_else(valid, ca.if_else(big, ca.if_else(persistent, w_huber, 0.0), w_huber), 0.0)
+    rejected = ca.logic_and(big, ca.logic_not(persistent))
+    return ca.Function("innovation_gate", [r, S, run, gate, k, n],
+                       [ca.sqrt(w), r0, nu**2, run_new, rejected],
+                       ["r", "S", "run", "gate", "k", "n"],
+                       ["sw", "r0", "nis", "run_next", "rejected"])
+
+
 @dataclass
 class EKFSettings:
     """Tuning of :class:`EKF` (SI units; standard deviations per sample unless noted)."""
@@ -89,6 +129,9 @@ class EKFSettings:
     sigma_R_meas: float = 2e-3       # [Ohm], measurement noise std of the resistance
     heat_disturbance: bool = False   # estimate d (three states) or not (two states)
     jump_sigma: float = 6.0          # innovation (in its std) that counts as a load jump
+    gate_sigma: float = 5.0          # innovation (in its std) rejected as an outlier (0: off)
+    huber_k: float = 3.0             # innovations beyond k std are weighted k/|nu| (Huber)
+    gate_persist: int = 3            # consecutive same-sign gated samples that are accepted
     jump_F: float = 0.5              # [N] std given back to the load after a detected jump
     iterations: int = 5              # iterated-EKF measurement update
     T_amb: float = 298.15
@@ -180,6 +223,7 @@ class EKF:
         self._h_resistance = BufferedFunction(self.h_resistance)
         P, Ta = ca.SX.sym("P"), ca.SX.sym("Ta")
         Tn = self.pred.step(T, P, Ta, s.dt)
+        self._gate = BufferedFunction(innovation_gate())
         self._f = BufferedFunction(ca.Function("f", [T, P, Ta], [Tn, ca.jacobian(Tn, T),
                                                                  ca.jacobian(Tn, P)]))
         n_win = max(1, int(round(s.consistency_window / s.dt)))
@@ -217,6 +261,11 @@ class EKF:
         self._T_buf: deque[float | None] = deque()
         self._R_buf: deque[float | None] = deque()
         self._y_prev: float | None = None
+        self._y_prev_k = 0
+        self._run: dict[str, float] = {}
+        self._tentative: tuple | None = None      # the state before a tentative load jump
+        #: samples gated as outliers, per channel
+        self.outliers: dict[str, int] = {}
         self._R_scale: dict[str, float] = {}
         #: the run has shown measurements inconsistent with the model (sticky)
         self.wary = False
@@ -296,7 +345,8 @@ class EKF:
         d = abs(float(x0[2])) if self.n_core == 3 else 0.0
         G, C = self.pred.G, self.pred.C
         Ta = s.T_amb
-        dT_max = s.dt / C * (P_hi + d + G * max(T_hi - Ta, 0.0) + 3.0 * std_T * G)
+        age = max(1, self._k - self._y_prev_k)       # samples since the last accepted one
+        dT_max = age * s.dt / C * (P_hi + d + G * max(T_hi - Ta, 0.0) + 3.0 * std_T * G)
         slope = abs(float(self._h(T_hi, max(float(x0[1]), 0.0))[1][0]))
         sig = s.sigma_length / self.pred.L0
         return abs(yc - self._y_prev) > slope * dT_max + s.jump_sigma * math.sqrt(2.0) * sig
@@ -352,46 +402,57 @@ class EKF:
             return self.estimate
         R_nom = np.diag(Rs)
         R = np.diag([r * self._R_scale.get(nm, 1.0) for r, nm in zip(Rs, names, strict=True)])
+        if self._tentative is not None and yc is not None:
+            self._confirm_jump(yc, R[0, 0])
         x0 = self.x.copy()
-        iS = self.i_sensor
+        meas_of = {"length": yc, "temperature": T_meas, "resistance": R_meas}
+        # the prior innovations, their variances (nominal noise: the monitor; adapted: the gate)
+        res0, H0 = self._rows(x0, x0, names, meas_of)
+        PH = H0 @ self.P @ H0.T
+        S_nom = np.diag(PH + R_nom)
+        S_gate = np.diag(PH + R)
+        sw = np.ones(len(names))
+        rejected = dict.fromkeys(names, False)
         jumped = False
-        if yc is not None and s.jump_sigma > 0:
-            yp, H = self._h(x0[0], max(x0[1], 0.0))
-            H = np.r_[H, np.zeros(self.n - 2)]
-            S = float(H @ self.P @ H) + Rs[0]
-            if abs(yc - float(yp[0])) > s.jump_sigma * np.sqrt(S) and \
-                    self._jump_possible(yc, x0, S):
+        for i, nm in enumerate(names):
+            w, _, _, run, rej = (float(v[0]) for v in self._gate(
+                res0[i], S_gate[i], self._run.get(nm, 0.0), s.gate_sigma, s.huber_k,
+                s.gate_persist))
+            self._run[nm] = run
+            persistent = s.gate_sigma > 0 and abs(run) >= s.gate_persist
+            if nm == "length" and s.jump_sigma > 0 and \
+                    abs(res0[i]) > s.jump_sigma * math.sqrt(S_gate[i]) and \
+                    self._jump_possible(yc, x0, S_gate[i]):
+                # an innovation no thermal change explains: a load jump, or an outlier; taken
+                # as a jump now and confirmed (or undone) by the next sample
+                self._tentative = (self.x.copy(), self.P.copy(), self._y_prev, self._y_prev_k,
+                                   self._F_ref_at)
                 self.P[1, 1] += s.jump_F**2
                 self.jumps.append(self._k)
                 jumped = True
+                S_j = float(H0[i] @ self.P @ H0[i]) + R[i, i]
+                w, _, _, _, rej = (float(v[0]) for v in self._gate(
+                    res0[i], S_j, 0.0, s.gate_sigma, s.huber_k, s.gate_persist))
+                self._run[nm] = 0.0
+            if persistent and run == math.copysign(s.gate_persist, run):
+                # the run's earlier samples were not outliers after all
+                self.outliers[nm] = self.outliers.get(nm, 0) - (s.gate_persist - 1)
+            if rej:
+                self.outliers[nm] = self.outliers.get(nm, 0) + 1
+            rejected[nm] = bool(rej)
+            sw[i] = w
+        if s.monitor:
+            self.monitor.add({nm: (math.nan if rejected[nm] else res0[i] / math.sqrt(S_nom[i]))
+                              for i, nm in enumerate(names)}, excluded=jumped,
+                             raw={nm: res0[i] for i, nm in enumerate(names)})
         xi = x0.copy()
         K = Hm = None
-        for it in range(max(1, s.iterations)):
-            res, Hs = [], []
-            if yc is not None:
-                yp, H = self._h(xi[0], max(xi[1], 0.0))
-                H = np.r_[H, np.zeros(self.n - 2)]
-                res.append(yc - float(yp[0]) - H @ (x0 - xi))
-                Hs.append(H)
-            if T_meas is not None:
-                e = np.zeros(self.n)
-                e[iS] = 1.0
-                res.append(T_meas - xi[iS] - (x0[iS] - xi[iS]))
-                Hs.append(e)
-            if R_meas is not None:
-                Rp, HR = self._h_resistance(xi[0], max(xi[1], 0.0))
-                H = np.r_[HR, np.zeros(self.n - 2)]
-                res.append(R_meas - float(Rp[0]) - H @ (x0 - xi))
-                Hs.append(H)
-            Hm = np.vstack(Hs)
+        for _ in range(max(1, s.iterations)):
+            res, Hm = self._rows(xi, x0, names, meas_of)
+            res, Hm = res * sw, Hm * sw[:, None]       # the robust weights (R / w)
             S = Hm @ self.P @ Hm.T + R
-            if it == 0 and s.monitor:
-                S_nom = np.diag(Hm @ self.P @ Hm.T + R_nom)
-                self.monitor.add(dict(zip(names, np.asarray(res) / np.sqrt(S_nom),
-                                          strict=True)), excluded=jumped,
-                                 raw=dict(zip(names, res, strict=True)))
             K = np.linalg.solve(S, Hm @ self.P).T
-            xn = x0 + K @ np.asarray(res)
+            xn = x0 + K @ res
             self._clip(xn)
             done = np.all(np.abs(xn - xi)[:2] <= np.array([1e-4, 1e-6]))
             xi = xn
@@ -401,8 +462,9 @@ class EKF:
         assert K is not None and Hm is not None     # the loop ran at least once
         IKH = np.eye(self.n) - K @ Hm
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T        # Joseph form
-        if yc is not None:
+        if yc is not None and not rejected.get("length", False):
             self._y_prev = yc
+            self._y_prev_k = self._k
         if s.adapt_noise:
             self._adapt(names)
         if not self.monitor.consistent and s.cross_check:
@@ -416,6 +478,45 @@ class EKF:
             self._cross = self._length_temperature(yc, float(self.x[0])) - float(self.x[0])
         self._bring_forward()
         return self.estimate
+
+    def _confirm_jump(self, yc: float, r_var: float) -> None:
+        """The sample after a tentative load jump: keep the jump when this contraction ``yc``
+        [1] (noise variance ``r_var``) fits the jumped state better than the state without the
+        jump (both propagated to now), else undo it (the jump was an outlier)."""
+        xb, Pb, y_prev, y_prev_k, F_ref_at = self._tentative
+        self._tentative = None
+
+        def nis(x: np.ndarray, P: np.ndarray) -> float:
+            yp, H = self._h(x[0], max(x[1], 0.0))
+            H = np.r_[np.asarray(H).ravel(), np.zeros(self.n - 2)]
+            return (yc - float(yp[0])) ** 2 / (float(H @ P @ H) + r_var)
+
+        if nis(xb, Pb) < nis(self.x, self.P):
+            self.x, self.P = xb, Pb
+            self._y_prev, self._y_prev_k, self._F_ref_at = y_prev, y_prev_k, F_ref_at
+            self.jumps.pop()
+            self.outliers["length"] = self.outliers.get("length", 0) + 1
+
+    def _rows(self, xi: np.ndarray, x0: np.ndarray, names: list[str],
+              meas: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The iterated update's innovations ``y - h(xi) - H (x0 - xi)`` and rows ``H`` of the
+        channels ``names`` linearised at ``xi`` (at ``xi = x0``: the prior innovations)."""
+        res, Hs = [], []
+        for nm in names:
+            if nm == "length":
+                yp, H = self._h(xi[0], max(xi[1], 0.0))
+            elif nm == "resistance":
+                yp, H = self._h_resistance(xi[0], max(xi[1], 0.0))
+            else:
+                e = np.zeros(self.n)
+                e[self.i_sensor] = 1.0
+                res.append(meas[nm] - xi[self.i_sensor] - (x0[self.i_sensor] - xi[self.i_sensor]))
+                Hs.append(e)
+                continue
+            H = np.r_[np.asarray(H).ravel(), np.zeros(self.n - 2)]
+            res.append(meas[nm] - float(yp[0]) - H @ (x0 - xi))
+            Hs.append(H)
+        return np.asarray(res, dtype=float), np.vstack(Hs)
 
     #: samples after a detected jump at which the load estimate becomes the reference load
     ref_settle = 10
@@ -498,4 +599,7 @@ class EKF:
         while len(self._inputs) > self.delay_samples:
             pw, ta = self._inputs.popleft()
             self.x, self.P = self._propagate(self.x, self.P, pw, ta)
+            if self._tentative is not None:
+                xb, Pb = self._propagate(*self._tentative[:2], pw, ta)
+                self._tentative = (xb, Pb, *self._tentative[2:])
         self._bring_forward()

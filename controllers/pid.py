@@ -234,6 +234,8 @@ class PIDController:
     estimator: Any = None            # with a measured T: the MPC's estimator (sensor model)
     k_sigma: float = 2.0             # guard back-off in standard deviations of the estimate
     drive: Any = None                # VoltageDrive, or None: the plant takes the power
+    held: int = 0                    # samples whose length was not finite (output held)
+    _last: tuple = (0.0, 0.0)        # the latest (power [W], plant input) applied
 
     @property
     def drive_input(self) -> str:
@@ -246,6 +248,8 @@ class PIDController:
         self.log.clear()
         self.T_model = self.T_amb
         self.r_max_min = math.inf
+        self.held = 0
+        self._last = (0.0, 0.0)
 
     def _strain_guard(self, y: float, T_use: float) -> None:
         if self.strain is None or self.load is None or self.params is None:
@@ -275,6 +279,8 @@ class PIDController:
         else:
             y = float(meas["contraction"])
         T = meas.get("T") if self.use_temperature else None
+        if not math.isfinite(y):
+            return self._hold(t0, meas, T_amb)
         T_use = float(T) if T is not None and math.isfinite(T) else self.T_model
         T_best = T_use                    # the temperature the model's resistance is taken at
         est = None
@@ -307,6 +313,7 @@ class PIDController:
             self.T_model = float(prediction(self.params).step(self.T_model, u, Ta, self.pid.dt))
         if self.estimator is not None:
             self.estimator.predict(u, Ta)
+        self._last = (u, v)
         self.solve_times.append(time.perf_counter() - t0)
         F_est = self.load.F if self.load is not None else math.nan
         if est is not None:
@@ -316,6 +323,27 @@ class PIDController:
         else:
             self.log.append({"T_est": self.T_model if T is None else math.nan, "F_est": F_est,
                              "d_est": math.nan, "status": "ok", "P": u, "u": v})
+        return v
+
+
+    def _hold(self, t0: float, meas: dict, T_amb: float | None) -> float:
+        """A sample without a finite length: the output and the integrator are held (the
+        error is unknown, not zero); the models move on with the held power."""
+        import time
+
+        self.held += 1
+        u, v = self._last
+        Ta = self.T_amb if T_amb is None else float(T_amb)
+        est = self.estimator.update(meas) if self.estimator is not None else None
+        if self.params is not None:
+            self.T_model = float(prediction(self.params).step(self.T_model, u, Ta, self.pid.dt))
+        if self.estimator is not None:
+            self.estimator.predict(u, Ta)
+        self.solve_times.append(time.perf_counter() - t0)
+        F_est = self.load.F if self.load is not None else math.nan
+        self.log.append({"T_est": self.T_model if est is None else est["T"], "F_est": F_est,
+                         "d_est": math.nan if est is None else est["d"], "status": "held",
+                         "P": u, "u": v})
         return v
 
 

@@ -827,15 +827,19 @@ def apply_consistency(summary: dict, intervals: Sequence[dict]) -> None:
     contradicted)."""
     summary["estimator_consistent"] = not intervals
     summary["inconsistencies"] = [dict(iv) for iv in intervals]
-    for iv in intervals:
-        what = "length" if iv["channel"] == "length" else "temperature"
-        dur = iv["end"] - iv["start"]
+    # one warning per channel: the intervals' count, total duration, span and largest size
+    for ch in dict.fromkeys(iv["channel"] for iv in intervals):
+        ivs = [iv for iv in intervals if iv["channel"] == ch]
+        dur = sum(iv["end"] - iv["start"] for iv in ivs)
+        sig = max(iv["sigma"] for iv in ivs)
+        where = (f"t = {ivs[0]['start']:.4g} to {ivs[0]['end']:.4g} s" if len(ivs) == 1 else
+                 f"{len(ivs)} intervals between t = {ivs[0]['start']:.4g} and "
+                 f"{ivs[-1]['end']:.4g} s")
         summary["warnings"].append(
-            f"estimator inconsistent: the {what} measurements are {iv['sigma']:.3g} sigma "
-            f"(RMS over the window) from the model's prediction for {dur:.3g} s (t = "
-            f"{iv['start']:.4g} to {iv['end']:.4g} s): an unmodelled delay, sensor placement "
-            "or load change? The limits held for the estimate, which may be off; the back-off "
-            "was widened")
+            f"estimator inconsistent: the {ch} measurements are up to {sig:.3g} sigma "
+            f"(RMS over the window) from the model's prediction for {dur:.3g} s in all "
+            f"({where}): an unmodelled delay, sensor placement or load change? The limits held "
+            "for the estimate, which may be off; the back-off was widened")
     if intervals:
         summary["warnings"] = [w.replace(FOLLOWED, "; the limits were applied to an estimate "
                                          "the measurements contradicted")
@@ -965,12 +969,18 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
             summary["warnings"].append(f"tracking bound not computed: {e}")
     if getattr(ctrl, "estimator", None) is not None:
         apply_consistency(summary, ctrl.estimator.monitor.intervals(st.dt))
+        n_out = {ch: n for ch, n in ctrl.estimator.outliers.items() if n > 0}
+        if n_out:
+            summary["warnings"].append("outliers rejected by the estimator's innovation gate: "
+                                       + ", ".join(f"{n} {ch} sample{'s' * (n != 1)}"
+                                                   for ch, n in n_out.items()))
     if st.controller == "mpc":
         summary["solver"] = st.solver
         summary["horizon_s"] = float(ctrl.mpc.h.sum())
         summary["control_intervals"] = int(ctrl.mpc.N)
         summary["estimator"] = {"heat_disturbance": ctrl.estimator.n_core == 3,
                                 "load_jumps_detected": len(ctrl.estimator.jumps),
+                                "outliers_rejected": dict(ctrl.estimator.outliers),
                                 "sensor_delay_s": st.sensor_delay,
                                 "T_sensor_lag_s": st.T_sensor_lag,
                                 "T_sensor_at": st.T_sensor_at}
@@ -981,6 +991,11 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                              "phase_margin_deg": tu.phase_margin}
         if math.isfinite(ctrl.r_max_min):
             summary["strain_guard_contraction"] = ctrl.r_max_min
+        summary["samples_held"] = int(getattr(ctrl, "held", 0))
+        if summary["samples_held"]:
+            n = summary["samples_held"]
+            summary["warnings"].append(f"{n} length sample{'s' * (n != 1)} not finite: the "
+                                       "PID held its output and integrator")
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,11 @@ noise-free values now, so metrics see the true muscle. Wrappers compose
 * :class:`LaggedThermometer`: a first-order lag on the measured temperature (a thermocouple
   bead of time constant ``tau``);
 * :class:`SurfaceThermometer`: the thermometer on the surface node of a two-node thermal
-  plant (it reads ``T_surface``, the core ``T`` carries the mechanics).
+  plant (it reads ``T_surface``, the core ``T`` carries the mechanics);
+* :class:`OutlierSensor`: a fraction of the samples of an output off by a fixed size (a laser
+  sensor's speckle, a bus glitch), at seeded random samples;
+* :class:`DropoutSensor`: chosen samples (or a seeded random fraction) of an output arrive as
+  NaN (a lost frame).
 
 Every wrapper owns its inner plant: ``close`` closes it.
 """
@@ -152,6 +156,89 @@ class SurfaceThermometer(_Wrapper):
         if "T" in meas:
             v = self.inner.read("T", "T_surface")
             out["T"] = float(meas["T"]) - float(v["T"]) + float(v["T_surface"])
+        return out
+
+
+class OutlierSensor(_Wrapper):
+    """A fraction ``rate`` of the samples of output ``name`` is off by ``size`` (sign drawn at
+    random), at samples drawn from a seeded generator; every other sample is the inner one.
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    rate : float
+        Fraction of the samples that are outliers, in [0, 1].
+    size : float
+        Size of an outlier, in the output's unit (the length: m), > 0.
+    name : str
+        The output (default the length).
+    seed : int
+        Seed of the sample and sign draws.
+    """
+
+    def __init__(self, inner: Any, rate: float, size: float, name: str = "length",
+                 seed: int = 0):
+        import numpy as np
+
+        super().__init__(inner)
+        if not (isinstance(rate, (int, float)) and 0.0 <= rate <= 1.0):
+            raise ValueError(f"rate = {rate!r} is out of range; allowed: [0, 1]")
+        self.rate = float(rate)
+        self.size = _positive(size, "size", "(the output's unit)")
+        self.name = name
+        self.count = 0                     # outliers produced so far
+        self._rng = np.random.default_rng(seed)
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        if dt > 0 and self.name in out:
+            hit, sign = self._rng.random(), self._rng.random()
+            if hit < self.rate:
+                out[self.name] = float(out[self.name]) + (self.size if sign < 0.5
+                                                          else -self.size)
+                self.count += 1
+        return out
+
+
+class DropoutSensor(_Wrapper):
+    """Samples of output ``name`` arrive as NaN: the samples ``at`` (1-based counts of
+    ``step`` calls) and, with ``rate`` > 0, a seeded random fraction of the others.
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    at : sequence of int
+        Samples (1-based) that are lost.
+    rate : float
+        Fraction of the other samples that are lost, in [0, 1].
+    name : str
+        The output (default the length).
+    seed : int
+        Seed of the draws.
+    """
+
+    def __init__(self, inner: Any, at: Sequence[int] = (), rate: float = 0.0,
+                 name: str = "length", seed: int = 0):
+        import numpy as np
+
+        super().__init__(inner)
+        if not (isinstance(rate, (int, float)) and 0.0 <= rate <= 1.0):
+            raise ValueError(f"rate = {rate!r} is out of range; allowed: [0, 1]")
+        self.at = {int(k) for k in at}
+        self.rate = float(rate)
+        self.name = name
+        self._k = 0
+        self._rng = np.random.default_rng(seed)
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        if dt > 0:
+            self._k += 1
+            lost = self._k in self.at or (self.rate > 0 and self._rng.random() < self.rate)
+            if lost and self.name in out:
+                out[self.name] = math.nan
         return out
 
 
