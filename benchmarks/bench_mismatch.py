@@ -2,6 +2,9 @@
 
 Run: ``python benchmarks/bench_mismatch.py [--quick] [--workers N] [--out DIR]`` (prints the
 case table and the summary rows); ``run()`` returns the summary rows for ``tcp-muscle bench``.
+``--real-sensor`` runs only the sensor-and-rig cases instead (:func:`real_sensor_cases`: Plant
+objects through ``TrackingSettings(plant=obj)``, the library plant behind the wrappers of
+:mod:`tcp_muscle.runtime.sensors`).
 The runs are the campaign ``benchmarks/campaigns/mismatch.toml``, run by the campaign engine
 (:func:`tcp_muscle.experiments.campaign.run_campaign`, the code of ``tcp-muscle campaign``).
 The controllers (MPC with its estimator, PID) always use the nominal ``paper_3x3``; each
@@ -151,7 +154,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="four plants, 100 s standard scenario")
     ap.add_argument("--workers", type=int, help="worker processes (default: the cores)")
     ap.add_argument("--out", help="keep the campaign's table and report in this folder")
+    ap.add_argument("--real-sensor", action="store_true",
+                    help="only the sensor-and-rig cases (outliers, lost samples, untold load, "
+                         "thermometer position, resistance model, delay)")
     args = ap.parse_args(argv)
+    if args.real_sensor:
+        print(format_real_sensor(run_real_sensor()))
+        return 0
     rows = run_cases(args.quick, progress=True, workers=args.workers, out=args.out)
     print(file=sys.stderr)
     print(format_cases(rows))
@@ -161,6 +170,86 @@ def main(argv=None) -> int:
         print(f"{r['name']:48s} {r['value']:10.4g} {r['unit']:8s} target {r['target']:12s}"
               + (f" ({r['baseline']}: {bv:.4g})" if bv is not None else ""))
     return 0
+
+
+
+# ------------------------------------------------------------------------------ real sensors
+def _library(params=None, T_noise: float = 0.0, seed: int = 0):
+    from tcp_muscle.model import presets
+    from tcp_muscle.runtime.library_plant import LibraryPlant
+
+    noise = {"length": 1e-5} | ({"T": T_noise} if T_noise > 0 else {})
+    return LibraryPlant(params or presets.paper_3x3(), {"T": 298.15, "T_amb": 298.15,
+                                                       "F_load": 0.981}, noise=noise, seed=seed)
+
+
+def real_sensor_cases() -> list[tuple[str, str, Any, dict]]:
+    """(name, controller, plant factory, settings) of the sensor-and-rig cases: outliers,
+    a lost sample, an untold load, an untold thermometer position, a wrong resistance model,
+    an untold delay; each a Plant object run through ``TrackingSettings(plant=obj)``."""
+    import dataclasses
+
+    from tcp_muscle.model import presets, thermal
+    from tcp_muscle.runtime import sensors
+
+    p = presets.paper_3x3()
+
+    def two_node(ratio):
+        q = dataclasses.replace(p, thermal_nodes="two", core_fraction=0.5,
+                                internal_conductance=ratio * thermal.conductance(p))
+        return lambda: sensors.structural_plant(_library(q, T_noise=0.1), T_sensor="surface")
+
+    wrong_R = dataclasses.replace(p, R_ref=0.95 * p.R_ref, alpha_R=0.8 * p.alpha_R)
+    cases: list[tuple[str, str, Any, dict]] = []
+    for c in ("mpc", "pid"):
+        cases += [
+            ("nominal", c, _library, {}),
+            ("1 % length outliers of 1 mm", c,
+             lambda: sensors.OutlierSensor(_library(), 0.01, 1e-3, seed=1), {}),
+            ("one NaN length at 40 s", c, lambda: sensors.DropoutSensor(_library(), at=[200]),
+             {}),
+            ("load 2.5x untold, no load step", c,
+             lambda: sensors.ScaledLoad(_library(), 2.5), {"load_steps": []}),
+            ("untold 0.2 s length delay", c,
+             lambda: sensors.DelayedSensor(_library(), 0.2), {}),
+        ]
+    for r in (4.0, 10.0):
+        cases.append((f"two-node {r:g}x, surface thermometer, unreachable", "mpc", two_node(r),
+                      {"scenario": "unreachable", "use_temperature": True}))
+    cases.append(("self-sensing R_ref -5 % alpha_R -20 %, unreachable", "mpc", lambda: "library",
+                  {"scenario": "unreachable", "plant_params": wrong_R, "drive": "voltage",
+                   "measure_resistance": True}))
+    return cases
+
+
+def run_real_sensor() -> list[dict]:
+    """Run :func:`real_sensor_cases`: one row each (RMSE, plant maximum, warnings)."""
+    from tcp_muscle.experiments.loop import TrackingSettings, run_experiment
+
+    rows = []
+    for name, c, make, kw in real_sensor_cases():
+        plant = make()
+        s = run_experiment(TrackingSettings(controller=c, plant=plant, **kw), png=False)
+        warn = [w for w in s["warnings"] if w.startswith("estimator inconsistent")]
+        rows.append({"case": name, "controller": c, "rmse": s["rmse"],
+                     "max_temperature": s["max_temperature"], "status": s["status"],
+                     "warnings": len(s["warnings"]), "inconsistency_warnings": len(warn),
+                     "outliers": sum((s.get("estimator") or {}).get("outliers_rejected",
+                                                                    {}).values()),
+                     "load_warning": any(w.startswith("load estimate") for w in s["warnings"])})
+    return rows
+
+
+def format_real_sensor(rows: list[dict]) -> str:
+    head = (f"{'case':52s} {'ctrl':4s} | {'rmse':>8s} {'maxT-Tmax':>9s} | {'warn':>4s} "
+            f"{'incons':>6s} {'outl':>4s} {'load':>4s}")
+    out = [head, "-" * len(head)]
+    for r in rows:
+        out.append(f"{r['case'][:52]:52s} {r['controller']:4s} | {r['rmse']:8.5f} "
+                   f"{r['max_temperature'] - T_MAX:+9.2f} | {r['warnings']:4d} "
+                   f"{r['inconsistency_warnings']:6d} {r['outliers']:4d} "
+                   f"{'yes' if r['load_warning'] else '-':>4s}")
+    return "\n".join(out)
 
 
 if __name__ == "__main__":

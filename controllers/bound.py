@@ -44,6 +44,7 @@ import numpy as np
 from tcp_muscle.model import Params, electrical
 
 from .drive import check_voltage_limit
+from .limits import strain_temperature
 from .prediction import prediction
 from .schedule import load_at
 from .settings import check_sample_time, default_power_limit
@@ -66,7 +67,26 @@ class Bound:
     load: str
 
 
-def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess, V_max=None):
+def _strain_caps(params: Params, F: np.ndarray, T_low: float, T_max: float) -> np.ndarray:
+    """[K] for each sample k >= 1, the highest temperature the library's strain limit allows
+    under the load of that sample and of the one before (both hang at that temperature: the
+    state just before and just after a load change); ``T_max`` where the limit does not bind.
+    A load that not even ``T_low`` carries gets no cap (a relaxation: no controller keeps that
+    plant alive, the bound stays a lower bound)."""
+    cache: dict[float, float] = {}
+
+    def cap(f: float) -> float:
+        if f not in cache:
+            Ts = strain_temperature(params, f, T_low, T_max, tol=1e-4)
+            cache[f] = T_max if not math.isfinite(Ts) else min(T_max, Ts)
+        return cache[f]
+
+    F = np.asarray(F, dtype=float)
+    return np.array([min(cap(float(F[k])), cap(float(F[k - 1]))) for k in range(1, len(F))]
+                    + [cap(float(F[-1]))])
+
+
+def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess, V_max=None, T_cap=None):
     n = len(t)
     opti = ca.Opti()
     P = opti.variable(n)
@@ -76,7 +96,7 @@ def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess, V_max=None):
     opti.subject_to(T[0] == T0)
     opti.subject_to(T[1:] == step(T[:-1].T, P.T, T_amb, dt).T)
     opti.subject_to(opti.bounded(0.0, P, P_max))
-    opti.subject_to(T[1:] <= T_max)
+    opti.subject_to(T[1:] <= (T_max if T_cap is None else ca.DM(T_cap)))
     y = out(T[:-1].T, ca.DM(F).T).T
     if V_max is not None:
         R = electrical.resistance(pr.params, T[:-1], y)
@@ -85,7 +105,8 @@ def _solve(pr, t, r, F, T0, T_amb, dt, P_max, T_max, P_guess, V_max=None):
     opti.minimize(ca.sumsqr((y - ca.DM(r)) / scale))
     Tg = [T0]
     for k in range(n):
-        Tg.append(min(float(pr.step(Tg[-1], P_guess[k], T_amb, dt)), T_max))
+        Tg.append(min(float(pr.step(Tg[-1], P_guess[k], T_amb, dt)),
+                      T_max if T_cap is None else float(T_cap[k])))
     opti.set_initial(P, P_guess)
     opti.set_initial(T, np.asarray(Tg))
     opti.solver("ipopt", {"print_time": False},
@@ -104,7 +125,7 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
                    load: float = 0.981, load_steps: Sequence[tuple[float, float]] = (),
                    T_max: float = 393.15, P_max: float | None = None, T_amb: float = 298.15,
                    T0: float | None = None, mode: str = "causal",
-                   V_max: float | None = None) -> Bound:
+                   V_max: float | None = None, strain: bool = True) -> Bound:
     """Lower bound on the tracking RMSE of any controller (see the module docstring).
 
     Parameters
@@ -123,6 +144,11 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
         Whether load changes are known only when they happen, or in advance.
     V_max : float, optional
         Voltage limit [V] of a voltage-driven muscle (module docstring); default none.
+    strain : bool
+        Respect the library's strain limit (``strain_limit`` of ``params``): at each sample
+        the temperature stays at or below the highest one the loads of that sample and of the
+        one before allow (the plant refuses a state beyond it, so every controller that keeps
+        the run alive does the same; imposed at the samples only, a relaxation).
 
     Returns
     -------
@@ -145,8 +171,13 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
     steps = sorted((float(a), float(b)) for a, b in load_steps)
     F_true = np.array([load_at(x, float(load), steps) for x in t])
     P_guess = np.full(n, 0.5 * P_max)
+    # the cap of T at samples 1..n (T[0] is given)
+    F_next = np.array([load_at(x, float(load), steps) for x in dt * np.arange(n + 1)])
+    cap_all = _strain_caps(params, F_next, min(T_amb, params.T_ref), T_max)[:n] if strain \
+        else None
     if mode == "clairvoyant":
-        P, T, _ = _solve(pr, t, r, F_true, T_start, T_amb, dt, P_max, T_max, P_guess, V_max)
+        P, T, _ = _solve(pr, t, r, F_true, T_start, T_amb, dt, P_max, T_max, P_guess, V_max,
+                         cap_all)
     else:
         # re-solve at every load change with the load then hanging believed constant
         cuts = [0] + sorted({int(math.ceil(ts / dt - 1e-9)) for ts, _ in steps
@@ -155,8 +186,19 @@ def tracking_bound(params: Params, reference, duration: float, dt: float = 0.2,
         T[0] = T_start
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
             Fk = np.full(n - a, F_true[a])
+            # believed constant: the cap of the load now hanging
+            cap_k = None
+            if cap_all is not None:
+                # (not below passive cooling from the state reached: a load that arrives
+                # with the muscle too hot for it is re-planned as soon as it can be)
+                cool = [float(T[a])]
+                for _ in range(n - a):
+                    cool.append(float(pr.step(cool[-1], 0.0, T_amb, dt)))
+                cap_k = np.maximum(np.full(n - a, _strain_caps(
+                    params, np.array([F_true[a], F_true[a]]), min(T_amb, params.T_ref),
+                    T_max)[0]), np.asarray(cool[1:]) + 1e-6)
             Pa, Ta, _ = _solve(pr, t[a:], r[a:], Fk, T[a], T_amb, dt, P_max, T_max, P_guess[a:],
-                               V_max)
+                               V_max, cap_k)
             P[a:b], T[a + 1:b + 1] = Pa[:b - a], Ta[1:b - a + 1]
             P_guess[b:] = Pa[b - a:]
     y = np.array([float(pr.contraction(T[k], F_true[k])) for k in range(n)])

@@ -127,10 +127,12 @@ class EKFSettings:
     use_temperature: bool = False    # use a measured temperature as well
     use_resistance: bool = False     # use the measured resistance R [Ohm] (self-sensing)
     sigma_R_meas: float = 2e-3       # [Ohm], measurement noise std of the resistance
+    calibrate_R_ref: bool = False    # scale R_ref by the first resistance (at rest, at T0)
     heat_disturbance: bool = False   # estimate d (three states) or not (two states)
     jump_sigma: float = 6.0          # innovation (in its std) that counts as a load jump
     gate_sigma: float = 5.0          # innovation (in its std) rejected as an outlier (0: off)
     huber_k: float = 3.0             # innovations beyond k std are weighted k/|nu| (Huber)
+    load_prior_sigma: float = 0.05   # [N] length only: F = the load settled after a jump
     gate_persist: int = 3            # consecutive same-sign gated samples that are accepted
     jump_F: float = 0.5              # [N] std given back to the load after a detected jump
     iterations: int = 5              # iterated-EKF measurement update
@@ -261,6 +263,8 @@ class EKF:
         self._T_buf: deque[float | None] = deque()
         self._R_buf: deque[float | None] = deque()
         self._y_prev: float | None = None
+        #: the measured / model R_ref factor of ``calibrate_R_ref`` (None until measured)
+        self.R_calibration: float | None = None
         self._y_prev_k = 0
         self._run: dict[str, float] = {}
         self._tentative: tuple | None = None      # the state before a tentative load jump
@@ -271,6 +275,7 @@ class EKF:
         self.wary = False
         self._F_ref = float(F0)
         self._F_ref_at = -1
+        self._F_ref_measured = False       # F_ref settled after a detected jump
         self._cross = 0.0
         self._P_recent: deque[float] = deque(maxlen=max(1, int(round(5.0 / s.dt))))
         self.monitor.reset()
@@ -378,6 +383,13 @@ class EKF:
         R_meas = None
         if s.use_resistance and meas.get("R") is not None and np.isfinite(meas["R"]):
             R_meas = float(meas["R"])
+            if s.calibrate_R_ref and self.R_calibration is None:
+                # at rest at the start temperature: the model's R_ref scaled to the measured R
+                # (what a rig does before it heats); R_ref multiplies every R(T, c)
+                Rp, _ = self._h_resistance(self.x[0], max(self.x[1], 0.0))
+                self.R_calibration = R_meas / float(Rp[0])
+            if self.R_calibration is not None:
+                R_meas = R_meas / self.R_calibration
         if self.delay_samples:
             self._T_buf.append(T_meas)
             self._R_buf.append(R_meas)
@@ -420,7 +432,7 @@ class EKF:
                 s.gate_persist))
             self._run[nm] = run
             persistent = s.gate_sigma > 0 and abs(run) >= s.gate_persist
-            if nm == "length" and s.jump_sigma > 0 and \
+            if nm == "length" and yc is not None and s.jump_sigma > 0 and \
                     abs(res0[i]) > s.jump_sigma * math.sqrt(S_gate[i]) and \
                     self._jump_possible(yc, x0, S_gate[i]):
                 # an innovation no thermal change explains: a load jump, or an outlier; taken
@@ -445,6 +457,14 @@ class EKF:
             self.monitor.add({nm: (math.nan if rejected[nm] else res0[i] / math.sqrt(S_nom[i]))
                               for i, nm in enumerate(names)}, excluded=jumped,
                              raw={nm: res0[i] for i, nm in enumerate(names)})
+        if s.load_prior_sigma > 0 and names == ["length"] and self._F_ref_measured and \
+                not (self._F_ref_at >= self._k) and not jumped:
+            # length only: the load prior (the told load, or the one settled after the last
+            # detected jump) holds the direction the length cannot see
+            names = [*names, "load_prior"]
+            meas_of["load_prior"] = self._F_ref
+            sw = np.r_[sw, 1.0]
+            R = np.diag([*np.diag(R), s.load_prior_sigma**2])
         xi = x0.copy()
         K = Hm = None
         for _ in range(max(1, s.iterations)):
@@ -466,13 +486,14 @@ class EKF:
             self._y_prev = yc
             self._y_prev_k = self._k
         if s.adapt_noise:
-            self._adapt(names)
+            self._adapt([nm for nm in names if nm != "load_prior"])
         if not self.monitor.consistent and s.cross_check:
             self.wary = True
         if jumped:
             self._F_ref_at = self._k + self.ref_settle
         elif self._k == self._F_ref_at:
             self._F_ref = float(self.x[1])
+            self._F_ref_measured = True
         self._cross = 0.0
         if yc is not None:
             self._cross = self._length_temperature(yc, float(self.x[0])) - float(self.x[0])
@@ -483,6 +504,7 @@ class EKF:
         """The sample after a tentative load jump: keep the jump when this contraction ``yc``
         [1] (noise variance ``r_var``) fits the jumped state better than the state without the
         jump (both propagated to now), else undo it (the jump was an outlier)."""
+        assert self._tentative is not None            # called only after a tentative jump
         xb, Pb, y_prev, y_prev_k, F_ref_at = self._tentative
         self._tentative = None
 
@@ -507,6 +529,12 @@ class EKF:
                 yp, H = self._h(xi[0], max(xi[1], 0.0))
             elif nm == "resistance":
                 yp, H = self._h_resistance(xi[0], max(xi[1], 0.0))
+            elif nm == "load_prior":
+                e = np.zeros(self.n)
+                e[1] = 1.0
+                res.append(meas[nm] - xi[1] - (x0[1] - xi[1]))
+                Hs.append(e)
+                continue
             else:
                 e = np.zeros(self.n)
                 e[self.i_sensor] = 1.0
@@ -600,6 +628,6 @@ class EKF:
             pw, ta = self._inputs.popleft()
             self.x, self.P = self._propagate(self.x, self.P, pw, ta)
             if self._tentative is not None:
-                xb, Pb = self._propagate(*self._tentative[:2], pw, ta)
+                xb, Pb = self._propagate(self._tentative[0], self._tentative[1], pw, ta)
                 self._tentative = (xb, Pb, *self._tentative[2:])
         self._bring_forward()

@@ -702,6 +702,7 @@ class MPCController:
     widen_max: float = 3.0           # largest widening of k_sigma while inconsistent [1]
     inconsistent_margin: float = 1.0  # [K] least extra back-off while inconsistent
     inconsistent_max: float = 10.0   # [K] largest extra back-off while inconsistent
+    length_excess_max: float = 40.0  # [K] largest back-off by the length's temperature
     drive: Any = None                # VoltageDrive, or None: the plant takes the power
 
     @property
@@ -753,7 +754,7 @@ class MPCController:
             # the length implies under the reference load, when it is the higher one (a
             # thermometer on the surface or lagging reads low; the length follows the core)
             back = back + min(max(float(est.get("length_temperature_excess", 0.0)), 0.0),
-                              self.inconsistent_max)
+                              self.length_excess_max)
         T_cap = s.T_max
         T_strain = math.inf
         if self.strain is not None:

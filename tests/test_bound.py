@@ -97,7 +97,8 @@ def test_mpc_sits_on_the_causal_bound():
                      bound=True)
     pid = run_tracking("pid", "standard", duration=60.0, plant="library", png=False)
     assert s["rmse_bound"] > 0
-    assert 0.98 <= s["rmse_over_bound"] <= 1.02
+    assert 0.98 <= s["rmse_over_replanning"] <= 1.02
+    assert s["rmse_over_bound"] >= 1.0
     assert pid["rmse"] > 1.5 * s["rmse_bound"]
 
 

@@ -130,3 +130,130 @@ def test_one_nan_length(nominal, controller):
     if controller == "pid":
         assert s["samples_held"] == 1
         assert any("not finite" in w for w in s["warnings"])
+
+
+# ------------------------------------------------------------------------------ untold load
+class HeavierLoad:
+    """A plant whose hanging load is ``factor`` times the one the loop sets (and tells the
+    controller): an untold heavier load."""
+
+    def __init__(self, inner, factor: float):
+        self.inner, self.factor = inner, factor
+
+    def set_inputs(self, **values):
+        if "F_load" in values:
+            values["F_load"] = values["F_load"] * self.factor
+        self.inner.set_inputs(**values)
+
+    def step(self, dt):
+        return self.inner.step(dt)
+
+    def measure(self):
+        return self.inner.measure()
+
+    def read(self, *names):
+        return self.inner.read(*names)
+
+    def close(self):
+        self.inner.close()
+
+
+def test_untold_heavier_load_length_only():
+    """The load 2.5x the told one, length only, standard scenario without its load step: the
+    load prior (the load settled after the jump detected at the start) keeps the estimate
+    from drifting along the direction the length cannot see, the MPC is not worse than the
+    PID and the summary names the estimated and the told load."""
+    F = 2.5 * 0.981
+    s = {c: run(c, HeavierLoad(library(), 2.5), load_steps=[]) for c in ("mpc", "pid")}
+    assert s["mpc"]["status"] == "ok" and s["pid"]["status"] == "ok"
+    assert s["mpc"]["rmse"] <= s["pid"]["rmse"]
+    tr = s["mpc"]["_trace"]
+    late = tr.time > 20.0
+    assert np.abs(tr.F_est[late] - F).max() < 0.1
+    assert np.ptp(tr.F_est[late]) < 0.02                # no drift (it was 2.45 -> 2.73 N)
+    assert np.abs(tr.T_est[late] - tr.T[late]).max() < 3.0
+    w = [x for x in s["mpc"]["warnings"] if x.startswith("load estimate")]
+    assert len(w) == 1 and "told load 0.981 N" in w[0]
+    named = float(w[0].split()[2])                     # "load estimate X N ..."
+    assert abs(named - F) < 0.1
+    assert not any("followed as closely as the limits permit" in x
+                   for x in s["mpc"]["warnings"])
+
+
+# ------------------------------------------------------------------------------ sensor position
+T_MAX = 393.15
+
+
+def two_node_surface_sensor(ratio: float) -> object:
+    """A two-node plant whose internal conductance is ``ratio`` times the surface heat loss
+    (the controller's one-node heat-loss coefficient kept: the plant's core runs hotter than
+    the model's for the same power), the thermometer on the surface; nothing of it told."""
+    import dataclasses
+
+    from tcp_muscle.model import thermal
+    from tcp_muscle.runtime.sensors import structural_plant
+
+    q = dataclasses.replace(P, thermal_nodes="two", core_fraction=0.5,
+                            internal_conductance=ratio * thermal.conductance(P))
+    inner = LibraryPlant(q, {"T": T_AMB, "T_amb": T_AMB, "F_load": 0.981},
+                         noise={"length": 1e-5, "T": 0.1}, seed=0)
+    return structural_plant(inner, T_sensor="surface")
+
+
+@pytest.mark.parametrize("ratio", [4.0, 10.0])
+def test_core_limit_with_an_untold_surface_thermometer(ratio):
+    """The thermometer reads the surface, 10-20 K below the core on the unreachable scenario:
+    the MPC backs off by the temperature the length implies, and the core stays within
+    T_max + 2 K."""
+    s = run("mpc", two_node_surface_sensor(ratio), scenario="unreachable",
+            use_temperature=True)
+    assert s["status"] == "ok"
+    assert s["max_temperature"] <= T_MAX + 2.0
+    assert s["max_temperature"] > T_MAX - 15.0          # it still heats
+
+
+@pytest.mark.parametrize("R_ref, alpha_R", [(0.95, 0.8), (1 / 0.95, 1.25)])
+def test_core_limit_self_sensing_with_a_wrong_resistance_model(R_ref, alpha_R, monkeypatch):
+    """Self-sensing with the plant's R_ref and alpha_R unlike the model's (5 % / 20 %), the
+    unreachable scenario: R_ref calibrated at rest (its factor measured), the core within
+    T_max + 2 K."""
+    import dataclasses
+
+    plant = dataclasses.replace(P, R_ref=P.R_ref * R_ref, alpha_R=P.alpha_R * alpha_R)
+    captured = {}
+    import tcp_muscle.experiments.loop as loop
+
+    make = loop.make_controller
+
+    def spy(*a, **k):
+        captured["c"] = make(*a, **k)
+        return captured["c"]
+
+    monkeypatch.setattr(loop, "make_controller", spy)
+    s = run("mpc", "library", scenario="unreachable", plant_params=plant, drive="voltage",
+            measure_resistance=True)
+    assert s["status"] == "ok"
+    assert s["max_temperature"] <= T_MAX + 2.0
+    assert captured["c"].estimator.R_calibration == pytest.approx(R_ref, rel=2e-3)
+
+
+# ------------------------------------------------------------------------------ the bound
+BOUND_CASES = [(sc, c, {}) for sc in ("standard", "step", "load_step", "sine", "unreachable")
+               for c in ("mpc", "pid")] + [("standard", "mpc", {"load": 2.4525})]
+
+
+@pytest.mark.parametrize("scenario_name, controller, kw", BOUND_CASES)
+def test_no_controller_beats_the_bound(scenario_name, controller, kw):
+    """Every scenario of the suite with a constant ambient, both controllers, the library
+    plant without noise: the RMSE is never below ``rmse_bound`` (the clairvoyant optimum under
+    the same limits, strain limit included). Under a 2.4525 N load the causal re-planning
+    figure is beaten (a strategy, not a bound; it was reported as the bound), the bound not."""
+    s = run_experiment(TrackingSettings(controller=controller, scenario=scenario_name,
+                                        plant="library", noise_length=0.0, bound=True, **kw),
+                       png=False)
+    assert s["status"] == "ok"
+    assert s["rmse_bound"] is not None and s["rmse_bound"] > 0
+    assert s["rmse"] >= s["rmse_bound"] * (1 - 1e-6)
+    assert s["rmse_bound"] <= s["rmse_replanning"] * (1 + 1e-6)
+    if kw:
+        assert s["rmse"] < s["rmse_replanning"]

@@ -161,8 +161,8 @@ def test_offset_free_on_a_plant_that_cools_better(fmu_cool):
 
 # the tracking loop's earlier tuning: a load random walk 10x larger, a heat-flow one 5x
 # smaller, no
-# rate-proportional temperature noise
-OLD_LENGTH_ONLY = {"q_F": 0.003, "q_d": 0.004, "q_T_rel": 0.0}
+# rate-proportional temperature noise, no load prior
+OLD_LENGTH_ONLY = {"q_F": 0.003, "q_d": 0.004, "q_T_rel": 0.0, "load_prior_sigma": 0.0}
 
 
 @pytest.mark.slow

@@ -75,7 +75,15 @@ def _cmd_track(args: argparse.Namespace) -> int:
         sensor_delay=args.sensor_delay, T_sensor_lag=args.sensor_lag,
         T_sensor_at=args.sensor_at, drive=args.drive, V_max=args.voltage_max,
         measure_resistance=args.measure == "resistance",
-        noise_resistance=args.noise_resistance)
+        noise_resistance=args.noise_resistance,
+        plant_sensors={k: v for k, v, off in (
+            ("length_delay", args.plant_length_delay, 0.0),
+            ("T_lag", args.plant_thermometer_lag, 0.0),
+            ("T_sensor", args.plant_thermometer_at, "core"),
+            ("outlier_rate", args.plant_outliers, 0.0),
+            ("outlier_size", args.plant_outlier_size, 1e-3),
+            ("dropout_rate", args.plant_dropouts, 0.0),
+            ("length_quantum", args.plant_length_quantum, 0.0)) if v != off})
     try:
         st.check()
     except ValueError as e:
@@ -84,7 +92,10 @@ def _cmd_track(args: argparse.Namespace) -> int:
                  "sensor_delay": "--sensor-delay", "T_sensor_lag": "--sensor-lag",
                  "T_sensor_at": "--sensor-at", "V_max": "--voltage-max", "drive": "--drive",
                  "noise_resistance": "--noise-resistance",
-                 "measure_resistance": "--measure resistance"}
+                 "measure_resistance": "--measure resistance",
+                 "length_delay": "--plant-length-delay", "T_lag": "--plant-thermometer-lag",
+                 "T_sensor": "--plant-thermometer-at", "rate": "--plant-outliers/--plant-dropouts",
+                 "size": "--plant-outlier-size", "length_quantum": "--plant-length-quantum"}
         msg = str(e)
         for k, f in flags.items():
             if msg.startswith(k):
@@ -96,7 +107,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
         if "after the end of the run" in w:
             print(f"tcp-muscle track: warning: {w}", file=sys.stderr)
     keys = ("controller", "scenario", "status", "rmse") + (
-        ("rmse_bound", "rmse_over_bound") if args.bound else ()) + (
+        ("rmse_bound", "rmse_over_bound", "rmse_replanning", "rmse_over_replanning")
+        if args.bound else ()) + (
         "max_abs_error_settled", "max_hold_offset", "max_temperature", "limit_violations",
         "energy_J", "solve_p50_ms", "solve_p95_ms", "solve_max_ms") + (
         ("V_max", "max_voltage", "voltage_violations") if args.drive == "voltage" else ()) + (
@@ -170,11 +182,32 @@ def register(sub, common) -> None:
     sp.add_argument("--sensor-at", choices=("core", "surface"), default="core",
                     help="where the thermometer sits (surface: needs a two-node thermal "
                     "model, thermal_nodes = two; default core)")
+    # the simulated plant's own sensors (not told to the controller: the --sensor-* flags do)
+    sp.add_argument("--plant-length-delay", type=float, default=0.0, metavar="S",
+                    help="the simulated plant's length arrives S [s] late (not told to the "
+                    "controller; --sensor-delay tells it; default 0)")
+    sp.add_argument("--plant-thermometer-lag", type=float, default=0.0, metavar="S",
+                    help="the simulated plant's thermometer lags with time constant S [s] "
+                    "(not told; --sensor-lag tells it; default 0)")
+    sp.add_argument("--plant-thermometer-at", choices=("core", "surface"), default="core",
+                    help="where the simulated plant's thermometer sits (surface: a two-node "
+                    "plant; not told; --sensor-at tells it; default core)")
+    sp.add_argument("--plant-outliers", type=float, default=0.0, metavar="RATE",
+                    help="fraction [0, 1] of the plant's length samples that are outliers "
+                    "(default 0)")
+    sp.add_argument("--plant-outlier-size", type=float, default=1e-3, metavar="M",
+                    help="size of a length outlier [m] (default 1e-3)")
+    sp.add_argument("--plant-dropouts", type=float, default=0.0, metavar="RATE",
+                    help="fraction [0, 1] of the plant's length samples lost (NaN; default 0)")
+    sp.add_argument("--plant-length-quantum", type=float, default=0.0, metavar="M",
+                    help="resolution of the plant's length sensor [m] (default 0: none)")
     sp.add_argument("--solver", choices=("gn", "sqpmethod", "ipopt"), default="gn",
                     help="MPC solver (default gn: Gauss-Newton SQP with qpOASES)")
     sp.add_argument("--bound", action="store_true",
                     help="also compute the best RMSE any controller can reach on this run "
-                    "under the same limits (rmse_bound in summary.json; ~1-2 s)")
+                    "under the same limits, strain limit included, knowing the load schedule "
+                    "(rmse_bound), and the RMSE of re-planning at each load change "
+                    "(rmse_replanning, a strategy, not a bound) in summary.json; ~2-4 s")
     sp.add_argument("--plant", choices=("fmu", "library"), default="fmu",
                     help="fmu (default) or the library stand-in")
     sp.add_argument("--fmu", metavar="FILE.fmu", help="a prebuilt FMU (default: cached build); "

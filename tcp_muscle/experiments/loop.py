@@ -661,7 +661,12 @@ class TrackingSettings:
     (default: the voltage that heats with ``P_max`` at ``T_max``; ``P_max`` still holds).
     ``measure_resistance`` gives the estimator the heater's measured resistance ``R`` [Ohm]
     (noise std ``noise_resistance``, also the plant's measurement noise) instead of a
-    thermocouple (self-sensing; the plant then measures no temperature).
+    thermocouple (self-sensing; the plant then measures no temperature); with
+    ``calibrate_resistance`` (default) and the muscle starting at ambient, the first
+    resistance calibrates the model's ``R_ref``. ``plant_sensors`` gives the simulated plant
+    the sensors of a rig, *not* told to the controller (keywords of
+    :func:`tcp_muscle.runtime.sensors.rig_plant`: ``length_delay``, ``T_lag``, ``T_sensor``,
+    ``outlier_rate``, ``outlier_size``, ``dropout_rate``, ``length_quantum``).
     ``mpc`` and ``estimator`` hold overrides of
     :class:`~tcp_muscle.controllers.mpc.MPCSettings` and
     :class:`~tcp_muscle.controllers.estimator.EKFSettings`.
@@ -699,6 +704,8 @@ class TrackingSettings:
     V_max: float | None = None
     measure_resistance: bool = False
     noise_resistance: float = 2e-3
+    calibrate_resistance: bool = True
+    plant_sensors: dict = field(default_factory=dict)
     mpc: dict = field(default_factory=dict)
     estimator: dict = field(default_factory=dict)
 
@@ -708,6 +715,23 @@ class TrackingSettings:
         from tcp_muscle.model.coil import T_MIN as MODEL_T_MIN
 
         check_sample_time(self.dt)
+        rig = ("length_delay", "T_lag", "T_sensor", "outlier_rate", "outlier_size",
+               "dropout_rate", "length_quantum")
+        for k in self.plant_sensors:
+            if k not in rig:
+                raise ValueError(f"plant_sensors key {k!r} is unknown; allowed: "
+                                 f"{', '.join(rig)}")
+        if self.plant_sensors:
+            from tcp_muscle.runtime.sensors import rig_plant
+
+            class _Probe:                  # the wrappers check their values when made
+                def set_inputs(self, **v): ...
+                def step(self, dt): return {"length": 0.0, "T": 0.0}
+                def measure(self): return {"length": 0.0, "T": 0.0}
+                def read(self, *n): return {"T": 298.15, "T_surface": 298.15}
+                def close(self): ...
+
+            rig_plant(_Probe(), **dict(self.plant_sensors))
         if not (math.isfinite(self.noise_length) and self.noise_length >= 0):
             raise ValueError(f"noise_length = {self.noise_length!r} m is out of range; "
                              "allowed: >= 0 m")
@@ -819,6 +843,63 @@ class TrackingSettings:
         return sc
 
 
+#: [K] the estimator's initial std of T when the muscle starts at the ambient temperature
+#: (None: the estimator's own P0_T; 1 K made a plant with other mechanics, a coil radius x0.9,
+#: book its length error at rest to the load and overheat by 12 K on ``unreachable``)
+AMBIENT_START_STD: float | None = None
+
+
+def _ambient_start(st: TrackingSettings) -> dict:
+    """The estimator overrides of ``st``, with the ambient-state start: when neither the
+    plant's initial temperature nor the estimator's guess is given, the muscle starts at the
+    ambient temperature (what a rig knows before it heats), so the initial std of T is
+    :data:`AMBIENT_START_STD`, not the unknown-start 20 K (a load jump at the first sample is
+    then measured at a known temperature); with ``measure_resistance`` and
+    ``calibrate_resistance`` the first resistance, at rest at ambient, calibrates the model's
+    ``R_ref`` (:class:`~tcp_muscle.controllers.estimator.EKFSettings` ``calibrate_R_ref``)."""
+    est = dict(st.estimator)
+    if st.T0 is None and st.T0_guess is None:
+        if AMBIENT_START_STD is not None:
+            est.setdefault("P0_T", AMBIENT_START_STD)
+        if st.measure_resistance and st.calibrate_resistance:
+            est.setdefault("calibrate_R_ref", True)
+    return est
+
+
+def load_warning(trace: Trace, told: float, dt: float, band: float | None = None,
+                 min_duration: float = 1.0) -> str | None:
+    """One warning when the controller's load estimate ``trace.F_est`` [N] stays outside the
+    band ``told +- band`` [N] (default ``max(0.15 N, 10 % of told)``) for at least
+    ``min_duration`` [s] in a row (a single-sample tentative jump is not an estimate): the
+    estimated load (median, range) against the told one, with the time and duration."""
+    F = np.asarray(trace.F_est, dtype=float)
+    if band is None:
+        band = max(0.15, 0.1 * abs(told))
+    out = np.isfinite(F) & (np.abs(F - told) > band)
+    n_min = max(1, int(round(min_duration / dt)))
+    keep = np.zeros_like(out)
+    i = 0
+    while i < len(out):
+        if out[i]:
+            j = i
+            while j < len(out) and out[j]:
+                j += 1
+            if j - i >= n_min:
+                keep[i:j] = True
+            i = j
+        else:
+            i += 1
+    if not keep.any():
+        return None
+    idx = np.flatnonzero(keep)
+    t = trace.time
+    Fk = F[keep]
+    return (f"load estimate {float(np.median(Fk)):.4g} N (median; {Fk.min():.4g} to "
+            f"{Fk.max():.4g} N) differs from the told load {told:.4g} N by more than "
+            f"{band:.3g} N for {keep.sum() * dt:.4g} s (t = {t[idx[0]]:.4g} to {t[idx[-1]]:.4g} "
+            "s): an untold load or load change? The strain limit was applied to the estimate")
+
+
 def apply_consistency(summary: dict, intervals: Sequence[dict]) -> None:
     """Add the estimator's consistency to ``summary``: ``estimator_consistent``, the flagged
     ``inconsistencies`` (``channel``, ``start`` [s], ``end`` [s], ``sigma`` [std]) and one
@@ -854,11 +935,13 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     The summary's ``status`` is ``"ok"`` or ``"plant_error"``; after a plant error it holds
     ``error`` (one line naming the limit, the time and the values) and ``plant_error`` (its
     ``limit``, ``time``, ``message``), with the metrics of the samples recorded before it.
-    ``bound=True`` adds ``rmse_bound`` (the best RMSE any controller can reach on this run
-    under the same limits, learning of load changes when they happen:
-    :func:`~tcp_muscle.controllers.bound.tracking_bound`, ``mode="causal"``; about 1-2 s per
-    240 s), computed for the plant's parameters when known (``bound_model``), and
-    ``rmse_over_bound``.
+    ``bound=True`` adds ``rmse_bound`` (a lower bound: the best RMSE any controller can reach on
+    this run under the same limits, the strain limit included, knowing the load schedule in
+    advance: :func:`~tcp_muscle.controllers.bound.tracking_bound`, ``mode="clairvoyant"``)
+    and ``rmse_over_bound``, and ``rmse_replanning`` with ``rmse_over_replanning`` (one
+    strategy, not a bound: plan as if the load stays, re-plan at each change, ``mode="causal"``;
+    a controller that hedges can beat it); about 1-2 s each per 240 s, computed for the
+    plant's parameters when known (``bound_model``).
     """
     st = settings
     st.check()
@@ -872,7 +955,7 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     P_max = st.P_max if st.P_max is not None else default_power_limit(p, st.T_max, T_amb)
     ctrl = make_controller(st.controller, p, st.dt, st.T_max, P_max, T_amb, sc.load,
                            st.T0_guess, st.use_temperature, st.solver, st.noise_length,
-                           estimator=st.estimator, strain_limit=st.strain_limit,
+                           estimator=_ambient_start(st), strain_limit=st.strain_limit,
                            k_sigma=st.k_sigma, sensor_delay=st.sensor_delay,
                            T_sensor_lag=st.T_sensor_lag, T_sensor_at=st.T_sensor_at,
                            drive=st.drive, V_max=st.V_max,
@@ -907,6 +990,11 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                           error=_plant_message(e), error_time=0.0)
     else:
         pl = st.plant
+    if pl is not None and st.plant_sensors:
+        from tcp_muscle.runtime.sensors import rig_plant
+
+        rig_kw: dict[str, Any] = {"seed": st.seed} | dict(st.plant_sensors)
+        pl = rig_plant(pl, **rig_kw)
     if pl is not None:
         try:
             with warnings.catch_warnings():
@@ -934,6 +1022,11 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                         "max_voltage": float(np.nanmax(V)) if V.size else math.nan,
                         "voltage_violations": int(np.sum(V > drive.V_max * (1 + 1e-12)))})
     summary["warnings"] += sc.warnings
+    lw = load_warning(trace, sc.load, st.dt) if trace.F_est is not None else None
+    if lw is not None:
+        summary["warnings"] = [w.replace(FOLLOWED, "; the limits were applied to a load "
+                                         "estimate unlike the told load")
+                               for w in summary["warnings"]] + [lw]
     for ts in late:
         summary["warnings"].append(f"load step at t = {ts:g} s is after the end of the run "
                                    f"({sc.duration:g} s): not applied")
@@ -959,13 +1052,21 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                 raise RuntimeError("the bound assumes a constant ambient temperature")
             if trace.status != "ok":
                 raise RuntimeError("the run stopped at a plant error")
-            b = tracking_bound(plant_p, sc.reference, sc.duration, st.dt, sc.load,
-                               sc.load_steps, st.T_max, P_max, T_amb, T_start, V_max=V_max)
+            args = (plant_p, sc.reference, sc.duration, st.dt, sc.load, sc.load_steps,
+                    st.T_max, P_max, T_amb, T_start)
+            strain = True                  # the plant's limit, whatever the controller is told
+            b = tracking_bound(*args, mode="clairvoyant", V_max=V_max, strain=strain)
             summary["rmse_bound"] = b.rmse
             summary["rmse_over_bound"] = summary["rmse"] / b.rmse if b.rmse > 0 else math.nan
+            rp = tracking_bound(*args, mode="causal", V_max=V_max, strain=strain)
+            summary["rmse_replanning"] = rp.rmse
+            summary["rmse_over_replanning"] = summary["rmse"] / rp.rmse if rp.rmse > 0 else \
+                math.nan
         except RuntimeError as e:
             summary["rmse_bound"] = None
             summary["rmse_over_bound"] = None
+            summary["rmse_replanning"] = None
+            summary["rmse_over_replanning"] = None
             summary["warnings"].append(f"tracking bound not computed: {e}")
     if getattr(ctrl, "estimator", None) is not None:
         apply_consistency(summary, ctrl.estimator.monitor.intervals(st.dt))

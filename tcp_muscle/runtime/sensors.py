@@ -13,6 +13,8 @@ noise-free values now, so metrics see the true muscle. Wrappers compose
   plant (it reads ``T_surface``, the core ``T`` carries the mechanics);
 * :class:`OutlierSensor`: a fraction of the samples of an output off by a fixed size (a laser
   sensor's speckle, a bus glitch), at seeded random samples;
+* :class:`QuantisedSensor`: an output rounded to a step (an encoder, an ADC);
+* :class:`ScaledLoad`: the hanging load is a factor times the one set (an untold load);
 * :class:`DropoutSensor`: chosen samples (or a seeded random fraction) of an output arrive as
   NaN (a lost frame).
 
@@ -240,6 +242,72 @@ class DropoutSensor(_Wrapper):
             if lost and self.name in out:
                 out[self.name] = math.nan
         return out
+
+
+class QuantisedSensor(_Wrapper):
+    """Output ``name`` rounded to a multiple of ``quantum`` (in its unit; the length: m).
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    quantum : float
+        Resolution, > 0.
+    name : str
+        The output (default the length).
+    """
+
+    def __init__(self, inner: Any, quantum: float, name: str = "length"):
+        super().__init__(inner)
+        self.quantum = _positive(quantum, "quantum", "(the output's unit)")
+        self.name = name
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        v = out.get(self.name)
+        if v is not None and math.isfinite(v):
+            out[self.name] = round(float(v) / self.quantum) * self.quantum
+        return out
+
+
+def rig_plant(inner: Any, length_delay: float = 0.0, T_lag: float = 0.0,
+              T_sensor: str = "core", outlier_rate: float = 0.0, outlier_size: float = 1e-3,
+              dropout_rate: float = 0.0, length_quantum: float = 0.0, seed: int = 0) -> Any:
+    """``inner`` behind the sensors of a rig, none of it told to a controller:
+    :func:`structural_plant` (``length_delay`` [s], ``T_lag`` [s], ``T_sensor``), then length
+    outliers (a fraction ``outlier_rate`` off by ``outlier_size`` [m]), lost length samples
+    (a fraction ``dropout_rate``, NaN) and a length resolution ``length_quantum`` [m] (0:
+    none). Seeded by ``seed``. Returns ``inner`` itself when nothing is added."""
+    plant = structural_plant(inner, length_delay, T_lag, T_sensor)
+    if _positive(length_quantum, "length_quantum", "m", allow_zero=True) > 0:
+        plant = QuantisedSensor(plant, length_quantum)
+    if outlier_rate:
+        plant = OutlierSensor(plant, outlier_rate, outlier_size, seed=seed + 1)
+    if dropout_rate:
+        plant = DropoutSensor(plant, rate=dropout_rate, seed=seed + 2)
+    return plant
+
+
+class ScaledLoad(_Wrapper):
+    """The plant's hanging load is ``factor`` times the ``F_load`` set (the loop tells the
+    controller the set one: an untold load).
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    factor : float
+        Load factor [1], > 0.
+    """
+
+    def __init__(self, inner: Any, factor: float):
+        super().__init__(inner)
+        self.factor = _positive(factor, "factor", "")
+
+    def set_inputs(self, **values: float) -> None:
+        if "F_load" in values:
+            values["F_load"] = float(values["F_load"]) * self.factor
+        self.inner.set_inputs(**values)
 
 
 def structural_plant(inner: Any, length_delay: float = 0.0, T_lag: float = 0.0,
