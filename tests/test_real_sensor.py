@@ -257,3 +257,79 @@ def test_no_controller_beats_the_bound(scenario_name, controller, kw):
     assert s["rmse_bound"] <= s["rmse_replanning"] * (1 + 1e-6)
     if kw:
         assert s["rmse"] < s["rmse_replanning"]
+
+
+# ------------------------------------------------------------------------------ track flags
+def test_track_gives_the_plant_its_sensor(tmp_path, capsys):
+    """``track --plant-length-delay`` delays the simulated plant's length without telling the
+    controller (an inconsistency warning on the length); ``--sensor-delay`` as well tells it
+    (no such warning, a smaller RMSE)."""
+    import json
+
+    from tcp_muscle.cli import main
+
+    out = {}
+    for name, extra in (("untold", []), ("told", ["--sensor-delay", "0.4"])):
+        rc = main(["track", "--plant", "library", "--scenario", "step", "--duration", "40",
+                   "--plant-length-delay", "0.4", *extra, "--out", str(tmp_path / name)])
+        assert rc == 0
+        out[name] = json.loads(capsys.readouterr().out)
+    assert any(w.startswith("estimator inconsistent: the length") for w in
+               out["untold"]["warnings"])
+    assert not any(w.startswith("estimator inconsistent") for w in out["told"]["warnings"])
+    assert out["told"]["rmse"] < out["untold"]["rmse"]
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--plant-outliers", "2"], "--plant-outliers/--plant-dropouts: rate = 2.0"),
+    (["--plant-length-delay", "-1"], "--plant-length-delay: length_delay = -1.0"),
+    (["--measure", "resistance"], "no output R; allowed: drive = 'voltage'"),
+])
+def test_track_plant_flags_refuse_bad_values(argv, msg, tmp_path, capsys):
+    from tcp_muscle.cli import main
+
+    rc = main(["track", *argv, "--duration", "1", "--out", str(tmp_path / "x")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert msg in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------------------ a fan
+class Fan:
+    """The library plant whose heat-loss coefficient is multiplied by ``factor`` at ``at``
+    [s] (a fan switched on), nothing of it told."""
+
+    def __init__(self, inner: LibraryPlant, at: float, factor: float):
+        self.inner, self.at, self.factor, self.t = inner, at, factor, 0.0
+
+    def set_inputs(self, **values):
+        self.inner.set_inputs(**values)
+
+    def step(self, dt):
+        import dataclasses
+
+        self.t += dt
+        if abs(self.t - self.at) < dt / 2:
+            self.inner.p = dataclasses.replace(self.inner.p,
+                                               h_conv=self.factor * self.inner.p.h_conv)
+        return self.inner.step(dt)
+
+    def measure(self):
+        return self.inner.measure()
+
+    def read(self, *names):
+        return self.inner.read(*names)
+
+    def close(self):
+        self.inner.close()
+
+
+def test_fan_fails_the_length_only_pid_loudly(nominal):
+    """Heat loss x2 from 100 s, length only: the PID's strain guard estimates the load at its
+    open-loop model temperature, which the fan makes too high; it tracks within 1.5x its
+    nominal RMSE or its summary names a heat-loss change as a cause."""
+    s = run("pid", Fan(library(), 100.0, 2.0))
+    assert s["status"] == "ok"
+    named = [w for w in s["warnings"] if "heat loss unlike the model's" in w]
+    assert s["rmse"] <= 1.5 * nominal["pid"]["rmse"] or named
+    assert not any("followed as closely as the limits permit" in w for w in s["warnings"])

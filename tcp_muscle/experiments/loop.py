@@ -798,6 +798,10 @@ class TrackingSettings:
             if self.params is not None and self.params.alpha_R == 0.0:
                 raise ValueError("measure_resistance with parameter 'alpha_R' = 0.0: the "
                                  "resistance carries no temperature; allowed: alpha_R != 0")
+            if self.plant == "fmu" and self.fmu_path is None and self.drive == "power":
+                raise ValueError("measure_resistance with the power-driven FMU plant: that FMU "
+                                 "has no output R; allowed: drive = 'voltage' (its FMU "
+                                 "reports R) or plant = 'library'")
         if self.T_sensor_at not in ("core", "surface"):
             raise ValueError(f"T_sensor_at = {self.T_sensor_at!r} is unknown; allowed: core, "
                              "surface")
@@ -850,13 +854,12 @@ AMBIENT_START_STD: float | None = None
 
 
 def _ambient_start(st: TrackingSettings) -> dict:
-    """The estimator overrides of ``st``, with the ambient-state start: when neither the
-    plant's initial temperature nor the estimator's guess is given, the muscle starts at the
-    ambient temperature (what a rig knows before it heats), so the initial std of T is
-    :data:`AMBIENT_START_STD`, not the unknown-start 20 K (a load jump at the first sample is
-    then measured at a known temperature); with ``measure_resistance`` and
-    ``calibrate_resistance`` the first resistance, at rest at ambient, calibrates the model's
-    ``R_ref`` (:class:`~tcp_muscle.controllers.estimator.EKFSettings` ``calibrate_R_ref``)."""
+    """The estimator overrides of ``st`` for a muscle that starts at rest at the ambient
+    temperature (neither the plant's initial temperature nor the estimator's guess given):
+    with ``measure_resistance`` and ``calibrate_resistance`` the first resistance calibrates
+    the model's ``R_ref`` (:class:`~tcp_muscle.controllers.estimator.EKFSettings`
+    ``calibrate_R_ref``); with :data:`AMBIENT_START_STD` set (off by default, see there) the
+    initial std of T is that instead of the estimator's 20 K."""
     est = dict(st.estimator)
     if st.T0 is None and st.T0_guess is None:
         if AMBIENT_START_STD is not None:
@@ -867,11 +870,13 @@ def _ambient_start(st: TrackingSettings) -> dict:
 
 
 def load_warning(trace: Trace, told: float, dt: float, band: float | None = None,
-                 min_duration: float = 1.0) -> str | None:
+                 min_duration: float = 1.0, open_loop: bool = False) -> str | None:
     """One warning when the controller's load estimate ``trace.F_est`` [N] stays outside the
     band ``told +- band`` [N] (default ``max(0.15 N, 10 % of told)``) for at least
     ``min_duration`` [s] in a row (a single-sample tentative jump is not an estimate): the
-    estimated load (median, range) against the told one, with the time and duration."""
+    estimated load (median, range) against the told one, with the time and duration.
+    ``open_loop``: the load was estimated at an open-loop model temperature (the length-only
+    PID), so a heat loss unlike the model's shows the same way and is named as a cause."""
     F = np.asarray(trace.F_est, dtype=float)
     if band is None:
         band = max(0.15, 0.1 * abs(told))
@@ -897,7 +902,11 @@ def load_warning(trace: Trace, told: float, dt: float, band: float | None = None
     return (f"load estimate {float(np.median(Fk)):.4g} N (median; {Fk.min():.4g} to "
             f"{Fk.max():.4g} N) differs from the told load {told:.4g} N by more than "
             f"{band:.3g} N for {keep.sum() * dt:.4g} s (t = {t[idx[0]]:.4g} to {t[idx[-1]]:.4g} "
-            "s): an untold load or load change? The strain limit was applied to the estimate")
+            "s): an untold load or load change?"
+            + (" Or a heat loss unlike the model's (a fan, a draught, an ambient change): this "
+               "load is estimated at the model's open-loop temperature, which such a change "
+               "moves away from the muscle's" if open_loop else "")
+            + " The strain limit was applied to the estimate")
 
 
 def apply_consistency(summary: dict, intervals: Sequence[dict]) -> None:
@@ -1022,7 +1031,9 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                         "max_voltage": float(np.nanmax(V)) if V.size else math.nan,
                         "voltage_violations": int(np.sum(V > drive.V_max * (1 + 1e-12)))})
     summary["warnings"] += sc.warnings
-    lw = load_warning(trace, sc.load, st.dt) if trace.F_est is not None else None
+    open_loop = st.controller == "pid" and not (st.use_temperature or st.measure_resistance)
+    lw = load_warning(trace, sc.load, st.dt, open_loop=open_loop) \
+        if trace.F_est is not None else None
     if lw is not None:
         summary["warnings"] = [w.replace(FOLLOWED, "; the limits were applied to a load "
                                          "estimate unlike the told load")
