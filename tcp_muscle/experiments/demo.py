@@ -370,10 +370,13 @@ def summary_markdown(s: dict) -> str:
         lines.append(f"| {key} | {_g(mpc, key)}{unit} | {_g(pid, key)}{unit} |")
     if mpc.get("rmse_bound"):
         lines += ["", f"MPC / PID RMSE: {mpc['rmse'] / pid['rmse']:.3f}. Best RMSE any "
-                  f"controller can reach on this run under the same limits, learning of the "
-                  f"load change when it happens (`tracking_bound`): {mpc['rmse_bound']:.4g} "
-                  f"({mpc['rmse_bound'] / pid['rmse']:.3f} x the PID's); the MPC is at "
-                  f"{mpc['rmse_over_bound']:.4f} x that bound."]
+                  f"controller can reach on this run under the same limits, knowing the "
+                  f"load change in advance (`tracking_bound`, clairvoyant): "
+                  f"{mpc['rmse_bound']:.4g} ({mpc['rmse_bound'] / pid['rmse']:.3f} x the "
+                  f"PID's); the MPC is at {mpc['rmse_over_bound']:.4f} x that bound"
+                  + (f", and at {mpc['rmse_over_replanning']:.4f} x the RMSE of re-planning "
+                     "at the load change when it happens"
+                     if mpc.get("rmse_over_replanning") else "") + "."]
     for w in (mpc.get("warnings") or []) + (pid.get("warnings") or []):
         lines.append(f"\nwarning: {w}")
     horizon = mpc.get("horizon_s")
