@@ -137,7 +137,7 @@ class EKFSettings:
     jump_F: float = 0.5              # [N] std given back to the load after a detected jump
     iterations: int = 5              # iterated-EKF measurement update
     T_amb: float = 298.15
-    sensor_delay: float = 0.0        # [s] known measurement delay (whole samples)
+    sensor_delay: float = 0.0        # [s] known measurement delay of the length
     T_sensor_lag: float = 0.0        # [s] time constant of the thermometer (0: none)
     T_sensor_at: str = "core"        # "core" or "surface" (a two-node thermal model)
     consistency_window: float = 5.0  # [s] window of the normalised-innovation test
@@ -189,11 +189,15 @@ class EKF:
         if not (math.isfinite(s.sensor_delay) and 0 <= s.sensor_delay <= 10.0):
             raise ValueError(f"sensor_delay = {s.sensor_delay!r} s is out of range; allowed: "
                              "[0, 10] s")
-        self.delay_samples = int(round(s.sensor_delay / s.dt))
-        if abs(self.delay_samples * s.dt - s.sensor_delay) > 1e-9:
-            raise ValueError(f"sensor_delay = {s.sensor_delay!r} s is not a whole number of "
-                             f"samples (dt = {s.dt:g} s); allowed: 0, {s.dt:g}, "
-                             f"{2 * s.dt:g}, ... s")
+        # a delay between two samples: the state is kept at the sample before the length's
+        # instant, ``_frac`` of a sample earlier, and the length's prediction interpolated
+        n_d = s.sensor_delay / s.dt
+        whole = int(round(n_d))
+        if abs(whole - n_d) <= 1e-9:
+            self.delay_samples, self._frac = whole, 0.0
+        else:
+            self.delay_samples = int(math.floor(n_d)) + 1
+            self._frac = float(self.delay_samples - n_d)
         if s.use_resistance:
             if not (isinstance(s.sigma_R_meas, (int, float)) and math.isfinite(s.sigma_R_meas)
                     and s.sigma_R_meas > 0):
@@ -525,6 +529,20 @@ class EKF:
         channels ``names`` linearised at ``xi`` (at ``xi = x0``: the prior innovations)."""
         res, Hs = [], []
         for nm in names:
+            if nm == "length" and self._frac > 0 and len(self._inputs) == self.delay_samples:
+                # the length was taken _frac of a sample after the state's time: the
+                # prediction interpolated between this sample's output and the next one's
+                xb, Fm, _ = self._step_jac(xi, *self._inputs[0])
+                ya, Ha = (np.array(v, dtype=float) for v in self._h(xi[0], max(xi[1], 0.0)))
+                yb, Hb = (np.array(v, dtype=float) for v in self._h(xb[0], max(xb[1], 0.0)))
+                a = self._frac
+                Ha = np.r_[Ha.ravel(), np.zeros(self.n - 2)]
+                Hb = np.r_[Hb.ravel(), np.zeros(self.n - 2)] @ Fm
+                H = (1.0 - a) * Ha + a * Hb
+                res.append(meas[nm] - ((1.0 - a) * float(ya[0]) + a * float(yb[0]))
+                           - H @ (x0 - xi))
+                Hs.append(H)
+                continue
             if nm == "length":
                 yp, H = self._h(xi[0], max(xi[1], 0.0))
             elif nm == "resistance":
@@ -584,9 +602,10 @@ class EKF:
             x[i] = float(np.clip(x[i], s.T_min, s.T_max))
 
     # ------------------------------------------------------------------ time update
-    def _propagate(self, x: np.ndarray, P: np.ndarray, power: float,
-                   Ta: float) -> tuple[np.ndarray, np.ndarray]:
-        s = self.s
+    def _step_jac(self, x: np.ndarray, power: float,
+                  Ta: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """The state one sample on with ``power`` [W] at ``Ta`` [K], its Jacobian and the
+        core's change [K]."""
         d = x[2] if self.n_core == 3 else 0.0
         x = x.copy()
         Fm = np.eye(self.n)
@@ -605,6 +624,12 @@ class EKF:
             Fm[np.ix_(th, th)] = A
             if self.n_core == 3:
                 Fm[th, 2] = B
+        return x, Fm, dT
+
+    def _propagate(self, x: np.ndarray, P: np.ndarray, power: float,
+                   Ta: float) -> tuple[np.ndarray, np.ndarray]:
+        s = self.s
+        x, Fm, dT = self._step_jac(x, power, Ta)
         # a heat capacity unlike the model's scales the rate of change: its error grows
         # with the model's own step
         qT = math.hypot(s.q_T, s.q_T_rel * abs(dT))

@@ -333,3 +333,56 @@ def test_fan_fails_the_length_only_pid_loudly(nominal):
     named = [w for w in s["warnings"] if "heat loss unlike the model's" in w]
     assert s["rmse"] <= 1.5 * nominal["pid"]["rmse"] or named
     assert not any("followed as closely as the limits permit" in w for w in s["warnings"])
+
+
+# ------------------------------------------------------------------------------ fractional delay
+class _Ramp:
+    """A plant whose length is 0.05 + 0.01 t [m] (for the delay wrapper)."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def set_inputs(self, **values):
+        pass
+
+    def _v(self):
+        return {"length": 0.05 + 0.01 * self.t, "T": T_AMB}
+
+    def step(self, dt):
+        self.t += dt
+        return self._v()
+
+    def measure(self):
+        return self._v()
+
+    def read(self, *names):
+        return self._v()
+
+    def close(self):
+        pass
+
+
+def test_delayed_sensor_between_samples():
+    """A 0.3 s delay at 0.2 s sampling reads the length of 0.3 s ago (linear in between), not
+    that of the sample before it."""
+    from tcp_muscle.runtime.sensors import DelayedSensor
+
+    pl = DelayedSensor(_Ramp(), 0.3)
+    got = [pl.step(0.2)["length"] for _ in range(6)]
+    t = 0.2 * np.arange(1, 7)
+    want = 0.05 + 0.01 * np.maximum(t - 0.3, 0.0)
+    assert np.allclose(got[2:], want[2:], atol=1e-12)
+
+
+def test_told_delay_between_samples():
+    """A 0.3 s length delay at 0.2 s sampling, told as it is: the estimator keeps its state
+    one sample before the length's instant and interpolates the prediction; it stays
+    consistent, gates no sample, and tracks better than told 0.2 s, told 0.4 s or untold."""
+    from tcp_muscle.runtime.sensors import DelayedSensor
+
+    s = {d: run("mpc", DelayedSensor(library(), 0.3), sensor_delay=d)
+         for d in (0.0, 0.2, 0.3, 0.4)}
+    assert all(x["status"] == "ok" for x in s.values())
+    assert s[0.3]["estimator_consistent"]
+    assert sum(s[0.3]["estimator"]["outliers_rejected"].values()) == 0
+    assert s[0.3]["rmse"] < min(s[d]["rmse"] for d in (0.0, 0.2, 0.4))

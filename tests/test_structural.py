@@ -155,7 +155,7 @@ def test_own_plant_runs_and_matches_the_library_plant():
 
 
 @pytest.mark.parametrize("kw, msg", [
-    ({"sensor_delay": -0.2}, "sensor_delay"), ({"sensor_delay": 0.3}, "whole number"),
+    ({"sensor_delay": -0.2}, "sensor_delay"),
     ({"T_sensor_lag": float("nan")}, "T_sensor_lag"), ({"T_sensor_at": "inside"}, "T_sensor_at"),
     ({"T_sensor_at": "surface"}, "two-node"),
 ])

@@ -175,7 +175,7 @@ def register(sub, common) -> None:
                     "heats with the power limit at T_max)")
     sp.add_argument("--sensor-delay", type=float, default=0.0, metavar="S",
                     help="tell the estimator that the measurements arrive S [s] late (a "
-                    "whole number of samples; default 0)")
+                    "need not be a whole number of samples; default 0)")
     sp.add_argument("--sensor-lag", type=float, default=0.0, metavar="S",
                     help="tell the estimator the thermometer's first-order time constant "
                     "[s] (default 0: none)")

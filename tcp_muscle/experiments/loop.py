@@ -653,7 +653,8 @@ class TrackingSettings:
     :func:`make_plant`; with a Plant object: what the summary's reachability warnings and the
     bound use). ``T0`` is the plant's initial temperature (default ambient), ``T0_guess``
     the estimator's. ``sensor_delay`` [s]
-    tells the estimator a measurement delay (whole samples), ``T_sensor_lag`` [s] and
+    tells the estimator the length's delay (any value; between two samples the length's
+    prediction is interpolated), ``T_sensor_lag`` [s] and
     ``T_sensor_at`` (``"core"`` or ``"surface"`` of a two-node model) the thermometer's lag and
     placement. ``drive`` is the plant's heating input: ``"power"`` (``P_heat`` [W]) or
     ``"voltage"`` (``V`` [V]; the controllers plan in power and convert with their model's
@@ -774,10 +775,6 @@ class TrackingSettings:
         for name, v in (("sensor_delay", self.sensor_delay), ("T_sensor_lag", self.T_sensor_lag)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} = {v!r} s is out of range; allowed: [0, inf) s")
-        n = round(self.sensor_delay / self.dt)
-        if abs(n * self.dt - self.sensor_delay) > 1e-9:
-            raise ValueError(f"sensor_delay = {self.sensor_delay!r} s is not a whole number of "
-                             f"samples; allowed: 0, {self.dt:g}, {2 * self.dt:g}, ... s")
         if self.drive not in ("power", "voltage"):
             raise ValueError(f"drive = {self.drive!r} is unknown; allowed: power, voltage")
         if self.V_max is not None:

@@ -6,7 +6,8 @@ noise-free values now, so metrics see the true muscle. Wrappers compose
 (:func:`structural_plant` builds the usual stack):
 
 * :class:`DelayedSensor`: a measurement delay (a laser sensor's filter, a camera, a bus) on
-  chosen outputs, in whole samples;
+  chosen outputs (linear between the inner samples when the delay is not a whole number of
+  them);
 * :class:`LaggedThermometer`: a first-order lag on the measured temperature (a thermocouple
   bead of time constant ``tau``);
 * :class:`SurfaceThermometer`: the thermometer on the surface node of a two-node thermal
@@ -70,8 +71,9 @@ class DelayedSensor(_Wrapper):
     """The outputs ``names`` arrive ``delay`` [s] late.
 
     Each call of ``step``/``measure`` returns, for those outputs, the inner measurement taken
-    ``delay`` earlier (the latest one at or before ``now - delay``; before the first such
-    one, the measurement when the wrapper was made); the other outputs are current.
+    ``delay`` earlier (at ``now - delay``, linear between the two inner samples around it
+    when that instant lies between them; before the first sample, the measurement when the
+    wrapper was made); the other outputs are current.
     ``measure`` after ``step`` at the same time replaces that time's entry (a re-read, not a
     new sample).
 
@@ -100,14 +102,21 @@ class DelayedSensor(_Wrapper):
             self._hist.append((self._time, dict(meas)))
         old = self._hist[0][1]
         cut = 0
+        want = self._time - self.delay
         for i, (ti, mi) in enumerate(self._hist):
-            if ti <= self._time - self.delay + 1e-9:
+            if ti <= want + 1e-9:
                 old, cut = mi, i
         del self._hist[:cut]              # older entries are never needed again
         out = dict(meas)
+        t0 = self._hist[0][0]
+        nxt = self._hist[1] if len(self._hist) > 1 else None
         for n in self.names:
             if n in old:
                 out[n] = old[n]
+                if nxt is not None and want > t0 + 1e-9 and n in nxt[1]:
+                    # between two samples: the value at the instant, linear in between
+                    w = (want - t0) / (nxt[0] - t0)
+                    out[n] = (1.0 - w) * float(old[n]) + w * float(nxt[1][n])
         return out
 
 
