@@ -386,3 +386,57 @@ def test_told_delay_between_samples():
     assert s[0.3]["estimator_consistent"]
     assert sum(s[0.3]["estimator"]["outliers_rejected"].values()) == 0
     assert s[0.3]["rmse"] < min(s[d]["rmse"] for d in (0.0, 0.2, 0.4))
+
+
+# ------------------------------------------------------------------------------ actuator, lag
+class _Recorder(_Ramp):
+    """Records the heating inputs it is given."""
+
+    def __init__(self):
+        super().__init__()
+        self.got: list[float] = []
+
+    def set_inputs(self, **values):
+        if "P_heat" in values:
+            self.got.append(values["P_heat"])
+
+
+def test_actuator_and_length_lag_wrappers():
+    """The actuation delay hands the plant each set-point N set-points later (0 before), the
+    supply caps it, the length lag is the exact first-order response to a held step."""
+    from tcp_muscle.runtime.sensors import ActuationDelay, LaggedLength, SupplyLimit
+
+    rec = _Recorder()
+    pl = SupplyLimit(ActuationDelay(rec, 2), 2.5)
+    for u in (1.0, 2.0, 3.0, 4.0):
+        pl.set_inputs(P_heat=u)
+    assert rec.got == [0.0, 0.0, 1.0, 2.0]
+    rec2 = _Recorder()
+    SupplyLimit(rec2, 2.5).set_inputs(P_heat=3.0)
+    assert rec2.got == [2.5]
+    ramp = _Ramp()
+    lag = LaggedLength(ramp, 0.5)
+    y0 = lag.measure()["length"]
+    ramp.t = 10.0                          # the length jumps by about 0.1 m
+    y1 = lag.step(0.2)["length"]           # the plant's length at t = 10.2 s
+    assert y1 == pytest.approx(y0 + (0.05 + 0.01 * 10.2 - y0) * (1 - math.exp(-0.4)))
+
+
+def test_track_actuation_delay_and_supply_limit(tmp_path, capsys):
+    """``track --plant-actuation-delay 2`` and ``--plant-supply-limit`` reach the simulated
+    plant (the RMSE moves), a bad value is a one-line error naming the flag."""
+    import json
+
+    from tcp_muscle.cli import main
+
+    rmse = {}
+    for name, extra in (("base", []), ("delay", ["--plant-actuation-delay", "2"]),
+                        ("supply", ["--plant-supply-limit", "1.5"])):
+        rc = main(["track", "--plant", "library", "--scenario", "step", "--duration", "20",
+                   *extra, "--out", str(tmp_path / name)])
+        assert rc == 0
+        rmse[name] = json.loads(capsys.readouterr().out)["rmse"]
+    assert rmse["delay"] > rmse["base"] and rmse["supply"] > rmse["base"]
+    rc = main(["track", "--plant-actuation-delay", "-1", "--duration", "1", "--out",
+               str(tmp_path / "x")])
+    assert rc == 2 and "--plant-actuation-delay" in capsys.readouterr().err

@@ -83,7 +83,10 @@ def _cmd_track(args: argparse.Namespace) -> int:
             ("outlier_rate", args.plant_outliers, 0.0),
             ("outlier_size", args.plant_outlier_size, 1e-3),
             ("dropout_rate", args.plant_dropouts, 0.0),
-            ("length_quantum", args.plant_length_quantum, 0.0)) if v != off})
+            ("length_quantum", args.plant_length_quantum, 0.0),
+            ("length_lag", args.plant_length_lag, 0.0),
+            ("actuation_delay", args.plant_actuation_delay, 0),
+            ("supply_limit", args.plant_supply_limit, 0.0)) if v != off})
     try:
         st.check()
     except ValueError as e:
@@ -95,7 +98,9 @@ def _cmd_track(args: argparse.Namespace) -> int:
                  "measure_resistance": "--measure resistance",
                  "length_delay": "--plant-length-delay", "T_lag": "--plant-thermometer-lag",
                  "T_sensor": "--plant-thermometer-at", "rate": "--plant-outliers/--plant-dropouts",
-                 "size": "--plant-outlier-size", "length_quantum": "--plant-length-quantum"}
+                 "size": "--plant-outlier-size", "length_quantum": "--plant-length-quantum",
+                 "length_lag": "--plant-length-lag", "samples": "--plant-actuation-delay",
+                 "supply_limit": "--plant-supply-limit"}
         msg = str(e)
         for k, f in flags.items():
             if msg.startswith(k):
@@ -201,6 +206,14 @@ def register(sub, common) -> None:
                     help="fraction [0, 1] of the plant's length samples lost (NaN; default 0)")
     sp.add_argument("--plant-length-quantum", type=float, default=0.0, metavar="M",
                     help="resolution of the plant's length sensor [m] (default 0: none)")
+    sp.add_argument("--plant-length-lag", type=float, default=0.0, metavar="S",
+                    help="first-order time constant of the plant's length sensor [s] "
+                    "(default 0: none)")
+    sp.add_argument("--plant-actuation-delay", type=int, default=0, metavar="N",
+                    help="the heating input reaches the plant N samples late (default 0)")
+    sp.add_argument("--plant-supply-limit", type=float, default=0.0, metavar="W",
+                    help="the plant's supply caps the heating input at this power [W] (or "
+                    "voltage [V] with --drive voltage; default 0: none)")
     sp.add_argument("--solver", choices=("gn", "sqpmethod", "ipopt"), default="gn",
                     help="MPC solver (default gn: Gauss-Newton SQP with qpOASES)")
     sp.add_argument("--bound", action="store_true",

@@ -667,7 +667,8 @@ class TrackingSettings:
     resistance calibrates the model's ``R_ref``. ``plant_sensors`` gives the simulated plant
     the sensors of a rig, *not* told to the controller (keywords of
     :func:`tcp_muscle.runtime.sensors.rig_plant`: ``length_delay``, ``T_lag``, ``T_sensor``,
-    ``outlier_rate``, ``outlier_size``, ``dropout_rate``, ``length_quantum``).
+    ``outlier_rate``, ``outlier_size``, ``dropout_rate``, ``length_quantum``, ``length_lag``,
+    ``actuation_delay``, ``supply_limit``).
     ``mpc`` and ``estimator`` hold overrides of
     :class:`~tcp_muscle.controllers.mpc.MPCSettings` and
     :class:`~tcp_muscle.controllers.estimator.EKFSettings`.
@@ -717,7 +718,8 @@ class TrackingSettings:
 
         check_sample_time(self.dt)
         rig = ("length_delay", "T_lag", "T_sensor", "outlier_rate", "outlier_size",
-               "dropout_rate", "length_quantum")
+               "dropout_rate", "length_quantum", "length_lag", "actuation_delay",
+               "supply_limit")
         for k in self.plant_sensors:
             if k not in rig:
                 raise ValueError(f"plant_sensors key {k!r} is unknown; allowed: "

@@ -15,6 +15,9 @@ noise-free values now, so metrics see the true muscle. Wrappers compose
 * :class:`OutlierSensor`: a fraction of the samples of an output off by a fixed size (a laser
   sensor's speckle, a bus glitch), at seeded random samples;
 * :class:`QuantisedSensor`: an output rounded to a step (an encoder, an ADC);
+* :class:`LaggedLength`: a first-order lag on the measured length (a filtered laser sensor);
+* :class:`ActuationDelay`: the heating input reaches the plant whole samples late;
+* :class:`SupplyLimit`: the heating input capped by the supply;
 * :class:`ScaledLoad`: the hanging load is a factor times the one set (an untold load);
 * :class:`DropoutSensor`: chosen samples (or a seeded random fraction) of an output arrive as
   NaN (a lost frame).
@@ -281,13 +284,24 @@ class QuantisedSensor(_Wrapper):
 
 def rig_plant(inner: Any, length_delay: float = 0.0, T_lag: float = 0.0,
               T_sensor: str = "core", outlier_rate: float = 0.0, outlier_size: float = 1e-3,
-              dropout_rate: float = 0.0, length_quantum: float = 0.0, seed: int = 0) -> Any:
-    """``inner`` behind the sensors of a rig, none of it told to a controller:
-    :func:`structural_plant` (``length_delay`` [s], ``T_lag`` [s], ``T_sensor``), then length
-    outliers (a fraction ``outlier_rate`` off by ``outlier_size`` [m]), lost length samples
-    (a fraction ``dropout_rate``, NaN) and a length resolution ``length_quantum`` [m] (0:
-    none). Seeded by ``seed``. Returns ``inner`` itself when nothing is added."""
-    plant = structural_plant(inner, length_delay, T_lag, T_sensor)
+              dropout_rate: float = 0.0, length_quantum: float = 0.0, length_lag: float = 0.0,
+              actuation_delay: int = 0, supply_limit: float = 0.0, seed: int = 0) -> Any:
+    """``inner`` behind the sensors and actuator of a rig, none of it told to a controller:
+    the heating input ``actuation_delay`` set-points late (0: none) and capped at
+    ``supply_limit`` [W, or V with a voltage drive] (0: none); a length lag of time constant
+    ``length_lag`` [s] (0: none); :func:`structural_plant` (``length_delay`` [s], ``T_lag``
+    [s], ``T_sensor``); then length outliers (a fraction ``outlier_rate`` off by
+    ``outlier_size`` [m]), lost length samples (a fraction ``dropout_rate``, NaN) and a
+    length resolution ``length_quantum`` [m] (0: none). Seeded by ``seed``. Returns ``inner``
+    itself when nothing is added."""
+    plant = inner
+    if _positive(supply_limit, "supply_limit", "W or V", allow_zero=True) > 0:
+        plant = SupplyLimit(plant, supply_limit)
+    if actuation_delay:
+        plant = ActuationDelay(plant, actuation_delay)
+    if _positive(length_lag, "length_lag", "s", allow_zero=True) > 0:
+        plant = LaggedLength(plant, length_lag)
+    plant = structural_plant(plant, length_delay, T_lag, T_sensor)
     if _positive(length_quantum, "length_quantum", "m", allow_zero=True) > 0:
         plant = QuantisedSensor(plant, length_quantum)
     if outlier_rate:
@@ -295,6 +309,75 @@ def rig_plant(inner: Any, length_delay: float = 0.0, T_lag: float = 0.0,
     if dropout_rate:
         plant = DropoutSensor(plant, rate=dropout_rate, seed=seed + 2)
     return plant
+
+
+class LaggedLength(_Wrapper):
+    """The measured length is a first-order lag of the plant's (time constant ``tau`` [s],
+    > 0; discretised exactly for a length held over each step, started at the plant's)."""
+
+    def __init__(self, inner: Any, tau: float):
+        super().__init__(inner)
+        self.tau = _positive(tau, "tau", "s")
+        self._y: float | None = None
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        y = out.get("length")
+        if y is None or not math.isfinite(y):
+            return out
+        if self._y is None:
+            self._y = float(y)
+        elif dt > 0:
+            a = math.exp(-dt / self.tau)
+            self._y = a * self._y + (1.0 - a) * float(y)
+        out["length"] = self._y
+        return out
+
+
+class ActuationDelay(_Wrapper):
+    """The heating input (``P_heat`` or ``V``) reaches the plant ``samples`` set-points late
+    (a PWM stage, a bus); until then the plant gets 0.
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    samples : int
+        Delay in set-points (the loop sets the heating input once per sample), >= 1.
+    """
+
+    def __init__(self, inner: Any, samples: int):
+        from collections import deque
+
+        super().__init__(inner)
+        if not (isinstance(samples, int) and samples >= 1):
+            raise ValueError(f"samples = {samples!r} is out of range; allowed: integers >= 1")
+        self.samples = samples
+        self._queue: dict[str, Any] = {}
+        self._deque = deque
+
+    def set_inputs(self, **values: float) -> None:
+        for name in ("P_heat", "V"):
+            if name in values:
+                q = self._queue.setdefault(name, self._deque([0.0] * self.samples))
+                q.append(float(values[name]))
+                values[name] = q.popleft()
+        self.inner.set_inputs(**values)
+
+
+class SupplyLimit(_Wrapper):
+    """The heating power ``P_heat`` [W] (or voltage ``V`` [V]) the plant gets is capped at
+    ``limit`` (> 0): a supply weaker than the controller's limit."""
+
+    def __init__(self, inner: Any, limit: float):
+        super().__init__(inner)
+        self.limit = _positive(limit, "limit", "(W or V)")
+
+    def set_inputs(self, **values: float) -> None:
+        for name in ("P_heat", "V"):
+            if name in values:
+                values[name] = min(float(values[name]), self.limit)
+        self.inner.set_inputs(**values)
 
 
 class ScaledLoad(_Wrapper):
