@@ -904,7 +904,7 @@ def load_warning(trace: Trace, told: float, dt: float, band: float | None = None
             "s): an untold load or load change?"
             + (" Or a heat loss unlike the model's (a fan, a draught, an ambient change): this "
                "load is estimated at the model's open-loop temperature, which such a change "
-               "moves away from the muscle's" if open_loop else "")
+               "moves away from the muscle's." if open_loop else "")
             + " The strain limit was applied to the estimate")
 
 
