@@ -70,6 +70,46 @@ from .settings import with_overrides
 from .thermal_model import ThermalModel
 
 
+def innovation_gate() -> ca.Function:
+    """The robust weight of one measurement's innovation, as a CasADi Function (the code a
+    generated filter runs is this one).
+
+    Inputs ``r`` (innovation, measured minus predicted, in the channel's unit), ``S`` (its
+    predicted variance), ``run`` (signed count of the consecutive samples before this one whose
+    innovation was gated, positive for positive innovations), ``gate`` [std], ``k`` [std]
+    (Huber threshold) and ``n`` (samples that make a run persistent). With ``nu = r /
+    sqrt(S)``:
+
+    * a non-finite ``r`` (a lost sample) has weight 0 and ``r0 = 0``;
+    * ``|nu| > gate`` is gated: weight 0 (an isolated outlier), unless it continues a run of the
+      same sign to ``n`` samples (a persistent change: a load step, an unmodelled delay), which
+      is then weighted as below;
+    * otherwise the Huber weight ``w = min(1, k / |nu|)``.
+
+    Outputs ``sw = sqrt(w)`` (the measurement row and innovation are scaled by it: the same
+    update as the noise variance ``R / w``, and a nil update at ``w = 0``), ``r0`` (the
+    innovation, 0 when not finite), ``nis = nu^2``, ``run_next`` (the updated count) and
+    ``rejected`` (1 when the sample was gated as an outlier).
+    """
+    r, S, run, gate, k, n = (ca.SX.sym(v) for v in ("r", "S", "run", "gate", "k", "n"))
+    valid = ca.logic_and(ca.fabs(r) < ca.inf, S > 0)
+    r0 = ca.if_else(valid, r, 0.0)
+    nu = r0 / ca.sqrt(ca.if_else(valid, S, 1.0))
+    anu = ca.fabs(nu)
+    big = ca.logic_and(valid, ca.logic_and(gate > 0, anu > gate))
+    sgn = ca.sign(nu)
+    same = ca.logic_or(run == 0, ca.sign(run) == sgn)
+    run_new = ca.if_else(big, ca.if_else(same, run + sgn, sgn), 0.0)
+    persistent = ca.fabs(run_new) >= n
+    w_huber = ca.if_else(anu > k, k / ca.fmax(anu, 1e-300), 1.0)
+    w = ca.if_else(valid, ca.if_else(big, ca.if_else(persistent, w_huber, 0.0), w_huber), 0.0)
+    rejected = ca.logic_and(big, ca.logic_not(persistent))
+    return ca.Function("innovation_gate", [r, S, run, gate, k, n],
+                       [ca.sqrt(w), r0, nu**2, run_new, rejected],
+                       ["r", "S", "run", "gate", "k", "n"],
+                       ["sw", "r0", "nis", "run_next", "rejected"])
+
+
 @dataclass
 class EKFSettings:
     """Tuning of :class:`EKF` (SI units; standard deviations per sample unless noted)."""
@@ -87,12 +127,17 @@ class EKFSettings:
     use_temperature: bool = False    # use a measured temperature as well
     use_resistance: bool = False     # use the measured resistance R [Ohm] (self-sensing)
     sigma_R_meas: float = 2e-3       # [Ohm], measurement noise std of the resistance
+    calibrate_R_ref: bool = False    # scale R_ref by the first resistance (at rest, at T0)
     heat_disturbance: bool = False   # estimate d (three states) or not (two states)
     jump_sigma: float = 6.0          # innovation (in its std) that counts as a load jump
+    gate_sigma: float = 5.0          # innovation (in its std) rejected as an outlier (0: off)
+    huber_k: float = 3.0             # innovations beyond k std are weighted k/|nu| (Huber)
+    load_prior_sigma: float = 0.05   # [N] length only: F = the load settled after a jump
+    gate_persist: int = 3            # consecutive same-sign gated samples that are accepted
     jump_F: float = 0.5              # [N] std given back to the load after a detected jump
     iterations: int = 5              # iterated-EKF measurement update
     T_amb: float = 298.15
-    sensor_delay: float = 0.0        # [s] known measurement delay (whole samples)
+    sensor_delay: float = 0.0        # [s] known measurement delay of the length
     T_sensor_lag: float = 0.0        # [s] time constant of the thermometer (0: none)
     T_sensor_at: str = "core"        # "core" or "surface" (a two-node thermal model)
     consistency_window: float = 5.0  # [s] window of the normalised-innovation test
@@ -144,11 +189,15 @@ class EKF:
         if not (math.isfinite(s.sensor_delay) and 0 <= s.sensor_delay <= 10.0):
             raise ValueError(f"sensor_delay = {s.sensor_delay!r} s is out of range; allowed: "
                              "[0, 10] s")
-        self.delay_samples = int(round(s.sensor_delay / s.dt))
-        if abs(self.delay_samples * s.dt - s.sensor_delay) > 1e-9:
-            raise ValueError(f"sensor_delay = {s.sensor_delay!r} s is not a whole number of "
-                             f"samples (dt = {s.dt:g} s); allowed: 0, {s.dt:g}, "
-                             f"{2 * s.dt:g}, ... s")
+        # a delay between two samples: the state is kept at the sample before the length's
+        # instant, ``_frac`` of a sample earlier, and the length's prediction interpolated
+        n_d = s.sensor_delay / s.dt
+        whole = int(round(n_d))
+        if abs(whole - n_d) <= 1e-9:
+            self.delay_samples, self._frac = whole, 0.0
+        else:
+            self.delay_samples = int(math.floor(n_d)) + 1
+            self._frac = float(self.delay_samples - n_d)
         if s.use_resistance:
             if not (isinstance(s.sigma_R_meas, (int, float)) and math.isfinite(s.sigma_R_meas)
                     and s.sigma_R_meas > 0):
@@ -180,6 +229,7 @@ class EKF:
         self._h_resistance = BufferedFunction(self.h_resistance)
         P, Ta = ca.SX.sym("P"), ca.SX.sym("Ta")
         Tn = self.pred.step(T, P, Ta, s.dt)
+        self._gate = BufferedFunction(innovation_gate())
         self._f = BufferedFunction(ca.Function("f", [T, P, Ta], [Tn, ca.jacobian(Tn, T),
                                                                  ca.jacobian(Tn, P)]))
         n_win = max(1, int(round(s.consistency_window / s.dt)))
@@ -217,11 +267,19 @@ class EKF:
         self._T_buf: deque[float | None] = deque()
         self._R_buf: deque[float | None] = deque()
         self._y_prev: float | None = None
+        #: the measured / model R_ref factor of ``calibrate_R_ref`` (None until measured)
+        self.R_calibration: float | None = None
+        self._y_prev_k = 0
+        self._run: dict[str, float] = {}
+        self._tentative: tuple | None = None      # the state before a tentative load jump
+        #: samples gated as outliers, per channel
+        self.outliers: dict[str, int] = {}
         self._R_scale: dict[str, float] = {}
         #: the run has shown measurements inconsistent with the model (sticky)
         self.wary = False
         self._F_ref = float(F0)
         self._F_ref_at = -1
+        self._F_ref_measured = False       # F_ref settled after a detected jump
         self._cross = 0.0
         self._P_recent: deque[float] = deque(maxlen=max(1, int(round(5.0 / s.dt))))
         self.monitor.reset()
@@ -296,7 +354,8 @@ class EKF:
         d = abs(float(x0[2])) if self.n_core == 3 else 0.0
         G, C = self.pred.G, self.pred.C
         Ta = s.T_amb
-        dT_max = s.dt / C * (P_hi + d + G * max(T_hi - Ta, 0.0) + 3.0 * std_T * G)
+        age = max(1, self._k - self._y_prev_k)       # samples since the last accepted one
+        dT_max = age * s.dt / C * (P_hi + d + G * max(T_hi - Ta, 0.0) + 3.0 * std_T * G)
         slope = abs(float(self._h(T_hi, max(float(x0[1]), 0.0))[1][0]))
         sig = s.sigma_length / self.pred.L0
         return abs(yc - self._y_prev) > slope * dT_max + s.jump_sigma * math.sqrt(2.0) * sig
@@ -328,6 +387,13 @@ class EKF:
         R_meas = None
         if s.use_resistance and meas.get("R") is not None and np.isfinite(meas["R"]):
             R_meas = float(meas["R"])
+            if s.calibrate_R_ref and self.R_calibration is None:
+                # at rest at the start temperature: the model's R_ref scaled to the measured R
+                # (what a rig does before it heats); R_ref multiplies every R(T, c)
+                Rp, _ = self._h_resistance(self.x[0], max(self.x[1], 0.0))
+                self.R_calibration = R_meas / float(Rp[0])
+            if self.R_calibration is not None:
+                R_meas = R_meas / self.R_calibration
         if self.delay_samples:
             self._T_buf.append(T_meas)
             self._R_buf.append(R_meas)
@@ -352,46 +418,65 @@ class EKF:
             return self.estimate
         R_nom = np.diag(Rs)
         R = np.diag([r * self._R_scale.get(nm, 1.0) for r, nm in zip(Rs, names, strict=True)])
+        if self._tentative is not None and yc is not None:
+            self._confirm_jump(yc, R[0, 0])
         x0 = self.x.copy()
-        iS = self.i_sensor
+        meas_of = {"length": yc, "temperature": T_meas, "resistance": R_meas}
+        # the prior innovations, their variances (nominal noise: the monitor; adapted: the gate)
+        res0, H0 = self._rows(x0, x0, names, meas_of)
+        PH = H0 @ self.P @ H0.T
+        S_nom = np.diag(PH + R_nom)
+        S_gate = np.diag(PH + R)
+        sw = np.ones(len(names))
+        rejected = dict.fromkeys(names, False)
         jumped = False
-        if yc is not None and s.jump_sigma > 0:
-            yp, H = self._h(x0[0], max(x0[1], 0.0))
-            H = np.r_[H, np.zeros(self.n - 2)]
-            S = float(H @ self.P @ H) + Rs[0]
-            if abs(yc - float(yp[0])) > s.jump_sigma * np.sqrt(S) and \
-                    self._jump_possible(yc, x0, S):
+        for i, nm in enumerate(names):
+            w, _, _, run, rej = (float(v[0]) for v in self._gate(
+                res0[i], S_gate[i], self._run.get(nm, 0.0), s.gate_sigma, s.huber_k,
+                s.gate_persist))
+            self._run[nm] = run
+            persistent = s.gate_sigma > 0 and abs(run) >= s.gate_persist
+            if nm == "length" and yc is not None and s.jump_sigma > 0 and \
+                    abs(res0[i]) > s.jump_sigma * math.sqrt(S_gate[i]) and \
+                    self._jump_possible(yc, x0, S_gate[i]):
+                # an innovation no thermal change explains: a load jump, or an outlier; taken
+                # as a jump now and confirmed (or undone) by the next sample
+                self._tentative = (self.x.copy(), self.P.copy(), self._y_prev, self._y_prev_k,
+                                   self._F_ref_at)
                 self.P[1, 1] += s.jump_F**2
                 self.jumps.append(self._k)
                 jumped = True
+                S_j = float(H0[i] @ self.P @ H0[i]) + R[i, i]
+                w, _, _, _, rej = (float(v[0]) for v in self._gate(
+                    res0[i], S_j, 0.0, s.gate_sigma, s.huber_k, s.gate_persist))
+                self._run[nm] = 0.0
+            if persistent and run == math.copysign(s.gate_persist, run):
+                # the run's earlier samples were not outliers after all
+                self.outliers[nm] = self.outliers.get(nm, 0) - (s.gate_persist - 1)
+            if rej:
+                self.outliers[nm] = self.outliers.get(nm, 0) + 1
+            rejected[nm] = bool(rej)
+            sw[i] = w
+        if s.monitor:
+            self.monitor.add({nm: (math.nan if rejected[nm] else res0[i] / math.sqrt(S_nom[i]))
+                              for i, nm in enumerate(names)}, excluded=jumped,
+                             raw={nm: res0[i] for i, nm in enumerate(names)})
+        if s.load_prior_sigma > 0 and names == ["length"] and self._F_ref_measured and \
+                not (self._F_ref_at >= self._k) and not jumped:
+            # length only: the load prior (the told load, or the one settled after the last
+            # detected jump) holds the direction the length cannot see
+            names = [*names, "load_prior"]
+            meas_of["load_prior"] = self._F_ref
+            sw = np.r_[sw, 1.0]
+            R = np.diag([*np.diag(R), s.load_prior_sigma**2])
         xi = x0.copy()
         K = Hm = None
-        for it in range(max(1, s.iterations)):
-            res, Hs = [], []
-            if yc is not None:
-                yp, H = self._h(xi[0], max(xi[1], 0.0))
-                H = np.r_[H, np.zeros(self.n - 2)]
-                res.append(yc - float(yp[0]) - H @ (x0 - xi))
-                Hs.append(H)
-            if T_meas is not None:
-                e = np.zeros(self.n)
-                e[iS] = 1.0
-                res.append(T_meas - xi[iS] - (x0[iS] - xi[iS]))
-                Hs.append(e)
-            if R_meas is not None:
-                Rp, HR = self._h_resistance(xi[0], max(xi[1], 0.0))
-                H = np.r_[HR, np.zeros(self.n - 2)]
-                res.append(R_meas - float(Rp[0]) - H @ (x0 - xi))
-                Hs.append(H)
-            Hm = np.vstack(Hs)
+        for _ in range(max(1, s.iterations)):
+            res, Hm = self._rows(xi, x0, names, meas_of)
+            res, Hm = res * sw, Hm * sw[:, None]       # the robust weights (R / w)
             S = Hm @ self.P @ Hm.T + R
-            if it == 0 and s.monitor:
-                S_nom = np.diag(Hm @ self.P @ Hm.T + R_nom)
-                self.monitor.add(dict(zip(names, np.asarray(res) / np.sqrt(S_nom),
-                                          strict=True)), excluded=jumped,
-                                 raw=dict(zip(names, res, strict=True)))
             K = np.linalg.solve(S, Hm @ self.P).T
-            xn = x0 + K @ np.asarray(res)
+            xn = x0 + K @ res
             self._clip(xn)
             done = np.all(np.abs(xn - xi)[:2] <= np.array([1e-4, 1e-6]))
             xi = xn
@@ -401,21 +486,83 @@ class EKF:
         assert K is not None and Hm is not None     # the loop ran at least once
         IKH = np.eye(self.n) - K @ Hm
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T        # Joseph form
-        if yc is not None:
+        if yc is not None and not rejected.get("length", False):
             self._y_prev = yc
+            self._y_prev_k = self._k
         if s.adapt_noise:
-            self._adapt(names)
+            self._adapt([nm for nm in names if nm != "load_prior"])
         if not self.monitor.consistent and s.cross_check:
             self.wary = True
         if jumped:
             self._F_ref_at = self._k + self.ref_settle
         elif self._k == self._F_ref_at:
             self._F_ref = float(self.x[1])
+            self._F_ref_measured = True
         self._cross = 0.0
         if yc is not None:
             self._cross = self._length_temperature(yc, float(self.x[0])) - float(self.x[0])
         self._bring_forward()
         return self.estimate
+
+    def _confirm_jump(self, yc: float, r_var: float) -> None:
+        """The sample after a tentative load jump: keep the jump when this contraction ``yc``
+        [1] (noise variance ``r_var``) fits the jumped state better than the state without the
+        jump (both propagated to now), else undo it (the jump was an outlier)."""
+        assert self._tentative is not None            # called only after a tentative jump
+        xb, Pb, y_prev, y_prev_k, F_ref_at = self._tentative
+        self._tentative = None
+
+        def nis(x: np.ndarray, P: np.ndarray) -> float:
+            yp, H = self._h(x[0], max(x[1], 0.0))
+            H = np.r_[np.asarray(H).ravel(), np.zeros(self.n - 2)]
+            return (yc - float(yp[0])) ** 2 / (float(H @ P @ H) + r_var)
+
+        if nis(xb, Pb) < nis(self.x, self.P):
+            self.x, self.P = xb, Pb
+            self._y_prev, self._y_prev_k, self._F_ref_at = y_prev, y_prev_k, F_ref_at
+            self.jumps.pop()
+            self.outliers["length"] = self.outliers.get("length", 0) + 1
+
+    def _rows(self, xi: np.ndarray, x0: np.ndarray, names: list[str],
+              meas: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The iterated update's innovations ``y - h(xi) - H (x0 - xi)`` and rows ``H`` of the
+        channels ``names`` linearised at ``xi`` (at ``xi = x0``: the prior innovations)."""
+        res, Hs = [], []
+        for nm in names:
+            if nm == "length" and self._frac > 0 and len(self._inputs) == self.delay_samples:
+                # the length was taken _frac of a sample after the state's time: the
+                # prediction interpolated between this sample's output and the next one's
+                xb, Fm, _ = self._step_jac(xi, *self._inputs[0])
+                ya, Ha = (np.array(v, dtype=float) for v in self._h(xi[0], max(xi[1], 0.0)))
+                yb, Hb = (np.array(v, dtype=float) for v in self._h(xb[0], max(xb[1], 0.0)))
+                a = self._frac
+                Ha = np.r_[Ha.ravel(), np.zeros(self.n - 2)]
+                Hb = np.r_[Hb.ravel(), np.zeros(self.n - 2)] @ Fm
+                H = (1.0 - a) * Ha + a * Hb
+                res.append(meas[nm] - ((1.0 - a) * float(ya[0]) + a * float(yb[0]))
+                           - H @ (x0 - xi))
+                Hs.append(H)
+                continue
+            if nm == "length":
+                yp, H = self._h(xi[0], max(xi[1], 0.0))
+            elif nm == "resistance":
+                yp, H = self._h_resistance(xi[0], max(xi[1], 0.0))
+            elif nm == "load_prior":
+                e = np.zeros(self.n)
+                e[1] = 1.0
+                res.append(meas[nm] - xi[1] - (x0[1] - xi[1]))
+                Hs.append(e)
+                continue
+            else:
+                e = np.zeros(self.n)
+                e[self.i_sensor] = 1.0
+                res.append(meas[nm] - xi[self.i_sensor] - (x0[self.i_sensor] - xi[self.i_sensor]))
+                Hs.append(e)
+                continue
+            H = np.r_[np.asarray(H).ravel(), np.zeros(self.n - 2)]
+            res.append(meas[nm] - float(yp[0]) - H @ (x0 - xi))
+            Hs.append(H)
+        return np.asarray(res, dtype=float), np.vstack(Hs)
 
     #: samples after a detected jump at which the load estimate becomes the reference load
     ref_settle = 10
@@ -455,9 +602,10 @@ class EKF:
             x[i] = float(np.clip(x[i], s.T_min, s.T_max))
 
     # ------------------------------------------------------------------ time update
-    def _propagate(self, x: np.ndarray, P: np.ndarray, power: float,
-                   Ta: float) -> tuple[np.ndarray, np.ndarray]:
-        s = self.s
+    def _step_jac(self, x: np.ndarray, power: float,
+                  Ta: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """The state one sample on with ``power`` [W] at ``Ta`` [K], its Jacobian and the
+        core's change [K]."""
         d = x[2] if self.n_core == 3 else 0.0
         x = x.copy()
         Fm = np.eye(self.n)
@@ -476,6 +624,12 @@ class EKF:
             Fm[np.ix_(th, th)] = A
             if self.n_core == 3:
                 Fm[th, 2] = B
+        return x, Fm, dT
+
+    def _propagate(self, x: np.ndarray, P: np.ndarray, power: float,
+                   Ta: float) -> tuple[np.ndarray, np.ndarray]:
+        s = self.s
+        x, Fm, dT = self._step_jac(x, power, Ta)
         # a heat capacity unlike the model's scales the rate of change: its error grows
         # with the model's own step
         qT = math.hypot(s.q_T, s.q_T_rel * abs(dT))
@@ -498,4 +652,7 @@ class EKF:
         while len(self._inputs) > self.delay_samples:
             pw, ta = self._inputs.popleft()
             self.x, self.P = self._propagate(self.x, self.P, pw, ta)
+            if self._tentative is not None:
+                xb, Pb = self._propagate(self._tentative[0], self._tentative[1], pw, ta)
+                self._tentative = (xb, Pb, *self._tentative[2:])
         self._bring_forward()

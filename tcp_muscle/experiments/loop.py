@@ -657,7 +657,8 @@ class TrackingSettings:
     :func:`make_plant`; with a Plant object: what the summary's reachability warnings and the
     bound use). ``T0`` is the plant's initial temperature (default ambient), ``T0_guess``
     the estimator's. ``sensor_delay`` [s]
-    tells the estimator a measurement delay (whole samples), ``T_sensor_lag`` [s] and
+    tells the estimator the length's delay (any value; between two samples the length's
+    prediction is interpolated), ``T_sensor_lag`` [s] and
     ``T_sensor_at`` (``"core"`` or ``"surface"`` of a two-node model) the thermometer's lag and
     placement. ``drive`` is the plant's heating input: ``"power"`` (``P_heat`` [W]) or
     ``"voltage"`` (``V`` [V]; the controllers plan in power and convert with their model's
@@ -665,7 +666,13 @@ class TrackingSettings:
     (default: the voltage that heats with ``P_max`` at ``T_max``; ``P_max`` still holds).
     ``measure_resistance`` gives the estimator the heater's measured resistance ``R`` [Ohm]
     (noise std ``noise_resistance``, also the plant's measurement noise) instead of a
-    thermocouple (self-sensing; the plant then measures no temperature).
+    thermocouple (self-sensing; the plant then measures no temperature); with
+    ``calibrate_resistance`` (default) and the muscle starting at ambient, the first
+    resistance calibrates the model's ``R_ref``. ``plant_sensors`` gives the simulated plant
+    the sensors of a rig, *not* told to the controller (keywords of
+    :func:`tcp_muscle.runtime.sensors.rig_plant`: ``length_delay``, ``T_lag``, ``T_sensor``,
+    ``outlier_rate``, ``outlier_size``, ``dropout_rate``, ``length_quantum``, ``length_lag``,
+    ``actuation_delay``, ``supply_limit``).
     ``mpc`` and ``estimator`` hold overrides of
     :class:`~tcp_muscle.controllers.mpc.MPCSettings` and
     :class:`~tcp_muscle.controllers.estimator.EKFSettings`.
@@ -703,6 +710,8 @@ class TrackingSettings:
     V_max: float | None = None
     measure_resistance: bool = False
     noise_resistance: float = 2e-3
+    calibrate_resistance: bool = True
+    plant_sensors: dict = field(default_factory=dict)
     mpc: dict = field(default_factory=dict)
     estimator: dict = field(default_factory=dict)
 
@@ -712,6 +721,24 @@ class TrackingSettings:
         from tcp_muscle.model.coil import T_MIN as MODEL_T_MIN
 
         check_sample_time(self.dt)
+        rig = ("length_delay", "T_lag", "T_sensor", "outlier_rate", "outlier_size",
+               "dropout_rate", "length_quantum", "length_lag", "actuation_delay",
+               "supply_limit")
+        for k in self.plant_sensors:
+            if k not in rig:
+                raise ValueError(f"plant_sensors key {k!r} is unknown; allowed: "
+                                 f"{', '.join(rig)}")
+        if self.plant_sensors:
+            from tcp_muscle.runtime.sensors import rig_plant
+
+            class _Probe:                  # the wrappers check their values when made
+                def set_inputs(self, **v): ...
+                def step(self, dt): return {"length": 0.0, "T": 0.0}
+                def measure(self): return {"length": 0.0, "T": 0.0}
+                def read(self, *n): return {"T": 298.15, "T_surface": 298.15}
+                def close(self): ...
+
+            rig_plant(_Probe(), **dict(self.plant_sensors))
         if not (math.isfinite(self.noise_length) and self.noise_length >= 0):
             raise ValueError(f"noise_length = {self.noise_length!r} m is out of range; "
                              "allowed: >= 0 m")
@@ -755,10 +782,6 @@ class TrackingSettings:
         for name, v in (("sensor_delay", self.sensor_delay), ("T_sensor_lag", self.T_sensor_lag)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} = {v!r} s is out of range; allowed: [0, inf) s")
-        n = round(self.sensor_delay / self.dt)
-        if abs(n * self.dt - self.sensor_delay) > 1e-9:
-            raise ValueError(f"sensor_delay = {self.sensor_delay!r} s is not a whole number of "
-                             f"samples; allowed: 0, {self.dt:g}, {2 * self.dt:g}, ... s")
         if self.drive not in ("power", "voltage"):
             raise ValueError(f"drive = {self.drive!r} is unknown; allowed: power, voltage")
         if self.V_max is not None:
@@ -779,6 +802,10 @@ class TrackingSettings:
             if self.params is not None and self.params.alpha_R == 0.0:
                 raise ValueError("measure_resistance with parameter 'alpha_R' = 0.0: the "
                                  "resistance carries no temperature; allowed: alpha_R != 0")
+            if self.plant == "fmu" and self.fmu_path is None and self.drive == "power":
+                raise ValueError("measure_resistance with the power-driven FMU plant: that FMU "
+                                 "has no output R; allowed: drive = 'voltage' (its FMU "
+                                 "reports R) or plant = 'library'")
         if self.T_sensor_at not in ("core", "surface"):
             raise ValueError(f"T_sensor_at = {self.T_sensor_at!r} is unknown; allowed: core, "
                              "surface")
@@ -824,6 +851,68 @@ class TrackingSettings:
         return sc
 
 
+#: [K] the estimator's initial std of T when the muscle starts at the ambient temperature
+#: (None: the estimator's own P0_T; 1 K made a plant with other mechanics, a coil radius x0.9,
+#: book its length error at rest to the load and overheat by 12 K on ``unreachable``)
+AMBIENT_START_STD: float | None = None
+
+
+def _ambient_start(st: TrackingSettings) -> dict:
+    """The estimator overrides of ``st`` for a muscle that starts at rest at the ambient
+    temperature (neither the plant's initial temperature nor the estimator's guess given):
+    with ``measure_resistance`` and ``calibrate_resistance`` the first resistance calibrates
+    the model's ``R_ref`` (:class:`~tcp_muscle.controllers.estimator.EKFSettings`
+    ``calibrate_R_ref``); with :data:`AMBIENT_START_STD` set (off by default, see there) the
+    initial std of T is that instead of the estimator's 20 K."""
+    est = dict(st.estimator)
+    if st.T0 is None and st.T0_guess is None:
+        if AMBIENT_START_STD is not None:
+            est.setdefault("P0_T", AMBIENT_START_STD)
+        if st.measure_resistance and st.calibrate_resistance:
+            est.setdefault("calibrate_R_ref", True)
+    return est
+
+
+def load_warning(trace: Trace, told: float, dt: float, band: float | None = None,
+                 min_duration: float = 1.0, open_loop: bool = False) -> str | None:
+    """One warning when the controller's load estimate ``trace.F_est`` [N] stays outside the
+    band ``told +- band`` [N] (default ``max(0.15 N, 10 % of told)``) for at least
+    ``min_duration`` [s] in a row (a single-sample tentative jump is not an estimate): the
+    estimated load (median, range) against the told one, with the time and duration.
+    ``open_loop``: the load was estimated at an open-loop model temperature (the length-only
+    PID), so a heat loss unlike the model's shows the same way and is named as a cause."""
+    F = np.asarray(trace.F_est, dtype=float)
+    if band is None:
+        band = max(0.15, 0.1 * abs(told))
+    out = np.isfinite(F) & (np.abs(F - told) > band)
+    n_min = max(1, int(round(min_duration / dt)))
+    keep = np.zeros_like(out)
+    i = 0
+    while i < len(out):
+        if out[i]:
+            j = i
+            while j < len(out) and out[j]:
+                j += 1
+            if j - i >= n_min:
+                keep[i:j] = True
+            i = j
+        else:
+            i += 1
+    if not keep.any():
+        return None
+    idx = np.flatnonzero(keep)
+    t = trace.time
+    Fk = F[keep]
+    return (f"load estimate {float(np.median(Fk)):.4g} N (median; {Fk.min():.4g} to "
+            f"{Fk.max():.4g} N) differs from the told load {told:.4g} N by more than "
+            f"{band:.3g} N for {keep.sum() * dt:.4g} s (t = {t[idx[0]]:.4g} to {t[idx[-1]]:.4g} "
+            "s): an untold load or load change?"
+            + (" Or a heat loss unlike the model's (a fan, a draught, an ambient change): this "
+               "load is estimated at the model's open-loop temperature, which such a change "
+               "moves away from the muscle's." if open_loop else "")
+            + " The strain limit was applied to the estimate")
+
+
 def apply_consistency(summary: dict, intervals: Sequence[dict]) -> None:
     """Add the estimator's consistency to ``summary``: ``estimator_consistent``, the flagged
     ``inconsistencies`` (``channel``, ``start`` [s], ``end`` [s], ``sigma`` [std]) and one
@@ -832,15 +921,19 @@ def apply_consistency(summary: dict, intervals: Sequence[dict]) -> None:
     contradicted)."""
     summary["estimator_consistent"] = not intervals
     summary["inconsistencies"] = [dict(iv) for iv in intervals]
-    for iv in intervals:
-        what = "length" if iv["channel"] == "length" else "temperature"
-        dur = iv["end"] - iv["start"]
+    # one warning per channel: the intervals' count, total duration, span and largest size
+    for ch in dict.fromkeys(iv["channel"] for iv in intervals):
+        ivs = [iv for iv in intervals if iv["channel"] == ch]
+        dur = sum(iv["end"] - iv["start"] for iv in ivs)
+        sig = max(iv["sigma"] for iv in ivs)
+        where = (f"t = {ivs[0]['start']:.4g} to {ivs[0]['end']:.4g} s" if len(ivs) == 1 else
+                 f"{len(ivs)} intervals between t = {ivs[0]['start']:.4g} and "
+                 f"{ivs[-1]['end']:.4g} s")
         summary["warnings"].append(
-            f"estimator inconsistent: the {what} measurements are {iv['sigma']:.3g} sigma "
-            f"(RMS over the window) from the model's prediction for {dur:.3g} s (t = "
-            f"{iv['start']:.4g} to {iv['end']:.4g} s): an unmodelled delay, sensor placement "
-            "or load change? The limits held for the estimate, which may be off; the back-off "
-            "was widened")
+            f"estimator inconsistent: the {ch} measurements are up to {sig:.3g} sigma "
+            f"(RMS over the window) from the model's prediction for {dur:.3g} s in all "
+            f"({where}): an unmodelled delay, sensor placement or load change? The limits held "
+            "for the estimate, which may be off; the back-off was widened")
     if intervals:
         summary["warnings"] = [w.replace(FOLLOWED, "; the limits were applied to an estimate "
                                          "the measurements contradicted")
@@ -855,11 +948,13 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     The summary's ``status`` is ``"ok"`` or ``"plant_error"``; after a plant error it holds
     ``error`` (one line naming the limit, the time and the values) and ``plant_error`` (its
     ``limit``, ``time``, ``message``), with the metrics of the samples recorded before it.
-    ``bound=True`` adds ``rmse_bound`` (the best RMSE any controller can reach on this run
-    under the same limits, learning of load changes when they happen:
-    :func:`~tcp_muscle.controllers.bound.tracking_bound`, ``mode="causal"``; about 1-2 s per
-    240 s), computed for the plant's parameters when known (``bound_model``), and
-    ``rmse_over_bound``.
+    ``bound=True`` adds ``rmse_bound`` (a lower bound: the best RMSE any controller can reach on
+    this run under the same limits, the strain limit included, knowing the load schedule in
+    advance: :func:`~tcp_muscle.controllers.bound.tracking_bound`, ``mode="clairvoyant"``)
+    and ``rmse_over_bound``, and ``rmse_replanning`` with ``rmse_over_replanning`` (one
+    strategy, not a bound: plan as if the load stays, re-plan at each change, ``mode="causal"``;
+    a controller that hedges can beat it); about 1-2 s each per 240 s, computed for the
+    plant's parameters when known (``bound_model``).
     """
     st = settings
     st.check()
@@ -873,7 +968,7 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     P_max = st.P_max if st.P_max is not None else default_power_limit(p, st.T_max, T_amb)
     ctrl = make_controller(st.controller, p, st.dt, st.T_max, P_max, T_amb, sc.load,
                            st.T0_guess, st.use_temperature, st.solver, st.noise_length,
-                           estimator=st.estimator, strain_limit=st.strain_limit,
+                           estimator=_ambient_start(st), strain_limit=st.strain_limit,
                            k_sigma=st.k_sigma, sensor_delay=st.sensor_delay,
                            T_sensor_lag=st.T_sensor_lag, T_sensor_at=st.T_sensor_at,
                            drive=st.drive, V_max=st.V_max,
@@ -908,6 +1003,11 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                           error=_plant_message(e), error_time=0.0)
     else:
         pl = st.plant
+    if pl is not None and st.plant_sensors:
+        from tcp_muscle.runtime.sensors import rig_plant
+
+        rig_kw: dict[str, Any] = {"seed": st.seed} | dict(st.plant_sensors)
+        pl = rig_plant(pl, **rig_kw)
     if pl is not None:
         try:
             with warnings.catch_warnings():
@@ -937,6 +1037,13 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                         "max_voltage": float(np.nanmax(V)) if V.size else math.nan,
                         "voltage_violations": int(np.sum(V > drive.V_max * (1 + 1e-12)))})
     summary["warnings"] += sc.warnings
+    open_loop = st.controller == "pid" and not (st.use_temperature or st.measure_resistance)
+    lw = load_warning(trace, sc.load, st.dt, open_loop=open_loop) \
+        if trace.F_est is not None else None
+    if lw is not None:
+        summary["warnings"] = [w.replace(FOLLOWED, "; the limits were applied to a load "
+                                         "estimate unlike the told load")
+                               for w in summary["warnings"]] + [lw]
     for ts in late:
         summary["warnings"].append(f"load step at t = {ts:g} s is after the end of the run "
                                    f"({sc.duration:g} s): not applied")
@@ -962,22 +1069,36 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                 raise RuntimeError("the bound assumes a constant ambient temperature")
             if trace.status != "ok":
                 raise RuntimeError("the run stopped at a plant error")
-            b = tracking_bound(plant_p, sc.reference, sc.duration, st.dt, sc.load,
-                               sc.load_steps, st.T_max, P_max, T_amb, T_start, V_max=V_max)
+            args = (plant_p, sc.reference, sc.duration, st.dt, sc.load, sc.load_steps,
+                    st.T_max, P_max, T_amb, T_start)
+            strain = True                  # the plant's limit, whatever the controller is told
+            b = tracking_bound(*args, mode="clairvoyant", V_max=V_max, strain=strain)
             summary["rmse_bound"] = b.rmse
             summary["rmse_over_bound"] = summary["rmse"] / b.rmse if b.rmse > 0 else math.nan
+            rp = tracking_bound(*args, mode="causal", V_max=V_max, strain=strain)
+            summary["rmse_replanning"] = rp.rmse
+            summary["rmse_over_replanning"] = summary["rmse"] / rp.rmse if rp.rmse > 0 else \
+                math.nan
         except RuntimeError as e:
             summary["rmse_bound"] = None
             summary["rmse_over_bound"] = None
+            summary["rmse_replanning"] = None
+            summary["rmse_over_replanning"] = None
             summary["warnings"].append(f"tracking bound not computed: {e}")
     if getattr(ctrl, "estimator", None) is not None:
         apply_consistency(summary, ctrl.estimator.monitor.intervals(st.dt))
+        n_out = {ch: n for ch, n in ctrl.estimator.outliers.items() if n > 0}
+        if n_out:
+            summary["warnings"].append("outliers rejected by the estimator's innovation gate: "
+                                       + ", ".join(f"{n} {ch} sample{'s' * (n != 1)}"
+                                                   for ch, n in n_out.items()))
     if st.controller == "mpc":
         summary["solver"] = st.solver
         summary["horizon_s"] = float(ctrl.mpc.h.sum())
         summary["control_intervals"] = int(ctrl.mpc.N)
         summary["estimator"] = {"heat_disturbance": ctrl.estimator.n_core == 3,
                                 "load_jumps_detected": len(ctrl.estimator.jumps),
+                                "outliers_rejected": dict(ctrl.estimator.outliers),
                                 "sensor_delay_s": st.sensor_delay,
                                 "T_sensor_lag_s": st.T_sensor_lag,
                                 "T_sensor_at": st.T_sensor_at}
@@ -988,6 +1109,11 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                              "phase_margin_deg": tu.phase_margin}
         if math.isfinite(ctrl.r_max_min):
             summary["strain_guard_contraction"] = ctrl.r_max_min
+        summary["samples_held"] = int(getattr(ctrl, "held", 0))
+        if summary["samples_held"]:
+            n = summary["samples_held"]
+            summary["warnings"].append(f"{n} length sample{'s' * (n != 1)} not finite: the "
+                                       "PID held its output and integrator")
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

@@ -6,11 +6,21 @@ noise-free values now, so metrics see the true muscle. Wrappers compose
 (:func:`structural_plant` builds the usual stack):
 
 * :class:`DelayedSensor`: a measurement delay (a laser sensor's filter, a camera, a bus) on
-  chosen outputs, in whole samples;
+  chosen outputs (linear between the inner samples when the delay is not a whole number of
+  them);
 * :class:`LaggedThermometer`: a first-order lag on the measured temperature (a thermocouple
   bead of time constant ``tau``);
 * :class:`SurfaceThermometer`: the thermometer on the surface node of a two-node thermal
-  plant (it reads ``T_surface``, the core ``T`` carries the mechanics).
+  plant (it reads ``T_surface``, the core ``T`` carries the mechanics);
+* :class:`OutlierSensor`: a fraction of the samples of an output off by a fixed size (a laser
+  sensor's speckle, a bus glitch), at seeded random samples;
+* :class:`QuantisedSensor`: an output rounded to a step (an encoder, an ADC);
+* :class:`LaggedLength`: a first-order lag on the measured length (a filtered laser sensor);
+* :class:`ActuationDelay`: the heating input reaches the plant whole samples late;
+* :class:`SupplyLimit`: the heating input capped by the supply;
+* :class:`ScaledLoad`: the hanging load is a factor times the one set (an untold load);
+* :class:`DropoutSensor`: chosen samples (or a seeded random fraction) of an output arrive as
+  NaN (a lost frame).
 
 Every wrapper owns its inner plant: ``close`` closes it.
 """
@@ -64,8 +74,9 @@ class DelayedSensor(_Wrapper):
     """The outputs ``names`` arrive ``delay`` [s] late.
 
     Each call of ``step``/``measure`` returns, for those outputs, the inner measurement taken
-    ``delay`` earlier (the latest one at or before ``now - delay``; before the first such
-    one, the measurement when the wrapper was made); the other outputs are current.
+    ``delay`` earlier (at ``now - delay``, linear between the two inner samples around it
+    when that instant lies between them; before the first sample, the measurement when the
+    wrapper was made); the other outputs are current.
     ``measure`` after ``step`` at the same time replaces that time's entry (a re-read, not a
     new sample).
 
@@ -94,14 +105,21 @@ class DelayedSensor(_Wrapper):
             self._hist.append((self._time, dict(meas)))
         old = self._hist[0][1]
         cut = 0
+        want = self._time - self.delay
         for i, (ti, mi) in enumerate(self._hist):
-            if ti <= self._time - self.delay + 1e-9:
+            if ti <= want + 1e-9:
                 old, cut = mi, i
         del self._hist[:cut]              # older entries are never needed again
         out = dict(meas)
+        t0 = self._hist[0][0]
+        nxt = self._hist[1] if len(self._hist) > 1 else None
         for n in self.names:
             if n in old:
                 out[n] = old[n]
+                if nxt is not None and want > t0 + 1e-9 and n in nxt[1]:
+                    # between two samples: the value at the instant, linear in between
+                    w = (want - t0) / (nxt[0] - t0)
+                    out[n] = (1.0 - w) * float(old[n]) + w * float(nxt[1][n])
         return out
 
 
@@ -153,6 +171,235 @@ class SurfaceThermometer(_Wrapper):
             v = self.inner.read("T", "T_surface")
             out["T"] = float(meas["T"]) - float(v["T"]) + float(v["T_surface"])
         return out
+
+
+class OutlierSensor(_Wrapper):
+    """A fraction ``rate`` of the samples of output ``name`` is off by ``size`` (sign drawn at
+    random), at samples drawn from a seeded generator; every other sample is the inner one.
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    rate : float
+        Fraction of the samples that are outliers, in [0, 1].
+    size : float
+        Size of an outlier, in the output's unit (the length: m), > 0.
+    name : str
+        The output (default the length).
+    seed : int
+        Seed of the sample and sign draws.
+    """
+
+    def __init__(self, inner: Any, rate: float, size: float, name: str = "length",
+                 seed: int = 0):
+        import numpy as np
+
+        super().__init__(inner)
+        if not (isinstance(rate, (int, float)) and 0.0 <= rate <= 1.0):
+            raise ValueError(f"rate = {rate!r} is out of range; allowed: [0, 1]")
+        self.rate = float(rate)
+        self.size = _positive(size, "size", "(the output's unit)")
+        self.name = name
+        self.count = 0                     # outliers produced so far
+        self._rng = np.random.default_rng(seed)
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        if dt > 0 and self.name in out:
+            hit, sign = self._rng.random(), self._rng.random()
+            if hit < self.rate:
+                out[self.name] = float(out[self.name]) + (self.size if sign < 0.5
+                                                          else -self.size)
+                self.count += 1
+        return out
+
+
+class DropoutSensor(_Wrapper):
+    """Samples of output ``name`` arrive as NaN: the samples ``at`` (1-based counts of
+    ``step`` calls) and, with ``rate`` > 0, a seeded random fraction of the others.
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    at : sequence of int
+        Samples (1-based) that are lost.
+    rate : float
+        Fraction of the other samples that are lost, in [0, 1].
+    name : str
+        The output (default the length).
+    seed : int
+        Seed of the draws.
+    """
+
+    def __init__(self, inner: Any, at: Sequence[int] = (), rate: float = 0.0,
+                 name: str = "length", seed: int = 0):
+        import numpy as np
+
+        super().__init__(inner)
+        if not (isinstance(rate, (int, float)) and 0.0 <= rate <= 1.0):
+            raise ValueError(f"rate = {rate!r} is out of range; allowed: [0, 1]")
+        self.at = {int(k) for k in at}
+        self.rate = float(rate)
+        self.name = name
+        self._k = 0
+        self._rng = np.random.default_rng(seed)
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        if dt > 0:
+            self._k += 1
+            lost = self._k in self.at or (self.rate > 0 and self._rng.random() < self.rate)
+            if lost and self.name in out:
+                out[self.name] = math.nan
+        return out
+
+
+class QuantisedSensor(_Wrapper):
+    """Output ``name`` rounded to a multiple of ``quantum`` (in its unit; the length: m).
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    quantum : float
+        Resolution, > 0.
+    name : str
+        The output (default the length).
+    """
+
+    def __init__(self, inner: Any, quantum: float, name: str = "length"):
+        super().__init__(inner)
+        self.quantum = _positive(quantum, "quantum", "(the output's unit)")
+        self.name = name
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        v = out.get(self.name)
+        if v is not None and math.isfinite(v):
+            out[self.name] = round(float(v) / self.quantum) * self.quantum
+        return out
+
+
+def rig_plant(inner: Any, length_delay: float = 0.0, T_lag: float = 0.0,
+              T_sensor: str = "core", outlier_rate: float = 0.0, outlier_size: float = 1e-3,
+              dropout_rate: float = 0.0, length_quantum: float = 0.0, length_lag: float = 0.0,
+              actuation_delay: int = 0, supply_limit: float = 0.0, seed: int = 0) -> Any:
+    """``inner`` behind the sensors and actuator of a rig, none of it told to a controller:
+    the heating input ``actuation_delay`` set-points late (0: none) and capped at
+    ``supply_limit`` [W, or V with a voltage drive] (0: none); a length lag of time constant
+    ``length_lag`` [s] (0: none); :func:`structural_plant` (``length_delay`` [s], ``T_lag``
+    [s], ``T_sensor``); then length outliers (a fraction ``outlier_rate`` off by
+    ``outlier_size`` [m]), lost length samples (a fraction ``dropout_rate``, NaN) and a
+    length resolution ``length_quantum`` [m] (0: none). Seeded by ``seed``. Returns ``inner``
+    itself when nothing is added."""
+    plant = inner
+    if _positive(supply_limit, "supply_limit", "W or V", allow_zero=True) > 0:
+        plant = SupplyLimit(plant, supply_limit)
+    if actuation_delay:
+        plant = ActuationDelay(plant, actuation_delay)
+    if _positive(length_lag, "length_lag", "s", allow_zero=True) > 0:
+        plant = LaggedLength(plant, length_lag)
+    plant = structural_plant(plant, length_delay, T_lag, T_sensor)
+    if _positive(length_quantum, "length_quantum", "m", allow_zero=True) > 0:
+        plant = QuantisedSensor(plant, length_quantum)
+    if outlier_rate:
+        plant = OutlierSensor(plant, outlier_rate, outlier_size, seed=seed + 1)
+    if dropout_rate:
+        plant = DropoutSensor(plant, rate=dropout_rate, seed=seed + 2)
+    return plant
+
+
+class LaggedLength(_Wrapper):
+    """The measured length is a first-order lag of the plant's (time constant ``tau`` [s],
+    > 0; discretised exactly for a length held over each step, started at the plant's)."""
+
+    def __init__(self, inner: Any, tau: float):
+        super().__init__(inner)
+        self.tau = _positive(tau, "tau", "s")
+        self._y: float | None = None
+
+    def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        out = dict(meas)
+        y = out.get("length")
+        if y is None or not math.isfinite(y):
+            return out
+        if self._y is None:
+            self._y = float(y)
+        elif dt > 0:
+            a = math.exp(-dt / self.tau)
+            self._y = a * self._y + (1.0 - a) * float(y)
+        out["length"] = self._y
+        return out
+
+
+class ActuationDelay(_Wrapper):
+    """The heating input (``P_heat`` or ``V``) reaches the plant ``samples`` set-points late
+    (a PWM stage, a bus); until then the plant gets 0.
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    samples : int
+        Delay in set-points (the loop sets the heating input once per sample), >= 1.
+    """
+
+    def __init__(self, inner: Any, samples: int):
+        from collections import deque
+
+        super().__init__(inner)
+        if not (isinstance(samples, int) and samples >= 1):
+            raise ValueError(f"samples = {samples!r} is out of range; allowed: integers >= 1")
+        self.samples = samples
+        self._queue: dict[str, Any] = {}
+        self._deque = deque
+
+    def set_inputs(self, **values: float) -> None:
+        for name in ("P_heat", "V"):
+            if name in values:
+                q = self._queue.setdefault(name, self._deque([0.0] * self.samples))
+                q.append(float(values[name]))
+                values[name] = q.popleft()
+        self.inner.set_inputs(**values)
+
+
+class SupplyLimit(_Wrapper):
+    """The heating power ``P_heat`` [W] (or voltage ``V`` [V]) the plant gets is capped at
+    ``limit`` (> 0): a supply weaker than the controller's limit."""
+
+    def __init__(self, inner: Any, limit: float):
+        super().__init__(inner)
+        self.limit = _positive(limit, "limit", "(W or V)")
+
+    def set_inputs(self, **values: float) -> None:
+        for name in ("P_heat", "V"):
+            if name in values:
+                values[name] = min(float(values[name]), self.limit)
+        self.inner.set_inputs(**values)
+
+
+class ScaledLoad(_Wrapper):
+    """The plant's hanging load is ``factor`` times the ``F_load`` set (the loop tells the
+    controller the set one: an untold load).
+
+    Parameters
+    ----------
+    inner : Plant
+        The plant.
+    factor : float
+        Load factor [1], > 0.
+    """
+
+    def __init__(self, inner: Any, factor: float):
+        super().__init__(inner)
+        self.factor = _positive(factor, "factor", "")
+
+    def set_inputs(self, **values: float) -> None:
+        if "F_load" in values:
+            values["F_load"] = float(values["F_load"]) * self.factor
+        self.inner.set_inputs(**values)
 
 
 def structural_plant(inner: Any, length_delay: float = 0.0, T_lag: float = 0.0,
