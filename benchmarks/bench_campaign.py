@@ -12,15 +12,137 @@ most 2 % of a run's mean time. The same idle time on 2 workers (which also holds
 one worker idle while the other finishes) is reported beside it. The speed-up needs two free
 cores: on a machine shared with other jobs (load average above the core count) it is not
 comparable with the target.
+
+The client: the same campaign code path with the simulation replaced by a stub that returns a
+fixed row (:func:`stub_run`), at N = 1e3 and 1e4 runs on one worker of a cluster started
+beforehand. Its overhead per result is the client's time handling the results (storing the
+batches, ranking the worst runs, the progress bar) per result; targets: <= 2 ms at N = 1e4,
+and the ratio of the per-result cost at 1e4 to that at 1e3 <= 1.2 (it must not grow with N).
+Then the 1e4 campaign interrupted 100 runs before its end and run again: the time from
+reading the spec to the first submission (the spec, the store's index of 9,900 rows,
+connecting to the scheduler) <= 5 s.
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from pathlib import Path
 
 SPEC = Path(__file__).resolve().parent / "campaigns" / "speedup.toml"
+
+STUB_SPEC = """
+[campaign]
+name = "stub"
+worst = 3
+
+[plant]
+kind = "library"
+nominal = false
+
+[plant.monte_carlo]
+samples = {n}
+seed = 1
+h_conv = {{ dist = "lognormal", sigma = 0.2 }}
+
+[[controller]]
+name = "pid"
+type = "pid"
+
+[[scenario]]
+name = "step"
+duration = 2.0
+"""
+
+#: the fixed metrics of a stub run
+STUB_METRICS = {"status": "ok", "error": "", "plant_error_limit": "", "rmse": 0.01,
+                "rmse_bound": None, "rmse_over_bound": None, "max_abs_error_settled": 0.02,
+                "max_hold_offset": 0.001, "max_temperature": 380.0, "T_max": 393.15,
+                "P_max": 3.0, "temperature_margin": -13.15, "limit_violations": 0,
+                "energy_J": 10.0, "solve_p50_ms": 1.0, "solve_p95_ms": 2.0, "solve_max_ms": 3.0,
+                "wall_s": 0.0}
+
+
+def stub_run(settings: dict, fmu=None, trace: bool = False) -> dict:
+    """A campaign task that returns a fixed row and a fixed 11-sample trace (no simulation)."""
+    import numpy as np
+
+    from tcp_muscle.experiments.loop import ARRAYS
+
+    t = np.arange(11) * 0.2
+    tr = {k: (t if k == "time" else np.full(11, 0.01)) for k in ARRAYS if k != "V"}
+    return {"metrics": dict(STUB_METRICS), "trace": tr if trace else None}
+
+
+class _Stop(Exception):
+    pass
+
+
+def measure_client(sizes: tuple[int, ...] = (1000, 10000), resume_tail: int = 100) -> dict:
+    """Per N: the client's handling time per result [s] and the elapsed time per result [s];
+    and the resume of the largest campaign interrupted ``resume_tail`` runs before its end:
+    the time from the call to the first submission [s]."""
+    import logging
+
+    from distributed import LocalCluster
+
+    from tcp_muscle.experiments.campaign import load_spec, run_campaign
+
+    out: dict = {"sizes": {}}
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, \
+            tempfile.TemporaryDirectory() as tmp:
+        addr = cluster.scheduler_address
+        for n in sizes:
+            d = Path(tmp) / f"n{n}"
+            d.mkdir()
+            (d / "stub.toml").write_text(STUB_SPEC.format(n=n))
+            spec = load_spec(d / "stub.toml")
+            res = run_campaign(spec, d / "out", scheduler=addr, progress=False, task=stub_run)
+            out["sizes"][n] = dict(runs=res.ran, client_per_result_s=res.client_s / res.ran,
+                                   elapsed_per_result_s=res.elapsed_s / res.ran)
+        n = max(sizes)
+        spec = load_spec(Path(tmp) / f"n{n}" / "stub.toml")
+        d = Path(tmp) / "resume"
+        count = [0]
+
+        def stop(row, client):
+            count[0] += 1
+            if count[0] == n - resume_tail:
+                raise _Stop
+
+        try:
+            run_campaign(spec, d, scheduler=addr, progress=False, task=stub_run,
+                         on_result=stop)
+        except _Stop:
+            pass
+        t = time.perf_counter()
+        spec = load_spec(Path(tmp) / f"n{n}" / "stub.toml")       # as the command does
+        load_s = time.perf_counter() - t
+        res = run_campaign(spec, d, scheduler=addr, progress=False, task=stub_run)
+        out["resume"] = dict(stored=res.skipped, ran=res.ran, load_spec_s=load_s,
+                             first_submit_s=load_s + res.first_submit_s)
+    return out
+
+
+def client_rows(m: dict) -> list[dict]:
+    """The ``tcp-muscle bench`` rows of :func:`measure_client`'s result."""
+    sizes = sorted(m["sizes"])
+    small, big = m["sizes"][sizes[0]], m["sizes"][sizes[-1]]
+    ratio = big["client_per_result_s"] / small["client_per_result_s"]
+    return [
+        dict(name=f"campaign client overhead per result (stub run), N = {sizes[-1]}",
+             value=1e3 * big["client_per_result_s"], unit="ms", target="<= 2",
+             baseline=f"N = {sizes[0]}", baseline_value=1e3 * small["client_per_result_s"],
+             ratio=ratio),
+        dict(name=f"campaign client per-result cost, N = {sizes[-1]} / N = {sizes[0]}",
+             value=ratio, unit="x", target="<= 1.2", baseline="elapsed per result [ms]",
+             baseline_value=1e3 * big["elapsed_per_result_s"], ratio=None),
+        dict(name=f"campaign resume of a {m['resume']['stored']}-row store: first submission",
+             value=m["resume"]["first_submit_s"], unit="s", target="<= 5",
+             baseline="runs left", baseline_value=m["resume"]["ran"], ratio=None),
+    ]
 
 
 def _quick(data: dict) -> dict:
@@ -68,13 +190,27 @@ def rows_from(m: dict[int, dict]) -> list[dict]:
 
 def run(quick: bool = False) -> list[dict]:
     """Rows for ``tcp-muscle bench``."""
-    return rows_from(measure(quick))
+    sizes = (300, 3000) if quick else (1000, 10000)
+    return rows_from(measure(quick)) + client_rows(measure_client(sizes))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="8 runs of 10 s")
+    ap.add_argument("--client", action="store_true",
+                    help="only the client's overhead with a stub run (N = 1e3, 1e4)")
     args = ap.parse_args(argv)
+    if args.client:
+        c = measure_client()
+        for n, r in c["sizes"].items():
+            print(f"N = {n}: client {1e3 * r['client_per_result_s']:.3f} ms per result, "
+                  f"elapsed {1e3 * r['elapsed_per_result_s']:.3f} ms per result")
+        print(f"resume of {c['resume']['stored']} rows: first submission after "
+              f"{c['resume']['first_submit_s']:.2f} s (of which reading the spec "
+              f"{c['resume']['load_spec_s']:.2f} s)")
+        for r in client_rows(c):
+            print(f"{r['name']:64s} {r['value']:10.4g} {r['unit']:4s} target {r['target']}")
+        return 0
     m = measure(args.quick)
     for n, r in m.items():
         print(f"{n} worker(s): elapsed {r['elapsed_s']:.1f} s, runs {r['busy_s']:.1f} s "

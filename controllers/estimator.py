@@ -66,7 +66,7 @@ from tcp_muscle.model import Params, electrical
 from .buffered import BufferedFunction
 from .consistency import InnovationMonitor
 from .prediction import prediction
-from .settings import with_overrides
+from .settings import EKF_RANGES, check_fields, with_overrides
 from .thermal_model import ThermalModel
 
 
@@ -106,6 +106,9 @@ class EKFSettings:
     T_min: float = 240.0
     T_max: float = 450.0
     d_max: float = 20.0              # [W], |d| bound
+
+    def __post_init__(self):
+        check_fields(self, EKF_RANGES)      # type, range and shape of every field
 
 
 class EKF:

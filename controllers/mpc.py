@@ -69,7 +69,13 @@ from .prediction import (
     is_affine,
     prediction,
 )
-from .settings import check_sample_time, default_power_limit, with_overrides
+from .settings import (
+    MPC_RANGES,
+    check_fields,
+    check_sample_time,
+    default_power_limit,
+    with_overrides,
+)
 
 
 def default_grid(dt: float = 0.2, horizon_min: float | None = None,
@@ -105,6 +111,9 @@ class MPCSettings:
     max_iter: int = 2              # Gauss-Newton iterations per sample (solver="gn")
     tol: float = 0.1               # GN stop: max |dP| / P_max (module docstring)
     T_amb: float = 298.15
+
+    def __post_init__(self):
+        check_fields(self, MPC_RANGES)      # type, range and shape of every field
 
 
 @dataclass

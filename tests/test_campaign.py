@@ -148,6 +148,22 @@ def test_monte_carlo_draws_are_seeded_and_within_their_distribution(tmp_path):
     (lambda t: t + '\n[[plant.case]]\nname = "hot"\nset = { h_conv = -5.0 }\n',
      "plant.case[0]"),
     (lambda t: t.replace("[plant]", "[limits]\nt_max = 500.0\n\n[plant]"), "limits.t_max"),
+    # the controllers' own checks, before any run
+    (lambda t: t.replace('type = "mpc"', 'type = "mpc"\nmpc = { T_margin = true }'),
+     "controller[0].mpc.T_margin"),
+    (lambda t: t.replace('type = "mpc"', 'type = "mpc"\nmpc = { T_margin = -50 }'),
+     "controller[0].mpc.T_margin"),
+    (lambda t: t.replace('type = "mpc"', 'type = "mpc"\nmpc = { T_margin = [1, 2] }'),
+     "controller[0].mpc.T_margin"),
+    (lambda t: t.replace('type = "mpc"', 'type = "mpc"\nmpc = { max_iter = 0 }'),
+     "controller[0].mpc.max_iter"),
+    (lambda t: t.replace('type = "mpc"', 'type = "mpc"\nmpc = { max_iter = 2.5 }'),
+     "controller[0].mpc.max_iter"),
+    (lambda t: t.replace('type = "mpc"', 'type = "mpc"\nmpc = { grid = [] }'),
+     "controller[0].mpc.grid"),
+    (lambda t: t.replace('type = "mpc"', 'type = "mpc"\nestimator = { q_d = -1 }'),
+     "controller[0].estimator.q_d"),
+    (lambda t: t + "\n[plant.grid]\n", "plant.grid"),
 ])
 def test_bad_specs_are_refused_before_any_run_with_one_line(tmp_path, capsys, edit, key):
     from tcp_muscle.cli import main
@@ -240,29 +256,91 @@ def test_ratio_to_pid_and_report_worst_runs(serial):
         else:
             assert r["rmse_over_pid"] is None
         assert runs[rid].settings["controller"]["type"] == "mpc"
-    # the worst RMSE run, found here from the table, is in the report with its trace
-    ok = [r for r in rows.values() if r["status"] == "ok"]
-    worst = max(ok, key=lambda r: (r["rmse"], [-ord(c) for c in r["run_id"]]))
+    # per controller, its worst RMSE runs, found here from the table, are in the report with
+    # their traces, their perturbed values and a command to rerun each from anywhere
     report = (out / "report.md").read_text()
-    assert f"--run {worst['run_id']}" in report
-    trace = np.genfromtxt(out / "traces" / f"{worst['run_id']}.csv", delimiter=",", names=True)
-    e = trace["contraction"] - trace["reference"]
-    assert math.isclose(float(np.sqrt(np.mean(e ** 2))), worst["rmse"], rel_tol=1e-8)
+    expected = set()
+    for c in ("mpc", "pid"):
+        ok = [r for r in rows.values() if r["status"] == "ok" and r["controller"] == c]
+        ranked = sorted(ok, key=lambda r: (-r["rmse"], r["run_id"]))[:spec.worst]
+        section = report.split(f"### RMSE [1]: {c}\n")[1].split("###")[0]
+        assert [r["run_id"] for r in ranked] == [
+            line.split("`")[1] for line in section.splitlines() if line.startswith("| `")]
+        for w in ranked:
+            expected.add(w["run_id"])
+            line = next(x for x in section.splitlines() if w["run_id"] in x)
+            assert f"h_conv = {w['plant.h_conv']:.4g}" in line
+            assert f"{spec.path.resolve()} --run {w['run_id']} --out {out.resolve()}/" in line
+            trace = np.genfromtxt(out / "traces" / f"{w['run_id']}.csv", delimiter=",",
+                                  names=True)
+            e = trace["contraction"] - trace["reference"]
+            assert math.isclose(float(np.sqrt(np.mean(e ** 2))), w["rmse"], rel_tol=1e-8)
+            assert (out / "traces" / f"{w['run_id']}.png").stat().st_size > 0
     assert (out / "rmse.png").stat().st_size > 0
     assert (out / "temperature_margin.png").stat().st_size > 0
     kept = {f.stem for f in (out / "traces").glob("*.csv")}
-    assert len(kept) <= 2 * spec.worst
+    assert expected <= kept and len(kept) <= 2 * 2 * spec.worst    # 2 metrics x 2 controllers
 
 
 @pytest.mark.slow
-def test_a_run_alone_reproduces_its_row(serial, tmp_path):
+def test_a_run_alone_from_the_report_reproduces_its_row_from_anywhere(serial, tmp_path,
+                                                                     monkeypatch, capsys):
+    """The report's rerun command, run from another folder, simulates the run once and
+    writes strict JSON with the row's numbers."""
+    import json
+    import shlex
+
+    import tcp_muscle.experiments.loop as loop
+    from tcp_muscle.cli import main
+
     spec, _, out, _ = serial
-    row = next(r for r in table(out) if r["status"] == "ok" and r["controller"] == "mpc")
-    alone = run_one(spec, row["run_id"], tmp_path / "alone")
-    for k in ("rmse", "max_temperature", "limit_violations", "max_hold_offset", "energy_J"):
-        assert same(alone[k], row[k]), k
-    assert (tmp_path / "alone" / "track.csv").is_file()
-    assert (tmp_path / "alone" / "summary.json").is_file()
+    rows = {r["run_id"]: r for r in table(out)}
+    line = next(x for x in (out / "report.md").read_text().splitlines()
+                if "tcp-muscle campaign" in x)
+    cmd = shlex.split(line.split("`tcp-muscle campaign ")[1].split("`")[0])
+    rid = cmd[cmd.index("--run") + 1]
+    dest = tmp_path / "alone"
+    cmd[cmd.index("--out") + 1] = str(dest)
+    assert Path(cmd[0]).is_absolute()
+    calls = []
+    real = loop.run_experiment
+    monkeypatch.setattr(loop, "run_experiment", lambda *a, **k: calls.append(1) or real(*a, **k))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["campaign", *cmd]) == 0
+    assert len(calls) == 1                                        # simulated once
+
+    def no_nan(x):
+        raise AssertionError(f"{x} in strict JSON")
+
+    printed = json.loads(capsys.readouterr().out, parse_constant=no_nan)
+    summary = json.loads((dest / "summary.json").read_text(), parse_constant=no_nan)
+    row = rows[rid]
+    for k in ("rmse", "max_temperature", "limit_violations", "energy_J"):
+        assert same(printed[k], row[k]) and same(summary[k], row[k]), k
+    assert (dest / "track.csv").is_file() and (dest / "track.png").is_file()
+    alone = run_one(spec, row["run_id"], tmp_path / "again")
+    assert same(alone["max_hold_offset"], row["max_hold_offset"])
+
+
+@pytest.mark.slow
+def test_an_old_out_with_a_changed_spec_is_refused_naming_the_keys(serial, tmp_path, capsys):
+    from tcp_muscle.cli import main
+
+    spec, _, out, _ = serial
+    before = sorted(p.name for p in (out / "results").iterdir())
+    text = spec.path.read_text().replace("samples = 2", "samples = 3").replace(
+        "worst = 2", "worst = 1")
+    p = spec.path.parent / "changed.toml"
+    p.write_text(text)
+    with pytest.raises(SpecError, match=r"differing keys: campaign\.worst, "
+                       r"plant\.monte_carlo\.samples; give a new --out"):
+        run_campaign(load_spec(p), out, workers=1, progress=False)
+    assert main(["campaign", str(p), "--out", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "plant.monte_carlo.samples" in err
+    assert sorted(p.name for p in (out / "results").iterdir()) == before
 
 
 @pytest.mark.slow
@@ -311,7 +389,7 @@ def test_resume_after_sigkill_of_the_command_gives_every_id_once(tmp_path, tcp_f
     spec = load_spec(spec_path)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "tcp_muscle.cli", "campaign", str(spec_path), "--out",
-           str(out), "--workers", "2", "--no-progress"]
+           str(out), "--workers", "2", "--no-progress", "--batch-rows", "1"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True, env=env)

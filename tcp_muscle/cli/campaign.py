@@ -22,27 +22,32 @@ def _cmd(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers {args.workers!r}: give at least 1 worker process")
+    if args.batch_rows is not None and args.batch_rows < 1:
+        raise ValueError(f"--batch-rows {args.batch_rows!r}: give at least 1 row")
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else Path(f"{spec.name}_results")
     if args.run:
         for rid in args.run:
             dest = out if len(args.run) == 1 else out / rid
             row = run_one(spec, rid, dest)
-            print(json.dumps({"out": str(dest)} | row, indent=2, default=str))
+            print(json.dumps({"out": str(dest.resolve())} | row, indent=2, default=str,
+                             allow_nan=False))
         return 0
     dup = f" ({spec.duplicates} repeated settings merged)" if spec.duplicates else ""
     print(f"tcp-muscle campaign: {spec.name}: {len(spec.runs)} runs{dup} -> {out}",
           file=sys.stderr)
     try:
         res = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler,
-                           progress=not args.no_progress, retry_failed=args.retry_failed)
+                           progress=not args.no_progress, retry_failed=args.retry_failed,
+                           batch_rows=args.batch_rows)
     except KeyboardInterrupt:
         print(f"tcp-muscle campaign: interrupted; the finished runs are stored in {out}: run "
               "the same command again to resume", file=sys.stderr)
         return 130
+    alone = f" ({res.alone} run again alone after their worker died)" if res.alone else ""
     print(f"tcp-muscle campaign: {res.ran} run, {res.skipped} already stored, "
-          f"{res.failed} failed; table {out / 'results.csv'}, report {out / 'report.md'}",
-          file=sys.stderr)
+          f"{res.failed} failed{alone}; table {out / 'results.csv'}, report "
+          f"{out / 'report.md'}", file=sys.stderr)
     return 1 if res.failed else 0
 
 
@@ -65,5 +70,8 @@ def register(sub, common) -> None:
                     "track.png and summary.json to --out (repeatable)")
     sp.add_argument("--retry-failed", action="store_true",
                     help="run again the runs stored as failed")
+    sp.add_argument("--batch-rows", type=int, metavar="N",
+                    help="store the results as a Parquet part every N runs (default 500) or "
+                    "every 10 s, whichever comes first")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd)

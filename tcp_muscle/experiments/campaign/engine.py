@@ -21,6 +21,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import math
 import os
 import shutil
 import sys
@@ -50,15 +51,27 @@ _KINDS = {"run_id": "str", "plant": "str", "controller": "str", "controller_type
 
 @dataclasses.dataclass
 class CampaignResult:
-    """What a campaign call did: the rows of the spec's runs by id and the counts."""
+    """What a campaign call did: the counts, the times, and (read when asked) the rows."""
 
-    rows: dict[str, dict[str, Any]]
     skipped: int          # runs already stored at the start
     ran: int              # runs finished in this call (ok, plant error or failed)
     failed: int           # runs of the spec recorded as failed
     out: Path
     elapsed_s: float      # wall time from the first submission to the last result [s]
     workers: int
+    client_s: float = 0.0        # the client's time handling results (store, traces) [s]
+    first_submit_s: float = 0.0  # from the call to the first submission [s]
+    alone: int = 0               # runs run again alone after their worker died
+
+    @property
+    def rows(self) -> dict[str, dict[str, Any]]:
+        """The stored rows by id (read from ``out/results`` at each access)."""
+        import pyarrow.parquet as pq
+
+        d = self.out / "results"
+        if not d.is_dir() or not any(d.glob("*.parquet")):
+            return {}
+        return {r["run_id"]: r for r in pq.read_table(d).to_pylist()}
 
 
 def columns(spec: CampaignSpec) -> tuple[list[str], dict[str, str]]:
@@ -96,28 +109,45 @@ def failed_metrics(error: BaseException) -> dict[str, Any]:
     return {"status": "failed", "error": f"{type(error).__name__}: {text}"[:2000]}
 
 
-def derived(spec: CampaignSpec, rows: dict[str, dict[str, Any]]) -> None:
-    """Fill ``pid_run_id`` and ``rmse_over_pid`` in place: the ratio of a run's RMSE to the
-    RMSE of the spec's first PID controller with the same measurement (``use_temperature``)
-    on the same plant, scenario, seed and limits, where both ran."""
+def pid_references(spec: CampaignSpec) -> dict[str, str]:
+    """Per run id, the id of its comparison run: the spec's first PID controller with the
+    same measurement (``use_temperature``) on the same plant, scenario, seed and limits."""
     def group(r: Run) -> str:
         s = {k: v for k, v in r.settings.items() if k != "controller"}
         return canonical(s | {"use_temperature": r.settings["controller"]["use_temperature"]})
 
-    pid: dict[str, str] = {}
     order = {name: i for i, name in enumerate(dict.fromkeys(r.controller for r in spec.runs))}
+    pid: dict[str, str] = {}
+    groups = {r.run_id: group(r) for r in spec.runs}
     for r in sorted(spec.runs, key=lambda r: order[r.controller]):
         if r.settings["controller"]["type"] == "pid":
-            pid.setdefault(group(r), r.run_id)
-    for r in spec.runs:
-        row = rows.get(r.run_id)
-        if row is None:
-            continue
-        ref = pid.get(group(r))
-        row["pid_run_id"] = ref
-        base_rmse = rows.get(ref, {}).get("rmse") if ref else None
-        ok = base_rmse is not None and row.get("rmse") is not None and base_rmse > 0
-        row["rmse_over_pid"] = row["rmse"] / base_rmse if ok else None
+            pid.setdefault(groups[r.run_id], r.run_id)
+    return {rid: ref for rid, g in groups.items() if (ref := pid.get(g)) is not None}
+
+
+def derived_filler(spec: CampaignSpec, rmse: dict[str, float | None]):
+    """A function filling ``pid_run_id`` and ``rmse_over_pid`` of a ``pyarrow.Table`` of rows:
+    the ratio of a run's RMSE to its comparison run's (:func:`pid_references`), where both
+    ran; ``rmse`` holds the stored runs' RMSE by id."""
+    import pyarrow as pa
+
+    refs = pid_references(spec)
+
+    def fill(t):
+        ids = t.column("run_id").to_pylist()
+        own = t.column("rmse").to_pylist()
+        ref_ids = [refs.get(i) for i in ids]
+        ratio = []
+        for r, ref in zip(own, ref_ids, strict=True):
+            base = rmse.get(ref) if ref else None
+            ok = base is not None and r is not None and base > 0
+            ratio.append(r / base if ok else None)
+        t = t.set_column(t.column_names.index("pid_run_id"), "pid_run_id",
+                         pa.array(ref_ids, pa.string()))
+        return t.set_column(t.column_names.index("rmse_over_pid"), "rmse_over_pid",
+                            pa.array(ratio, pa.float64()))
+
+    return fill
 
 
 class _WorkerSetup(WorkerPlugin):
@@ -165,9 +195,11 @@ def _client(workers: int, scheduler: str | None):
         finally:
             client.close()
         return
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # a worker's death fails the tasks it held at once (KilledWorker): the client runs them
+    # again alone, so only the run that kills its worker ends as failed
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
         try:
             yield client
@@ -176,11 +208,62 @@ def _client(workers: int, scheduler: str | None):
             cluster.close()
 
 
+#: results wait at most this long for the next one before the open batch is stored [s]
+_POLL_S = 0.002
+
+
+def _killed_worker(e: BaseException) -> bool:
+    from distributed import KilledWorker
+
+    return isinstance(e, KilledWorker)
+
+
+def check_out(spec: CampaignSpec, out: Path) -> None:
+    """Refuse an ``out`` holding the results of another spec: ``SpecError`` naming the
+    differing keys (or, for the same file, that the files it names changed)."""
+    from .spec import SpecError, differing_keys
+
+    f = out / ".campaign" / "spec.json"
+    if not f.is_file():
+        return
+    try:
+        old = json.loads(f.read_text())
+    except ValueError:
+        return
+    keys = differing_keys(old.get("spec", {}), spec.data)
+    if keys:
+        more = f" and {len(keys) - 8} more" if len(keys) > 8 else ""
+        raise SpecError(f"{spec.path.name}: --out {out} holds the results of another spec; "
+                        f"differing keys: {', '.join(keys[:8])}{more}; give a new --out")
+    if old.get("runs") != _runs_digest(spec):
+        raise SpecError(f"{spec.path.name}: --out {out} holds the results of this spec with "
+                        "other runs: a file it names (model params, FMU, reference) changed; "
+                        "give a new --out")
+
+
+def _runs_digest(spec: CampaignSpec) -> str:
+    h = hashlib.sha256()
+    for rid in sorted(r.run_id for r in spec.runs):
+        h.update(rid.encode())
+    return h.hexdigest()
+
+
+def _write_spec_json(spec: CampaignSpec, out: Path) -> None:
+    d = out / ".campaign"
+    d.mkdir(parents=True, exist_ok=True)
+    tmp = d / "spec.json.tmp"
+    tmp.write_text(json.dumps({"spec": spec.data, "runs": _runs_digest(spec)}, sort_keys=True,
+                              default=str))
+    os.replace(tmp, d / "spec.json")
+
+
 def run_campaign(spec: CampaignSpec, out: str | Path, workers: int | None = None,
                  scheduler: str | None = None, progress: bool = True,
                  retry_failed: bool = False,
                  on_result: Callable[[dict, Any], None] | None = None,
-                 task: Callable[..., dict] | None = None) -> CampaignResult:
+                 task: Callable[..., dict] | None = None,
+                 batch_rows: int | None = None,
+                 batch_seconds: float | None = None) -> CampaignResult:
     """Run the runs of ``spec`` not yet stored in ``out`` and write the table and the report.
 
     Parameters
@@ -189,6 +272,7 @@ def run_campaign(spec: CampaignSpec, out: str | Path, workers: int | None = None
         From :func:`~tcp_muscle.experiments.campaign.spec.load_spec`.
     out : path
         Output folder: ``results/`` (Parquet), ``results.csv``, ``traces/``, ``report.md``.
+        A folder holding another spec's results is refused (``SpecError``).
     workers : int, optional
         Worker processes of the local cluster (default: the number of cores); ignored with
         ``scheduler``.
@@ -199,80 +283,165 @@ def run_campaign(spec: CampaignSpec, out: str | Path, workers: int | None = None
     retry_failed : bool
         Run again the runs stored as failed (the new row replaces the old).
     on_result : callable, optional
-        Called as ``on_result(row, client)`` after each row is stored.
+        Called as ``on_result(row, client)`` after each row is handled.
     task : callable, optional
         The function a worker runs per run, ``task(settings, fmu, trace)`` (default
         :func:`~tcp_muscle.experiments.campaign.run.execute`).
-    """
-    from .report import keep_traces, write_report
-    from .store import ResultStore
+    batch_rows, batch_seconds : optional
+        When results are stored as a Parquet part (default
+        :data:`~tcp_muscle.experiments.campaign.store.BATCH_ROWS` rows or
+        :data:`~tcp_muscle.experiments.campaign.store.BATCH_SECONDS` s).
 
-    out = Path(out)
+    Notes
+    -----
+    At most a few tasks per worker thread are in flight. A run whose worker died while it
+    ran or waited there (``KilledWorker``) is run again at the end, alone on the cluster;
+    only if it kills its worker then is it stored as failed.
+    """
+    from .report import REPORT_COLUMNS, keep_traces, write_report
+    from .store import BATCH_ROWS, BATCH_SECONDS, ResultStore
+
+    t_call = time.perf_counter()
+    out = Path(out).resolve()
+    check_out(spec, out)
     out.mkdir(parents=True, exist_ok=True)
     if spec.path.resolve() != (out / "spec.toml").resolve():
         shutil.copyfile(spec.path, out / "spec.toml")
+    _write_spec_json(spec, out)
     cols, kinds = columns(spec)
-    store = ResultStore(out, cols, kinds)
-    stored = store.rows()
+    store = ResultStore(out, cols, kinds, batch_rows or BATCH_ROWS,
+                        batch_seconds if batch_seconds is not None else BATCH_SECONDS)
+    index = store.index()
     store.start_csv()
     ids = spec.by_id()
-    done = {k for k, r in stored.items() if k in ids
-            and not (retry_failed and r.get("status") == "failed")}
+    done = {k for k, r in index.items() if k in ids
+            and not (retry_failed and r[0] == "failed")}
     pending = [r for r in spec.runs if r.run_id not in done]
     workers = int(workers or os.cpu_count() or 1)
     fn = task or execute
-    traces = keep_traces(spec, out, stored)
-    ran = failed = 0
-    elapsed = 0.0
+    traces = keep_traces(spec, out, {k: v for k, v in index.items() if k in done})
+    ran = alone_n = 0
+    elapsed = client_s = first_submit = 0.0
     n_workers = 0
     bar = _bar(len(spec.runs), len(done), progress,
-               sum(1 for k in done if stored[k].get("status") == "failed"))
-    if pending:
-        from distributed import as_completed
+               sum(1 for k in done if index[k][0] == "failed"))
 
-        data = _fmu_bytes(spec)
-        token = f"sha256:{hashlib.sha256(data).hexdigest()[:20]}" if data else None
-        with _client(workers, scheduler) as client:
-            client.register_plugin(_WorkerSetup(data))
-            n_workers = len(client.scheduler_info()["workers"])
-            t0 = time.perf_counter()
-            futures = {client.submit(fn, r.settings, token, True, key=f"run-{r.run_id}",
-                                     retries=1, pure=False): r for r in pending}
-            try:
-                for fut in as_completed(futures):
-                    run = futures[fut]
-                    try:
-                        # blocks if the result was lost with a worker since it finished:
-                        # the scheduler computes it again
-                        res = fut.result()
-                        row = make_row(run, spec, res["metrics"])
-                    except Exception as e:      # raised twice, died twice, or cancelled
-                        res = None
-                        row = make_row(run, spec, failed_metrics(e))
-                        failed += 1
-                    store.append(row)
-                    stored[run.run_id] = row
-                    ran += 1
-                    if res is not None and res.get("trace") is not None:
-                        traces.offer(row, res["trace"])
-                    bar.update(row["status"] == "failed")
-                    if on_result is not None:
-                        on_result(row, client)
-                    fut.release()
-            finally:
-                elapsed = time.perf_counter() - t0
-                bar.close()
-    else:
+    def handle(run: Run, res: dict | None, error: BaseException | None, client) -> None:
+        nonlocal ran
+        row = make_row(run, spec, res["metrics"] if res is not None else
+                       failed_metrics(error))         # type: ignore[arg-type]
+        store.append(row)
+        index[run.run_id] = (row["status"], row["controller"], row.get("rmse"),
+                             row.get("temperature_margin"))
+        ran += 1
+        traces.offer(row, res.get("trace") if res is not None else None)
+        bar.update(row["status"] == "failed")
+        if on_result is not None:
+            on_result(row, client)
+
+    try:
+        if pending:
+            data = _fmu_bytes(spec)
+            token = f"sha256:{hashlib.sha256(data).hexdigest()[:20]}" if data else None
+            with _client(workers, scheduler) as client:
+                client.register_plugin(_WorkerSetup(data))
+                n_workers = len(client.scheduler_info()["workers"])
+                t0 = time.perf_counter()
+                first_submit = t0 - t_call
+                try:
+                    suspects, client_s = _run_window(client, fn, token, pending, handle, store)
+                    alone_n = len(suspects)
+                    client_s += _run_alone(client, fn, token, suspects, handle)
+                finally:
+                    elapsed = time.perf_counter() - t0
+        store.flush()
+    finally:
+        store.flush()
         bar.close()
-    rows = {k: stored[k] for k in ids if k in stored}
-    derived(spec, rows)
-    for k, r in rows.items():
-        stored[k] = r
-    store.compact(stored)
-    traces.complete(rows, lambda run: fn(run.settings, _local_fmu(spec), True))
-    write_report(spec, rows, out, traces)
-    failed_total = sum(1 for r in rows.values() if r.get("status") == "failed")
-    return CampaignResult(rows, len(done), ran, failed_total, out, elapsed, n_workers)
+    rmse = {k: v[2] for k, v in index.items()}
+    store.compact(derived_filler(spec, rmse))
+    kept = traces.keep()
+    worst_rows = {r["run_id"]: r for r in store.read(ids=kept).to_pylist()}
+    traces.complete(worst_rows, lambda run: fn(run.settings, _local_fmu(spec), True))
+    summary = store.read(REPORT_COLUMNS)
+    write_report(spec, summary, out, traces, worst_rows)
+    failed_total = sum(1 for k, v in index.items() if k in ids and v[0] == "failed")
+    return CampaignResult(len(done), ran, failed_total, out, elapsed, n_workers, client_s,
+                          first_submit, alone_n)
+
+
+def _window(client) -> int:
+    """Tasks kept in flight: twice the cluster's threads, and a few more."""
+    return 2 * max(1, sum(client.nthreads().values())) + 4
+
+
+def _run_window(client, fn, token, pending: list[Run], handle, store) -> tuple[list[Run], float]:
+    """Run ``pending`` with a bounded number of tasks in flight; returns the runs whose
+    worker died (to run alone) and the client's handling time [s]."""
+    from distributed import as_completed
+
+    todo = iter(pending)
+    futures: dict[Any, Run] = {}
+    ac = as_completed()
+    width = _window(client)
+    t_width = time.monotonic()
+    suspects: list[Run] = []
+    busy = 0.0
+
+    def top_up() -> None:
+        while len(futures) < width:
+            r = next(todo, None)
+            if r is None:
+                return
+            f = client.submit(fn, r.settings, token, True, key=f"run-{r.run_id}", retries=1,
+                              pure=False)
+            futures[f] = r
+            ac.add(f)
+
+    top_up()
+    while futures:
+        if not ac.has_ready():
+            if store.due():
+                store.flush()
+            time.sleep(_POLL_S)
+            continue
+        fut = next(ac)
+        t = time.perf_counter()
+        run = futures.pop(fut)
+        try:
+            # blocks if the result was lost with a worker since it finished: the scheduler
+            # computes it again
+            res, err = fut.result(), None
+        except Exception as e:      # raised twice, its worker died, or cancelled
+            res, err = None, e
+        fut.release()
+        if err is not None and _killed_worker(err):
+            suspects.append(run)
+        else:
+            handle(run, res, err, client)
+        if time.monotonic() - t_width > 5.0:       # workers may have joined or left
+            width, t_width = _window(client), time.monotonic()
+        top_up()
+        busy += time.perf_counter() - t
+    return suspects, busy
+
+
+def _run_alone(client, fn, token, suspects: list[Run], handle) -> float:
+    """Run each of ``suspects`` alone on the cluster, one after another: a run whose worker
+    dies now is the one that kills it, and is stored as failed."""
+    busy = 0.0
+    for r in suspects:
+        f = client.submit(fn, r.settings, token, True, key=f"run-{r.run_id}-alone", retries=1,
+                          pure=False)
+        try:
+            res, err = f.result(), None
+        except Exception as e:
+            res, err = None, e
+        t = time.perf_counter()
+        f.release()
+        handle(r, res, err, client)
+        busy += time.perf_counter() - t
+    return busy
 
 
 def _local_fmu(spec: CampaignSpec) -> Path | None:
@@ -286,28 +455,31 @@ def _local_fmu(spec: CampaignSpec) -> Path | None:
 
 
 def run_one(spec: CampaignSpec, run_id: str, out: str | Path) -> dict[str, Any]:
-    """Run one run of ``spec`` alone, in this process, writing ``track.csv``, ``track.png``
-    and ``summary.json`` to ``out``; returns its table row."""
-    from tcp_muscle.experiments.loop import run_experiment
-
-    from .run import settings_to_tracking, with_structure
+    """Run one run of ``spec`` alone, in this process (one simulation), writing
+    ``track.csv``, ``track.png`` and ``summary.json`` (valid JSON: ``null`` where a number
+    is undefined) to ``out``; returns its table row (JSON values, ``None`` for NaN)."""
+    from .run import execute_to
 
     ids = spec.by_id()
     if run_id not in ids:
         raise ValueError(f"--run {run_id!r}: no run of {spec.path.name} has this id "
                          f"({len(ids)} runs)")
     run = ids[run_id]
-    res = execute(run.settings, _local_fmu(spec), False)
-    st, plant = with_structure(settings_to_tracking(run.settings, _local_fmu(spec)),
-                               run.settings)
-    try:
-        run_experiment(st, Path(out))
-    finally:
-        if plant is not None:
-            plant.close()
+    res = execute_to(run.settings, _local_fmu(spec), Path(out))
     row = make_row(run, spec, res["metrics"])
     row["settings"] = json.loads(row["settings"])
-    return row
+    return json_safe(row)
+
+
+def json_safe(x: Any) -> Any:
+    """``x`` with every non-finite float replaced by ``None`` (strict JSON)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    return x
 
 
 class _Bar:

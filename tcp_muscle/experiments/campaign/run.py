@@ -127,12 +127,40 @@ def execute(settings: dict, fmu: bytes | str | Path | None = None,
         Also return the sample-by-sample trace (the arrays of
         :class:`~tcp_muscle.experiments.loop.Trace`, SI units).
     """
+    return _execute(settings, fmu, None, trace)
+
+
+def execute_to(settings: dict, fmu: bytes | str | Path | None, out: Path) -> dict[str, Any]:
+    """:func:`execute` writing ``track.csv``, ``track.png`` and ``summary.json`` to ``out``
+    (one simulation); ``summary.json`` is strict JSON (``null`` for an undefined number)."""
+    import json
+
+    res = _execute(settings, fmu, out, False)
+    f = Path(out) / "summary.json"
+    if f.is_file():
+        data = json.loads(f.read_text())       # Python's reader takes the NaN it wrote
+        f.write_text(json.dumps(_finite(data), indent=2, allow_nan=False))
+    return res
+
+
+def _finite(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return x
+
+
+def _execute(settings: dict, fmu: bytes | str | Path | None, out: Path | None,
+             trace: bool) -> dict[str, Any]:
     from tcp_muscle.experiments.loop import run_experiment
 
     t0 = time.perf_counter()
     st, plant = with_structure(settings_to_tracking(settings, fmu_file(fmu)), settings)
     try:
-        s = run_experiment(st, None, png=False, return_trace=True)
+        s = run_experiment(st, out, png=out is not None, return_trace=True)
     finally:
         if plant is not None:
             plant.close()

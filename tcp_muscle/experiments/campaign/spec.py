@@ -109,6 +109,7 @@ class CampaignSpec:
     model: Params
     duplicates: int             # runs of the spec whose settings repeat an earlier run's
     perturbed: tuple[str, ...]  # parameter names the plant section changes
+    data: dict = dataclasses.field(default_factory=dict, compare=False)  # the parsed TOML
 
     def by_id(self) -> dict[str, Run]:
         """The runs by id."""
@@ -299,6 +300,9 @@ def _plants(ctx: _Ctx, data: dict, base: Params) -> tuple[list[tuple[str, Params
         plants.append((name, _plant_params(ctx, base, scale, set_, key)))
     if "grid" in pl:
         grid = ctx.table(pl["grid"], "plant.grid", set(_param_names()))
+        if not grid:
+            raise ctx.fail("plant.grid", "empty: give at least one parameter = [factor, ...] "
+                           "(or remove the table)")
         axes = []
         for k, v in grid.items():
             if not (isinstance(v, list) and v and all(
@@ -449,10 +453,13 @@ def _controllers(ctx: _Ctx, data: dict) -> list[tuple[str, dict]]:
                            "ipopt")
         mpc = ctx.table(c.get("mpc", {}), f"{key}.mpc", mpc_keys)
         est = ctx.table(c.get("estimator", {}), f"{key}.estimator", ekf_keys)
-        for k, v in (*mpc.items(), *est.items()):
-            if isinstance(v, (dict, str)) and k != "grid":
-                sect = "mpc" if k in mpc else "estimator"
-                raise ctx.fail(f"{key}.{sect}.{k}", f"{v!r} must be a number")
+        for sect, cls, values in (("mpc", MPCSettings, mpc), ("estimator", EKFSettings, est)):
+            try:                    # the controllers' own checks (type, range, shape)
+                cls(**values)
+            except (ValueError, TypeError) as e:
+                name = str(e).split(" ", 1)[0]
+                raise ctx.fail(f"{key}.{sect}.{name}" if name in values else f"{key}.{sect}",
+                               _line(e)) from None
         out.append((name, {
             "type": kind,
             "use_temperature": ctx.typed(c, "use_temperature", f"{key}.use_temperature",
@@ -640,8 +647,33 @@ def load_spec(path: str | Path,
             settings_to_tracking(r.settings, fmu).check()
         except ValueError as e:
             raise ctx.fail(_key_of(str(e), r), _line(e)) from None
-    return CampaignSpec(path, name, tuple(runs.values()), worst, fmu, model,
-                        total - len(runs), tuple(sorted(changed)))
+    return CampaignSpec(path.resolve(), name, tuple(runs.values()), worst, fmu, model,
+                        total - len(runs), tuple(sorted(changed)), data)
+
+
+def _flat(data: Any, prefix: str = "") -> dict[str, Any]:
+    """Dotted keys of a parsed TOML document (``a.b``, ``a[0].b``) and their values."""
+    if isinstance(data, dict):
+        out: dict[str, Any] = {}
+        for k, v in data.items():
+            out |= _flat(v, f"{prefix}.{k}" if prefix else str(k))
+        return out or {prefix: {}}
+    if isinstance(data, list) and data and all(isinstance(x, dict) for x in data):
+        out = {}
+        for i, v in enumerate(data):
+            out |= _flat(v, f"{prefix}[{i}]")
+        return out
+    return {prefix: data}
+
+
+def differing_keys(a: dict, b: dict) -> list[str]:
+    """The dotted keys whose values differ between two parsed specs (or exist in one)."""
+    fa, fb = _flat(json.loads(json.dumps(a, default=str))), _flat(
+        json.loads(json.dumps(b, default=str)))
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k, _MISSING) != fb.get(k, _MISSING))
+
+
+_MISSING = object()
 
 
 def _key_of(message: str, r: Run) -> str:
