@@ -66,10 +66,9 @@ class Range:
             return f"a non-empty list of intervals > 0{u}"
         if self.kind == "int":
             return f"an integer >= {self.lo:g}"
-        lo = "" if self.lo is None else f"{'>' if self.lo_open else '>='} {self.lo:g}"
-        hi = "" if self.hi is None else f"<= {self.hi:g}"
-        rng = " and ".join(x for x in (lo, hi) if x) or "a finite number"
-        return rng + u + (" or None" if self.optional else "")
+        lo = "(-inf" if self.lo is None else f"{'(' if self.lo_open else '['}{self.lo:g}"
+        hi = "inf)" if self.hi is None else f"{self.hi:g}]"
+        return f"{lo}, {hi}{u}" + (" or None" if self.optional else "")
 
 
 def _finite_number(v: Any) -> bool:
@@ -94,8 +93,8 @@ def check_fields(settings: Any, ranges: dict[str, Range]) -> None:
         elif r.kind == "choice":
             ok = isinstance(v, str) and v in r.choices
         elif r.kind == "int":
-            ok = (isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-                  and (r.lo is None or v >= r.lo))
+            ok = bool(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+                      and (r.lo is None or v >= r.lo))
         elif r.kind == "intervals":
             try:
                 a = np.asarray(v, dtype=float)

@@ -321,7 +321,9 @@ def test_a_run_alone_from_the_report_reproduces_its_row_from_anywhere(serial, tm
         assert same(printed[k], row[k]) and same(summary[k], row[k]), k
     assert (dest / "track.csv").is_file() and (dest / "track.png").is_file()
     alone = run_one(spec, row["run_id"], tmp_path / "again")
-    assert same(alone["max_hold_offset"], row["max_hold_offset"])
+    for k in ("max_hold_offset", "rmse", "temperature_margin"):     # NaN in the table: null
+        v = row[k]
+        assert alone[k] is None if not math.isfinite(v) else same(alone[k], v), k
 
 
 @pytest.mark.slow

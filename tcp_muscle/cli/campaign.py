@@ -19,6 +19,7 @@ from pathlib import Path
 
 def _cmd(args: argparse.Namespace) -> int:
     from tcp_muscle.experiments.campaign import load_spec, run_campaign, run_one
+    from tcp_muscle.experiments.campaign.engine import check_out
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers {args.workers!r}: give at least 1 worker process")
@@ -33,6 +34,7 @@ def _cmd(args: argparse.Namespace) -> int:
             print(json.dumps({"out": str(dest.resolve())} | row, indent=2, default=str,
                              allow_nan=False))
         return 0
+    check_out(spec, out.resolve())        # another spec's folder: refused before any output
     dup = f" ({spec.duplicates} repeated settings merged)" if spec.duplicates else ""
     print(f"tcp-muscle campaign: {spec.name}: {len(spec.runs)} runs{dup} -> {out}",
           file=sys.stderr)

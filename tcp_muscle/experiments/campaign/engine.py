@@ -2,12 +2,14 @@
 cluster whose scheduler address is given.
 
 Every run is one task (key ``run-<id>``), submitted with ``retries=1``: a run that raises is
-run once more, and a run that raises again is recorded as failed with its error. A worker that
-dies while running a task has the task rescheduled by the scheduler; the local cluster is
-started with ``distributed.scheduler.allowed-failures = 1``, so a task whose worker dies twice
-ends as ``KilledWorker`` and is recorded as failed too. Results are stored as each run
-finishes (:class:`~tcp_muscle.experiments.campaign.store.ResultStore`), so an interrupted
-campaign resumes where it stopped: the ids already stored are skipped.
+run once more, and a run that raises again is recorded as failed with its error. At most
+about two tasks per worker thread are in flight, so the client's memory does not grow with the
+number of runs. The local cluster runs with ``distributed.scheduler.allowed-failures = 0``: a
+worker's death fails the tasks it was running or holding at once (``KilledWorker``); the
+client runs each of them again at the end, alone on the cluster, and records as failed only
+a run whose worker dies then. Results are stored in batches
+(:class:`~tcp_muscle.experiments.campaign.store.ResultStore`), so an interrupted campaign
+resumes where it stopped: the ids already stored are skipped.
 
 The FMU reaches the workers once, through a worker plugin that writes it to each worker's
 temporary folder (also on workers that join or restart later) and imports what a run needs;
@@ -40,7 +42,7 @@ from .spec import CampaignSpec, Run, canonical
 #: columns before the plant inputs and the metrics
 ID_COLUMNS = ("run_id", "plant", "controller", "controller_type", "use_temperature",
               "scenario", "seed")
-#: columns filled once every run of a comparison group is in (see :func:`derived`)
+#: columns filled at the end, at compaction (see :func:`derived_filler`)
 DERIVED = ("pid_run_id", "rmse_over_pid")
 
 _KINDS = {"run_id": "str", "plant": "str", "controller": "str", "controller_type": "str",

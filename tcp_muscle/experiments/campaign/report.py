@@ -1,9 +1,10 @@
 """A campaign's report: the worst runs' traces and ``report.md`` with distribution plots.
 
-The worst runs are ranked per metric of ``WORST_METRICS`` (larger is worse; ties by id, so
-the choice does not depend on the order runs finished). Their traces are kept as
-``traces/<run_id>.csv`` and ``.png``; a trace not at hand (a run finished in an earlier,
-interrupted call) is made again by running that run once more, which gives the same trace.
+The worst runs are ranked per metric of ``WORST_METRICS`` and per controller (larger is worse;
+ties by id, so the choice does not depend on the order runs finished), each by a heap of
+``worst`` entries. Their traces are kept as ``traces/<run_id>.csv`` and ``.png``; a trace not
+at hand (a run finished in an earlier, interrupted call) is made again by running that run
+once more, which gives the same trace. The report reads only a few columns of the table.
 """
 
 from __future__ import annotations
@@ -173,7 +174,7 @@ def _read_trace(path: Path):
     with path.open() as fh:
         header = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    cols = {names.get(h, h): data[:, i] for i, h in enumerate(header)}
+    cols: dict[str, Any] = {names.get(h, h): data[:, i] for i, h in enumerate(header)}
     return Trace(**cols)
 
 
