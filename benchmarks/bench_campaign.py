@@ -91,7 +91,7 @@ def measure_client(sizes: tuple[int, ...] = (1000, 10000), resume_tail: int = 10
 
     out: dict = {"sizes": {}}
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, \
+                      dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
             tempfile.TemporaryDirectory() as tmp:
         addr = cluster.scheduler_address
         for n in sizes:

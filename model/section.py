@@ -8,6 +8,7 @@ change and the twist change once these integrals are known.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -60,8 +61,16 @@ class SectionConstants:
     EI_bundle: float  # bundle bending stiffness (Eq. 38) [N m^2], 0 for a monofilament
 
 
-def _gauss_r(a: float, n: int = 48) -> tuple[np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=8)
+def _legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [-1, 1] (computed once per ``n``: read-only)."""
     x, w = np.polynomial.legendre.leggauss(n)
+    x.flags.writeable = w.flags.writeable = False
+    return x, w
+
+
+def _gauss_r(a: float, n: int = 48) -> tuple[np.ndarray, np.ndarray]:
+    x, w = _legendre(n)
     return 0.5 * a * (x + 1.0), 0.5 * a * w
 
 

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -205,7 +206,11 @@ def serial(tmp_path_factory):
     os.environ["TCP_MUSCLE_TEST_ATTEMPTS"] = str(attempts)
     try:
         spec = load_spec(write_spec(d))
-        res = run_campaign(spec, d / "out", workers=1, progress=False, task=flaky)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = run_campaign(spec, d / "out", workers=1, progress=False, task=flaky)
+        # the local cluster's HTTP server on a free port: no "port in use" warning
+        assert not [w for w in caught if "already in use" in str(w.message)]
     finally:
         if old is None:
             os.environ.pop("TCP_MUSCLE_TEST_ATTEMPTS")
@@ -455,7 +460,7 @@ def test_an_existing_scheduler_by_address_gives_the_same_rows(serial, tmp_path, 
     spec, _, out1, _ = serial
     monkeypatch.delenv("TCP_MUSCLE_TEST_ATTEMPTS", raising=False)
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
+                      dashboard_address=":0") as cluster:
         res = run_campaign(load_spec(write_spec(tmp_path / "spec")), tmp_path / "out",
                            scheduler=cluster.scheduler_address, progress=False, task=flaky)
     assert res.workers == 1 and res.ran == len(spec.runs)

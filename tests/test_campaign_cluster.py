@@ -55,8 +55,8 @@ def cluster(tmp_path):
         return p
 
     try:
-        start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-              "scheduler")
+        start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
+               "--dashboard-address", "127.0.0.1:0"], "scheduler")      # its HTTP server
         workers = [start(["worker", addr, "--host", "127.0.0.1", "--nthreads", "1",
                           "--no-dashboard", "--name", f"w{i}"], f"worker{i}") for i in range(2)]
         deadline = time.monotonic() + 60

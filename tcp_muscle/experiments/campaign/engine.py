@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import itertools
 import json
 import logging
 import math
@@ -200,8 +201,10 @@ def _client(workers: int, scheduler: str | None):
     # a worker's death fails the tasks it held at once (KilledWorker): the client runs them
     # again alone, so only the run that kills its worker ends as failed
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        # ":0": the scheduler's HTTP server (which runs even without a dashboard) on a free
+        # port, so no "port 8787 is already in use" warning reaches the user
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+                               dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster)
         try:
             yield client
@@ -373,32 +376,49 @@ def run_campaign(spec: CampaignSpec, out: str | Path, workers: int | None = None
 
 
 def _window(client) -> int:
-    """Tasks kept in flight: twice the cluster's threads, and a few more."""
-    return 2 * max(1, sum(client.nthreads().values())) + 4
+    """Tasks kept in flight: twice the cluster's threads, and 64 more (the scheduler keeps
+    those a worker has no room for, so short runs do not wait for a round trip each)."""
+    return 2 * max(1, sum(client.nthreads().values())) + 64
+
+
+def _outcome(fut, result) -> tuple[dict | None, BaseException | None]:
+    """(result, None) or (None, the error) of a finished future and what ``as_completed``
+    gathered for it."""
+    if fut.status == "error":
+        exc = result[1] if isinstance(result, tuple) else result
+        return None, exc if isinstance(exc, BaseException) else RuntimeError(str(exc))
+    if isinstance(result, BaseException):          # cancelled
+        return None, result
+    return result, None
 
 
 def _run_window(client, fn, token, pending: list[Run], handle, store) -> tuple[list[Run], float]:
-    """Run ``pending`` with a bounded number of tasks in flight; returns the runs whose
-    worker died (to run alone) and the client's handling time [s]."""
+    """Run ``pending`` with a bounded number of tasks in flight, submitted in chunks; the
+    results are gathered in the background (``as_completed(with_results=True)``). Returns the
+    runs whose worker died (to run alone) and the client's handling time [s]."""
     from distributed import as_completed
 
     todo = iter(pending)
     futures: dict[Any, Run] = {}
-    ac = as_completed()
+    ac = as_completed(with_results=True, raise_errors=False)
     width = _window(client)
     t_width = time.monotonic()
     suspects: list[Run] = []
     busy = 0.0
 
     def top_up() -> None:
-        while len(futures) < width:
-            r = next(todo, None)
-            if r is None:
-                return
-            f = client.submit(fn, r.settings, token, True, key=f"run-{r.run_id}", retries=1,
-                              pure=False)
+        room = width - len(futures)
+        if room < min(32, max(1, width // 4)) and futures:
+            return                  # submit in chunks: one message for many tasks
+        runs = list(itertools.islice(todo, room))
+        if not runs:
+            return
+        fs = client.map(fn, [r.settings for r in runs], [token] * len(runs),
+                        [True] * len(runs), key=[f"run-{r.run_id}" for r in runs],
+                        retries=1, pure=False)
+        for f, r in zip(fs, runs, strict=True):
             futures[f] = r
-            ac.add(f)
+        ac.update(fs)
 
     top_up()
     while futures:
@@ -407,20 +427,15 @@ def _run_window(client, fn, token, pending: list[Run], handle, store) -> tuple[l
                 store.flush()
             time.sleep(_POLL_S)
             continue
-        fut = next(ac)
         t = time.perf_counter()
-        run = futures.pop(fut)
-        try:
-            # blocks if the result was lost with a worker since it finished: the scheduler
-            # computes it again
-            res, err = fut.result(), None
-        except Exception as e:      # raised twice, its worker died, or cancelled
-            res, err = None, e
-        fut.release()
-        if err is not None and _killed_worker(err):
-            suspects.append(run)
-        else:
-            handle(run, res, err, client)
+        for fut, result in ac.next_batch(block=False):
+            run = futures.pop(fut)
+            res, err = _outcome(fut, result)
+            fut.release()
+            if err is not None and _killed_worker(err):
+                suspects.append(run)
+            else:
+                handle(run, res, err, client)
         if time.monotonic() - t_width > 5.0:       # workers may have joined or left
             width, t_width = _window(client), time.monotonic()
         top_up()

@@ -239,8 +239,8 @@ def _factor_table(ctx: _Ctx, data: Any, full: str, numeric: bool = True) -> dict
 
 
 def _plant_params(ctx: _Ctx, base: Params, scale: dict[str, float], set_: dict[str, Any],
-                  key: str) -> Params:
-    values = base.to_dict()
+                  key: str, base_d: dict[str, Any] | None = None) -> Params:
+    values = dict(base_d) if base_d is not None else base.to_dict()
     for k, f in scale.items():
         if isinstance(values[k], bool) or not isinstance(values[k], (int, float)):
             raise ctx.fail(f"{key}.scale.{k}", f"{k} is not a number ({values[k]!r}): use set")
@@ -298,6 +298,7 @@ def _plants(ctx: _Ctx, data: dict, base: Params) -> tuple[list[tuple[str, Params
         set_ = _factor_table(ctx, c.get("set", {}), f"{key}.set", numeric=False)
         changed |= set(scale) | set(set_)
         plants.append((name, _plant_params(ctx, base, scale, set_, key)))
+    base_d = base.to_dict()
     if "grid" in pl:
         grid = ctx.table(pl["grid"], "plant.grid", set(_param_names()))
         if not grid:
@@ -314,7 +315,8 @@ def _plants(ctx: _Ctx, data: dict, base: Params) -> tuple[list[tuple[str, Params
         changed |= set(grid)
         for combo in itertools.product(*axes):
             name = " ".join(f"{k} x{f:g}" for k, f in combo)
-            plants.append((name, _plant_params(ctx, base, dict(combo), {}, "plant.grid")))
+            plants.append((name, _plant_params(ctx, base, dict(combo), {}, "plant.grid",
+                                               base_d)))
     if "monte_carlo" in pl:
         plants += _monte_carlo(ctx, pl["monte_carlo"], base)
         changed |= set(pl["monte_carlo"]) - {"samples", "seed"}
@@ -403,6 +405,7 @@ def _monte_carlo(ctx: _Ctx, data: Any, base: Params) -> list[tuple[str, Params]]
     if not dists:
         raise ctx.fail(key, "no parameter to perturb")
     rng = np.random.default_rng(seed)
+    base_d = base.to_dict()
     out = []
     for i in range(n):
         scale = {}
@@ -417,7 +420,8 @@ def _monte_carlo(ctx: _Ctx, data: Any, base: Params) -> list[tuple[str, Params]]
                 raise ctx.fail(f"{key}.{k}", f"sample {i} drew the factor {f!r} <= 0; narrow "
                                "the distribution")
             scale[k] = float(f)
-        out.append((f"mc{i:04d}", _plant_params(ctx, base, scale, {}, f"{key} sample {i}")))
+        out.append((f"mc{i:04d}", _plant_params(ctx, base, scale, {}, f"{key} sample {i}",
+                                                base_d)))
     return out
 
 
@@ -623,6 +627,8 @@ def load_spec(path: str | Path,
         own_params = fmu_params(fmu) is not None     # else the FMU runs its own values
     else:
         own_params = True
+    # each plant's parameters as JSON values once (shared by its runs)
+    plant_d = {id(pp): pp.to_dict() if own_params else None for _, pp in plants}
     runs: dict[str, Run] = {}
     total = 0
     for (pname, pp), (cname, c), (sname, s), seed in itertools.product(
@@ -630,7 +636,7 @@ def load_spec(path: str | Path,
         total += 1
         settings = {
             "version": SETTINGS_VERSION, "model": model_d,
-            "plant": {"kind": kind, "fmu": fmu_ref, "params": pp.to_dict() if own_params else None,
+            "plant": {"kind": kind, "fmu": fmu_ref, "params": plant_d[id(pp)],
                       "structure": dict(sorted(structure.items()))},
             "controller": c, "scenario": s, "seed": int(seed), "bound": bound, **limits,
         }
