@@ -109,6 +109,7 @@ class CampaignSpec:
     model: Params
     duplicates: int             # runs of the spec whose settings repeat an earlier run's
     perturbed: tuple[str, ...]  # parameter names the plant section changes
+    data: dict = dataclasses.field(default_factory=dict, compare=False)  # the parsed TOML
 
     def by_id(self) -> dict[str, Run]:
         """The runs by id."""
@@ -238,8 +239,8 @@ def _factor_table(ctx: _Ctx, data: Any, full: str, numeric: bool = True) -> dict
 
 
 def _plant_params(ctx: _Ctx, base: Params, scale: dict[str, float], set_: dict[str, Any],
-                  key: str) -> Params:
-    values = base.to_dict()
+                  key: str, base_d: dict[str, Any] | None = None) -> Params:
+    values = dict(base_d) if base_d is not None else base.to_dict()
     for k, f in scale.items():
         if isinstance(values[k], bool) or not isinstance(values[k], (int, float)):
             raise ctx.fail(f"{key}.scale.{k}", f"{k} is not a number ({values[k]!r}): use set")
@@ -297,8 +298,12 @@ def _plants(ctx: _Ctx, data: dict, base: Params) -> tuple[list[tuple[str, Params
         set_ = _factor_table(ctx, c.get("set", {}), f"{key}.set", numeric=False)
         changed |= set(scale) | set(set_)
         plants.append((name, _plant_params(ctx, base, scale, set_, key)))
+    base_d = base.to_dict()
     if "grid" in pl:
         grid = ctx.table(pl["grid"], "plant.grid", set(_param_names()))
+        if not grid:
+            raise ctx.fail("plant.grid", "empty: give at least one parameter = [factor, ...] "
+                           "(or remove the table)")
         axes = []
         for k, v in grid.items():
             if not (isinstance(v, list) and v and all(
@@ -310,7 +315,8 @@ def _plants(ctx: _Ctx, data: dict, base: Params) -> tuple[list[tuple[str, Params
         changed |= set(grid)
         for combo in itertools.product(*axes):
             name = " ".join(f"{k} x{f:g}" for k, f in combo)
-            plants.append((name, _plant_params(ctx, base, dict(combo), {}, "plant.grid")))
+            plants.append((name, _plant_params(ctx, base, dict(combo), {}, "plant.grid",
+                                               base_d)))
     if "monte_carlo" in pl:
         plants += _monte_carlo(ctx, pl["monte_carlo"], base)
         changed |= set(pl["monte_carlo"]) - {"samples", "seed"}
@@ -399,6 +405,7 @@ def _monte_carlo(ctx: _Ctx, data: Any, base: Params) -> list[tuple[str, Params]]
     if not dists:
         raise ctx.fail(key, "no parameter to perturb")
     rng = np.random.default_rng(seed)
+    base_d = base.to_dict()
     out = []
     for i in range(n):
         scale = {}
@@ -413,7 +420,8 @@ def _monte_carlo(ctx: _Ctx, data: Any, base: Params) -> list[tuple[str, Params]]
                 raise ctx.fail(f"{key}.{k}", f"sample {i} drew the factor {f!r} <= 0; narrow "
                                "the distribution")
             scale[k] = float(f)
-        out.append((f"mc{i:04d}", _plant_params(ctx, base, scale, {}, f"{key} sample {i}")))
+        out.append((f"mc{i:04d}", _plant_params(ctx, base, scale, {}, f"{key} sample {i}",
+                                                base_d)))
     return out
 
 
@@ -449,10 +457,13 @@ def _controllers(ctx: _Ctx, data: dict) -> list[tuple[str, dict]]:
                            "ipopt")
         mpc = ctx.table(c.get("mpc", {}), f"{key}.mpc", mpc_keys)
         est = ctx.table(c.get("estimator", {}), f"{key}.estimator", ekf_keys)
-        for k, v in (*mpc.items(), *est.items()):
-            if isinstance(v, (dict, str)) and k != "grid":
-                sect = "mpc" if k in mpc else "estimator"
-                raise ctx.fail(f"{key}.{sect}.{k}", f"{v!r} must be a number")
+        for sect, cls, values in (("mpc", MPCSettings, mpc), ("estimator", EKFSettings, est)):
+            try:                    # the controllers' own checks (type, range, shape)
+                cls(**values)
+            except (ValueError, TypeError) as e:
+                name = str(e).split(" ", 1)[0]
+                raise ctx.fail(f"{key}.{sect}.{name}" if name in values else f"{key}.{sect}",
+                               _line(e)) from None
         out.append((name, {
             "type": kind,
             "use_temperature": ctx.typed(c, "use_temperature", f"{key}.use_temperature",
@@ -616,6 +627,8 @@ def load_spec(path: str | Path,
         own_params = fmu_params(fmu) is not None     # else the FMU runs its own values
     else:
         own_params = True
+    # each plant's parameters as JSON values once (shared by its runs)
+    plant_d = {id(pp): pp.to_dict() if own_params else None for _, pp in plants}
     runs: dict[str, Run] = {}
     total = 0
     for (pname, pp), (cname, c), (sname, s), seed in itertools.product(
@@ -623,7 +636,7 @@ def load_spec(path: str | Path,
         total += 1
         settings = {
             "version": SETTINGS_VERSION, "model": model_d,
-            "plant": {"kind": kind, "fmu": fmu_ref, "params": pp.to_dict() if own_params else None,
+            "plant": {"kind": kind, "fmu": fmu_ref, "params": plant_d[id(pp)],
                       "structure": dict(sorted(structure.items()))},
             "controller": c, "scenario": s, "seed": int(seed), "bound": bound, **limits,
         }
@@ -640,8 +653,33 @@ def load_spec(path: str | Path,
             settings_to_tracking(r.settings, fmu).check()
         except ValueError as e:
             raise ctx.fail(_key_of(str(e), r), _line(e)) from None
-    return CampaignSpec(path, name, tuple(runs.values()), worst, fmu, model,
-                        total - len(runs), tuple(sorted(changed)))
+    return CampaignSpec(path.resolve(), name, tuple(runs.values()), worst, fmu, model,
+                        total - len(runs), tuple(sorted(changed)), data)
+
+
+def _flat(data: Any, prefix: str = "") -> dict[str, Any]:
+    """Dotted keys of a parsed TOML document (``a.b``, ``a[0].b``) and their values."""
+    if isinstance(data, dict):
+        out: dict[str, Any] = {}
+        for k, v in data.items():
+            out |= _flat(v, f"{prefix}.{k}" if prefix else str(k))
+        return out or {prefix: {}}
+    if isinstance(data, list) and data and all(isinstance(x, dict) for x in data):
+        out = {}
+        for i, v in enumerate(data):
+            out |= _flat(v, f"{prefix}[{i}]")
+        return out
+    return {prefix: data}
+
+
+def differing_keys(a: dict, b: dict) -> list[str]:
+    """The dotted keys whose values differ between two parsed specs (or exist in one)."""
+    fa, fb = _flat(json.loads(json.dumps(a, default=str))), _flat(
+        json.loads(json.dumps(b, default=str)))
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k, _MISSING) != fb.get(k, _MISSING))
+
+
+_MISSING = object()
 
 
 def _key_of(message: str, r: Run) -> str:
