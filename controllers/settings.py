@@ -133,7 +133,7 @@ _NONNEG = Range("number", lo=0.0)
 _BOOL = Range("bool")
 
 #: the fields of :class:`~tcp_muscle.controllers.estimator.EKFSettings` and what each allows
-#: (``dt`` is checked by :func:`check_sample_time`)
+#: (``dt`` by :func:`check_sample_time`, ``consistency_alpha`` by the monitor)
 EKF_RANGES: dict[str, Range] = {
     "sigma_length": Range("number", lo=0.0, lo_open=True, unit="m"),
     "sigma_T_meas": Range("number", lo=0.0, lo_open=True, unit="K"),
@@ -144,6 +144,9 @@ EKF_RANGES: dict[str, Range] = {
     "P0_d": Range("number", lo=0.0, lo_open=True, unit="W"),
     "use_temperature": _BOOL, "use_resistance": _BOOL,
     "sigma_R_meas": Range("number", lo=0.0, lo_open=True, unit="Ohm"),
+    "calibrate_R_ref": _BOOL,
+    "gate_sigma": _NONNEG, "huber_k": _POS, "gate_persist": Range("int", lo=1),
+    "load_prior_sigma": Range("number", lo=0.0, unit="N"),
     "heat_disturbance": _BOOL, "jump_sigma": _POS, "jump_F": Range("number", lo=0.0, unit="N"),
     "iterations": Range("int", lo=1),
     "T_amb": Range("number", lo=0.0, lo_open=True, unit="K"),

@@ -278,3 +278,23 @@ def test_settings_given_by_the_user_are_not_changed():
         MPC(p, w_dv=1.0)
     with pytest.raises(ValueError, match="'qF'"):
         EKF(p, qF=1.0)
+
+
+def test_every_controller_setting_has_a_checked_range():
+    """A field added to the MPC or estimator settings is checked before any run too: each one
+    has a Range (or is named as checked elsewhere), and a value outside it is refused by name."""
+    import dataclasses
+
+    from tcp_muscle.controllers.estimator import EKFSettings
+    from tcp_muscle.controllers.mpc import MPCSettings
+    from tcp_muscle.controllers.settings import EKF_RANGES, MPC_RANGES
+
+    elsewhere = {"dt", "consistency_alpha"}
+    for cls, ranges in ((MPCSettings, MPC_RANGES), (EKFSettings, EKF_RANGES)):
+        missing = [f.name for f in dataclasses.fields(cls)
+                   if f.name not in ranges and f.name not in elsewhere]
+        assert missing == [], f"{cls.__name__} fields without a range: {missing}"
+    for name, bad in (("gate_persist", 0), ("huber_k", 0.0), ("load_prior_sigma", -1.0),
+                      ("gate_sigma", -1.0), ("calibrate_R_ref", 1)):
+        with pytest.raises(ValueError, match=name):
+            EKFSettings(**{name: bad})
