@@ -10,6 +10,7 @@ import json
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import tcp_muscle
@@ -68,6 +69,11 @@ spec = importlib.util.spec_from_file_location(name, init,
                                               submodule_search_locations=[init[:-12]])
 mod = importlib.util.module_from_spec(spec); sys.modules[name] = mod; spec.loader.exec_module(mod)
 importlib.import_module(name + ".model")
+import pkgutil
+for m in pkgutil.iter_modules([init[:-12] + "/model"]):
+    importlib.import_module(name + ".model." + m.name)
+for extra in sys.argv[3:]:   # what the model core imports itself
+    importlib.import_module(extra)
 tops = {m.split(".")[0] for m in set(sys.modules) - before}
 third = sorted(t for t in tops if t != name and t not in sys.stdlib_module_names
                and not t.startswith("_"))
@@ -80,16 +86,70 @@ print(json.dumps(out))
 """
 
 
+def source_imports(source: str | bytes) -> set[str]:
+    """The absolute imports anywhere in a Python source (module level or inside functions),
+    outside the standard library and the tcp_muscle package."""
+    import ast
+
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            found.add(node.module)
+    return {m for m in found if m.split(".")[0] not in sys.stdlib_module_names
+            and m.split(".")[0] != "tcp_muscle"}
+
+
+def core_imports(core: Path = PYTHON_CORE) -> list[str]:
+    """The third-party modules the Python model core imports itself (:func:`source_imports`)."""
+    return sorted(source_imports(core.read_bytes()))
+
+
 def bundle_requirements(stage: Path, package: str) -> dict[str, str]:
-    """Third-party distributions (name -> version) the bundled model imports, measured in a
-    fresh interpreter."""
+    """Third-party distributions (name -> version) the bundled model (every module of it) and
+    the Python model core import, measured in a fresh interpreter."""
     r = subprocess.run([sys.executable, "-I", "-c", _REQ_PROBE, package,
-                        str(stage / package / "__init__.py")],
+                        str(stage / package / "__init__.py"), *core_imports()],
                        capture_output=True, text=True, timeout=120)
     if r.returncode != 0:
         raise RuntimeError(f"could not import the bundled model to list its requirements:\n"
                            f"{r.stderr.strip()}")
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    found = json.loads(r.stdout.strip().splitlines()[-1])
+    # the distributions of what the sources import by name (their own dependencies follow
+    # from pip's resolution; an optional import deep inside one of them is not a requirement)
+    import importlib.metadata as md
+
+    tops = {m.split(".")[0] for m in core_imports()}
+    for rel, data in bundle_sources().items():
+        if rel.endswith(".py"):
+            tops |= {m.split(".")[0] for m in source_imports(data)}
+    dists = md.packages_distributions()
+    direct = {d for t in tops for d in dists.get(t, [])}
+    return {d: v for d, v in found.items() if d in direct}
+
+
+#: the time stamp of every FMU member (the zip format's earliest): builds are byte-identical
+ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+def write_archive(path: Path, members: dict[str, bytes | Path]) -> Path:
+    """Write the FMU archive ``path`` from ``members`` (archive name -> bytes or a file),
+    reproducibly: ``modelDescription.xml`` first, then the names in sorted order, every member
+    with the time stamp :data:`ZIP_EPOCH`, Unix permissions 0644 (0755 for binaries) and
+    deflate level 9, so two builds of the same inputs are the same bytes."""
+    names = sorted(members, key=lambda n: (n != "modelDescription.xml", n))
+    with zipfile.ZipFile(path, "w") as z:
+        for name in names:
+            data = members[name]
+            blob = data.read_bytes() if isinstance(data, Path) else data
+            info = zipfile.ZipInfo(name, date_time=ZIP_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.create_system = 3    # Unix: the permissions below are read as such
+            mode = 0o755 if name.startswith("binaries/") else 0o644
+            info.external_attr = (0o100000 | mode) << 16
+            z.writestr(info, blob, compresslevel=9)
+    return path
 
 
 def validate_and_place(built: Path, out: Path, validate: bool = True,

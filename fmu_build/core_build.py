@@ -20,7 +20,6 @@ import hashlib
 import json
 import shutil
 import tempfile
-import zipfile
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -37,6 +36,7 @@ from .bundle import (
     content_hash,
     digest,
     validate_and_place,
+    write_archive,
 )
 from .cores.native import codegen
 from .environment import ENV_FILE, environment_record
@@ -67,6 +67,10 @@ C_DIRS = (FMI_DIR, NATIVE_CORE_DIR)
 #: whose equilibrium does not converge. Overload and contact are fmi3Error, as in the
 #: Python-backed FMU.
 _CS_DISCARD = ("TCPM_CONVERGENCE", "TCPM_RANGE")
+
+
+def _bytes(text: str | bytes) -> bytes:
+    return text.encode("utf-8") if isinstance(text, str) else text
 
 
 def _c(x: float) -> str:
@@ -375,12 +379,10 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
             if f.name not in units:   # the other FMI version's layer
                 f.unlink()
         built = Path(td) / out.name
-        with zipfile.ZipFile(built, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", md)
-            for arcname, lib in libs:
-                z.write(lib, arcname)
-            for f in sorted(src.iterdir()):
-                z.write(f, f"sources/{f.name}")
+        members: dict[str, bytes | Path] = {"modelDescription.xml": _bytes(md)}
+        members.update({arcname: lib for arcname, lib in libs})
+        members.update({f"sources/{f.name}": f for f in sorted(src.iterdir())})
+        write_archive(built, members)
         validate_and_place(built, out, validate, "the native FMU")
     return out
 
@@ -540,11 +542,11 @@ def build_python_fmu(out: Path, params: Params | None = None, causality: str = "
             tool="tcp-muscle Python core (embedded CPython)", experiment=experiment,
             annotations=annotations)
         built = Path(td) / out.name
-        with zipfile.ZipFile(built, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", md)
-            z.write(lib, f"binaries/{platform}/{identifier}.so")
-            for f in sorted(res.rglob("*")):
-                if f.is_file() and "__pycache__" not in f.parts:
-                    z.write(f, f"resources/{f.relative_to(res).as_posix()}")
+        members = {"modelDescription.xml": _bytes(md),
+                   f"binaries/{platform}/{identifier}.so": lib}
+        members.update({f"resources/{f.relative_to(res).as_posix()}": f
+                        for f in sorted(res.rglob("*"))
+                        if f.is_file() and "__pycache__" not in f.parts})
+        write_archive(built, members)
         validate_and_place(built, out, validate, "the Python-backed FMU")
     return out

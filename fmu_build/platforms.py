@@ -146,9 +146,18 @@ def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path]
     # -fno-math-errno: sqrt compiles to the bare instruction (no errno branch on the critical
     # path of the heat loss); it changes no floating-point value, unlike -ffast-math or
     # -march, which are never used (the binaries must give the same results everywhere)
+    # reproducible: the compiler runs in the sources' folder with their bare names, so no
+    # temporary build path enters a binary (ELF file symbols); a Mach-O install name is the
+    # binary's own file name, not the path it was linked at
+    sources = [Path(s).resolve() for s in sources]
+    cwd = sources[0].parent if len({s.parent for s in sources}) == 1 else None
+    names = [s.name if cwd is not None else str(s) for s in sources]
+    out = Path(out).resolve()
     common = ["-std=gnu11", "-O2", "-fno-math-errno", "-shared", "-fvisibility=hidden", "-Wall",
               "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-but-set-variable",
-              *(f"-I{d}" for d in include_dirs), *map(str, sources), "-o", str(out)]
+              *(f"-I{Path(d).resolve()}" for d in include_dirs), *names, "-o", str(out)]
+    if p.name.endswith("-darwin"):
+        common.append(f"-Wl,-install_name,@rpath/{out.name}")
     if name == host_platform():
         cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
         if not cc:
@@ -160,7 +169,7 @@ def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path]
         if p.name.endswith("-linux"):
             cmd += ["-fPIC", "-lm"]
     out.parent.mkdir(parents=True, exist_ok=True)
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=cwd)
     if r.returncode != 0:
         raise RuntimeError(f"compiling the native FMU for {name} failed ({' '.join(cmd)}):\n"
                            f"{r.stderr}")

@@ -1,6 +1,7 @@
 """Mechanics of hierarchical twisted-and-coiled polymer muscles (filament -> coiled TCP)."""
 
 from . import presets
+from .capacity import load_capacity
 from .coil import (
     CoilBatch,
     CoilState,
@@ -20,5 +21,5 @@ __all__ = [
     "coil_isometric", "coil_sensitivity", "CoilState", "CoilBatch", "rope_response",
     "rope_resultants", "bundle_resultants", "rope_tangent_stiffness", "section_constants",
     "TCPModelError", "ConvergenceError", "CoilContactError", "OverloadError",
-    "actuation_metrics", "ActuationMetrics",
+    "actuation_metrics", "ActuationMetrics", "load_capacity",
 ]

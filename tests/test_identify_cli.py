@@ -184,7 +184,7 @@ def test_calibrate_missing_file_is_one_line_naming_it(tmp_path, capsys):
     missing = str(tmp_path / "nope.csv")
     assert main(["calibrate", "--data", missing]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and f"data file {missing}: no such file" in err
+    assert len(err.splitlines()) == 1 and f"--data {missing!r}: no such file" in err
     assert main(["identify", "--data", missing, "--params", str(tmp_path / "no.json")]) == 2
     assert "no such file" in capsys.readouterr().err
 

@@ -6,13 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import params_from
+from .common import output_file, params_from
 
 
 def _cmd_build_fmu(args: argparse.Namespace) -> int:
     from tcp_muscle.fmu_build.build import IDENTIFIERS, build_fmu
 
     p = params_from(args)
+    if args.out:
+        output_file("--out", args.out)
     if args.backend == "native":
         return _build_native(args, p)
     if args.platforms is not None:
@@ -52,7 +54,8 @@ def _build_native(args: argparse.Namespace, p) -> int:
 
 def register(sub, common) -> None:
     """Add the ``build-fmu`` subcommand to the ``tcp-muscle`` parser."""
-    sp = sub.add_parser("build-fmu", help="build the FMI 3.0 Model-Exchange + Co-Simulation FMU",
+    sp = sub.add_parser("build-fmu", help="build the FMI 3.0 or 2.0 FMU (Model Exchange + "
+                        "Co-Simulation; --fmi-version)",
                         description=__doc__)
     common(sp)
     sp.add_argument("--out", default=None,

@@ -6,13 +6,16 @@ from __future__ import annotations
 import argparse
 import json
 
-from .common import params_from
+from .common import input_file, output_file, params_from
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from tcp_muscle.identification import calibrate
 
     p = params_from(args)
+    input_file("--data", args.data)
+    if args.out:
+        output_file("--out", args.out)
     rep = calibrate.calibrate_file(args.data, p, fit=tuple(args.fit or calibrate.DEFAULT_FIT),
                                    sigma=args.sigma, out=args.out)
     if args.json:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -22,8 +21,10 @@ def _cmd(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers {args.workers!r}: give at least 1 worker process")
-    spec = load_spec(args.spec)
-    out = Path(args.out) if args.out else Path(f"{spec.name}_results")
+    from .common import input_file, output_dir
+
+    spec = load_spec(input_file("SPEC.toml", args.spec))
+    out = output_dir("--out", args.out or f"{spec.name}_results")
     if args.run:
         for rid in args.run:
             dest = out if len(args.run) == 1 else out / rid

@@ -6,12 +6,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import params_from
+from .common import output_dir, params_from
 
 
 def _cmd(args: argparse.Namespace) -> int:
     from tcp_muscle.experiments.demo import run_demo
 
+    output_dir("--out", args.out)
     source = f"parameters from {args.params}" if args.params else f"preset {args.preset}"
     s = run_demo(Path(args.out), params_from(args), quick=args.quick, source=source)
     print(f"demo finished in {s['total_seconds']} s; summary: {Path(args.out) / 'summary.md'}")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from tcp_muscle.model.electrical import DRIVES
 
-from .common import params_from
+from .common import input_file, output_dir, output_file, params_from
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -34,6 +34,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.fmu and Path(args.fmu).suffix != ".fmu":
         raise ValueError(f"--fmu {args.fmu!r}: the output file must end in .fmu")
     p = params_from(args)
+    for flag, files in (("--data", args.data), ("--validate", args.validate or ())):
+        for f in files:
+            input_file(flag, f)
+    for flag, f in (("--out", args.out), ("--fmu", args.fmu)):
+        if f:
+            output_file(flag, f)
+    if args.report:
+        output_dir("--report", args.report)
     if args.fmu and args.structure in STRUCTURES:
         # refuse before the fit a structure the FMU cannot carry
         why = fmu_refusal(p.replace(**STRUCTURES[args.structure]))

@@ -5,6 +5,7 @@ Each subcommand is one module of :mod:`tcp_muscle.cli` with a ``register(sub, co
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from . import (
@@ -50,13 +51,29 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _os_message(e: OSError) -> str:
+    """One line for a system error, naming the file first (``'x': File exists``)."""
+    if e.filename is not None and e.strerror and str(e).startswith("["):
+        return f"{str(e.filename)!r}: {e.strerror.lower()}"
+    return str(e)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        # the reader went away (``tcp-muscle params | head``): stop silently, as cat does
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 1
     except (ValueError, FileNotFoundError, OSError) as e:
-        print(f"tcp-muscle {args.command}: error: {e}", file=sys.stderr)
+        msg = _os_message(e) if isinstance(e, OSError) else str(e)
+        print(f"tcp-muscle {args.command}: error: {msg}", file=sys.stderr)
         return 2
     except Exception as e:  # model failures (TCPModelError) and others: one line, no traceback
         from tcp_muscle.model import TCPModelError

@@ -9,6 +9,10 @@ import argparse
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from tcp_muscle.paper import reproduce
 
+    from .common import output_dir
+
+    output_dir("--out", args.out)
+
     rows = reproduce.run(args.out, quick=args.quick, progress=not args.no_progress)
     counts = {v: sum(r.verdict == v for r in rows) for v in reproduce.VERDICTS}
     print(f"wrote {args.out}/reproduction.md ({len(rows)} claims: "

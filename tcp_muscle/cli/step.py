@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from .common import params_from
+from .common import check_load, input_file, output_dir, params_from
 
 
 def _cmd_step(args: argparse.Namespace) -> int:
@@ -37,13 +37,22 @@ def _cmd_step(args: argparse.Namespace) -> int:
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ValueError(f"{flag} {v!r}: must be a positive number of seconds")
     if args.fmu:
-        if not Path(args.fmu).is_file():
-            raise FileNotFoundError(f"--fmu {args.fmu!r}: no such file")
+        input_file("--fmu", args.fmu, text=False)
         try:
             check_fmu_file(args.fmu)
         except ValueError as e:
             raise ValueError(f"--fmu {args.fmu!r}: {str(e).split(': ', 1)[-1]}") from None
     source = f"file {args.params}" if args.params else f"preset {args.preset}"
+    if args.fmu:
+        # the FMU's own parameters (start values) are the comparison model, as in track
+        from tcp_muscle.runtime.fmu_file import check_fmu_kind, fmu_params
+
+        check_fmu_kind(args.fmu, "step")
+        fp = fmu_params(args.fmu)
+        if fp is not None:
+            p, source = fp, f"the start values of the FMU {args.fmu}"
+    check_load(p, args.load, temperature=args.ambient)
+    output_dir("--out", args.out)
     summary = run_step_experiment(
         levels, args.load, Path(args.out), p, heat_duration=args.duration,
         cool_duration=args.cooldown, dt=args.dt, ambient=args.ambient,

@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from .common import params_from
+from .common import check_load, input_file, output_dir, params_from
 
 
 def _time_value(text: str, what: str, example: str) -> tuple[float, float]:
@@ -39,6 +39,19 @@ def _ambient_step(text: str) -> tuple[float, float]:
     return _time_value(text, "TIME:K", "60:318.15")
 
 
+def _check_loads(args: argparse.Namespace, p) -> None:
+    """Refuse up front a --load or --load-step beyond the plant's capacity at the ambient."""
+    plant_p = p
+    if args.fmu:
+        from tcp_muscle.runtime.fmu_file import fmu_params
+
+        plant_p = fmu_params(args.fmu) or p
+    if args.load is not None:
+        check_load(plant_p, args.load)
+    for _t, f in args.load_step or ():
+        check_load(plant_p, f, flag="--load-step")
+
+
 def _cmd_track(args: argparse.Namespace) -> int:
     from tcp_muscle.experiments.loop import TrackingSettings, run_experiment
     from tcp_muscle.runtime.fmu_file import check_fmu_file
@@ -51,17 +64,22 @@ def _cmd_track(args: argparse.Namespace) -> int:
         raise ValueError(f"--noise {args.noise!r}: the length noise std must be >= 0 [m]")
     if args.load is not None and not (math.isfinite(args.load) and args.load >= 0):
         raise ValueError(f"--load {args.load!r}: the load must be a number >= 0 [N]")
-    if args.reference and not Path(args.reference).is_file():
-        raise FileNotFoundError(f"--reference {args.reference!r}: no such file")
+    if args.reference:
+        input_file("--reference", args.reference)
+    output_dir("--out", args.out)
     if args.fmu and args.plant == "library":
         raise ValueError("--plant library with --fmu: the library plant runs --preset/--params, "
                          "not an FMU; drop one of them")
     if args.fmu:
-        check_fmu_file(args.fmu, "--fmu")
+        from tcp_muscle.runtime.fmu_file import check_fmu_kind
+
+        check_fmu_file(input_file("--fmu", args.fmu, text=False), "--fmu")
+        check_fmu_kind(args.fmu, "track", drive=args.drive)
     for flag, v in (("--sensor-delay", args.sensor_delay), ("--sensor-lag", args.sensor_lag)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{flag} {v!r}: must be a number of seconds >= 0")
     p = params_from(args)
+    _check_loads(args, p)
     st = TrackingSettings(
         controller=args.controller, scenario=args.scenario, reference=args.reference,
         duration=args.duration, load=args.load,

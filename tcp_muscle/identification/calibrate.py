@@ -283,6 +283,24 @@ def _check_carry(p: Params, data: HeatingData) -> None:
                              f"{str(e).split(';')[0]}") from None
 
 
+def data_advice(names: tuple[str, ...], data: HeatingData) -> str:
+    """The experiment that would determine ``names``, read against what ``data`` holds: the
+    number (and span) of its loads and temperatures, so a curve that already has several loads
+    is not told to add a second one."""
+    text = advice(names)
+    loads = np.unique(np.round(data.load, 9))
+    temps = np.unique(np.round(data.temperature, 6))
+    have = (f"the data hold {loads.size} load(s) ({loads[0]:g} to {loads[-1]:g} N) and "
+            f"{temps.size} temperature(s) ({temps[0]:g} to {temps[-1]:g} K)")
+    if "loads" in text and loads.size >= 2:
+        return (f"{have}, and still do not separate them: loads further apart (a wider span, "
+                "up to the capacity at the hottest temperature) or a stated value for one of "
+                "them")
+    if "temperatures" in text and temps.size >= 2 and "loads" not in text:
+        return f"{have}; {text} (a wider temperature span)"
+    return f"{have}; {text}" if text else ""
+
+
 def calibrate(data: HeatingData, p: Params | None = None, fit=DEFAULT_FIT,
               sigma: float | None = None, label: str = "") -> FitReport:
     """Fit ``fit`` (names from :data:`FITTABLE`) of ``p`` (default ``presets.paper_3x3()``) to
@@ -321,8 +339,8 @@ def calibrate(data: HeatingData, p: Params | None = None, fit=DEFAULT_FIT,
             return np.full(N, PENALTY * weight)
         return (model_actuation_strain(q, data, penalty=PENALTY) - data.actuation_strain) * weight
 
-    res = core.fit(resid, names, start, lo, hi, sigma_known=sigma is not None, advice=advice,
-                   max_nfev=200 * P, tol=1e-12)
+    res = core.fit(resid, names, start, lo, hi, sigma_known=sigma is not None,
+                   advice=lambda n: data_advice(n, data), max_nfev=200 * P, tol=1e-12)
     r = res.residuals / weight
     noise = res.noise if sigma is None else f"s = given measurement sigma {sigma:.3g}"
     return FitReport(params_at(res.values), names, res.values, res.sigma, res.correlation,

@@ -57,3 +57,59 @@ def fmu_params(path: str | Path) -> Params | None:
         return Params.from_dict(values)
     except (TypeError, ValueError):
         return None
+
+
+#: heating input variable -> drive name (``build-fmu --drive``)
+_DRIVE_OF_INPUT = {"P_heat": "power", "V": "voltage", "I": "current"}
+
+
+def fmu_kind(path: str | Path) -> dict[str, Any]:
+    """What kind of muscle FMU ``path`` is, read from its model description.
+
+    Returns
+    -------
+    dict
+        ``causality`` (``"isotonic"``: input ``F_load``; ``"isometric"``: input
+        ``length_set``; ``None``: neither), ``drive`` (``"power"``, ``"voltage"``,
+        ``"current"`` or ``None``), ``thermal_nodes`` (2 with the state ``T_surface``, else 1),
+        ``model_name`` and ``inputs`` (sorted names).
+    """
+    from fmpy import read_model_description
+
+    md = read_model_description(str(path), validate=False)
+    names = {v.name for v in md.modelVariables}
+    inputs = sorted(v.name for v in md.modelVariables if v.causality == "input")
+    causality = ("isotonic" if "F_load" in inputs else
+                 "isometric" if "length_set" in inputs else None)
+    drives = [d for n, d in _DRIVE_OF_INPUT.items() if n in inputs]
+    return {"causality": causality, "drive": drives[0] if len(drives) == 1 else None,
+            "thermal_nodes": 2 if "T_surface" in names else 1, "model_name": md.modelName,
+            "inputs": inputs}
+
+
+def check_fmu_kind(path: str | Path, command: str, what: str = "--fmu",
+                   drive: str | None = None, thermal_nodes: int | None = None) -> dict[str, Any]:
+    """``fmu_kind(path)`` if the FMU is isotonic (input ``F_load``), of ``drive`` when given and
+    with ``thermal_nodes`` when given; otherwise ``ValueError`` naming the flag, the path, what
+    the FMU is, what ``command`` needs and the ``tcp-muscle build-fmu`` line that builds it."""
+    kind = fmu_kind(path)
+    where = f"{what} {str(path)!r}"
+    if kind["causality"] != "isotonic":
+        has = (f"an {kind['causality']} FMU ({kind['model_name']}, inputs "
+               f"{', '.join(kind['inputs'])})" if kind["causality"] else
+               f"not a tcp-muscle FMU (inputs {', '.join(kind['inputs']) or 'none'})")
+        raise ValueError(f"{where}: {has}; {command} needs an isotonic FMU (input F_load, a "
+                         "hanging load): build one with 'tcp-muscle build-fmu --causality "
+                         "isotonic'")
+    if drive is not None and kind["drive"] != drive:
+        raise ValueError(f"{where}: an FMU driven by {kind['drive']} (inputs "
+                         f"{', '.join(kind['inputs'])}); {command} with this drive needs one "
+                         f"driven by {drive}: build it with 'tcp-muscle build-fmu --drive "
+                         f"{drive}'")
+    if thermal_nodes is not None and kind["thermal_nodes"] != thermal_nodes:
+        raise ValueError(f"{where}: a {'two' if kind['thermal_nodes'] == 2 else 'one'}-node "
+                         f"thermal FMU; {command} here needs a "
+                         f"{'two' if thermal_nodes == 2 else 'one'}-node one: build it from a "
+                         "parameter file with thermal_nodes = \"two\" ('tcp-muscle build-fmu "
+                         "--params P.json')")
+    return kind
