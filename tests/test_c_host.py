@@ -19,6 +19,7 @@ import pytest
 
 from tcp_muscle.fmu_build.core_build import fmi_headers
 from tcp_muscle.fmu_build.environment import ENV_FILE
+from tests.fixtures.fmu_builds import built
 
 HERE = Path(__file__).parent
 FMI3_HEADERS = fmi_headers()
@@ -82,14 +83,10 @@ def _results(out: str) -> list[dict[str, float]]:
 def _extracted(work: Path, core: str, causality: str) -> Path:
     """The FMU of one core and causality, built once per module and extracted (directory =
     identifier)."""
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
     mid = "TCPMuscle" if causality == "isotonic" else "TCPMuscleIsometric"
     base = work / "muscle" / core
     if not (base / mid).exists():
-        fmu = (build_fmu(base / f"{mid}.fmu", causality=causality) if core == "python"
-               else build_native_fmu(base / f"{mid}.fmu", causality=causality))
+        fmu = built(core, f"{mid}.fmu", causality=causality)
         with zipfile.ZipFile(fmu) as z:
             z.extractall(base / mid)
     return base / mid
@@ -243,3 +240,43 @@ def test_c_host_environment_discovery_warnings(host: Path, python_fmu: Path, wor
     assert re.search(rf"^LOG status=1 .*TCP_MUSCLE_PYTHONPATH entry {re.escape(str(missing))} "
                      r"does not exist", out, re.M), out
     assert "RUN 0 instantiated" in out
+
+
+def _only(dists: list[str], folder: Path) -> Path:
+    """A folder holding exactly the import packages of the distributions ``dists`` (symbolic
+    links into this environment's site-packages): a stand-in for ``pip install`` of them."""
+    import importlib.metadata as md
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in dists:
+        dist = md.distribution(name)
+        for top in {f.parts[0] for f in dist.files or ()
+                    if not f.parts[0].endswith((".dist-info", ".egg-info", ".."))
+                    and f.parts[0] != "__pycache__"}:
+            src = Path(dist.locate_file(top))
+            if src.exists() and not (folder / top).exists():
+                (folder / top).symlink_to(src)
+    return folder
+
+
+def test_c_host_requirements_txt_is_enough(host: Path, python_fmu: Path, work: Path) -> None:
+    """The Python-backed FMU instantiates and steps in an interpreter that holds exactly the
+    distributions of its resources/requirements.txt, and fails without one of them."""
+    reqs = [ln.split("==")[0] for ln in
+            (python_fmu / "resources" / "requirements.txt").read_text().splitlines() if ln]
+    assert {"numpy", "scipy"} <= set(reqs), reqs
+    bare = work / "bare-venv"  # a Python of the same version without numpy
+    if not bare.exists():
+        subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(bare)], check=True)
+    exact = _only(reqs, work / "exact-requirements")
+    out = _run_host(host, python_fmu, "--runs", "1", env=_clean_env(
+        TCP_MUSCLE_PYTHONHOME=str(bare), TCP_MUSCLE_PYTHONPATH=str(exact)))
+    assert "RUN 0 instantiated" in out
+    # one requirement fewer (numpy alone, as the FMU once listed): instantiation fails
+    fewer = _only(["numpy"], work / "numpy-only")
+    res = subprocess.run(
+        [str(host), str(python_fmu), python_fmu.name, _token(python_fmu), "--runs", "1",
+         "--expect", "instantiate-fail"], capture_output=True, text=True,
+        env=_clean_env(TCP_MUSCLE_PYTHONHOME=str(bare), TCP_MUSCLE_PYTHONPATH=str(fewer)))
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "cannot import 'scipy" in res.stdout, res.stdout

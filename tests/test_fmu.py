@@ -29,6 +29,7 @@ from tcp_muscle.model import (
     presets,
     thermal,
 )
+from tests.fixtures.fmu_builds import built
 
 OUTPUTS = ["length", "contraction", "actuation_strain", "stiffness", "recovery_torque",
            "bending_moment", "end_torque", "heat_loss"]
@@ -60,8 +61,6 @@ BUILDS = [("python", 3), ("python", 2), ("native", 3), ("native", 2)]
 @pytest.fixture(scope="session")
 def build(tmp_path_factory, tcp_fmu):
     """build(core, version, causality="isotonic"): the FMU, built once per session."""
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
 
     d = tmp_path_factory.mktemp("builds")
     made = {("python", 3, "isotonic"): tcp_fmu}
@@ -70,9 +69,7 @@ def build(tmp_path_factory, tcp_fmu):
         key = (core, version, causality)
         if key not in made:
             out = d / f"{core}{version}{causality}" / "TCPMuscle.fmu"
-            made[key] = (build_fmu(out, causality=causality, fmi_version=version)
-                         if core == "python"
-                         else build_native_fmu(out, fmi_version=version, causality=causality))
+            made[key] = built(core, out.name, causality=causality, fmi_version=version)
         return made[key]
 
     return get

@@ -15,20 +15,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.fixtures.fmu_builds import built
+
 OUTPUTS = ["T", "length", "contraction", "actuation_strain", "stiffness", "recovery_torque",
            "bending_moment", "end_torque", "heat_loss"]
 
 
 @pytest.fixture(scope="module")
-def cores(tmp_path_factory) -> dict[tuple[str, int], Path]:
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
-    d = tmp_path_factory.mktemp("cores")
+def cores() -> dict[tuple[str, int], Path]:
     out = {}
     for v in (3, 2):
-        out[("python", v)] = build_fmu(d / f"python{v}" / "TCPMuscle.fmu", fmi_version=v)
-        out[("native", v)] = build_native_fmu(d / f"native{v}" / "TCPMuscle.fmu", fmi_version=v)
+        out[("python", v)] = built("python", fmi_version=v)
+        out[("native", v)] = built("native", fmi_version=v)
     return out
 
 

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from tcp_muscle.model import presets, thermal
+from tests.fixtures.fmu_builds import built
 
 ROOT = Path(__file__).resolve().parents[1]
 #: a resistance that also depends on the contraction (the coupling through the mechanics)
@@ -28,12 +29,7 @@ POINTS = [(330.0, 2.0, 298.15, 0.981), (300.0, 0.0, 298.15, 0.5), (395.0, 4.5, 3
 
 
 def _build(core: str, version: int, drive: str, path: Path, p=P) -> Path:
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
-    if core == "native":
-        return build_native_fmu(path, params=p, fmi_version=version, drive=drive)
-    return build_fmu(path, params=p, fmi_version=version, drive=drive)
+    return built(core, path.name, p, fmi_version=version, drive=drive)
 
 
 @pytest.fixture(scope="module")

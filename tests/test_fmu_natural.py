@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from tcp_muscle.model import presets, thermal
+from tests.fixtures.fmu_builds import built
 
 ROOT = Path(__file__).resolve().parents[1]
 P = presets.paper_3x3(heat_loss_model="natural", orientation="horizontal", emissivity=0.8)
@@ -25,15 +26,11 @@ KINDS = [("native", 3), ("native", 2), ("python", 3), ("python", 2)]
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
     d = tmp_path_factory.mktemp("natural")
     out = {}
     for core, v in KINDS:
         path = d / f"{core}{v}" / "TCPMuscle.fmu"
-        out[(core, v)] = (build_native_fmu(path, params=P, fmi_version=v) if core == "native"
-                          else build_fmu(path, params=P, fmi_version=v))
+        out[(core, v)] = built(core, path.name, P, fmi_version=v)
     return out
 
 

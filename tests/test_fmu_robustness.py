@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -39,6 +40,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tcp_muscle.model import coil_equilibrium, presets, thermal
+from tests.fixtures.fmu_builds import built
 from tests.fixtures.fmu_harness import STATUS, run_child
 
 OK, ERROR = "fmi3OK", "fmi3Error"
@@ -47,11 +49,13 @@ OK, ERROR = "fmi3OK", "fmi3Error"
 @pytest.fixture(scope="session")
 def fmu(tcp_fmu) -> Path:
     """The Python-backed FMU, the isometric one next to it (for the FMU-state cases)."""
-    from tcp_muscle.fmu_build.build import build_fmu
 
     iso = tcp_fmu.with_name("TCPMuscleIsometric.fmu")
     if not iso.exists():
-        build_fmu(iso, causality="isometric")
+        try:
+            os.link(built("python", causality="isometric"), iso)
+        except FileExistsError:      # another xdist worker linked it first
+            pass
     return tcp_fmu
 
 
@@ -62,9 +66,8 @@ def core_fmu(request, tcp_fmu, tmp_path_factory) -> Path:
     are in tests/test_native_fmu.py and tests/test_fmu_abuse.py)."""
     if request.param == "python":
         return tcp_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
 
-    return build_native_fmu(tmp_path_factory.mktemp("core_native") / "TCPMuscle.fmu")
+    return built("native")
 
 
 def _is_python_core(fmu: Path) -> bool:

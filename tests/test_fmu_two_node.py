@@ -18,6 +18,7 @@ import pytest
 from scipy.linalg import expm
 
 from tcp_muscle.model import presets, thermal
+from tests.fixtures.fmu_builds import built
 
 ROOT = Path(__file__).resolve().parents[1]
 P = presets.paper_3x3(thermal_nodes="two", core_fraction=0.4, internal_conductance=0.6)
@@ -36,12 +37,7 @@ def _closed_form():
 
 
 def _build(core, version, path, p=P, drive="power"):
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
-    if core == "native":
-        return build_native_fmu(path, params=p, fmi_version=version, drive=drive)
-    return build_fmu(path, params=p, fmi_version=version, drive=drive)
+    return built(core, path.name, p, fmi_version=version, drive=drive)
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,6 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +20,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from tcp_muscle.fmu_build.build import build_fmu
-from tcp_muscle.fmu_build.core_build import build_native_fmu, fmi_headers
+from tcp_muscle.fmu_build.core_build import fmi_headers
 from tcp_muscle.fmu_build.variables import EVENT_INDICATORS
 from tcp_muscle.model import (
     OverloadError,
@@ -31,6 +29,7 @@ from tcp_muscle.model import (
     presets,
     thermal,
 )
+from tests.fixtures.fmu_builds import built
 
 HERE = Path(__file__).parent
 COMPARE = HERE / "fixtures" / "native_compare.py"
@@ -42,12 +41,11 @@ STEEP = dict(coil_angle=math.radians(10.0))   # a muscle with contact and non-co
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("native")
-    with ThreadPoolExecutor(2) as pool:
-        # the Python core behind the same FMI layer (the same event indicators)
-        py = pool.submit(build_fmu, d / "python" / "TCPMuscle.fmu")
-        nat = build_native_fmu(d / "TCPMuscleNative3.fmu")
-        steep = build_native_fmu(d / "steep" / "TCPMuscleNative3.fmu", presets.paper_3x3(**STEEP))
-        return dict(native=nat, steep=steep, python=py.result(), dir=d)
+    # the Python core behind the same FMI layer (the same event indicators)
+    py = built("python")
+    nat = built("native", "TCPMuscleNative3.fmu")
+    steep = built("native", "TCPMuscleNative3.fmu", presets.paper_3x3(**STEEP))
+    return dict(native=nat, steep=steep, python=py, dir=d)
 
 
 def run(mode: str, fmu: Path, args: dict | None = None):

@@ -10,7 +10,6 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -18,9 +17,9 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from tcp_muscle.fmu_build.build import build_fmu
-from tcp_muscle.fmu_build.core_build import build_native_fmu, fmi_headers
+from tcp_muscle.fmu_build.core_build import fmi_headers
 from tcp_muscle.model import coil_equilibrium, presets, thermal
+from tests.fixtures.fmu_builds import built
 
 HERE = Path(__file__).parent
 COMPARE = HERE / "fixtures" / "native_compare.py"
@@ -32,13 +31,11 @@ STEEP = dict(coil_angle=math.radians(10.0))
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("native2")
-    with ThreadPoolExecutor(2) as pool:
-        py = pool.submit(build_fmu, d / "python" / "TCPMuscle.fmu")
-        n2 = build_native_fmu(d / "TCPMuscleNative2.fmu", fmi_version=2)
-        steep = build_native_fmu(d / "steep" / "TCPMuscleNative2.fmu",
-                                 presets.paper_3x3(**STEEP), fmi_version=2)
-        n3 = build_native_fmu(d / "TCPMuscleNative3.fmu", fmi_version=3)
-        return dict(native=n2, steep=steep, native3=n3, python=py.result(), dir=d)
+    py = built("python")
+    n2 = built("native", "TCPMuscleNative2.fmu", fmi_version=2)
+    steep = built("native", "TCPMuscleNative2.fmu", presets.paper_3x3(**STEEP), fmi_version=2)
+    n3 = built("native", "TCPMuscleNative3.fmu", fmi_version=3)
+    return dict(native=n2, steep=steep, native3=n3, python=py, dir=d)
 
 
 def run(mode: str, fmu: Path, args: dict | None = None):

@@ -16,7 +16,6 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +23,11 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from tcp_muscle.fmu_build.core_build import build_native_fmu, build_python_fmu, fmi_headers
+from tcp_muscle.fmu_build.core_build import build_native_fmu, fmi_headers
 from tcp_muscle.fmu_build.platforms import PLATFORMS, zig_cc
 from tcp_muscle.fmu_build.variables import length_set_range
 from tcp_muscle.model import coil_equilibrium, coil_isometric, coil_sensitivity, presets, thermal
+from tests.fixtures.fmu_builds import built
 
 pytestmark = pytest.mark.slow
 HERE = Path(__file__).parent
@@ -45,14 +45,8 @@ MECHANICS = ["length", "contraction", "actuation_strain", "stiffness", "recovery
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("isometric")
-    with ThreadPoolExecutor(2) as pool:
-        jobs = {("python", v): pool.submit(build_python_fmu, d / f"py{v}" / "I.fmu",
-                                           causality="isometric", fmi_version=v)
-                for v in (3, 2)}
-        jobs.update({("native", v): pool.submit(build_native_fmu, d / f"nat{v}" / "I.fmu",
-                                                fmi_version=v, causality="isometric")
-                     for v in (3, 2)})
-        out = {k: j.result() for k, j in jobs.items()}
+    out = {(core, v): built(core, "I.fmu", causality="isometric", fmi_version=v)
+           for core in ("python", "native") for v in (3, 2)}
     out["dir"] = d
     return out
 

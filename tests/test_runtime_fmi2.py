@@ -9,16 +9,15 @@ import json
 import pytest
 
 from tcp_muscle.cli import main
-from tcp_muscle.fmu_build.core_build import build_native_fmu
 from tcp_muscle.runtime.plant import FMUPlant, PlantError
+from tests.fixtures.fmu_builds import built
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    d = tmp_path_factory.mktemp("rt2")
-    return {v: build_native_fmu(d / f"N{v}.fmu", fmi_version=v) for v in (3, 2)}
+def fmus():
+    return {v: built("native", f"N{v}.fmu", fmi_version=v) for v in (3, 2)}
 
 
 @pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])

@@ -9,17 +9,14 @@ import math
 import pytest
 
 from tcp_muscle.model import presets, thermal
+from tests.fixtures.fmu_builds import built
 
 P = presets.paper_3x3()
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
-    d = tmp_path_factory.mktemp("stepdrive")
-    return {drive: build_native_fmu(d / drive / "M.fmu", P, drive=drive)
-            for drive in ("power", "voltage")}
+def fmus():
+    return {drive: built("native", "M.fmu", P, drive=drive) for drive in ("power", "voltage")}
 
 
 def _steady_voltage(V: float, Ta: float) -> float:
