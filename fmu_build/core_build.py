@@ -20,7 +20,8 @@ import hashlib
 import json
 import shutil
 import tempfile
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -259,20 +260,24 @@ SOURCE_UNITS = ("tcpm_gen.c", "tcpm_model.c", "tcpm_core.c", "fmi.c")
 
 def compile_library(src: Path, fmi_version: int, out: Path,
                     files: tuple[str, ...] = ("tcpm_gen.c", "tcpm_model.c", "tcpm_core.c"),
-                    flags: tuple[str, ...] = (), platform: str | None = None) -> Path:
+                    flags: tuple[str, ...] = (), platform: str | None = None,
+                    host_cc: bool = True) -> Path:
     """Compile the generated and hand-written C in ``src`` (the model core's ``files`` and the
     FMI layer) into the shared library ``out``; ``flags`` go last (libraries).
 
-    ``platform`` (an FMI 3.0 platform tuple, default the host's): the host's binary is compiled
-    by the system C compiler, any other by ``zig cc`` (:mod:`.platforms`).
+    ``platform`` (an FMI 3.0 platform tuple, default the host's): with ``host_cc`` the host's
+    binary is compiled by the system C compiler, every other binary (and the host's without
+    ``host_cc``: the portable glibc 2.17 one on Linux) by ``zig cc`` (:mod:`.platforms`).
     """
     sources = [src / f for f in (*files, f"fmi{fmi_version}.c")]
     name = platform or host_platform() or "x86_64-linux"
-    return compile_for(name, sources, [src, fmi_headers()], out, libs=flags)
+    return compile_for(name, sources, [src, fmi_headers()], out, libs=flags, host_cc=host_cc)
 
 
 def _compile_platforms(src: Path, fmi_version: int, binaries: Path, names: Sequence[str],
-                       identifier: str = IDENTIFIER) -> list[tuple[str, Path]]:
+                       identifier: str = IDENTIFIER,
+                       progress: Callable[[str], None] | None = None,
+                       host_cc: bool = False) -> list[tuple[str, Path]]:
     """Compile one native binary per platform (two at a time); ``(arcname, file)`` of each.
 
     When any platform is cross-compiled, every binary is checked by
@@ -283,9 +288,18 @@ def _compile_platforms(src: Path, fmi_version: int, binaries: Path, names: Seque
         pl = PLATFORMS[name]
         arc = f"binaries/{pl.folder(fmi_version)}/{identifier}{pl.suffix}"
         jobs.append((name, arc, binaries / name / f"{identifier}{pl.suffix}"))
+    say = progress or (lambda _: None)
+
+    def one(job) -> None:
+        t0 = time.perf_counter()
+        say(f"compiling the {job[0]} binary ({len(jobs)} platform(s), two at a time)")
+        compile_library(src, fmi_version, job[2], platform=job[0], host_cc=host_cc)
+        say(f"compiled the {job[0]} binary in {time.perf_counter() - t0:.0f} s")
+
     with ThreadPoolExecutor(2) as pool:
-        list(pool.map(lambda j: compile_library(src, fmi_version, j[2], platform=j[0]), jobs))
+        list(pool.map(one, jobs))
     if any(name != host_platform() for name in names):
+        say("checking the binaries' exports and imports (LIEF)")
         problems = [m for name, _, lib in jobs
                     for m in check_binary(lib, name, fmi_version, fmi_headers())]
         if problems:
@@ -320,7 +334,9 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
                      causality: str = "isotonic", *, validate: bool = True,
                      model_source: Path | None = None,
                      platforms: str | Sequence[str] | None = None,
-                     drive: str = "power") -> Path:
+                     drive: str = "power",
+                     progress: Callable[[str], None] | None = None,
+                     host_cc: bool = False) -> Path:
     """Write the native FMU to ``out`` (FMI ``fmi_version`` 3 or 2) and return its path.
 
     Parameters
@@ -347,6 +363,15 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
         The heating input (:data:`.variables.DRIVES`): ``"power"`` (``P_heat`` [W], the
         default), ``"voltage"`` (``V`` [V]) or ``"current"`` (``I`` [A]); the voltage and
         current drives add the outputs ``R`` [Ohm], ``P_heat`` [W] and ``I`` or ``V``.
+    host_cc : bool
+        Compile this machine's own binary with its C compiler (``$CC``, ``cc``): it then needs
+        this machine's C library version or newer. Default False: every Linux binary is
+        compiled by ``zig cc`` for glibc 2.17 (as manylinux2014), so it loads on the older
+        distributions simulators still run on.
+    progress : callable, optional
+        Called with one line per stage (each platform's compilation started and done, the
+        checks); the first build of a platform by zig also builds zig's C library stubs
+        (minutes), so a long build shows where it is.
     """
     check_drive(drive)
     if fmi_version not in (2, 3):
@@ -365,7 +390,8 @@ def build_native_fmu(out: Path, params: Params | None = None, fmi_version: int =
         src = Path(td) / "sources"
         table, token = stage_sources(p, fmi_version, src, model_source, causality, drive)
         identifier = IDENTIFIERS[causality]
-        libs = _compile_platforms(src, fmi_version, Path(td) / "binaries", names, identifier)
+        libs = _compile_platforms(src, fmi_version, Path(td) / "binaries", names, identifier,
+                                  progress, host_cc)
         # a source-code FMU too: the C files an importer compiles, in build order
         units = [f for f in SOURCE_UNITS if f != "fmi.c"] + [f"fmi{fmi_version}.c"]
         text = description_text(p, fmi_version, causality)

@@ -130,10 +130,12 @@ def zig_cc() -> list[str]:
 
 
 def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path], out: Path,
-                libs: Sequence[str] = ()) -> Path:
+                libs: Sequence[str] = (), host_cc: bool = True) -> Path:
     """Compile C ``sources`` into the shared library ``out`` for platform ``name``.
 
-    The host platform uses the system compiler (``$CC``, ``cc``), every other one ``zig cc``.
+    The host platform uses the system compiler (``$CC``, ``cc``) when ``host_cc``; every other
+    platform, and the host's without ``host_cc``, ``zig cc`` for the platform's
+    :attr:`Platform.zig_target` (on Linux glibc 2.17, whatever the host's glibc).
     ``libs``: extra flags at the end of the command (include and link flags of libraries).
     Returns ``out``.
 
@@ -158,7 +160,7 @@ def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path]
               *(f"-I{Path(d).resolve()}" for d in include_dirs), *names, "-o", str(out)]
     if p.name.endswith("-darwin"):
         common.append(f"-Wl,-install_name,@rpath/{out.name}")
-    if name == host_platform():
+    if name == host_platform() and host_cc:
         cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
         if not cc:
             raise RuntimeError("no C compiler found (install cc/gcc, or set CC): the native "

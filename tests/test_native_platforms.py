@@ -202,3 +202,19 @@ def test_cli_platforms(tmp_path):
     r = subprocess.run([*cli, "--platforms", "all", "--out", str(tmp_path / "y.fmu")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "needs --backend native" in r.stderr, r.stderr
+
+
+def test_macos_install_names_are_the_binaries_own(built):
+    """A Mach-O dylib's install name is its own file name under @rpath, not the temporary path
+    it was linked at (so two builds are the same bytes and a host may place it anywhere)."""
+    import lief
+
+    for v in (3, 2):
+        _, x = built["fmus"][v]
+        for name in ("x86_64-darwin", "aarch64-darwin"):
+            lib = _lib(x, name, v)
+            data = lib.read_bytes()
+            binary = lief.parse(list(data))
+            dylib = binary.get(lief.MachO.LoadCommand.TYPE.ID_DYLIB)
+            assert dylib.name == f"@rpath/{lib.name}", (name, v, dylib.name)
+            assert b"tcpm_native_" not in data and b"/tmp/" not in data

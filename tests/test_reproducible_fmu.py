@@ -1,10 +1,9 @@
-"""Reproducible FMUs: two builds of the same sources and parameters are the same bytes (fixed
-member time stamps, order and permissions; no temporary build path inside a binary), and the
-macOS binaries' install names are their own file names."""
+"""Reproducible, portable FMUs: two builds of the same sources and parameters are the same bytes
+(fixed member time stamps, order and permissions; no temporary build path inside a binary), and
+the Linux binary targets glibc 2.17 (the macOS install names: tests/test_native_platforms.py)."""
 
 from __future__ import annotations
 
-import time
 import zipfile
 from pathlib import Path
 
@@ -15,11 +14,15 @@ from tcp_muscle.fmu_build.bundle import ZIP_EPOCH
 from tcp_muscle.fmu_build.core_build import build_native_fmu
 
 
-def _two(build, tmp_path: Path) -> tuple[bytes, bytes, Path]:
-    a = build(tmp_path / "a" / "M.fmu")
-    time.sleep(2.1)          # a zip time stamp has a resolution of 2 s
-    b = build(tmp_path / "b" / "M.fmu")
-    return Path(a).read_bytes(), Path(b).read_bytes(), Path(a)
+def _two(backend: str, tmp_path: Path) -> tuple[bytes, bytes, Path]:
+    """The run's shared build (built earlier, or now) and a fresh one, seconds apart at least
+    (a build takes longer than the 2 s resolution of a zip time stamp)."""
+    from tests.fixtures.fmu_builds import built
+
+    a = built(backend)
+    b = (build_fmu(tmp_path / "M.fmu") if backend == "python"
+         else build_native_fmu(tmp_path / "M.fmu"))
+    return a.read_bytes(), Path(b).read_bytes(), a
 
 
 def _members_are_normalised(fmu: Path) -> None:
@@ -33,26 +36,34 @@ def _members_are_normalised(fmu: Path) -> None:
 
 @pytest.mark.parametrize("backend", ["python", "native"])
 def test_two_builds_are_byte_identical(tmp_path, backend):
-    build = ((lambda out: build_fmu(out, validate=False)) if backend == "python"
-             else (lambda out: build_native_fmu(out, validate=False)))
-    a, b, fmu = _two(build, tmp_path)
+    a, b, fmu = _two(backend, tmp_path)
     assert a == b
     _members_are_normalised(fmu)
     with zipfile.ZipFile(fmu) as z:
         binaries = [z.read(n) for n in z.namelist() if n.startswith("binaries/")]
-    assert binaries and not any(str(tmp_path).encode() in x or b"tcpm_" in x for x in binaries)
+    # no temporary folder of a build (tcpm_python_*, tcpm_native_*) inside a binary
+    assert binaries and not any(b"tcpm_python_" in x or b"tcpm_native_" in x
+                                for x in binaries)
 
 
-def test_macos_install_names_are_the_binaries_own(tmp_path):
+def _glibc_versions(so: bytes) -> set[tuple[int, ...]]:
     import lief
 
-    fmu = build_native_fmu(tmp_path / "M.fmu", validate=False,
-                           platforms="x86_64-darwin,aarch64-darwin")
-    with zipfile.ZipFile(fmu) as z:
-        dylibs = {n: z.read(n) for n in z.namelist() if n.endswith(".dylib")}
-    assert len(dylibs) == 2
-    for name, data in dylibs.items():
-        binary = lief.parse(list(data))
-        lib = binary.get(lief.MachO.LoadCommand.TYPE.ID_DYLIB)
-        assert lib.name == f"@rpath/{Path(name).name}", (name, lib.name)
-        assert b"/tmp" not in data and b"tcpm_native_" not in data
+    binary = lief.parse(list(so))
+    return {tuple(int(x) for x in a.name.removeprefix("GLIBC_").split("."))
+            for r in binary.symbols_version_requirement for a in r.get_auxiliary_symbols()
+            if a.name.startswith("GLIBC_")}
+
+
+def test_linux_binary_targets_glibc_2_17_unless_host_cc_is_asked(tmp_path):
+    from tests.fixtures.fmu_builds import built
+
+    default = built("native")                    # the build every native test runs
+    with zipfile.ZipFile(default) as z:
+        so = z.read("binaries/x86_64-linux/TCPMuscle.so")
+    versions = _glibc_versions(so)
+    assert versions and max(versions) <= (2, 17), sorted(versions)
+    # --host-cc: this machine's compiler, linked against this machine's C library
+    host = build_native_fmu(tmp_path / "H.fmu", validate=False, host_cc=True)
+    with zipfile.ZipFile(host) as z:
+        assert z.read("binaries/x86_64-linux/TCPMuscle.so") != so

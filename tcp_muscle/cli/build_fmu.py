@@ -17,6 +17,9 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
         output_file("--out", args.out)
     if args.backend == "native":
         return _build_native(args, p)
+    if args.host_cc:
+        raise ValueError("--host-cc needs --backend native (the Python-backed FMU's binary is "
+                         "always compiled by this machine's cc: it links its libpython)")
     if args.platforms is not None:
         raise ValueError(f"--platforms {args.platforms} needs --backend native (the "
                          "Python-backed FMU's binary links this machine's libpython)")
@@ -39,7 +42,10 @@ def _build_native(args: argparse.Namespace, p) -> int:
     out = Path(args.out or f"TCPMuscle{kind}Native{args.fmi_version}.fmu")
     try:
         path = build_native_fmu(out, p, args.fmi_version, args.causality,
-                                platforms=args.platforms, drive=args.drive)
+                                platforms=args.platforms, drive=args.drive,
+                                host_cc=args.host_cc,
+                                progress=lambda m: print(f"tcp-muscle build-fmu: {m}",
+                                                         file=sys.stderr, flush=True))
     except RuntimeError as e:   # no compiler, compile or validation failure: one line
         print(f"tcp-muscle build-fmu: error: {str(e).splitlines()[0]}", file=sys.stderr)
         return 1
@@ -74,6 +80,10 @@ def register(sub, common) -> None:
                          "list of x86_64-linux, aarch64-linux, x86_64-windows, x86_64-darwin, "
                          "aarch64-darwin (default: this machine's only; others are "
                          "cross-compiled by zig cc: pip install 'tcp-muscle[platforms]')")
+    sp.add_argument("--host-cc", action="store_true",
+                    help="native backend: compile this machine's binary with its own C "
+                         "compiler (cc) instead of zig cc for glibc 2.17; the FMU then needs "
+                         "this machine's glibc or newer")
     sp.add_argument("--drive", choices=("power", "voltage", "current"), default="power",
                     help="the heating input: power P_heat [W] (default), voltage V [V] or "
                          "current I [A]; voltage and current add the outputs R [Ohm], P_heat "

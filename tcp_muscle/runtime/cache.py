@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -36,6 +37,9 @@ def cached_fmu(p: Params, causality: str = "isotonic", cache_dir: Path | None = 
     if target.is_file():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
+    if sys.stderr.isatty():   # a person waits: say why the first run of a model is slower
+        print(f"tcp-muscle: building the {tag.replace('_', ', ')} FMU of these parameters "
+              f"(once, about 10 s; cached in {cache / 'fmu'})", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         built = Path(build_fmu(Path(tmp) / target.name, params=p, causality=causality,
                                drive=drive))
