@@ -389,7 +389,8 @@ class FMUPlant:
         held_now = getattr(self, "_held", {})
         held = ", ".join(f"{k} = {v:.6g}{_unit(self._vars[k])}" for k, v in held_now.items())
         what = _LIMIT_TEXT.get(limit, "the FMU ended the simulation")
-        raise PlantError(f"{what} at t = {self._time:.6g} s ({held}): the FMU ended the "
+        held = f" ({held})" if held else ""    # no inputs held yet: no empty brackets
+        raise PlantError(f"{what} at t = {self._time:.6g} s{held}: the FMU ended the "
                          f"simulation in {where}: {fmu_message or 'no message'}", self._time,
                          held_now, "terminateSimulation", fmu_message, limit)
 
@@ -644,7 +645,8 @@ class FMUPlant:
             what = _LIMIT_TEXT.get(limit, f"{e.function} failed during {action}")
             text = re.sub(r"^[A-Z]\w*Error: ", "", fmu_message) if limit != "plant_error" \
                 else fmu_message or str(e)
-            raise PlantError(f"{what} at t = {self._time:.6g} s ({held}): {text}", self._time,
+            held = f" ({held})" if held else ""
+            raise PlantError(f"{what} at t = {self._time:.6g} s{held}: {text}", self._time,
                              self._held, e.function, fmu_message, limit) from None
 
     # ------------------------------------------------------------------------------------
