@@ -97,7 +97,9 @@ def register(sub, common) -> None:
                     help="ambient and initial temperature [K] (default T_ref)")
     sp.add_argument("--out", default="step_out", metavar="DIR", help="output directory")
     sp.add_argument("--fmu", metavar="PATH",
-                    help="use this FMU instead of building (or reusing) the cached one")
+                    help="use this isotonic FMU instead of building (or reusing) the cached "
+                         "one; its parameters (start values) are the library model it is "
+                         "compared with and linearised from")
     sp.add_argument("--interface", choices=("ModelExchange", "CoSimulation"),
                     default="ModelExchange", help="FMI interface to run")
     sp.set_defaults(func=_cmd_step)
