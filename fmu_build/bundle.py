@@ -62,24 +62,19 @@ def source_digest() -> str:
 
 
 _REQ_PROBE = r"""
-import importlib.metadata as md, importlib.util, json, sys
-name, init = sys.argv[1], sys.argv[2]
-before = set(sys.modules)
+import importlib.metadata as md, importlib.util, json, pkgutil, sys
+name, init, direct = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
 spec = importlib.util.spec_from_file_location(name, init,
                                               submodule_search_locations=[init[:-12]])
 mod = importlib.util.module_from_spec(spec); sys.modules[name] = mod; spec.loader.exec_module(mod)
 importlib.import_module(name + ".model")
-import pkgutil
 for m in pkgutil.iter_modules([init[:-12] + "/model"]):
     importlib.import_module(name + ".model." + m.name)
-for extra in sys.argv[3:]:   # what the model core imports itself
+for extra in sys.argv[4:]:   # what the model core imports itself
     importlib.import_module(extra)
-tops = {m.split(".")[0] for m in set(sys.modules) - before}
-third = sorted(t for t in tops if t != name and t not in sys.stdlib_module_names
-               and not t.startswith("_"))
 dists = md.packages_distributions()
 out = {}
-for t in third:
+for t in direct:
     for d in dists.get(t, []):
         out[d] = md.version(d)
 print(json.dumps(out))
@@ -107,26 +102,27 @@ def core_imports(core: Path = PYTHON_CORE) -> list[str]:
 
 
 def bundle_requirements(stage: Path, package: str) -> dict[str, str]:
-    """Third-party distributions (name -> version) the bundled model (every module of it) and
-    the Python model core import, measured in a fresh interpreter."""
-    r = subprocess.run([sys.executable, "-I", "-c", _REQ_PROBE, package,
-                        str(stage / package / "__init__.py"), *core_imports()],
-                       capture_output=True, text=True, timeout=120)
-    if r.returncode != 0:
-        raise RuntimeError(f"could not import the bundled model to list its requirements:\n"
-                           f"{r.stderr.strip()}")
-    found = json.loads(r.stdout.strip().splitlines()[-1])
-    # the distributions of what the sources import by name (their own dependencies follow
-    # from pip's resolution; an optional import deep inside one of them is not a requirement)
-    import importlib.metadata as md
-
-    tops = {m.split(".")[0] for m in core_imports()}
-    for rel, data in bundle_sources().items():
-        if rel.endswith(".py"):
+    """Third-party distributions (name -> version) of what the bundled model (every module of
+    it) and the Python model core import by name, checked by importing all of it in a fresh
+    interpreter. Their own dependencies follow from pip's resolution; an optional import deep
+    inside one of them is not a requirement. Measured once per process and set of sources."""
+    sources = {rel: data for rel, data in bundle_sources().items() if rel.endswith(".py")}
+    key = digest({**sources, "core.py": PYTHON_CORE.read_bytes()})
+    if key not in _REQUIREMENTS:
+        tops = {m.split(".")[0] for m in core_imports()}
+        for data in sources.values():
             tops |= {m.split(".")[0] for m in source_imports(data)}
-    dists = md.packages_distributions()
-    direct = {d for t in tops for d in dists.get(t, [])}
-    return {d: v for d, v in found.items() if d in direct}
+        r = subprocess.run([sys.executable, "-I", "-c", _REQ_PROBE, package,
+                            str(stage / package / "__init__.py"), json.dumps(sorted(tops)),
+                            *core_imports()], capture_output=True, text=True, timeout=120)
+        if r.returncode != 0:
+            raise RuntimeError("could not import the bundled model to list its requirements:"
+                               f"\n{r.stderr.strip()}")
+        _REQUIREMENTS[key] = json.loads(r.stdout.strip().splitlines()[-1])
+    return dict(_REQUIREMENTS[key])
+
+
+_REQUIREMENTS: dict[str, dict[str, str]] = {}
 
 
 #: the time stamp of every FMU member (the zip format's earliest): builds are byte-identical
