@@ -827,10 +827,10 @@ def test_long_run_1h(core_fmu, tmp_path):
     _long_run(core_fmu, tmp_path, 1)
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_long_run_24h(core_fmu, tmp_path):
-    """24 h of cyclic actuation (720 cycles). Takes about 10 s, so it is in the default suite
-    (not marked slow)."""
+    """24 h of cyclic actuation (720 cycles): a soak, in the long set of .ci/run (the 1 h run
+    above checks the same in the README's test command)."""
     _long_run(core_fmu, tmp_path, 24)
 
 
@@ -919,7 +919,7 @@ STEPS_RSS_TOL_KB = 2 * 1024
 CYCLES_RSS_TOL_KB = 4 * 1024
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_memory_flat_over_1e5_steps_and_1000_instances(core_fmu):
     """1e5 Co-Simulation steps of one instance (heating switched every 100 steps), then 1000
     instantiate / initialize / step / free cycles in one process: the resident set after the

@@ -279,6 +279,7 @@ def _host_run(two_platforms, name: str, kind: str) -> list[tuple[float, ...]]:
     return rows
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("kind", ["cs", "me"])
 def test_aarch64_binary_under_qemu_gives_the_linux_numbers(two_platforms, kind):
     ref = _host_run(two_platforms, "x86_64-linux", kind)

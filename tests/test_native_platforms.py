@@ -31,7 +31,9 @@ from tcp_muscle.fmu_build.platforms import (
 )
 from tcp_muscle.model import presets, thermal
 
-pytestmark = pytest.mark.slow
+# platform builds (zig for five targets, the hosts under qemu and wine): minutes on a first
+# run; in the long set of .ci/run, not in the README's test command
+pytestmark = [pytest.mark.slow, pytest.mark.long]
 HERE = Path(__file__).parent
 HOST_C = HERE / "c_host" / "portable_host.c"
 #: the heating and cooling run: P on for T_OFF s of T_END, step DT

@@ -35,13 +35,15 @@ The *smooth* draws (properties that need a state to compare, such as monotonic c
 still keep G12/E1 and G23/E2 <= 10, angles >= 1e-3 rad and nu23 <= 0.999: not to hide a bug,
 but because outside those the documented errors leave nothing to compare.
 
-Fixed seed (``derandomize=True``), no deadline per example but every call time-bounded; the
-whole module runs in well under a minute on two cores.
+Fixed seed (``derandomize=True``), no deadline per example but every call time-bounded. The
+README's test command draws a fifth of each property's examples (at least 20; the pinned
+``@example`` cases always run); ``.ci/run`` runs the full counts (``TCPM_FULL_PROPERTIES=1``).
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -77,6 +79,14 @@ from tests.fixtures.robust_harness import (
 
 SETTINGS = dict(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+#: the full example counts with TCPM_FULL_PROPERTIES=1 (.ci/run); a fifth of them (at least 20,
+#: the same properties on the first derandomized examples) in the README's test command
+FULL = os.environ.get("TCPM_FULL_PROPERTIES") == "1"
+
+
+def examples(n: int) -> int:
+    """``n`` examples in the full run, a fifth of them (at least 20) otherwise."""
+    return n if FULL else max(20, n // 5)
 
 
 def _params_or_value_error(d: dict) -> Params | None:
@@ -123,7 +133,7 @@ def solve(p: Params, T: float, F: float, guess=None):
 
 
 @pytest.mark.slow
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=examples(300), **SETTINGS)
 @given(d=params_dicts())
 def test_construction_valid_or_value_error_naming_the_parameter(d):
     """Any combination of in-range fields constructs, or raises ValueError naming the
@@ -144,7 +154,7 @@ def test_construction_valid_or_value_error_naming_the_parameter(d):
 
 
 @pytest.mark.slow
-@settings(max_examples=350, **SETTINGS)
+@settings(max_examples=examples(350), **SETTINGS)
 @given(p=any_params(), T=temperatures, F=loads)
 def test_coil_equilibrium_ordered_or_documented_error(p, T, F):
     s = solve(p, T, F)
@@ -156,7 +166,7 @@ def test_coil_equilibrium_ordered_or_documented_error(p, T, F):
 
 
 @pytest.mark.slow
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=examples(150), **SETTINGS)
 @given(p=any_params(), T1=temperatures, T2=temperatures, F=st.floats(0.0, 2.0))
 def test_warm_start_gives_the_cold_start_state(p, T1, T2, F):
     """A warm start from another temperature gives the same equilibrium (or the same error
@@ -170,7 +180,7 @@ def test_warm_start_gives_the_cold_start_state(p, T1, T2, F):
         assert warm.coil_angle == pytest.approx(cold.coil_angle, rel=1e-9)
 
 
-@settings(max_examples=200, **SETTINGS)
+@settings(max_examples=examples(200), **SETTINGS)
 @given(T=st.one_of(temperatures, st.floats(allow_nan=True, allow_infinity=True),
                    st.sampled_from([None, "300", True, [300.0]])),
        F=st.one_of(loads, st.floats(allow_nan=True, allow_infinity=True),
@@ -205,7 +215,7 @@ def homochiral_defaults(draw) -> Params:
         symmetrize_rope=draw(st.booleans()), eta_f=1, eta_b=1)
 
 
-@settings(max_examples=250, **SETTINGS)
+@settings(max_examples=examples(250), **SETTINGS)
 @given(p=homochiral_defaults(), u=st.floats(0.0, 1.0), v=st.floats(0.0, 1.0),
        F=st.one_of(st.just(0.0), st.floats(0.0, 0.5)))
 @pytest.mark.slow
@@ -233,7 +243,7 @@ def test_homochiral_contraction_grows_with_temperature(p, u, v, F):
 
 
 @pytest.mark.slow
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=examples(100), **SETTINGS)
 @given(p=homochiral_defaults(), u=st.floats(0.0, 1.0), F=st.floats(0.0, 0.5))
 def test_heterochiral_mirror_extends_on_heating(p, u, F):
     """The heterochiral mirror of the same presets extends on heating above T_ref."""
@@ -249,7 +259,7 @@ def test_heterochiral_mirror_extends_on_heating(p, u, F):
 # ---------------------------------------------------------------------------------------------
 
 
-@settings(max_examples=250, **SETTINGS)
+@settings(max_examples=examples(250), **SETTINGS)
 @given(p=any_params(), T=temperatures, frac=st.floats(0.0, 1.5, exclude_min=True),
        check=st.booleans())
 @pytest.mark.slow
@@ -275,7 +285,7 @@ def test_coil_isometric_ordered_or_documented_error(p, T, frac, check):
             assert iso.length == pytest.approx(Ls, rel=1e-7)
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=examples(100), **SETTINGS)
 @given(p=any_params(), T=temperatures,
        L=st.one_of(st.floats(allow_nan=True, allow_infinity=True).filter(
            lambda x: not (math.isfinite(x) and x > 0)), st.sampled_from([None, "0.1"])))
@@ -301,7 +311,7 @@ TWISTED_HOT = Params(structure="hierarchical", n_bundles=3, m_filaments=3,
 # ---------------------------------------------------------------------------------------------
 
 
-@settings(max_examples=120, **SETTINGS)
+@settings(max_examples=examples(120), **SETTINGS)
 @given(p=any_params(), T=st.lists(temperatures, min_size=1, max_size=6),
        F=st.lists(st.one_of(st.just(0.0), st.floats(0.0, 2.0), st.floats(0.0, 1e6)),
                   min_size=1, max_size=6),
@@ -340,7 +350,7 @@ def test_batch_equals_scalar_or_raises_the_scalar_error(p, T, F, outer):
 # ---------------------------------------------------------------------------------------------
 
 
-@settings(max_examples=200, **SETTINGS)
+@settings(max_examples=examples(200), **SETTINGS)
 @given(p=any_params(), eps=st.floats(-1.5, 1.0), gam=st.floats(-1.5, 1.5),
        vec=st.booleans())
 @pytest.mark.slow
@@ -384,7 +394,7 @@ PULLED_STRAIGHT_AT_T_REF = Params(**dict(
     nu12=0.0, nu23=0.0, T_ref=274.0, thermal_torsion_efficiency=0.0, strain_limit=0.25))
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=examples(150), **SETTINGS)
 @given(p=any_params(), T_hot=temperatures, T_cold=st.one_of(st.none(), temperatures),
        F=st.floats(1e-6, 1e6))
 @pytest.mark.slow
@@ -420,7 +430,7 @@ def test_actuation_metrics_finite_or_documented_error(p, T_hot, T_cold, F):
         m.stroke / solve(p, m.T_cold, F).length, rel=1e-12)
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=examples(60), **SETTINGS)
 @given(F=st.one_of(st.floats(max_value=0.0), st.just(float("nan")),
                    st.just(float("inf"))))
 def test_actuation_metrics_bad_load_value_error(F):
@@ -434,7 +444,7 @@ def test_actuation_metrics_bad_load_value_error(F):
 # ---------------------------------------------------------------------------------------------
 
 
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=examples(300), **SETTINGS)
 @given(p=any_params(), T=temperatures, Ta=temperatures, P=st.floats(0.0, 1e3),
        vec=st.booleans())
 @pytest.mark.slow
@@ -461,7 +471,7 @@ def test_thermal_functions_finite_and_consistent(p, T, Ta, P, vec):
         assert call(thermal.thermal_rhs, p, T, 0.0, Ta) < 0.0
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=examples(150), **SETTINGS)
 @given(nodes=st.sampled_from(["one", "two"]), loss=st.sampled_from(["linear", "natural"]),
        orientation=st.sampled_from(["vertical", "horizontal"]),
        eps=st.floats(0.0, 1.0), factor=st.floats(0.1, 10.0), frac=st.floats(0.05, 0.95),
