@@ -86,7 +86,7 @@ def source_imports(source: str | bytes) -> set[str]:
     outside the standard library and the tcp_muscle package."""
     import ast
 
-    found = set()
+    found: set[str] = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names)

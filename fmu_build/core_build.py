@@ -568,8 +568,8 @@ def build_python_fmu(out: Path, params: Params | None = None, causality: str = "
             tool="tcp-muscle Python core (embedded CPython)", experiment=experiment,
             annotations=annotations)
         built = Path(td) / out.name
-        members = {"modelDescription.xml": _bytes(md),
-                   f"binaries/{platform}/{identifier}.so": lib}
+        members: dict[str, bytes | Path] = {"modelDescription.xml": _bytes(md),
+                                            f"binaries/{platform}/{identifier}.so": lib}
         members.update({f"resources/{f.relative_to(res).as_posix()}": f
                         for f in sorted(res.rglob("*"))
                         if f.is_file() and "__pycache__" not in f.parts})
