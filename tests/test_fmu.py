@@ -199,7 +199,10 @@ def test_model_structure_and_requirements(fmus, tmp_path):
         names = z.namelist()
         req = z.read("resources/requirements.txt").decode()
         so = z.read("binaries/x86_64-linux/TCPMuscle.so")
-    assert req.strip() == f"numpy=={numpy.__version__}"
+    import scipy
+
+    # what the bundled model and the core import by name (scipy: the core's expm, solve_ivp)
+    assert req.splitlines() == [f"numpy=={numpy.__version__}", f"scipy=={scipy.__version__}"]
     bundled = [n for n in names if n.startswith("resources/tcp_muscle_")
                and n.endswith("/model/coil.py")]
     assert len(bundled) == 1
