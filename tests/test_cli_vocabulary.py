@@ -225,3 +225,31 @@ def test_calibrate_advice_reads_the_loads_of_its_data(tmp_path, capsys):
     one = C.calibrate(synthetic(TRUE, loads=(0.981,)))
     assert any("1 load(s)" in w.message and "two or more different loads" in w.message
                for w in one.warnings)
+
+
+def test_campaign_cluster_dashboard_takes_a_free_port_without_a_warning():
+    import logging
+    import socket
+    import warnings
+
+    from distributed import LocalCluster
+
+    from tcp_muscle.experiments.campaign.engine import DASHBOARD
+
+    with socket.socket() as busy:
+        busy.bind(("", 0))
+        port = busy.getsockname()[1]
+        busy.listen()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                              dashboard_address=DASHBOARD, silence_logs=logging.ERROR) as c:
+                assert c.dashboard_link and f":{port}/" not in c.dashboard_link
+        assert not [w for w in caught if "already in use" in str(w.message)]
+        # the Dask default it replaces warns when its port is taken (what the user saw)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                              dashboard_address=f":{port}", silence_logs=logging.ERROR):
+                pass
+        assert [w for w in caught if "already in use" in str(w.message)]

@@ -149,6 +149,11 @@ def _fmu_bytes(spec: CampaignSpec) -> bytes | None:
     return fmu_for(spec.model).read_bytes()
 
 
+#: the local cluster's dashboard on a free port the system picks (None means Dask's 8787,
+#: and a "Port 8787 is already in use" warning when another cluster holds it)
+DASHBOARD = ":0"
+
+
 @contextlib.contextmanager
 def _client(workers: int, scheduler: str | None):
     import dask
@@ -167,7 +172,7 @@ def _client(workers: int, scheduler: str | None):
         return
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=DASHBOARD, silence_logs=logging.ERROR)
         client = Client(cluster)
         try:
             yield client
