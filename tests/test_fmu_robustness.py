@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -39,6 +40,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tcp_muscle.model import coil_equilibrium, presets, thermal
+from tests.fixtures.fmu_builds import built
 from tests.fixtures.fmu_harness import STATUS, run_child
 
 OK, ERROR = "fmi3OK", "fmi3Error"
@@ -47,11 +49,13 @@ OK, ERROR = "fmi3OK", "fmi3Error"
 @pytest.fixture(scope="session")
 def fmu(tcp_fmu) -> Path:
     """The Python-backed FMU, the isometric one next to it (for the FMU-state cases)."""
-    from tcp_muscle.fmu_build.build import build_fmu
 
     iso = tcp_fmu.with_name("TCPMuscleIsometric.fmu")
     if not iso.exists():
-        build_fmu(iso, causality="isometric")
+        try:
+            os.link(built("python", causality="isometric"), iso)
+        except FileExistsError:      # another xdist worker linked it first
+            pass
     return tcp_fmu
 
 
@@ -62,9 +66,8 @@ def core_fmu(request, tcp_fmu, tmp_path_factory) -> Path:
     are in tests/test_native_fmu.py and tests/test_fmu_abuse.py)."""
     if request.param == "python":
         return tcp_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
 
-    return build_native_fmu(tmp_path_factory.mktemp("core_native") / "TCPMuscle.fmu")
+    return built("native")
 
 
 def _is_python_core(fmu: Path) -> bool:
@@ -824,10 +827,10 @@ def test_long_run_1h(core_fmu, tmp_path):
     _long_run(core_fmu, tmp_path, 1)
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_long_run_24h(core_fmu, tmp_path):
-    """24 h of cyclic actuation (720 cycles). Takes about 10 s, so it is in the default suite
-    (not marked slow)."""
+    """24 h of cyclic actuation (720 cycles): a soak, in the long set of .ci/run (the 1 h run
+    above checks the same in the README's test command)."""
     _long_run(core_fmu, tmp_path, 24)
 
 
@@ -916,7 +919,7 @@ STEPS_RSS_TOL_KB = 2 * 1024
 CYCLES_RSS_TOL_KB = 4 * 1024
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_memory_flat_over_1e5_steps_and_1000_instances(core_fmu):
     """1e5 Co-Simulation steps of one instance (heating switched every 100 steps), then 1000
     instantiate / initialize / step / free cycles in one process: the resident set after the

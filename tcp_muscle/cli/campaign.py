@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -23,10 +22,12 @@ def _cmd(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers {args.workers!r}: give at least 1 worker process")
+    from .common import input_file, output_dir
+
     if args.batch_rows is not None and args.batch_rows < 1:
         raise ValueError(f"--batch-rows {args.batch_rows!r}: give at least 1 row")
-    spec = load_spec(args.spec)
-    out = Path(args.out) if args.out else Path(f"{spec.name}_results")
+    spec = load_spec(input_file("SPEC.toml", args.spec))
+    out = output_dir("--out", args.out or f"{spec.name}_results")
     if args.run:
         for rid in args.run:
             dest = out if len(args.run) == 1 else out / rid

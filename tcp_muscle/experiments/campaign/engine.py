@@ -182,6 +182,11 @@ def _fmu_bytes(spec: CampaignSpec) -> bytes | None:
     return fmu_for(spec.model).read_bytes()
 
 
+#: the local cluster's dashboard on a free port the system picks (None means Dask's 8787,
+#: and a "Port 8787 is already in use" warning when another cluster holds it)
+DASHBOARD = ":0"
+
+
 @contextlib.contextmanager
 def _client(workers: int, scheduler: str | None):
     import dask
@@ -204,7 +209,7 @@ def _client(workers: int, scheduler: str | None):
         # ":0": the scheduler's HTTP server (which runs even without a dashboard) on a free
         # port, so no "port 8787 is already in use" warning reaches the user
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+                               dashboard_address=DASHBOARD, silence_logs=logging.CRITICAL)
         client = Client(cluster)
         try:
             yield client
