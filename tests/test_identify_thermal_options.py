@@ -51,16 +51,6 @@ def test_emissivity_and_convection_factor_over_a_small_span_warn():
     within(ident.fit, "specific_heat", q.specific_heat, 0.01)
 
 
-#: the thermal map of identification.simulate is cached without coil_radius, on which the coil's
-#: natural heat loss (convection_geometry 'blended'/'coil', radiation_view 'helix') depends: a
-#: fit that moves coil_radius integrates a stale thermal model (convection_factor 1.316
-#: for a truth of 1.3); strict, so that the fix (coil_radius out of simulate._NOT_THERMAL)
-#: turns it into a failure to remove
-STALE_COIL_RADIUS = pytest.mark.xfail(
-    strict=True, reason="identification.simulate caches the thermal map without coil_radius")
-
-
-@STALE_COIL_RADIUS
 @pytest.mark.slow
 def test_two_node_natural_truth_recovers_conductance_and_split():
     q = TRUE.replace(thermal_nodes="two", heat_loss_model="natural", convection_factor=1.3,

@@ -240,10 +240,6 @@ def _model_truth(q):
                       nodes=thermal.n_states(q))
 
 
-@pytest.mark.xfail(strict=True, reason="identification.simulate caches the thermal map "
-                   "without coil_radius, on which the coil's natural heat loss depends: the fit "
-                   "of coil_radius integrates a stale thermal model (convection_factor 1.316 "
-                   "for a truth of 1.3); remove when coil_radius leaves simulate._NOT_THERMAL")
 @pytest.mark.slow
 def test_structure_comparison_finds_the_natural_heat_loss():
     from tcp_muscle.identification.structures import compare

@@ -208,9 +208,45 @@ def temperature_modal(p: Params, time: np.ndarray, P_a: np.ndarray, T_amb: np.nd
 #: thermal parameters the RK4 map takes as symbols (the others are built into it)
 SYMBOLIC = ("specific_heat", "h_conv", "surface_factor", "convection_factor", "emissivity",
             "core_fraction", "internal_conductance")
-#: parameters that do not enter the thermal model (left out of the map's cache key)
-_NOT_THERMAL = ("coil_radius", "thermal_torsion_efficiency", "bias_angle", "R_ref", "alpha_R",
-                "R_contraction")
+_THERMAL_NAMES: dict[tuple, tuple[str, ...]] = {}
+
+
+class _Reads:
+    """``p`` seen through a recorder of the attribute names the thermal model reads."""
+
+    def __init__(self, p: Params) -> None:
+        object.__setattr__(self, "_p", p)
+        object.__setattr__(self, "names", set())
+
+    def __getattr__(self, name: str) -> Any:
+        self.names.add(name)
+        return getattr(self._p, name)
+
+
+def thermal_names(p: Params) -> tuple[str, ...]:
+    """The parameters the thermal model of ``p``'s options reads (the cache keys of the
+    thermal response and of the RK4 map), found by evaluating every thermal function this
+    module calls (right-hand side, steady state, conductance, time constants) on a recorder
+    of ``p``'s attributes; cached on the options (the text-valued fields), which are the only
+    branches on the parameters' values that change what is read."""
+    opts = tuple((f.name, getattr(p, f.name)) for f in fields(p)
+                 if isinstance(getattr(p, f.name), str))
+    hit = _THERMAL_NAMES.get(opts)
+    if hit is not None:
+        return hit
+    r: Any = _Reads(p)
+    T = p.T_ref + 20.0
+    x = thermal.initial_state(r, T)
+    thermal.state_rhs(r, [T + 5.0 * i for i in range(len(x))], 0.1, p.T_ref)
+    thermal.steady_state(r, 0.1, p.T_ref)
+    thermal.conductance(r)
+    thermal.time_constants(r)
+    thermal.time_constant(r)
+    names = tuple(f.name for f in fields(p) if f.name in r.names)
+    _THERMAL_NAMES[opts] = names
+    return names
+
+
 _MAPS: dict[tuple, object] = {}
 
 
@@ -220,8 +256,8 @@ def _rk4_map(p: Params, n: int, m: int, N: int, split: bool = True):
     with the :data:`SYMBOLIC` parameters and the drift as inputs; cached."""
     import casadi as ca
 
-    key = (tuple((f.name, getattr(p, f.name)) for f in fields(p)
-                 if f.name not in SYMBOLIC + _NOT_THERMAL), n, m, N, split)
+    key = (tuple((name, getattr(p, name)) for name in thermal_names(p)
+                 if name not in SYMBOLIC), n, m, N, split)
     if key in _MAPS:
         return _MAPS[key]
     theta = ca.SX.sym("theta", len(SYMBOLIC) + 1)
@@ -292,8 +328,8 @@ def thermal_response(p: Params, run: Run, T0: float, delay: float = 0.0,
     """Core and (two nodes) surface temperature [K] of ``run`` (the thermal part of
     :func:`simulate`), cached on the thermal parameters: the coil's mechanical parameters do not
     enter it."""
-    key = (id(run), tuple((f.name, getattr(p, f.name)) for f in fields(p)
-                          if f.name not in _NOT_THERMAL), float(T0), float(delay), float(drift))
+    key = (id(run), tuple((name, getattr(p, name)) for name in thermal_names(p)),
+           float(T0), float(delay), float(drift))
     hit = _THERMAL_CACHE.get(key)
     if hit is not None and hit[0] is run:
         return hit[1], hit[2]
