@@ -72,9 +72,29 @@ CORE_STEPS = 5.0
 STRUCTURES = {
     "one-linear": dict(thermal_nodes="one", heat_loss_model="linear"),
     "one-natural": dict(thermal_nodes="one", heat_loss_model="natural"),
-    "two-linear": dict(thermal_nodes="two", heat_loss_model="linear"),
-    "two-natural": dict(thermal_nodes="two", heat_loss_model="natural"),
+    "two-linear": dict(thermal_nodes="two", heat_loss_model="linear", heater_node="core"),
+    "two-natural": dict(thermal_nodes="two", heat_loss_model="natural", heater_node="core"),
+    "two-linear-surface-heater": dict(thermal_nodes="two", heat_loss_model="linear",
+                                      heater_node="surface"),
+    "two-natural-surface-heater": dict(thermal_nodes="two", heat_loss_model="natural",
+                                       heater_node="surface"),
 }
+#: the heater node of a two-node structure: its name and the one of the other heater node
+HEATED_SURFACE = {"two-linear": "two-linear-surface-heater",
+                  "two-natural": "two-natural-surface-heater"}
+#: ``heater_node`` values :func:`compare` takes (``auto``: both, where the data tell them apart)
+HEATER_NODES = ("core", "surface", "auto")
+
+
+def with_heater(structure: str, heater_node: str) -> str:
+    """The name of ``structure`` with the heater in ``heater_node`` (``core`` or ``surface``;
+    one-node structures have no heater node and are returned as they are)."""
+    if heater_node not in ("core", "surface"):
+        raise ValueError(f"heater_node = {heater_node!r}; allowed: 'core', 'surface'")
+    core = {v: k for k, v in HEATED_SURFACE.items()}.get(structure, structure)
+    if STRUCTURES.get(core, {}).get("thermal_nodes") != "two":
+        return structure
+    return HEATED_SURFACE[core] if heater_node == "surface" else core
 
 
 #: the structures ``--structure auto`` compares (``two-natural`` is fitted when named: its
@@ -84,7 +104,7 @@ AUTO = ("one-linear", "one-natural", "two-linear")
 
 def structure_of(p: Params) -> str:
     """The name in :data:`STRUCTURES` of ``p``'s thermal options."""
-    for name, opts in STRUCTURES.items():
+    for name, opts in sorted(STRUCTURES.items(), key=lambda kv: -len(kv[1])):
         if all(getattr(p, k) == v for k, v in opts.items()):
             return name
     return f"{p.thermal_nodes}-{p.heat_loss_model}"
@@ -169,12 +189,38 @@ def strided_residuals(ident: Identification, stride: int) -> np.ndarray:
 
 
 def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
-            structures: Sequence[str] = AUTO, **kwargs) -> Identification:
+            structures: Sequence[str] = AUTO, heater_node: str | None = None,
+            **kwargs) -> Identification:
     """Fit every structure in ``structures`` (``fit`` and ``kwargs`` as
     :func:`.identify.identify`, adapted to each by :func:`fit_names`) and return the
     identification of the one of least BIC, with the comparison in ``extra["structures"]``
-    (``{chosen, table, summary, markdown}``)."""
+    (``{chosen, table, summary, markdown}``).
+
+    ``heater_node`` (two-node structures): ``None`` the structures as named, ``"core"`` or
+    ``"surface"`` each two-node structure with its heater there (:func:`with_heater`),
+    ``"auto"`` both: the surface-heated one is fitted where the data can tell them apart, i.e.
+    unless the core-heated fit converged with a fast time constant below the runs' median
+    sample step (the fast mode then settles within a sample step and only the slow mode,
+    which both explain, is seen: the table says it was not compared, and why); it starts
+    from the core-heated fit when that converged, else as the other structures
+    (:func:`warm_start`)."""
     fit = default_fit(runs) if fit is None else fit
+    variant_of: dict[str, str] = {}
+    if heater_node is not None:
+        if heater_node not in HEATER_NODES:
+            raise ValueError(f"heater_node = {heater_node!r}; allowed: {list(HEATER_NODES)}")
+        if heater_node == "auto":
+            listed: list[str] = []
+            for s in structures:
+                base = with_heater(s, "core") if s in STRUCTURES else s
+                listed.append(base)
+                if base in HEATED_SURFACE:
+                    listed.append(HEATED_SURFACE[base])
+                    variant_of[HEATED_SURFACE[base]] = base
+            structures = tuple(dict.fromkeys(listed))
+        else:
+            structures = tuple(dict.fromkeys(with_heater(s, heater_node) if s in STRUCTURES
+                                             else s for s in structures))
     if kwargs.get("thermometer", "core") == "surface":
         # a surface thermometer exists in the two-node structures only
         structures = tuple(s for s in structures if STRUCTURES.get(s, {}).get(
@@ -191,6 +237,21 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
         # the first structure starts at p; the others at its fit (fewer iterations), with at
         # most WARM_NFEV evaluations per parameter
         q = p.replace(**STRUCTURES[s]) if first is None else warm_start(first, s)
+        if s in variant_of:
+            base = variant_of[s]
+            if base not in results:
+                failed[s] = f"not compared: {base} was not fitted"
+                continue
+            qb = results[base].params
+            fast = float(min(thermal.time_constants(qb)))
+            dt = float(np.median(np.concatenate([np.diff(r.time) for r in runs])))
+            if results[base].fit.success and fast < dt:
+                failed[s] = (f"not compared: the data cannot tell the heater node, the fast "
+                             f"mode of {base} ({fast:.3g} s) settles within a sample step "
+                             f"({dt:.3g} s)")
+                continue
+            if results[base].fit.success:
+                q = qb.replace(**STRUCTURES[s])
         # the comparison on the same (white-noise) weights for all; the chosen one's noise
         # model comes in its final fit
         kw = dict(kwargs, stride=1 if first is None else stride, noise_model="white")
