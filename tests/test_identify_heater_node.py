@@ -153,3 +153,43 @@ def test_the_coil_envelope_without_view_factor_is_a_named_structure():
     other = compare(runs, START.replace(convection_geometry="rope"), fit=fit,
                     structures=("one-natural",))
     assert rss(other) > rss(ident)
+
+
+def _csv(runs, tmp_path):
+    files = []
+    for r in runs:
+        f = tmp_path / f"{r.name}.csv"
+        cols = dict(time=r.time, P_heat=r.P_heat, length=r.length, F_load=r.F_load,
+                    T_amb=r.T_amb, T=r.T)
+        with open(f, "w", encoding="utf-8") as fh:
+            fh.write(",".join(cols) + "\n")
+            for row in zip(*cols.values(), strict=True):
+                fh.write(",".join(repr(float(v)) for v in row) + "\n")
+        files += ["--data", str(f)]
+    return files
+
+
+def test_cli_heater_node_and_heat_loss_options(tmp_path, capsys):
+    import json
+
+    from tcp_muscle.cli import main
+    from tcp_muscle.runtime.params import load_params
+
+    files = _csv(runs_of(two("surface")), tmp_path)
+    out = tmp_path / "p.json"
+    rc = main(["identify", *files, "--structure", "two-linear", "--heater-node", "auto",
+               "--json", "--out", str(out)])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["structures"]["chosen"] == "two-linear-surface-heater"
+    assert load_params(params_file=out).heater_node == "surface"
+    # the natural heat loss's geometry and view, carried into the fitted parameter set
+    rc = main(["identify", *files, "--structure", "one-natural", "--convection-geometry", "coil",
+               "--radiation-view", "none", "--fit", "h_conv", "T0", "--out", str(out)])
+    assert rc == 0
+    q = load_params(params_file=out)
+    assert (q.heat_loss_model, q.convection_geometry, q.radiation_view) == ("natural", "coil",
+                                                                         "none")
+    capsys.readouterr()
+    assert main(["identify", *files, "--structure", "given", "--heater-node", "auto"]) == 2
+    assert "--heater-node auto compares structures" in capsys.readouterr().err

@@ -15,6 +15,9 @@ from tcp_muscle.model.electrical import DRIVES
 
 from .common import params_from
 
+#: the thermal structures ``--structure`` names (the heater node has its own option)
+STRUCTURE_NAMES = ("one-linear", "one-natural", "two-linear", "two-natural")
+
 
 def _cmd_identify(args: argparse.Namespace) -> int:
     import numpy as np
@@ -23,7 +26,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     from tcp_muscle.identification.core import FitWarning
     from tcp_muscle.identification.data import intersample, read_runs
     from tcp_muscle.identification.identify import default_fit, identify, validate, write_params
-    from tcp_muscle.identification.structures import AUTO, STRUCTURES, compare, structure_of
+    from tcp_muscle.identification.structures import (
+        AUTO,
+        STRUCTURES,
+        compare,
+        structure_of,
+        with_heater,
+    )
 
     for flag, v in (("--sigma-length", args.sigma_length), ("--sigma-T", args.sigma_T),
                     ("--sigma-R", args.sigma_R)):
@@ -36,9 +45,18 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.fmu and Path(args.fmu).suffix != ".fmu":
         raise ValueError(f"--fmu {args.fmu!r}: the output file must end in .fmu")
     p = params_from(args)
+    # the coil's heat-loss options of the start parameters (structural: fixed, not fitted)
+    opts = {k: v for k, v in (("convection_geometry", args.convection_geometry),
+                              ("radiation_view", args.radiation_view),
+                              ("heater_node", args.heater_node)) if v not in (None, "auto")}
+    p = p.replace(**opts)
+    heater = args.heater_node if args.heater_node == "auto" else None
+    if heater and args.structure == "given":
+        raise ValueError("--heater-node auto compares structures: use it with --structure "
+                         "auto or a two-node structure, or give core or surface")
     if args.fmu and args.structure in STRUCTURES:
         # refuse before the fit a structure the FMU cannot carry
-        why = fmu_refusal(p.replace(**STRUCTURES[args.structure]))
+        why = fmu_refusal(p.replace(**STRUCTURES[with_heater(args.structure, p.heater_node)]))
         if why:
             raise ValueError(f"--fmu with --structure {args.structure}: {why}; fit a structure "
                              "the FMU has, or drop --fmu")
@@ -61,7 +79,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         ident = identify(runs, p, **kw)
     else:
         names = AUTO if args.structure == "auto" else (args.structure,)
-        ident = compare(runs, p, structures=names, **kw)
+        ident = compare(runs, p, structures=names, heater_node=heater, **kw)
     if held:
         ident = validate(ident, held, sigma_length=args.sigma_length, sigma_T=args.sigma_T,
                          sigma_R=args.sigma_R)
@@ -177,9 +195,22 @@ def register(sub, common) -> None:
     sp.add_argument("--loss", choices=("linear", "huber"), default="linear",
                     help="fit loss: linear (least squares) or huber (robust: a gross error in "
                     "the data, an outlier, pulls with a bounded force) [linear]")
+    sp.add_argument("--convection-geometry", choices=("blended", "coil", "rope"),
+                    help="natural heat loss: the body whose convection is computed (blended, "
+                    "the coil's envelope cylinder coil, the rope as a straight wire rope); "
+                    "fixed, not fitted [the start parameters': blended]")
+    sp.add_argument("--radiation-view", choices=("helix", "none"),
+                    help="natural heat loss: helix (the coil sees itself: its self view factor "
+                    "lowers the effective emissivity) or none; fixed, not fitted [the start "
+                    "parameters': helix]")
+    sp.add_argument("--heater-node", choices=("core", "surface", "auto"),
+                    help="two-node structures: the node the heating power enters, core (an "
+                    "embedded wire) or surface (a plated thread); auto fits both and keeps the "
+                    "one of least BIC where the data can tell them apart (it says when they "
+                    "cannot: a fast mode settled within a sample step) [the start "
+                    "parameters': core]")
     sp.add_argument("--structure", default="auto",
-                    choices=("auto", "one-linear", "one-natural", "two-linear", "two-natural",
-                             "given"),
+                    choices=("auto", *STRUCTURE_NAMES, "given"),
                     help="thermal structure: auto fits one-linear (one node, linear heat "
                     "loss), one-natural (natural convection and radiation) and two-linear "
                     "(core and surface nodes) and keeps the one of least BIC; a name fits that "

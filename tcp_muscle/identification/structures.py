@@ -196,17 +196,21 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
     identification of the one of least BIC, with the comparison in ``extra["structures"]``
     (``{chosen, table, summary, markdown}``).
 
-    ``heater_node`` (two-node structures): ``None`` the structures as named, ``"core"`` or
+    ``heater_node`` (two-node structures): ``None`` the structures as named (``two-linear``
+    and ``two-natural`` with the heater where ``p`` has it), ``"core"`` or
     ``"surface"`` each two-node structure with its heater there (:func:`with_heater`),
     ``"auto"`` both: the surface-heated one is fitted where the data can tell them apart, i.e.
-    unless the core-heated fit converged with a fast time constant below the runs' median
-    sample step (the fast mode then settles within a sample step and only the slow mode,
-    which both explain, is seen: the table says it was not compared, and why); it starts
+    unless the core-heated fit converged, explains the data (no misfit) and has a fast time
+    constant below the runs' median sample step (the fast mode then settles within a sample
+    step and only the slow mode, which both explain, is seen: the table says it was not
+    compared, and why); it starts
     from the core-heated fit when that converged, else as the other structures
     (:func:`warm_start`)."""
     fit = default_fit(runs) if fit is None else fit
     variant_of: dict[str, str] = {}
-    if heater_node is not None:
+    if heater_node is None and p.heater_node == "surface":
+        structures = tuple(dict.fromkeys(HEATED_SURFACE.get(s, s) for s in structures))
+    elif heater_node is not None:
         if heater_node not in HEATER_NODES:
             raise ValueError(f"heater_node = {heater_node!r}; allowed: {list(HEATER_NODES)}")
         if heater_node == "auto":
@@ -245,7 +249,9 @@ def compare(runs: Sequence[Run], p: Params, fit: Sequence[str] | None = None,
             qb = results[base].params
             fast = float(min(thermal.time_constants(qb)))
             dt = float(np.median(np.concatenate([np.diff(r.time) for r in runs])))
-            if results[base].fit.success and fast < dt:
+            explained = results[base].fit.success and not any(
+                g.misfit for g in results[base].goodness)
+            if explained and fast < dt:
                 failed[s] = (f"not compared: the data cannot tell the heater node, the fast "
                              f"mode of {base} ({fast:.3g} s) settles within a sample step "
                              f"({dt:.3g} s)")
