@@ -16,6 +16,11 @@ name             model                                            fitted in addi
                                                                   ``internal_conductance``
 ===============  ===============================================  ============================
 
+``two-linear`` and ``two-natural`` are heated in the core; ``two-linear-surface-heater`` and
+``two-natural-surface-heater`` are the same on the surface (``heater_node``; :func:`compare`'s
+``heater_node = "auto"`` compares the two where the data can tell them apart). The natural
+heat loss's ``convection_geometry`` and ``radiation_view`` are those of the start parameters.
+
 The first structure is fitted on every sample from the start parameters; the others, a
 screening, on every k-th sample (at most :data:`SCREEN_SAMPLES` in all; the model still steps
 over every sample interval) from its result (warm start, :func:`warm_start`, at most
