@@ -236,12 +236,16 @@ def thermal_names(p: Params) -> tuple[str, ...]:
         return hit
     r: Any = _Reads(p)
     T = p.T_ref + 20.0
-    x = thermal.initial_state(r, T)
-    thermal.state_rhs(r, [T + 5.0 * i for i in range(len(x))], 0.1, p.T_ref)
-    thermal.steady_state(r, 0.1, p.T_ref)
-    thermal.conductance(r)
-    thermal.time_constants(r)
-    thermal.time_constant(r)
+    try:
+        x = thermal.initial_state(r, T)
+        thermal.state_rhs(r, [T + 5.0 * i for i in range(len(x))], 0.1, p.T_ref)
+        thermal.steady_state(r, 0.1, p.T_ref)
+        thermal.conductance(r)
+        thermal.time_constants(r)
+        thermal.time_constant(r)
+    except (ArithmeticError, ValueError):
+        # a recording cut short is incomplete: every parameter, not cached
+        return tuple(f.name for f in fields(p))
     names = tuple(f.name for f in fields(p) if f.name in r.names)
     _THERMAL_NAMES[opts] = names
     return names
