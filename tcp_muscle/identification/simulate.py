@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from tcp_muscle.model import Params, coil_equilibrium_batch, thermal
+from tcp_muscle.model import Params, TCPModelError, coil_equilibrium_batch, thermal
 from tcp_muscle.model.coil import T_MAX, T_MIN
 
 from .data import Run
@@ -243,7 +243,7 @@ def thermal_names(p: Params) -> tuple[str, ...]:
         thermal.conductance(r)
         thermal.time_constants(r)
         thermal.time_constant(r)
-    except (ArithmeticError, ValueError):
+    except (ArithmeticError, ValueError, TCPModelError):
         # a recording cut short is incomplete: every parameter, not cached
         return tuple(f.name for f in fields(p))
     names = tuple(f.name for f in fields(p) if f.name in r.names)
