@@ -22,7 +22,8 @@ import threading
 import warnings
 
 BENCHMARKS = ("bench_model", "bench_fmu", "bench_native", "bench_mpc", "bench_mismatch",
-              "bench_structural", "bench_identify", "bench_identify_lab", "bench_campaign")
+              "bench_structural", "bench_identify", "bench_identify_lab", "bench_campaign",
+              "bench_controller_fmu")
 
 #: What a row that could not run says instead of a value.
 DOMPC_MISSING = ('not run: do-mpc is not installed; install the `bench` extra '
