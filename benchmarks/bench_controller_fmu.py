@@ -49,7 +49,7 @@ def record_standard(params=None) -> dict[str, Any]:
         seen.append((float(meas["length"]), float(reference(np.array([t]))[0])))
         return inner(t, meas, reference, T_amb)
 
-    ctrl.control = control                              # type: ignore[method-assign]
+    ctrl.control = control                              # the recording wrapper
     plant = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
     try:
         with warnings.catch_warnings():
