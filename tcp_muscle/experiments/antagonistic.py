@@ -11,11 +11,15 @@ integrated over the step with the muscles' new lengths held. The coupling is exp
 load a muscle sees is the one of the step's start), so it is stable only while the tendon is
 softer than the muscle (``k`` below the muscle's stiffness dF/dL, about 80-110 N/m for
 ``paper_3x3``): the loop gain of the lag is k / (dF/dL) (checked: ``ValueError``).
+
+``python -m tcp_muscle.experiments.antagonistic DIR`` writes ``antagonistic_pair.png`` (the
+example of docs/controller-fmu.md) into ``DIR``.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -103,3 +107,57 @@ def run_pair(duration: float, references: Sequence[Reference], params=None, *, d
             for c in ctrls:
                 c.close()
     return rows
+
+
+def example_references() -> tuple[Reference, Reference]:
+    """The example's contraction references [1]: muscle 1 steps from -0.05 to 0.02 at 20 s and
+    to -0.04 at 80 s, muscle 2 mirrored about -0.03 (co-contraction held)."""
+    def ref1(t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float)
+        return np.where(t < 20.0, -0.05, np.where(t < 80.0, 0.02, -0.04))
+
+    def ref2(t: np.ndarray) -> np.ndarray:
+        return -0.06 - ref1(t)
+
+    return ref1, ref2
+
+
+def write_figure(out: Path, duration: float = 140.0) -> Path:
+    """The example (:func:`example_references`, the defaults of :func:`run_pair`) as
+    ``out/antagonistic_pair.png``: angle, contractions, tendon forces, powers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = run_pair(duration, example_references())
+    fig, axs = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    axs[0, 0].plot(d["time"], d["theta"], "k")
+    axs[0, 0].set_ylabel("joint angle θ [rad]")
+    for i, c in ((1, "C0"), (2, "C3")):
+        axs[0, 1].plot(d["time"], d[f"c{i}"], c, label=f"muscle {i}")
+        axs[0, 1].plot(d["time"], d[f"ref{i}"], c + "--", lw=0.8)
+        axs[1, 0].plot(d["time"], d[f"F{i}"], c, label=f"tendon {i}")
+        axs[1, 1].plot(d["time"], d[f"P{i}"], c, label=f"controller {i}")
+    axs[0, 1].set_ylabel("contraction [1] (dashed: reference)")
+    axs[1, 0].set_ylabel("tendon force [N]")
+    axs[1, 1].set_ylabel("heating power [W]")
+    for a in axs.ravel():
+        a.grid(alpha=0.3)
+    for a in (axs[0, 1], axs[1, 0], axs[1, 1]):
+        a.legend(fontsize=8)
+    for a in axs[1]:
+        a.set_xlabel("time [s]")
+    fig.suptitle("antagonistic pair: two paper_3x3 muscle FMUs on a pulley (r = 10 mm, "
+                 "J = 2e-4 kg m², b = 2e-3 N m s,\ntendons 40 N/m, 0.981 N pretension), "
+                 "one PID controller FMU each", fontsize=9)
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "antagonistic_pair.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(write_figure(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/figures")))
