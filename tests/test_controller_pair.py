@@ -92,3 +92,14 @@ def test_mirrored_references_mirror_the_joint(pair_runs):
     assert np.allclose(a["theta"], -b["theta"], rtol=0, atol=1e-9)
     assert np.allclose(a["F1"], b["F2"], rtol=0, atol=1e-9)
     assert np.allclose(a["P1"], b["P2"], rtol=0, atol=1e-9)
+
+
+def test_the_pair_is_the_same_on_fmi_2(pair_runs, tmp_path):
+    """The FMI 2.0 builds of the muscle and the controller give the FMI 3.0 pair."""
+    from tcp_muscle.experiments.antagonistic import run_pair
+
+    a, _ = pair_runs
+    refs = [_step(-0.05, 0.02), _step(-0.03, -0.08)]
+    b = run_pair(24.0, refs, fmi_version=2, workdir=tmp_path)
+    for key in ("theta", "F1", "F2", "P1", "P2", "T1", "T2"):
+        assert np.allclose(b[key], a[key][:len(b[key])], rtol=0, atol=1e-12), key
