@@ -69,11 +69,16 @@ def test_folder_and_missing_file_have_one_wording(capsys, tmp_path, argv):
     assert f"{argv[-1]} {str(missing)!r}: no such file (the folder " in err
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root reads every file whatever its mode")
-def test_unreadable_file_is_named(capsys, tmp_path):
+def test_unreadable_file_is_named(capsys, tmp_path, monkeypatch):
     f = tmp_path / "p.json"
     assert main(["params", "--out", str(f)]) == 0
     f.chmod(0)
+    if os.access(f, os.R_OK):       # root reads every file whatever its mode: deny it as the OS
+        import tcp_muscle.cli.common as common  # would for any other user
+
+        real = os.access
+        monkeypatch.setattr(common.os, "access",
+                            lambda q, mode: False if Path(q) == f else real(q, mode))
     err = one_line_error(capsys, ["params", "--params", str(f)])
     assert f"--params {str(f)!r}: permission denied" in err
 
