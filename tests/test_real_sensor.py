@@ -440,3 +440,19 @@ def test_track_actuation_delay_and_supply_limit(tmp_path, capsys):
     rc = main(["track", "--plant-actuation-delay", "-1", "--duration", "1", "--out",
                str(tmp_path / "x")])
     assert rc == 2 and "--plant-actuation-delay" in capsys.readouterr().err
+
+
+def test_untold_delay_gives_one_length_warning():
+    """An untold 0.2 s length delay is one cause: one warning line names the length channel
+    (the inconsistency with the gate's rejected samples counted in it), and the summary still
+    counts the rejected samples by channel."""
+    from tcp_muscle.runtime.sensors import DelayedSensor
+
+    s = run("mpc", DelayedSensor(library(), 0.2))
+    assert s["status"] == "ok"
+    length_lines = [w for w in s["warnings"] if "length" in w]
+    assert len(length_lines) == 1, s["warnings"]
+    n = s["estimator"]["outliers_rejected"].get("length", 0)
+    if n:
+        assert f"{n} length sample" in length_lines[0]
+    assert not s["estimator_consistent"]

@@ -913,16 +913,25 @@ def load_warning(trace: Trace, told: float, dt: float, band: float | None = None
             + " The strain limit was applied to the estimate")
 
 
-def apply_consistency(summary: dict, intervals: Sequence[dict]) -> None:
+def _samples(n: int, channel: str) -> str:
+    return f"{n} {channel} sample{'s' * (n != 1)}"
+
+
+def apply_consistency(summary: dict, intervals: Sequence[dict],
+                      outliers: dict[str, int] | None = None) -> None:
     """Add the estimator's consistency to ``summary``: ``estimator_consistent``, the flagged
     ``inconsistencies`` (``channel``, ``start`` [s], ``end`` [s], ``sigma`` [std]) and one
-    warning per interval; a run with any of them never claims the reference was "followed as
-    closely as the limits permit" (the limits were applied to an estimate the measurements
-    contradicted)."""
+    warning per channel, which also counts that channel's ``outliers`` (samples the innovation
+    gate rejected: one cause, such as an untold delay, gives one line); a channel with outliers
+    only gets a line of its own. A run with any inconsistency never claims the reference was
+    "followed as closely as the limits permit" (the limits were applied to an estimate the
+    measurements contradicted)."""
     summary["estimator_consistent"] = not intervals
     summary["inconsistencies"] = [dict(iv) for iv in intervals]
+    out = outliers or {}
     # one warning per channel: the intervals' count, total duration, span and largest size
-    for ch in dict.fromkeys(iv["channel"] for iv in intervals):
+    channels = dict.fromkeys(iv["channel"] for iv in intervals)
+    for ch in channels:
         ivs = [iv for iv in intervals if iv["channel"] == ch]
         dur = sum(iv["end"] - iv["start"] for iv in ivs)
         sig = max(iv["sigma"] for iv in ivs)
@@ -933,7 +942,13 @@ def apply_consistency(summary: dict, intervals: Sequence[dict]) -> None:
             f"estimator inconsistent: the {ch} measurements are up to {sig:.3g} sigma "
             f"(RMS over the window) from the model's prediction for {dur:.3g} s in all "
             f"({where}): an unmodelled delay, sensor placement or load change? The limits held "
-            "for the estimate, which may be off; the back-off was widened")
+            "for the estimate, which may be off; the back-off was widened"
+            + (f"; outliers rejected by the innovation gate: {_samples(out[ch], ch)}"
+               if out.get(ch) else ""))
+    rest = {ch: n for ch, n in out.items() if n > 0 and ch not in channels}
+    if rest:
+        summary["warnings"].append("outliers rejected by the estimator's innovation gate: "
+                                   + ", ".join(_samples(n, ch) for ch, n in rest.items()))
     if intervals:
         summary["warnings"] = [w.replace(FOLLOWED, "; the limits were applied to an estimate "
                                          "the measurements contradicted")
@@ -1086,12 +1101,8 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
             summary["rmse_over_replanning"] = None
             summary["warnings"].append(f"tracking bound not computed: {e}")
     if getattr(ctrl, "estimator", None) is not None:
-        apply_consistency(summary, ctrl.estimator.monitor.intervals(st.dt))
-        n_out = {ch: n for ch, n in ctrl.estimator.outliers.items() if n > 0}
-        if n_out:
-            summary["warnings"].append("outliers rejected by the estimator's innovation gate: "
-                                       + ", ".join(f"{n} {ch} sample{'s' * (n != 1)}"
-                                                   for ch, n in n_out.items()))
+        apply_consistency(summary, ctrl.estimator.monitor.intervals(st.dt),
+                          ctrl.estimator.outliers)
     if st.controller == "mpc":
         summary["solver"] = st.solver
         summary["horizon_s"] = float(ctrl.mpc.h.sum())
