@@ -33,6 +33,7 @@ import numpy as np
 
 from tcp_muscle.model import Params
 
+from .consistency import InnovationMonitor
 from .prediction import prediction
 from .settings import default_power_limit
 
@@ -196,6 +197,75 @@ class LoadFromLength:
         return self.F
 
 
+class LengthConsistency:
+    """Does the length-only PID's open-loop model explain the measured length? The guard's
+    model predicts the contraction c(T_model, F_anchor) at the thermal model's temperature
+    (driven by the applied power) under the load the loop believes (the told load, moved to
+    the length's load at a detected load step); its innovation nu = c_meas - c, divided by its
+    predicted standard deviation sqrt(S), S = (sigma_L / L0)^2 + (dc/dT sigma_T)^2 (length
+    noise and a model-temperature uncertainty ``sigma_T`` [K]), goes to the same windowed
+    chi-square test as the estimator's (:class:`~.consistency.InnovationMonitor`), channel
+    ``"length"``. A heat loss unlike the model's (a fan) moves the muscle's temperature away
+    from the model's and shows as a persistent innovation.
+
+    Load step: the load that inverts the length at ``T_model`` (:class:`LoadFromLength`,
+    unfiltered) changes by more than ``jump`` [N] between two samples and then stays within
+    ``settle`` [N] (a mechanical step is immediate; a heat-loss change moves it with the
+    thermal time constant); the anchor moves to it and the step's sample is left out. Each
+    sample is tested one sample late, when that is known. The check only observes: the
+    PID's commands are not changed."""
+
+    def __init__(self, params: Params, F0: float, dt: float, sigma_length: float,
+                 window: float = 5.0, alpha: float = 1e-3, sigma_T: float = 1.0,
+                 jump: float = 0.1, settle: float = 0.03):
+        pr = prediction(params)
+        T, F = ca.SX.sym("T"), ca.SX.sym("F")
+        c = pr.contraction(T, F)
+        self._c = ca.Function("cT", [T, F], [c, ca.jacobian(c, T)])
+        self.sigma_c = float(sigma_length) / pr.L0
+        self.sigma_T = float(sigma_T)
+        self.jump, self.settle = float(jump), float(settle)
+        self.F0 = float(F0)
+        self._load = LoadFromLength(params, F0, dt)
+        self.monitor = InnovationMonitor(max(1, int(round(window / dt))), alpha)
+        self.reset()
+
+    def reset(self) -> None:
+        self.monitor.reset()
+        self.F_anchor = self.F0
+        self._load._raw = self._load.F = self.F0
+        self._F: list[float] = []             # the length's load of the last samples [N]
+        self._pending: list[tuple[float, float]] = []   # (c_meas, T_model) not yet tested
+        self.jumps: list[int] = []
+
+    def update(self, c_meas: float, T_model: float) -> None:
+        """One sample: the measured contraction ``c_meas`` [1] and the model's ``T_model`` [K]
+        (before this sample's power is applied)."""
+        self._load.update(c_meas, T_model)
+        self._F = (self._F + [self._load._raw])[-3:]
+        self._pending.append((c_meas, T_model))
+        excluded = False
+        if len(self._F) == 3:
+            Fa, Fb, Fc = self._F
+            if abs(Fb - Fa) > self.jump and abs(Fc - Fb) < self.settle:
+                self.F_anchor = Fc
+                self.jumps.append(self.monitor._k + 1)
+                excluded = True
+        if len(self._pending) > 1:
+            c_m, T_m = self._pending.pop(0)
+            self._test(c_m, T_m, excluded)
+
+    def _test(self, c_meas: float, T_model: float, excluded: bool) -> None:
+        c, dcdT = (float(v) for v in self._c(T_model, self.F_anchor))
+        nu = c_meas - c
+        S = self.sigma_c ** 2 + (dcdT * self.sigma_T) ** 2
+        self.monitor.add({"length": nu / math.sqrt(S)}, excluded=excluded, raw={"length": nu})
+
+    @property
+    def consistent(self) -> bool:
+        return self.monitor.consistent
+
+
 @dataclass
 class PIDController:
     """PID as a loop controller: contraction from the measured length (as the MPC's EKF);
@@ -235,6 +305,7 @@ class PIDController:
     k_sigma: float = 2.0             # guard back-off in standard deviations of the estimate
     drive: Any = None                # VoltageDrive, or None: the plant takes the power
     held: int = 0                    # samples whose length was not finite (output held)
+    consistency: LengthConsistency | None = None   # length only: the open-loop model's check
     _last: tuple = (0.0, 0.0)        # the latest (power [W], plant input) applied
 
     @property
@@ -250,6 +321,8 @@ class PIDController:
         self.r_max_min = math.inf
         self.held = 0
         self._last = (0.0, 0.0)
+        if self.consistency is not None:
+            self.consistency.reset()
 
     def _strain_guard(self, y: float, T_use: float) -> None:
         if self.strain is None or self.load is None or self.params is None:
@@ -283,6 +356,8 @@ class PIDController:
             return self._hold(t0, meas, T_amb)
         T_use = float(T) if T is not None and math.isfinite(T) else self.T_model
         T_best = T_use                    # the temperature the model's resistance is taken at
+        if self.consistency is not None and T is None:
+            self.consistency.update(y, self.T_model)
         est = None
         if self.estimator is not None:
             # the guard acts on the estimated core temperature (the sensor as it sits: lag,
@@ -321,8 +396,11 @@ class PIDController:
                              "status": "ok", "consistent": bool(est.get("consistent", True)),
                              "P": u, "u": v})
         else:
-            self.log.append({"T_est": self.T_model if T is None else math.nan, "F_est": F_est,
-                             "d_est": math.nan, "status": "ok", "P": u, "u": v})
+            row = {"T_est": self.T_model if T is None else math.nan, "F_est": F_est,
+                   "d_est": math.nan, "status": "ok", "P": u, "u": v}
+            if self.consistency is not None:
+                row["consistent"] = self.consistency.consistent
+            self.log.append(row)
         return v
 
 
@@ -351,7 +429,8 @@ def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = N
                         T_max: float = 393.15, T_amb: float = 298.15,
                         use_temperature: bool = False, tuning: PIDTuning | None = None,
                         T_margin: float = 1.0, F0: float | None = None,
-                        strain=None, estimator: Any = None) -> PIDController:
+                        strain=None, estimator: Any = None,
+                        sigma_length: float | None = None) -> PIDController:
     """A tuned :class:`PIDController` (``tune`` on the controller's model ``params`` unless
     ``tuning`` is given).
 
@@ -360,7 +439,8 @@ def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = N
     cap of the reference whenever its strain limit lies below ``T_max`` (see
     :class:`PIDController`). ``estimator`` (with ``use_temperature``): the temperature guard
     acts on its core estimate plus ``k_sigma`` standard deviations instead of the raw
-    measurement."""
+    measurement. ``sigma_length`` [m] (length only): the length noise std of the open-loop
+    model's consistency check (:class:`LengthConsistency`), which only observes."""
     pr = prediction(params)
     if P_max is None:
         P_max = default_power_limit(params, T_max, T_amb)
@@ -375,6 +455,8 @@ def make_pid_controller(params: Params, dt: float = 0.2, P_max: float | None = N
                          strain=strain, load=LoadFromLength(params, F_start, dt),
                          params=params, T_max=T_max, T_margin=T_margin, T_amb=T_amb,
                          T_model=T_amb, estimator=estimator if use_temperature else None)
+    if sigma_length is not None and not use_temperature:
+        ctrl.consistency = LengthConsistency(params, F_start, dt, sigma_length)
     # the told load's guard from the start
     if strain is not None:
         ctrl._strain_guard(float(pr.contraction(T_amb, F_start)), T_amb)

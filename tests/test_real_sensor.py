@@ -335,6 +335,36 @@ def test_fan_fails_the_length_only_pid_loudly(nominal):
     assert not any("followed as closely as the limits permit" in w for w in s["warnings"])
 
 
+def test_length_only_pid_consistency_names_the_fan(nominal, monkeypatch):
+    """The length-only PID's own check (its open-loop model's length against the measured,
+    the estimator's chi-square test): consistent on the nominal run, whose untold 1.5x load
+    step is a step, not an inconsistency; the fan makes the length channel inconsistent from
+    shortly after 100 s, and that warning names a heat-loss change. The check only observes:
+    the PID's commands are those of a PID without it."""
+    from tcp_muscle.controllers.pid import PIDController
+
+    n = nominal["pid"]
+    assert n["estimator_consistent"] is True and n["inconsistencies"] == []
+    s = run("pid", Fan(library(), 100.0, 2.0))
+    assert s["estimator_consistent"] is False
+    ivs = [iv for iv in s["inconsistencies"] if iv["channel"] == "length"]
+    assert ivs and 100.0 <= ivs[0]["start"] <= 110.0
+    named = [w for w in s["warnings"]
+             if w.startswith("estimator inconsistent: the length") and "heat loss" in w]
+    assert len(named) == 1
+    # same commands without the check
+    orig = PIDController.control
+
+    def unchecked(self, *a, **k):
+        self.consistency = None
+        return orig(self, *a, **k)
+
+    monkeypatch.setattr(PIDController, "control", unchecked)
+    b = run("pid", library())
+    assert "estimator_consistent" not in b
+    np.testing.assert_array_equal(b["_trace"].P, n["_trace"].P)
+
+
 # ------------------------------------------------------------------------------ fractional delay
 class _Ramp:
     """A plant whose length is 0.05 + 0.01 t [m] (for the delay wrapper)."""
@@ -456,3 +486,73 @@ def test_untold_delay_gives_one_length_warning():
     if n:
         assert f"{n} length sample" in length_lines[0]
     assert not s["estimator_consistent"]
+
+
+# ------------------------------------------------------------------------------ the plant's limits
+class _ReportedSupply:
+    """A user's plant whose supply takes at most ``supply_limit`` [W], and says so."""
+
+    def __init__(self, inner: LibraryPlant, limit: float):
+        self.inner, self.supply_limit = inner, limit
+
+    def set_inputs(self, **values):
+        if "P_heat" in values:
+            values["P_heat"] = min(values["P_heat"], self.supply_limit)
+        self.inner.set_inputs(**values)
+
+    def step(self, dt):
+        return self.inner.step(dt)
+
+    def measure(self):
+        return self.inner.measure()
+
+    def read(self, *names):
+        return self.inner.read(*names)
+
+    def close(self):
+        self.inner.close()
+
+
+def test_reachability_reads_the_plants_supply_limit():
+    """A supply of 2 W (the model holds about 360 K with it; the top holds need more), told by
+    the plant (a supply-limit wrapper, or a user's plant's ``supply_limit``): the summary
+    finds the reference unreachable for the plant's supply, not reachable for the model's
+    P_max; a plant that reports nothing has its reachability stated for the model."""
+    from tcp_muscle.controllers.prediction import prediction
+    from tcp_muscle.runtime.sensors import SupplyLimit
+
+    limit = 2.0
+    T_sup = 298.15 + limit / prediction(P).G
+    assert T_sup < 393.15 - 20.0                  # the limit is below what the holds need
+    for plant in (SupplyLimit(library(), limit), _ReportedSupply(library(), limit)):
+        s = run("pid", plant, duration=60.0)
+        assert s["P_max_plant"] == limit < s["P_max"]
+        assert s["reachability_limits"].startswith("plant: it reports a supply limit of 2 W")
+        assert s["reference_reachable"] is False
+        assert any(f"the plant's supply limit {limit:.4g} W allows" in w for w in s["warnings"])
+    s = run("pid", library(), duration=60.0)
+    assert s["reachability_limits"].startswith("model:") and "P_max_plant" not in s
+
+
+def test_followed_only_where_a_limit_bound_the_run(nominal):
+    """The same unreachable reference (above the top contraction from 20 s) in a recorded
+    trace: "followed as closely as the limits permit" when the power sat at P_max there, not
+    when the muscle stayed cool and the power low (the controller gave up, no limit bound)."""
+    import dataclasses
+
+    from tcp_muscle.experiments.loop import FOLLOWED, summarize
+
+    tr = nominal["pid"]["_trace"]
+    n = tr.time.size
+    k = int(20.0 / 0.2)
+    r = tr.reference.copy()
+    r[k:k + 50] = 0.9                              # no load lets the muscle contract by 90 %
+    P_max = nominal["pid"]["P_max"]
+    for P_there, T_there, expect in ((P_max, 393.0, True), (0.1, 310.0, False)):
+        Pw, Tw = tr.P.copy(), tr.T.copy()
+        Pw[k:k + 50], Tw[k:k + 50] = P_there, T_there
+        t2 = dataclasses.replace(tr, reference=r, P=Pw, T=Tw)
+        s = summarize(t2, 393.15, P_max, 0.2, P)
+        w = [x for x in s["warnings"] if x.startswith("unreachable reference: above")]
+        assert w and n > k + 50
+        assert (FOLLOWED in w[0]) is expect

@@ -45,6 +45,9 @@ DEFAULT_T_MAX = 393.15
 SETTLE_TOL = 0.005          # settling band on contraction [1] (0.5 percentage points)
 STEP_THRESHOLD = 0.005      # a reference jump larger than this between samples is a step
 FOLLOWED = "; followed as closely as the limits permit"
+#: [K] an unreachable interval was bound by the temperature limit (T_max, the strain limit's
+#: or the voltage limit's temperature) when the muscle came within this of it
+BOUND_MARGIN = 3.0
 
 
 # ------------------------------------------------------------------------------ plants
@@ -185,7 +188,8 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
         # temperature
         sensed = use_temperature or use_resistance
         pid = make_pid_controller(params, dt, P_max, T_max, T_amb, sensed, F0=F0,
-                                  strain=strain, estimator=make_ekf() if sensed else None)
+                                  strain=strain, estimator=make_ekf() if sensed else None,
+                                  sigma_length=max(noise_length, 1e-7))
         pid.drive = vdrive
         return pid
     raise ValueError(f"controller = {name!r} is unknown; allowed: mpc, pid")
@@ -400,10 +404,12 @@ def hold_offsets(trace: Trace, events: Sequence[float],
     return out
 
 
-def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = None):
+def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = None,
+           P_supply: float | None = None):
     """(lowest, highest) reachable contraction per sample [1] under the plant's actual load
-    and ambient (the strain limit and a voltage limit ``V_max`` [V] included), which limit
-    caps each sample ("strain", "voltage" or "") and the highest temperature [K]."""
+    and ambient (the strain limit, a voltage limit ``V_max`` [V] and a supply limit
+    ``P_supply`` [W] the plant reports included), which limit caps each sample ("strain",
+    "voltage", "supply" or "") and the highest temperature [K]."""
     from tcp_muscle.controllers.drive import voltage_limited_temperature
     from tcp_muscle.controllers.limits import StrainLimit
 
@@ -422,6 +428,14 @@ def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = Non
                 T_V = voltage_limited_temperature(params, V_max, float(F), float(Ta), T_hi)
                 if T_V < T_hi:
                     T_hi, why = T_V, "voltage"
+            if P_supply is not None and T_hi > Ta and \
+                    pr.power_for_temperature(T_hi, float(Ta)) > P_supply:
+                lo, hi = float(Ta), T_hi     # the steady temperature of the supply's power
+                for _ in range(50):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if pr.power_for_temperature(mid, float(Ta)) <= \
+                        P_supply else (lo, mid)
+                T_hi, why = lo, "supply"
             held[key] = (T_hi, why)
         T_hi, why = held[key]
         cap.append(why)
@@ -466,10 +480,16 @@ def _runs(mask: np.ndarray, t: np.ndarray, dt: float):
 def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Params,
               load_steps: Sequence[tuple[float, float]] = (), controller: str = "",
               settle_tol: float = SETTLE_TOL, ambient_steps: Sequence[tuple[float, float]] = (),
-              settle_window: float = SETTLE_WINDOW, V_max: float | None = None) -> dict:
+              settle_window: float = SETTLE_WINDOW, V_max: float | None = None,
+              P_plant: float | None = None) -> dict:
     """The metrics of ``summary.json`` (see :func:`run_tracking`); ``params`` is the model
     the reachability warnings use (the plant's when known), ``V_max`` [V] the voltage limit
-    of a voltage-driven run (part of what the reachability allows)."""
+    of a voltage-driven run (part of what the reachability allows), ``P_plant`` [W] the
+    heating power the plant can take (default ``P_max``; lower with a supply limit the plant
+    reports). An unreachable interval says the reference was "followed as closely as the
+    limits permit" only where a limit actually bound it: the power at the plant's limit, or
+    the temperature within :data:`BOUND_MARGIN` of the highest the limits allow."""
+    P_lim = P_max if P_plant is None else min(P_max, float(P_plant))
     t, r, y = trace.time, trace.reference, trace.contraction
     e = y - r
     ok = np.isfinite(e)
@@ -522,15 +542,22 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     warnings_ = []
     # reachability under the load and ambient actually present (the controller is not told;
     # the summary is), with the strain limit
-    ymin, ymax, cap, T_top = _reach(params, trace, T_max, V_max)
+    ymin, ymax, cap, T_top = _reach(params, trace, T_max, V_max,
+                                    P_lim if P_lim < P_max else None)
     above = r > ymax + 1e-9
     below = r < ymin - 1e-9
     for a, b, m in _runs(above, t, dt):
         why = "the strain limit" if (m & (cap == "strain")).any() else \
             f"the voltage limit V_max = {V_max:.4g} V" if (m & (cap == "voltage")).any() \
+            else f"the plant's supply limit {P_lim:.4g} W" if (m & (cap == "supply")).any() \
             else f"T_max = {T_max} K"
+        bound = bool((trace.P[m] >= P_lim * (1.0 - 1e-3)).any()
+                     or (trace.T[m] >= T_top[m] - BOUND_MARGIN).any())
         warnings_.append(f"unreachable reference: above the contraction that {why} allows "
-                         f"from t = {a:.4g} to {b:.4g} s ({b - a:.4g} s){FOLLOWED}")
+                         f"from t = {a:.4g} to {b:.4g} s ({b - a:.4g} s)"
+                         + (FOLLOWED if bound else "; no limit bound the run there (the "
+                            "muscle stayed below the highest temperature the limits allow, "
+                            "the power below the plant's limit)"))
     for a, b, _ in _runs(below, t, dt):
         warnings_.append(f"unreachable reference: below the contraction at ambient temperature "
                          f"from t = {a:.4g} to {b:.4g} s ({b - a:.4g} s)")
@@ -538,7 +565,7 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     for h in holds:
         seg = (t >= h["start"] - 1e-9) & (t < h["end"] - 1e-9)
         h["reachable"] = not bool((above | below)[seg].any()) and _reached_in_time(
-            pr, trace, h, P_max, float(np.max(ymax[seg])), settle_tol,
+            pr, trace, h, P_lim, float(np.max(ymax[seg])), settle_tol,
             float(np.max(T_top[seg])) if V_max is not None else math.inf)
     reach_holds = [abs(h["mean_error"]) for h in holds if h["reachable"]]
     unsettled = [s for s in settling if s["settling_time"] is None and s["kind"] == "reference"]
@@ -546,7 +573,7 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     for s in unsettled:
         warnings_.append(f"reference step at t = {s['time']:.4g} s not reached within "
                          f"+-{settle_tol:g} before the next event (limits: 0 <= P <= "
-                         f"{P_max:.4g} W, T <= {T_max} K{volts}, passive cooling)")
+                         f"{P_lim:.4g} W, T <= {T_max} K{volts}, passive cooling)")
     if viol:
         warnings_.append(f"temperature limit {T_max} K exceeded in {viol} samples")
     return base | {
@@ -917,13 +944,21 @@ def _samples(n: int, channel: str) -> str:
     return f"{n} {channel} sample{'s' * (n != 1)}"
 
 
+#: the causes an inconsistency warning names (the estimator's; the length-only PID's model)
+CAUSES = "an unmodelled delay, sensor placement or load change?"
+OPEN_LOOP_CAUSES = ("a heat loss unlike the model's (a fan, a draught, an ambient change: the "
+                    "PID's thermal model runs open loop on the applied power), an untold load "
+                    "change or an unmodelled sensor delay?")
+
+
 def apply_consistency(summary: dict, intervals: Sequence[dict],
-                      outliers: dict[str, int] | None = None) -> None:
+                      outliers: dict[str, int] | None = None, causes: str = CAUSES) -> None:
     """Add the estimator's consistency to ``summary``: ``estimator_consistent``, the flagged
     ``inconsistencies`` (``channel``, ``start`` [s], ``end`` [s], ``sigma`` [std]) and one
     warning per channel, which also counts that channel's ``outliers`` (samples the innovation
     gate rejected: one cause, such as an untold delay, gives one line); a channel with outliers
-    only gets a line of its own. A run with any inconsistency never claims the reference was
+    only gets a line of its own; ``causes`` is the warning's list of possible causes. A run
+    with any inconsistency never claims the reference was
     "followed as closely as the limits permit" (the limits were applied to an estimate the
     measurements contradicted)."""
     summary["estimator_consistent"] = not intervals
@@ -941,8 +976,8 @@ def apply_consistency(summary: dict, intervals: Sequence[dict],
         summary["warnings"].append(
             f"estimator inconsistent: the {ch} measurements are up to {sig:.3g} sigma "
             f"(RMS over the window) from the model's prediction for {dur:.3g} s in all "
-            f"({where}): an unmodelled delay, sensor placement or load change? The limits held "
-            "for the estimate, which may be off; the back-off was widened"
+            f"({where}): {causes} The limits held for the estimate, which may be off"
+            + ("; the back-off was widened" if causes == CAUSES else "")
             + (f"; outliers rejected by the innovation gate: {_samples(out[ch], ch)}"
                if out.get(ch) else ""))
     rest = {ch: n for ch, n in out.items() if n > 0 and ch not in channels}
@@ -1037,8 +1072,27 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                 ctrl.close()
     drive = getattr(ctrl, "drive", None)
     V_max = drive.V_max if drive is not None else None
+    from tcp_muscle.runtime.sensors import reported_supply_limit
+
+    supply = reported_supply_limit(pl)
+    P_plant, V_plant = P_max, V_max
+    if supply is not None and V_max is not None:
+        V_plant = min(V_max, supply)
+    elif supply is not None:
+        P_plant = min(P_max, supply)
+    if supply is not None:
+        limits = (f"plant: it reports a supply limit of {supply:.4g} "
+                  f"{'V' if V_max is not None else 'W'}")
+    elif own_plant:
+        limits = "plant (= the controller's limits)"
+    else:
+        limits = ("model: the plant reports no limits of its own (a supply_limit attribute); "
+                  "reachability and the bound are stated for the controller's limits")
     summary = summarize(trace, st.T_max, P_max, st.dt, plant_p, sc.load_steps, st.controller,
-                        ambient_steps=sc.ambient_steps, V_max=V_max)
+                        ambient_steps=sc.ambient_steps, V_max=V_plant, P_plant=P_plant)
+    summary["reachability_limits"] = limits
+    if P_plant < P_max:
+        summary["P_max_plant"] = P_plant
     summary.update({"scenario": sc.name,
                     "plant": st.plant if own_plant else type(st.plant).__name__, "load_N": sc.load,
                     "load_steps": [list(x) for x in sc.load_steps], "T_amb": T_amb,
@@ -1085,12 +1139,12 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
             if trace.status != "ok":
                 raise RuntimeError("the run stopped at a plant error")
             args = (plant_p, sc.reference, sc.duration, st.dt, sc.load, sc.load_steps,
-                    st.T_max, P_max, T_amb, T_start)
+                    st.T_max, P_plant, T_amb, T_start)
             strain = True                  # the plant's limit, whatever the controller is told
-            b = tracking_bound(*args, mode="clairvoyant", V_max=V_max, strain=strain)
+            b = tracking_bound(*args, mode="clairvoyant", V_max=V_plant, strain=strain)
             summary["rmse_bound"] = b.rmse
             summary["rmse_over_bound"] = summary["rmse"] / b.rmse if b.rmse > 0 else math.nan
-            rp = tracking_bound(*args, mode="causal", V_max=V_max, strain=strain)
+            rp = tracking_bound(*args, mode="causal", V_max=V_plant, strain=strain)
             summary["rmse_replanning"] = rp.rmse
             summary["rmse_over_replanning"] = summary["rmse"] / rp.rmse if rp.rmse > 0 else \
                 math.nan
@@ -1103,6 +1157,9 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     if getattr(ctrl, "estimator", None) is not None:
         apply_consistency(summary, ctrl.estimator.monitor.intervals(st.dt),
                           ctrl.estimator.outliers)
+    elif getattr(ctrl, "consistency", None) is not None:
+        apply_consistency(summary, ctrl.consistency.monitor.intervals(st.dt),
+                          causes=OPEN_LOOP_CAUSES)
     if st.controller == "mpc":
         summary["solver"] = st.solver
         summary["horizon_s"] = float(ctrl.mpc.h.sum())

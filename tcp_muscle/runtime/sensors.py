@@ -380,6 +380,24 @@ class SupplyLimit(_Wrapper):
         self.inner.set_inputs(**values)
 
 
+def reported_supply_limit(plant: Any) -> float | None:
+    """The supply limit [W, or V with a voltage drive] a plant reports: the smallest
+    ``limit`` of the :class:`SupplyLimit` wrappers along its ``inner`` chain, or the
+    ``supply_limit`` attribute of any plant in it (how a user's plant reports its own);
+    None when none reports one."""
+    limits = []
+    seen = 0
+    while plant is not None and seen < 100:
+        if isinstance(plant, SupplyLimit):
+            limits.append(plant.limit)
+        own = getattr(plant, "supply_limit", None)
+        if isinstance(own, (int, float)) and math.isfinite(own) and own > 0:
+            limits.append(float(own))
+        plant = getattr(plant, "inner", None)
+        seen += 1
+    return min(limits) if limits else None
+
+
 class ScaledLoad(_Wrapper):
     """The plant's hanging load is ``factor`` times the ``F_load`` set (the loop tells the
     controller the set one: an untold load).
