@@ -142,12 +142,6 @@ def _log(x: Value) -> Value:
     return x.log() if hasattr(x, "log") else np.log(x)
 
 
-def _sixth(x: Value) -> Value:
-    """x^6 by three multiplications (CasADi would write an integer power as a library call)."""
-    x3 = x * x * x
-    return x3 * x3
-
-
 class AirProperties(NamedTuple):
     """Air at one temperature (each field a :data:`Value`)."""
 
@@ -199,10 +193,14 @@ def prandtl_factor(film_temperature: Value, c: float) -> Value:
 def grashof(temperature_difference: Value, film_temperature: Value, length: Value) -> Value:
     """Gr = g beta |dT| L^3 / nu^2 [1], beta = 1/T_f; ``temperature_difference`` must be > 0
     (pass a magnitude). Evaluated as the equal :data:`GRASHOF_SCALE` |dT| L^3
-    (T_f + S_mu)^2 / T_f^6 (Sutherland's mu, ideal-gas rho: no root, one division)."""
+    (T_f + S_mu)^2 / T_f^6 (Sutherland's mu, ideal-gas rho: no root, one division), as
+    (...) |dT| (1 / T_f^3)^2: the division runs while the caller's smoothed |dT| (a square
+    root) is still being computed, and only a multiplication waits for it."""
     s = film_temperature + S_MU
-    return (GRASHOF_SCALE * temperature_difference * (length * length * length) * (s * s)
-            / _sixth(film_temperature))
+    t3 = film_temperature * film_temperature * film_temperature
+    inv_t3 = 1.0 / t3
+    return (GRASHOF_SCALE * (length * length * length) * (s * s) * temperature_difference
+            * (inv_t3 * inv_t3))
 
 
 def _churchill_chu(log_grashof: Value, prandtl_factor_: Value, offset: float) -> Value:
@@ -320,35 +318,51 @@ def blended_natural_convection(temperature_difference: Value, film_temperature: 
     (delta^2 + s^2) with delta the rope's :func:`conduction_film_thickness` of its
     horizontal-cylinder Nusselt number and s = ``gap`` [m].
 
-    Evaluated with one logarithm and one exponential of the Grashof number for all three
-    correlations: Gr scales as the cube of its length, so Ra_D^(1/6) of another diameter is
-    the same exponential times a constant (D'/D)^(1/2), and the thin-cylinder factors of the
-    two diameters share exp(-(C/4) ln Gr_L)."""
+    Evaluated in a form that is short in time (the same value within rounding; the tests
+    compare it with the printed formula to 1e-12 relative):
+
+    * one logarithm and one exponential of the Grashof number for all three correlations:
+      Gr scales as the cube of its length, so Ra_D^(1/6) of another diameter is the same
+      exponential times a constant (D'/D)^(1/2), and the thin-cylinder factors of the two
+      diameters share exp(-(C/4) ln Gr_L);
+    * with u = exp(2/Nu_D) - 1, delta = (d/2) u, so w = u^2 / (u^2 + sigma^2) and
+      1 - w = sigma^2 / (u^2 + sigma^2), sigma = 2 s / d a number: the blend is
+      (P + Q u^2) / (u^2 + sigma^2) with P = sigma^2 h_rope ``rope_factor`` and
+      Q = h_coil ``coil_factor``, both computed while the film's exponential runs; after it
+      only a subtraction, a square, a multiply-add and one division remain;
+    * the constants of the geometry (sigma^2, (D'/D)^(1/2), 1/L, 1/d, 1/D, the thin-cylinder
+      powers) are numbers for float arguments, folded once (into the native FMU's C at its
+      generation), and multiplied in where the symbols do not wait for them.
+    """
     if orientation not in ("horizontal", "vertical"):
         raise ValueError(f"orientation = {orientation!r} is unknown; allowed: 'vertical', "
                          "'horizontal'")
     air = air_properties(film_temperature)
     d, D = rope_diameter, coil_diameter
+    sigma2 = (2.0 * gap / d)**2                                  # (2 s / d)^2, a number
     ref = d if orientation == "horizontal" else length
     log_gr = _log(grashof(temperature_difference, film_temperature, ref))
     root = _exp(log_gr * (1.0 / 6.0) + math.log(0.387))        # 0.387 Gr_ref^(1/6)
     phi_c = prandtl_factor(film_temperature, CYLINDER_C)
-    # the rope as a horizontal cylinder: its film
-    rope_root = CYLINDER_A + phi_c * (root if orientation == "horizontal"
-                                      else root * (d / length)**0.5)
+    # the rope as a horizontal cylinder: its film (the constant into phi_c, off the path)
+    rope_root = CYLINDER_A + (phi_c if orientation == "horizontal"
+                              else phi_c * (d / length)**0.5) * root
     nu_rope_h = rope_root * rope_root
-    delta = 0.5 * d * (_exp(2.0 / nu_rope_h) - 1.0)
-    d2 = delta * delta
-    w = d2 / (d2 + gap * gap)
+    u = _exp(2.0 / nu_rope_h) - 1.0
+    u2 = u * u
     if orientation == "horizontal":
-        coil_root = CYLINDER_A + phi_c * (root * (D / d)**0.5)
+        coil_root = CYLINDER_A + (phi_c * (D / d)**0.5) * root
         nu_coil = coil_root * coil_root
-        return air.conductivity * (nu_rope_h * ((1.0 - w) * rope_factor / d)
-                                   + nu_coil * (w * coil_factor / D))
+        k = air.conductivity
+        P = nu_rope_h * (k * (rope_factor * (sigma2 / d)))
+        Q = nu_coil * (k * (coil_factor * (1.0 / D)))
+        return (P + Q * u2) / (u2 + sigma2)
     plate_root = PLATE_A + prandtl_factor(film_temperature, PLATE_C) * root
     B, C = thin_cylinder_coefficients(PR_AIR)
     xi_c = _exp(log_gr * (-0.25 * C))
     f_rope = 1.0 + B * (32.0**0.5 * length / d)**C * xi_c
     f_coil = 1.0 + B * (32.0**0.5 * length / D)**C * xi_c
-    return (plate_root * plate_root) * (air.conductivity / length) * (
-        f_rope * ((1.0 - w) * rope_factor) + f_coil * (w * coil_factor))
+    plate = (plate_root * plate_root) * (air.conductivity * (1.0 / length))
+    P = plate * (f_rope * (rope_factor * sigma2))
+    Q = plate * (f_coil * coil_factor)
+    return (P + Q * u2) / (u2 + sigma2)

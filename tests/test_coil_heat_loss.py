@@ -141,6 +141,66 @@ def test_blend_weight_is_langmuirs_film_over_the_gap():
         assert float(cs) == pytest.approx(fd, rel=1e-6)
 
 
+def _printed_blend(dT, Tf, d, D, L, orientation, gap, rf, cf):
+    """(1 - w) h_rope rf + w h_coil cf as printed: Churchill-Chu with its powers, Popiel's
+    slender-cylinder factor, Gr = g beta dT L^3 / nu^2 on the library's air (Sutherland),
+    w = delta^2 / (delta^2 + s^2), delta = (d/2) (exp(2/Nu_D) - 1) of the rope's horizontal
+    Nusselt number."""
+    from tcp_muscle.model import convection
+    air = convection.air_properties(Tf)
+    k, nu, Pr = air.conductivity, air.kinematic_viscosity, air.prandtl
+
+    def Ra(length):
+        return 9.80665 / Tf * dT * length**3 / nu**2 * Pr
+
+    def cylinder(Dx):
+        return (0.60 + 0.387 * Ra(Dx)**(1 / 6) / (1 + (0.559 / Pr)**(9 / 16))**(8 / 27))**2
+
+    B, C = convection.thin_cylinder_coefficients(0.71)
+
+    def h(Dx):
+        if orientation == "horizontal":
+            return cylinder(Dx) * k / Dx
+        plate = (0.825 + 0.387 * Ra(L)**(1 / 6) / (1 + (0.492 / Pr)**(9 / 16))**(8 / 27))**2
+        xi = 32**0.5 * (Ra(L) / Pr)**-0.25 * L / Dx
+        return plate * (1 + B * xi**C) * k / L
+
+    delta = d / 2 * (np.exp(2 / cylinder(d)) - 1)
+    w = delta**2 / (delta**2 + gap**2)
+    return (1 - w) * h(d) * rf + w * h(D) * cf
+
+
+@pytest.mark.parametrize("orientation", ["horizontal", "vertical"])
+@pytest.mark.parametrize("gap", [0.0, 1.45e-3, 0.09])
+def test_blend_in_its_short_form_is_the_printed_formula(orientation, gap):
+    """The library's one-division form of the blend (u = exp(2/Nu) - 1, (P + Q u^2) /
+    (u^2 + sigma^2)) against the printed formula within 1e-12 relative: floats over 1-300 K of
+    excess, arrays, and the complex-step slope (the native FMU's partials come from the same
+    expression) against the printed formula's own complex step."""
+    from tcp_muscle.model import convection
+    d, D, L = 1.39e-3, 3.96e-3, 0.1
+    Ta = 300.0
+
+    def lib(Ts, rf=0.7, cf=0.3):
+        dT, Tf = Ts - Ta, 0.5 * (Ts + Ta)
+        return convection.blended_natural_convection(dT, Tf, d, D, L, orientation, gap, rf, cf)
+
+    def printed(Ts, rf=0.7, cf=0.3):
+        return _printed_blend(Ts - Ta, 0.5 * (Ts + Ta), d, D, L, orientation, gap, rf, cf)
+
+    Ts = np.array([301.0, 310.0, 350.0, 400.0, 450.0, 600.0])
+    for T in Ts:
+        assert lib(float(T)) == pytest.approx(printed(float(T)), rel=1e-12, abs=0)
+    np.testing.assert_allclose(lib(Ts), printed(Ts), rtol=1e-12, atol=0)
+    rf, cf = np.array([0.2, 1.0, 3.0]), np.array([1.0, 0.5, 0.0])
+    np.testing.assert_allclose(lib(400.0, rf, cf), printed(400.0, rf, cf), rtol=1e-12, atol=0)
+    hstep = 1e-30
+    for T in (305.0, 400.0):
+        slope = lib(complex(T, hstep)).imag / hstep
+        assert slope == pytest.approx(printed(complex(T, hstep)).imag / hstep, rel=1e-11)
+        assert slope != 0.0
+
+
 def test_coil_loses_less_than_the_rope_at_120C():
     """paper_3x3 at 120 degC, vertical: the rope model needs 3.70 W; the blended coil with the
     self-viewing radiation about a third less, and the time constant grows accordingly."""
