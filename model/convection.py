@@ -17,6 +17,10 @@ C, where the heat loss sits on the critical path of every model call:
   at z = 1); it is evaluated by its [6/6] Pade approximant in z (:func:`prandtl_factor`): two
   polynomials and one division instead of four square roots, a logarithm and an exponential,
   within 1.4e-15 relative of the formula for T_f >= 150 K and 1e-11 for every T_f >= 0.
+* the coil's blend (1 - w) h_rope + w h_coil, w = delta^2 / (delta^2 + s^2), Langmuir's
+  film delta = (d/2) (exp(2/Nu_D) - 1), is (P + Q u^2) / (u^2 + sigma^2) with
+  u = exp(2/Nu_D) - 1, sigma = 2 s / d (:func:`blended_natural_convection`): one division
+  after the film's exponential, the rest ready while it runs.
 
 The docstrings give the formulas as published; the tests check the forms against them.
 
