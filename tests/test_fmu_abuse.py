@@ -122,9 +122,19 @@ def _check_sequences(results: list[dict], n: int) -> dict[str, int]:
 
 
 #: per core: sequences (each in its own process; the Python core starts an interpreter in each,
-#: so it gets fewer), the seed, and the calls and forbidden calls the sequences must hold
+#: so it gets fewer), the seed, and the calls and forbidden calls the sequences must hold. The
+#: Python core's full count runs in the long set (.ci/run); the quick set draws a third of it.
 SEQUENCES = {"native": dict(n=300, seed=2026, calls=8000, forbidden=3000),
-             "python": dict(n=24, seed=2126, calls=200, forbidden=200)}
+             "python": dict(n=8, seed=2126, calls=60, forbidden=60),
+             "python full": dict(n=24, seed=2126, calls=200, forbidden=200)}
+
+
+def _random_sequences(fmus, core: str, v: int, q: dict) -> None:
+    stats = _check_sequences(run(f"random{v}", fmus[core, v],
+                                 dict(seed=q["seed"] + v, n=q["n"], length=30)), q["n"])
+    assert stats["calls"] > q["calls"] and stats["forbidden"] > q["forbidden"], stats
+    if core == "native":   # with 300 sequences every mode of the state machine is reached
+        assert stats["modes"] == (6 if v == 3 else 7), stats
 
 
 @pytest.mark.slow
@@ -132,9 +142,12 @@ SEQUENCES = {"native": dict(n=300, seed=2026, calls=8000, forbidden=3000),
 def test_random_call_sequences(fmus, core, v):
     """Random FMI call sequences, half Model Exchange, half Co-Simulation: no crash, no hang,
     every forbidden call an Error."""
-    q = SEQUENCES[core]
-    stats = _check_sequences(run(f"random{v}", fmus[core, v],
-                                 dict(seed=q["seed"] + v, n=q["n"], length=30)), q["n"])
-    assert stats["calls"] > q["calls"] and stats["forbidden"] > q["forbidden"], stats
-    if core == "native":   # with 300 sequences every mode of the state machine is reached
-        assert stats["modes"] == (6 if v == 3 else 7), stats
+    _random_sequences(fmus, core, v, SEQUENCES[core])
+
+
+@pytest.mark.slow
+@pytest.mark.long
+@pytest.mark.parametrize("v", [3, 2])
+def test_random_call_sequences_python_core_full_count(fmus, v):
+    """The Python core's random call sequences at their full count (24 a version)."""
+    _random_sequences(fmus, "python", v, SEQUENCES["python full"])
