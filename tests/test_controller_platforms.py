@@ -1,6 +1,8 @@
 """The controller FMU's five binaries (``--platforms all``): the Linux aarch64 one under
 qemu-aarch64 and the Windows one under wine run the same C host through the same calls as the
-host's own, and give the same commands bit for bit (FMI 3.0 and 2.0)."""
+host's own, and give the same commands bit for bit (FMI 3.0 and 2.0). The five-platform builds
+are in the long set (.ci/run); the host's own binary, driven by the same C host, is checked in
+the quick set."""
 
 from __future__ import annotations
 
@@ -22,20 +24,19 @@ HOST_C = Path(__file__).parent / "c_host" / "portable_host.c"
 NAMES = ("x86_64-linux", "aarch64-linux", "x86_64-windows")
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ctrl_platforms")
+def _build(d: Path, names: tuple[str, ...], platforms: list[str]) -> dict:
     fmus = {}
     for v in (3, 2):
         fmu = d / f"c{v}.fmu"
-        assert main(["build-controller-fmu", "--fmi-version", str(v), "--platforms", "all",
+        assert main(["build-controller-fmu", "--fmi-version", str(v), *platforms,
                      "--out", str(fmu)]) == 0
         with zipfile.ZipFile(fmu) as z:
             z.extractall(d / f"x{v}")
-            assert len([n for n in z.namelist() if n.startswith("binaries/")]) == 5
+            n_bin = len([n for n in z.namelist() if n.startswith("binaries/")])
+            assert n_bin == (5 if platforms else 1)
         fmus[v] = fmu
     hosts = {}
-    for name in NAMES:
+    for name in names:
         exe = d / f"host-{name}{'.exe' if name.endswith('windows') else ''}"
         cc = ["cc"] if name == "x86_64-linux" else [*zig_cc(), "-target",
                                                     PLATFORMS[name].zig_target]
@@ -44,6 +45,18 @@ def built(tmp_path_factory):
                         str(exe), *libs, "-lm"], check=True, capture_output=True, timeout=900)
         hosts[name] = exe
     return dict(dir=d, fmus=fmus, hosts=hosts)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """The controller FMU for all five platforms and the C host for three (zig: long)."""
+    return _build(tmp_path_factory.mktemp("ctrl_platforms"), NAMES, ["--platforms", "all"])
+
+
+@pytest.fixture(scope="module")
+def built_host(tmp_path_factory):
+    """The controller FMU for the host only (the default build) and the C host with cc."""
+    return _build(tmp_path_factory.mktemp("ctrl_host"), ("x86_64-linux",), [])
 
 
 def _run(built, name: str, v: int) -> list[str]:
@@ -76,12 +89,22 @@ def _run(built, name: str, v: int) -> list[str]:
     return [ln for ln in r.stdout.splitlines() if ln.startswith("ROW ")]
 
 
+def _check_host_rows(rows: list[str]) -> None:
+    assert len(rows) == 30
+    P = [float(r.split()[2]) for r in rows]
+    assert max(P) > 0.0 and P[-1] == 0.0   # heating to the reference, then reference 0
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_the_host_binary_heats_to_the_reference_then_stops(built_host, v):
+    _check_host_rows(_run(built_host, "x86_64-linux", v))
+
+
 @pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.parametrize("v", [3, 2])
 def test_every_platform_gives_the_same_commands(built, v):
     rows = {name: _run(built, name, v) for name in NAMES}
-    assert len(rows["x86_64-linux"]) == 30
-    P = [float(r.split()[2]) for r in rows["x86_64-linux"]]
-    assert max(P) > 0.0 and P[-1] == 0.0   # heating to the reference, then reference 0
+    _check_host_rows(rows["x86_64-linux"])
     for name in NAMES[1:]:
         assert rows[name] == rows["x86_64-linux"], name
