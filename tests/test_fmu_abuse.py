@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from tcp_muscle.fmu_build.core_build import build_native_fmu, build_python_fmu
+from tests.fixtures.fmu_builds import built
 
 HERE = Path(__file__).parent
 ABUSE = HERE / "fixtures" / "fmi_abuse.py"
@@ -30,8 +30,7 @@ def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("abuse")
     out = {}
     for core, v in KINDS:
-        build = build_native_fmu if core == "native" else build_python_fmu
-        fmu = build(d / f"{core}{v}.fmu", fmi_version=v)
+        fmu = built(core, fmi_version=v)   # the run's shared build of the variant
         x = d / f"{core}{v}"
         with zipfile.ZipFile(fmu) as z:
             z.extractall(x)
