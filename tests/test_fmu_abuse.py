@@ -46,6 +46,19 @@ def run(mode: str, fmu_dir: Path, args: dict):
     return json.loads(r.stdout.split("RESULT ", 1)[1])
 
 
+@pytest.fixture(scope="module")
+def cases(fmus):
+    """The case runs of each FMU (one per FMU, shared by the tests that read its cases: the
+    FMI 2.0 state table is among the cases of the 2.0 runs)."""
+    made: dict = {}
+
+    def get(core: str, v: int) -> dict:
+        if (core, v) not in made:
+            made[core, v] = run(f"cases{v}", fmus[core, v], dict(seed=20, flips=400))
+        return made[core, v]
+    return get
+
+
 def _out(res: dict, name: str):
     r = res[name]
     assert r["rc"] == 0, (name, r)   # no crash (a signal), no hang ("timeout")
@@ -55,8 +68,8 @@ def _out(res: dict, name: str):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("core,v", KINDS)
-def test_state_pointers_and_serialized_states_are_never_trusted(fmus, core, v):
-    res = run(f"cases{v}", fmus[core, v], dict(seed=20, flips=400))
+def test_state_pointers_and_serialized_states_are_never_trusted(cases, core, v):
+    res = cases(core, v)
     for k in ("me", "cs"):
         for case in ("garbage", "freed"):
             o = _out(res, f"{case} {k}")
@@ -85,8 +98,8 @@ def test_state_pointers_and_serialized_states_are_never_trusted(fmus, core, v):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("core", ["native", "python"])
-def test_fmi2_state_table(fmus, core):
-    res = run("cases2", fmus[core, 2], {"flips": 10})
+def test_fmi2_state_table(cases, core):
+    res = cases(core, 2)
     me = _out(res, "state table me")
     assert me == {"GetReal before initialization": ERROR, "Terminate in Instantiated": ERROR,
                   "DoStep in ME": ERROR}
