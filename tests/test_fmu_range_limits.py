@@ -17,9 +17,10 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from tcp_muscle.fmu_build.core_build import build_native_fmu, build_python_fmu, fmi_headers
+from tcp_muscle.fmu_build.core_build import fmi_headers
 from tcp_muscle.model import OverloadError, coil_equilibrium, presets, thermal
 from tcp_muscle.model import coil as coil_module
+from tests.fixtures.fmu_builds import built
 
 HERE = Path(__file__).parent
 KINDS = [("native", 3), ("native", 2), ("python", 3), ("python", 2)]
@@ -35,13 +36,9 @@ def crossing_time(P: float) -> float:
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    d = tmp_path_factory.mktemp("limits")
-    out = {}
-    for core, v in KINDS:
-        build = build_native_fmu if core == "native" else build_python_fmu
-        out[core, v] = build(d / f"{core}{v}.fmu", fmi_version=v)
-    return out
+def fmus():
+    """The four default FMUs, the run's shared builds (tests only read them)."""
+    return {(core, v): built(core, fmi_version=v) for core, v in KINDS}
 
 
 SIMULATE = """
