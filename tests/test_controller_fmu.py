@@ -30,23 +30,18 @@ from tcp_muscle.controllers.controller_fmu import IDENTIFIER, FMUController
 from tcp_muscle.controllers.prediction import prediction
 from tcp_muscle.experiments.loop import TrackingSettings, make_controller, make_plant, run_loop
 from tcp_muscle.model import presets
+from tests.fixtures.fmu_builds import built_controller
 
 HERE = Path(__file__).parent
 P = presets.paper_3x3()
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict[tuple[int, str], Path]:
-    """Controller FMUs built by the command line: FMI 3.0 and 2.0, power and voltage drive."""
-    d = tmp_path_factory.mktemp("ctrl")
-    out = {}
-    for v in (3, 2):
-        for drive in ("power", "voltage"):
-            path = d / f"c{v}{drive}.fmu"
-            assert main(["build-controller-fmu", "--fmi-version", str(v), "--drive", drive,
-                         "--out", str(path)]) == 0
-            out[v, drive] = path
-    return out
+def fmus() -> dict[tuple[int, str], Path]:
+    """Controller FMUs built by the command line: FMI 3.0 and 2.0, power and voltage drive
+    (the run's shared builds; tests only read them)."""
+    return {(v, drive): built_controller(v, drive) for v in (3, 2)
+            for drive in ("power", "voltage")}
 
 
 def _loop(ctrl, kind: str, steps, drive: str = "power", seed: int = 0, noise: float = 1e-5):

@@ -19,6 +19,7 @@ from tcp_muscle.cli.main import main
 from tcp_muscle.controllers.controller_fmu import IDENTIFIER
 from tcp_muscle.fmu_build.core_build import fmi_headers
 from tcp_muscle.fmu_build.platforms import PLATFORMS, zig_cc
+from tests.fixtures.fmu_builds import built_controller
 
 HOST_C = Path(__file__).parent / "c_host" / "portable_host.c"
 NAMES = ("x86_64-linux", "aarch64-linux", "x86_64-windows")
@@ -28,8 +29,11 @@ def _build(d: Path, names: tuple[str, ...], platforms: list[str]) -> dict:
     fmus = {}
     for v in (3, 2):
         fmu = d / f"c{v}.fmu"
-        assert main(["build-controller-fmu", "--fmi-version", str(v), *platforms,
-                     "--out", str(fmu)]) == 0
+        if platforms:
+            assert main(["build-controller-fmu", "--fmi-version", str(v), *platforms,
+                         "--out", str(fmu)]) == 0
+        else:   # the host only: the run's shared build (tests/fixtures/fmu_builds)
+            fmu = built_controller(v)
         with zipfile.ZipFile(fmu) as z:
             z.extractall(d / f"x{v}")
             n_bin = len([n for n in z.namelist() if n.startswith("binaries/")])
