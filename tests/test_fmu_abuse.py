@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from tcp_muscle.fmu_build.core_build import build_native_fmu, build_python_fmu
+from tests.fixtures.fmu_builds import built
 
 HERE = Path(__file__).parent
 ABUSE = HERE / "fixtures" / "fmi_abuse.py"
@@ -30,8 +30,7 @@ def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("abuse")
     out = {}
     for core, v in KINDS:
-        build = build_native_fmu if core == "native" else build_python_fmu
-        fmu = build(d / f"{core}{v}.fmu", fmi_version=v)
+        fmu = built(core, fmi_version=v)   # the run's shared build of the variant
         x = d / f"{core}{v}"
         with zipfile.ZipFile(fmu) as z:
             z.extractall(x)
@@ -47,6 +46,19 @@ def run(mode: str, fmu_dir: Path, args: dict):
     return json.loads(r.stdout.split("RESULT ", 1)[1])
 
 
+@pytest.fixture(scope="module")
+def cases(fmus):
+    """The case runs of each FMU (one per FMU, shared by the tests that read its cases: the
+    FMI 2.0 state table is among the cases of the 2.0 runs)."""
+    made: dict = {}
+
+    def get(core: str, v: int) -> dict:
+        if (core, v) not in made:
+            made[core, v] = run(f"cases{v}", fmus[core, v], dict(seed=20, flips=400))
+        return made[core, v]
+    return get
+
+
 def _out(res: dict, name: str):
     r = res[name]
     assert r["rc"] == 0, (name, r)   # no crash (a signal), no hang ("timeout")
@@ -56,8 +68,8 @@ def _out(res: dict, name: str):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("core,v", KINDS)
-def test_state_pointers_and_serialized_states_are_never_trusted(fmus, core, v):
-    res = run(f"cases{v}", fmus[core, v], dict(seed=20, flips=400))
+def test_state_pointers_and_serialized_states_are_never_trusted(cases, core, v):
+    res = cases(core, v)
     for k in ("me", "cs"):
         for case in ("garbage", "freed"):
             o = _out(res, f"{case} {k}")
@@ -86,8 +98,8 @@ def test_state_pointers_and_serialized_states_are_never_trusted(fmus, core, v):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("core", ["native", "python"])
-def test_fmi2_state_table(fmus, core):
-    res = run("cases2", fmus[core, 2], {"flips": 10})
+def test_fmi2_state_table(cases, core):
+    res = cases(core, 2)
     me = _out(res, "state table me")
     assert me == {"GetReal before initialization": ERROR, "Terminate in Instantiated": ERROR,
                   "DoStep in ME": ERROR}
@@ -122,9 +134,19 @@ def _check_sequences(results: list[dict], n: int) -> dict[str, int]:
 
 
 #: per core: sequences (each in its own process; the Python core starts an interpreter in each,
-#: so it gets fewer), the seed, and the calls and forbidden calls the sequences must hold
+#: so it gets fewer), the seed, and the calls and forbidden calls the sequences must hold. The
+#: Python core's full count runs in the long set (.ci/run); the quick set draws a third of it.
 SEQUENCES = {"native": dict(n=300, seed=2026, calls=8000, forbidden=3000),
-             "python": dict(n=24, seed=2126, calls=200, forbidden=200)}
+             "python": dict(n=8, seed=2126, calls=60, forbidden=60),
+             "python full": dict(n=24, seed=2126, calls=200, forbidden=200)}
+
+
+def _random_sequences(fmus, core: str, v: int, q: dict) -> None:
+    stats = _check_sequences(run(f"random{v}", fmus[core, v],
+                                 dict(seed=q["seed"] + v, n=q["n"], length=30)), q["n"])
+    assert stats["calls"] > q["calls"] and stats["forbidden"] > q["forbidden"], stats
+    if core == "native":   # with 300 sequences every mode of the state machine is reached
+        assert stats["modes"] == (6 if v == 3 else 7), stats
 
 
 @pytest.mark.slow
@@ -132,9 +154,12 @@ SEQUENCES = {"native": dict(n=300, seed=2026, calls=8000, forbidden=3000),
 def test_random_call_sequences(fmus, core, v):
     """Random FMI call sequences, half Model Exchange, half Co-Simulation: no crash, no hang,
     every forbidden call an Error."""
-    q = SEQUENCES[core]
-    stats = _check_sequences(run(f"random{v}", fmus[core, v],
-                                 dict(seed=q["seed"] + v, n=q["n"], length=30)), q["n"])
-    assert stats["calls"] > q["calls"] and stats["forbidden"] > q["forbidden"], stats
-    if core == "native":   # with 300 sequences every mode of the state machine is reached
-        assert stats["modes"] == (6 if v == 3 else 7), stats
+    _random_sequences(fmus, core, v, SEQUENCES[core])
+
+
+@pytest.mark.slow
+@pytest.mark.long
+@pytest.mark.parametrize("v", [3, 2])
+def test_random_call_sequences_python_core_full_count(fmus, v):
+    """The Python core's random call sequences at their full count (24 a version)."""
+    _random_sequences(fmus, "python", v, SEQUENCES["python full"])
