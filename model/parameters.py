@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -212,7 +212,9 @@ class Params:
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        # every field is a plain scalar (str, int, float, bool): a flat copy equals asdict's
+        # deep one, at a fraction of its cost (a campaign converts 1e4 plants)
+        return {n: getattr(self, n) for n in _FIELD_NAMES}
 
     def to_json(self, path: str | None = None) -> str:
         text = json.dumps(self.to_dict(), indent=2, sort_keys=True)
@@ -223,10 +225,9 @@ class Params:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Params:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
+        unknown = sorted(set(data) - _FIELD_SET)
         if unknown:
-            raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
+            raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(_FIELD_SET)}")
         return cls(**data)
 
     @classmethod
@@ -236,6 +237,27 @@ class Params:
         if isinstance(data, dict) and "params" in data and isinstance(data["params"], dict):
             data = data["params"]
         return cls.from_dict(data)
+
+
+_FIELDS = fields(Params)
+_FIELD_NAMES = tuple(f.name for f in _FIELDS)
+_FIELD_SET = frozenset(_FIELD_NAMES)
+
+#: Fields that the cross-field checks of :func:`validate` (elastic constants, geometry of the
+#: coil, the rope section, the view-factor table) never read: a value of one of them is
+#: checked against its own range only. ``tests/test_parameters.py`` records the attributes
+#: those checks read and checks that none is listed here.
+FIELD_ONLY_CHECKS = frozenset({
+    "density", "specific_heat", "h_conv", "surface_factor", "emissivity", "convection_factor",
+    "core_fraction", "internal_conductance", "R_ref", "alpha_R", "R_contraction",
+    "orientation", "thermal_nodes", "heater_node", "convection_geometry"})
+_CROSS_KEY_NAMES = tuple(n for n in _FIELD_NAMES if n not in FIELD_ONLY_CHECKS)
+
+#: Parameter sets that passed the cross-field checks, by the values those checks read ->
+#: their section constants (shared by every set with the same values: they read no other
+#: field). Bounded; only passes are kept, so every failure is computed and reported afresh.
+_CROSS_PASSED: dict[tuple, Any] = {}
+_CROSS_PASSED_MAX = 64
 
 
 def parameter_table() -> list[dict[str, Any]]:
@@ -270,8 +292,13 @@ def _fail(name: str, value: Any, allowed: str) -> None:
 
 
 def validate(p: Params) -> None:
-    """Check every field; raise ``ValueError`` naming parameter, value and allowed range."""
-    for f in fields(Params):
+    """Check every field; raise ``ValueError`` naming parameter, value and allowed range.
+
+    The cross-field checks read only the fields outside :data:`FIELD_ONLY_CHECKS`; a set
+    whose values of those equal the ones of a set that passed them before (a Monte-Carlo
+    sample perturbing a thermal parameter) reuses that result and its section constants.
+    """
+    for f in _FIELDS:
         v = getattr(p, f.name)
         md = f.metadata
         if md["choices"] is not None:
@@ -304,6 +331,19 @@ def validate(p: Params) -> None:
         if p.structure == "monofilament" and int(v) != 1:
             _fail(name, v, "1 for a monofilament")
 
+    key = tuple((type(v), v) for v in (getattr(p, n) for n in _CROSS_KEY_NAMES))
+    c = _CROSS_PASSED.get(key)
+    if c is None:
+        c = cross_field_checks(p)
+        if len(_CROSS_PASSED) >= _CROSS_PASSED_MAX:
+            _CROSS_PASSED.pop(next(iter(_CROSS_PASSED)))
+        _CROSS_PASSED[key] = c
+    if "_section_constants" not in p.__dict__:
+        object.__setattr__(p, "_section_constants", c)
+
+
+def cross_field_checks(p: Params) -> Any:
+    """The checks of ``p`` that combine fields; return its section constants."""
     # elastic constants: the transversely isotropic compliance must be positive definite
     # (checked on the compliance, which has no division; a nearly singular one is rejected too)
     from .anisotropy import compliance_local  # local import: anisotropy imports nothing here
@@ -364,3 +404,4 @@ def validate(p: Params) -> None:
                 f"{P:.4g} outside the self view factor table of radiation_view = 'helix'; "
                 f"allowed: spring index in [{cs[0]:g}, {cs[-1]:g}], pitch/a >= {ps[0]:g}, or "
                 "radiation_view = 'none'")
+    return c

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -24,6 +25,7 @@ from tcp_muscle.experiments.campaign import (
     run_campaign,
     run_one,
 )
+from tcp_muscle.model import presets
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -180,6 +182,32 @@ def test_bad_specs_are_refused_before_any_run_with_one_line(tmp_path, capsys, ed
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and key in err and "Traceback" not in err
     assert not out.exists()                                   # nothing ran, nothing written
+
+
+@pytest.mark.parametrize("dist, message", [
+    # a sample outside the parameter's own range
+    ('h_conv = { dist = "uniform", low = 1e4, high = 2e4 }',
+     r"parameter 'h_conv' = (\S+) is out of range; allowed: \(0, 100000\) W/\(m2\.K\)"),
+    # a sample that breaks a check across fields (the coil's turns would cross its axis)
+    ('coil_radius = { dist = "uniform", low = 0.05, high = 0.1 }',
+     r"parameter 'coil_radius' = (\S+) is out of range; allowed: > rope envelope radius"),
+])
+def test_monte_carlo_sample_out_of_range_names_sample_parameter_and_range(tmp_path, dist,
+                                                                          message):
+    p = write_spec(tmp_path)
+    text = p.read_text().replace('h_conv = { dist = "uniform", low = 0.7, high = 1.3 }', dist)
+    assert dist in text
+    p.write_text(text)
+    with pytest.raises(SpecError) as e:
+        load_spec(p)
+    msg = str(e.value)
+    assert msg.startswith("tiny.toml: plant.monte_carlo sample 0: ") and "\n" not in msg
+    m = re.search(message, msg)
+    assert m, msg
+    name = message.split("'")[1]
+    base = getattr(presets.get("paper_3x3"), name)            # the spec's model
+    low, high = (float(x) for x in re.findall(r"(?:low|high) = ([\d.e]+)", dist))
+    assert low * base <= float(m.group(1)) <= high * base       # the drawn value, as drawn
 
 
 def test_not_toml_and_negative_power_name_the_problem(tmp_path):

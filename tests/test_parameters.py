@@ -191,3 +191,52 @@ def test_unknown_keys_rejected(tmp_path):
     path.write_text(json.dumps(d))
     with pytest.raises(ValueError, match="coil_raduis"):
         Params.from_json(str(path))
+
+
+class _Recorder:
+    """A parameter set that records which fields are read."""
+
+    def __init__(self, p):
+        object.__setattr__(self, "_p", p)
+        object.__setattr__(self, "read", set())
+
+    def __getattr__(self, name):
+        if name in {f.name for f in dataclasses.fields(Params)}:
+            self.read.add(name)
+        return getattr(self._p, name)
+
+
+def _variants():
+    for name in presets.PRESETS:
+        p = presets.get(name)
+        yield p
+        yield p.replace(heat_loss_model="natural", radiation_view="helix")
+        yield p.replace(rope_coupling=True, symmetrize_rope=True)
+        yield p.replace(bending="wire_rope", end_condition="torque_free", coil_chirality=-1)
+
+
+def test_cross_field_checks_read_no_field_only_parameter():
+    from tcp_muscle.model.parameters import FIELD_ONLY_CHECKS, cross_field_checks
+
+    read = set()
+    for p in _variants():
+        rec = _Recorder(p)
+        cross_field_checks(rec)
+        read |= rec.read
+    assert {"E1", "coil_radius", "T_ref", "radiation_view"} <= read   # the recorder records
+    assert not read & FIELD_ONLY_CHECKS
+
+
+def test_reused_cross_field_checks_equal_fresh_ones():
+    from tcp_muscle.model.parameters import FIELD_ONLY_CHECKS
+    from tcp_muscle.model.section import compute_section_constants, section_constants
+
+    base = presets.get("paper_3x3")
+    for k in sorted(FIELD_ONLY_CHECKS):
+        v = getattr(base, k)
+        if isinstance(v, float):
+            q = base.replace(**{k: v * 0.9 if v else 0.1})
+            assert section_constants(q) == compute_section_constants(q), k
+    # a cross-field failure after a passing set with the same other values still raises
+    with pytest.raises(ValueError, match="parameter 'coil_radius' = .* rope envelope radius"):
+        base.replace(h_conv=30.0, coil_radius=0.1e-3)
