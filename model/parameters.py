@@ -15,6 +15,7 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields, replace
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -251,11 +252,13 @@ FIELD_ONLY_CHECKS = frozenset({
     "density", "specific_heat", "h_conv", "surface_factor", "emissivity", "convection_factor",
     "core_fraction", "internal_conductance", "R_ref", "alpha_R", "R_contraction",
     "orientation", "thermal_nodes", "heater_node", "convection_geometry"})
-_CROSS_KEY_NAMES = tuple(n for n in _FIELD_NAMES if n not in FIELD_ONLY_CHECKS)
+_FIELD_ONLY_FIELDS = tuple(f for f in _FIELDS if f.name in FIELD_ONLY_CHECKS)
+_CROSS_VALUES = attrgetter(*(n for n in _FIELD_NAMES if n not in FIELD_ONLY_CHECKS))
 
-#: Parameter sets that passed the cross-field checks, by the values those checks read ->
-#: their section constants (shared by every set with the same values: they read no other
-#: field). Bounded; only passes are kept, so every failure is computed and reported afresh.
+#: Parameter sets that passed every check, by the values (and types) of the fields outside
+#: FIELD_ONLY_CHECKS -> their section constants (shared by every set with the same values:
+#: they read no other field). Bounded; only passes are kept, so every failure is computed and
+#: reported afresh.
 _CROSS_PASSED: dict[tuple, Any] = {}
 _CROSS_PASSED_MAX = 64
 
@@ -298,48 +301,58 @@ def validate(p: Params) -> None:
     whose values of those equal the ones of a set that passed them before (a Monte-Carlo
     sample perturbing a thermal parameter) reuses that result and its section constants.
     """
-    for f in _FIELDS:
-        v = getattr(p, f.name)
-        md = f.metadata
-        if md["choices"] is not None:
-            ok = any(v is c or (type(v) is type(c) and v == c) for c in md["choices"])
-            if not ok and isinstance(v, (int, np.integer)) and not isinstance(v, bool):
-                ok = int(v) in [c for c in md["choices"] if not isinstance(c, bool)
-                                and isinstance(c, int)]
-            if not ok:
-                _fail(f.name, v, _range_text(md))
-            continue
-        if f.name in ("n_bundles", "m_filaments"):
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            _fail(f.name, v, "a real number in " + _range_text(md))
-        x = float(v)
-        if not math.isfinite(x):
-            _fail(f.name, v, _range_text(md))
-        lo, hi = md["lo"], md["hi"]
-        if lo is not None and (x < lo or (md["lo_open"] and x == lo)):
-            _fail(f.name, v, _range_text(md))
-        if hi is not None and (x > hi or (md["hi_open"] and x == hi)):
-            _fail(f.name, v, _range_text(md))
-
-    for name in ("n_bundles", "m_filaments"):
-        v = getattr(p, name)
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            _fail(name, v, "an integer >= 2 (hierarchical) or 1 (monofilament)")
-        if p.structure == "hierarchical" and not 2 <= int(v) <= 64:
-            _fail(name, v, "an integer in [2, 64] for a hierarchical rope")
-        if p.structure == "monofilament" and int(v) != 1:
-            _fail(name, v, "1 for a monofilament")
-
-    key = tuple((type(v), v) for v in (getattr(p, n) for n in _CROSS_KEY_NAMES))
-    c = _CROSS_PASSED.get(key)
-    if c is None:
+    values = _CROSS_VALUES(p)
+    try:
+        key: tuple | None = (values, tuple(map(type, values)))
+        c = _CROSS_PASSED.get(key)
+    except TypeError:                   # an unhashable value: refused by its own check below
+        key, c = None, None
+    if c is not None:
+        # these values passed every check before: only the other fields remain (in field
+        # order, so the first bad one is the one the full check names)
+        for f in _FIELD_ONLY_FIELDS:
+            _check_field(f.name, getattr(p, f.name), f.metadata)
+    else:
+        for f in _FIELDS:
+            if f.name not in ("n_bundles", "m_filaments"):
+                _check_field(f.name, getattr(p, f.name), f.metadata)
+        for name in ("n_bundles", "m_filaments"):
+            v = getattr(p, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                _fail(name, v, "an integer >= 2 (hierarchical) or 1 (monofilament)")
+            if p.structure == "hierarchical" and not 2 <= int(v) <= 64:
+                _fail(name, v, "an integer in [2, 64] for a hierarchical rope")
+            if p.structure == "monofilament" and int(v) != 1:
+                _fail(name, v, "1 for a monofilament")
         c = cross_field_checks(p)
-        if len(_CROSS_PASSED) >= _CROSS_PASSED_MAX:
-            _CROSS_PASSED.pop(next(iter(_CROSS_PASSED)))
-        _CROSS_PASSED[key] = c
+        if key is not None:
+            if len(_CROSS_PASSED) >= _CROSS_PASSED_MAX:
+                _CROSS_PASSED.pop(next(iter(_CROSS_PASSED)))
+            _CROSS_PASSED[key] = c
     if "_section_constants" not in p.__dict__:
         object.__setattr__(p, "_section_constants", c)
+
+
+def _check_field(name: str, v: Any, md: Mapping[str, Any]) -> None:
+    """One field against its own choices or range."""
+    if md["choices"] is not None:
+        ok = any(v is c or (type(v) is type(c) and v == c) for c in md["choices"])
+        if not ok and isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+            ok = int(v) in [c for c in md["choices"] if not isinstance(c, bool)
+                            and isinstance(c, int)]
+        if not ok:
+            _fail(name, v, _range_text(md))
+        return
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        _fail(name, v, "a real number in " + _range_text(md))
+    x = float(v)
+    if not math.isfinite(x):
+        _fail(name, v, _range_text(md))
+    lo, hi = md["lo"], md["hi"]
+    if lo is not None and (x < lo or (md["lo_open"] and x == lo)):
+        _fail(name, v, _range_text(md))
+    if hi is not None and (x > hi or (md["hi_open"] and x == hi)):
+        _fail(name, v, _range_text(md))
 
 
 def cross_field_checks(p: Params) -> Any:

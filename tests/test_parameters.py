@@ -237,6 +237,10 @@ def test_reused_cross_field_checks_equal_fresh_ones():
         if isinstance(v, float):
             q = base.replace(**{k: v * 0.9 if v else 0.1})
             assert section_constants(q) == compute_section_constants(q), k
+    # a bad value of a field-only parameter, its other values known good: the same message
+    with pytest.raises(ValueError, match=r"^parameter 'h_conv' = -1\.0 is out of range; "
+                       r"allowed: \(0, 100000\) W/\(m2\.K\)$"):
+        base.replace(h_conv=-1.0)
     # a cross-field failure after a passing set with the same other values still raises
     with pytest.raises(ValueError, match="parameter 'coil_radius' = .* rope envelope radius"):
         base.replace(h_conv=30.0, coil_radius=0.1e-3)
