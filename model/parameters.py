@@ -302,11 +302,12 @@ def validate(p: Params) -> None:
     sample perturbing a thermal parameter) reuses that result and its section constants.
     """
     values = _CROSS_VALUES(p)
+    key = (values, tuple(map(type, values)))
+    hashable = True
     try:
-        key: tuple | None = (values, tuple(map(type, values)))
         c = _CROSS_PASSED.get(key)
     except TypeError:                   # an unhashable value: refused by its own check below
-        key, c = None, None
+        hashable, c = False, None
     if c is not None:
         # these values passed every check before: only the other fields remain (in field
         # order, so the first bad one is the one the full check names)
@@ -325,7 +326,7 @@ def validate(p: Params) -> None:
             if p.structure == "monofilament" and int(v) != 1:
                 _fail(name, v, "1 for a monofilament")
         c = cross_field_checks(p)
-        if key is not None:
+        if hashable:
             if len(_CROSS_PASSED) >= _CROSS_PASSED_MAX:
                 _CROSS_PASSED.pop(next(iter(_CROSS_PASSED)))
             _CROSS_PASSED[key] = c
