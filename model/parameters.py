@@ -14,7 +14,8 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -212,7 +213,9 @@ class Params:
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        # every field is a plain scalar (str, int, float, bool): a flat copy equals asdict's
+        # deep one, at a fraction of its cost (a campaign converts 1e4 plants)
+        return {n: getattr(self, n) for n in _FIELD_NAMES}
 
     def to_json(self, path: str | None = None) -> str:
         text = json.dumps(self.to_dict(), indent=2, sort_keys=True)
@@ -223,10 +226,9 @@ class Params:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Params:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
+        unknown = sorted(set(data) - _FIELD_SET)
         if unknown:
-            raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
+            raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(_FIELD_SET)}")
         return cls(**data)
 
     @classmethod
@@ -236,6 +238,29 @@ class Params:
         if isinstance(data, dict) and "params" in data and isinstance(data["params"], dict):
             data = data["params"]
         return cls.from_dict(data)
+
+
+_FIELDS = fields(Params)
+_FIELD_NAMES = tuple(f.name for f in _FIELDS)
+_FIELD_SET = frozenset(_FIELD_NAMES)
+
+#: Fields that the cross-field checks of :func:`validate` (elastic constants, geometry of the
+#: coil, the rope section, the view-factor table) never read: a value of one of them is
+#: checked against its own range only. ``tests/test_parameters.py`` records the attributes
+#: those checks read and checks that none is listed here.
+FIELD_ONLY_CHECKS = frozenset({
+    "density", "specific_heat", "h_conv", "surface_factor", "emissivity", "convection_factor",
+    "core_fraction", "internal_conductance", "R_ref", "alpha_R", "R_contraction",
+    "orientation", "thermal_nodes", "heater_node", "convection_geometry"})
+_FIELD_ONLY_FIELDS = tuple(f for f in _FIELDS if f.name in FIELD_ONLY_CHECKS)
+_CROSS_VALUES = attrgetter(*(n for n in _FIELD_NAMES if n not in FIELD_ONLY_CHECKS))
+
+#: Parameter sets that passed every check, by the values (and types) of the fields outside
+#: FIELD_ONLY_CHECKS -> their section constants (shared by every set with the same values:
+#: they read no other field). Bounded; only passes are kept, so every failure is computed and
+#: reported afresh.
+_CROSS_PASSED: dict[tuple, Any] = {}
+_CROSS_PASSED_MAX = 64
 
 
 def parameter_table() -> list[dict[str, Any]]:
@@ -270,40 +295,69 @@ def _fail(name: str, value: Any, allowed: str) -> None:
 
 
 def validate(p: Params) -> None:
-    """Check every field; raise ``ValueError`` naming parameter, value and allowed range."""
-    for f in fields(Params):
-        v = getattr(p, f.name)
-        md = f.metadata
-        if md["choices"] is not None:
-            ok = any(v is c or (type(v) is type(c) and v == c) for c in md["choices"])
-            if not ok and isinstance(v, (int, np.integer)) and not isinstance(v, bool):
-                ok = int(v) in [c for c in md["choices"] if not isinstance(c, bool)
-                                and isinstance(c, int)]
-            if not ok:
-                _fail(f.name, v, _range_text(md))
-            continue
-        if f.name in ("n_bundles", "m_filaments"):
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            _fail(f.name, v, "a real number in " + _range_text(md))
-        x = float(v)
-        if not math.isfinite(x):
-            _fail(f.name, v, _range_text(md))
-        lo, hi = md["lo"], md["hi"]
-        if lo is not None and (x < lo or (md["lo_open"] and x == lo)):
-            _fail(f.name, v, _range_text(md))
-        if hi is not None and (x > hi or (md["hi_open"] and x == hi)):
-            _fail(f.name, v, _range_text(md))
+    """Check every field; raise ``ValueError`` naming parameter, value and allowed range.
 
-    for name in ("n_bundles", "m_filaments"):
-        v = getattr(p, name)
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            _fail(name, v, "an integer >= 2 (hierarchical) or 1 (monofilament)")
-        if p.structure == "hierarchical" and not 2 <= int(v) <= 64:
-            _fail(name, v, "an integer in [2, 64] for a hierarchical rope")
-        if p.structure == "monofilament" and int(v) != 1:
-            _fail(name, v, "1 for a monofilament")
+    The cross-field checks read only the fields outside :data:`FIELD_ONLY_CHECKS`; a set
+    whose values of those equal the ones of a set that passed them before (a Monte-Carlo
+    sample perturbing a thermal parameter) reuses that result and its section constants.
+    """
+    values = _CROSS_VALUES(p)
+    key = (values, tuple(map(type, values)))
+    hashable = True
+    try:
+        c = _CROSS_PASSED.get(key)
+    except TypeError:                   # an unhashable value: refused by its own check below
+        hashable, c = False, None
+    if c is not None:
+        # these values passed every check before: only the other fields remain (in field
+        # order, so the first bad one is the one the full check names)
+        for f in _FIELD_ONLY_FIELDS:
+            _check_field(f.name, getattr(p, f.name), f.metadata)
+    else:
+        for f in _FIELDS:
+            if f.name not in ("n_bundles", "m_filaments"):
+                _check_field(f.name, getattr(p, f.name), f.metadata)
+        for name in ("n_bundles", "m_filaments"):
+            v = getattr(p, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                _fail(name, v, "an integer >= 2 (hierarchical) or 1 (monofilament)")
+            if p.structure == "hierarchical" and not 2 <= int(v) <= 64:
+                _fail(name, v, "an integer in [2, 64] for a hierarchical rope")
+            if p.structure == "monofilament" and int(v) != 1:
+                _fail(name, v, "1 for a monofilament")
+        c = cross_field_checks(p)
+        if hashable:
+            if len(_CROSS_PASSED) >= _CROSS_PASSED_MAX:
+                _CROSS_PASSED.pop(next(iter(_CROSS_PASSED)))
+            _CROSS_PASSED[key] = c
+    if "_section_constants" not in p.__dict__:
+        object.__setattr__(p, "_section_constants", c)
 
+
+def _check_field(name: str, v: Any, md: Mapping[str, Any]) -> None:
+    """One field against its own choices or range."""
+    if md["choices"] is not None:
+        ok = any(v is c or (type(v) is type(c) and v == c) for c in md["choices"])
+        if not ok and isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+            ok = int(v) in [c for c in md["choices"] if not isinstance(c, bool)
+                            and isinstance(c, int)]
+        if not ok:
+            _fail(name, v, _range_text(md))
+        return
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        _fail(name, v, "a real number in " + _range_text(md))
+    x = float(v)
+    if not math.isfinite(x):
+        _fail(name, v, _range_text(md))
+    lo, hi = md["lo"], md["hi"]
+    if lo is not None and (x < lo or (md["lo_open"] and x == lo)):
+        _fail(name, v, _range_text(md))
+    if hi is not None and (x > hi or (md["hi_open"] and x == hi)):
+        _fail(name, v, _range_text(md))
+
+
+def cross_field_checks(p: Params) -> Any:
+    """The checks of ``p`` that combine fields; return its section constants."""
     # elastic constants: the transversely isotropic compliance must be positive definite
     # (checked on the compliance, which has no division; a nearly singular one is rejected too)
     from .anisotropy import compliance_local  # local import: anisotropy imports nothing here
@@ -364,3 +418,4 @@ def validate(p: Params) -> None:
                 f"{P:.4g} outside the self view factor table of radiation_view = 'helix'; "
                 f"allowed: spring index in [{cs[0]:g}, {cs[-1]:g}], pitch/a >= {ps[0]:g}, or "
                 "radiation_view = 'none'")
+    return c
