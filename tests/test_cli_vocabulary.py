@@ -91,6 +91,8 @@ def test_missing_parent_folder_refused_alike_and_not_created(capsys, tmp_path):
     for argv in (["params", "--out", str(parent / "p.json")],
                  ["build-fmu", "--out", str(parent / "a.fmu")],
                  ["build-fmu", "--backend", "native", "--out", str(parent / "a.fmu")],
+                 ["build-controller-fmu", "--out", str(parent / "c.fmu")],
+                 ["build-ssp", "--out", str(parent / "loop.ssp")],
                  ["calibrate", "--data", __file__, "--out", str(parent / "c.json")]):
         err = one_line_error(capsys, argv)
         assert f"the folder {str(parent)!r} does not exist (create it first)" in err

@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from .common import params_from
+from .common import output_file, params_from
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -27,6 +27,7 @@ def _cmd(args: argparse.Namespace) -> int:
         raise ValueError(f"--sensor-delay {args.sensor_delay!r}: the PID with a length "
                          "measurement does not model a measurement delay (only the MPC's "
                          "estimator does); allowed: 0")
+    output_file("--out", args.out)
     check_sample_time(args.dt)
     for flag, v in (("--t-max", args.t_max), ("--p-max", args.p_max), ("--load", args.load),
                     ("--voltage-max", args.voltage_max)):

@@ -8,7 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import params_from
+from .common import output_file, params_from
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -19,6 +19,7 @@ def _cmd(args: argparse.Namespace) -> int:
                          "build; allowed: pid")
     if not args.out.endswith(".ssp"):
         raise ValueError(f"--out {args.out!r} must end in .ssp")
+    output_file("--out", args.out)
     p = params_from(args)
     try:
         path = build_ssp(Path(args.out), p, fmi_version=args.fmi_version, drive=args.drive)
