@@ -110,6 +110,21 @@ def innovation_gate() -> ca.Function:
                        ["sw", "r0", "nis", "run_next", "rejected"])
 
 
+def length_lag_weights(dt: float, tau: float) -> tuple[float, float, float]:
+    """The weights ``(a, w0, w1)`` of one sample of a first-order lag ``tau dc_s/dt = c -
+    c_s`` (``tau`` [s] > 0, sample ``dt`` [s]) with the input linear over the sample, from
+    ``c0`` at its start to ``c1`` at its end (the exact solution for a ramp, as the
+    thermometer's lag of :class:`~tcp_muscle.runtime.sensors.LaggedThermometer`):
+
+        c_s+ = a c_s + w0 c0 + w1 c1,   a = exp(-dt/tau),   w1 = 1 - (tau/dt)(1 - a),
+        w0 = 1 - a - w1.
+
+    A constant input (``c0 = c1 = c``) gives the closed form ``c + (c_s - c) a``."""
+    a = math.exp(-dt / tau)
+    w1 = 1.0 - tau / dt * (1.0 - a)
+    return a, 1.0 - a - w1, w1
+
+
 @dataclass
 class EKFSettings:
     """Tuning of :class:`EKF` (SI units; standard deviations per sample unless noted)."""
@@ -140,6 +155,7 @@ class EKFSettings:
     sensor_delay: float = 0.0        # [s] known measurement delay of the length
     T_sensor_lag: float = 0.0        # [s] time constant of the thermometer (0: none)
     T_sensor_at: str = "core"        # "core" or "surface" (a two-node thermal model)
+    length_sensor_lag: float = 0.0   # [s] time constant of the length sensor (0: none)
     consistency_window: float = 5.0  # [s] window of the normalised-innovation test
     consistency_alpha: float = 1e-3  # false-alarm probability of the chi-square test
     monitor: bool = True             # test the innovations (False: always "consistent")
@@ -214,6 +230,15 @@ class EKF:
                                     sensor_at=s.T_sensor_at)
         self.n_core = 3 if s.heat_disturbance else 2
         self.n = self.n_core + self.thermal.n_extra
+        #: index in the state of the length sensor's lagged contraction (None: no lag told)
+        self.i_length: int | None = None
+        if s.length_sensor_lag > 0:
+            self.i_length = self.n
+            self.n += 1
+            self._lag_weights = length_lag_weights(s.dt, s.length_sensor_lag)
+            #: [1] process noise of the lagged contraction per sample (the lag itself is
+            #: exact; its input's error comes through T and F)
+            self._q_length = 0.1 * s.sigma_length / self.pred.L0
         T, F = ca.SX.sym("T"), ca.SX.sym("F")
         # the contraction and its slopes by implicit differentiation of the equilibrium
         y, dydT, dydF = self.pred.contraction_slopes(T, F)
@@ -258,12 +283,14 @@ class EKF:
                          + [s.P0_T**2] * self.thermal.n_extra)
         if self.thermal.n_extra:          # every node starts at the same (unknown) T
             self.P[:] = 0.0
-            idx = [0] + list(range(self.n_core, self.n))
+            idx = [0] + list(range(self.n_core, self.n_core + self.thermal.n_extra))
             for i in idx:
                 for j in idx:
                     self.P[i, j] = s.P0_T**2
             for i in range(1, self.n_core):
                 self.P[i, i] = [s.P0_T, s.P0_F, s.P0_d][i] ** 2
+        if self.i_length is not None:
+            self._reset_length_sensor()
         self.jumps = []
         self._k = 0
         self._inputs: deque[tuple[float, float]] = deque()
@@ -296,6 +323,8 @@ class EKF:
                "std_d": sd, "cov": P.copy()}
         if self.thermal.n_nodes == 2:
             out["T_surface"] = float(x[self.n_core])
+        if self.i_length is not None:
+            out["c_sensor"] = float(x[self.i_length])
         if self.n_core == 3:
             out["cov_Td"] = np.array([[P[0, 0], P[0, 2]], [P[2, 0], P[2, 2]]])
         else:
@@ -446,7 +475,10 @@ class EKF:
                 # as a jump now and confirmed (or undone) by the next sample
                 self._tentative = (self.x.copy(), self.P.copy(), self._y_prev, self._y_prev_k,
                                    self._F_ref_at)
-                self.P[1, 1] += s.jump_F**2
+                if self.i_length is None:
+                    self.P[1, 1] += s.jump_F**2
+                else:
+                    self._jump_through_lag(x0)
                 self.jumps.append(self._k)
                 jumped = True
                 S_j = float(H0[i] @ self.P @ H0[i]) + R[i, i]
@@ -516,6 +548,10 @@ class EKF:
         self._tentative = None
 
         def nis(x: np.ndarray, P: np.ndarray) -> float:
+            if self.i_length is not None:      # the lagged reading is a state
+                H = np.zeros(self.n)
+                H[self.i_length] = 1.0
+                return (yc - float(x[self.i_length])) ** 2 / (float(H @ P @ H) + r_var)
             yp, H = self._h(x[0], max(x[1], 0.0))
             H = np.r_[np.asarray(H).ravel(), np.zeros(self.n - 2)]
             return (yc - float(yp[0])) ** 2 / (float(H @ P @ H) + r_var)
@@ -532,6 +568,11 @@ class EKF:
         channels ``names`` linearised at ``xi`` (at ``xi = x0``: the prior innovations)."""
         res, Hs = [], []
         for nm in names:
+            if nm == "length" and self.i_length is not None:
+                r, H = self._lagged_length_row(xi, x0, meas[nm])
+                res.append(r)
+                Hs.append(H)
+                continue
             if nm == "length" and self._frac > 0 and len(self._inputs) == self.delay_samples:
                 # the length was taken _frac of a sample after the state's time: the
                 # prediction interpolated between this sample's output and the next one's
@@ -601,8 +642,70 @@ class EKF:
         x[1] = float(np.clip(x[1], s.F_min, s.F_max))
         if self.n_core == 3:
             x[2] = float(np.clip(x[2], -s.d_max, s.d_max))
-        for i in range(self.n_core, self.n):
+        for i in range(self.n_core, self.n_core + self.thermal.n_extra):
             x[i] = float(np.clip(x[i], s.T_min, s.T_max))
+
+    # ------------------------------------------------------------------ the length's lag
+    def _reset_length_sensor(self) -> None:
+        """Append the lagged contraction to the state at rest: the sensor reads the model's
+        contraction at the start state, with that contraction's covariance (its Jacobian
+        through T and F) plus a measurement's variance."""
+        n0 = len(self.x)
+        y, H = self._h(self.x[0], max(self.x[1], 0.0))
+        J = np.zeros(n0)
+        J[:2] = np.asarray(H, dtype=float).ravel()
+        P = np.zeros((n0 + 1, n0 + 1))
+        P[:n0, :n0] = self.P
+        P[:n0, n0] = P[n0, :n0] = self.P @ J
+        P[n0, n0] = float(J @ self.P @ J) + (self.s.sigma_length / self.pred.L0) ** 2
+        self.x = np.r_[self.x, float(np.asarray(y, dtype=float).ravel()[0])]
+        self.P = P
+
+    def _step_length_sensor(self, x_start: np.ndarray, x: np.ndarray, Fm: np.ndarray) -> None:
+        """One sample of ``tau dc_s/dt = c(T, F) - c_s`` with c linear in the sample from the
+        start state ``x_start`` to the thermal nodes' end state in ``x``
+        (:func:`length_lag_weights`); sets ``x``'s lagged contraction and its row of the
+        Jacobian ``Fm`` (whose core row is already the step's)."""
+        a, w0, w1 = self._lag_weights
+        i = self.i_length
+        F = max(float(x_start[1]), 0.0)
+        y0, H0 = (np.asarray(v, dtype=float).ravel() for v in self._h(x_start[0], F))
+        y1, H1 = (np.asarray(v, dtype=float).ravel() for v in self._h(x[0], F))
+        row = w1 * H1[0] * Fm[0, :]              # c1 through the core's end temperature
+        row[0] += w0 * H0[0]
+        row[1] += w0 * H0[1] + w1 * H1[1]
+        row[i] += a
+        x[i] = a * float(x_start[i]) + w0 * float(y0[0]) + w1 * float(y1[0])
+        Fm[i, :] = row
+
+    def _lagged_length_row(self, xi: np.ndarray, x0: np.ndarray,
+                           y: float) -> tuple[float, np.ndarray]:
+        """The iterated update's innovation and row of a lagged length: the lagged
+        contraction itself (interpolated to the length's instant when a told delay is not a
+        whole number of samples)."""
+        i = self.i_length
+        e = np.zeros(self.n)
+        e[i] = 1.0
+        if self._frac > 0 and len(self._inputs) == self.delay_samples:
+            xb, Fm, _ = self._step_jac(xi, *self._inputs[0])
+            a = self._frac
+            H = (1.0 - a) * e + a * Fm[i]
+            pred = (1.0 - a) * float(xi[i]) + a * float(xb[i])
+        else:
+            H, pred = e, float(xi[i])
+        return y - pred - float(H @ (x0 - xi)), H
+
+    def _jump_through_lag(self, x0: np.ndarray) -> None:
+        """Reopen the load's variance at a detected jump when the length lags: the jump of
+        the last sample moved the lagged contraction by (1 - a) dc/dF per newton, so the
+        variance is added along that direction (a load jump alone would be invisible to the
+        lagged reading until the next time update)."""
+        a = self._lag_weights[0]
+        _, H = self._h(x0[0], max(float(x0[1]), 0.0))
+        v = np.zeros(self.n)
+        v[1] = 1.0
+        v[self.i_length] = (1.0 - a) * float(np.asarray(H, dtype=float).ravel()[1])
+        self.P = self.P + self.s.jump_F**2 * np.outer(v, v)
 
     # ------------------------------------------------------------------ time update
     def _step_jac(self, x: np.ndarray, power: float,
@@ -610,6 +713,7 @@ class EKF:
         """The state one sample on with ``power`` [W] at ``Ta`` [K], its Jacobian and the
         core's change [K]."""
         d = x[2] if self.n_core == 3 else 0.0
+        x_start = x
         x = x.copy()
         Fm = np.eye(self.n)
         if self.thermal.n_extra == 0:
@@ -620,13 +724,15 @@ class EKF:
             if self.n_core == 3:
                 Fm[0, 2] = dTn_dP
         else:
-            th = [0] + list(range(self.n_core, self.n))
+            th = [0] + list(range(self.n_core, self.n_core + self.thermal.n_extra))
             xt, A, B = self.thermal.step(x[th], power + d, Ta)
             dT = float(xt[0] - x[0])
             x[th] = xt
             Fm[np.ix_(th, th)] = A
             if self.n_core == 3:
                 Fm[th, 2] = B
+        if self.i_length is not None:
+            self._step_length_sensor(x_start, x, Fm)
         return x, Fm, dT
 
     def _propagate(self, x: np.ndarray, P: np.ndarray, power: float,
@@ -636,7 +742,8 @@ class EKF:
         # a heat capacity unlike the model's scales the rate of change: its error grows
         # with the model's own step
         qT = math.hypot(s.q_T, s.q_T_rel * abs(dT))
-        Q = np.diag([qT**2, s.q_F**2, s.q_d**2][:self.n_core] + [s.q_T**2] * self.thermal.n_extra)
+        Q = np.diag([qT**2, s.q_F**2, s.q_d**2][:self.n_core] + [s.q_T**2] * self.thermal.n_extra
+                    + ([self._q_length**2] if self.i_length is not None else []))
         return x, Fm @ P @ Fm.T + Q
 
     def _bring_forward(self) -> None:

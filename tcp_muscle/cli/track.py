@@ -85,7 +85,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
     if args.controller.startswith("fmu:"):
         check_fmu_file(input_file("--controller fmu:", args.controller[4:], text=False),
                        "--controller fmu:")
-    for flag, v in (("--sensor-delay", args.sensor_delay), ("--sensor-lag", args.sensor_lag)):
+    for flag, v in (("--sensor-delay", args.sensor_delay), ("--sensor-lag", args.sensor_lag),
+                    ("--sensor-length-lag", args.sensor_length_lag)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{flag} {v!r}: must be a number of seconds >= 0")
     p = params_from(args)
@@ -101,8 +102,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
         use_temperature=args.use_temperature or args.measure == "temperature",
         solver=args.solver, bound=args.bound,
         sensor_delay=args.sensor_delay, T_sensor_lag=args.sensor_lag,
-        T_sensor_at=args.sensor_at, drive=args.drive, V_max=args.voltage_max,
-        measure_resistance=args.measure == "resistance",
+        T_sensor_at=args.sensor_at, length_sensor_lag=args.sensor_length_lag,
+        drive=args.drive, V_max=args.voltage_max, measure_resistance=args.measure == "resistance",
         noise_resistance=args.noise_resistance,
         plant_sensors={k: v for k, v, off in (
             ("length_delay", args.plant_length_delay, 0.0),
@@ -121,7 +122,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
         flags = {"T_max": "--t-max", "noise_length": "--noise", "P_max": "--p-max",
                  "dt": "--dt", "load": "--load", "ambient step": "--ambient-step",
                  "sensor_delay": "--sensor-delay", "T_sensor_lag": "--sensor-lag",
-                 "T_sensor_at": "--sensor-at", "V_max": "--voltage-max", "drive": "--drive",
+                 "T_sensor_at": "--sensor-at", "length_sensor_lag": "--sensor-length-lag",
+                 "V_max": "--voltage-max", "drive": "--drive",
                  "noise_resistance": "--noise-resistance",
                  "measure_resistance": "--measure resistance",
                  "length_delay": "--plant-length-delay", "T_lag": "--plant-thermometer-lag",
@@ -214,6 +216,9 @@ def register(sub, common) -> None:
     sp.add_argument("--sensor-lag", type=float, default=0.0, metavar="S",
                     help="tell the estimator the thermometer's first-order time constant "
                     "[s] (default 0: none)")
+    sp.add_argument("--sensor-length-lag", type=float, default=0.0, metavar="S",
+                    help="tell the estimator the length sensor's first-order time constant "
+                    "[s] (the MPC, and the PID with a measured temperature; default 0: none)")
     sp.add_argument("--sensor-at", choices=("core", "surface"), default="core",
                     help="where the thermometer sits (surface: needs a two-node thermal "
                     "model, thermal_nodes = two; default core)")
@@ -238,7 +243,7 @@ def register(sub, common) -> None:
                     help="resolution of the plant's length sensor [m] (default 0: none)")
     sp.add_argument("--plant-length-lag", type=float, default=0.0, metavar="S",
                     help="first-order time constant of the plant's length sensor [s] "
-                    "(default 0: none)")
+                    "(not told; --sensor-length-lag tells it; default 0: none)")
     sp.add_argument("--plant-actuation-delay", type=int, default=0, metavar="N",
                     help="the heating input reaches the plant N samples late (default 0)")
     sp.add_argument("--plant-supply-limit", type=float, default=0.0, metavar="W",

@@ -136,13 +136,17 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                     k_sigma: float = 2.0, sensor_delay: float = 0.0,
                     T_sensor_lag: float = 0.0, T_sensor_at: str = "core",
                     drive: str = "power", V_max: float | None = None,
-                    use_resistance: bool = False, noise_resistance: float = 2e-3, **mpc_kw):
+                    use_resistance: bool = False, noise_resistance: float = 2e-3,
+                    length_sensor_lag: float = 0.0, **mpc_kw):
     """``"mpc"`` (EKF + NMPC) or ``"pid"`` (SIMC-tuned PI with anti-windup), both on the
     controller's model ``params``; ``strain_limit`` adds the strain limit
     (:class:`~tcp_muscle.controllers.limits.StrainLimit`) as a constraint (MPC) or guard
     (PID); ``estimator`` overrides :class:`~tcp_muscle.controllers.estimator.EKFSettings`;
     ``sensor_delay`` [s], ``T_sensor_lag`` [s] and ``T_sensor_at`` tell the estimator the
-    measurement delay and the thermometer's lag and placement. ``drive = "voltage"``: the
+    measurement delay and the thermometer's lag and placement, ``length_sensor_lag`` [s] the
+    length sensor's first-order time constant (an extra estimator state: the MPC still
+    predicts the muscle's own contraction; the length-only PID, which has no estimator, is
+    not told). ``drive = "voltage"``: the
     controller returns the voltage [V] for its planned power, converted with its model's
     resistance and limited to ``V_max`` [V] (default
     :func:`~tcp_muscle.controllers.drive.default_voltage_limit`); ``use_resistance``: the
@@ -173,6 +177,7 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                    sigma_length=max(noise_length, 1e-7), sensor_delay=sensor_delay,
                    T_sensor_lag=T_sensor_lag, T_sensor_at=T_sensor_at,
                    **({"heat_disturbance": True, "q_F": 3e-4, "q_d": 0.02, "q_T_rel": 0.5}
+                      | ({"length_sensor_lag": length_sensor_lag} if length_sensor_lag else {})
                       | (estimator or {})))
 
     if name == "mpc":
@@ -687,10 +692,12 @@ class TrackingSettings:
     tells the estimator the length's delay (any value; between two samples the length's
     prediction is interpolated), ``T_sensor_lag`` [s] and
     ``T_sensor_at`` (``"core"`` or ``"surface"`` of a two-node model) the thermometer's lag and
-    placement. ``drive`` is the plant's heating input: ``"power"`` (``P_heat`` [W]) or
-    ``"voltage"`` (``V`` [V]; the controllers plan in power and convert with their model's
-    resistance, :mod:`tcp_muscle.controllers.drive`), with the voltage limit ``V_max`` [V]
-    (default: the voltage that heats with ``P_max`` at ``T_max``; ``P_max`` still holds).
+    placement, ``length_sensor_lag`` [s] the length sensor's first-order time constant (the
+    estimator's, so the MPC's and a PID's with a measured temperature). ``drive`` is the
+    plant's heating input: ``"power"`` (``P_heat`` [W]) or ``"voltage"`` (``V`` [V]; the
+    controllers plan in power and convert with their model's resistance,
+    :mod:`tcp_muscle.controllers.drive`), with the voltage limit ``V_max`` [V] (default: the
+    voltage that heats with ``P_max`` at ``T_max``; ``P_max`` still holds).
     ``measure_resistance`` gives the estimator the heater's measured resistance ``R`` [Ohm]
     (noise std ``noise_resistance``, also the plant's measurement noise) instead of a
     thermocouple (self-sensing; the plant then measures no temperature); with
@@ -733,6 +740,7 @@ class TrackingSettings:
     sensor_delay: float = 0.0
     T_sensor_lag: float = 0.0
     T_sensor_at: str = "core"
+    length_sensor_lag: float = 0.0
     drive: str = "power"
     V_max: float | None = None
     measure_resistance: bool = False
@@ -806,7 +814,8 @@ class TrackingSettings:
         if self.controller not in ("mpc", "pid") and not self.controller.startswith("fmu:"):
             raise ValueError(f"controller = {self.controller!r} is unknown; allowed: mpc, pid, "
                              "fmu:CTRL.fmu")
-        for name, v in (("sensor_delay", self.sensor_delay), ("T_sensor_lag", self.T_sensor_lag)):
+        for name, v in (("sensor_delay", self.sensor_delay), ("T_sensor_lag", self.T_sensor_lag),
+                        ("length_sensor_lag", self.length_sensor_lag)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} = {v!r} s is out of range; allowed: [0, inf) s")
         if self.drive not in ("power", "voltage"):
@@ -1023,7 +1032,8 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                            T_sensor_lag=st.T_sensor_lag, T_sensor_at=st.T_sensor_at,
                            drive=st.drive, V_max=st.V_max,
                            use_resistance=st.measure_resistance,
-                           noise_resistance=st.noise_resistance, **st.mpc)
+                           noise_resistance=st.noise_resistance,
+                           length_sensor_lag=st.length_sensor_lag, **st.mpc)
     T_start = T_amb if st.T0 is None else float(st.T0)
     plant_p, plant_model = p, "controller"
     own_plant = isinstance(st.plant, str)

@@ -53,7 +53,8 @@ def settings_to_tracking(settings: dict, fmu_path: Path | None = None):
         use_temperature=c["use_temperature"], solver=c["solver"], bound=settings["bound"],
         strain_limit=c["strain_limit"], k_sigma=c["k_sigma"], mpc=dict(c["mpc"]),
         estimator=dict(c["estimator"]), sensor_delay=c["sensor_delay"],
-        T_sensor_lag=c["T_sensor_lag"], T_sensor_at=c["T_sensor_at"])
+        T_sensor_lag=c["T_sensor_lag"], T_sensor_at=c["T_sensor_at"],
+        length_sensor_lag=c.get("length_sensor_lag", 0.0))
 
 
 def with_structure(st, settings: dict):

@@ -19,7 +19,9 @@ Tables (all optional except ``[[controller]]`` and ``[[scenario]]``)::
                       {dist = "lognormal", sigma} | {dist = "uniform", low, high}
     [[controller]]    name, type = "mpc" | "pid", use_temperature, solver, k_sigma,
                       strain_limit, t0_guess, mpc = {...}, estimator = {...}, and what the
-                      estimator is told: sensor_delay [s], T_sensor_lag [s], T_sensor_at
+                      estimator is told: sensor_delay [s], T_sensor_lag [s], T_sensor_at,
+                      length_sensor_lag [s] (in a run's settings only when given, so the
+                      ids of the runs without it stay)
     [[scenario]]      name, builtin (default: name) | reference = "ref.csv", duration,
                       load, load_steps = [[t, N]], t_amb, ambient_steps = [[t, K]],
                       tell_ambient
@@ -200,7 +202,8 @@ _CAMPAIGN = {"name", "seeds", "bound", "worst"}
 _LIMITS = {"t_max", "p_max", "dt", "noise"}
 _PLANT = {"kind", "fmu", "nominal", "structure", "case", "grid", "monte_carlo"}
 _CONTROLLER = {"name", "type", "use_temperature", "solver", "k_sigma", "strain_limit",
-               "t0_guess", "mpc", "estimator", "sensor_delay", "T_sensor_lag", "T_sensor_at"}
+               "t0_guess", "mpc", "estimator", "sensor_delay", "T_sensor_lag", "T_sensor_at",
+               "length_sensor_lag"}
 _SCENARIO = {"name", "builtin", "reference", "duration", "load", "load_steps", "t_amb",
              "ambient_steps", "tell_ambient"}
 
@@ -480,7 +483,9 @@ def _controllers(ctx: _Ctx, data: dict) -> list[tuple[str, dict]]:
                                        unit="s"),
             "T_sensor_at": _choice(ctx, c, "T_sensor_at", f"{key}.T_sensor_at",
                                    ("core", "surface"), "core"),
-        }))
+        } | ({"length_sensor_lag": ctx.number(c, "length_sensor_lag",
+                                              f"{key}.length_sensor_lag", 0.0, lo=0.0,
+                                              unit="s")} if "length_sensor_lag" in c else {})))
     return out
 
 
