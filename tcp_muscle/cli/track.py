@@ -89,6 +89,10 @@ def _cmd_track(args: argparse.Namespace) -> int:
                     ("--sensor-length-lag", args.sensor_length_lag)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{flag} {v!r}: must be a number of seconds >= 0")
+    if args.supply_limit is not None and not (math.isfinite(args.supply_limit)
+                                              and args.supply_limit > 0):
+        raise ValueError(f"--supply-limit {args.supply_limit!r}: must be a power [W] (or a "
+                         "voltage [V] with --drive voltage) > 0")
     p = params_from(args)
     _check_loads(args, p)
     st = TrackingSettings(
@@ -103,6 +107,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
         solver=args.solver, bound=args.bound,
         sensor_delay=args.sensor_delay, T_sensor_lag=args.sensor_lag,
         T_sensor_at=args.sensor_at, length_sensor_lag=args.sensor_length_lag,
+        supply_limit=args.supply_limit,
         drive=args.drive, V_max=args.voltage_max, measure_resistance=args.measure == "resistance",
         noise_resistance=args.noise_resistance,
         plant_sensors={k: v for k, v, off in (
@@ -192,6 +197,10 @@ def register(sub, common) -> None:
                     help="temperature limit [K] (default 393.15; at most the model's 453.15)")
     sp.add_argument("--p-max", type=float, metavar="W",
                     help="heating power limit [W] (default 1.5 x the power holding T_max)")
+    sp.add_argument("--supply-limit", type=float, metavar="W",
+                    help="tell the controller the supply's limit [W] (or [V] with --drive "
+                    "voltage): its --p-max (--voltage-max) is at most this; the simulated "
+                    "plant's own is --plant-supply-limit")
     sp.add_argument("--noise", type=float, default=1e-5, metavar="M",
                     help="length measurement noise std [m], >= 0 (default 1e-5)")
     sp.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")

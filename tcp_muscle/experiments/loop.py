@@ -412,9 +412,10 @@ def hold_offsets(trace: Trace, events: Sequence[float],
 def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = None,
            P_supply: float | None = None):
     """(lowest, highest) reachable contraction per sample [1] under the plant's actual load
-    and ambient (the strain limit, a voltage limit ``V_max`` [V] and a supply limit
-    ``P_supply`` [W] the plant reports included), which limit caps each sample ("strain",
-    "voltage", "supply" or "") and the highest temperature [K]."""
+    and ambient (the strain limit, a voltage limit ``V_max`` [V] and the heating power the
+    run can apply ``P_supply`` [W]: the power limit, or a lower supply limit the plant
+    reports, included), which limit caps each sample ("strain", "voltage", "supply" (the
+    power) or "") and the highest temperature [K]."""
     from tcp_muscle.controllers.drive import voltage_limited_temperature
     from tcp_muscle.controllers.limits import StrainLimit
 
@@ -490,8 +491,10 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     """The metrics of ``summary.json`` (see :func:`run_tracking`); ``params`` is the model
     the reachability warnings use (the plant's when known), ``V_max`` [V] the voltage limit
     of a voltage-driven run (part of what the reachability allows), ``P_plant`` [W] the
-    heating power the plant can take (default ``P_max``; lower with a supply limit the plant
-    reports). An unreachable interval says the reference was "followed as closely as the
+    heating power the plant can take (None: ``P_max``; a supply limit the plant reports).
+    The steady reachability holds the power to the lower of the two (a power limit too low
+    to hold ``T_max`` makes a reference unreachable as a supply does). An unreachable interval
+    says the reference was "followed as closely as the
     limits permit" only where a limit actually bound it: the power at the plant's limit, or
     the temperature within :data:`BOUND_MARGIN` of the highest the limits allow."""
     P_lim = P_max if P_plant is None else min(P_max, float(P_plant))
@@ -547,14 +550,15 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     warnings_ = []
     # reachability under the load and ambient actually present (the controller is not told;
     # the summary is), with the strain limit
-    ymin, ymax, cap, T_top = _reach(params, trace, T_max, V_max,
-                                    P_lim if P_lim < P_max else None)
+    ymin, ymax, cap, T_top = _reach(params, trace, T_max, V_max, P_lim)
+    power_limit = (f"the plant's supply limit {P_lim:.4g} W" if P_plant is not None
+                   and P_plant <= P_max else f"the power limit P_max = {P_max:.4g} W")
     above = r > ymax + 1e-9
     below = r < ymin - 1e-9
     for a, b, m in _runs(above, t, dt):
         why = "the strain limit" if (m & (cap == "strain")).any() else \
             f"the voltage limit V_max = {V_max:.4g} V" if (m & (cap == "voltage")).any() \
-            else f"the plant's supply limit {P_lim:.4g} W" if (m & (cap == "supply")).any() \
+            else power_limit if (m & (cap == "supply")).any() \
             else f"T_max = {T_max} K"
         bound = bool((trace.P[m] >= P_lim * (1.0 - 1e-3)).any()
                      or (trace.T[m] >= T_top[m] - BOUND_MARGIN).any())
@@ -706,7 +710,10 @@ class TrackingSettings:
     the sensors of a rig, *not* told to the controller (keywords of
     :func:`tcp_muscle.runtime.sensors.rig_plant`: ``length_delay``, ``T_lag``, ``T_sensor``,
     ``outlier_rate``, ``outlier_size``, ``dropout_rate``, ``length_quantum``, ``length_lag``,
-    ``actuation_delay``, ``supply_limit``).
+    ``actuation_delay``, ``supply_limit``). ``supply_limit`` [W, or V with a voltage drive]
+    *tells* the controllers a supply limit: their power limit ``P_max`` (``V_max``) is at most
+    it, so neither the estimator's model nor the PID's believes in a power the supply cannot
+    give (the summary's ``supply_limit_told``).
     ``mpc`` and ``estimator`` hold overrides of
     :class:`~tcp_muscle.controllers.mpc.MPCSettings` and
     :class:`~tcp_muscle.controllers.estimator.EKFSettings`.
@@ -741,6 +748,7 @@ class TrackingSettings:
     T_sensor_lag: float = 0.0
     T_sensor_at: str = "core"
     length_sensor_lag: float = 0.0
+    supply_limit: float | None = None
     drive: str = "power"
     V_max: float | None = None
     measure_resistance: bool = False
@@ -786,6 +794,11 @@ class TrackingSettings:
                              "model's temperature range)")
         if self.P_max is not None and not (math.isfinite(self.P_max) and self.P_max > 0):
             raise ValueError(f"P_max = {self.P_max!r} W is out of range; allowed: > 0 W")
+        if self.supply_limit is not None and not (
+                isinstance(self.supply_limit, (int, float)) and math.isfinite(self.supply_limit)
+                and self.supply_limit > 0):
+            raise ValueError(f"supply_limit = {self.supply_limit!r} W (or V with a voltage "
+                             "drive) is out of range; allowed: > 0, or None")
         if self.load is not None and not (math.isfinite(self.load) and self.load >= 0):
             raise ValueError(f"load = {self.load!r} N is out of range; allowed: [0, inf) N")
         for ts, Ta in self.ambient_steps or ():
@@ -1025,12 +1038,21 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     pr = prediction(p)
     T_amb = sc.T_amb
     P_max = st.P_max if st.P_max is not None else default_power_limit(p, st.T_max, T_amb)
+    V_max_ctrl = st.V_max
+    if st.supply_limit is not None:          # told: the controllers' limit is at most it
+        if st.drive == "voltage":
+            from tcp_muscle.controllers.drive import default_voltage_limit
+
+            V_max_ctrl = min(default_voltage_limit(p, P_max, st.T_max) if st.V_max is None
+                             else st.V_max, float(st.supply_limit))
+        else:
+            P_max = min(P_max, float(st.supply_limit))
     ctrl = make_controller(st.controller, p, st.dt, st.T_max, P_max, T_amb, sc.load,
                            st.T0_guess, st.use_temperature, st.solver, st.noise_length,
                            estimator=_ambient_start(st), strain_limit=st.strain_limit,
                            k_sigma=st.k_sigma, sensor_delay=st.sensor_delay,
                            T_sensor_lag=st.T_sensor_lag, T_sensor_at=st.T_sensor_at,
-                           drive=st.drive, V_max=st.V_max,
+                           drive=st.drive, V_max=V_max_ctrl,
                            use_resistance=st.measure_resistance,
                            noise_resistance=st.noise_resistance,
                            length_sensor_lag=st.length_sensor_lag, **st.mpc)
@@ -1099,7 +1121,13 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
         limits = ("model: the plant reports no limits of its own (a supply_limit attribute); "
                   "reachability and the bound are stated for the controller's limits")
     summary = summarize(trace, st.T_max, P_max, st.dt, plant_p, sc.load_steps, st.controller,
-                        ambient_steps=sc.ambient_steps, V_max=V_plant, P_plant=P_plant)
+                        ambient_steps=sc.ambient_steps, V_max=V_plant,
+                        P_plant=P_plant if supply is not None and V_max is None else None)
+    if st.supply_limit is not None:
+        unit = "V" if st.drive == "voltage" else "W"
+        limits += (f"; a supply limit of {st.supply_limit:.4g} {unit} told to the controller "
+                   f"(its {'V_max' if unit == 'V' else 'P_max'} is at most that)")
+        summary["supply_limit_told"] = float(st.supply_limit)
     summary["reachability_limits"] = limits
     if P_plant < P_max:
         summary["P_max_plant"] = P_plant
@@ -1179,6 +1207,7 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                                 "outliers_rejected": dict(ctrl.estimator.outliers),
                                 "sensor_delay_s": st.sensor_delay,
                                 "T_sensor_lag_s": st.T_sensor_lag,
+                                "length_sensor_lag_s": st.length_sensor_lag,
                                 "T_sensor_at": st.T_sensor_at}
     elif st.controller == "pid":
         tu = ctrl.tuning
