@@ -669,8 +669,9 @@ class EKF:
         a, w0, w1 = self._lag_weights
         i = self.i_length
         F = max(float(x_start[1]), 0.0)
-        y0, H0 = (np.asarray(v, dtype=float).ravel() for v in self._h(x_start[0], F))
-        y1, H1 = (np.asarray(v, dtype=float).ravel() for v in self._h(x[0], F))
+        # copies: the buffered function's outputs are overwritten by its next call
+        y0, H0 = (np.array(v, dtype=float).ravel() for v in self._h(x_start[0], F))
+        y1, H1 = (np.array(v, dtype=float).ravel() for v in self._h(x[0], F))
         row = w1 * H1[0] * Fm[0, :]              # c1 through the core's end temperature
         row[0] += w0 * H0[0]
         row[1] += w0 * H0[1] + w1 * H1[1]

@@ -153,6 +153,7 @@ EKF_RANGES: dict[str, Range] = {
     "sensor_delay": Range("number", lo=0.0, unit="s"),
     "T_sensor_lag": Range("number", lo=0.0, unit="s"),
     "T_sensor_at": Range("choice", choices=("core", "surface")),
+    "length_sensor_lag": Range("number", lo=0.0, unit="s"),
     "consistency_window": Range("number", lo=0.0, lo_open=True, unit="s"),
     "monitor": _BOOL, "adapt_noise": _BOOL,
     "noise_scale_max": Range("number", lo=1.0), "cross_check": _BOOL,

@@ -433,7 +433,8 @@ class _Recorder(_Ramp):
 
 def test_actuator_and_length_lag_wrappers():
     """The actuation delay hands the plant each set-point N set-points later (0 before), the
-    supply caps it, the length lag is the exact first-order response to a held step."""
+    supply caps it, the length lag is the closed-form first-order response to a ramp, the
+    inner plant's noise added after it."""
     from tcp_muscle.runtime.sensors import ActuationDelay, LaggedLength, SupplyLimit
 
     rec = _Recorder()
@@ -444,12 +445,20 @@ def test_actuator_and_length_lag_wrappers():
     rec2 = _Recorder()
     SupplyLimit(rec2, 2.5).set_inputs(P_heat=3.0)
     assert rec2.got == [2.5]
-    ramp = _Ramp()
+    ramp = _Ramp()                         # length 0.05 + 0.01 t [m]
     lag = LaggedLength(ramp, 0.5)
-    y0 = lag.measure()["length"]
-    ramp.t = 10.0                          # the length jumps by about 0.1 m
-    y1 = lag.step(0.2)["length"]           # the plant's length at t = 10.2 s
-    assert y1 == pytest.approx(y0 + (0.05 + 0.01 * 10.2 - y0) * (1 - math.exp(-0.4)))
+    assert lag.measure()["length"] == 0.05
+    for _ in range(7):
+        y = lag.step(0.2)["length"]
+    t, tau, r = 1.4, 0.5, 0.01             # tau y' = u - y from y(0) = u(0)
+    assert y == pytest.approx(0.05 + r * t - r * tau + r * tau * math.exp(-t / tau), abs=1e-14)
+
+    class _Noisy(_Ramp):                   # measures 1 mm above what it reads
+        def step(self, dt):
+            return {**super().step(dt), "length": super()._v()["length"] + 1e-3}
+
+    assert LaggedLength(_Noisy(), 0.5).step(0.2)["length"] == pytest.approx(
+        LaggedLength(_Ramp(), 0.5).step(0.2)["length"] + 1e-3, abs=1e-14)
 
 
 def test_track_actuation_delay_and_supply_limit(tmp_path, capsys):

@@ -778,7 +778,7 @@ class TrackingSettings:
                 def set_inputs(self, **v): ...
                 def step(self, dt): return {"length": 0.0, "T": 0.0}
                 def measure(self): return {"length": 0.0, "T": 0.0}
-                def read(self, *n): return {"T": 298.15, "T_surface": 298.15}
+                def read(self, *n): return {"T": 298.15, "T_surface": 298.15, "length": 0.1}
                 def close(self): ...
 
             rig_plant(_Probe(), **dict(self.plant_sensors))

@@ -312,25 +312,31 @@ def rig_plant(inner: Any, length_delay: float = 0.0, T_lag: float = 0.0,
 
 
 class LaggedLength(_Wrapper):
-    """The measured length is a first-order lag of the plant's (time constant ``tau`` [s],
-    > 0; discretised exactly for a length held over each step, started at the plant's)."""
+    """The measured length is a first-order lag of the plant's (a filtered laser sensor):
+    tau dL_s/dt = L_plant - L_s (time constant ``tau`` [s], > 0), with the plant's length
+    linear over each step (the exact solution for a ramp input, as
+    :class:`LaggedThermometer`), started at the plant's length; a change read without a step
+    (``measure`` after a new load) is a jump at that instant, which the lag then follows as
+    a held input. The inner plant's noise on the length is added to the lagged value; a lost
+    sample (NaN) stays lost while the lag runs on."""
 
     def __init__(self, inner: Any, tau: float):
         super().__init__(inner)
         self.tau = _positive(tau, "tau", "s")
-        self._y: float | None = None
+        self._L_prev = float(inner.read("length")["length"])
+        self._L_s = self._L_prev
 
     def _sense(self, meas: dict[str, float], dt: float) -> dict[str, float]:
+        L_now = float(self.inner.read("length")["length"])
+        if dt > 0:
+            a = math.exp(-dt / self.tau)
+            slope = (L_now - self._L_prev) / dt
+            self._L_s = L_now + (self._L_s - self._L_prev) * a - slope * self.tau * (1.0 - a)
+        self._L_prev = L_now
         out = dict(meas)
         y = out.get("length")
-        if y is None or not math.isfinite(y):
-            return out
-        if self._y is None:
-            self._y = float(y)
-        elif dt > 0:
-            a = math.exp(-dt / self.tau)
-            self._y = a * self._y + (1.0 - a) * float(y)
-        out["length"] = self._y
+        if y is not None and math.isfinite(y):
+            out["length"] = self._L_s + (float(y) - L_now)
         return out
 
 
