@@ -151,6 +151,15 @@ def test_told_length_lag_recovers_the_nominal_rmse(lag_runs):
     assert lag_runs["told"]["estimator"]["load_jumps_detected"] == 1
 
 
+def test_length_only_pid_says_it_is_not_told():
+    """The length-only PID has no estimator: a told length lag is named as not used."""
+    s = run("pid", LaggedLength(library(), 0.5), duration=5.0, length_sensor_lag=0.5)
+    assert any(w.startswith("length_sensor_lag = 0.5 s not used") for w in s["warnings"])
+    s = run("pid", LaggedLength(library(), 0.5), duration=5.0, length_sensor_lag=0.5,
+            use_temperature=True)
+    assert not any("length_sensor_lag" in w for w in s["warnings"])
+
+
 def test_track_sensor_length_lag(tmp_path, capsys):
     """``track --plant-length-lag 1 --sensor-length-lag 1`` tells the estimator (the RMSE
     falls against the untold run, the summary records it); a negative lag is a one-line

@@ -1145,6 +1145,10 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                         "voltage_violations": int(np.sum(V > drive.V_max * (1 + 1e-12)))})
     summary["warnings"] += sc.warnings
     open_loop = st.controller == "pid" and not (st.use_temperature or st.measure_resistance)
+    if open_loop and st.length_sensor_lag > 0:
+        summary["warnings"].append(f"length_sensor_lag = {st.length_sensor_lag:g} s not used: "
+                                   "the length-only PID has no estimator to tell (measure a "
+                                   "temperature, or use the MPC)")
     lw = load_warning(trace, sc.load, st.dt, open_loop=open_loop) \
         if trace.F_est is not None else None
     if lw is not None:
