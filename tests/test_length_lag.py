@@ -215,8 +215,8 @@ def test_power_limit_too_low_for_t_max_is_unreachable():
 
 
 def test_track_supply_limit_flag(tmp_path, capsys):
-    """``track --supply-limit`` reaches the controller (P_max in the summary), a bad value
-    is a one-line error naming the flag."""
+    """``track --supply-limit`` reaches the controller (P_max in the summary; V_max with a
+    voltage drive), a bad value is a one-line error naming the flag."""
     from tcp_muscle.cli import main
 
     rc = main(["track", "--plant", "library", "--scenario", "step", "--duration", "10",
@@ -226,6 +226,10 @@ def test_track_supply_limit_flag(tmp_path, capsys):
     capsys.readouterr()
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert s["P_max"] == 2.5 and s["supply_limit_told"] == 2.5
+    s = run("mpc", "library", duration=10.0, drive="voltage", supply_limit=4.0,
+            plant_sensors={"supply_limit": 4.0})
+    assert s["V_max"] == 4.0 and s["supply_limit_told"] == 4.0 and s["max_voltage"] <= 4.0
+    assert "its V_max is at most that" in s["reachability_limits"]
     rc = main(["track", "--supply-limit", "0", "--duration", "1", "--out", str(tmp_path / "b")])
     err = capsys.readouterr().err
     assert rc == 2 and "--supply-limit 0.0" in err and "Traceback" not in err
