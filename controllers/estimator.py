@@ -45,7 +45,10 @@ The sensors as they sit (``docs/controllers.md``, "Sensors as they sit on a rig"
 ``sensor_delay`` keeps the state at the time of the latest measurement and brings it forward
 with the stored powers; ``T_sensor_lag`` and ``T_sensor_at`` add the thermometer's lagged
 reading and the surface node of a two-node model to the state
-(:class:`~.thermal_model.ThermalModel`). The innovations are tested over a window
+(:class:`~.thermal_model.ThermalModel`); ``length_sensor_lag`` adds the length sensor's
+lagged contraction ``c_s`` (``tau dc_s/dt = c(T, F) - c_s``, :func:`length_lag_weights`) as
+the last state, which the length then measures (with no lag told the state is as above).
+The innovations are tested over a window
 (:class:`~.consistency.InnovationMonitor`); while inconsistent, the offending channel's noise
 is rescaled (covariance matching) and the estimate carries ``consistent``,
 ``inconsistency_K`` and, once wary, the temperature the length implies under the reference
@@ -192,7 +195,9 @@ class EKF:
         State ``(T, F[, d], extra thermal states...)`` and covariance at the time of the latest
         measurement (with a told ``sensor_delay``, that time lies ``delay`` in the past; the
         estimate brought forward to now is :attr:`estimate`). Extra thermal states: the surface
-        node of a two-node model, then the thermometer's lagged reading.
+        node of a two-node model, then the thermometer's lagged reading; last, with a told
+        ``length_sensor_lag``, the length sensor's lagged contraction [1] (index
+        :attr:`i_length`, None without).
     jumps : list of int
         Samples (1-based) at which a load jump was detected.
     monitor : InnovationMonitor
