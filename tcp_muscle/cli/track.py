@@ -85,9 +85,14 @@ def _cmd_track(args: argparse.Namespace) -> int:
     if args.controller.startswith("fmu:"):
         check_fmu_file(input_file("--controller fmu:", args.controller[4:], text=False),
                        "--controller fmu:")
-    for flag, v in (("--sensor-delay", args.sensor_delay), ("--sensor-lag", args.sensor_lag)):
+    for flag, v in (("--sensor-delay", args.sensor_delay), ("--sensor-lag", args.sensor_lag),
+                    ("--sensor-length-lag", args.sensor_length_lag)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{flag} {v!r}: must be a number of seconds >= 0")
+    if args.supply_limit is not None and not (math.isfinite(args.supply_limit)
+                                              and args.supply_limit > 0):
+        raise ValueError(f"--supply-limit {args.supply_limit!r}: must be a power [W] (or a "
+                         "voltage [V] with --drive voltage) > 0")
     p = params_from(args)
     _check_loads(args, p)
     st = TrackingSettings(
@@ -101,8 +106,9 @@ def _cmd_track(args: argparse.Namespace) -> int:
         use_temperature=args.use_temperature or args.measure == "temperature",
         solver=args.solver, bound=args.bound,
         sensor_delay=args.sensor_delay, T_sensor_lag=args.sensor_lag,
-        T_sensor_at=args.sensor_at, drive=args.drive, V_max=args.voltage_max,
-        measure_resistance=args.measure == "resistance",
+        T_sensor_at=args.sensor_at, length_sensor_lag=args.sensor_length_lag,
+        supply_limit=args.supply_limit,
+        drive=args.drive, V_max=args.voltage_max, measure_resistance=args.measure == "resistance",
         noise_resistance=args.noise_resistance,
         plant_sensors={k: v for k, v, off in (
             ("length_delay", args.plant_length_delay, 0.0),
@@ -121,7 +127,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
         flags = {"T_max": "--t-max", "noise_length": "--noise", "P_max": "--p-max",
                  "dt": "--dt", "load": "--load", "ambient step": "--ambient-step",
                  "sensor_delay": "--sensor-delay", "T_sensor_lag": "--sensor-lag",
-                 "T_sensor_at": "--sensor-at", "V_max": "--voltage-max", "drive": "--drive",
+                 "T_sensor_at": "--sensor-at", "length_sensor_lag": "--sensor-length-lag",
+                 "V_max": "--voltage-max", "drive": "--drive",
                  "noise_resistance": "--noise-resistance",
                  "measure_resistance": "--measure resistance",
                  "length_delay": "--plant-length-delay", "T_lag": "--plant-thermometer-lag",
@@ -190,6 +197,10 @@ def register(sub, common) -> None:
                     help="temperature limit [K] (default 393.15; at most the model's 453.15)")
     sp.add_argument("--p-max", type=float, metavar="W",
                     help="heating power limit [W] (default 1.5 x the power holding T_max)")
+    sp.add_argument("--supply-limit", type=float, metavar="W",
+                    help="tell the controller the supply's limit [W] (or [V] with --drive "
+                    "voltage): its --p-max (--voltage-max) is at most this; the simulated "
+                    "plant's own is --plant-supply-limit")
     sp.add_argument("--noise", type=float, default=1e-5, metavar="M",
                     help="length measurement noise std [m], >= 0 (default 1e-5)")
     sp.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
@@ -214,6 +225,9 @@ def register(sub, common) -> None:
     sp.add_argument("--sensor-lag", type=float, default=0.0, metavar="S",
                     help="tell the estimator the thermometer's first-order time constant "
                     "[s] (default 0: none)")
+    sp.add_argument("--sensor-length-lag", type=float, default=0.0, metavar="S",
+                    help="tell the estimator the length sensor's first-order time constant "
+                    "[s] (the MPC, and the PID with a measured temperature; default 0: none)")
     sp.add_argument("--sensor-at", choices=("core", "surface"), default="core",
                     help="where the thermometer sits (surface: needs a two-node thermal "
                     "model, thermal_nodes = two; default core)")
@@ -238,7 +252,7 @@ def register(sub, common) -> None:
                     help="resolution of the plant's length sensor [m] (default 0: none)")
     sp.add_argument("--plant-length-lag", type=float, default=0.0, metavar="S",
                     help="first-order time constant of the plant's length sensor [s] "
-                    "(default 0: none)")
+                    "(not told; --sensor-length-lag tells it; default 0: none)")
     sp.add_argument("--plant-actuation-delay", type=int, default=0, metavar="N",
                     help="the heating input reaches the plant N samples late (default 0)")
     sp.add_argument("--plant-supply-limit", type=float, default=0.0, metavar="W",

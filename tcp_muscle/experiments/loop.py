@@ -136,13 +136,17 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                     k_sigma: float = 2.0, sensor_delay: float = 0.0,
                     T_sensor_lag: float = 0.0, T_sensor_at: str = "core",
                     drive: str = "power", V_max: float | None = None,
-                    use_resistance: bool = False, noise_resistance: float = 2e-3, **mpc_kw):
+                    use_resistance: bool = False, noise_resistance: float = 2e-3,
+                    length_sensor_lag: float = 0.0, **mpc_kw):
     """``"mpc"`` (EKF + NMPC) or ``"pid"`` (SIMC-tuned PI with anti-windup), both on the
     controller's model ``params``; ``strain_limit`` adds the strain limit
     (:class:`~tcp_muscle.controllers.limits.StrainLimit`) as a constraint (MPC) or guard
     (PID); ``estimator`` overrides :class:`~tcp_muscle.controllers.estimator.EKFSettings`;
     ``sensor_delay`` [s], ``T_sensor_lag`` [s] and ``T_sensor_at`` tell the estimator the
-    measurement delay and the thermometer's lag and placement. ``drive = "voltage"``: the
+    measurement delay and the thermometer's lag and placement, ``length_sensor_lag`` [s] the
+    length sensor's first-order time constant (an extra estimator state: the MPC still
+    predicts the muscle's own contraction; the length-only PID, which has no estimator, is
+    not told). ``drive = "voltage"``: the
     controller returns the voltage [V] for its planned power, converted with its model's
     resistance and limited to ``V_max`` [V] (default
     :func:`~tcp_muscle.controllers.drive.default_voltage_limit`); ``use_resistance``: the
@@ -173,6 +177,7 @@ def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = D
                    sigma_length=max(noise_length, 1e-7), sensor_delay=sensor_delay,
                    T_sensor_lag=T_sensor_lag, T_sensor_at=T_sensor_at,
                    **({"heat_disturbance": True, "q_F": 3e-4, "q_d": 0.02, "q_T_rel": 0.5}
+                      | ({"length_sensor_lag": length_sensor_lag} if length_sensor_lag else {})
                       | (estimator or {})))
 
     if name == "mpc":
@@ -407,9 +412,10 @@ def hold_offsets(trace: Trace, events: Sequence[float],
 def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = None,
            P_supply: float | None = None):
     """(lowest, highest) reachable contraction per sample [1] under the plant's actual load
-    and ambient (the strain limit, a voltage limit ``V_max`` [V] and a supply limit
-    ``P_supply`` [W] the plant reports included), which limit caps each sample ("strain",
-    "voltage", "supply" or "") and the highest temperature [K]."""
+    and ambient (the strain limit, a voltage limit ``V_max`` [V] and the heating power the
+    run can apply ``P_supply`` [W]: the power limit, or a lower supply limit the plant
+    reports, included), which limit caps each sample ("strain", "voltage", "supply" (the
+    power) or "") and the highest temperature [K]."""
     from tcp_muscle.controllers.drive import voltage_limited_temperature
     from tcp_muscle.controllers.limits import StrainLimit
 
@@ -485,8 +491,10 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     """The metrics of ``summary.json`` (see :func:`run_tracking`); ``params`` is the model
     the reachability warnings use (the plant's when known), ``V_max`` [V] the voltage limit
     of a voltage-driven run (part of what the reachability allows), ``P_plant`` [W] the
-    heating power the plant can take (default ``P_max``; lower with a supply limit the plant
-    reports). An unreachable interval says the reference was "followed as closely as the
+    heating power the plant can take (None: ``P_max``; a supply limit the plant reports).
+    The steady reachability holds the power to the lower of the two (a power limit too low
+    to hold ``T_max`` makes a reference unreachable as a supply does). An unreachable interval
+    says the reference was "followed as closely as the
     limits permit" only where a limit actually bound it: the power at the plant's limit, or
     the temperature within :data:`BOUND_MARGIN` of the highest the limits allow."""
     P_lim = P_max if P_plant is None else min(P_max, float(P_plant))
@@ -542,14 +550,15 @@ def summarize(trace: Trace, T_max: float, P_max: float, dt: float, params: Param
     warnings_ = []
     # reachability under the load and ambient actually present (the controller is not told;
     # the summary is), with the strain limit
-    ymin, ymax, cap, T_top = _reach(params, trace, T_max, V_max,
-                                    P_lim if P_lim < P_max else None)
+    ymin, ymax, cap, T_top = _reach(params, trace, T_max, V_max, P_lim)
+    power_limit = (f"the plant's supply limit {P_lim:.4g} W" if P_plant is not None
+                   and P_plant <= P_max else f"the power limit P_max = {P_max:.4g} W")
     above = r > ymax + 1e-9
     below = r < ymin - 1e-9
     for a, b, m in _runs(above, t, dt):
         why = "the strain limit" if (m & (cap == "strain")).any() else \
             f"the voltage limit V_max = {V_max:.4g} V" if (m & (cap == "voltage")).any() \
-            else f"the plant's supply limit {P_lim:.4g} W" if (m & (cap == "supply")).any() \
+            else power_limit if (m & (cap == "supply")).any() \
             else f"T_max = {T_max} K"
         bound = bool((trace.P[m] >= P_lim * (1.0 - 1e-3)).any()
                      or (trace.T[m] >= T_top[m] - BOUND_MARGIN).any())
@@ -687,10 +696,12 @@ class TrackingSettings:
     tells the estimator the length's delay (any value; between two samples the length's
     prediction is interpolated), ``T_sensor_lag`` [s] and
     ``T_sensor_at`` (``"core"`` or ``"surface"`` of a two-node model) the thermometer's lag and
-    placement. ``drive`` is the plant's heating input: ``"power"`` (``P_heat`` [W]) or
-    ``"voltage"`` (``V`` [V]; the controllers plan in power and convert with their model's
-    resistance, :mod:`tcp_muscle.controllers.drive`), with the voltage limit ``V_max`` [V]
-    (default: the voltage that heats with ``P_max`` at ``T_max``; ``P_max`` still holds).
+    placement, ``length_sensor_lag`` [s] the length sensor's first-order time constant (the
+    estimator's, so the MPC's and a PID's with a measured temperature). ``drive`` is the
+    plant's heating input: ``"power"`` (``P_heat`` [W]) or ``"voltage"`` (``V`` [V]; the
+    controllers plan in power and convert with their model's resistance,
+    :mod:`tcp_muscle.controllers.drive`), with the voltage limit ``V_max`` [V] (default: the
+    voltage that heats with ``P_max`` at ``T_max``; ``P_max`` still holds).
     ``measure_resistance`` gives the estimator the heater's measured resistance ``R`` [Ohm]
     (noise std ``noise_resistance``, also the plant's measurement noise) instead of a
     thermocouple (self-sensing; the plant then measures no temperature); with
@@ -699,7 +710,10 @@ class TrackingSettings:
     the sensors of a rig, *not* told to the controller (keywords of
     :func:`tcp_muscle.runtime.sensors.rig_plant`: ``length_delay``, ``T_lag``, ``T_sensor``,
     ``outlier_rate``, ``outlier_size``, ``dropout_rate``, ``length_quantum``, ``length_lag``,
-    ``actuation_delay``, ``supply_limit``).
+    ``actuation_delay``, ``supply_limit``). ``supply_limit`` [W, or V with a voltage drive]
+    *tells* the controllers a supply limit: their power limit ``P_max`` (``V_max``) is at most
+    it, so neither the estimator's model nor the PID's believes in a power the supply cannot
+    give (the summary's ``supply_limit_told``).
     ``mpc`` and ``estimator`` hold overrides of
     :class:`~tcp_muscle.controllers.mpc.MPCSettings` and
     :class:`~tcp_muscle.controllers.estimator.EKFSettings`.
@@ -733,6 +747,8 @@ class TrackingSettings:
     sensor_delay: float = 0.0
     T_sensor_lag: float = 0.0
     T_sensor_at: str = "core"
+    length_sensor_lag: float = 0.0
+    supply_limit: float | None = None
     drive: str = "power"
     V_max: float | None = None
     measure_resistance: bool = False
@@ -762,7 +778,7 @@ class TrackingSettings:
                 def set_inputs(self, **v): ...
                 def step(self, dt): return {"length": 0.0, "T": 0.0}
                 def measure(self): return {"length": 0.0, "T": 0.0}
-                def read(self, *n): return {"T": 298.15, "T_surface": 298.15}
+                def read(self, *n): return {"T": 298.15, "T_surface": 298.15, "length": 0.1}
                 def close(self): ...
 
             rig_plant(_Probe(), **dict(self.plant_sensors))
@@ -778,6 +794,11 @@ class TrackingSettings:
                              "model's temperature range)")
         if self.P_max is not None and not (math.isfinite(self.P_max) and self.P_max > 0):
             raise ValueError(f"P_max = {self.P_max!r} W is out of range; allowed: > 0 W")
+        if self.supply_limit is not None and not (
+                isinstance(self.supply_limit, (int, float)) and math.isfinite(self.supply_limit)
+                and self.supply_limit > 0):
+            raise ValueError(f"supply_limit = {self.supply_limit!r} W (or V with a voltage "
+                             "drive) is out of range; allowed: > 0, or None")
         if self.load is not None and not (math.isfinite(self.load) and self.load >= 0):
             raise ValueError(f"load = {self.load!r} N is out of range; allowed: [0, inf) N")
         for ts, Ta in self.ambient_steps or ():
@@ -806,7 +827,8 @@ class TrackingSettings:
         if self.controller not in ("mpc", "pid") and not self.controller.startswith("fmu:"):
             raise ValueError(f"controller = {self.controller!r} is unknown; allowed: mpc, pid, "
                              "fmu:CTRL.fmu")
-        for name, v in (("sensor_delay", self.sensor_delay), ("T_sensor_lag", self.T_sensor_lag)):
+        for name, v in (("sensor_delay", self.sensor_delay), ("T_sensor_lag", self.T_sensor_lag),
+                        ("length_sensor_lag", self.length_sensor_lag)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} = {v!r} s is out of range; allowed: [0, inf) s")
         if self.drive not in ("power", "voltage"):
@@ -1016,14 +1038,24 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
     pr = prediction(p)
     T_amb = sc.T_amb
     P_max = st.P_max if st.P_max is not None else default_power_limit(p, st.T_max, T_amb)
+    V_max_ctrl = st.V_max
+    if st.supply_limit is not None:          # told: the controllers' limit is at most it
+        if st.drive == "voltage":
+            from tcp_muscle.controllers.drive import default_voltage_limit
+
+            V_max_ctrl = min(default_voltage_limit(p, P_max, st.T_max) if st.V_max is None
+                             else st.V_max, float(st.supply_limit))
+        else:
+            P_max = min(P_max, float(st.supply_limit))
     ctrl = make_controller(st.controller, p, st.dt, st.T_max, P_max, T_amb, sc.load,
                            st.T0_guess, st.use_temperature, st.solver, st.noise_length,
                            estimator=_ambient_start(st), strain_limit=st.strain_limit,
                            k_sigma=st.k_sigma, sensor_delay=st.sensor_delay,
                            T_sensor_lag=st.T_sensor_lag, T_sensor_at=st.T_sensor_at,
-                           drive=st.drive, V_max=st.V_max,
+                           drive=st.drive, V_max=V_max_ctrl,
                            use_resistance=st.measure_resistance,
-                           noise_resistance=st.noise_resistance, **st.mpc)
+                           noise_resistance=st.noise_resistance,
+                           length_sensor_lag=st.length_sensor_lag, **st.mpc)
     T_start = T_amb if st.T0 is None else float(st.T0)
     plant_p, plant_model = p, "controller"
     own_plant = isinstance(st.plant, str)
@@ -1089,7 +1121,13 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
         limits = ("model: the plant reports no limits of its own (a supply_limit attribute); "
                   "reachability and the bound are stated for the controller's limits")
     summary = summarize(trace, st.T_max, P_max, st.dt, plant_p, sc.load_steps, st.controller,
-                        ambient_steps=sc.ambient_steps, V_max=V_plant, P_plant=P_plant)
+                        ambient_steps=sc.ambient_steps, V_max=V_plant,
+                        P_plant=P_plant if supply is not None and V_max is None else None)
+    if st.supply_limit is not None:
+        unit = "V" if st.drive == "voltage" else "W"
+        limits += (f"; a supply limit of {st.supply_limit:.4g} {unit} told to the controller "
+                   f"(its {'V_max' if unit == 'V' else 'P_max'} is at most that)")
+        summary["supply_limit_told"] = float(st.supply_limit)
     summary["reachability_limits"] = limits
     if P_plant < P_max:
         summary["P_max_plant"] = P_plant
@@ -1107,6 +1145,10 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                         "voltage_violations": int(np.sum(V > drive.V_max * (1 + 1e-12)))})
     summary["warnings"] += sc.warnings
     open_loop = st.controller == "pid" and not (st.use_temperature or st.measure_resistance)
+    if open_loop and st.length_sensor_lag > 0:
+        summary["warnings"].append(f"length_sensor_lag = {st.length_sensor_lag:g} s not used: "
+                                   "the length-only PID has no estimator to tell (measure a "
+                                   "temperature, or use the MPC)")
     lw = load_warning(trace, sc.load, st.dt, open_loop=open_loop) \
         if trace.F_est is not None else None
     if lw is not None:
@@ -1169,6 +1211,7 @@ def run_experiment(settings: TrackingSettings, out_dir: str | Path | None = None
                                 "outliers_rejected": dict(ctrl.estimator.outliers),
                                 "sensor_delay_s": st.sensor_delay,
                                 "T_sensor_lag_s": st.T_sensor_lag,
+                                "length_sensor_lag_s": st.length_sensor_lag,
                                 "T_sensor_at": st.T_sensor_at}
     elif st.controller == "pid":
         tu = ctrl.tuning
