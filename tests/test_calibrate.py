@@ -100,7 +100,7 @@ BAD = {
     "negative": ("temperature,load,actuation_strain\n300,-1,0\n310,1,0.1\n320,1,0\n",
                  "negative"),
     "overload": ("temperature,load,actuation_strain\n300,50,0\n310,50,0.1\n320,50,0.1\n",
-                 "outside the model's range"),
+                 "beyond the muscle's capacity of"),
     "celsius": ("temperature,load,actuation_strain\n30,1,0\n60,1,0.1\n90,1,0.1\n", "kelvin"),
     "empty": ("temperature,load,actuation_strain\n", "no data rows"),
     "percent": ("temperature,load,actuation_strain\n300,1,0\n350,1,8.5\n390,1,19\n",

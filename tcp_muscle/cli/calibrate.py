@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from .common import input_file, output_file, params_from
+from .common import check_data_loads, input_file, output_file, params_from
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -16,6 +16,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     input_file("--data", args.data)
     if args.out:
         output_file("--out", args.out)
+    data = calibrate.read_csv(args.data)   # every point's load refused beyond the capacity
+    check_data_loads(p, ((f"--data {args.data}, row {i + 1}", F, T) for i, (T, F) in
+                         enumerate(zip(data.temperature, data.load, strict=True))))
     rep = calibrate.calibrate_file(args.data, p, fit=tuple(args.fit or calibrate.DEFAULT_FIT),
                                    sigma=args.sigma, out=args.out)
     if args.json:

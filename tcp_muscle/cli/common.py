@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 from tcp_muscle.model import Params
@@ -121,6 +122,42 @@ def check_load(p: Params, load: float, flag: str = "--load",
     except (ValueError, TCPModelError):
         return   # a bad temperature or an unloaded coil without equilibrium: the run says so
     if load > cap:
-        raise ValueError(f"{flag} {load!r}: beyond the muscle's capacity of {cap:.4g} N at "
-                         f"{T:.5g} K (the overload limit: rope surface strain above "
-                         f"strain_limit {p.strain_limit:g}, or the coil pulled straight)")
+        raise ValueError(f"{flag} {load!r}: {_beyond(p, cap, T)}")
+
+
+def _beyond(p: Params, capacity: float, temperature: float) -> str:
+    """The common words of an overload refusal."""
+    return (f"beyond the muscle's capacity of {capacity:.4g} N at {temperature:.5g} K (the "
+            f"overload limit: rope surface strain above strain_limit {p.strain_limit:g}, or the "
+            "coil pulled straight)")
+
+
+def check_data_loads(p: Params, points: Iterable[tuple[str, float, float]]) -> None:
+    """Refuse data with a load beyond the muscle's capacity, as :func:`check_load` refuses a
+    flag's: ``points`` are ``(where, load [N], temperature [K])``, ``where`` naming the file
+    and the row or sample; the first point whose load exceeds the capacity at its temperature
+    (:func:`tcp_muscle.model.load_capacity`) is a ``ValueError`` naming it, the load and the
+    capacity. Each distinct point costs one equilibrium (the capacity is computed only for a
+    point that overloads); a point at which the coil fails otherwise (coil contact, a
+    temperature outside the model's range) is left to the fit, which says so."""
+    from tcp_muscle.model import OverloadError, TCPModelError, coil_equilibrium, load_capacity
+
+    seen = set()
+    for where, load, T in points:
+        F, T = float(load), float(T)
+        if (F, T) in seen:
+            continue
+        seen.add((F, T))
+        try:
+            coil_equilibrium(p, T, F)
+            continue
+        except OverloadError:
+            pass
+        except (ValueError, TCPModelError):
+            continue
+        try:
+            cap = load_capacity(p, T)
+        except (ValueError, TCPModelError):
+            continue
+        if F > cap:
+            raise ValueError(f"{where}: load {F!r} N: {_beyond(p, cap, T)}")

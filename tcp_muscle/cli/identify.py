@@ -13,7 +13,7 @@ from pathlib import Path
 from tcp_muscle.model import TCPModelError
 from tcp_muscle.model.electrical import DRIVES
 
-from .common import input_file, output_dir, output_file, params_from
+from .common import check_data_loads, input_file, output_dir, output_file, params_from
 
 #: the thermal structures ``--structure`` names (the heater node has its own option)
 STRUCTURE_NAMES = ("one-linear", "one-natural", "two-linear", "two-natural")
@@ -74,6 +74,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     held = [r for f in args.validate or ()
             for r in read_runs(f, load=args.load, ambient=args.ambient,
                                coil_length=p.coil_length)]
+    # a load beyond the capacity at the run's ambient (as step and track refuse one)
+    check_data_loads(p, ((f"{flag} {r.name}, t = {t:g} s", F, Ta)
+                         for flag, rs in (("--data", runs), ("--validate", held)) for r in rs
+                         for t, F, Ta in _load_points(r)))
     runs = [intersample(r, args.intersample) for r in runs]
     held = [intersample(r, args.intersample) for r in held]
     if args.operating_point is not None:
@@ -146,6 +150,17 @@ def _cmd_identify(args: argparse.Namespace) -> int:
                          f"{structure_of(ident.params)}, and {refused}; the fitted parameters "
                          "are in --out; for an FMU fit --structure one-linear or one-natural")
     return 0
+
+
+def _load_points(run) -> list[tuple[float, float, float]]:
+    """(time [s], load [N], ambient [K]) of the first sample of each distinct load and ambient
+    of ``run``, in time order (the points its loads are checked at)."""
+    seen, out = set(), []
+    for t, F, Ta in zip(run.time, run.F_load, run.T_amb, strict=True):
+        if (F, Ta) not in seen:
+            seen.add((F, Ta))
+            out.append((float(t), float(F), float(Ta)))
+    return out
 
 
 def fmu_refusal(p) -> str:
