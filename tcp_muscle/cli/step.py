@@ -51,6 +51,10 @@ def _cmd_step(args: argparse.Namespace) -> int:
         fp = fmu_params(args.fmu)
         if fp is not None:
             p, source = fp, f"the start values of the FMU {args.fmu}"
+        else:   # a native FMU: the comparison model is --preset/--params, of its structure
+            from tcp_muscle.model import thermal
+
+            check_fmu_kind(args.fmu, "step", thermal_nodes=thermal.n_states(p), model=source)
     check_load(p, args.load, temperature=args.ambient)
     output_dir("--out", args.out)
     summary = run_step_experiment(

@@ -59,6 +59,18 @@ def _check_loads(args: argparse.Namespace, p) -> None:
         check_load(plant_p, f, flag="--load-step")
 
 
+def _check_bound_model(args: argparse.Namespace, p) -> None:
+    """Refuse ``--bound`` on an FMU that carries no full parameter set (a native FMU) and has
+    another thermal structure than ``p``: the bound would be computed for another plant."""
+    from tcp_muscle.model import thermal
+    from tcp_muscle.runtime.fmu_file import check_fmu_kind, fmu_params
+
+    if fmu_params(args.fmu) is None:
+        source = f"file {args.params}" if args.params else f"preset {args.preset}"
+        check_fmu_kind(args.fmu, "track --bound", drive=args.drive,
+                       thermal_nodes=thermal.n_states(p), model=source)
+
+
 def _cmd_track(args: argparse.Namespace) -> int:
     from tcp_muscle.experiments.loop import TrackingSettings, run_experiment
     from tcp_muscle.runtime.fmu_file import check_fmu_file
@@ -90,6 +102,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
             raise ValueError(f"{flag} {v!r}: must be a number of seconds >= 0")
     p = params_from(args)
     _check_loads(args, p)
+    if args.fmu and args.bound:
+        _check_bound_model(args, p)
     st = TrackingSettings(
         controller=args.controller, scenario=args.scenario, reference=args.reference,
         duration=args.duration, load=args.load,

@@ -88,10 +88,12 @@ def fmu_kind(path: str | Path) -> dict[str, Any]:
 
 
 def check_fmu_kind(path: str | Path, command: str, what: str = "--fmu",
-                   drive: str | None = None, thermal_nodes: int | None = None) -> dict[str, Any]:
+                   drive: str | None = None, thermal_nodes: int | None = None,
+                   model: str = "model") -> dict[str, Any]:
     """``fmu_kind(path)`` if the FMU is isotonic (input ``F_load``), of ``drive`` when given and
-    with ``thermal_nodes`` when given; otherwise ``ValueError`` naming the flag, the path, what
-    the FMU is, what ``command`` needs and the ``tcp-muscle build-fmu`` line that builds it."""
+    with ``thermal_nodes`` when given (those of ``model``, the parameter set ``command``
+    compares the FMU with, named so in the message); otherwise ``ValueError`` naming the flag,
+    the path, what the FMU is, what ``command`` needs and the fix."""
     kind = fmu_kind(path)
     where = f"{what} {str(path)!r}"
     if kind["causality"] != "isotonic":
@@ -107,9 +109,11 @@ def check_fmu_kind(path: str | Path, command: str, what: str = "--fmu",
                          f"driven by {drive}: build it with 'tcp-muscle build-fmu --drive "
                          f"{drive}'")
     if thermal_nodes is not None and kind["thermal_nodes"] != thermal_nodes:
-        raise ValueError(f"{where}: a {'two' if kind['thermal_nodes'] == 2 else 'one'}-node "
-                         f"thermal FMU; {command} here needs a "
-                         f"{'two' if thermal_nodes == 2 else 'one'}-node one: build it from a "
-                         "parameter file with thermal_nodes = \"two\" ('tcp-muscle build-fmu "
-                         "--params P.json')")
+        nodes = {1: "one", 2: "two"}
+        raise ValueError(f"{where}: a {nodes[kind['thermal_nodes']]}-node thermal FMU that "
+                         f"carries no full parameter set, and {command} would compare it with "
+                         f"the {model}, which has {nodes.get(thermal_nodes, thermal_nodes)} "
+                         "node(s): give the parameter file the FMU was built from (--params "
+                         "P.json), or build the FMU from the parameters compared with "
+                         "('tcp-muscle build-fmu --params P.json')")
     return kind
