@@ -105,7 +105,8 @@ def register(sub, common) -> None:
     sp.add_argument("--fmu", metavar="PATH",
                     help="use this isotonic FMU instead of building (or reusing) the cached "
                          "one; its parameters (start values) are the library model it is "
-                         "compared with and linearised from")
+                         "compared with and linearised from (a native FMU carries none: "
+                         "--preset/--params then, of the FMU's thermal structure)")
     sp.add_argument("--interface", choices=("ModelExchange", "CoSimulation"),
                     default="ModelExchange", help="FMI interface to run")
     sp.set_defaults(func=_cmd_step)
