@@ -15,7 +15,12 @@
   one-node linear one, and of the native isometric FMU (length_set held, the force solved
   for) against the isotonic one (C driver and callgrind instructions);
 * fmpy Model Exchange (CVode) 1000 s, output every 0.1 s, heating input: the native and the
-  Python-backed FMU against the trivial C FMU (``bench_fmu.py``).
+  Python-backed FMU against the trivial C FMU (``bench_fmu.py``);
+* the thermal right-hand side alone (``gen_rhs`` of the FMU's generated C, compiled as its
+  binary is, by ``native_rhs_latency.c``), natural heat loss against linear: its latency
+  (dependent calls) and throughput (independent calls). The FMU cycle pays about the whole
+  latency difference (the heat-loss chain does not overlap with the coil equilibrium), so
+  this row says how much of the natural cycle's extra time is the heat-loss chain itself.
 
 ``python -m tcp_muscle.benchmarks.bench_native`` prints the table; ``tcp-muscle bench`` includes it.
 """
@@ -64,6 +69,31 @@ def _cycle_c(exe: Path, fmu: Path, n: int) -> float:
     if r.returncode != 0 or line is None:
         raise RuntimeError(f"cycle driver failed on {fmu.name}: {r.stdout} {r.stderr}")
     return float(line.split()[1])
+
+
+def _rhs_times(fmu: Path, p, td: Path) -> dict[str, float]:
+    """``{"latency", "throughput"}`` [ns] of the FMU's ``gen_rhs`` (``native_rhs_latency.c``
+    linked with the FMU's ``sources/tcpm_gen.c``, compiled as the FMU's binary is: ``zig cc``
+    for the host's platform, -O2 -fno-math-errno; the host's cc without zig)."""
+    from tcp_muscle.fmu_build.platforms import PLATFORMS, host_platform, zig_cc
+
+    _driver_args(fmu)   # extracts the FMU
+    src = fmu.with_suffix("") / "sources"
+    exe = td / f"rhs_{fmu.parent.name}"
+    flags = ["-O2", "-fno-math-errno", f"-I{src}", str(HERE / "native_rhs_latency.c"),
+             str(src / "tcpm_gen.c"), "-o", str(exe), "-lm"]
+    try:
+        cmd = [*zig_cc(), "-target", PLATFORMS[host_platform() or "x86_64-linux"].zig_target,
+               *flags]
+    except RuntimeError:
+        cmd = ["cc", *flags]
+    subprocess.run(cmd, check=True, capture_output=True)
+    r = subprocess.run([str(exe), *(repr(float(getattr(p, k))) for k in
+                                    ("density", "specific_heat", "h_conv", "surface_factor"))],
+                       capture_output=True, text=True, timeout=600, check=True)
+    got = dict(line.split()[:2] for line in r.stdout.splitlines())
+    return {"latency": float(got["RHS_LATENCY_NS"]),
+            "throughput": float(got["RHS_THROUGHPUT_NS"])}
 
 
 def _instructions(exe: Path, fmu: Path, td: Path) -> float | None:
@@ -119,6 +149,9 @@ def run(quick: bool = False) -> list[dict]:
               for k, fmu_k in (("trivial", trivial), ("native", native),
                                ("isometric", isometric), ("natural", natural),
                                ("natural_two", natural_two))}
+        rhs = {k: _rhs_times(fmu_k, p_k, td) for k, fmu_k, p_k in
+               (("native", native, presets.paper_3x3()),
+                ("natural", natural, presets.paper_3x3(heat_loss_model="natural")))}
         f = {k: bf.per_call(fmu, 1000 if quick else 3000)["cycle_outputs_us"]
              for k, fmu in (("trivial", trivial), ("native", native))}
         sim = {}
@@ -139,6 +172,14 @@ def run(quick: bool = False) -> list[dict]:
         dict(name="native FMU cycle, C driver: isometric", value=c["isometric"], unit="ns",
              target="", baseline="native FMU, isotonic", baseline_value=c["native"],
              ratio=c["isometric"] / c["native"]),
+        dict(name="native thermal RHS latency: natural heat loss", value=rhs["natural"]["latency"],
+             unit="ns", target="", baseline="linear heat loss",
+             baseline_value=rhs["native"]["latency"],
+             ratio=rhs["natural"]["latency"] / rhs["native"]["latency"]),
+        dict(name="native thermal RHS throughput: natural heat loss",
+             value=rhs["natural"]["throughput"], unit="ns", target="",
+             baseline="linear heat loss", baseline_value=rhs["native"]["throughput"],
+             ratio=rhs["natural"]["throughput"] / rhs["native"]["throughput"]),
         dict(name="native FMU cycle, fmpy low-level API", value=f["native"], unit="us",
              target="<= 3x", baseline="trivial 1-state C FMU, same layer",
              baseline_value=f["trivial"], ratio=f["native"] / f["trivial"]),
