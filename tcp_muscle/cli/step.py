@@ -51,6 +51,10 @@ def _cmd_step(args: argparse.Namespace) -> int:
         fp = fmu_params(args.fmu)
         if fp is not None:
             p, source = fp, f"the start values of the FMU {args.fmu}"
+        else:   # a native FMU: the comparison model is --preset/--params, of its structure
+            from tcp_muscle.model import thermal
+
+            check_fmu_kind(args.fmu, "step", thermal_nodes=thermal.n_states(p), model=source)
     check_load(p, args.load, temperature=args.ambient)
     output_dir("--out", args.out)
     summary = run_step_experiment(
@@ -101,7 +105,8 @@ def register(sub, common) -> None:
     sp.add_argument("--fmu", metavar="PATH",
                     help="use this isotonic FMU instead of building (or reusing) the cached "
                          "one; its parameters (start values) are the library model it is "
-                         "compared with and linearised from")
+                         "compared with and linearised from (a native FMU carries none: "
+                         "--preset/--params then, of the FMU's thermal structure)")
     sp.add_argument("--interface", choices=("ModelExchange", "CoSimulation"),
                     default="ModelExchange", help="FMI interface to run")
     sp.set_defaults(func=_cmd_step)
