@@ -18,8 +18,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
+
+from .values import Value
+
+#: the tolerances of :func:`step` (scipy's RK45): relative [1] and absolute [rad, rad/s]
+RTOL, ATOL = 1e-10, 1e-13
 
 
 @dataclass(frozen=True)
@@ -48,28 +54,39 @@ class Pulley:
             raise ValueError(f"pulley L_ref = {self.L_ref!r}: allowed: two finite lengths > 0 m")
 
 
-def tendon_forces(j: Pulley, theta: float, L: tuple[float, float]) -> tuple[float, float]:
-    """The two tendons' forces [N] at the angle ``theta`` [rad] and muscle lengths ``L`` [m]."""
+def tendon_forces(j: Pulley, theta: Value, L: tuple[Value, Value], xp: ModuleType = math
+                  ) -> tuple[Value, Value]:
+    """The two tendons' forces [N] at the angle ``theta`` [rad] and muscle lengths ``L`` [m]
+    (floats, or CasADi symbols with ``xp=casadi``: the joint FMU generates C from this)."""
     s1 = (j.L_ref[0] - L[0]) - j.r * theta
     s2 = (j.L_ref[1] - L[1]) + j.r * theta
-    return max(0.0, j.F_pre + j.k * s1), max(0.0, j.F_pre + j.k * s2)
+    if xp is math:
+        return max(0.0, j.F_pre + j.k * s1), max(0.0, j.F_pre + j.k * s2)
+    return xp.fmax(0.0, j.F_pre + j.k * s1), xp.fmax(0.0, j.F_pre + j.k * s2)
+
+
+def acceleration(j: Pulley, x: tuple[Value, Value], L: tuple[Value, Value],
+                 xp: ModuleType = math) -> Value:
+    """theta'' [rad/s^2] at the state ``x`` = (theta [rad], omega [rad/s])."""
+    F1, F2 = tendon_forces(j, x[0], L, xp)
+    return (j.r * (F1 - F2) - j.b * x[1]) / j.J
 
 
 def derivative(j: Pulley, x: np.ndarray, L: tuple[float, float]) -> np.ndarray:
     """d(theta, omega)/dt [rad/s, rad/s^2] of the state ``x`` = (theta, omega), shape (2,)."""
-    F1, F2 = tendon_forces(j, float(x[0]), L)
-    return np.array([x[1], (j.r * (F1 - F2) - j.b * x[1]) / j.J])
+    return np.array([x[1], acceleration(j, (float(x[0]), x[1]), L)])
 
 
 def step(j: Pulley, x: np.ndarray, L: tuple[float, float], h: float) -> np.ndarray:
     """The state (theta [rad], omega [rad/s]) after ``h`` [s] with the muscle lengths ``L``
-    held (scipy's adaptive RK45, rtol 1e-10)."""
+    held (scipy's adaptive RK45 over (0, h), :data:`RTOL`, :data:`ATOL`; the joint FMU's C
+    integrator is the same algorithm)."""
     from scipy.integrate import solve_ivp
 
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"pulley step h = {h!r} s: allowed: finite, > 0")
     sol = solve_ivp(lambda _t, y: derivative(j, y, L), (0.0, h), np.asarray(x, float),
-                    rtol=1e-10, atol=1e-13)
+                    rtol=RTOL, atol=ATOL)
     if not sol.success:
         raise RuntimeError(f"pulley step of {h} s failed: {sol.message}")
     return sol.y[:, -1]
