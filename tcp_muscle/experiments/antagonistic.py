@@ -40,6 +40,20 @@ def muscle_stiffness(params, T: float, F: float, dF: float = 1e-3) -> float:
     return abs(2 * dF / (pr.L0 * dc))
 
 
+def stiffness_bound(params, F_pre: float, T_amb: float, T_max: float) -> float:
+    """The muscle's smallest stiffness dF/dL [N/m] at the pretension ``F_pre`` [N] over the
+    loop's temperatures (``T_amb`` and ``T_max`` - 5 K): the tendon stiffness of an explicitly
+    coupled pair must stay below it."""
+    return min(muscle_stiffness(params, T, F_pre) for T in (T_amb, T_max - 5.0))
+
+
+def check_tendon(k: float, K_m: float) -> None:
+    """``ValueError`` unless 0 < ``k`` < ``K_m`` [N/m] (:func:`stiffness_bound`)."""
+    if not (0 < k < K_m):
+        raise ValueError(f"tendon stiffness k = {k!r} N/m: allowed: (0, {K_m:.4g}) N/m, below "
+                         "the muscle's stiffness (the explicit coupling's stability)")
+
+
 def run_pair(duration: float, references: Sequence[Reference], params=None, *, dt: float = 0.2,
              r: float = 0.01, J: float = 2e-4, b: float = 2e-3, k: float = 40.0,
              F_pre: float = 0.981, T_amb: float = 298.15, T_max: float = 393.15,
@@ -61,10 +75,7 @@ def run_pair(duration: float, references: Sequence[Reference], params=None, *, d
     p = params if params is not None else presets.paper_3x3()
     if len(references) != 2:
         raise ValueError(f"references: {len(references)} given; allowed: two (muscle 1, 2)")
-    K_m = min(muscle_stiffness(p, T, F_pre) for T in (T_amb, T_max - 5.0))
-    if not (0 < k < K_m):
-        raise ValueError(f"tendon stiffness k = {k!r} N/m: allowed: (0, {K_m:.4g}) N/m, below "
-                         "the muscle's stiffness (the explicit coupling's stability)")
+    check_tendon(k, stiffness_bound(p, F_pre, T_amb, T_max))
     n = int(round(duration / dt))
     keys = ("time", "theta", "omega", "L1", "L2", "F1", "F2", "P1", "P2", "T1", "T2", "c1",
             "c2", "ref1", "ref2")
@@ -101,6 +112,83 @@ def run_pair(duration: float, references: Sequence[Reference], params=None, *, d
                 meas = [pm.step(dt) for pm in plants]
                 L = (meas[0]["length"], meas[1]["length"])
                 x = pl.step(joint, x, L, dt)
+        finally:
+            for pm in plants:
+                pm.close()
+            for c in ctrls:
+                c.close()
+    return rows
+
+
+PAIR_KEYS = ("time", "theta", "omega", "L1", "L2", "F1", "F2", "P1", "P2", "T1", "T2", "c1",
+             "c2", "ref1", "ref2")
+
+
+def run_pair_jacobi(duration: float, references: Sequence[Reference], params=None, *,
+                    dt: float = 0.2, r: float = 0.01, J: float = 2e-4, b: float = 2e-3,
+                    k: float = 40.0, F_pre: float = 0.981, T_amb: float = 298.15,
+                    T_max: float = 393.15, fmi_version: int = 3,
+                    workdir: Path | None = None) -> dict[str, np.ndarray]:
+    """:func:`run_pair` with the coupling of a Jacobi co-simulation master (ecos, libcosim):
+    per sample every part steps from the values of the last exchange (the controllers from
+    the muscles' lengths, the muscles with the commands and tendon forces, the joint with the
+    lengths held), then the outputs read after the steps are passed on; a one-sample delay on
+    every connection. The muscles run their Co-Simulation interface (as in a master). Rows
+    after each step (``time`` = (k + 1) ``dt``; the keys of :func:`run_pair`; lengths,
+    contractions and forces read after the exchange, as a master reads them; ``ref`` the
+    reference the step used)."""
+    from tcp_muscle.controllers.controller_fmu import FMUController, build_pid_fmu
+    from tcp_muscle.fmu_build.core_build import build_native_fmu
+    from tcp_muscle.model import presets
+    from tcp_muscle.model import pulley as pl
+    from tcp_muscle.runtime.plant import FMUPlant
+
+    from .loop import make_controller
+
+    p = params if params is not None else presets.paper_3x3()
+    if len(references) != 2:
+        raise ValueError(f"references: {len(references)} given; allowed: two (muscle 1, 2)")
+    check_tendon(k, stiffness_bound(p, F_pre, T_amb, T_max))
+    n = int(round(duration / dt))
+    rows: dict[str, Any] = {key: np.full(n, math.nan) for key in PAIR_KEYS}
+    with tempfile.TemporaryDirectory(prefix="tcpm_pair_", dir=workdir) as td:
+        muscle = build_native_fmu(Path(td) / "m" / "TCPMuscle.fmu", p, fmi_version)
+        ctrl_py = make_controller("pid", p, dt, T_max, None, T_amb, F_pre)
+        cfmu = build_pid_fmu(Path(td) / "c" / "Controller.fmu", ctrl_py, fmi_version)
+        start = {"T": T_amb, "T_amb": T_amb, "F_load": F_pre, "P_heat": 0.0}
+        plants = [FMUPlant(muscle, start=start, outputs=("length", "contraction", "T"),
+                           interface="CoSimulation") for _ in range(2)]
+        ctrls = [FMUController.for_loop(cfmu, dt) for _ in range(2)]
+        try:
+            meas = [pm.measure() for pm in plants]
+            L = (meas[0]["length"], meas[1]["length"])
+            joint = pl.Pulley(r=r, J=J, b=b, k=k, F_pre=F_pre, L_ref=L)
+            x = np.zeros(2)
+            F = pl.tendon_forces(joint, 0.0, L)
+            u = [0.0, 0.0]                      # the controllers' output before a step
+            for pm, Fi, ui in zip(plants, F, u, strict=True):
+                pm.set_inputs(F_load=Fi, P_heat=ui)
+            for i in range(n):
+                t = i * dt
+                ref = [float(rf(np.array([t]))[0]) for rf in references]
+                u = [c.control(t, m, rf, T_amb) for c, m, rf in zip(ctrls, meas, references,
+                                                                     strict=True)]
+                meas = [pm.step(dt) for pm in plants]
+                x = pl.step(joint, x, L, dt)
+                F = pl.tendon_forces(joint, float(x[0]), L)     # read before the exchange
+                L = (meas[0]["length"], meas[1]["length"])
+                for pm, Fi, ui in zip(plants, F, u, strict=True):
+                    pm.set_inputs(F_load=Fi, P_heat=ui)
+                after = [pm.read("length", "contraction", "T") for pm in plants]
+                Fr = pl.tendon_forces(joint, float(x[0]), L)    # the joint's outputs now
+                for key, v in (("time", (i + 1) * dt), ("theta", x[0]), ("omega", x[1]),
+                               ("L1", after[0]["length"]), ("L2", after[1]["length"]),
+                               ("F1", Fr[0]), ("F2", Fr[1]), ("P1", u[0]), ("P2", u[1]),
+                               ("T1", after[0]["T"]), ("T2", after[1]["T"]),
+                               ("c1", after[0]["contraction"]),
+                               ("c2", after[1]["contraction"]), ("ref1", ref[0]),
+                               ("ref2", ref[1])):
+                    rows[key][i] = v
         finally:
             for pm in plants:
                 pm.close()

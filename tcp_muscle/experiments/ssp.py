@@ -310,3 +310,8 @@ def run_libcosim(ssp: Path, duration: float, dt: float,
             idx[MUSCLE], [vr[MUSCLE]["length"], vr[MUSCLE]["T"]])
         rows["u"][k] = obs.last_real_values(idx[CONTROLLER], [vr[CONTROLLER][heat]])[0]
     return rows
+
+
+#: the SSD element writers, for the archives of other systems (:mod:`.pair_ssp`): a
+#: component's ``Connectors`` (``names``: connector name -> kind) and its ``ParameterBindings``
+add_connectors, add_parameter_binding = _connectors, _binding
