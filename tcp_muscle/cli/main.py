@@ -12,6 +12,7 @@ from . import (
     bench,
     build_controller_fmu,
     build_fmu,
+    build_pair_ssp,
     build_ssp,
     calibrate,
     campaign,
@@ -25,8 +26,8 @@ from . import (
 )
 
 #: the subcommands, in the order of ``tcp-muscle --help``
-COMMANDS = (equilibrium, params, build_fmu, build_controller_fmu, build_ssp, step, track,
-            campaign, demo, bench, reproduce, calibrate, identify)
+COMMANDS = (equilibrium, params, build_fmu, build_controller_fmu, build_ssp, build_pair_ssp,
+            step, track, campaign, demo, bench, reproduce, calibrate, identify)
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -210,15 +210,18 @@ def example_references() -> tuple[Reference, Reference]:
     return ref1, ref2
 
 
-def write_figure(out: Path, duration: float = 140.0) -> Path:
-    """The example (:func:`example_references`, the defaults of :func:`run_pair`) as
-    ``out/antagonistic_pair.png``: angle, contractions, tendon forces, powers."""
+TITLE = ("antagonistic pair: two paper_3x3 muscle FMUs on a pulley (r = 10 mm, J = 2e-4 kg m², "
+         "b = 2e-3 N m s,\ntendons 40 N/m, 0.981 N pretension), one PID controller FMU each")
+
+
+def plot_pair(d: dict[str, np.ndarray], path: Path, title: str = TITLE) -> Path:
+    """The rows ``d`` of a pair run (:func:`run_pair` or a master's) as ``path``: angle,
+    contractions, tendon forces, powers."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    d = run_pair(duration, example_references())
     fig, axs = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
     axs[0, 0].plot(d["time"], d["theta"], "k")
     axs[0, 0].set_ylabel("joint angle θ [rad]")
@@ -236,15 +239,18 @@ def write_figure(out: Path, duration: float = 140.0) -> Path:
         a.legend(fontsize=8)
     for a in axs[1]:
         a.set_xlabel("time [s]")
-    fig.suptitle("antagonistic pair: two paper_3x3 muscle FMUs on a pulley (r = 10 mm, "
-                 "J = 2e-4 kg m², b = 2e-3 N m s,\ntendons 40 N/m, 0.981 N pretension), "
-                 "one PID controller FMU each", fontsize=9)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "antagonistic_pair.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def write_figure(out: Path, duration: float = 140.0) -> Path:
+    """The example (:func:`example_references`, the defaults of :func:`run_pair`) as
+    ``out/antagonistic_pair.png``: angle, contractions, tendon forces, powers."""
+    return plot_pair(run_pair(duration, example_references()), out / "antagonistic_pair.png")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -126,6 +126,7 @@ def build_pair_ssp(out: Path, params=None, *, fmi_version: int = 3, dt: float = 
     if out.suffix != ".ssp":
         raise ValueError(f"--out {str(out)!r} must end in .ssp")
     p = params if params is not None else presets.paper_3x3()
+    pl.Pulley(r=r, J=J, b=b, k=k, F_pre=F_pre, L_ref=(1.0, 1.0))   # checked before building
     K_m = stiffness_bound(p, F_pre, T_amb, T_max)
     check_tendon(k, K_m)
     ctrl = make_controller("pid", p, dt, T_max, None, T_amb, F_pre)
@@ -189,3 +190,22 @@ def run_ecos_pair(ssp: Path, duration: float, dt: float, references: Sequence[Re
                 rows[f"ref{j}"][i] = ref[j - 1]
         sim.terminate()
     return rows
+
+
+def write_figure(out: Path, duration: float = 140.0, fmi_version: int = 3) -> Path:
+    """The example of :func:`tcp_muscle.experiments.antagonistic.write_figure` built as an SSP
+    (:func:`build_pair_ssp`, its defaults) and run in ecos, as
+    ``out/antagonistic_pair_ssp.png``."""
+    from .antagonistic import TITLE, example_references, plot_pair
+
+    with tempfile.TemporaryDirectory(prefix="tcpm_pair_fig_") as td:
+        ssp = build_pair_ssp(Path(td) / "PAIR.ssp", fmi_version=fmi_version)
+        rows = run_ecos_pair(ssp, duration, 0.2, example_references())
+    title = TITLE.replace("antagonistic pair:", "antagonistic pair as an SSP in ecos:")
+    return plot_pair(rows, Path(out) / "antagonistic_pair_ssp.png", title)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    print(write_figure(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/figures")))
