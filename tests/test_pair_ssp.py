@@ -214,6 +214,30 @@ def test_a_slack_tendon_pulls_nothing_and_the_fmu_integrates_as_the_runtime(join
     assert x[0] < -0.1                                # wound towards muscle 2
 
 
+@pytest.mark.parametrize("v", [3, 2])
+def test_a_serialized_state_continues_the_joint_bit_for_bit(joints, v):
+    j = Joint(joints[v])
+    j.set(L_1=0.108, L_2=0.1105)
+    for _ in range(3):
+        j.step(0.2)
+    f = j.fmu
+    state = f.getFMUState() if v == 3 else f.getFMUstate()
+    blob = f.serializeFMUState(state) if v == 3 else f.serializeFMUstate(state)
+    t = j.t
+    first = []
+    for _ in range(3):
+        j.step(0.2)
+        first.append(j.get("theta", "omega", "F_1", "F_2"))
+    state2 = f.deserializeFMUState(blob) if v == 3 else f.deSerializeFMUstate(blob)
+    (f.setFMUState if v == 3 else f.setFMUstate)(state2)
+    j.t = t
+    again = []
+    for _ in range(3):
+        j.step(0.2)
+        again.append(j.get("theta", "omega", "F_1", "F_2"))
+    assert again == first and first[0][0] != first[-1][0]
+
+
 BAD = [("r", 0.0, r"\(0, inf\) m"), ("J", -1.0, r"\(0, inf\) kg.m2"),
        ("b", math.nan, r"\[0, inf\) N.m.s/rad"), ("k", 90.0, r"\(0, 90\) N/m \(below the "
                                                         "muscle's stiffness"),
@@ -236,6 +260,27 @@ def test_bad_joint_parameters_are_refused_by_name_at_instantiation(joints, v, na
     j.set(L_1=0.11, L_2=0.11)
     j.step(0.2)
     assert j.get("theta") == [0.0]                     # at rest: nothing moves
+
+
+@pytest.mark.slow
+def test_a_value_the_fmu_refuses_in_the_archive_stops_the_ecos_run(ssps, tmp_path):
+    """ecos goes on with the FMU's start value when a parameter value of the SSD is refused;
+    run_ecos_pair reads every bound value back after initialization and names the one."""
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(ssps[3]) as z, zipfile.ZipFile(bad, "w") as o:
+        for n in z.namelist():
+            data = z.read(n)
+            if n == "SystemStructure.ssd":
+                root = ET.fromstring(data)
+                comp = next(c for c in root.iter(f"{{{SSD}}}Component")
+                            if c.get("name") == "joint")
+                par = next(p for p in comp.iter() if p.get("name") == "k")
+                next(iter(par)).set("value", "90.0")
+                data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+            o.writestr(n, data)
+    with pytest.raises(ValueError, match=r"bad.ssp: joint.k = 90.0 was refused by the FMU "
+                       r"\(it holds 40.0\); the FMU's range: \[.*, 81.7"):
+        run_ecos_pair(bad, 1.0, 0.2, example_references())
 
 
 def test_a_stiff_tendon_or_a_bad_joint_is_refused_before_anything_is_built(capsys, tmp_path):

@@ -156,21 +156,65 @@ def build_pair_ssp(out: Path, params=None, *, fmi_version: int = 3, dt: float = 
     return out
 
 
+def archive_values(ssp: Path) -> dict[str, dict[str, float]]:
+    """The ParameterBindings' values of the archive ``ssp``: component -> name -> value."""
+    with zipfile.ZipFile(ssp) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    out: dict[str, dict[str, float]] = {}
+    for comp in root.iter(_q(SSD, "Component")):
+        vals = out.setdefault(comp.get("name", ""), {})
+        for par in comp.iter(_q(SSV, "Parameter")):
+            real = par.find(_q(SSV, "Real"))
+            if real is not None:
+                vals[par.get("name", "")] = float(real.get("value", "nan"))
+    return out
+
+
+def _check_applied(ssp: Path, values: dict[str, dict[str, float]], get) -> None:
+    """``ValueError`` naming the first parameter value of the archive that the master's FMU
+    does not hold after initialization (an FMU refuses a value outside its range, and ecos
+    goes on with the FMU's start value). Inputs are left out: connections overwrite them."""
+    from fmpy import read_model_description
+
+    source = {JOINT: "joint", **{m: "muscle" for m in MUSCLES},
+              **{c: "controller" for c in CONTROLLERS}}
+    with tempfile.TemporaryDirectory(prefix="tcpm_pair_md_") as td:
+        with zipfile.ZipFile(ssp) as z:
+            z.extractall(td)
+        mds = {name: {v.name: v for v in read_model_description(
+            str(Path(td) / "resources" / f"{name}.fmu")).modelVariables}
+            for name in set(source.values())}
+    for comp, vals in values.items():
+        variables = mds[source[comp]]
+        for name, v in vals.items():
+            var = variables.get(name)
+            if var is None or var.causality != "parameter":
+                continue
+            held = get(f"{comp}::{name}")
+            if held != v:
+                rng = f"[{var.min}, {var.max}] {var.unit or ''}".rstrip()
+                raise ValueError(f"{ssp.name}: {comp}.{name} = {v!r} was refused by the FMU "
+                                 f"(it holds {held!r}); the FMU's range: {rng}")
+
+
 def run_ecos_pair(ssp: Path, duration: float, dt: float, references: Sequence[Reference]
                   ) -> dict[str, np.ndarray]:
     """Run the pair ``ssp`` in ecos for ``duration`` [s] at the step ``dt`` [s] (the
     controllers' sample time), setting ``controller_i.contraction_ref`` from ``references``
     before each step; the rows of
     :func:`tcp_muscle.experiments.antagonistic.run_pair_jacobi` (after each step:
-    ``time`` = (k + 1) ``dt``)."""
+    ``time`` = (k + 1) ``dt``). A parameter value of the archive that an FMU refused (ecos
+    goes on without it) is a ``ValueError`` naming it."""
     from ecospy import EcosSimulation
 
     if len(references) != 2:
         raise ValueError(f"references: {len(references)} given; allowed: two (muscle 1, 2)")
     n = int(round(duration / dt))
     rows: dict[str, Any] = {key: np.full(n, math.nan) for key in PAIR_KEYS}
+    values = archive_values(ssp)
     with EcosSimulation(dt, ssp_path=str(ssp)) as sim:
         sim.init()
+        _check_applied(ssp, values, sim.get_real)
         for i in range(n):
             t = i * dt
             ref = [float(rf(np.array([t]))[0]) for rf in references]
