@@ -238,6 +238,24 @@ def test_a_serialized_state_continues_the_joint_bit_for_bit(joints, v):
     assert again == first and first[0][0] != first[-1][0]
 
 
+@pytest.mark.parametrize("v", [3, 2])
+def test_careless_inputs_are_refused_by_name_and_the_joint_goes_on(joints, v):
+    j = Joint(joints[v])
+    for value in (math.nan, math.inf, 0.0, -0.1):
+        with pytest.raises(FMICallException):
+            j.set(L_1=value)
+        assert any(re.search(r"input L_1 = .* is (not finite|out of range); allowed: "
+                             r"\(0, inf\) m", m) for m in j.log), j.log
+    with pytest.raises(FMICallException):
+        j.set(r=0.02)                                   # fixed after initialization
+    with pytest.raises(FMICallException):
+        j.fmu.doStep(0.0, 0.0)                          # no step of 0 s
+    assert j.get("L_1", "theta", "r") == [0.11, 0.0, 0.01]   # nothing changed
+    j.set(L_1=0.108)
+    j.step(0.2)
+    assert j.get("theta")[0] > 0.0
+
+
 BAD = [("r", 0.0, r"\(0, inf\) m"), ("J", -1.0, r"\(0, inf\) kg.m2"),
        ("b", math.nan, r"\[0, inf\) N.m.s/rad"), ("k", 90.0, r"\(0, 90\) N/m \(below the "
                                                         "muscle's stiffness"),
