@@ -241,6 +241,14 @@ class EKF:
         self._k = 0
         self.reset(T0, F0)
 
+    def functions(self) -> dict[str, ca.Function]:
+        """The CasADi Functions the filter evaluates (what a generated filter compiles, so the
+        C and the Python filter share them): ``h`` (T, F) -> (contraction, [dc/dT, dc/dF]),
+        ``f`` (T, P, T_amb) -> (T_next, dT_next/dT, dT_next/dP) of one node, ``gate``
+        (:func:`innovation_gate`) and ``h_resistance`` (:attr:`h_resistance`)."""
+        return {"h": self._h.function, "f": self._f.function, "gate": self._gate.function,
+                "h_resistance": self.h_resistance}
+
     # ------------------------------------------------------------------ indices and state
     @property
     def i_sensor(self) -> int:

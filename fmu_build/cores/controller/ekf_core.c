@@ -1,0 +1,566 @@
+/* tcp-muscle: the MPC controller's estimator in C, the same numbers as
+ * controllers.estimator.EKF (see ekf_core.h). The model's formulas are the generated
+ * functions of ekf_gen.c (CasADi, from the Python filter's own Functions): ekf_h (contraction
+ * and its slopes), ekf_f (the thermal step and its derivatives), ekf_gate (the robust weight of
+ * an innovation). This file is the update around them, written in the order of the Python
+ * operations where the rounding depends on it, with Python's min/max and NumPy's clip rules.
+ *
+ * Sizes: n = EKF_N states (T, F[, d]); at most two rows in an update (length and temperature,
+ * or length and the load prior), so the innovation covariance S is 1x1 or 2x2 and is solved by
+ * LU with partial pivoting (as numpy.linalg.solve, LAPACK getrf/getrs). */
+#include <math.h>
+#include <string.h>
+
+#include "ekf_core.h"
+#include "ekf_gen.h"
+
+#define NS EKF_N
+#define MAXM 2                                   /* rows of one update */
+enum { ROW_LENGTH, ROW_TEMPERATURE, ROW_LOAD_PRIOR };
+
+/* Python's min(a, b) and max(a, b): the first argument unless the second is strictly smaller
+ * (larger) */
+static double pymin(double a, double b) { return b < a ? b : a; }
+static double pymax(double a, double b) { return b > a ? b : a; }
+
+/* numpy.clip of a float: min(max(x, lo), hi) with a NaN x kept */
+static double npclip(double x, double lo, double hi) {
+    double m = isnan(x) ? x : (x > lo ? x : lo);
+    return isnan(m) ? m : (m < hi ? m : hi);
+}
+
+typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+
+/* one generated function: scalar arguments in[], results into the pointers out[] */
+static void call(gen_fn f, const double *in, int n_in, double *const *out, int n_out) {
+    casadi_int iw[EKF_SZ_IW];
+    double w[EKF_SZ_W];
+    const double *arg[EKF_SZ_ARG];
+    double *res[EKF_SZ_RES];
+    for (int i = 0; i < n_in; i++) arg[i] = &in[i];
+    for (int i = 0; i < n_out; i++) res[i] = out[i];
+    f(arg, res, iw, w, 0);
+}
+
+/* the contraction y [1] and its slopes H = (dc/dT, dc/dF) at (T, F) */
+static void h_eval(double T, double F, double *y, double H[2]) {
+    double in[2] = {T, F};
+    double *out[2] = {y, H};
+    call(ekf_h, in, 2, out, 2);
+}
+
+/* innovation_gate: g = (sqrt(w), r0, nis, run_next, rejected) */
+static void gate_eval(double r, double S, double run, double g[5]) {
+    double in[6] = {r, S, run, EKF_GATE_SIGMA, EKF_HUBER_K, EKF_GATE_PERSIST};
+    double *out[5] = {&g[0], &g[1], &g[2], &g[3], &g[4]};
+    call(ekf_gate, in, 6, out, 5);
+}
+
+/* small dense products, row-major, sums in the order of the inner index */
+static void matmul(const double *A, const double *B, double *C, int m, int k, int n) {
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            for (int l = 0; l < k; l++) s += A[i * k + l] * B[l * n + j];
+            C[i * n + j] = s;
+        }
+}
+
+/* C = A B^T (A m x k, B n x k) */
+static void matmul_t(const double *A, const double *B, double *C, int m, int k, int n) {
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            for (int l = 0; l < k; l++) s += A[i * k + l] * B[j * k + l];
+            C[i * n + j] = s;
+        }
+}
+
+/* h P h for a row h of NS entries: (h @ P) @ h */
+static double quad(const double *h, const double *P) {
+    double v[NS];
+    for (int j = 0; j < NS; j++) {
+        double s = 0.0;
+        for (int l = 0; l < NS; l++) s += h[l] * P[l * NS + j];
+        v[j] = s;
+    }
+    double s = 0.0;
+    for (int j = 0; j < NS; j++) s += v[j] * h[j];
+    return s;
+}
+
+/* X = S^-1 B for S m x m (m = 1, 2), B m x NS: LU with partial pivoting (getrf: the pivot
+ * column scaled by the pivot's reciprocal), then the triangular solves (getrs/trsm: divisions
+ * as products with the diagonal's reciprocal) */
+static void solve(const double *S, const double *B, double *X, int m) {
+    if (m == 1) {
+        double inv = 1.0 / S[0];
+        for (int j = 0; j < NS; j++) X[j] = B[j] * inv;
+        return;
+    }
+    int p = fabs(S[2]) > fabs(S[0]);              /* the first of the largest |column 0| */
+    double a00 = p ? S[2] : S[0], a01 = p ? S[3] : S[1];
+    double a10 = p ? S[0] : S[2], a11 = p ? S[1] : S[3];
+    double l10 = a10 * (1.0 / a00);
+    double u11 = a11 - l10 * a01;
+    double i00 = 1.0 / a00, i11 = 1.0 / u11;
+    for (int j = 0; j < NS; j++) {
+        double b0 = p ? B[NS + j] : B[j], b1 = p ? B[j] : B[NS + j];
+        double y1 = b1 - b0 * l10;
+        double x1 = y1 * i11;
+        double x0 = (b0 - x1 * a01) * i00;
+        X[j] = x0;
+        X[NS + j] = x1;
+    }
+}
+
+/* EKF._clip */
+static void clip_state(double *x) {
+    x[0] = npclip(x[0], EKF_T_MIN, EKF_T_MAX);
+    x[1] = npclip(x[1], EKF_F_MIN, EKF_F_MAX);
+#if EKF_NCORE == 3
+    x[2] = npclip(x[2], -EKF_D_MAX, EKF_D_MAX);
+#endif
+}
+
+/* EKF._rows: the iterated update's innovations y - h(xi) - H (x0 - xi) and rows H (m x NS)
+ * linearised at xi */
+static void rows(const tcpm_ekf *e, const double *xi, const double *x0, const int *types,
+                 int m, const double *meas, double *res, double *H) {
+    (void)e;
+    for (int i = 0; i < m; i++) {
+        double *h = H + i * NS;
+        for (int j = 0; j < NS; j++) h[j] = 0.0;
+        if (types[i] == ROW_LENGTH) {
+            double y, Hh[2];
+            h_eval(xi[0], pymax(xi[1], 0.0), &y, Hh);
+            h[0] = Hh[0];
+            h[1] = Hh[1];
+            double dot = 0.0;
+            for (int j = 0; j < NS; j++) dot += h[j] * (x0[j] - xi[j]);
+            res[i] = meas[i] - y - dot;
+        } else if (types[i] == ROW_LOAD_PRIOR) {
+            h[1] = 1.0;
+            res[i] = meas[i] - xi[1] - (x0[1] - xi[1]);
+        } else {
+            h[0] = 1.0;
+            res[i] = meas[i] - xi[0] - (x0[0] - xi[0]);
+        }
+    }
+}
+
+/* ------------------------------------------------------------------ innovation monitor */
+static int monitor_has(const tcpm_ekf *e, int ch) {
+    for (int i = 0; i < e->m_n; i++)
+        if (e->m_order[i] == ch) return 1;
+    return 0;
+}
+
+/* InnovationMonitor.add for one channel: v = nu / sqrt(S), raw = nu */
+static void monitor_add(tcpm_ekf *e, int ch, double v, double raw, int excluded) {
+    if (!monitor_has(e, ch)) e->m_order[e->m_n++] = ch;
+    if (!excluded && isfinite(v)) {
+        int n = EKF_WINDOW;
+        if (e->w_count[ch] < n) {
+            int i = (e->w_head[ch] + e->w_count[ch]) % n;
+            e->win[ch][i] = v * v;
+            e->raw[ch][i] = raw * raw;
+            e->w_count[ch]++;
+        } else {
+            e->win[ch][e->w_head[ch]] = v * v;
+            e->raw[ch][e->w_head[ch]] = raw * raw;
+            e->w_head[ch] = (e->w_head[ch] + 1) % n;
+        }
+    }
+    if (e->w_count[ch] == EKF_WINDOW) {
+        double s = 0.0;
+        for (int i = 0; i < EKF_WINDOW; i++) s += e->win[ch][(e->w_head[ch] + i) % EKF_WINDOW];
+        e->mean[ch] = s / EKF_WINDOW;
+    } else {
+        e->mean[ch] = 0.0;
+    }
+}
+
+static int monitor_consistent(const tcpm_ekf *e) {
+    for (int i = 0; i < e->m_n; i++)
+        if (!(e->mean[e->m_order[i]] <= EKF_THRESHOLD)) return 0;
+    return 1;
+}
+
+static double monitor_ratio(const tcpm_ekf *e) {
+    if (e->m_n == 0) return 0.0;
+    double r = e->mean[e->m_order[0]];
+    for (int i = 1; i < e->m_n; i++) r = pymax(r, e->mean[e->m_order[i]]);
+    return r;
+}
+
+static double monitor_rms(const tcpm_ekf *e, int ch) {
+    int c = e->w_count[ch];
+    if (c == 0) return NAN;
+    double s = 0.0;
+    for (int i = 0; i < c; i++) s += e->raw[ch][(e->w_head[ch] + i) % EKF_WINDOW];
+    return sqrt(s / c);
+}
+
+/* EKF.inconsistency_temperature */
+static double inconsistency_temperature(const tcpm_ekf *e, double T, double F) {
+    double out = 0.0;
+    for (int ch = 0; ch < EKF_NCH; ch++) {
+        if (e->mean[ch] <= EKF_THRESHOLD) continue;
+        double r = monitor_rms(e, ch);
+        if (ch == EKF_CH_LENGTH) {
+            double y, H[2];
+            h_eval(T, pymax(F, 0.0), &y, H);
+            r = r / pymax(fabs(H[0]), 1e-6);
+        }
+        if (isfinite(r)) out = pymax(out, r);
+    }
+    return out;
+}
+
+/* ------------------------------------------------------------------ time update */
+/* EKF._propagate: one sample with power [W] at ambient Ta [K] */
+static void propagate(double *x, double *P, double power, double Ta) {
+#if EKF_NCORE == 3
+    double d = x[2];
+#else
+    double d = 0.0;
+#endif
+    double Tn, a, b;
+    double in[3] = {x[0], power + d, Ta};
+    double *out[3] = {&Tn, &a, &b};
+    call(ekf_f, in, 3, out, 3);
+    double dT = Tn - x[0];
+    x[0] = Tn;
+    double Fm[NS * NS] = {0};
+    for (int i = 0; i < NS; i++) Fm[i * NS + i] = 1.0;
+    Fm[0] = a;
+#if EKF_NCORE == 3
+    Fm[2] = b;
+#endif
+    double qT = hypot(EKF_Q_T, EKF_Q_T_REL * fabs(dT));
+    double Q[NS * NS] = {0};
+    Q[0] = qT * qT;
+    Q[NS + 1] = EKF_Q_F2;
+#if EKF_NCORE == 3
+    Q[2 * NS + 2] = EKF_Q_D2;
+#endif
+    double FP[NS * NS], FPF[NS * NS];
+    matmul(Fm, P, FP, NS, NS, NS);
+    matmul_t(FP, Fm, FPF, NS, NS, NS);
+    for (int i = 0; i < NS * NS; i++) P[i] = FPF[i] + Q[i];
+}
+
+void tcpm_ekf_predict(tcpm_ekf *e, double power, double T_amb) {
+    if (e->p_count < EKF_P_RECENT_N) {
+        e->p_recent[(e->p_head + e->p_count) % EKF_P_RECENT_N] = power;
+        e->p_count++;
+    } else {
+        e->p_recent[e->p_head] = power;
+        e->p_head = (e->p_head + 1) % EKF_P_RECENT_N;
+    }
+    propagate(e->x, e->P, power, T_amb);
+    if (e->tentative) propagate(e->t_x, e->t_P, power, T_amb);
+}
+
+/* ------------------------------------------------------------------ measurement update */
+/* EKF._jump_possible: the contraction moved since the previous accepted sample by more than a
+ * sample's heating or cooling can move it */
+static int jump_possible(const tcpm_ekf *e, double yc, const double *x0) {
+    if (!e->have_y_prev) return 1;
+    double std_T = sqrt(pymax(e->P[0], 0.0));
+    double T_hi = pymin(x0[0] + 3.0 * std_T + 5.0, EKF_T_MAX);
+    double P_hi = 0.0;
+    if (e->p_count > 0) {
+        P_hi = e->p_recent[e->p_head];
+        for (int i = 1; i < e->p_count; i++)
+            P_hi = pymax(P_hi, e->p_recent[(e->p_head + i) % EKF_P_RECENT_N]);
+    }
+#if EKF_NCORE == 3
+    double d = fabs(x0[2]);
+#else
+    double d = 0.0;
+#endif
+    int age = e->k - e->y_prev_k;
+    if (age < 1) age = 1;
+    double dT_max = (double)age * EKF_DT / EKF_C
+        * (P_hi + d + EKF_G * pymax(T_hi - EKF_T_AMB, 0.0) + 3.0 * std_T * EKF_G);
+    double y, H[2];
+    h_eval(T_hi, pymax(x0[1], 0.0), &y, H);
+    double slope = fabs(H[0]);
+    return fabs(yc - e->y_prev) > slope * dT_max + EKF_JUMP_NOISE;
+}
+
+/* the normalised innovation squared of contraction yc at (x, P) */
+static double jump_nis(const double *x, const double *P, double yc, double r_var) {
+    double y, Hh[2], h[NS] = {0};
+    h_eval(x[0], pymax(x[1], 0.0), &y, Hh);
+    h[0] = Hh[0];
+    h[1] = Hh[1];
+    double r = yc - y;
+    return r * r / (quad(h, P) + r_var);
+}
+
+/* EKF._confirm_jump: keep the tentative jump if this contraction fits it better, else undo it
+ * (the jump was an outlier) */
+static void confirm_jump(tcpm_ekf *e, double yc, double r_var) {
+    e->tentative = 0;
+    if (jump_nis(e->t_x, e->t_P, yc, r_var) < jump_nis(e->x, e->P, yc, r_var)) {
+        memcpy(e->x, e->t_x, sizeof e->x);
+        memcpy(e->P, e->t_P, sizeof e->P);
+        e->have_y_prev = e->t_have_y_prev;
+        e->y_prev = e->t_y_prev;
+        e->y_prev_k = e->t_y_prev_k;
+        e->F_ref_at = e->t_F_ref_at;
+        e->jumps--;
+        e->outliers[EKF_CH_LENGTH]++;
+    }
+}
+
+/* EKF._length_temperature: the temperature at which the model's contraction under F_ref is
+ * yc (Newton from T) */
+static double length_temperature(const tcpm_ekf *e, double yc, double T) {
+    for (int it = 0; it < 4; it++) {
+        double y, H[2];
+        h_eval(T, e->F_ref, &y, H);
+        double slope = H[0];
+        if (!(slope > 1e-9)) break;
+        T = npclip(T - (y - yc) / slope, EKF_T_MIN, EKF_T_MAX);
+    }
+    return T;
+}
+
+void tcpm_ekf_update(tcpm_ekf *e, double length, double T_meas, double R_meas,
+                     tcpm_estimate *out) {
+    (void)R_meas;
+    (void)T_meas;
+    e->k += 1;
+    int types[MAXM + 1], ch[MAXM + 1], m0 = 0;
+    double meas[MAXM + 1], Rn[MAXM + 1], Rv[MAXM + 1];
+    int have_y = isfinite(length);
+    double yc = 0.0;
+    if (have_y) {
+        yc = (EKF_L0 - length) / EKF_L0;
+        types[m0] = ROW_LENGTH;
+        ch[m0] = EKF_CH_LENGTH;
+        meas[m0] = yc;
+        Rn[m0] = EKF_R_LENGTH;
+        m0++;
+    }
+#if EKF_USE_TEMPERATURE
+    if (isfinite(T_meas)) {
+        types[m0] = ROW_TEMPERATURE;
+        ch[m0] = EKF_CH_TEMPERATURE;
+        meas[m0] = T_meas;
+        Rn[m0] = EKF_R_TEMPERATURE;
+        m0++;
+    }
+#endif
+    if (m0 == 0) {
+        tcpm_ekf_estimate(e, out);
+        return;
+    }
+    for (int i = 0; i < m0; i++) Rv[i] = Rn[i] * e->R_scale[ch[i]];
+    if (e->tentative && have_y) confirm_jump(e, yc, Rv[0]);
+    double x0[NS];
+    memcpy(x0, e->x, sizeof x0);
+    /* the prior innovations and their variances (nominal noise: the monitor; adapted: the
+     * gate) */
+    double res0[MAXM + 1], H0[(MAXM + 1) * NS], HP0[(MAXM + 1) * NS], PH[(MAXM + 1) * (MAXM + 1)];
+    rows(e, x0, x0, types, m0, meas, res0, H0);
+    matmul(H0, e->P, HP0, m0, NS, NS);
+    matmul_t(HP0, H0, PH, m0, NS, m0);
+    double S_nom[MAXM + 1], S_gate[MAXM + 1], sw[MAXM + 1];
+    int rejected[EKF_NCH] = {0}, jumped = 0;
+    for (int i = 0; i < m0; i++) {
+        S_nom[i] = PH[i * m0 + i] + Rn[i];
+        S_gate[i] = PH[i * m0 + i] + Rv[i];
+    }
+    for (int i = 0; i < m0; i++) {
+        int c = ch[i];
+        double g[5];
+        gate_eval(res0[i], S_gate[i], e->run[c], g);
+        double w = g[0], run = g[3];
+        int rej = g[4] != 0.0;
+        e->run[c] = run;
+        int persistent = EKF_GATE_SIGMA > 0 && fabs(run) >= EKF_GATE_PERSIST;
+        if (types[i] == ROW_LENGTH && EKF_JUMP_SIGMA > 0
+            && fabs(res0[i]) > EKF_JUMP_SIGMA * sqrt(S_gate[i]) && jump_possible(e, yc, x0)) {
+            /* an innovation no thermal change explains: a load jump, or an outlier; taken as
+             * a jump now and confirmed (or undone) by the next sample */
+            memcpy(e->t_x, e->x, sizeof e->x);
+            memcpy(e->t_P, e->P, sizeof e->P);
+            e->t_have_y_prev = e->have_y_prev;
+            e->t_y_prev = e->y_prev;
+            e->t_y_prev_k = e->y_prev_k;
+            e->t_F_ref_at = e->F_ref_at;
+            e->tentative = 1;
+            e->P[NS + 1] += EKF_JUMP_F2;
+            e->jumps++;
+            jumped = 1;
+            double S_j = quad(H0 + i * NS, e->P) + Rv[i];
+            gate_eval(res0[i], S_j, 0.0, g);
+            w = g[0];
+            rej = g[4] != 0.0;
+            e->run[c] = 0.0;
+        }
+        if (persistent && run == copysign(EKF_GATE_PERSIST, run))
+            e->outliers[c] -= EKF_GATE_PERSIST_INT - 1;   /* the run was no outliers after all */
+        if (rej) e->outliers[c] += 1;
+        rejected[c] = rej;
+        sw[i] = w;
+    }
+#if EKF_MONITOR
+    for (int i = 0; i < m0; i++)
+        monitor_add(e, ch[i], rejected[ch[i]] ? NAN : res0[i] / sqrt(S_nom[i]), res0[i], jumped);
+#endif
+    int m = m0;
+    if (EKF_LOAD_PRIOR_SIGMA > 0 && m0 == 1 && types[0] == ROW_LENGTH && e->F_ref_measured
+        && !(e->F_ref_at >= e->k) && !jumped) {
+        /* length only: the load prior holds the direction the length cannot see */
+        types[m] = ROW_LOAD_PRIOR;
+        meas[m] = e->F_ref;
+        sw[m] = 1.0;
+        Rv[m] = EKF_LOAD_PRIOR_R;
+        m++;
+    }
+    double R[MAXM * MAXM] = {0};
+    for (int i = 0; i < m; i++) R[i * m + i] = Rv[i];
+    /* the iterated update (Gauss-Newton on the measurement equation) */
+    double xi[NS], xn[NS], K[NS * MAXM], Hm[MAXM * NS], res[MAXM];
+    memcpy(xi, x0, sizeof xi);
+    for (int it = 0; it < EKF_ITERATIONS; it++) {
+        rows(e, xi, x0, types, m, meas, res, Hm);
+        for (int i = 0; i < m; i++) {
+            res[i] = res[i] * sw[i];
+            for (int j = 0; j < NS; j++) Hm[i * NS + j] = Hm[i * NS + j] * sw[i];
+        }
+        double HP[MAXM * NS], S[MAXM * MAXM], X[MAXM * NS];
+        matmul(Hm, e->P, HP, m, NS, NS);
+        matmul_t(HP, Hm, S, m, NS, m);
+        for (int i = 0; i < m * m; i++) S[i] = S[i] + R[i];
+        solve(S, HP, X, m);
+        for (int j = 0; j < NS; j++)
+            for (int i = 0; i < m; i++) K[j * m + i] = X[i * NS + j];
+        for (int j = 0; j < NS; j++) {
+            double s = 0.0;
+            for (int i = 0; i < m; i++) s += K[j * m + i] * res[i];
+            xn[j] = x0[j] + s;
+        }
+        clip_state(xn);
+        int done = fabs(xn[0] - xi[0]) <= 1e-4 && fabs(xn[1] - xi[1]) <= 1e-6;
+        memcpy(xi, xn, sizeof xi);
+        if (done) break;
+    }
+    memcpy(e->x, xi, sizeof xi);
+    /* Joseph form: (I - K H) P (I - K H)^T + K R K^T */
+    double IKH[NS * NS], A1[NS * NS], A[NS * NS], KR[NS * MAXM], B[NS * NS];
+    matmul(K, Hm, IKH, NS, m, NS);
+    for (int i = 0; i < NS; i++)
+        for (int j = 0; j < NS; j++)
+            IKH[i * NS + j] = (i == j ? 1.0 : 0.0) - IKH[i * NS + j];
+    matmul(IKH, e->P, A1, NS, NS, NS);
+    matmul_t(A1, IKH, A, NS, NS, NS);
+    matmul(K, R, KR, NS, m, m);
+    matmul_t(KR, K, B, NS, m, NS);
+    for (int i = 0; i < NS * NS; i++) e->P[i] = A[i] + B[i];
+    if (have_y && !rejected[EKF_CH_LENGTH]) {
+        e->have_y_prev = 1;
+        e->y_prev = yc;
+        e->y_prev_k = e->k;
+    }
+#if EKF_ADAPT_NOISE
+    /* covariance matching while inconsistent (EKF._adapt) */
+    for (int i = 0; i < m0; i++) {
+        int c = ch[i];
+        double mm = e->mean[c];
+        double target = mm > EKF_THRESHOLD ? pymin(mm, EKF_NOISE_SCALE_MAX) : 1.0;
+        e->R_scale[c] = pymax(target, 1.0 + (e->R_scale[c] - 1.0) * EKF_DECAY);
+    }
+#endif
+    if (!monitor_consistent(e) && EKF_CROSS_CHECK) e->wary = 1;
+    if (jumped) {
+        e->F_ref_at = e->k + EKF_REF_SETTLE;
+    } else if (e->k == e->F_ref_at) {
+        e->F_ref = e->x[1];
+        e->F_ref_measured = 1;
+    }
+    e->cross = 0.0;
+    if (have_y) e->cross = length_temperature(e, yc, e->x[0]) - e->x[0];
+    tcpm_ekf_estimate(e, out);
+}
+
+/* ------------------------------------------------------------------ state */
+void tcpm_ekf_reset(tcpm_ekf *e, double T0, double F0) {
+    memset(e, 0, sizeof *e);
+    e->x[0] = T0;
+    e->x[1] = F0;
+    e->P[0] = EKF_P0_T2;
+    e->P[NS + 1] = EKF_P0_F2;
+#if EKF_NCORE == 3
+    e->x[2] = 0.0;
+    e->P[2 * NS + 2] = EKF_P0_D2;
+#endif
+    for (int c = 0; c < EKF_NCH; c++) e->R_scale[c] = 1.0;
+    e->F_ref = F0;
+    e->F_ref_at = -1;
+}
+
+void tcpm_ekf_estimate(const tcpm_ekf *e, tcpm_estimate *o) {
+    const double *x = e->x, *P = e->P;
+    o->T = x[0];
+    o->F = x[1];
+    o->std_T = sqrt(P[0]);
+    o->std_F = sqrt(P[NS + 1]);
+    o->z[0] = x[0];
+#if EKF_NCORE == 3
+    o->d = x[2];
+    o->std_d = sqrt(P[2 * NS + 2]);
+    o->cov_zd[0] = P[0];
+    o->cov_zd[1] = P[2];
+    o->cov_zd[2] = P[2 * NS];
+    o->cov_zd[3] = P[2 * NS + 2];
+#else
+    o->d = 0.0;
+    o->std_d = 0.0;
+    o->cov_zd[0] = P[0];
+    o->cov_zd[1] = o->cov_zd[2] = o->cov_zd[3] = 0.0;
+#endif
+    o->consistent = monitor_consistent(e);
+    o->inconsistency = monitor_ratio(e);
+    o->inconsistency_K = inconsistency_temperature(e, x[0], x[1]);
+    o->wary = e->wary;
+    o->length_temperature_excess = e->cross;
+    o->jumps = e->jumps;
+    o->outliers_length = e->outliers[EKF_CH_LENGTH];
+    o->outliers_temperature = e->outliers[EKF_CH_TEMPERATURE];
+}
+
+static int finite_all(const double *v, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+int tcpm_ekf_check(const tcpm_ekf *e) {
+    if (!finite_all(e->x, NS) || !finite_all(e->P, NS * NS)) return 1;
+    if (e->k < 0 || e->jumps < 0 || e->y_prev_k < 0 || e->y_prev_k > e->k) return 2;
+    if (!finite_all(e->run, EKF_NCH) || !finite_all(e->R_scale, EKF_NCH)) return 3;
+    for (int c = 0; c < EKF_NCH; c++)
+        if (!(e->R_scale[c] >= 1.0) || e->w_count[c] < 0 || e->w_count[c] > EKF_WINDOW
+            || e->w_head[c] < 0 || e->w_head[c] >= EKF_WINDOW || !(e->mean[c] >= 0.0))
+            return 4;
+    if (e->m_n < 0 || e->m_n > EKF_NCH) return 5;
+    for (int i = 0; i < e->m_n; i++)
+        if (e->m_order[i] < 0 || e->m_order[i] >= EKF_NCH) return 5;
+    if (e->p_count < 0 || e->p_count > EKF_P_RECENT_N || e->p_head < 0
+        || e->p_head >= EKF_P_RECENT_N || !finite_all(e->p_recent, EKF_P_RECENT_N)) return 6;
+    if (e->tentative && (!finite_all(e->t_x, NS) || !finite_all(e->t_P, NS * NS))) return 7;
+    if (!isfinite(e->F_ref) || !isfinite(e->cross) || !isfinite(e->y_prev)) return 8;
+    for (int c = 0; c < EKF_NCH; c++)
+        for (int i = 0; i < e->w_count[c]; i++) {
+            int j = (e->w_head[c] + i) % EKF_WINDOW;
+            if (!(e->win[c][j] >= 0.0) || !(e->raw[c][j] >= 0.0)) return 9;
+        }
+    return 0;
+}

@@ -1,0 +1,371 @@
+"""The MPC controller's estimator in C (``fmu_build/cores/controller/ekf_core.c`` with the
+sources :func:`tcp_muscle.controllers.ekf_codegen.write_ekf_sources` writes) gives the Python
+EKF's numbers: the same sequences of measurements and applied powers are fed to both (a
+closed-loop run of the standard scenario recorded from the Python MPC, then replayed), and
+every field of the estimate is compared at every sample. The cases cover what the update does
+beyond a plain EKF: length outliers (gate and Huber weight), a lost sample, an untold load step
+(a jump detected and confirmed), an outlier that looks like a jump (a tentative jump undone), an
+untold delay (the monitor inconsistent, noise adaptation, the wary cross-check), a measured
+temperature."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tcp_muscle.controllers import estimator as est_mod
+from tcp_muscle.controllers.ekf_codegen import check_ekf_supported, write_ekf_sources
+from tcp_muscle.controllers.estimator import EKF
+from tcp_muscle.experiments.loop import TrackingSettings, make_controller, run_experiment
+from tcp_muscle.fmu_build.host_library import load_host_library
+from tcp_muscle.model import presets
+from tcp_muscle.runtime.library_plant import LibraryPlant
+from tcp_muscle.runtime.sensors import DelayedSensor, OutlierSensor
+
+P = presets.paper_3x3()
+T_AMB = 298.15
+#: largest relative difference of any estimate field, C against Python
+TOL = 1e-9
+
+#: the estimate's scalar fields compared (tcpm_estimate's names = the Python dict's keys)
+FIELDS = ("T", "F", "d", "std_T", "std_F", "std_d", "inconsistency", "inconsistency_K",
+          "length_temperature_excess")
+
+
+class Estimate(ctypes.Structure):
+    """tcpm_estimate of a one-node build (EKF_NZ = 1)."""
+
+    _fields_ = [(n, ctypes.c_double) for n in ("T", "F", "d", "std_T", "std_F", "std_d")] + [
+        ("z", ctypes.c_double * 1), ("cov_zd", ctypes.c_double * 4),
+        ("consistent", ctypes.c_int), ("wary", ctypes.c_int),
+        ("inconsistency", ctypes.c_double), ("inconsistency_K", ctypes.c_double),
+        ("length_temperature_excess", ctypes.c_double),
+        ("jumps", ctypes.c_int), ("outliers_length", ctypes.c_int),
+        ("outliers_temperature", ctypes.c_int)]
+
+
+SHIM = """#include <stddef.h>
+#include "ekf_core.h"
+size_t ekf_test_state_size(void) { return sizeof(tcpm_ekf); }
+size_t ekf_test_estimate_size(void) { return sizeof(tcpm_estimate); }
+"""
+
+
+class CEKF:
+    """The C filter of one EKF object, behind the Python EKF's calls."""
+
+    def __init__(self, ekf: EKF, folder: Path, name: str):
+        folder.mkdir(parents=True, exist_ok=True)
+        units = write_ekf_sources(ekf, folder)
+        (folder / "ekf_test_shim.c").write_text(SHIM, encoding="utf-8")
+        lib = load_host_library(name, [*units, folder / "ekf_test_shim.c"], [folder],
+                                flags=["-ffp-contract=off"])
+        dp, ip = ctypes.c_double, ctypes.c_void_p
+        lib.ekf_test_state_size.restype = ctypes.c_size_t
+        lib.ekf_test_estimate_size.restype = ctypes.c_size_t
+        assert lib.ekf_test_estimate_size() == ctypes.sizeof(Estimate)
+        for fn, args in (("tcpm_ekf_reset", [ip, dp, dp]),
+                         ("tcpm_ekf_update", [ip, dp, dp, dp, ip]),
+                         ("tcpm_ekf_predict", [ip, dp, dp]),
+                         ("tcpm_ekf_estimate", [ip, ip]), ("tcpm_ekf_check", [ip])):
+            getattr(lib, fn).argtypes = args
+            getattr(lib, fn).restype = ctypes.c_int if fn == "tcpm_ekf_check" else None
+        self.lib = lib
+        self.state = ctypes.create_string_buffer(lib.ekf_test_state_size())
+        self.out = Estimate()
+        self.T_amb = ekf.s.T_amb
+
+    def reset(self, T0: float, F0: float) -> None:
+        self.lib.tcpm_ekf_reset(self.state, T0, F0)
+
+    def update(self, meas: dict) -> Estimate:
+        def val(k):
+            v = meas.get(k)
+            return math.nan if v is None else float(v)
+
+        self.lib.tcpm_ekf_update(self.state, val("length"), val("T"), val("R"),
+                                 ctypes.byref(self.out))
+        return self.out
+
+    def predict(self, power: float, T_amb: float | None = None) -> None:
+        self.lib.tcpm_ekf_predict(self.state, float(power),
+                                  self.T_amb if T_amb is None else float(T_amb))
+
+    @property
+    def estimate(self) -> Estimate:
+        out = Estimate()
+        self.lib.tcpm_ekf_estimate(self.state, ctypes.byref(out))
+        return out
+
+    def check(self) -> int:
+        return int(self.lib.tcpm_ekf_check(self.state))
+
+
+def standard_ekf(**estimator) -> EKF:
+    """The EKF of ``track --controller mpc`` (``make_controller("mpc", ...)``)."""
+    return make_controller("mpc", P, estimator=estimator or None).estimator
+
+
+def record(plant=None, **kw) -> tuple[list, EKF]:
+    """A closed-loop run of the Python MPC: the estimator's calls in order, ``("u", meas)``
+    and ``("p", power, T_amb)``, and the run's EKF."""
+    calls: list = []
+    seen: list[EKF] = []
+    update, predict, reset = EKF.update, EKF.predict, EKF.reset
+
+    def rec_reset(self, T0, F0, d0=0.0):
+        if not seen or seen[-1] is not self:
+            seen.append(self)
+        assert d0 == 0.0
+        calls.append(("r", float(T0), float(F0)))
+        return reset(self, T0, F0, d0)
+
+    def rec_update(self, meas):
+        if not seen or seen[-1] is not self:
+            seen.append(self)
+        calls.append(("u", dict(meas)))
+        return update(self, meas)
+
+    def rec_predict(self, power, T_amb=None):
+        calls.append(("p", float(power), T_amb))
+        return predict(self, power, T_amb)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(est_mod.EKF, "update", rec_update)
+    mp.setattr(est_mod.EKF, "predict", rec_predict)
+    mp.setattr(est_mod.EKF, "reset", rec_reset)
+    try:
+        plant = plant if plant is not None else library()
+        run_experiment(TrackingSettings(controller="mpc", plant=plant, **kw), png=False)
+    finally:
+        mp.undo()
+    assert len(seen) == 1, "one estimator in the run"
+    return calls, seen[0]
+
+
+def library(load: float = 0.981, seed: int = 0) -> LibraryPlant:
+    return LibraryPlant(P, {"T": T_AMB, "T_amb": T_AMB, "F_load": load},
+                        noise={"length": 1e-5}, seed=seed)
+
+
+def py_fields(e: dict, ekf: EKF) -> dict:
+    out = {k: float(e[k]) for k in FIELDS}
+    out["cov_zd"] = np.asarray(e["cov_zd"], dtype=float).ravel()
+    out["z"] = np.asarray(e["z"], dtype=float).ravel()
+    out["consistent"] = bool(e["consistent"])
+    out["wary"] = bool(e["wary"])
+    out["jumps"] = len(ekf.jumps)
+    out["outliers_length"] = ekf.outliers.get("length", 0)
+    out["outliers_temperature"] = ekf.outliers.get("temperature", 0)
+    return out
+
+
+def c_fields(e: Estimate) -> dict:
+    out = {k: float(getattr(e, k)) for k in FIELDS}
+    out["cov_zd"] = np.array(list(e.cov_zd))
+    out["z"] = np.array(list(e.z))
+    out["consistent"] = bool(e.consistent)
+    out["wary"] = bool(e.wary)
+    out["jumps"] = e.jumps
+    out["outliers_length"] = e.outliers_length
+    out["outliers_temperature"] = e.outliers_temperature
+    return out
+
+
+def replay(calls: list, ekf: EKF, cekf: CEKF) -> dict:
+    """Feed ``calls`` to a reset Python EKF and the C one; compare every estimate after every
+    update and predict. Returns the largest relative difference per field (the denominator
+    floored at 1e-6 of the field's largest magnitude in the run, for fields through zero) and
+    the Python estimates' counts."""
+    pys, cs = [], []
+    assert calls[0][0] == "r"
+    for c in calls:
+        if c[0] == "r":
+            ekf.reset(c[1], c[2])
+            cekf.reset(c[1], c[2])
+            continue
+        if c[0] == "u":
+            pe = ekf.update(c[1])
+            ce = cekf.update(c[1])
+        else:
+            ekf.predict(c[1], c[2])
+            cekf.predict(c[1], c[2])
+            pe, ce = ekf.estimate, cekf.estimate
+        pys.append(py_fields(pe, ekf))
+        cs.append(c_fields(ce))
+    worst: dict[str, float] = {}
+    for k in (*FIELDS, "cov_zd", "z"):
+        a = np.array([np.atleast_1d(p[k]) for p in pys])
+        b = np.array([np.atleast_1d(q[k]) for q in cs])
+        assert np.all(np.isfinite(a) == np.isfinite(b)), k
+        scale = 1e-6 * max(float(np.nanmax(np.abs(a))), 1e-300)
+        den = np.maximum(np.maximum(np.abs(a), np.abs(b)), scale)
+        d = np.where(np.isfinite(a), np.abs(a - b) / den, 0.0)
+        worst[k] = float(d.max())
+    for k in ("consistent", "wary", "jumps", "outliers_length", "outliers_temperature"):
+        bad = [i for i, (p, q) in enumerate(zip(pys, cs, strict=True)) if p[k] != q[k]]
+        assert not bad, f"{k} differs first at call {bad[0]}: {pys[bad[0]][k]} vs {cs[bad[0]][k]}"
+    worst["_max"] = max(worst.values())
+    worst["_last"] = pys[-1]
+    worst["_inconsistent"] = sum(not p["consistent"] for p in pys)
+    worst["_wary"] = any(p["wary"] for p in pys)
+    return worst
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("ekf_c")
+
+
+@pytest.fixture(scope="module")
+def standard(folder) -> tuple[EKF, CEKF]:
+    ekf = standard_ekf()
+    return ekf, CEKF(ekf, folder / "standard", "ekf_test_standard")
+
+
+def _check(worst: dict) -> None:
+    print({k: f"{v:.2e}" for k, v in worst.items() if not k.startswith("_")})
+    assert worst["_max"] <= TOL, worst
+
+
+# ------------------------------------------------------------------------------ the cases
+def test_standard_closed_loop_replay(folder):
+    """The standard scenario as ``track --controller mpc`` runs it (its untold load step
+    included: a jump detected and confirmed)."""
+    calls, live = record()
+    worst = replay(calls, live, CEKF(live, folder / "live", "ekf_test_live"))
+    _check(worst)
+    assert worst["_last"]["jumps"] >= 1            # the scenario's load step was seen
+
+
+def test_outliers_and_a_lost_sample(folder):
+    """1 % of the lengths 1 mm off (gated, Huber-weighted) and a NaN sample."""
+    calls, live = record(plant=OutlierSensor(library(), 0.01, 1e-3, seed=3))
+    n_up = [i for i, c in enumerate(calls) if c[0] == "u"]
+    calls[n_up[200]] = ("u", {**calls[n_up[200]][1], "length": math.nan})
+    calls[n_up[300]] = ("u", {**calls[n_up[300]][1], "length": math.inf})
+    worst = replay(calls, live, CEKF(live, folder / "live", "ekf_test_live"))
+    _check(worst)
+    assert worst["_last"]["outliers_length"] >= 3
+
+
+def test_an_outlier_that_looks_like_a_jump_is_undone(standard):
+    """At a steady state one sample 1 mm off passes the jump test; the next sample undoes the
+    tentative jump (counted as an outlier); a real step of the same size is kept."""
+    ekf, cekf = standard
+    pr = ekf.pred
+    T, F = 340.0, 0.981
+
+    def length(F_):
+        return pr.L0 * (1.0 - float(pr.contraction(T, F_)))
+
+    P_hold = pr.power_for_temperature(T, T_AMB)
+    calls: list = [("r", T, F)]
+    for k in range(400):
+        y = length(F if k < 300 else 1.3)
+        if k == 150:
+            y += 1e-3
+        calls += [("u", {"length": y}), ("p", P_hold, None)]
+    worst = replay(calls, ekf, cekf)
+    _check(worst)
+    last = worst["_last"]
+    assert last["jumps"] >= 1 and last["outliers_length"] >= 1
+
+
+def test_untold_delay_monitor_adaptation_and_wary(folder):
+    """An untold 0.2 s length delay: the monitor flags the length, its noise is rescaled and
+    the filter turns wary (the length-implied temperature reported)."""
+    calls, live = record(plant=DelayedSensor(library(), 0.2))
+    worst = replay(calls, live, CEKF(live, folder / "live", "ekf_test_live"))
+    _check(worst)
+    assert worst["_inconsistent"] > 0 and worst["_wary"]
+
+
+def test_measured_temperature(folder):
+    """use_temperature: two channels (2x2 innovation covariance), a temperature outlier."""
+    calls, live = record(use_temperature=True)
+    cekf = CEKF(live, folder / "temperature", "ekf_test_temperature")
+    n_up = [i for i, c in enumerate(calls) if c[0] == "u"]
+    for j, k in enumerate(n_up[100::97]):
+        m = dict(calls[k][1])
+        m["T"] = m["T"] + (8.0 if j % 2 else -8.0)
+        calls[k] = ("u", m)
+    k = n_up[400]
+    calls[k] = ("u", {**calls[k][1], "T": math.nan})
+    worst = replay(calls, live, cekf)
+    _check(worst)
+    assert worst["_last"]["outliers_temperature"] >= 1
+
+
+# ------------------------------------------------------------------------------ safety
+def test_non_finite_measurements_never_give_a_nan_state_and_reset_reproduces(standard):
+    ekf, cekf = standard
+    rng = np.random.default_rng(5)
+    pr = ekf.pred
+    cekf.reset(T_AMB, 0.981)
+    first = []
+    for k in range(300):
+        y = pr.L0 * (1.0 - float(pr.contraction(330.0, 0.981))) + 1e-5 * rng.standard_normal()
+        y = [math.nan, math.inf, -math.inf, y, y, y][k % 6] if k > 50 else y
+        e = cekf.update({"length": y})
+        first.append(c_fields(e)["T"])
+        assert all(math.isfinite(getattr(e, f)) for f in FIELDS[:6])
+        assert cekf.check() == 0
+        cekf.predict(0.5)
+    end = c_fields(cekf.estimate)
+    # reset reproduces the run bit for bit
+    rng = np.random.default_rng(5)
+    cekf.reset(T_AMB, 0.981)
+    for k in range(300):
+        y = pr.L0 * (1.0 - float(pr.contraction(330.0, 0.981))) + 1e-5 * rng.standard_normal()
+        y = [math.nan, math.inf, -math.inf, y, y, y][k % 6] if k > 50 else y
+        assert c_fields(cekf.update({"length": y}))["T"] == first[k]
+        cekf.predict(0.5)
+    again = c_fields(cekf.estimate)
+    assert all(np.array_equal(np.atleast_1d(end[k]), np.atleast_1d(again[k])) for k in end)
+
+
+def test_generated_functions_are_the_pythons(standard, folder):
+    """ekf_h, ekf_f and ekf_gate in C give the Python Functions' values bit for bit."""
+    ekf, cekf = standard
+    lib = cekf.lib
+    fs = ekf.functions()
+    rng = np.random.default_rng(0)
+    for name, n_in, n_out, gen in (
+            ("h", 2, 3, lambda: (rng.uniform(290, 420), rng.uniform(0, 3))),
+            ("f", 3, 3, lambda: (rng.uniform(290, 420), rng.uniform(-1, 6), rng.uniform(280, 310))),
+            ("gate", 6, 5, lambda: (rng.normal() * rng.choice([1e-4, 1e-2]), rng.uniform(1e-9, 1e-4),
+                                    float(rng.integers(-3, 4)), 5.0, 3.0, 3.0))):
+        fn = getattr(lib, f"ekf_{name}")
+        fn.restype = ctypes.c_int
+        for _ in range(200):
+            args = gen()
+            want = np.concatenate([np.asarray(v, dtype=float).ravel(order="F")
+                                   for v in fs[name](*args)])
+            ins = [ctypes.c_double(a) for a in args]
+            arg = (ctypes.POINTER(ctypes.c_double) * 8)(*[ctypes.pointer(v) for v in ins])
+            outs = (ctypes.c_double * 8)()
+            sizes = [fs[name].nnz_out(i) for i in range(fs[name].n_out())]
+            offs = np.cumsum([0, *sizes])
+            res = (ctypes.POINTER(ctypes.c_double) * 8)(
+                *[ctypes.cast(ctypes.byref(outs, 8 * int(o)), ctypes.POINTER(ctypes.c_double))
+                  for o in offs[:-1]])
+            iw = (ctypes.c_longlong * 64)()
+            w = (ctypes.c_double * 512)()
+            assert fn(arg, res, iw, w, 0) == 0
+            got = np.array(outs[:int(offs[-1])])
+            assert np.array_equal(got, want), (name, args, got, want)
+
+
+def test_unsupported_settings_are_refused_by_name():
+    ekf = standard_ekf()
+    check_ekf_supported(ekf)
+    for kw, word in (({"sensor_delay": 0.2}, "sensor_delay"), ({"T_sensor_lag": 1.0},
+                     "T_sensor_lag"), ({"use_resistance": True}, "use_resistance")):
+        e = EKF(P, T0=T_AMB, F0=0.981, heat_disturbance=True, **kw)
+        with pytest.raises(ValueError, match=word):
+            check_ekf_supported(e)
