@@ -107,7 +107,7 @@ class MPCSettings:
     y_scale: float = 2e-3          # contraction error scale [1]
     w_du: float = 2e-3             # move penalty
     rho: float = 1e3               # L1 penalty per K of violation per node
-    solver: str = "gn"             # "gn" | "sqpmethod" | "ipopt"
+    solver: str = "gn"             # "gn" | "c" | "sqpmethod" | "ipopt"
     max_iter: int = 2              # Gauss-Newton iterations per sample (solver="gn")
     tol: float = 0.1               # GN stop: max |dP| / P_max (module docstring)
     T_amb: float = 298.15
@@ -195,6 +195,13 @@ class MPC:
                 f(*self._qp_data(lin, np.zeros(self.N), np.zeros(self.K), 0.0,
                                  np.full(self.N, 390.0), np.full(self.N, s.P_max), soft),
                   np.zeros((2 if soft else 1) * self.N), np.zeros(self._nA[soft]))
+        #: the C core (solver "c": :class:`~.mpc_codegen.CoreMPC`), else None
+        self._core = None
+        if s.solver == "c":
+            from .mpc_codegen import CoreMPC
+
+            self._core = CoreMPC(self)
+        self._core_restarts = 0
 
     # ----------------------------------------------------------------------------- model
     def _trajectory(self, z0, u, Tamb, d=0.0):
@@ -402,8 +409,9 @@ class MPC:
             self._nlp = ca.nlpsol("mpc", s.solver, nlp, opts)
             self._lbx = [0.0] * N + [0.0] * N
             self._ubx = [s.P_max] * N + [np.inf] * N
-        elif s.solver != "gn":
-            raise ValueError(f"solver = {s.solver!r} is unknown; allowed: gn, sqpmethod, ipopt")
+        elif s.solver not in ("gn", "c"):
+            raise ValueError(f"solver = {s.solver!r} is unknown; allowed: gn, c, sqpmethod, "
+                             "ipopt")
 
     def _linearise(self, z0: np.ndarray, F: float, Tamb: float, ub: np.ndarray, d: float
                    ) -> tuple[np.ndarray, ...]:
@@ -498,6 +506,9 @@ class MPC:
 
     # ----------------------------------------------------------------------------- solve
     def reset(self):
+        if getattr(self, "_core", None) is not None:
+            self._core.reset()
+            self._core_restarts = 0
         self._plan = None
         self._path = None
         self._lam = {}
@@ -558,6 +569,18 @@ class MPC:
             np.broadcast_to(np.asarray(P_upper, dtype=float), (self.N,)), 0.0, s.P_max)
         self._Pu = Pu
         t0 = time.perf_counter()
+        if self._core is not None:
+            r = self._core.solve(z0, F, ref, P_prev, Tamb, d, Tlim,
+                                 None if P_upper is None else Pu)
+            elapsed = time.perf_counter() - t0
+            n = self._core.newton_restarts
+            self.newton_restarts += n - self._core_restarts
+            self._core_restarts = n
+            ub = np.array(r.plan)
+            self._plan = ub
+            return MPCResult(float(r.power), ub.copy(), np.array(r.temperatures),
+                             np.array(r.outputs), int(r.iterations), elapsed,
+                             "ok" if r.status == 0 else "qp_failed", float(r.slack_max))
         ub = self._warm_plan(P_prev)
         it = 0
         status = "ok"

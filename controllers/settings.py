@@ -122,7 +122,7 @@ MPC_RANGES: dict[str, Range] = {
     "y_scale": Range("number", lo=0.0, lo_open=True),
     "w_du": Range("number", lo=0.0),
     "rho": Range("number", lo=0.0),
-    "solver": Range("choice", choices=("gn", "sqpmethod", "ipopt")),
+    "solver": Range("choice", choices=("gn", "c", "sqpmethod", "ipopt")),
     "max_iter": Range("int", lo=1),
     "tol": Range("number", lo=0.0, lo_open=True),
     "T_amb": Range("number", lo=0.0, lo_open=True, unit="K"),

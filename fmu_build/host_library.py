@@ -68,7 +68,8 @@ def build_host_library(name: str, sources: Sequence[Path | str],
     sources : sequence of path
         The C files compiled (one library).
     include_dirs : sequence of path
-        ``-I`` folders; their ``*.h`` files enter the cache key.
+        ``-I`` folders (the sources' own folders are added); the ``*.h`` files of all of them
+        enter the cache key.
     defines : mapping, optional
         ``-D`` macros (``None`` as value: defined without a value).
     flags : sequence of str
@@ -102,7 +103,8 @@ def build_host_library(name: str, sources: Sequence[Path | str],
     dflags = [f"-D{k}" if v is None else f"-D{k}={v}" for k, v in sorted(defs.items())]
     # ctypes needs the functions exported (compile_for hides all but the FMI ones)
     allflags = [*dflags, "-fvisibility=default", *flags]
-    key = _digest(srcs, incs, defs, allflags)
+    # the sources' own folders are include folders too: their headers enter the key
+    key = _digest(srcs, [*incs, *dict.fromkeys(s.parent for s in srcs)], defs, allflags)
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     target = cache / "host_lib" / f"{name}_{key}{PLATFORMS[host].suffix}"
     if target.is_file():
@@ -120,7 +122,7 @@ def build_host_library(name: str, sources: Sequence[Path | str],
                 raise ValueError(f"sources: two files named {s.name!r}")
             shutil.copy2(s, dst)
             staged.append(dst)
-        built = compile_for(host, staged, [*incs, *{s.parent for s in srcs}],
+        built = compile_for(host, staged, [*incs, *dict.fromkeys(s.parent for s in srcs)],
                             Path(tmp) / target.name, libs=allflags)
         os.replace(built, target)      # atomic: concurrent builders leave one complete file
     return target
