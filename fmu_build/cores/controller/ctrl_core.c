@@ -17,6 +17,7 @@
 #include <string.h>
 
 #include "ctrl_gen.h"
+#include "ctrl_shared.h"
 #include "ctrl_sizes.h"
 #include "tcpm_config.h"
 #include "tcpm_core.h"
@@ -39,11 +40,6 @@ static const double STRAIN_LOADS[CTRL_STRAIN_N] = CTRL_STRAIN_LOADS;
 static const double STRAIN_TEMPS[CTRL_STRAIN_N] = CTRL_STRAIN_TEMPS;
 static const double STRAIN_DROP[CTRL_STRAIN_N - 1] = CTRL_STRAIN_DROP;
 #endif
-
-/* Python's min(a, b) and max(a, b): the first argument unless the second is strictly smaller
- * (larger); the same value as the Python controller, signed zeros included */
-static double pymin(double a, double b) { return b < a ? b : a; }
-static double pymax(double a, double b) { return b > a ? b : a; }
 
 typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 
@@ -84,14 +80,7 @@ static void load_update(tcpm_model *m, double y, double T) {
 /* StrainLimit.temperature: the tabulated strain-limit temperature [K] of load F [N]
  * (-inf: none allowed), interpolated less the interval's curvature error */
 static double strain_temperature(double F) {
-    if (F <= STRAIN_LOADS[0]) return STRAIN_TEMPS[0];
-    if (F >= STRAIN_LOADS[CTRL_STRAIN_N - 1]) return STRAIN_TEMPS[CTRL_STRAIN_N - 1];
-    int i = 0;   /* np.searchsorted(loads, F) - 1: loads[i] < F <= loads[i + 1] */
-    while (i + 1 < CTRL_STRAIN_N - 1 && STRAIN_LOADS[i + 1] < F) i++;
-    double a = STRAIN_TEMPS[i], b = STRAIN_TEMPS[i + 1];
-    if (!isfinite(b)) return -INFINITY;
-    double w = (F - STRAIN_LOADS[i]) / (STRAIN_LOADS[i + 1] - STRAIN_LOADS[i]);
-    return pymin(a + w * (b - a), a) - 4 * w * (1 - w) * STRAIN_DROP[i];
+    return strain_table_temperature(STRAIN_LOADS, STRAIN_TEMPS, STRAIN_DROP, CTRL_STRAIN_N, F);
 }
 #endif
 
@@ -165,8 +154,7 @@ static void sample(tcpm_model *m) {
     double v = u;
 #if CTRL_DRIVE
     double R = resistance(T_best, y);
-    v = pymin(sqrt(pymax(u, 0.0) * R), p[P_VMAX]);
-    u = v * v / R;
+    v = drive_voltage(u, R, p[P_VMAX], &u);
 #else
     (void)T_best;
 #endif

@@ -1,0 +1,515 @@
+/* tcp-muscle MPC controller core: the variable access of the FMI layer (fmi/tcpm_core.h) for
+ * the sampled MPC controller of tcpm_model.h (mpcctl_model.h); the layer's tcpm_common.c does
+ * the value-reference lookup, the FMU states and the checks of the experiment and of a step.
+ *
+ * One Co-Simulation step is one sample, MPCController.control (controllers/mpc.py) in C:
+ *   1. the EKF's measurement update with the inputs set for t (ekf_core.h): a length that is
+ *      not finite or outside (0, CTRL_LENGTH_MAX] m, a temperature that is not finite or not
+ *      above 0 K, is not measured this sample (status 1); the estimate is then the prediction;
+ *   2. the temperature limit at each block end (mpcctl_limits.h: back-off from the estimate's
+ *      covariance, widened while inconsistent, the strain limit at F + k_sigma std_F);
+ *   3. the reference over the horizon, r(t + MPC_OUT_TIMES): the compiled-in preview table
+ *      (CTRL_PREVIEW_N rows) interpolated as reference_from_points does, or without one the
+ *      input contraction_ref held over the horizon;
+ *   4. the MPC's solve (mpc_core.h) from the estimate's nodes, load and disturbance; a failed
+ *      QP gives the shifted previous plan (status 2);
+ *   5. the first move clipped to [0, P_max] (a non-finite one: 0 W); with a voltage drive the
+ *      voltage of the model's resistance at the sample's mid-point temperature;
+ *   6. the EKF's prediction over the sample with the power applied.
+ * The command is the output over [t, t + dt]. Another step size is refused (a message naming
+ * it). A step whose values overflow keeps the state of its start and commands 0 W (status 3):
+ * no NaN ever leaves the FMU. No allocation after instantiation: the QP solver's workspace is
+ * allocated once in core_open. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ctrl_gen.h"
+#include "ctrl_shared.h"
+#include "ctrl_sizes.h"
+#include "mpcctl_limits.h"
+#include "tcpm_config.h"
+#include "tcpm_core.h"
+
+/* variable kinds of this core (tcpm_vars.h) */
+enum { C_TIME, C_LENGTH, C_REF, C_TAMB, C_OUT, C_PARAM, C_CONST, C_IOUT, C_TMEAS };
+/* the Float64 outputs (C_OUT idx) and the Int32/Boolean ones (C_IOUT idx) */
+enum { O_U, O_P, O_Y, O_RNEXT, O_CPLAN, O_TEST, O_FEST, O_DEST, O_STDT, O_STDF, O_TLIM,
+       O_TCAP, O_SLACK, O_INC };
+enum { I_STATUS, I_NSKIPPED, I_NQPFAIL, I_ITER, I_JUMPS, I_OUTLIERS, I_CONSISTENT, I_WARY };
+
+static const double P_START[MPCCTL_NP] = CTRL_P_START;
+static const double P_LO[MPCCTL_NP] = CTRL_P_LO;
+static const double P_HI[MPCCTL_NP] = CTRL_P_HI;
+static const int P_LO_OPEN[MPCCTL_NP] = CTRL_P_LO_OPEN;
+static const char *const P_NAMES[MPCCTL_NP] = CTRL_P_NAMES;
+static const char *const P_RANGE[MPCCTL_NP] = CTRL_P_RANGE;
+
+#if CTRL_STRAIN
+static const double STRAIN_LOADS[CTRL_STRAIN_N] = CTRL_STRAIN_LOADS;
+static const double STRAIN_TEMPS[CTRL_STRAIN_N] = CTRL_STRAIN_TEMPS;
+static const double STRAIN_DROP[CTRL_STRAIN_N - 1] = CTRL_STRAIN_DROP;
+#endif
+#if CTRL_PREVIEW_N
+static const double PREVIEW_T[CTRL_PREVIEW_N] = CTRL_PREVIEW_T;
+static const double PREVIEW_Y[CTRL_PREVIEW_N] = CTRL_PREVIEW_Y;
+#endif
+
+typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+
+/* one generated function of scalars: n_in arguments, n_out results */
+static void call(gen_fn f, const double *in, int n_in, double *out, int n_out) {
+    casadi_int iw[CTRL_SZ_IW];
+    double w[CTRL_SZ_W];
+    const double *arg[CTRL_SZ_ARG];
+    double *res[CTRL_SZ_RES];
+    for (int i = 0; i < n_in; i++) arg[i] = &in[i];
+    for (int i = 0; i < n_out; i++) res[i] = &out[i];
+    f(arg, res, iw, w, 0);
+}
+
+#if CTRL_DRIVE
+static double contraction(double T, double F) {
+    double in[2] = {T, F}, out;
+    call(ctrl_contraction, in, 2, &out, 1);
+    return out;
+}
+
+static double resistance(double T, double c) {
+    double in[2] = {T, c}, out;
+    call(ctrl_resistance, in, 2, &out, 1);
+    return out;
+}
+#endif
+
+/* the sample's time, as the Python loop has it (start + k dt, not a sum of steps) */
+static double sample_time(const tcpm_model *m) {
+    return m->t_start + (double)m->n_samples * CTRL_DT;
+}
+
+/* one sample (MPCController.control; see the file's comment) */
+static void sample(tcpm_model *m) {
+    const double *p = m->p;
+    int skipped = 0;
+    double length = m->length;
+    if (!(isfinite(length) && length > 0.0 && length <= CTRL_LENGTH_MAX)) {
+        length = NAN;   /* not measured this sample */
+        skipped = 1;
+    }
+    double T_meas = NAN;
+#if CTRL_USE_T
+    if (isfinite(m->T_meas) && m->T_meas > 0.0) T_meas = m->T_meas;
+    else skipped = 1;
+#endif
+    tcpm_estimate est;
+    tcpm_ekf_update(&m->ekf, length, T_meas, NAN, &est);
+    /* the temperature limits */
+    mpcctl_backoff b = {CTRL_T_MAX, p[P_TMARGIN], p[P_KSIGMA], p[P_BACKOFF_H], p[P_WIDEN_MAX],
+                        p[P_INC_MARGIN], p[P_INC_MAX], p[P_EXCESS_MAX]};
+    mpcctl_estimate_view ev = {est.cov_zd, est.F, est.std_F, est.consistent, est.wary,
+                               est.inconsistency, est.inconsistency_K,
+                               est.length_temperature_excess};
+#if CTRL_STRAIN
+    mpcctl_strain st = {CTRL_STRAIN_N, STRAIN_LOADS, STRAIN_TEMPS, STRAIN_DROP,
+                        CTRL_STRAIN_T_LOW};
+#else
+    mpcctl_strain st = {0, NULL, NULL, NULL, 0.0};
+#endif
+    double Tlim[MPC_N];
+    double T_strain = mpcctl_temperature_limits(MPC_N, MPC_NZ, MPC_NODE_TIMES, &MPC_DT_DZ0[0][0],
+                                                MPC_DT_DD, &b, &ev, &st, Tlim);
+    /* the reference over the horizon */
+    double ref[MPC_K];
+#if CTRL_PREVIEW_N
+    double t = sample_time(m);
+    for (int k = 0; k < MPC_K; k++)
+        ref[k] = table_reference(PREVIEW_T, PREVIEW_Y, CTRL_PREVIEW_N, t + MPC_OUT_TIMES[k]);
+#else
+    for (int k = 0; k < MPC_K; k++) ref[k] = m->ref;
+#endif
+    double F_hat = pymax(est.F, 0.0);
+    const double *P_upper = NULL;
+#if CTRL_DRIVE
+    double Pu[MPC_N];
+    double c_hat = contraction(est.T, F_hat);
+    double V2 = p[P_VMAX] * p[P_VMAX];
+    for (int j = 0; j < MPC_N; j++) {
+        double Tp = est.T;
+        if (m->have_last) Tp = pymax(Tp, m->last_T[j]);
+        Pu[j] = V2 / resistance(Tp, c_hat);
+    }
+    P_upper = Pu;
+#endif
+    tcpm_mpc_result res;
+    tcpm_mpc_solve(&m->mpc, m->work, est.z, F_hat, ref, m->P_prev, m->Tamb, est.d, Tlim,
+                   P_upper, &res);
+    memcpy(m->last_T, res.temperatures, sizeof m->last_T);
+    m->have_last = 1;
+    double P = pymin(pymax(res.power, 0.0), CTRL_P_MAX);   /* np.clip */
+    if (!isfinite(P)) P = 0.0;
+    double u = P;
+#if CTRL_DRIVE
+    double T_mid = 0.5 * (est.T + res.temperatures[0]);
+    u = drive_voltage(P, resistance(T_mid, c_hat), p[P_VMAX], &P);
+#endif
+    tcpm_ekf_predict(&m->ekf, P, m->Tamb);
+    m->P_prev = P;
+    /* outputs */
+    m->u = u;
+    m->P = P;
+    m->y = isfinite(length) ? (CTRL_L0 - length) / CTRL_L0 : NAN;
+    m->r_next = ref[0];
+    m->c_planned = res.outputs[0];
+    m->T_est = est.T;
+    m->F_est = est.F;
+    m->d_est = est.d;
+    m->std_T = est.std_T;
+    m->std_F = est.std_F;
+    m->inconsistency = est.inconsistency;
+    m->T_limit = Tlim[0];
+    m->T_cap = pymin(CTRL_T_MAX, pymax(T_strain, st.n ? st.T_low : -INFINITY));
+    m->slack_max = res.slack_max;
+    m->consistent = est.consistent ? 1 : 0;
+    m->wary = est.wary ? 1 : 0;
+    m->jumps = est.jumps;
+    m->outliers = est.outliers_length + est.outliers_temperature;
+    m->iterations = res.iterations;
+    m->status = ST_OK;
+    if (skipped) {
+        m->status = ST_SKIPPED;
+        if (m->n_skipped < 2147483647) m->n_skipped++;
+    }
+    if (res.status != 0) {
+        m->status = ST_QP_FAILED;
+        if (m->n_qp_failed < 2147483647) m->n_qp_failed++;
+    }
+    m->n_samples++;
+}
+
+/* every value a step leaves that an output or the next step reads is finite */
+static int step_finite(const tcpm_model *m) {
+    const double v[] = {m->u, m->P, m->P_prev, m->T_est, m->F_est, m->d_est, m->std_T, m->std_F,
+                        m->T_limit, m->T_cap, m->c_planned, m->slack_max, m->inconsistency};
+    for (size_t i = 0; i < sizeof v / sizeof v[0]; i++)
+        if (!isfinite(v[i])) return 0;
+    for (int j = 0; j < MPC_N; j++)
+        if (!isfinite(m->last_T[j])) return 0;
+    return tcpm_ekf_check(&m->ekf) == 0;
+}
+
+/* ------------------------------------------------------------------ the core interface */
+
+void core_init(tcpm_core *c) {
+    tcpm_model *m = &c->m;
+    tcpm_mpc_work *w = m->work;   /* attached by core_open: kept (fmi3Reset) */
+    memset(c, 0, sizeof *c);
+    m->work = w;
+    m->length = CTRL_START_LENGTH;
+    m->T_meas = NAN;
+    m->R_meas = NAN;
+    m->ref = 0.0;
+    m->Tamb = CTRL_T_AMB;
+    memcpy(m->p, P_START, sizeof m->p);
+    tcpm_ekf_reset(&m->ekf, CTRL_T0, CTRL_F0);
+    tcpm_mpc_reset(&m->mpc);
+    m->P_prev = 0.0;
+    tcpm_estimate est;
+    tcpm_ekf_estimate(&m->ekf, &est);
+    m->y = NAN;
+    m->T_est = est.T;
+    m->F_est = est.F;
+    m->d_est = est.d;
+    m->std_T = est.std_T;
+    m->std_F = est.std_F;
+    m->T_limit = CTRL_T_MAX - P_START[P_TMARGIN];
+    m->T_cap = CTRL_T_MAX;
+    m->consistent = 1;
+    for (int j = 0; j < MPC_N; j++) m->last_T[j] = CTRL_T0;
+}
+
+int core_open(tcpm_core *c, const char *resources, char *msg, size_t n) {
+    (void)resources;
+    if (n) msg[0] = '\0';
+    tcpm_mpc_work *w = calloc(1, sizeof *w);
+    if (!w || tcpm_mpc_work_init(w) != 0) {
+        free(w);
+        snprintf(msg, n, "instantiation: out of memory (the QP solver's workspace)");
+        return TCPM_ERROR;
+    }
+    c->m.work = w;
+    return 0;
+}
+
+void core_close(tcpm_core *c) {
+    if (c->m.work) {
+        tcpm_mpc_work_free(c->m.work);
+        free(c->m.work);
+        c->m.work = NULL;
+    }
+}
+
+void core_restore(tcpm_core *c, const tcpm_core *state) {
+    tcpm_mpc_work *w = c->m.work;   /* the instance's own workspace, never the state's */
+    *c = *state;
+    c->m.work = w;
+}
+
+int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n) {
+    (void)fn; (void)msg; (void)n;
+    c->m.t_start = c->time;   /* every value was checked when it was set */
+    c->m.n_samples = 0;
+    return 0;
+}
+
+int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
+    if (!(fabs(h - CTRL_DT) <= 1e-9 * CTRL_DT)) {
+        snprintf(msg, n, "communicationStepSize = %.17g s is not the controller's sample time "
+                 "dt = %.17g s; allowed: dt (one step is one sample; rebuild the controller "
+                 "FMU with --dt for another)", h, CTRL_DT);
+        return TCPM_RANGE;
+    }
+    tcpm_model before = c->m;
+    sample(&c->m);
+    if (!step_finite(&c->m)) {
+        /* a value overflowed: the state of the step's start, zero power, the status raised;
+         * never a NaN out (the estimator predicts with the zero power where it stays finite) */
+        int skipped = c->m.n_skipped, failed = c->m.n_qp_failed;
+        c->m = before;
+        c->m.n_skipped = skipped;
+        c->m.n_qp_failed = failed;
+        c->m.u = c->m.P = c->m.P_prev = 0.0;
+        c->m.status = ST_FAILED;
+        tcpm_ekf trial = c->m.ekf;
+        tcpm_ekf_predict(&trial, 0.0, c->m.Tamb);
+        if (tcpm_ekf_check(&trial) == 0) c->m.ekf = trial;
+        c->m.n_samples++;
+    }
+    c->time += h;
+    return 0;
+}
+
+/* ---- Model Exchange: not provided (TCPM_HAS_ME 0: instantiation refuses it) */
+
+static int no_me(const char *fn, char *msg, size_t n) {
+    snprintf(msg, n, "%s: the controller FMU provides Co-Simulation only", fn);
+    return E_FORBIDDEN;
+}
+
+int core_derivatives(tcpm_core *c, double der[], const char *fn, char *msg, size_t n) {
+    (void)c; (void)der;
+    return no_me(fn, msg, n);
+}
+
+int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n) {
+    (void)c; (void)der;
+    return no_me(fn, msg, n);
+}
+
+void core_get_states(const tcpm_core *c, double x[]) { (void)c; (void)x; }
+
+int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, size_t n) {
+    (void)c; (void)x;
+    return no_me(fn, msg, n);
+}
+
+int core_partial(tcpm_core *c, unsigned unknown, unsigned known, double *d, const char *fn,
+                 char *msg, size_t n) {
+    (void)c; (void)unknown; (void)known;
+    *d = 0.0;
+    snprintf(msg, n, "%s: the controller FMU provides no derivatives", fn);
+    return E_FORBIDDEN;
+}
+
+int core_state_finite(double v, const char *fn, char *msg, size_t n) {
+    (void)v;
+    return no_me(fn, msg, n);
+}
+
+void core_event_indicators(tcpm_core *c, double z[TCPM_NZ]) {
+    (void)c;
+    for (int i = 0; i < TCPM_NZ; i++) z[i] = 1.0;
+}
+
+int core_limit_reached(tcpm_core *c, const char *fn, char *msg, size_t n) {
+    (void)c; (void)fn; (void)msg; (void)n;
+    return 0;
+}
+
+int core_check_start(const tcpm_core *c, const char *fn, char *msg, size_t n) {
+    (void)c; (void)fn; (void)msg; (void)n;
+    return 0;
+}
+
+/* ---- variable access */
+
+static double out_value(const tcpm_model *m, int idx) {
+    switch (idx) {
+    case O_U: return m->u;
+    case O_P: return m->P;
+    case O_Y: return isnan(m->y) ? 0.0 : m->y;
+    case O_RNEXT: return m->r_next;
+    case O_CPLAN: return m->c_planned;
+    case O_TEST: return m->T_est;
+    case O_FEST: return m->F_est;
+    case O_DEST: return m->d_est;
+    case O_STDT: return m->std_T;
+    case O_STDF: return m->std_F;
+    case O_TLIM: return m->T_limit;
+    case O_TCAP: return m->T_cap;
+    case O_SLACK: return m->slack_max;
+    case O_INC: return m->inconsistency;
+    default: return 0.0;
+    }
+}
+
+int core_get_real(tcpm_core *c, unsigned vr, double *v, const char *fn, char *msg, size_t n) {
+    const tcpm_var *x = core_var(vr, V_F64, fn, msg, n);
+    if (!x) return E_VR;
+    const tcpm_model *m = &c->m;
+    switch (x->kind) {
+    case C_TIME: *v = c->time; return 0;
+    case C_LENGTH: *v = m->length; return 0;
+    case C_TMEAS: *v = m->T_meas; return 0;
+    case C_REF: *v = m->ref; return 0;
+    case C_TAMB: *v = m->Tamb; return 0;
+    case C_OUT: *v = out_value(m, x->idx); return 0;
+    case C_PARAM: *v = m->p[x->idx]; return 0;
+    default: *v = x->f64; return 0;
+    }
+}
+
+static int check_param(int i, double v, const char *fn, char *msg, size_t n) {
+    int ok = isfinite(v) && (P_LO_OPEN[i] ? v > P_LO[i] : v >= P_LO[i]) && v <= P_HI[i];
+    if (!ok) {
+        snprintf(msg, n, "%s: parameter %s = %.17g is out of range; allowed: %s", fn, P_NAMES[i],
+                 v, P_RANGE[i]);
+        return E_VALUE;
+    }
+    return 0;
+}
+
+int core_check_real(const tcpm_core *c, unsigned vr, double v, tcpm_set_rights rights,
+                    const char *fn, char *msg, size_t n) {
+    (void)c;
+    const tcpm_var *x = core_var(vr, V_F64, fn, msg, n);
+    if (!x) return E_VR;
+    switch (x->kind) {
+    case C_LENGTH:   /* a measurement: any value; one that is not usable is skipped */
+    case C_TMEAS:
+        if (!rights.inputs) break;
+        return 0;
+    case C_REF:
+    case C_TAMB:
+        if (!rights.inputs) break;
+        if (x->kind == C_REF ? !isfinite(v)
+                             : !(isfinite(v) && CTRL_T_MIN <= v && v <= CTRL_T_MAX_MODEL)) {
+            snprintf(msg, n, "%s: input %s = %.17g is %s; allowed: %s", fn, x->name, v,
+                     isfinite(v) ? "out of range" : "not finite", x->range);
+            return E_VALUE;
+        }
+        return 0;
+    case C_PARAM:
+        if (!rights.tunable) {
+            snprintf(msg, n, "%s: tunable parameter '%s' cannot be set in this state", fn,
+                     x->name);
+            return E_FORBIDDEN;
+        }
+        return check_param(x->idx, v, fn, msg, n);
+    case C_CONST:
+        snprintf(msg, n, "%s: %s = %.17g is compiled into this controller FMU (requested %.17g); "
+                 "rebuild it with 'tcp-muscle build-controller-fmu' for another value", fn,
+                 x->name, x->f64, v);
+        return E_FORBIDDEN;
+    default:
+        snprintf(msg, n, "%s: %s (value reference %u) is not settable", fn, x->name, vr);
+        return E_FORBIDDEN;
+    }
+    snprintf(msg, n, "%s: input %s cannot be set in this state", fn, x->name);
+    return E_FORBIDDEN;
+}
+
+void core_set_real(tcpm_core *c, unsigned vr, double v) {
+    const tcpm_var *x = &TCPM_VARS[vr];
+    tcpm_model *m = &c->m;
+    switch (x->kind) {
+    case C_LENGTH: m->length = v; break;
+    case C_TMEAS: m->T_meas = v; break;
+    case C_REF: m->ref = v; break;
+    case C_TAMB: m->Tamb = v; break;
+    case C_PARAM: m->p[x->idx] = v; break;
+    default: break;
+    }
+}
+
+int core_get_int(tcpm_core *c, unsigned vr, int type, int *v, const char *fn, char *msg,
+                 size_t n) {
+    const tcpm_var *x = core_var(vr, type, fn, msg, n);
+    if (!x) return E_VR;
+    const tcpm_model *m = &c->m;
+    if (x->kind != C_IOUT) {
+        *v = x->i32;
+        return 0;
+    }
+    switch (x->idx) {
+    case I_STATUS: *v = m->status; break;
+    case I_NSKIPPED: *v = m->n_skipped; break;
+    case I_NQPFAIL: *v = m->n_qp_failed; break;
+    case I_ITER: *v = m->iterations; break;
+    case I_JUMPS: *v = m->jumps; break;
+    case I_OUTLIERS: *v = m->outliers; break;
+    case I_CONSISTENT: *v = m->consistent; break;
+    case I_WARY: *v = m->wary; break;
+    default: *v = 0; break;
+    }
+    return 0;
+}
+
+int core_get_string(tcpm_core *c, unsigned vr, const char **v, const char *fn, char *msg,
+                    size_t n) {
+    (void)c;
+    const tcpm_var *x = core_var(vr, V_STR, fn, msg, n);
+    if (!x) return E_VR;
+    *v = x->str;
+    return 0;
+}
+
+int core_check_other(tcpm_core *c, unsigned vr, int type, int v, const char *s,
+                     tcpm_set_rights rights, const char *fn, char *msg, size_t n) {
+    (void)c; (void)v; (void)s; (void)rights;
+    const tcpm_var *x = core_var(vr, type, fn, msg, n);
+    if (!x) return E_VR;
+    snprintf(msg, n, "%s: %s (value reference %u) is not settable", fn, x->name, vr);
+    return E_FORBIDDEN;
+}
+
+void core_set_other(tcpm_core *c, unsigned vr, int v, const char *s) {
+    (void)c; (void)vr; (void)v; (void)s;
+}
+
+#define BAD(...) do { snprintf(msg, n, __VA_ARGS__); return E_VALUE; } while (0)
+
+int core_check_state(tcpm_core *self, const tcpm_core *state, const char *fn, char *msg,
+                     size_t n) {
+    (void)self;
+    const tcpm_model *m = &state->m;
+    if (!isfinite(state->time)) BAD("%s: the state's time %g is not finite", fn, state->time);
+    if (!isfinite(m->ref)) BAD("%s: the state's contraction_ref = %g is not finite", fn, m->ref);
+    if (!(isfinite(m->Tamb) && CTRL_T_MIN <= m->Tamb && m->Tamb <= CTRL_T_MAX_MODEL))
+        BAD("%s: the state's T_amb = %g K is out of range; allowed: [%g, %g] K", fn, m->Tamb,
+            CTRL_T_MIN, CTRL_T_MAX_MODEL);
+    for (int i = 0; i < MPCCTL_NP; i++)
+        if (check_param(i, m->p[i], fn, msg, n)) return E_VALUE;
+    if (!step_finite(m) || !isfinite(m->t_start) || !isfinite(m->r_next))
+        BAD("%s: the state holds a controller value that is not finite", fn);
+    if (tcpm_ekf_check(&m->ekf) != 0) BAD("%s: the state's estimator values are out of range", fn);
+    if (tcpm_mpc_check(&m->mpc) != 0) BAD("%s: the state's MPC values are out of range", fn);
+    if (!(m->u >= 0.0 && m->P >= 0.0 && m->P_prev >= 0.0 && m->P_prev <= CTRL_P_MAX))
+        BAD("%s: the state's command is out of range", fn);
+    if ((m->have_last != 0 && m->have_last != 1) || (m->consistent != 0 && m->consistent != 1)
+        || (m->wary != 0 && m->wary != 1) || m->status < ST_OK || m->status > ST_FAILED
+        || m->n_skipped < 0 || m->n_qp_failed < 0 || m->n_samples < 0 || m->iterations < 0
+        || m->jumps < 0 || m->outliers < 0)
+        BAD("%s: the state's flags are not those of a controller state", fn);
+    return 0;
+}
