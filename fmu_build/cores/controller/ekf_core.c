@@ -8,10 +8,16 @@
  * Sizes: n = EKF_N states (T, F[, d]); at most two rows in an update (length and temperature,
  * or length and the load prior), so the innovation covariance S is 1x1 or 2x2 and is solved by
  * LU with partial pivoting (as numpy.linalg.solve, LAPACK getrf/getrs). */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
 #include "ekf_core.h"
+#if defined(__clang__)
+/* no fused multiply-add where the C says a * b + c (clang fuses by default on aarch64): the
+ * products below say where a fused one is meant */
+#pragma STDC FP_CONTRACT OFF
+#endif
 #include "ekf_gen.h"
 
 #define NS EKF_N
@@ -27,6 +33,37 @@ static double pymax(double a, double b) { return b > a ? b : a; }
 static double npclip(double x, double lo, double hi) {
     double m = isnan(x) ? x : (x > lo ? x : lo);
     return isnan(m) ? m : (m < hi ? m : hi);
+}
+
+/* Python's math.hypot(a, b): the scaled, compensated sum of squares with one correction
+ * step (correctly rounded where the C library's hypot may differ by an ulp) */
+static double py_hypot(double a, double b) {
+    double v[2] = {fabs(a), fabs(b)};
+    if (isinf(v[0]) || isinf(v[1])) return INFINITY;
+    if (isnan(v[0]) || isnan(v[1])) return NAN;
+    double mx = pymax(v[0], v[1]);
+    if (mx == 0.0) return mx;
+    int e;
+    frexp(mx, &e);
+    if (e < -1023) return DBL_MIN * py_hypot(v[0] / DBL_MIN, v[1] / DBL_MIN);
+    double scale = ldexp(1.0, -e), csum = 1.0, frac1 = 0.0, frac2 = 0.0;
+    for (int i = 0; i < 2; i++) {
+        double x = v[i] * scale;
+        double hi = x * x, lo = fma(x, x, -hi);          /* exact square */
+        double t = csum + hi, r = (csum - t) + hi;       /* exact sum */
+        csum = t;
+        frac1 += lo;
+        frac2 += r;
+    }
+    double h = sqrt(csum - 1.0 + (frac1 + frac2));
+    double hi = -h * h, lo = fma(-h, h, -hi);
+    double t = csum + hi, r = (csum - t) + hi;
+    csum = t;
+    frac1 += lo;
+    frac2 += r;
+    double x = csum - 1.0 + (frac1 + frac2);
+    h += x / (2.0 * h);
+    return h / scale;
 }
 
 typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
@@ -56,22 +93,34 @@ static void gate_eval(double r, double S, double run, double g[5]) {
     call(ekf_gate, in, 6, out, 5);
 }
 
-/* small dense products, row-major, sums in the order of the inner index */
+/* Small dense products, row-major, summed in the order of the inner index as NumPy's
+ * OpenBLAS forms them (so that the C filter gives the Python one's numbers, not only to
+ * rounding): a general product (two rows or more and two columns or more: gemm) by fused
+ * multiply-adds, s = fma(a_l, b_l, s); a product with one row or one column (gemv, dot) by
+ * plain products and sums. */
 static void matmul(const double *A, const double *B, double *C, int m, int k, int n) {
+    int fused = m > 1 && n > 1;
     for (int i = 0; i < m; i++)
         for (int j = 0; j < n; j++) {
             double s = 0.0;
-            for (int l = 0; l < k; l++) s += A[i * k + l] * B[l * n + j];
+            for (int l = 0; l < k; l++) {
+                if (fused) s = fma(A[i * k + l], B[l * n + j], s);
+                else s += A[i * k + l] * B[l * n + j];
+            }
             C[i * n + j] = s;
         }
 }
 
-/* C = A B^T (A m x k, B n x k) */
+/* C = A B^T (A m x k, B n x k), as matmul */
 static void matmul_t(const double *A, const double *B, double *C, int m, int k, int n) {
+    int fused = m > 1 && n > 1;
     for (int i = 0; i < m; i++)
         for (int j = 0; j < n; j++) {
             double s = 0.0;
-            for (int l = 0; l < k; l++) s += A[i * k + l] * B[j * k + l];
+            for (int l = 0; l < k; l++) {
+                if (fused) s = fma(A[i * k + l], B[j * k + l], s);
+                else s += A[i * k + l] * B[j * k + l];
+            }
             C[i * n + j] = s;
         }
 }
@@ -238,7 +287,7 @@ static void propagate(double *x, double *P, double power, double Ta) {
 #if EKF_NCORE == 3
     Fm[2] = b;
 #endif
-    double qT = hypot(EKF_Q_T, EKF_Q_T_REL * fabs(dT));
+    double qT = py_hypot(EKF_Q_T, EKF_Q_T_REL * fabs(dT));
     double Q[NS * NS] = {0};
     Q[0] = qT * qT;
     Q[NS + 1] = EKF_Q_F2;
