@@ -492,6 +492,8 @@ MPC_INT_OUTPUTS = (
     ("wary", "Boolean", "the measurements have contradicted the model at some time of the run "
      "(sticky)"),
 )
+#: the MPC core's status output as the Python controller's log names it
+MPC_STATUS = {0: "ok", 1: "ok", 2: "qp_failed", 3: "failed"}
 #: most rows a preview table may have
 PREVIEW_MAX_ROWS = 200_000
 
@@ -834,6 +836,8 @@ class FMUController:
                              f"identifier {IDENTIFIER})")
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
         self.drive_input = "V" if "V" in self._vr else "P_heat"
+        #: an MPC controller FMU (:func:`build_mpc_fmu`), else the PID's
+        self.is_mpc = "d_est" in self._vr
         self.dt = float(md.defaultExperiment.stepSize)
         self._v3 = md.fmiVersion.startswith("3")
         self._dir = extract(str(self.path))
@@ -905,17 +909,37 @@ class FMUController:
         length = meas.get("length")
         values = {"length": math.nan if length is None else float(length),
                   "contraction_ref": float(reference(np.array([t]))[0])}
+        if "T" in self._vr:          # an MPC FMU built to measure the temperature
+            T_meas = meas.get("T")
+            values["T"] = math.nan if T_meas is None else float(T_meas)
         if T_amb is not None:
             values["T_amb"] = float(T_amb)
         self._set(values)
         self._fmu.doStep(self.t, self.dt)
         self.t = self.t + self.dt
         planned = "P_heat_planned" if self.drive_input == "V" else self.drive_input
-        u, P, T_est, F_est = self._get(self.drive_input, planned, "T_est", "F_est")
+        if self.is_mpc:
+            u, P, T_est, F_est, d_est, std_T, T_lim = self._get(
+                self.drive_input, planned, "T_est", "F_est", "d_est", "std_T", "T_limit")
+            st = self._get_int("status")
+            entry = {"T_est": T_est, "F_est": F_est, "d_est": d_est, "std_T": std_T,
+                     "T_limit": T_lim, "status": MPC_STATUS.get(st, str(st)),
+                     "consistent": bool(self._get_bool("consistent")), "P": P, "u": u}
+        else:
+            u, P, T_est, F_est = self._get(self.drive_input, planned, "T_est", "F_est")
+            entry = {"T_est": T_est, "F_est": F_est, "d_est": math.nan, "status": "ok",
+                     "P": P, "u": u}
         self.solve_times.append(time.perf_counter() - t0)
-        self.log.append({"T_est": T_est, "F_est": F_est, "d_est": math.nan, "status": "ok",
-                         "P": P, "u": u})
+        self.log.append(entry)
         return u
+
+    def _get_int(self, name: str) -> int:
+        vr = [self._vr[name]]
+        return int((self._fmu.getInt32(vr) if self._v3 else self._fmu.getInteger(vr))[0])
+
+    def _get_bool(self, name: str) -> bool:
+        vr = [self._vr[name]]
+        return bool((self._fmu.getBoolean(vr))[0])
 
     def close(self) -> None:
         """Free the instance and its extracted files."""

@@ -123,5 +123,5 @@ def test_libcosim_runs_the_fmi2_loop_as_the_runtime_does(ssps):
 def test_build_ssp_refuses_what_it_cannot_write(capsys):
     assert main(["build-ssp", "--out", "loop.zip"]) == 2
     assert "must end in .ssp" in capsys.readouterr().err
-    assert main(["build-ssp", "--controller", "mpc"]) == 2
-    assert "not yet available" in capsys.readouterr().err
+    assert main(["build-ssp", "--controller", "pid", "--reference", "ref.csv"]) == 2
+    assert "allowed with --controller mpc" in capsys.readouterr().err

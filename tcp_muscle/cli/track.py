@@ -244,8 +244,10 @@ def register(sub, common) -> None:
     sp.add_argument("--plant-supply-limit", type=float, default=0.0, metavar="W",
                     help="the plant's supply caps the heating input at this power [W] (or "
                     "voltage [V] with --drive voltage; default 0: none)")
-    sp.add_argument("--solver", choices=("gn", "sqpmethod", "ipopt"), default="gn",
-                    help="MPC solver (default gn: Gauss-Newton SQP with qpOASES)")
+    sp.add_argument("--solver", choices=("gn", "c", "sqpmethod", "ipopt"), default="gn",
+                    help="MPC solver (default gn: Gauss-Newton SQP with qpOASES; c: the same "
+                    "iterations in the generated C with DAQP, what the MPC controller FMU "
+                    "runs)")
     sp.add_argument("--bound", action="store_true",
                     help="also compute the best RMSE any controller can reach on this run "
                     "under the same limits, strain limit included, knowing the load schedule "

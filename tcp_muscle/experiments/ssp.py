@@ -114,10 +114,17 @@ def validate_ssd(ssd: Path) -> None:
 
 def build_ssp(out: Path, params=None, *, fmi_version: int = 3, drive: str = "power",
               dt: float = 0.2, load: float = 0.981, T_amb: float = 298.15,
-              T_max: float = 393.15) -> Path:
+              T_max: float = 393.15, controller: str = "pid",
+              reference: tuple[Any, Any] | None = None) -> Path:
     """Write ``LOOP.ssp`` (module docstring) for the muscle ``params`` (default
-    ``paper_3x3``) under its PID controller FMU; return its path."""
-    from tcp_muscle.controllers.controller_fmu import build_pid_fmu, parameter_values
+    ``paper_3x3``) under its controller FMU, ``controller`` ``"pid"`` or ``"mpc"`` (with the
+    preview table ``reference`` = (times [s], contractions [1]) compiled in, see
+    :func:`~tcp_muscle.controllers.controller_fmu.build_mpc_fmu`); return its path."""
+    from tcp_muscle.controllers.controller_fmu import (
+        build_mpc_fmu,
+        build_pid_fmu,
+        parameter_values,
+    )
     from tcp_muscle.fmu_build.core_build import build_native_fmu
     from tcp_muscle.model import presets
 
@@ -126,24 +133,31 @@ def build_ssp(out: Path, params=None, *, fmi_version: int = 3, drive: str = "pow
     out = Path(out)
     if out.suffix != ".ssp":
         raise ValueError(f"--out {str(out)!r} must end in .ssp")
+    if controller not in ("pid", "mpc"):
+        raise ValueError(f"controller = {controller!r} is unknown; allowed: pid, mpc")
+    if reference is not None and controller != "mpc":
+        raise ValueError("reference: a preview table is for the MPC; allowed with "
+                         "controller = 'mpc'")
     p = params if params is not None else presets.paper_3x3()
-    ctrl = make_controller("pid", p, dt, T_max, None, T_amb, load, drive=drive)
+    ctrl = make_controller(controller, p, dt, T_max, None, T_amb, load, drive=drive)
     with tempfile.TemporaryDirectory(prefix="tcpm_ssp_") as td:
         root = Path(td) / "ssp"
         (root / "resources").mkdir(parents=True)
         muscle = build_native_fmu(root / "resources" / "muscle.fmu", p, fmi_version,
                                   drive=drive)
-        controller = build_pid_fmu(root / "resources" / "controller.fmu", ctrl, fmi_version)
+        target = root / "resources" / "controller.fmu"
+        ctrl_fmu = (build_mpc_fmu(target, ctrl, fmi_version, reference=reference)
+                    if controller == "mpc" else build_pid_fmu(target, ctrl, fmi_version))
         values = parameter_values(ctrl)
         if drive == "power":
             values.pop("V_max")
         ssd = root / "SystemStructure.ssd"
-        ssd.write_bytes(system_description(muscle, controller,
+        ssd.write_bytes(system_description(muscle, ctrl_fmu,
                                            {"F_load": load, "T_amb": T_amb}, values))
         validate_ssd(ssd)
         built = Path(td) / out.name
         with zipfile.ZipFile(built, "w", zipfile.ZIP_DEFLATED) as z:
-            for f in (ssd, muscle, controller):
+            for f in (ssd, muscle, ctrl_fmu):
                 z.write(f, f.relative_to(root).as_posix())
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(built), str(out))

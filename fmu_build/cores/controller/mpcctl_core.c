@@ -187,6 +187,29 @@ static void sample(tcpm_model *m) {
     m->n_samples++;
 }
 
+/* the MPC's state (mpc_core.h) holds values a run can hold: flags 0 or 1, a finite plan
+ * within [0, P_max], finite continuation path and trajectory where they are marked valid */
+static int mpc_state_ok(const tcpm_mpc *s) {
+    const int flags[] = {s->have_plan, s->have_sense_hard, s->have_sense_soft, s->have_path,
+                         s->have_last};
+    for (size_t i = 0; i < sizeof flags / sizeof flags[0]; i++)
+        if (flags[i] != 0 && flags[i] != 1) return 0;
+    if (s->newton_restarts < 0) return 0;
+    for (int j = 0; j < MPC_N; j++) {
+        if (s->have_plan && !(s->plan[j] >= 0.0 && s->plan[j] <= CTRL_P_MAX)) return 0;
+        if (s->have_last && !isfinite(s->last_T[j])) return 0;
+    }
+    for (int k = 0; k < MPC_K; k++) {
+        if (s->have_last && !isfinite(s->last_y[k])) return 0;
+        if (s->have_path && !(isfinite(s->path_T[k]) && isfinite(s->path_F[k]))) return 0;
+    }
+    if (s->have_path)
+        for (int k = 0; k < 3 * MPC_K; k++)
+            if (!(isfinite(s->path_X[k]) && isfinite(s->path_ST[k]) && isfinite(s->path_SF[k])))
+                return 0;
+    return 1;
+}
+
 /* every value a step leaves that an output or the next step reads is finite */
 static int step_finite(const tcpm_model *m) {
     const double v[] = {m->u, m->P, m->P_prev, m->T_est, m->F_est, m->d_est, m->std_T, m->std_F,
@@ -503,7 +526,7 @@ int core_check_state(tcpm_core *self, const tcpm_core *state, const char *fn, ch
     if (!step_finite(m) || !isfinite(m->t_start) || !isfinite(m->r_next))
         BAD("%s: the state holds a controller value that is not finite", fn);
     if (tcpm_ekf_check(&m->ekf) != 0) BAD("%s: the state's estimator values are out of range", fn);
-    if (tcpm_mpc_check(&m->mpc) != 0) BAD("%s: the state's MPC values are out of range", fn);
+    if (!mpc_state_ok(&m->mpc)) BAD("%s: the state's MPC values are out of range", fn);
     if (!(m->u >= 0.0 && m->P >= 0.0 && m->P_prev >= 0.0 && m->P_prev <= CTRL_P_MAX))
         BAD("%s: the state's command is out of range", fn);
     if ((m->have_last != 0 && m->have_last != 1) || (m->consistent != 0 && m->consistent != 1)
