@@ -211,6 +211,7 @@ def replay(calls: list, ekf: EKF, cekf: CEKF) -> dict:
         assert not bad, f"{k} differs first at call {bad[0]}: {pys[bad[0]][k]} vs {cs[bad[0]][k]}"
     worst["_max"] = max(worst.values())
     worst["_last"] = pys[-1]
+    worst["_jumps"] = [p["jumps"] for p in pys]
     worst["_inconsistent"] = sum(not p["consistent"] for p in pys)
     worst["_wary"] = any(p["wary"] for p in pys)
     return worst
@@ -240,14 +241,17 @@ def test_standard_closed_loop_replay(folder):
     worst = replay(calls, live, CEKF(live, folder / "live", "ekf_test_live"))
     _check(worst)
     assert worst["_last"]["jumps"] >= 1            # the scenario's load step was seen
+    assert live._F_ref_measured                    # and the load prior row was used after it
 
 
 def test_outliers_and_a_lost_sample(folder):
     """1 % of the lengths 1 mm off (gated, Huber-weighted) and a NaN sample."""
     calls, live = record(plant=OutlierSensor(library(), 0.01, 1e-3, seed=3))
     n_up = [i for i, c in enumerate(calls) if c[0] == "u"]
-    calls[n_up[200]] = ("u", {**calls[n_up[200]][1], "length": math.nan})
-    calls[n_up[300]] = ("u", {**calls[n_up[300]][1], "length": math.inf})
+    # a lost sample: no length (the Python filter would fall back to a "contraction" entry,
+    # which the C filter does not take)
+    calls[n_up[200]] = ("u", {**calls[n_up[200]][1], "length": math.nan, "contraction": None})
+    calls[n_up[300]] = ("u", {**calls[n_up[300]][1], "length": math.inf, "contraction": None})
     worst = replay(calls, live, CEKF(live, folder / "live", "ekf_test_live"))
     _check(worst)
     assert worst["_last"]["outliers_length"] >= 3
@@ -274,6 +278,11 @@ def test_an_outlier_that_looks_like_a_jump_is_undone(standard):
     _check(worst)
     last = worst["_last"]
     assert last["jumps"] >= 1 and last["outliers_length"] >= 1
+    # the jump-like outlier (update 151, call 300) was taken as a jump and undone by the next
+    # sample (as an outlier); the real step kept
+    jumps = worst["_jumps"]
+    assert jumps[300] == 1 and jumps[301] == 1 and jumps[302] == 0, jumps[298:304]
+    assert all(k > 300 for k in ekf.jumps), ekf.jumps
 
 
 def test_untold_delay_monitor_adaptation_and_wary(folder):
@@ -335,11 +344,11 @@ def test_generated_functions_are_the_pythons(standard, folder):
     lib = cekf.lib
     fs = ekf.functions()
     rng = np.random.default_rng(0)
-    for name, n_in, n_out, gen in (
-            ("h", 2, 3, lambda: (rng.uniform(290, 420), rng.uniform(0, 3))),
-            ("f", 3, 3, lambda: (rng.uniform(290, 420), rng.uniform(-1, 6), rng.uniform(280, 310))),
-            ("gate", 6, 5, lambda: (rng.normal() * rng.choice([1e-4, 1e-2]), rng.uniform(1e-9, 1e-4),
-                                    float(rng.integers(-3, 4)), 5.0, 3.0, 3.0))):
+    for name, gen in (
+            ("h", lambda: (rng.uniform(290, 420), rng.uniform(0, 3))),
+            ("f", lambda: (rng.uniform(290, 420), rng.uniform(-1, 6), rng.uniform(280, 310))),
+            ("gate", lambda: (rng.normal() * rng.choice([1e-4, 1e-2]), rng.uniform(1e-9, 1e-4),
+                              float(rng.integers(-3, 4)), 5.0, 3.0, 3.0))):
         fn = getattr(lib, f"ekf_{name}")
         fn.restype = ctypes.c_int
         for _ in range(200):
