@@ -233,11 +233,16 @@ def _check(worst: dict) -> None:
     assert worst["_max"] <= TOL, worst
 
 
+@pytest.fixture(scope="module")
+def standard_run() -> tuple[list, EKF]:
+    return record()
+
+
 # ------------------------------------------------------------------------------ the cases
-def test_standard_closed_loop_replay(folder):
+def test_standard_closed_loop_replay(folder, standard_run):
     """The standard scenario as ``track --controller mpc`` runs it (its untold load step
     included: a jump detected and confirmed)."""
-    calls, live = record()
+    calls, live = standard_run
     worst = replay(calls, live, CEKF(live, folder / "live", "ekf_test_live"))
     _check(worst)
     assert worst["_last"]["jumps"] >= 1            # the scenario's load step was seen
@@ -310,7 +315,62 @@ def test_measured_temperature(folder):
     assert worst["_last"]["outliers_temperature"] >= 1
 
 
+@pytest.mark.parametrize("variant", ["natural_heat_loss", "two_states"])
+def test_other_builds_on_the_standard_sequence(folder, standard_run, variant):
+    """The natural heat loss (the thermal step a Runge-Kutta step, not affine) and the
+    two-state filter (no heat disturbance) on the standard run's measurements and powers."""
+    calls, _ = standard_run
+    if variant == "natural_heat_loss":
+        ekf = make_controller("mpc", P.replace(heat_loss_model="natural")).estimator
+    else:
+        ekf = standard_ekf(heat_disturbance=False)
+        assert ekf.n == 2
+    worst = replay(calls, ekf, CEKF(ekf, folder / variant, f"ekf_test_{variant}"))
+    _check(worst)
+
+
 # ------------------------------------------------------------------------------ safety
+def test_state_is_plain_data_save_restore_and_two_instances(standard_run, standard):
+    """A copy of the state continues bit for bit (an FMU state is a memcpy); two instances in
+    one process do not share anything."""
+    calls, _ = standard_run
+    _, a = standard
+    b = CEKF.__new__(CEKF)
+    b.__dict__.update(a.__dict__)
+    b.state = ctypes.create_string_buffer(len(a.state.raw))
+    b.out = Estimate()
+
+    def run(c, part):
+        seq = []
+        for cl in part:
+            if cl[0] == "r":
+                c.reset(cl[1], cl[2])
+            elif cl[0] == "u":
+                seq.append(c_fields(c.update(cl[1])))
+            else:
+                c.predict(cl[1], cl[2])
+        return seq
+
+    half = len(calls) // 2
+    run(a, calls[:half])
+    saved = a.state.raw
+    assert a.check() == 0
+    first = run(a, calls[half:])
+    b.state = ctypes.create_string_buffer(saved, len(saved))
+    assert b.check() == 0
+    # interleaved with another instance running from the start: no shared state
+    again = run(b, calls[half:])
+    run(a, calls[:half])
+    assert len(first) == len(again) > 100
+    for p, q in zip(first, again, strict=True):
+        assert all(np.array_equal(np.atleast_1d(p[k]), np.atleast_1d(q[k])) for k in p)
+    # a state that no run can hold is refused
+    bad = bytearray(saved)
+    bad[0:8] = np.array([math.nan]).tobytes()
+    b.state = ctypes.create_string_buffer(bytes(bad), len(bad))
+    assert b.check() != 0
+
+
 def test_non_finite_measurements_never_give_a_nan_state_and_reset_reproduces(standard):
     ekf, cekf = standard
     rng = np.random.default_rng(5)
@@ -347,7 +407,8 @@ def test_generated_functions_are_the_pythons(standard, folder):
     for name, gen in (
             ("h", lambda: (rng.uniform(290, 420), rng.uniform(0, 3))),
             ("f", lambda: (rng.uniform(290, 420), rng.uniform(-1, 6), rng.uniform(280, 310))),
-            ("gate", lambda: (rng.normal() * rng.choice([1e-4, 1e-2]), rng.uniform(1e-9, 1e-4),
+            ("gate", lambda: (rng.choice([rng.normal() * 1e-4, rng.normal() * 1e-2, math.nan,
+                                          math.inf, -math.inf]), rng.uniform(1e-9, 1e-4),
                               float(rng.integers(-3, 4)), 5.0, 3.0, 3.0))):
         fn = getattr(lib, f"ekf_{name}")
         fn.restype = ctypes.c_int
