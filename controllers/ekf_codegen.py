@@ -36,8 +36,9 @@ CORE_FILES = ("ekf_core.c", "ekf_core.h")
 
 def check_ekf_supported(ekf: EKF) -> None:
     """``ValueError`` naming every setting of ``ekf`` the C filter does not provide (yet) and
-    what it supports: length (and optionally a temperature measured at the core), one thermal
-    node, no told sensor delay or thermometer lag, no resistance channel."""
+    what it supports: length, and optionally a temperature measured at the core or the
+    heater's resistance (with or without the R_ref calibration), one thermal node, no told
+    sensor delay or thermometer lag."""
     s = ekf.s
     bad = []
     if s.sensor_delay != 0.0:
@@ -46,11 +47,9 @@ def check_ekf_supported(ekf: EKF) -> None:
         bad.append(f"T_sensor_lag = {s.T_sensor_lag!r} s (supported: 0)")
     if s.T_sensor_at != "core":
         bad.append(f"T_sensor_at = {s.T_sensor_at!r} (supported: 'core')")
-    if s.use_resistance:
-        bad.append("use_resistance = True (supported: False; measure length, optionally "
-                   "temperature)")
-    if s.calibrate_R_ref:
-        bad.append("calibrate_R_ref = True (supported: False)")
+    if s.use_resistance and s.use_temperature:
+        bad.append("use_temperature = True with use_resistance = True (supported: one of "
+                   "the two beside the length)")
     if ekf.thermal.n_nodes != 1:
         bad.append(f"thermal_nodes of the model = {ekf.thermal.n_nodes} nodes (supported: one "
                    "node)")
@@ -69,11 +68,13 @@ def _c(x: float) -> str:
 
 def generated_functions(ekf: EKF) -> list[ca.Function]:
     """The EKF's own Functions (:meth:`.estimator.EKF.functions`) under the C names
-    ``ekf_h``, ``ekf_f``, ``ekf_gate`` (the same expression graphs, re-traced under a prefixed
+    ``ekf_h``, ``ekf_f``, ``ekf_gate`` and, measuring the resistance, ``ekf_h_resistance``
+    (the same expression graphs, re-traced under a prefixed
     name so that they link beside the MPC's generated code)."""
     fs = ekf.functions()
     out = []
-    for key in ("h", "f", "gate"):
+    keys = ("h", "f", "gate") + (("h_resistance",) if ekf.s.use_resistance else ())
+    for key in keys:
         f = fs[key]
         args = f.sx_in()
         out.append(ca.Function(f"ekf_{key}", args, f.call(args), f.name_in(), f.name_out()))
@@ -88,6 +89,9 @@ def config_header(ekf: EKF, fs: list[ca.Function]) -> str:
     defs: dict[str, str] = dict(
         EKF_N=str(ekf.n), EKF_NCORE=str(ekf.n_core), EKF_NZ="1",
         EKF_USE_TEMPERATURE=str(int(bool(s.use_temperature))),
+        EKF_USE_RESISTANCE=str(int(bool(s.use_resistance))),
+        EKF_CALIBRATE_R_REF=str(int(bool(s.use_resistance and s.calibrate_R_ref))),
+        EKF_R_RESISTANCE=_c(s.sigma_R_meas**2),
         EKF_DT=_c(s.dt), EKF_T_AMB=_c(s.T_amb),
         EKF_L0=_c(pr.L0), EKF_G=_c(pr.G), EKF_C=_c(pr.C),
         # noise variances, as the Python update forms them

@@ -45,7 +45,7 @@ class Estimate(ctypes.Structure):
         ("inconsistency", ctypes.c_double), ("inconsistency_K", ctypes.c_double),
         ("length_temperature_excess", ctypes.c_double),
         ("jumps", ctypes.c_int), ("outliers_length", ctypes.c_int),
-        ("outliers_temperature", ctypes.c_int)]
+        ("outliers_temperature", ctypes.c_int), ("outliers_resistance", ctypes.c_int)]
 
 
 SHIM = """#include <stddef.h>
@@ -161,6 +161,7 @@ def py_fields(e: dict, ekf: EKF) -> dict:
     out["jumps"] = len(ekf.jumps)
     out["outliers_length"] = ekf.outliers.get("length", 0)
     out["outliers_temperature"] = ekf.outliers.get("temperature", 0)
+    out["outliers_resistance"] = ekf.outliers.get("resistance", 0)
     return out
 
 
@@ -173,6 +174,7 @@ def c_fields(e: Estimate) -> dict:
     out["jumps"] = e.jumps
     out["outliers_length"] = e.outliers_length
     out["outliers_temperature"] = e.outliers_temperature
+    out["outliers_resistance"] = e.outliers_resistance
     return out
 
 
@@ -206,7 +208,8 @@ def replay(calls: list, ekf: EKF, cekf: CEKF) -> dict:
         den = np.maximum(np.maximum(np.abs(a), np.abs(b)), scale)
         d = np.where(np.isfinite(a), np.abs(a - b) / den, 0.0)
         worst[k] = float(d.max())
-    for k in ("consistent", "wary", "jumps", "outliers_length", "outliers_temperature"):
+    for k in ("consistent", "wary", "jumps", "outliers_length", "outliers_temperature",
+              "outliers_resistance"):
         bad = [i for i, (p, q) in enumerate(zip(pys, cs, strict=True)) if p[k] != q[k]]
         assert not bad, f"{k} differs first at call {bad[0]}: {pys[bad[0]][k]} vs {cs[bad[0]][k]}"
     worst["_max"] = max(worst.values())
@@ -329,6 +332,24 @@ def test_other_builds_on_the_standard_sequence(folder, standard_run, variant):
     _check(worst)
 
 
+def test_measured_resistance_with_calibration(folder):
+    """Self-sensing (``measure_resistance``: the resistance channel, R_ref calibrated from the
+    first resistance), with resistance outliers and a lost resistance sample."""
+    calls, live = record(plant="library", measure_resistance=True, drive="voltage")
+    assert live.s.use_resistance and live.s.calibrate_R_ref
+    n_up = [i for i, c in enumerate(calls) if c[0] == "u"]
+    for j, k in enumerate(n_up[120::131]):
+        m = dict(calls[k][1])
+        m["R"] = m["R"] * (1.05 if j % 2 else 0.95)
+        calls[k] = ("u", m)
+    k = n_up[333]
+    calls[k] = ("u", {**calls[k][1], "R": math.nan})
+    worst = replay(calls, live, CEKF(live, folder / "resistance", "ekf_test_resistance"))
+    _check(worst)
+    assert live.R_calibration is not None
+    assert worst["_last"]["outliers_resistance"] >= 1
+
+
 # ------------------------------------------------------------------------------ safety
 def test_state_is_plain_data_save_restore_and_two_instances(standard_run, standard):
     """A copy of the state continues bit for bit (an FMU state is a memcpy); two instances in
@@ -435,7 +456,8 @@ def test_unsupported_settings_are_refused_by_name():
     ekf = standard_ekf()
     check_ekf_supported(ekf)
     for kw, word in (({"sensor_delay": 0.2}, "sensor_delay"), ({"T_sensor_lag": 1.0},
-                     "T_sensor_lag"), ({"use_resistance": True}, "use_resistance")):
+                     "T_sensor_lag"), ({"use_resistance": True, "use_temperature": True},
+                                       "use_resistance")):
         e = EKF(P, T0=T_AMB, F0=0.981, heat_disturbance=True, **kw)
         with pytest.raises(ValueError, match=word):
             check_ekf_supported(e)

@@ -5,8 +5,8 @@
  * an innovation). This file is the update around them, written in the order of the Python
  * operations where the rounding depends on it, with Python's min/max and NumPy's clip rules.
  *
- * Sizes: n = EKF_N states (T, F[, d]); at most two rows in an update (length and temperature,
- * or length and the load prior), so the innovation covariance S is 1x1 or 2x2 and is solved by
+ * Sizes: n = EKF_N states (T, F[, d]); at most two rows in an update (length and temperature
+ * or resistance, or length and the load prior), so the innovation covariance S is 1x1 or 2x2 and is solved by
  * LU with partial pivoting (as numpy.linalg.solve, LAPACK getrf/getrs). */
 #include <float.h>
 #include <math.h>
@@ -22,12 +22,20 @@
 
 #define NS EKF_N
 #define MAXM 2                                   /* rows of one update */
-enum { ROW_LENGTH, ROW_TEMPERATURE, ROW_LOAD_PRIOR };
+enum { ROW_LENGTH, ROW_TEMPERATURE, ROW_RESISTANCE, ROW_LOAD_PRIOR };
 
 /* Python's min(a, b) and max(a, b): the first argument unless the second is strictly smaller
  * (larger) */
 static double pymin(double a, double b) { return b < a ? b : a; }
 static double pymax(double a, double b) { return b > a ? b : a; }
+
+/* Python's x ** 2 of a float: CPython's float power calls the C library's pow, which need not
+ * be x * x to the last bit (glibc's is within 0.52 ulp); the exponent is read through a
+ * volatile so that the compiler does not fold pow(x, 2.0) into x * x */
+static double pysq(double x) {
+    volatile double two = 2.0;
+    return pow(x, two);
+}
 
 /* numpy.clip of a float: min(max(x, lo), hi) with a NaN x kept */
 static double npclip(double x, double lo, double hi) {
@@ -85,6 +93,15 @@ static void h_eval(double T, double F, double *y, double H[2]) {
     double *out[2] = {y, H};
     call(ekf_h, in, 2, out, 2);
 }
+
+#if EKF_USE_RESISTANCE
+/* the resistance R [Ohm] and its slopes H = (dR/dT, dR/dF) at (T, F) */
+static void hr_eval(double T, double F, double *y, double H[2]) {
+    double in[2] = {T, F};
+    double *out[2] = {y, H};
+    call(ekf_h_resistance, in, 2, out, 2);
+}
+#endif
 
 /* innovation_gate: g = (sqrt(w), r0, nis, run_next, rejected) */
 static void gate_eval(double r, double S, double run, double g[5]) {
@@ -180,8 +197,12 @@ static void rows(const tcpm_ekf *e, const double *xi, const double *x0, const in
     for (int i = 0; i < m; i++) {
         double *h = H + i * NS;
         for (int j = 0; j < NS; j++) h[j] = 0.0;
-        if (types[i] == ROW_LENGTH) {
+        if (types[i] == ROW_LENGTH || types[i] == ROW_RESISTANCE) {
             double y, Hh[2];
+#if EKF_USE_RESISTANCE
+            if (types[i] == ROW_RESISTANCE) hr_eval(xi[0], pymax(xi[1], 0.0), &y, Hh);
+            else
+#endif
             h_eval(xi[0], pymax(xi[1], 0.0), &y, Hh);
             h[0] = Hh[0];
             h[1] = Hh[1];
@@ -212,12 +233,12 @@ static void monitor_add(tcpm_ekf *e, int ch, double v, double raw, int excluded)
         int n = EKF_WINDOW;
         if (e->w_count[ch] < n) {
             int i = (e->w_head[ch] + e->w_count[ch]) % n;
-            e->win[ch][i] = v * v;
-            e->raw[ch][i] = raw * raw;
+            e->win[ch][i] = pysq(v);
+            e->raw[ch][i] = pysq(raw);
             e->w_count[ch]++;
         } else {
-            e->win[ch][e->w_head[ch]] = v * v;
-            e->raw[ch][e->w_head[ch]] = raw * raw;
+            e->win[ch][e->w_head[ch]] = pysq(v);
+            e->raw[ch][e->w_head[ch]] = pysq(raw);
             e->w_head[ch] = (e->w_head[ch] + 1) % n;
         }
     }
@@ -262,6 +283,13 @@ static double inconsistency_temperature(const tcpm_ekf *e, double T, double F) {
             h_eval(T, pymax(F, 0.0), &y, H);
             r = r / pymax(fabs(H[0]), 1e-6);
         }
+#if EKF_USE_RESISTANCE
+        else if (ch == EKF_CH_RESISTANCE) {
+            double y, H[2];
+            hr_eval(T, pymax(F, 0.0), &y, H);
+            r = r / pymax(fabs(H[0]), 1e-12);
+        }
+#endif
         if (isfinite(r)) out = pymax(out, r);
     }
     return out;
@@ -289,7 +317,7 @@ static void propagate(double *x, double *P, double power, double Ta) {
 #endif
     double qT = py_hypot(EKF_Q_T, EKF_Q_T_REL * fabs(dT));
     double Q[NS * NS] = {0};
-    Q[0] = qT * qT;
+    Q[0] = pysq(qT);
     Q[NS + 1] = EKF_Q_F2;
 #if EKF_NCORE == 3
     Q[2 * NS + 2] = EKF_Q_D2;
@@ -346,8 +374,7 @@ static double jump_nis(const double *x, const double *P, double yc, double r_var
     h_eval(x[0], pymax(x[1], 0.0), &y, Hh);
     h[0] = Hh[0];
     h[1] = Hh[1];
-    double r = yc - y;
-    return r * r / (quad(h, P) + r_var);
+    return pysq(yc - y) / (quad(h, P) + r_var);
 }
 
 /* EKF._confirm_jump: keep the tentative jump if this contraction fits it better, else undo it
@@ -402,6 +429,25 @@ void tcpm_ekf_update(tcpm_ekf *e, double length, double T_meas, double R_meas,
         ch[m0] = EKF_CH_TEMPERATURE;
         meas[m0] = T_meas;
         Rn[m0] = EKF_R_TEMPERATURE;
+        m0++;
+    }
+#endif
+#if EKF_USE_RESISTANCE
+    if (isfinite(R_meas)) {
+#if EKF_CALIBRATE_R_REF
+        if (!e->have_R_cal) {
+            /* at rest at the start temperature: the model's R_ref scaled to the measured R */
+            double Rp, H[2];
+            hr_eval(e->x[0], pymax(e->x[1], 0.0), &Rp, H);
+            e->R_cal = R_meas / Rp;
+            e->have_R_cal = 1;
+        }
+#endif
+        if (e->have_R_cal) R_meas = R_meas / e->R_cal;
+        types[m0] = ROW_RESISTANCE;
+        ch[m0] = EKF_CH_RESISTANCE;
+        meas[m0] = R_meas;
+        Rn[m0] = EKF_R_RESISTANCE;
         m0++;
     }
 #endif
@@ -583,6 +629,7 @@ void tcpm_ekf_estimate(const tcpm_ekf *e, tcpm_estimate *o) {
     o->jumps = e->jumps;
     o->outliers_length = e->outliers[EKF_CH_LENGTH];
     o->outliers_temperature = e->outliers[EKF_CH_TEMPERATURE];
+    o->outliers_resistance = e->outliers[EKF_CH_RESISTANCE];
 }
 
 static int finite_all(const double *v, int n) {
@@ -606,6 +653,7 @@ int tcpm_ekf_check(const tcpm_ekf *e) {
         || e->p_head >= EKF_P_RECENT_N || !finite_all(e->p_recent, EKF_P_RECENT_N)) return 6;
     if (e->tentative && (!finite_all(e->t_x, NS) || !finite_all(e->t_P, NS * NS))) return 7;
     if (!isfinite(e->F_ref) || !isfinite(e->cross) || !isfinite(e->y_prev)) return 8;
+    if (e->have_R_cal && !(isfinite(e->R_cal) && e->R_cal > 0.0)) return 10;
     for (int c = 0; c < EKF_NCH; c++)
         for (int i = 0; i < e->w_count[c]; i++) {
             int j = (e->w_head[c] + i) % EKF_WINDOW;

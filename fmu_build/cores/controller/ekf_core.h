@@ -12,7 +12,7 @@
 #include "ekf_config.h"
 
 /* measured channels of the innovation monitor, gate runs, noise scales and outlier counts */
-enum { EKF_CH_LENGTH = 0, EKF_CH_TEMPERATURE = 1, EKF_NCH = 2 };
+enum { EKF_CH_LENGTH = 0, EKF_CH_TEMPERATURE = 1, EKF_CH_RESISTANCE = 2, EKF_NCH = 3 };
 
 typedef struct {
     double x[EKF_N];                  /* T [K], F [N][, d [W]] at the latest measurement */
@@ -33,6 +33,8 @@ typedef struct {
     double F_ref;                     /* [N] reference load (told, or settled after a jump) */
     int F_ref_at, F_ref_measured;
     double cross;                     /* [K] length-implied temperature minus the estimate */
+    int have_R_cal;                   /* calibrate_R_ref: the measured / model R_ref factor */
+    double R_cal;
     /* the powers of the last 5 s (ring, oldest at p_head) */
     double p_recent[EKF_P_RECENT_N];
     int p_head, p_count;
@@ -52,11 +54,12 @@ typedef struct {
     int consistent, wary;
     double inconsistency, inconsistency_K, length_temperature_excess;
     int jumps, outliers_length, outliers_temperature;
+    int outliers_resistance;        /* (appended to the agreed struct) */
 } tcpm_estimate;
 
 void tcpm_ekf_reset(tcpm_ekf *e, double T0, double F0);
 /* length [m], T_meas [K], R_meas [Ohm]; a non-finite value = not measured this sample
- * (T_meas is read only when built with use_temperature, R_meas never in this build) */
+ * (T_meas is read only when built with use_temperature, R_meas with use_resistance) */
 void tcpm_ekf_update(tcpm_ekf *e, double length, double T_meas, double R_meas,
                      tcpm_estimate *out);
 void tcpm_ekf_predict(tcpm_ekf *e, double power, double T_amb);
