@@ -1,5 +1,5 @@
-"""Benchmark of the controller FMU (the PID of ``tcp-muscle track --controller pid`` in C),
-every ratio measured in one run.
+"""Benchmark of the controller FMUs (the PID and the MPC of ``tcp-muscle track`` in C), every
+ratio measured in one run (the MPC's rows: :func:`mpc_rows`).
 
 The standard scenario (library plant, seed 0) is run once with the Python PID
 (:func:`~tcp_muscle.experiments.loop.run_loop`), which records the controller's time per
@@ -64,6 +64,77 @@ def record_standard(params=None) -> dict[str, Any]:
     return dict(length=ins[:, 0], contraction_ref=ins[:, 1],
                 u=np.asarray([row["u"] for row in ctrl.log]),
                 seconds=np.asarray(ctrl.solve_times[1:]), controller=ctrl)
+
+
+def record_standard_mpc(params=None, solver: str = "gn") -> dict[str, Any]:
+    """The standard scenario under the Python MPC of ``track --controller mpc`` (``solver``,
+    library plant, seed 0), as :func:`record_standard`: the inputs per sample, the commands
+    ``u`` [W], the MPC's solve time per sample ``seconds`` [s] (its first left out) and the
+    controller."""
+    from tcp_muscle.experiments.loop import make_controller, make_plant, run_loop
+    from tcp_muscle.experiments.scenarios import standard_for
+    from tcp_muscle.model import presets
+
+    p = params if params is not None else presets.paper_3x3()
+    sc = standard_for(p)
+    ctrl = make_controller("mpc", p, DT, 393.15, None, sc.T_amb, sc.load, solver=solver)
+    fresh = make_controller("mpc", p, DT, 393.15, None, sc.T_amb, sc.load)
+    seen: list[tuple[float, float]] = []
+    inner = ctrl.control
+
+    def control(t, meas, reference, T_amb=None):
+        seen.append((float(meas["length"]), float(reference(np.array([t]))[0])))
+        return inner(t, meas, reference, T_amb)
+
+    ctrl.control = control                              # the recording wrapper
+    plant = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            run_loop(plant, ctrl, sc.reference, sc.duration, DT, sc.load, sc.load_steps,
+                     sc.T_amb)
+    finally:
+        plant.close()
+    ins = np.asarray(seen)
+    return dict(length=ins[:, 0], contraction_ref=ins[:, 1],
+                u=np.asarray([row["u"] for row in ctrl.log]),
+                seconds=np.asarray(ctrl.solve_times[1:]), controller=ctrl, fresh=fresh)
+
+
+def mpc_rows(quick: bool = False) -> list[dict]:
+    """The MPC controller FMU's rows: the standard scenario under the Python MPC (solver
+    "gn", what ``track --controller mpc`` runs) records the inputs and the MPC's solve time
+    per sample; the FMU built from a fresh controller of the same settings (no preview table:
+    the recorded reference held over the horizon) replays the inputs in the C driver for
+    1e5 samples (1e4 with ``quick``; the recording repeats, each repetition a jump of the
+    measured length back to the cold start). doStep is the whole sample (the EKF's update and
+    prediction, the limits and the solve), the Python figure the solve alone."""
+    from tcp_muscle.controllers.controller_fmu import build_mpc_fmu
+
+    n = 10_000 if quick else 100_000
+    rec = record_standard_mpc()
+    py_s = rec["seconds"]
+    with tempfile.TemporaryDirectory(prefix="tcpm_bench_mpcctl_") as tmp:
+        td = Path(tmp)
+        inputs = write_inputs(rec, td / "inputs.txt")
+        fmu = build_mpc_fmu(td / "ctrl" / "Controller.fmu", rec["fresh"], 3)
+        c = step_times(fmu, inputs, n, td)
+    py50, py99 = float(np.median(py_s)) * 1e9, float(np.percentile(py_s, 99)) * 1e9
+    return [
+        dict(name="controller FMU doStep p50 (MPC + EKF, C driver)", value=c["p50_ns"] / 1e3,
+             unit="us", target="<= 200", baseline="Python MPC solve per sample (gn, qpOASES)",
+             baseline_value=py50 / 1e3, ratio=py50 / c["p50_ns"]),
+        dict(name="controller FMU doStep p99 (MPC + EKF, C driver)", value=c["p99_ns"] / 1e3,
+             unit="us", target="<= 500", baseline="Python MPC solve p99",
+             baseline_value=py99 / 1e3, ratio=py99 / c["p99_ns"]),
+        dict(name="controller FMU speed-up over the Python MPC's solve (p50)",
+             value=py50 / c["p50_ns"], unit="x", target=">= 5", baseline="",
+             baseline_value=None, ratio=None),
+        dict(name=f"MPC controller FMU peak RSS after {n:.0e} steps",
+             value=c["rss_end_kb"] / 1e3, unit="MB", target="<= 1.05x",
+             baseline="peak RSS after 1e3 steps", baseline_value=c["rss_1e3_kb"] / 1e3,
+             ratio=c["rss_end_kb"] / c["rss_1e3_kb"]),
+    ]
 
 
 def _driver(td: Path) -> Path:
@@ -135,7 +206,7 @@ def run(quick: bool = False) -> list[dict]:
         dict(name=f"controller FMU peak RSS after {n:.0e} steps", value=c["rss_end_kb"] / 1e3,
              unit="MB", target="<= 1.05x", baseline="peak RSS after 1e3 steps",
              baseline_value=c["rss_1e3_kb"] / 1e3, ratio=c["rss_end_kb"] / c["rss_1e3_kb"]),
-    ]
+    ] + mpc_rows(quick)
 
 
 def main() -> int:

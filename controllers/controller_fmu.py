@@ -397,7 +397,10 @@ def _package(out: Path, td: Path, src: Path, units: list[str], table: list[dict[
     for name in names:
         pl = PLATFORMS[name]
         lib = td / "binaries" / name / f"{IDENTIFIER}{pl.suffix}"
-        compile_for(name, [src / f for f in units], [src, fmi_headers()], lib)
+        # no fused multiply-add (clang contracts a * b + c on aarch64 by default): every
+        # platform's binary computes the doubles the Python controller computes
+        compile_for(name, [src / f for f in units], [src, fmi_headers()], lib,
+                    libs=["-ffp-contract=off"])
         libs.append((f"binaries/{pl.folder(fmi_version)}/{IDENTIFIER}{pl.suffix}", lib))
     if any(name != host_platform() for name in names):
         problems = [m for name, (_, lib) in zip(names, libs, strict=True)
@@ -620,6 +623,10 @@ def mpc_variable_table(ctrl: Any, preview: bool = False) -> list[dict[str, Any]]
                  "estimator)", "C_TAMB", start=mpc.s.T_amb, lo=T_MIN, hi=T_MAX,
                  nominal=300.0, rng=f"[{T_MIN:g}, {T_MAX:g}] K")]
     heat = heating_output(ctrl)
+    if ctrl.drive is not None:
+        heat = (heat[0], heat[1], "terminal voltage command, in [0, V_max]: the planned power "
+                "converted with the model's resistance at the sample's mid-point temperature "
+                "(of T_est and the plan's first block end)")
     for i, (name, unit, desc) in enumerate(MPC_OUTPUTS):
         if name is None:
             name, unit, desc = heat
@@ -950,9 +957,9 @@ class FMUController:
         shutil.rmtree(self._dir, ignore_errors=True)
 
 
-def markdown_table(ctrl: PIDController) -> str:
+def markdown_table(ctrl: Any, preview: bool = False) -> str:
     """The variable table of ``docs/controller-fmu.md`` (generated from
-    :func:`variable_table`)."""
+    :func:`variable_table`; an MPC controller's with or without a ``preview`` table)."""
     def cell(x) -> str:
         if x is None:
             return ""
@@ -962,7 +969,8 @@ def markdown_table(ctrl: PIDController) -> str:
 
     lines = ["| name | causality | variability | type | unit | start | description |",
              "|" + "---|" * 7]
-    for r in variable_table(ctrl):
+    table = mpc_variable_table(ctrl, preview) if is_mpc(ctrl) else variable_table(ctrl)
+    for r in table:
         lines.append("| " + " | ".join([f"`{r['name']}`", r["causality"], r["variability"],
                                         r["fmi_type"], cell(r["unit"]), cell(r["start"]),
                                         cell(r["description"])]) + " |")

@@ -36,6 +36,7 @@ def test_rows_are_in_the_common_format_with_in_run_ratios(monkeypatch):
                seconds=np.array([1e-4, 3e-4]))
     monkeypatch.setattr(bc, "record_standard", lambda: rec)
     monkeypatch.setattr(cf, "build_pid_fmu", lambda *a, **k: None)
+    monkeypatch.setattr(bc, "mpc_rows", lambda quick=False: [])   # the MPC's rows: their own
     monkeypatch.setattr(bc, "step_times", lambda *a, **k: dict(
         p50_ns=2000.0, p99_ns=4000.0, rss_1e3_kb=2000.0, rss_end_kb=2100.0, sum=0.0))
     rows = {r["name"]: r for r in bc.run(quick=True)}

@@ -1,6 +1,6 @@
 /* The MPC core's temperature limits (fmu_build/cores/controller/mpcctl_limits.h) as one
  * exported function, for tests/test_controller_fmu_mpc.py to call with ctypes against
- * MPCController.temperature_limits. */
+ * MPCController.temperature_limits, and the preview table's interpolation. */
 #include "mpcctl_limits.h"
 
 double tcpm_test_temperature_limits(int N, int nz, const double *node_times,
@@ -17,4 +17,10 @@ double tcpm_test_temperature_limits(int N, int nz, const double *node_times,
                               inconsistency_K, length_excess};
     mpcctl_strain st = {n_strain, loads, temps, drops, T_low};
     return mpcctl_temperature_limits(N, nz, node_times, dT_dz0, dT_dd, &b, &e, &st, Tlim);
+}
+
+/* the preview table's interpolation (ctrl_shared.h) at n_q times */
+void tcpm_test_table_reference(const double *t, const double *y, int n, const double *tq,
+                               int n_q, double *out) {
+    for (int i = 0; i < n_q; i++) out[i] = table_reference(t, y, n, tq[i]);
 }

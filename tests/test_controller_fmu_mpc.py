@@ -1,0 +1,423 @@
+"""The MPC controller as an FMU (``tcp-muscle build-controller-fmu --controller mpc``): the MPC
+and its EKF in plain C behind the project's FMI layer, FMI 3.0 and 2.0 Co-Simulation.
+
+The same controller, not a second one: the C written again from the Python controller's own
+lines (temperature limits, reference table) equals them on random inputs bit for bit, and
+closed loops with the FMU controller equal the Python MPCController that runs the same
+generated C (``track --controller mpc --solver c``) at every sample (standard scenario, the
+muscle FMU as the plant). Safe: careless inputs are skipped or refused with a message, random
+call sequences never crash or give NaN, a saved state continues bit for bit, a step allocates
+nothing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+
+from tcp_muscle.cli.main import main
+from tcp_muscle.controllers.controller_fmu import IDENTIFIER, FMUController, build_mpc_fmu
+from tcp_muscle.controllers.prediction import prediction
+from tcp_muscle.experiments.loop import TrackingSettings, make_controller, make_plant, run_loop
+from tcp_muscle.experiments.scenarios import reference_from_points
+from tcp_muscle.model import presets
+from tests.test_controller_fmu import Slave
+
+HERE = Path(__file__).parent
+CORE = HERE.parent / "fmu_build" / "cores" / "controller"
+P = presets.paper_3x3()
+SC = TrackingSettings(controller="mpc").make_scenario()
+
+
+def standard_table(dt: float = 0.2, extra: float = 40.0) -> tuple[list[float], list[float]]:
+    """The standard scenario's reference as a table: every sample time to the end of the run
+    plus a horizon, each step time twice (the value before it, then after it)."""
+    t_rows: list[float] = []
+    y_rows: list[float] = []
+    for t in np.round(np.arange(0.0, SC.duration + extra + 1e-9, dt), 10):
+        if any(abs(t - s) < 1e-9 for s in SC.reference.steps):
+            t_rows.append(float(t))
+            y_rows.append(float(SC.reference(np.array([t - 1e-6]))[0]))
+        t_rows.append(float(t))
+        y_rows.append(float(SC.reference(np.array([t]))[0]))
+    return t_rows, y_rows
+
+
+TABLE = standard_table()
+REF = reference_from_points(*TABLE, name="standard_table")
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[tuple[int, str], Path]:
+    """MPC controller FMUs: FMI 3.0 and 2.0 with the standard preview table (power drive),
+    FMI 3.0 voltage drive with the table, FMI 3.0 without a table."""
+    d = tmp_path_factory.mktemp("mpc_fmus")
+    out = {}
+    for key, kw in (((3, "power"), {}), ((2, "power"), {}), ((3, "voltage"),
+                                                            dict(drive="voltage"))):
+        out[key] = build_mpc_fmu(d / f"mpc{key[0]}{key[1]}.fmu", make_controller("mpc", P, **kw),
+                                 key[0], reference=TABLE)
+    out[3, "hold"] = build_mpc_fmu(d / "hold.fmu", make_controller("mpc", P), 3)
+    return out
+
+
+def _loop(ctrl, kind: str = "fmu", duration: float | None = None, drive: str = "power",
+          seed: int = 0, steps=None):
+    pl = make_plant(kind, P, SC.T_amb, SC.T_amb, SC.load, 1e-5, seed, drive=drive)
+    try:
+        return run_loop(pl, ctrl, REF, duration or SC.duration, 0.2, SC.load,
+                        SC.load_steps if steps is None else steps, SC.T_amb,
+                        L0=prediction(P).L0)
+    finally:
+        pl.close()
+        if isinstance(ctrl, FMUController):
+            ctrl.close()
+
+
+def _rmse(tr) -> float:
+    return math.sqrt(float(np.mean((tr.contraction - tr.reference) ** 2)))
+
+
+# ------------------------------------------------------------------ the hand C against Python
+
+@pytest.fixture(scope="module")
+def host():
+    from tcp_muscle.fmu_build.host_library import load_host_library
+
+    return load_host_library("mpcctl_test", [HERE / "c_host" / "mpcctl_limits_host.c"], [CORE])
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def test_the_c_temperature_limits_are_the_python_methods_bit_for_bit(host):
+    """MPCController.temperature_limits against mpcctl_limits.h on 1500 random estimates
+    (covariances over five decades, loads where the strain limit binds and where it does not,
+    consistent or not, wary or not), with and without the strain table: the same doubles."""
+    ctrl = make_controller("mpc", P)
+    mpc = ctrl.mpc
+    f = host.tcpm_test_temperature_limits
+    f.restype = ctypes.c_double
+    D = ctypes.c_double
+    arrays = [np.ascontiguousarray(x, dtype=float) for x in (
+        mpc.node_times, mpc.dT_dz0, mpc.dT_dd,
+        [mpc.s.T_max, mpc.s.T_margin, ctrl.k_sigma, ctrl.backoff_horizon, ctrl.widen_max,
+         ctrl.inconsistent_margin, ctrl.inconsistent_max, ctrl.length_excess_max])]
+    strain = ctrl.strain
+    tables = [np.ascontiguousarray(x, dtype=float) for x in (
+        strain.loads, strain.temperatures, strain.curvature_drops)]
+    rng = np.random.default_rng(7)
+    binding = 0
+    for _ in range(1500):
+        A = rng.normal(size=(2, 2)) * rng.choice([1e-3, 1e-2, 0.1, 1.0, 3.0])
+        est = dict(cov_zd=A @ A.T, F=float(rng.choice([rng.uniform(-0.5, 4.0), 0.981, 2.2])),
+                   std_F=abs(float(rng.normal())) * 0.1, consistent=bool(rng.random() < 0.6),
+                   wary=bool(rng.random() < 0.3), inconsistency=float(rng.uniform(0, 20)),
+                   inconsistency_K=float(rng.uniform(0, 15)),
+                   length_temperature_excess=float(rng.uniform(-5, 60)), T=330.0)
+        cov = np.ascontiguousarray(est["cov_zd"])
+        for with_strain in (True, False):
+            ctrl.strain = strain if with_strain else None
+            want, T_strain = ctrl.temperature_limits(est)
+            got = np.zeros(mpc.N)
+            got_strain = f(mpc.N, mpc.nz, *[_ptr(a) for a in arrays[:3]], _ptr(arrays[3]),
+                           _ptr(cov), D(est["F"]), D(est["std_F"]), int(est["consistent"]),
+                           int(est["wary"]), D(est["inconsistency"]),
+                           D(est["inconsistency_K"]), D(est["length_temperature_excess"]),
+                           len(strain.loads) if with_strain else 0,
+                           *[_ptr(a) for a in tables], D(strain.T_low), _ptr(got))
+            assert np.array_equal(want, got), (est, want - got)
+            assert got_strain == T_strain
+            binding += with_strain and T_strain < mpc.s.T_max
+    ctrl.strain = strain
+    assert binding > 100    # the strain limit bound in many of them
+
+
+def test_the_c_preview_interpolation_is_reference_from_points(host):
+    """ctrl_shared.h's table_reference against reference_from_points: at the table's own
+    times (steps: the later row), between them, before the first and after the last row."""
+    t, y = (np.asarray(v, dtype=float) for v in TABLE)
+    ref = reference_from_points(t, y)
+    rng = np.random.default_rng(3)
+    tq = np.concatenate([t, t + 1e-12, t - 1e-12, rng.uniform(-5.0, t[-1] + 5.0, 5000),
+                         0.2 * np.arange(1, 1500) + 0.2 * 7])
+    out = np.zeros_like(tq)
+    f = host.tcpm_test_table_reference
+    f.restype = None
+    f(_ptr(t), _ptr(y), len(t), _ptr(tq), len(tq), _ptr(out))
+    assert np.array_equal(out, ref(tq))
+    one = np.zeros(3)
+    f(_ptr(t[:1]), _ptr(y[:1]), 1, _ptr(tq[:3]), 3, _ptr(one))
+    assert np.all(one == y[0])
+
+
+# ------------------------------------------------------------------ the closed loop
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_closed_loop_with_the_muscle_fmu_equals_the_python_mpc(fmus, v):
+    """The standard scenario (240 s, reference as the preview table, the unannounced load
+    step), length noise 1e-5 m, the muscle FMU as the plant: the FMU's commands within 1e-6 W
+    of ``track --controller mpc --solver c``'s at every sample (they are equal), its estimates
+    equal, and the same RMSE within 1e-6 relative."""
+    a = _loop(make_controller("mpc", P, solver="c"))
+    b = _loop(FMUController(fmus[v, "power"]))
+    assert a.status == b.status == "ok" and a.P.size == b.P.size == 1200
+    assert np.max(np.abs(a.P - b.P)) <= 1e-6
+    for k in ("T_est", "F_est", "d_est"):
+        assert np.max(np.abs(getattr(a, k) - getattr(b, k))) <= 1e-9, k
+    assert abs(_rmse(a) - _rmse(b)) <= 1e-6 * _rmse(a)
+    assert a.P.max() > 4.0 and a.P.min() == 0.0   # it saturated both ways
+
+
+def test_the_voltage_drive_gives_the_python_mpcs_voltages(fmus):
+    """Voltage drive (the plan capped by V_max^2 / R at the predicted temperatures, the first
+    move converted at the sample's mid-point resistance), library plant, 80 s with a 2.0 N
+    load from 40 s (the strain limit binds): voltages and heating powers equal."""
+    steps = [(40.0, 2.0)]
+    py = make_controller("mpc", P, drive="voltage", solver="c")
+    a = _loop(py, "library", 80.0, "voltage", seed=3, steps=steps)
+    b = _loop(FMUController(fmus[3, "voltage"]), "library", 80.0, "voltage", seed=3,
+              steps=steps)
+    assert a.status == b.status == "ok"
+    assert a.V is not None and b.V is not None and b.V.max() > 1.0
+    assert np.max(np.abs(a.V - b.V)) <= 1e-9 and np.max(np.abs(a.P - b.P)) <= 1e-9
+    assert min(e["T_strain"] for e in py.log) < 393.15   # the strain limit was active
+
+
+def test_measuring_the_temperature_too_gives_the_python_mpcs_commands(tmp_path):
+    """``--measure temperature``: the FMU's input T (the plant's core temperature) goes into
+    the EKF as the Python controller's does; 60 s, library plant."""
+    ctrl = make_controller("mpc", P, use_temperature=True)
+    path = build_mpc_fmu(tmp_path / "t.fmu", ctrl, 3, reference=TABLE)
+    md = read_model_description(str(path))
+    assert any(x.name == "T" and x.causality == "input" for x in md.modelVariables)
+    a = _loop(make_controller("mpc", P, use_temperature=True, solver="c"), "library", 60.0)
+    b = _loop(FMUController(path), "library", 60.0)
+    assert a.status == b.status == "ok"
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
+
+
+def test_without_a_table_the_reference_is_held_over_the_horizon(fmus):
+    """The FMU built without a preview table plans for contraction_ref held: the Python
+    controller with a reference that holds r(t) over its horizon gives the same commands."""
+    py = make_controller("mpc", P, solver="c")
+    inner = py.control
+
+    def control(t, meas, reference, T_amb=None):
+        r = float(reference(np.array([t]))[0])
+        return inner(t, meas, lambda tt: np.full(np.shape(tt), r), T_amb)
+
+    py.control = control
+    a = _loop(py, "library", 60.0)
+    b = _loop(FMUController(fmus[3, "hold"]), "library", 60.0)
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9 and a.P.max() > 1.0
+
+
+# ------------------------------------------------------------------ safe by construction
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_a_saved_state_continues_bit_for_bit(fmus, v):
+    """getFMUState / setFMUState and the serialized form mid-run (after a skipped sample and
+    the QP's warm starts): the continuation is the same doubles; a corrupted byte is
+    refused."""
+    s = Slave(fmus[v, "power"])
+    rng = np.random.default_rng(5)
+    L0 = prediction(P).L0
+    # a cold muscle (contraction -0.09) warming towards the table's -0.02
+    lengths = L0 * (1.0 + np.concatenate([np.linspace(0.09, 0.05, 40),
+                                          np.full(40, 0.04)]) + rng.normal(0, 1e-4, 80))
+    lengths[25] = math.nan
+    names = ("P_heat", "T_est", "F_est", "d_est", "std_T", "T_limit", "contraction_planned")
+
+    def run(k0, k1):
+        rows = []
+        for k in range(k0, k1):
+            s.set(length=lengths[k])
+            s.step()
+            rows.append(s.get(*names) + [s.get_int("status")])
+        return np.array(rows)
+
+    run(0, 30)
+    t30 = s.t
+    state = s.fmu.getFMUState() if s.v3 else s.fmu.getFMUstate()
+    blob = bytes(s.fmu.serializeFMUState(state) if s.v3 else s.fmu.serializeFMUstate(state))
+    first = run(30, 80)
+    (s.fmu.setFMUState if s.v3 else s.fmu.setFMUstate)(state)
+    s.t = t30
+    again = run(30, 80)
+    restored = (s.fmu.deserializeFMUState if s.v3 else s.fmu.deSerializeFMUstate)(blob)
+    (s.fmu.setFMUState if s.v3 else s.fmu.setFMUstate)(restored)
+    s.t = t30
+    third = run(30, 80)
+    assert np.array_equal(first, again) and np.array_equal(first, third)
+    assert first[:, 0].max() > 1.0 and np.all(np.isfinite(first))
+    bad = bytearray(blob)
+    bad[len(bad) // 2] ^= 4
+    with pytest.raises(FMICallException):
+        (s.fmu.deserializeFMUState if s.v3 else s.fmu.deSerializeFMUstate)(bytes(bad))
+
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_unusable_measurements_are_skipped_and_careless_settings_refused(fmus, v):
+    s = Slave(fmus[v, "power"])
+    L0 = prediction(P).L0
+    for k in range(5):
+        s.set(length=L0 * (1 + 0.09 - 0.004 * k))
+        s.step()
+        assert s.get_int("status") == 0
+    for n, bad in enumerate([math.nan, math.inf, -math.inf, -1e-3, 0.0, 1.0], start=1):
+        s.set(length=bad)
+        s.step()
+        assert s.get_int("status") == 1 and s.get_int("n_skipped") == n
+        out = s.get("P_heat", "T_est", "F_est", "d_est", "std_T", "T_limit")
+        assert all(math.isfinite(x) for x in out) and 0.0 <= out[0] <= s.get("P_max")[0]
+    s.set(length=L0 * 1.05)
+    s.step()
+    assert s.get_int("status") == 0
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(s.t, 0.1)                       # another step size
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(s.t + 1.0, 0.2)                 # another communication point
+    for name, x in (("k_sigma", -1.0), ("widen_max", 0.5), ("T_margin", math.nan),
+                    ("T_amb", 1000.0), ("contraction_ref", math.inf), ("P_max", 3.0),
+                    ("dt", 0.1)):
+        with pytest.raises(FMICallException):
+            s.set(**{name: x})
+    if v == 3:
+        text = "\n".join(s.log)
+        assert "communicationStepSize = 0.10000000000000001 s is not the controller's" in text
+        assert "parameter k_sigma = -1 is out of range; allowed: [0, 100] 1" in text
+        assert "P_max = 4.5577" in text and "is compiled into this controller FMU" in text
+    s.set(k_sigma=3.0)       # a valid tunable value is taken
+    s.step()
+    assert s.get_int("status") == 0 and math.isfinite(s.get("P_heat")[0])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("v", [3, 2])
+def test_random_call_sequences_never_crash_nor_give_nan(fmus, v):
+    for seed in (1, 2):
+        r = subprocess.run([sys.executable, str(HERE / "fixtures" / "controller_calls.py"),
+                            str(fmus[v, "power"]), str(seed), "300"], capture_output=True,
+                           text=True, timeout=900)
+        assert r.returncode == 0, r.stderr[-2000:]
+        res = json.loads(r.stdout.split("RESULT ", 1)[1])
+        assert res["counts"]["ok"] > 50 and res["counts"]["error"] > 50, res["counts"]
+        assert res["read"] and not any(math.isnan(x) for x in res["read"])
+
+
+@pytest.mark.slow
+def test_a_step_allocates_nothing_valgrind(fmus, tmp_path):
+    """The C driver (``tests/c_host/controller_driver.c``) under valgrind: the heap
+    allocations of 50 and of 400 samples are the same count (instantiation only: the QP
+    workspace), and valgrind finds no memory error."""
+    from tcp_muscle.fmu_build.core_build import fmi_headers
+
+    valgrind = shutil.which("valgrind")
+    assert valgrind, "valgrind is needed (Debian: apt-get install valgrind)"
+    path = fmus[3, "hold"]
+    x = tmp_path / "x"
+    with zipfile.ZipFile(path) as z:
+        z.extractall(x)
+    exe = tmp_path / "driver"
+    subprocess.run(["cc", "-O1", f"-I{fmi_headers()}", str(HERE / "c_host" /
+                    "controller_driver.c"), "-o", str(exe), "-ldl", "-lm"], check=True)
+    md = read_model_description(str(path))
+    vr = {m.name: m.valueReference for m in md.modelVariables}
+    lib = x / "binaries" / "x86_64-linux" / f"{IDENTIFIER}.so"
+    allocs = {}
+    for n in (50, 400):
+        r = subprocess.run([valgrind, "--error-exitcode=9", str(exe), str(lib), md.guid,
+                            str(vr["length"]), str(vr["contraction_ref"]), str(vr["P_heat"]),
+                            str(n)], capture_output=True, text=True, timeout=900)
+        assert r.returncode == 0 and f"STEPS {n}" in r.stdout, r.stderr[-2000:]
+        m = re.search(r"total heap usage: ([\d,]+) allocs", r.stderr)
+        assert m, r.stderr[-2000:]
+        allocs[n] = int(m.group(1).replace(",", ""))
+    assert allocs[50] == allocs[400], allocs
+
+
+# ------------------------------------------------------------------ description, CLI, docs
+
+@pytest.mark.parametrize("v", [3, 2])
+def test_every_variable_is_documented_and_the_sources_ship(fmus, v):
+    path = fmus[v, "power"]
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+        table = z.read("resources/reference.csv").decode()
+    for f in ("mpcctl_core.c", "mpc_core.c", "ekf_core.c", "mpc_gen.c", "ekf_gen.c", "daqp.c",
+              "DAQP_LICENSE", "tcpm_model.h"):
+        assert f"sources/{f}" in names, f
+    assert "sources/ctrl_core.c" not in names and "sources/tcpm_core.c" not in names
+    assert table.splitlines()[0] == "time,contraction"
+    assert len(table.splitlines()) == len(TABLE[0]) + 1
+    md = read_model_description(str(path))
+    by = {x.name: x for x in md.modelVariables}
+    for name in ("length", "contraction_ref", "T_amb"):
+        assert by[name].causality == "input"
+    for name in ("P_heat", "T_est", "F_est", "d_est", "std_T", "T_limit", "contraction_planned",
+                 "consistent", "status", "n_qp_failed"):
+        assert by[name].causality == "output", name
+    for name in ("k_sigma", "backoff_horizon", "T_margin"):
+        assert by[name].variability == "tunable"
+    assert by["dt"].variability == "constant" and float(by["dt"].start) == 0.2
+    for x in md.modelVariables:
+        assert x.description, x.name
+        if x.type in ("Float64", "Real") and x.name != "time":
+            assert x.unit, x.name
+    assert md.modelExchange is None
+
+
+def test_the_command_line_builds_the_mpc_and_refuses_what_it_cannot(tmp_path, capsys):
+    ref = tmp_path / "ref.csv"
+    ref.write_text("time,contraction\n0,-0.09\n5,-0.09\n5,-0.02\n60,-0.02\n")
+    out = tmp_path / "c.fmu"
+    assert main(["build-controller-fmu", "--controller", "mpc", "--reference", str(ref),
+                 "--fmi-version", "2", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "MPC + EKF, reference from the preview table ref.csv" in said and out.is_file()
+    assert read_model_description(str(out)).fmiVersion == "2.0"
+    for args, word in ((["--measure", "resistance"], "allowed: length, temperature"),
+                       (["--sensor-delay", "0.2"], "allowed: 0"),
+                       (["--reference", str(tmp_path / "none.csv")], "no such file"),
+                       (["--platforms", "x86_64-plan9"], "x86_64-plan9")):
+        assert main(["build-controller-fmu", "--controller", "mpc", *args,
+                     "--out", str(tmp_path / "x.fmu")]) == 2
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_track_runs_an_mpc_controller_fmu(fmus, tmp_path, capsys):
+    """``track --controller fmu:MPC.fmu`` with the standard table as the reference equals
+    ``track --controller mpc --solver c`` (library plant, 30 s)."""
+    ref = tmp_path / "ref.csv"
+    ref.write_text("time,contraction\n" + "".join(f"{t!r},{y!r}\n" for t, y in
+                                                 zip(*TABLE, strict=True)))
+    common = ["--plant", "library", "--duration", "30", "--reference", str(ref)]
+    assert main(["track", "--controller", f"fmu:{fmus[3, 'power']}", *common, "--out",
+                 str(tmp_path / "a")]) == 0
+    fmu = json.loads(capsys.readouterr().out)
+    assert main(["track", "--controller", "mpc", "--solver", "c", *common, "--out",
+                 str(tmp_path / "b")]) == 0
+    py = json.loads(capsys.readouterr().out)
+    assert fmu["rmse"] == py["rmse"]
+
+
+def test_the_docs_variable_table_is_the_generated_one():
+    from tcp_muscle.controllers.controller_fmu import markdown_table
+
+    doc = (HERE.parent / "docs" / "controller-fmu.md").read_text()
+    assert markdown_table(make_controller("mpc", P, drive="voltage"), preview=True) in doc
