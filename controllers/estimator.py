@@ -249,6 +249,12 @@ class EKF:
         return {"h": self._h.function, "f": self._f.function, "gate": self._gate.function,
                 "h_resistance": self.h_resistance}
 
+    @property
+    def delay_fraction(self) -> float:
+        """With a told ``sensor_delay`` that is not a whole number of samples: the fraction of
+        a sample by which the length's instant follows the state's time (0 otherwise)."""
+        return self._frac
+
     # ------------------------------------------------------------------ indices and state
     @property
     def i_sensor(self) -> int:

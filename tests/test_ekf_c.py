@@ -302,6 +302,18 @@ def test_untold_delay_monitor_adaptation_and_wary(folder):
     assert worst["_inconsistent"] > 0 and worst["_wary"]
 
 
+@pytest.mark.parametrize("delay", [0.2, 0.3])
+def test_told_delay(folder, delay):
+    """A told length delay, a whole number of samples (0.2 s) and not (0.3 s: the length's
+    prediction interpolated), with the measured temperature held back by as much."""
+    calls, live = record(plant=DelayedSensor(library(), delay, names=("length", "T")),
+                         sensor_delay=delay, use_temperature=True)
+    assert live.delay_samples == round(delay / 0.2 + 0.49)
+    assert (live.delay_fraction > 0) == (delay == 0.3)
+    worst = replay(calls, live, CEKF(live, folder / f"delay_{delay}", "ekf_test_delay"))
+    _check(worst)
+
+
 def test_measured_temperature(folder):
     """use_temperature: two channels (2x2 innovation covariance), a temperature outlier."""
     calls, live = record(use_temperature=True)
@@ -453,11 +465,16 @@ def test_generated_functions_are_the_pythons(standard, folder):
 
 
 def test_unsupported_settings_are_refused_by_name():
-    ekf = standard_ekf()
-    check_ekf_supported(ekf)
-    for kw, word in (({"sensor_delay": 0.2}, "sensor_delay"), ({"T_sensor_lag": 1.0},
-                     "T_sensor_lag"), ({"use_resistance": True, "use_temperature": True},
-                                       "use_resistance")):
-        e = EKF(P, T0=T_AMB, F0=0.981, heat_disturbance=True, **kw)
+    """Each setting the C filter does not provide is named, with what is supported."""
+    check_ekf_supported(standard_ekf())
+    two = P.replace(thermal_nodes="two")
+    for p, kw, word in ((P, {"T_sensor_lag": 1.0}, r"T_sensor_lag = 1.0 s \(supported: 0\)"),
+                        (two, {"T_sensor_at": "surface"}, r"T_sensor_at = 'surface'"),
+                        (two, {}, r"thermal_nodes of the model = 2 nodes"),
+                        (P, {"use_resistance": True, "use_temperature": True},
+                         r"use_temperature = True with use_resistance = True")):
+        e = EKF(p, T0=T_AMB, F0=0.981, heat_disturbance=True, **kw)
         with pytest.raises(ValueError, match=word):
             check_ekf_supported(e)
+        with pytest.raises(ValueError, match=word):
+            write_ekf_sources(e, Path("."))

@@ -7,7 +7,10 @@
  *
  * Sizes: n = EKF_N states (T, F[, d]); at most two rows in an update (length and temperature
  * or resistance, or length and the load prior), so the innovation covariance S is 1x1 or 2x2 and is solved by
- * LU with partial pivoting (as numpy.linalg.solve, LAPACK getrf/getrs). */
+ * LU with partial pivoting (as numpy.linalg.solve, LAPACK getrf/getrs). A told length delay
+ * of EKF_DELAY samples (EKF_FRAC of a sample less when it is not a whole number) keeps the
+ * state at the latest length's time, holds the temperature or resistance back by as much and
+ * brings the estimate forward with the stored powers (now_x, now_P). */
 #include <float.h>
 #include <math.h>
 #include <string.h>
@@ -110,6 +113,30 @@ static void gate_eval(double r, double S, double run, double g[5]) {
     call(ekf_gate, in, 6, out, 5);
 }
 
+/* EKF._step_jac: x one sample on with power [W] at Ta [K] (in place), its Jacobian Fm
+ * (NS x NS); returns the core's change [K] */
+static double step_jac(double *x, double power, double Ta, double *Fm) {
+#if EKF_NCORE == 3
+    double d = x[2];
+#else
+    double d = 0.0;
+#endif
+    double Tn, a, b;
+    double in[3] = {x[0], power + d, Ta};
+    double *out[3] = {&Tn, &a, &b};
+    call(ekf_f, in, 3, out, 3);
+    double dT = Tn - x[0];
+    x[0] = Tn;
+    for (int i = 0; i < NS * NS; i++) Fm[i] = 0.0;
+    for (int i = 0; i < NS; i++) Fm[i * NS + i] = 1.0;
+    Fm[0] = a;
+#if EKF_NCORE == 3
+    Fm[2] = b;
+#endif
+    (void)b;
+    return dT;
+}
+
 /* Small dense products, row-major, summed in the order of the inner index as NumPy's
  * OpenBLAS forms them (so that the C filter gives the Python one's numbers, not only to
  * rounding): a general product (two rows or more and two columns or more: gemm) by fused
@@ -197,6 +224,31 @@ static void rows(const tcpm_ekf *e, const double *xi, const double *x0, const in
     for (int i = 0; i < m; i++) {
         double *h = H + i * NS;
         for (int j = 0; j < NS; j++) h[j] = 0.0;
+#if EKF_DELAY > 0
+        if (types[i] == ROW_LENGTH && EKF_FRAC > 0 && e->in_count == EKF_DELAY) {
+            /* the length was taken EKF_FRAC of a sample after the state's time: the
+             * prediction interpolated between this sample's output and the next one's */
+            double xb[NS], Fm[NS * NS], ya, yb, Ha[2], Hb[2], ha[NS] = {0}, hb[NS] = {0};
+            memcpy(xb, xi, sizeof xb);
+            step_jac(xb, e->in_p[e->in_head], e->in_ta[e->in_head], Fm);
+            h_eval(xi[0], pymax(xi[1], 0.0), &ya, Ha);
+            h_eval(xb[0], pymax(xb[1], 0.0), &yb, Hb);
+            double a = EKF_FRAC;
+            ha[0] = Ha[0];
+            ha[1] = Ha[1];
+            hb[0] = Hb[0];
+            hb[1] = Hb[1];
+            for (int j = 0; j < NS; j++) {       /* Hb @ Fm (a row times a matrix: plain) */
+                double sum = 0.0;
+                for (int l = 0; l < NS; l++) sum += hb[l] * Fm[l * NS + j];
+                h[j] = (1.0 - a) * ha[j] + a * sum;
+            }
+            double dot = 0.0;
+            for (int j = 0; j < NS; j++) dot += h[j] * (x0[j] - xi[j]);
+            res[i] = meas[i] - ((1.0 - a) * ya + a * yb) - dot;
+            continue;
+        }
+#endif
         if (types[i] == ROW_LENGTH || types[i] == ROW_RESISTANCE) {
             double y, Hh[2];
 #if EKF_USE_RESISTANCE
@@ -298,23 +350,8 @@ static double inconsistency_temperature(const tcpm_ekf *e, double T, double F) {
 /* ------------------------------------------------------------------ time update */
 /* EKF._propagate: one sample with power [W] at ambient Ta [K] */
 static void propagate(double *x, double *P, double power, double Ta) {
-#if EKF_NCORE == 3
-    double d = x[2];
-#else
-    double d = 0.0;
-#endif
-    double Tn, a, b;
-    double in[3] = {x[0], power + d, Ta};
-    double *out[3] = {&Tn, &a, &b};
-    call(ekf_f, in, 3, out, 3);
-    double dT = Tn - x[0];
-    x[0] = Tn;
-    double Fm[NS * NS] = {0};
-    for (int i = 0; i < NS; i++) Fm[i * NS + i] = 1.0;
-    Fm[0] = a;
-#if EKF_NCORE == 3
-    Fm[2] = b;
-#endif
+    double Fm[NS * NS];
+    double dT = step_jac(x, power, Ta, Fm);
     double qT = py_hypot(EKF_Q_T, EKF_Q_T_REL * fabs(dT));
     double Q[NS * NS] = {0};
     Q[0] = pysq(qT);
@@ -328,6 +365,19 @@ static void propagate(double *x, double *P, double power, double Ta) {
     for (int i = 0; i < NS * NS; i++) P[i] = FPF[i] + Q[i];
 }
 
+/* EKF._bring_forward: the estimate now, the state of the latest measurement's time brought
+ * forward with the powers stored since (a told delay; without one, the state itself) */
+static void bring_forward(tcpm_ekf *e) {
+    memcpy(e->now_x, e->x, sizeof e->x);
+    memcpy(e->now_P, e->P, sizeof e->P);
+#if EKF_DELAY > 0
+    for (int i = 0; i < e->in_count; i++) {
+        int j = (e->in_head + i) % EKF_DELAY_N;
+        propagate(e->now_x, e->now_P, e->in_p[j], e->in_ta[j]);
+    }
+#endif
+}
+
 void tcpm_ekf_predict(tcpm_ekf *e, double power, double T_amb) {
     if (e->p_count < EKF_P_RECENT_N) {
         e->p_recent[(e->p_head + e->p_count) % EKF_P_RECENT_N] = power;
@@ -336,8 +386,24 @@ void tcpm_ekf_predict(tcpm_ekf *e, double power, double T_amb) {
         e->p_recent[e->p_head] = power;
         e->p_head = (e->p_head + 1) % EKF_P_RECENT_N;
     }
+#if EKF_DELAY > 0
+    /* the state of the latest measurement's time moves on once the delay's worth of powers
+     * is stored */
+    e->in_p[(e->in_head + e->in_count) % EKF_DELAY_N] = power;
+    e->in_ta[(e->in_head + e->in_count) % EKF_DELAY_N] = T_amb;
+    e->in_count++;
+    if (e->in_count > EKF_DELAY) {
+        double pw = e->in_p[e->in_head], ta = e->in_ta[e->in_head];
+        e->in_head = (e->in_head + 1) % EKF_DELAY_N;
+        e->in_count--;
+        propagate(e->x, e->P, pw, ta);
+        if (e->tentative) propagate(e->t_x, e->t_P, pw, ta);
+    }
+#else
     propagate(e->x, e->P, power, T_amb);
     if (e->tentative) propagate(e->t_x, e->t_P, power, T_amb);
+#endif
+    bring_forward(e);
 }
 
 /* ------------------------------------------------------------------ measurement update */
@@ -451,7 +517,51 @@ void tcpm_ekf_update(tcpm_ekf *e, double length, double T_meas, double R_meas,
         m0++;
     }
 #endif
+#if EKF_DELAY > 0
+    /* the temperature (or resistance) held back by the length's delay: the sample of
+     * EKF_DELAY samples ago (none until the buffer is full) */
+    {
+        double tv = NAN, rv = NAN;
+        int have_len = m0 > 0 && types[0] == ROW_LENGTH;
+        for (int i = have_len; i < m0; i++) {
+            if (types[i] == ROW_TEMPERATURE) tv = meas[i];
+            if (types[i] == ROW_RESISTANCE) rv = meas[i];
+        }
+        m0 = have_len;
+        int j = (e->tb_head + e->tb_count) % EKF_TBUF_N;
+        if (e->tb_count < EKF_TBUF_N) {
+            e->tb_count++;
+        } else {
+            e->tb_head = (e->tb_head + 1) % EKF_TBUF_N;
+        }
+        e->tb_T[j] = tv;
+        e->tb_R[j] = rv;
+        if (e->tb_count > EKF_DELAY) {
+            tv = e->tb_T[e->tb_head];
+            rv = e->tb_R[e->tb_head];
+#if EKF_USE_TEMPERATURE
+            if (isfinite(tv)) {
+                types[m0] = ROW_TEMPERATURE;
+                ch[m0] = EKF_CH_TEMPERATURE;
+                meas[m0] = tv;
+                Rn[m0] = EKF_R_TEMPERATURE;
+                m0++;
+            }
+#endif
+#if EKF_USE_RESISTANCE
+            if (isfinite(rv)) {
+                types[m0] = ROW_RESISTANCE;
+                ch[m0] = EKF_CH_RESISTANCE;
+                meas[m0] = rv;
+                Rn[m0] = EKF_R_RESISTANCE;
+                m0++;
+            }
+#endif
+        }
+    }
+#endif
     if (m0 == 0) {
+        bring_forward(e);
         tcpm_ekf_estimate(e, out);
         return;
     }
@@ -582,6 +692,7 @@ void tcpm_ekf_update(tcpm_ekf *e, double length, double T_meas, double R_meas,
     }
     e->cross = 0.0;
     if (have_y) e->cross = length_temperature(e, yc, e->x[0]) - e->x[0];
+    bring_forward(e);
     tcpm_ekf_estimate(e, out);
 }
 
@@ -599,10 +710,11 @@ void tcpm_ekf_reset(tcpm_ekf *e, double T0, double F0) {
     for (int c = 0; c < EKF_NCH; c++) e->R_scale[c] = 1.0;
     e->F_ref = F0;
     e->F_ref_at = -1;
+    bring_forward(e);
 }
 
 void tcpm_ekf_estimate(const tcpm_ekf *e, tcpm_estimate *o) {
-    const double *x = e->x, *P = e->P;
+    const double *x = e->now_x, *P = e->now_P;
     o->T = x[0];
     o->F = x[1];
     o->std_T = sqrt(P[0]);
@@ -640,6 +752,14 @@ static int finite_all(const double *v, int n) {
 
 int tcpm_ekf_check(const tcpm_ekf *e) {
     if (!finite_all(e->x, NS) || !finite_all(e->P, NS * NS)) return 1;
+    if (!finite_all(e->now_x, NS) || !finite_all(e->now_P, NS * NS)) return 1;
+    if (e->in_count < 0 || e->in_count > EKF_DELAY || e->in_head < 0
+        || e->in_head >= EKF_DELAY_N || e->tb_count < 0 || e->tb_count > EKF_TBUF_N
+        || e->tb_head < 0 || e->tb_head >= EKF_TBUF_N) return 11;
+    for (int i = 0; i < e->in_count; i++) {
+        int j = (e->in_head + i) % EKF_DELAY_N;
+        if (!isfinite(e->in_p[j]) || !isfinite(e->in_ta[j])) return 11;
+    }
     if (e->k < 0 || e->jumps < 0 || e->y_prev_k < 0 || e->y_prev_k > e->k) return 2;
     if (!finite_all(e->run, EKF_NCH) || !finite_all(e->R_scale, EKF_NCH)) return 3;
     for (int c = 0; c < EKF_NCH; c++)

@@ -35,6 +35,14 @@ typedef struct {
     double cross;                     /* [K] length-implied temperature minus the estimate */
     int have_R_cal;                   /* calibrate_R_ref: the measured / model R_ref factor */
     double R_cal;
+    /* a told length delay: the powers and ambients since the state's time (ring, oldest at
+     * in_head), the temperatures / resistances held back (ring of EKF_DELAY + 1, NaN: none),
+     * and the estimate brought forward to now */
+    double in_p[EKF_DELAY_N], in_ta[EKF_DELAY_N];
+    int in_head, in_count;
+    double tb_T[EKF_TBUF_N], tb_R[EKF_TBUF_N];
+    int tb_head, tb_count;
+    double now_x[EKF_N], now_P[EKF_N * EKF_N];
     /* the powers of the last 5 s (ring, oldest at p_head) */
     double p_recent[EKF_P_RECENT_N];
     int p_head, p_count;
