@@ -23,7 +23,7 @@ import warnings
 
 BENCHMARKS = ("bench_model", "bench_fmu", "bench_native", "bench_mpc", "bench_mismatch",
               "bench_structural", "bench_identify", "bench_identify_lab", "bench_campaign",
-              "bench_controller_fmu")
+              "bench_controller_fmu", "bench_mpc_c")
 
 #: What a row that could not run says instead of a value.
 DOMPC_MISSING = ('not run: do-mpc is not installed; install the `bench` extra '

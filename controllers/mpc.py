@@ -43,6 +43,15 @@ through CasADi ``sqpmethod`` + qpOASES is ~10x slower per solve (its per-call se
 dominates), IPOPT ~50x slower; all reach the same RMSE (the output nonlinearity is mild).
 ``solver`` can be "gn", "sqpmethod" or "ipopt" to reproduce the comparison
 (``benchmarks/bench_mpc.py`` has the timings).
+
+``solver="c"`` runs the same Gauss-Newton solve in C (the core of the controller FMU,
+``fmu_build/cores/controller/mpc_core.c``, through ctypes): the formulas are CasADi's C of this
+object's Functions (:mod:`.mpc_codegen`), the NumPy steps of :meth:`MPC.solve` are written
+again in C, and the QP is solved by DAQP (Arnstrom, Bemporad & Axehill, IEEE TAC 67 (2022)),
+hot-started from the last solution's active set. DAQP solves these QPs to about 1e-12 W of
+the exact KKT solution, qpOASES (with its regularisation) to about 1e-7 W; ``qp="daqp"``
+makes the Python solve use DAQP too (the ``daqp`` binding of the same version), which the C
+core then equals to about 1e-12 W (``tests/test_mpc_c.py``, ``benchmarks/bench_mpc_c.py``).
 """
 
 from __future__ import annotations
@@ -77,6 +86,16 @@ from .settings import (
     with_overrides,
 )
 
+#: the unit [K] of the soft QP's slack variables in DAQP (solver "c", or qp "daqp"): the same
+#: QP, its slack block of the Hessian eps_s * SLACK_SCALE^2 instead of eps_s (well conditioned
+#: for DAQP's Cholesky factor)
+SLACK_SCALE = 1e4
+#: DAQP's iteration limit (one constraint added or removed per iteration; the MPC's QPs take
+#: a few, at most a few hundred)
+QP_ITER_LIMIT = 1000
+#: DAQP's infinity (a bound beyond it is absent)
+DAQP_INF = 1e30
+
 
 def default_grid(dt: float = 0.2, horizon_min: float | None = None,
                  tau: float = 12.0) -> np.ndarray:
@@ -109,6 +128,8 @@ class MPCSettings:
     rho: float = 1e3               # L1 penalty per K of violation per node
     solver: str = "gn"             # "gn" | "c" | "sqpmethod" | "ipopt"
     max_iter: int = 2              # Gauss-Newton iterations per sample (solver="gn")
+    qp: str = "qpoases"            # the QP solver of solver="gn": "qpoases" | "daqp" (the C
+                                   # core's, solver="c")
     tol: float = 0.1               # GN stop: max |dP| / P_max (module docstring)
     T_amb: float = 298.15
 
@@ -504,6 +525,35 @@ class MPC:
             lba = np.concatenate([lba, -self._dmax - du0])
         return H, g, A, lba, uba, lbx, ubx
 
+    def _daqp_solve(self, data: tuple[np.ndarray, ...], lam: np.ndarray, soft: bool
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The QP ``data`` of :meth:`_qp_data` by DAQP (``qp="daqp"``, what the C core solves):
+        the variables' bounds first, then the rows; the soft QP's slacks in units of
+        :data:`SLACK_SCALE`; hot-started from the active set of ``lam`` (the duals of the last
+        solution: nonzero = active, negative = at the lower bound). Returns (x, duals), x NaN
+        when DAQP fails."""
+        import daqp
+
+        H, g, A, lba, uba, lbx, ubx = data
+        N = self.N
+        if soft:
+            sc = SLACK_SCALE
+            H = H.copy()
+            H[N:, N:] = np.eye(N) * (1e-8 * (sc * sc))
+            g = g.copy()
+            g[N:] = self.s.rho * sc
+            A = A.copy()
+            A[:, N:] = np.eye(N) * -sc
+        bu = np.minimum(np.concatenate([ubx, uba]), DAQP_INF)
+        bl = np.maximum(np.concatenate([lbx, lba]), -DAQP_INF)
+        sense = np.where(lam != 0.0, np.where(lam < 0.0, 3, 1), 0).astype(np.intc)
+        x, _, flag, info = daqp.solve(np.ascontiguousarray(H), np.ascontiguousarray(g),
+                                      np.ascontiguousarray(A), bu, bl, sense,
+                                      iter_limit=QP_ITER_LIMIT, eq_reduction=-1)
+        if flag < 0:
+            return np.full(len(g), np.nan), np.zeros(len(bu))
+        return np.asarray(x), np.asarray(info["lam"])
+
     # ----------------------------------------------------------------------------- solve
     def reset(self):
         if getattr(self, "_core", None) is not None:
@@ -591,7 +641,8 @@ class MPC:
             for _attempt in range(2):
                 lam = self._lam.get(soft)
                 if lam is None:
-                    lam = np.zeros(self._nA[soft])
+                    lam = np.zeros(self._nA[soft] + (self.N * (2 if soft else 1)
+                                                     if s.qp == "daqp" else 0))
                 x0 = np.zeros((2 if soft else 1) * self.N)
                 ub = self._warm_plan(P_prev)
                 failed = False
@@ -599,8 +650,11 @@ class MPC:
                     it = k
                     lin = self._linearise(z0, F, Tamb, ub, d)
                     Tb, Gam = lin[0], lin[1]
-                    x, lam_a = self._qp[soft](*self._qp_data(lin, ub, ref, P_prev, Tlim, Pu,
-                                                             soft), x0, lam)
+                    data = self._qp_data(lin, ub, ref, P_prev, Tlim, Pu, soft)
+                    if s.qp == "daqp":
+                        x, lam_a = self._daqp_solve(data, lam, soft)
+                    else:
+                        x, lam_a = self._qp[soft](*data, x0, lam)
                     dP = x[:self.N].copy()
                     if not np.all(np.isfinite(x)):
                         failed = True

@@ -37,7 +37,7 @@ import numpy as np
 
 from tcp_muscle.model.coil import NEWTON_TOL, RESIDUAL_GUARANTEE
 
-from .mpc import MPC
+from .mpc import MPC, QP_ITER_LIMIT, SLACK_SCALE
 
 #: the generated functions' names, in the order written
 FUNCTIONS = ("mpc_warm", "mpc_cold", "mpc_traj_warm", "mpc_traj_cold", "mpc_traj_T", "mpc_lin")
@@ -57,6 +57,8 @@ CONSTANTS = {
     "MPC_NEWTON_TOL": "the library's Newton tolerance (scaled residual)",
     "MPC_RESIDUAL_GUARANTEE": "the largest scaled residual trusted for a continued equilibrium",
     "MPC_EPS_S": "curvature of the slacks in the soft QP",
+    "MPC_SLACK_SCALE": "unit of the soft QP's slack variables in DAQP [K]",
+    "MPC_QP_ITER_LIMIT": "DAQP's iteration limit",
 }
 
 
@@ -80,10 +82,17 @@ def _c(x: float) -> str:
 
 
 def _arr(name: str, values: Any, ctype: str = "double") -> str:
-    v = np.asarray(values).ravel(order="C")
+    a = np.asarray(values)
     f = (lambda x: str(int(x))) if ctype == "int" else _c
-    body = ",\n    ".join(", ".join(f(x) for x in v[i:i + 4]) for i in range(0, len(v), 4))
-    dims = "".join(f"[{d}]" for d in np.shape(values))
+
+    def flat(v: np.ndarray) -> str:
+        return ",\n    ".join(", ".join(f(x) for x in v[i:i + 4]) for i in range(0, len(v), 4))
+
+    if a.ndim == 2:      # one brace per row
+        body = ",\n    ".join("{" + flat(row) + "}" for row in a)
+    else:
+        body = flat(a.ravel())
+    dims = "".join(f"[{d}]" for d in a.shape)
     return f"static const {ctype} {name}{dims} = {{\n    {body}\n}};\n"
 
 
@@ -126,7 +135,8 @@ def config_header(mpc: MPC, fs: list[ca.Function]) -> str:
               "MPC_Y_SCALE": s.y_scale, "MPC_W_DU": s.w_du, "MPC_TOL": s.tol,
               "MPC_MAX_ITER": s.max_iter, "MPC_G_LOW": mpc.G_low,
               "MPC_NEWTON_TOL": NEWTON_TOL, "MPC_RESIDUAL_GUARANTEE": RESIDUAL_GUARANTEE,
-              "MPC_EPS_S": 1e-8}
+              "MPC_EPS_S": 1e-8, "MPC_SLACK_SCALE": SLACK_SCALE,
+              "MPC_QP_ITER_LIMIT": QP_ITER_LIMIT}
     for k, desc in CONSTANTS.items():
         v = values[k]
         lines.append(f"#define {k} {v if isinstance(v, int) else '(' + _c(v) + ')'}"
@@ -249,6 +259,8 @@ class CoreMPC:
         lib.tcpm_mpc_reset.argtypes = [ctypes.c_void_p]
         lib.tcpm_mpc_newton_restarts.argtypes = [ctypes.c_void_p]
         lib.tcpm_mpc_newton_restarts.restype = ctypes.c_int
+        lib.tcpm_mpc_qp_iterations.argtypes = [ctypes.c_void_p]
+        lib.tcpm_mpc_qp_iterations.restype = ctypes.c_int
         lib.tcpm_mpc_solve.restype = ctypes.c_int
         lib.tcpm_mpc_solve.argtypes = [ctypes.c_void_p, ctypes.c_void_p, dp, ctypes.c_double, dp,
                                        ctypes.c_double, ctypes.c_double, ctypes.c_double, dp,
@@ -288,6 +300,11 @@ class CoreMPC:
     def newton_restarts(self) -> int:
         """Continuations of the state that fell back to the reference start."""
         return int(self.lib.tcpm_mpc_newton_restarts(self.state))
+
+    @property
+    def qp_iterations(self) -> int:
+        """DAQP iterations of the last solve's QPs."""
+        return int(self.lib.tcpm_mpc_qp_iterations(self.work))
 
     def state_bytes(self) -> bytes:
         """A copy of the state (``tcpm_mpc`` is plain data)."""

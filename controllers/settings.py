@@ -124,6 +124,7 @@ MPC_RANGES: dict[str, Range] = {
     "rho": Range("number", lo=0.0),
     "solver": Range("choice", choices=("gn", "c", "sqpmethod", "ipopt")),
     "max_iter": Range("int", lo=1),
+    "qp": Range("choice", choices=("qpoases", "daqp")),
     "tol": Range("number", lo=0.0, lo_open=True),
     "T_amb": Range("number", lo=0.0, lo_open=True, unit="K"),
 }

@@ -23,11 +23,9 @@
 #include "types.h"
 #include "utils.h"
 
-/* DAQP's iteration limit (each iteration adds or removes one constraint; the MPC's QPs take
-   tens) */
-#define MPC_QP_ITER_LIMIT 1000
 #define MPC_NT (MPC_N + MPC_K)      /* rows of the condensed trajectory: block ends, outputs */
 #define MPC_INF ((double)DAQP_INF)
+
 
 typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 
@@ -41,6 +39,7 @@ typedef struct {
 
 typedef struct {
     qp_slot hard, soft;
+    int qp_iterations;             /* DAQP iterations of the last solve's QPs (diagnostics) */
     /* the generated functions' work */
     casadi_int iw[MPC_SZ_IW];
     double gw[MPC_SZ_W];
@@ -63,6 +62,9 @@ size_t tcpm_mpc_sizeof(void) { return sizeof(tcpm_mpc); }
 size_t tcpm_mpc_work_sizeof(void) { return sizeof(tcpm_mpc_work); }
 size_t tcpm_mpc_result_sizeof(void) { return sizeof(tcpm_mpc_result); }
 int tcpm_mpc_newton_restarts(const tcpm_mpc *m) { return m->newton_restarts; }
+int tcpm_mpc_qp_iterations(const tcpm_mpc_work *w) {
+    return w->p != NULL ? ((const mpc_work *)w->p)->qp_iterations : 0;
+}
 
 /* np.clip(x, lo, hi) = minimum(maximum(x, lo), hi); np.minimum / np.maximum */
 static double npmin(double a, double b) { return (a != a) ? a : (b < a ? b : a); }
@@ -151,7 +153,7 @@ static int slot_init(qp_slot *s, int n, int soft) {
 
 /* solve the slot's QP (data written) hot-started from sense_in (NULL: cold); the active set
    of the solution into sense_out. 0 = solved, -1 = failed */
-static int slot_solve(qp_slot *s, const int *sense_in, int *sense_out) {
+static int slot_solve(qp_slot *s, const int *sense_in, int *sense_out, int *iterations) {
     for (int i = 0; i < s->m; i++) s->sense[i] = sense_in != NULL ? sense_in[i] : 0;
     int mask = DAQP_UPDATE_Rinv | DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d |
                DAQP_UPDATE_sense;
@@ -161,8 +163,12 @@ static int slot_solve(qp_slot *s, const int *sense_in, int *sense_out) {
     r.x = s->x;
     r.lam = s->lam;
     daqp_solve(&r, &s->ws);
+    *iterations += r.iter;
     if (r.exitflag < 0) return -1;
-    for (int i = 0; i < s->m; i++) sense_out[i] = s->ws.sense[i];
+    /* the active set of the duals (as MPC._daqp_solve): nonzero = active, negative = lower */
+    for (int i = 0; i < s->m; i++)
+        sense_out[i] = s->lam[i] != 0.0 ? (s->lam[i] < 0.0 ? DAQP_ACTIVE | DAQP_LOWER
+                                                           : DAQP_ACTIVE) : 0;
     return 0;
 }
 
@@ -211,21 +217,20 @@ static void output_slopes(tcpm_mpc *m, mpc_work *w, double F) {
     const double *To = w->T + MPC_N;
     for (int i = 0; i < MPC_K; i++) w->Fv[i] = F;
     double *out[6] = {w->y, w->dy, w->X, w->ST, w->SF, w->res_};
+    int ok = 0;
     if (m->have_path) {
         const double *in[7] = {To, w->Fv, m->path_T, m->path_F, m->path_X, m->path_ST,
                                m->path_SF};
         gen_call(w, mpc_warm, in, 7, out, 6);
-        int ok = 1;
+        ok = 1;
         for (int i = 0; i < MPC_K; i++)
             if (!(w->res_[i] <= MPC_RESIDUAL_GUARANTEE)) ok = 0;   /* also refuses NaN */
         if (!ok) m->newton_restarts++;
-        else goto keep;
     }
-    {
+    if (!ok) {
         const double *in[7] = {To, w->Fv, To, w->Fv, w->xref, NULL, NULL};
         gen_call(w, mpc_cold, in, 7, out, 6);
     }
-keep:
     memcpy(m->path_T, To, sizeof(m->path_T));
     memcpy(m->path_F, w->Fv, sizeof(m->path_F));
     memcpy(m->path_X, w->X, sizeof(m->path_X));
@@ -304,10 +309,12 @@ static void qp_data(mpc_work *w, qp_slot *s, const double *ub, const double *ref
         s->bl[n + i] = -MPC_INF;
     }
     if (soft) {
+        /* the slacks in units of MPC_SLACK_SCALE K: the same QP, its Hessian's slack block
+           eps_s * scale^2 instead of eps_s (far better conditioned for DAQP's Cholesky) */
         for (int i = 0; i < N; i++) {
-            s->H[(N + i) * n + N + i] = MPC_EPS_S;
-            s->f[N + i] = MPC_RHO;
-            s->A[i * n + N + i] = -1.0;
+            s->H[(N + i) * n + N + i] = MPC_EPS_S * (MPC_SLACK_SCALE * MPC_SLACK_SCALE);
+            s->f[N + i] = MPC_RHO * MPC_SLACK_SCALE;
+            s->A[i * n + N + i] = -MPC_SLACK_SCALE;
             s->bl[N + i] = 0.0;
             s->bu[N + i] = MPC_INF;
         }
@@ -383,6 +390,7 @@ int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, c
         res->slack_max = 0.0;
         return res->status;
     }
+    w->qp_iterations = 0;
     warm_plan(m, P_prev, Pu, ub);
     /* zero power cools monotonically towards T_amb + d / G: the hard QP is feasible */
     double T_inf = T_amb + d / MPC_G_LOW;
@@ -402,7 +410,7 @@ int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, c
             it = k;
             linearise(m, w, z0, F, T_amb, ub, d);
             qp_data(w, s, ub, ref, P_prev, T_limit, Pu, soft);
-            if (slot_solve(s, sense_cur, sense_new) != 0 || !all_finite(s->x, s->n)) {
+            if (slot_solve(s, sense_cur, sense_new, &w->qp_iterations) != 0 || !all_finite(s->x, s->n)) {
                 failed = 1;
                 break;
             }

@@ -69,5 +69,7 @@ size_t tcpm_mpc_work_sizeof(void);
 size_t tcpm_mpc_result_sizeof(void);
 /* continuations that fell back to the reference start so far (diagnostics) */
 int tcpm_mpc_newton_restarts(const tcpm_mpc *m);
+/* DAQP iterations of the last solve's QPs (diagnostics) */
+int tcpm_mpc_qp_iterations(const tcpm_mpc_work *w);
 
 #endif
