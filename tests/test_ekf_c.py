@@ -431,6 +431,32 @@ def test_non_finite_measurements_never_give_a_nan_state_and_reset_reproduces(sta
     assert all(np.array_equal(np.atleast_1d(end[k]), np.atleast_1d(again[k])) for k in end)
 
 
+def test_careless_inputs_match_python(folder):
+    """Random sequences with careless measurements (NaN, inf, zero, negative, far off) and
+    powers from 0 to 10 W: the C filter follows the Python one, and no non-finite length or
+    temperature makes the state non-finite."""
+    ekf = make_controller("mpc", P, use_temperature=True).estimator
+    cekf = CEKF(ekf, folder / "careless", "ekf_test_careless")
+    rng = np.random.default_rng(11)
+    pr = ekf.pred
+    junk = [math.nan, math.inf, -math.inf, 0.0, -0.05, 1.0, 1e3]
+    calls: list = [("r", T_AMB, 0.981)]
+    T = T_AMB
+    for k in range(600):
+        T = T + 0.05 * rng.normal() + (0.3 if (k // 100) % 2 == 0 else -0.3)
+        length = pr.L0 * (1.0 - float(pr.contraction(T, 0.981 + 0.5 * (k > 300))))
+        meas = {"length": length + 1e-5 * rng.normal(), "T": T + 0.1 * rng.normal()}
+        if rng.random() < 0.15:
+            meas["length"] = junk[rng.integers(len(junk))]
+        if rng.random() < 0.15:
+            meas["T"] = junk[rng.integers(len(junk))]
+        calls += [("u", meas), ("p", float(rng.uniform(0.0, 10.0)), T_AMB)]
+    worst = replay(calls, ekf, cekf)
+    _check(worst)
+    est = cekf.estimate
+    assert all(math.isfinite(getattr(est, f)) for f in FIELDS[:6]) and cekf.check() == 0
+
+
 def test_generated_functions_are_the_pythons(standard, folder):
     """ekf_h, ekf_f and ekf_gate in C give the Python Functions' values bit for bit."""
     ekf, cekf = standard
