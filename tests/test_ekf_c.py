@@ -330,16 +330,21 @@ def test_measured_temperature(folder):
     assert worst["_last"]["outliers_temperature"] >= 1
 
 
-@pytest.mark.parametrize("variant", ["natural_heat_loss", "two_states"])
+@pytest.mark.parametrize("variant", ["natural_heat_loss", "two_states", "switches_off"])
 def test_other_builds_on_the_standard_sequence(folder, standard_run, variant):
-    """The natural heat loss (the thermal step a Runge-Kutta step, not affine) and the
-    two-state filter (no heat disturbance) on the standard run's measurements and powers."""
+    """The natural heat loss (the thermal step a Runge-Kutta step, not affine), the two-state
+    filter (no heat disturbance) and the filter with the monitor, noise adaptation,
+    cross-check, gate, jump test and load prior off, on the standard run's measurements and
+    powers."""
     calls, _ = standard_run
     if variant == "natural_heat_loss":
         ekf = make_controller("mpc", P.replace(heat_loss_model="natural")).estimator
-    else:
+    elif variant == "two_states":
         ekf = standard_ekf(heat_disturbance=False)
         assert ekf.n == 2
+    else:       # every optional part of the update off (no jump can pass 1e6 sigma)
+        ekf = standard_ekf(monitor=False, adapt_noise=False, cross_check=False, gate_sigma=0.0,
+                           jump_sigma=1e6, load_prior_sigma=0.0, iterations=1)
     worst = replay(calls, ekf, CEKF(ekf, folder / variant, f"ekf_test_{variant}"))
     _check(worst)
 

@@ -278,6 +278,7 @@ static int monitor_has(const tcpm_ekf *e, int ch) {
     return 0;
 }
 
+#if EKF_MONITOR
 /* InnovationMonitor.add for one channel: v = nu / sqrt(S), raw = nu */
 static void monitor_add(tcpm_ekf *e, int ch, double v, double raw, int excluded) {
     if (!monitor_has(e, ch)) e->m_order[e->m_n++] = ch;
@@ -302,6 +303,8 @@ static void monitor_add(tcpm_ekf *e, int ch, double v, double raw, int excluded)
         e->mean[ch] = 0.0;
     }
 }
+
+#endif
 
 static int monitor_consistent(const tcpm_ekf *e) {
     for (int i = 0; i < e->m_n; i++)
