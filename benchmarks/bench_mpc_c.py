@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import tempfile
 import time
 from pathlib import Path
 
@@ -68,20 +67,11 @@ def replay(calls, **mpc_kw) -> tuple[np.ndarray, np.ndarray]:
 def c_driver(calls, passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """The bare C solve times [s] (``passes`` passes over ``calls``) and the commands [W]."""
     from tcp_muscle.controllers.mpc import MPC
-    from tcp_muscle.controllers.mpc_codegen import core_dir, write_mpc_sources
-    from tcp_muscle.fmu_build.daqp import daqp_sources
-    from tcp_muscle.fmu_build.host_library import load_host_library
+    from tcp_muscle.controllers.mpc_codegen import load_core_library
     from tcp_muscle.model import presets
 
     m = MPC(presets.paper_3x3())
-    dq = daqp_sources()
-    with tempfile.TemporaryDirectory(prefix="tcpm_bench_mpc_") as td:
-        gen = Path(td)
-        write_mpc_sources(m, gen)
-        lib = load_host_library("tcpm_mpc_replay",
-                                [gen / "mpc_gen.c", core_dir() / "mpc_core.c", *dq.sources,
-                                 Path(__file__).with_name("mpc_replay.c")],
-                                [gen, core_dir(), dq.include_dir])
+    lib = load_core_library(m, extra=[Path(__file__).with_name("mpc_replay.c")])
     stride = lib.tcpm_mpc_replay_stride()
     rows = []
     for a, k in calls:

@@ -71,6 +71,7 @@ from tcp_muscle.model import Params, thermal
 from tcp_muscle.model.coil import NEWTON_TOL, RESIDUAL_GUARANTEE
 
 from .buffered import BufferedFunction
+from .mpc_codegen import DAQP_INF, QP_ITER_LIMIT, SLACK_SCALE
 from .prediction import (
     NEWTON_ITERATIONS,
     Prediction,
@@ -85,16 +86,6 @@ from .settings import (
     default_power_limit,
     with_overrides,
 )
-
-#: the unit [K] of the soft QP's slack variables in DAQP (solver "c", or qp "daqp"): the same
-#: QP, its slack block of the Hessian eps_s * SLACK_SCALE^2 instead of eps_s (well conditioned
-#: for DAQP's Cholesky factor)
-SLACK_SCALE = 1e4
-#: DAQP's iteration limit (one constraint added or removed per iteration; the MPC's QPs take
-#: a few, at most a few hundred)
-QP_ITER_LIMIT = 1000
-#: DAQP's infinity (a bound beyond it is absent)
-DAQP_INF = 1e30
 
 
 def default_grid(dt: float = 0.2, horizon_min: float | None = None,

@@ -29,15 +29,27 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
 from tcp_muscle.model.coil import NEWTON_TOL, RESIDUAL_GUARANTEE
 
-from .mpc import MPC, QP_ITER_LIMIT, SLACK_SCALE
+if TYPE_CHECKING:
+    from .mpc import MPC
+
+#: the unit [K] of the soft QP's slack variables in DAQP (solver "c", or qp "daqp"): the same
+#: QP, its slack block of the Hessian eps_s * SLACK_SCALE^2 instead of eps_s (well conditioned
+#: for DAQP's Cholesky factor)
+SLACK_SCALE = 1e4
+#: DAQP's iteration limit (one constraint added or removed per iteration; the MPC's QPs take
+#: a few, at most a few hundred)
+QP_ITER_LIMIT = 1000
+#: DAQP's infinity (a bound beyond it is absent)
+DAQP_INF = 1e30
 
 #: the generated functions' names, in the order written
 FUNCTIONS = ("mpc_warm", "mpc_cold", "mpc_traj_warm", "mpc_traj_cold", "mpc_traj_T", "mpc_lin")
@@ -204,6 +216,27 @@ def core_dir() -> Path:
     return Path(fb.__file__).parent / "cores" / "controller"
 
 
+def load_core_library(mpc: MPC, cache_dir: Path | None = None, extra: Sequence[Path] = ()
+                      ) -> ctypes.CDLL:
+    """The host library of ``mpc``'s C core (cached): the generated sources and
+    ``mpc_core.c`` (and ``extra`` C files) compiled per model, DAQP's objects once
+    (:func:`tcp_muscle.fmu_build.host_library.build_objects`)."""
+    import tempfile
+
+    from tcp_muscle.fmu_build.daqp import daqp_sources
+    from tcp_muscle.fmu_build.host_library import build_objects, load_host_library
+
+    dq = daqp_sources(cache_dir)
+    objs = build_objects(dq.sources, [dq.include_dir], cache_dir=cache_dir)
+    with tempfile.TemporaryDirectory(prefix="tcpm_mpc_") as td:
+        gen = Path(td)
+        write_mpc_sources(mpc, gen)
+        return load_host_library("tcpm_mpc", [gen / "mpc_gen.c", core_dir() / "mpc_core.c",
+                                              *extra],
+                                 [gen, core_dir(), dq.include_dir], objects=objs,
+                                 cache_dir=cache_dir)
+
+
 def result_type(N: int, K: int) -> type[ctypes.Structure]:
     """The ctypes mirror of ``tcpm_mpc_result`` for N moves and K output points."""
     class Result(ctypes.Structure):
@@ -229,20 +262,15 @@ class CoreMPC:
     """
 
     def __init__(self, mpc: MPC, cache_dir: Path | None = None):
-        import tempfile
-
-        from tcp_muscle.fmu_build.daqp import daqp_sources
-        from tcp_muscle.fmu_build.host_library import load_host_library
-
         check_supported(mpc)
         self.N, self.K, self.nz = mpc.N, mpc.K, mpc.nz
-        dq = daqp_sources(cache_dir)
-        with tempfile.TemporaryDirectory(prefix="tcpm_mpc_") as td:
-            gen = Path(td)
-            write_mpc_sources(mpc, gen)
-            lib = load_host_library("tcpm_mpc", [gen / "mpc_gen.c", core_dir() / "mpc_core.c",
-                                                 *dq.sources],
-                                    [gen, core_dir(), dq.include_dir], cache_dir=cache_dir)
+        try:
+            lib = load_core_library(mpc, cache_dir)
+        except RuntimeError as e:
+            why = " ".join(str(e).split("\n")[0].split())
+            raise RuntimeError(f"the MPC's C core (solver 'c') cannot be built: {why}; for DAQP "
+                               "offline set TCPM_DAQP_SDIST, or run the Python solve "
+                               "(--solver gn)") from None
         self.lib = lib
         dp = ctypes.POINTER(ctypes.c_double)
         lib.tcpm_mpc_sizeof.restype = ctypes.c_size_t

@@ -12,6 +12,7 @@ the same process).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import os
@@ -23,7 +24,12 @@ from pathlib import Path
 
 from .platforms import PLATFORMS, compile_for, host_platform
 
-__all__ = ["build_host_library", "default_cache_dir", "load_host_library"]
+__all__ = ["build_host_library", "build_objects", "default_cache_dir", "load_host_library"]
+
+#: the flags of an object file (those of :func:`~tcp_muscle.fmu_build.platforms.compile_for`'s
+#: host binaries, position-independent, every function exported)
+OBJECT_FLAGS = ("-std=gnu11", "-O2", "-fno-math-errno", "-fPIC", "-fvisibility=default", "-Wall",
+                "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-but-set-variable")
 
 #: libraries loaded in this process, by path (a CDLL is never unloaded)
 _LOADED: dict[str, ctypes.CDLL] = {}
@@ -55,10 +61,81 @@ def _digest(sources: Sequence[Path], include_dirs: Sequence[Path],
     return h.hexdigest()[:24]
 
 
+@contextlib.contextmanager
+def _lock(target: Path):
+    """An exclusive lock on ``target``'s build (several processes, e.g. pytest-xdist workers,
+    asking for the same library compile it once; the others wait and find it built)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:                 # Windows: the atomic rename alone keeps it safe
+        yield
+        return
+    with open(target.with_name(target.name + ".lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _cc() -> str:
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise RuntimeError("no C compiler found (install cc/gcc, or set CC)")
+    return cc
+
+
+def build_objects(sources: Sequence[Path | str], include_dirs: Sequence[Path | str] = (),
+                  defines: Mapping[str, str | int | float | None] | None = None, *,
+                  flags: Sequence[str] = (), cache_dir: Path | None = None) -> list[Path]:
+    """Compile each C source into an object file of this machine (:data:`OBJECT_FLAGS`),
+    cached in ``<cache>/host_obj/`` by the digest of the source, the headers of
+    ``include_dirs`` and of its own folder, the defines and flags: sources that never change
+    (a library such as DAQP) are compiled once and linked into many host libraries
+    (:func:`build_host_library`'s ``objects``).
+
+    Raises
+    ------
+    RuntimeError
+        If no compiler is found or a compilation fails (the compiler's messages).
+    """
+    import subprocess
+
+    incs = [Path(d).resolve() for d in include_dirs]
+    defs = dict(defines or {})
+    dflags = [f"-D{k}" if v is None else f"-D{k}={v}" for k, v in sorted(defs.items())]
+    cache = (Path(cache_dir) if cache_dir is not None else default_cache_dir()) / "host_obj"
+    out = []
+    for src in (Path(s).resolve() for s in sources):
+        if not src.is_file():
+            raise ValueError(f"sources: {str(src)!r} is not a file")
+        dirs = [*incs, src.parent]
+        key = _digest([src], dirs, defs, [*OBJECT_FLAGS, *dflags, *flags])
+        target = cache / f"{src.stem}_{key}.o"
+        if not target.is_file():
+            with _lock(target):
+                if not target.is_file():
+                    fd, tmp = tempfile.mkstemp(dir=cache, prefix=".obj_", suffix=".o")
+                    os.close(fd)
+                    cmd = [_cc(), *OBJECT_FLAGS, *(f"-I{d}" for d in dirs), *dflags, *flags,
+                           "-c", src.name, "-o", tmp]
+                    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900,
+                                       cwd=src.parent)
+                    if r.returncode != 0:
+                        Path(tmp).unlink(missing_ok=True)
+                        raise RuntimeError(f"compiling {src.name} failed ({' '.join(cmd)}):\n"
+                                           f"{r.stderr}")
+                    os.replace(tmp, target)
+        out.append(target)
+    return out
+
+
 def build_host_library(name: str, sources: Sequence[Path | str],
                        include_dirs: Sequence[Path | str] = (),
                        defines: Mapping[str, str | int | float | None] | None = None, *,
-                       flags: Sequence[str] = (), cache_dir: Path | None = None) -> Path:
+                       flags: Sequence[str] = (), objects: Sequence[Path] = (),
+                       cache_dir: Path | None = None) -> Path:
     """Compile C ``sources`` into a host shared library (cached); return its path.
 
     Parameters
@@ -74,6 +151,9 @@ def build_host_library(name: str, sources: Sequence[Path | str],
         ``-D`` macros (``None`` as value: defined without a value).
     flags : sequence of str
         Extra compiler flags (after the sources).
+    objects : sequence of path
+        Object files linked in (:func:`build_objects`; their names, which carry their
+        digests, enter the cache key).
     cache_dir : Path, optional
         The build cache (default :func:`default_cache_dir`); the library goes to its
         ``host_lib/`` folder.
@@ -103,13 +183,22 @@ def build_host_library(name: str, sources: Sequence[Path | str],
     dflags = [f"-D{k}" if v is None else f"-D{k}={v}" for k, v in sorted(defs.items())]
     # ctypes needs the functions exported (compile_for hides all but the FMI ones)
     allflags = [*dflags, "-fvisibility=default", *flags]
+    objs = [Path(o).resolve() for o in objects]
     # the sources' own folders are include folders too: their headers enter the key
-    key = _digest(srcs, [*incs, *dict.fromkeys(s.parent for s in srcs)], defs, allflags)
+    key = _digest(srcs, [*incs, *dict.fromkeys(s.parent for s in srcs)], defs,
+                  [*allflags, *(o.name for o in objs)])
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     target = cache / "host_lib" / f"{name}_{key}{PLATFORMS[host].suffix}"
     if target.is_file():
         return target
-    target.parent.mkdir(parents=True, exist_ok=True)
+    with _lock(target):
+        if not target.is_file():
+            _build(host, srcs, incs, allflags, objs, target)
+    return target
+
+
+def _build(host: str, srcs: list[Path], incs: list[Path], allflags: list[str],
+           objs: list[Path], target: Path) -> None:
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build_") as tmp:
         # every source in one folder: compile_for then runs there with bare names
         # (reproducible binaries); the originals' folders stay include folders
@@ -123,22 +212,21 @@ def build_host_library(name: str, sources: Sequence[Path | str],
             shutil.copy2(s, dst)
             staged.append(dst)
         built = compile_for(host, staged, [*incs, *dict.fromkeys(s.parent for s in srcs)],
-                            Path(tmp) / target.name, libs=allflags)
+                            Path(tmp) / target.name, libs=[*allflags, *map(str, objs)])
         os.replace(built, target)      # atomic: concurrent builders leave one complete file
-    return target
 
 
 def load_host_library(name: str, sources: Sequence[Path | str],
                       include_dirs: Sequence[Path | str] = (),
                       defines: Mapping[str, str | int | float | None] | None = None, *,
-                      flags: Sequence[str] = (), cache_dir: Path | None = None
-                      ) -> ctypes.CDLL:
+                      flags: Sequence[str] = (), objects: Sequence[Path] = (),
+                      cache_dir: Path | None = None) -> ctypes.CDLL:
     """:func:`build_host_library` (cached), loaded with :class:`ctypes.CDLL` (once per
     process and path). The library's functions have no argument types set: give each its
     ``argtypes`` and ``restype`` before calling it. Every non-static function is exported
     (``-fvisibility=default``, where the FMU binaries export the FMI functions only)."""
     path = build_host_library(name, sources, include_dirs, defines, flags=flags,
-                              cache_dir=cache_dir)
+                              objects=objects, cache_dir=cache_dir)
     lib = _LOADED.get(str(path))
     if lib is None:
         lib = ctypes.CDLL(str(path))
