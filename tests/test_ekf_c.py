@@ -52,6 +52,7 @@ SHIM = """#include <stddef.h>
 #include "ekf_core.h"
 size_t ekf_test_state_size(void) { return sizeof(tcpm_ekf); }
 size_t ekf_test_estimate_size(void) { return sizeof(tcpm_estimate); }
+void ekf_test_set_T_amb(tcpm_ekf *e, double T_amb) { e->T_amb = T_amb; }
 """
 
 
@@ -365,6 +366,36 @@ def test_measured_resistance_with_calibration(folder):
     _check(worst)
     assert live.R_calibration is not None
     assert worst["_last"]["outliers_resistance"] >= 1
+
+
+def test_ambient_set_at_run_time(folder):
+    """The believed ambient (the jump test's cooling bound) set in the state after reset gives
+    the filter built for that ambient: a length step at a steady state that the jump test
+    takes for a possible load jump under a 298.15 K ambient and not under 288.15 K."""
+    kw = dict(heat_disturbance=True, q_F=3e-4, q_d=0.02, q_T_rel=0.5)
+    cold = EKF(P, T0=288.15, F0=0.981, T_amb=288.15, **kw)
+    warm = EKF(P, T0=288.15, F0=0.981, T_amb=298.15, **kw)
+    cekf = CEKF(warm, folder / "ambient", "ekf_test_ambient")
+    cekf.lib.ekf_test_set_T_amb.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    pr = cold.pred
+    T = 340.0
+    P_hold = pr.power_for_temperature(T, 288.15)
+    y = pr.L0 * (1.0 - float(pr.contraction(T, 0.981)))
+    calls: list = [("r", T, 0.981)]
+    for k in range(260):
+        calls += [("u", {"length": y - (0.00457 * pr.L0 if k == 200 else 0.0)}),
+                  ("p", P_hold, 288.15)]
+    assert replay(calls, warm, cekf)["_last"]["outliers_length"] == 1   # jump taken, undone
+    ekf_reset = cekf.reset
+
+    def reset(T0, F0):
+        ekf_reset(T0, F0)
+        cekf.lib.ekf_test_set_T_amb(cekf.state, 288.15)
+
+    cekf.reset = reset
+    worst = replay(calls, cold, cekf)
+    _check(worst)
+    assert max(worst["_jumps"]) == 0        # no jump considered at the colder ambient
 
 
 # ------------------------------------------------------------------------------ safety

@@ -430,7 +430,7 @@ static int jump_possible(const tcpm_ekf *e, double yc, const double *x0) {
     int age = e->k - e->y_prev_k;
     if (age < 1) age = 1;
     double dT_max = (double)age * EKF_DT / EKF_C
-        * (P_hi + d + EKF_G * pymax(T_hi - EKF_T_AMB, 0.0) + 3.0 * std_T * EKF_G);
+        * (P_hi + d + EKF_G * pymax(T_hi - e->T_amb, 0.0) + 3.0 * std_T * EKF_G);
     double y, H[2];
     h_eval(T_hi, pymax(x0[1], 0.0), &y, H);
     double slope = fabs(H[0]);
@@ -713,6 +713,7 @@ void tcpm_ekf_reset(tcpm_ekf *e, double T0, double F0) {
     for (int c = 0; c < EKF_NCH; c++) e->R_scale[c] = 1.0;
     e->F_ref = F0;
     e->F_ref_at = -1;
+    e->T_amb = EKF_T_AMB;
     bring_forward(e);
 }
 
@@ -775,7 +776,8 @@ int tcpm_ekf_check(const tcpm_ekf *e) {
     if (e->p_count < 0 || e->p_count > EKF_P_RECENT_N || e->p_head < 0
         || e->p_head >= EKF_P_RECENT_N || !finite_all(e->p_recent, EKF_P_RECENT_N)) return 6;
     if (e->tentative && (!finite_all(e->t_x, NS) || !finite_all(e->t_P, NS * NS))) return 7;
-    if (!isfinite(e->F_ref) || !isfinite(e->cross) || !isfinite(e->y_prev)) return 8;
+    if (!isfinite(e->F_ref) || !isfinite(e->cross) || !isfinite(e->y_prev)
+        || !isfinite(e->T_amb)) return 8;
     if (e->have_R_cal && !(isfinite(e->R_cal) && e->R_cal > 0.0)) return 10;
     for (int c = 0; c < EKF_NCH; c++)
         for (int i = 0; i < e->w_count[c]; i++) {

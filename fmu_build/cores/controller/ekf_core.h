@@ -33,6 +33,9 @@ typedef struct {
     double F_ref;                     /* [N] reference load (told, or settled after a jump) */
     int F_ref_at, F_ref_measured;
     double cross;                     /* [K] length-implied temperature minus the estimate */
+    double T_amb;                     /* [K] the ambient the filter believes (EKF.s.T_amb: the
+                                         jump test's cooling bound); reset sets EKF_T_AMB, a
+                                         caller with a tunable ambient may set it after reset */
     int have_R_cal;                   /* calibrate_R_ref: the measured / model R_ref factor */
     double R_cal;
     /* a told length delay: the powers and ambients since the state's time (ring, oldest at
