@@ -104,36 +104,47 @@ def record_standard_mpc(params=None, solver: str = "gn") -> dict[str, Any]:
 def mpc_rows(quick: bool = False) -> list[dict]:
     """The MPC controller FMU's rows: the standard scenario under the Python MPC (solver
     "gn", what ``track --controller mpc`` runs) records the inputs and the MPC's solve time
-    per sample; the FMU built from a fresh controller of the same settings (no preview table:
-    the recorded reference held over the horizon) replays the inputs in the C driver for
-    1e5 samples (1e4 with ``quick``; the recording repeats, each repetition a jump of the
-    measured length back to the cold start). doStep is the whole sample (the EKF's update and
-    prediction, the limits and the solve), the Python figure the solve alone."""
-    from tcp_muscle.controllers.controller_fmu import build_mpc_fmu
+    per sample. The FMU built from a fresh controller of the same settings with the
+    scenario's reference as its preview table replays the recorded inputs in the C driver,
+    one pass of the 1200 samples per process (each pass the run itself), in 5 processes (2
+    with ``quick``): doStep p50 and p99 over all passes. doStep is the whole sample (the
+    EKF's update and prediction, the limits and the solve), the Python figure the solve alone.
+    Memory: the FMU without a table over 1e5 samples (1e4 with ``quick``; the recording
+    repeats, each repetition a jump of the measured length back to the cold start)."""
+    from tcp_muscle.controllers.controller_fmu import build_mpc_fmu, preview_table
+    from tcp_muscle.experiments.scenarios import standard_for
 
     n = 10_000 if quick else 100_000
+    passes = 2 if quick else 5
     rec = record_standard_mpc()
     py_s = rec["seconds"]
+    sc = standard_for(rec["controller"].mpc.params)
+    table = preview_table(sc.reference, sc.duration + 40.0, DT, sc.reference.steps)
     with tempfile.TemporaryDirectory(prefix="tcpm_bench_mpcctl_") as tmp:
         td = Path(tmp)
         inputs = write_inputs(rec, td / "inputs.txt")
-        fmu = build_mpc_fmu(td / "ctrl" / "Controller.fmu", rec["fresh"], 3)
-        c = step_times(fmu, inputs, n, td)
+        exe = _driver(td)
+        fmu = build_mpc_fmu(td / "ctrl" / "Controller.fmu", rec["fresh"], 3, reference=table)
+        runs = [step_times(fmu, inputs, len(rec["length"]), td, exe) for _ in range(passes)]
+        hold = build_mpc_fmu(td / "hold" / "Controller.fmu", rec["fresh"], 3)
+        mem = step_times(hold, inputs, n, td, exe)
+    p50 = float(np.median([r["p50_ns"] for r in runs]))
+    p99 = float(np.median([r["p99_ns"] for r in runs]))
     py50, py99 = float(np.median(py_s)) * 1e9, float(np.percentile(py_s, 99)) * 1e9
     return [
-        dict(name="controller FMU doStep p50 (MPC + EKF, C driver)", value=c["p50_ns"] / 1e3,
+        dict(name="controller FMU doStep p50 (MPC + EKF, C driver)", value=p50 / 1e3,
              unit="us", target="<= 200", baseline="Python MPC solve per sample (gn, qpOASES)",
-             baseline_value=py50 / 1e3, ratio=py50 / c["p50_ns"]),
-        dict(name="controller FMU doStep p99 (MPC + EKF, C driver)", value=c["p99_ns"] / 1e3,
+             baseline_value=py50 / 1e3, ratio=py50 / p50),
+        dict(name="controller FMU doStep p99 (MPC + EKF, C driver)", value=p99 / 1e3,
              unit="us", target="<= 500", baseline="Python MPC solve p99",
-             baseline_value=py99 / 1e3, ratio=py99 / c["p99_ns"]),
+             baseline_value=py99 / 1e3, ratio=py99 / p99),
         dict(name="controller FMU speed-up over the Python MPC's solve (p50)",
-             value=py50 / c["p50_ns"], unit="x", target=">= 5", baseline="",
-             baseline_value=None, ratio=None),
+             value=py50 / p50, unit="x", target=">= 5", baseline="", baseline_value=None,
+             ratio=None),
         dict(name=f"MPC controller FMU peak RSS after {n:.0e} steps",
-             value=c["rss_end_kb"] / 1e3, unit="MB", target="<= 1.05x",
-             baseline="peak RSS after 1e3 steps", baseline_value=c["rss_1e3_kb"] / 1e3,
-             ratio=c["rss_end_kb"] / c["rss_1e3_kb"]),
+             value=mem["rss_end_kb"] / 1e3, unit="MB", target="<= 1.05x",
+             baseline="peak RSS after 1e3 steps", baseline_value=mem["rss_1e3_kb"] / 1e3,
+             ratio=mem["rss_end_kb"] / mem["rss_1e3_kb"]),
     ]
 
 

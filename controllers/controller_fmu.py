@@ -556,6 +556,24 @@ def check_preview(times: Any, values: Any) -> tuple[np.ndarray, np.ndarray]:
     return t, y
 
 
+def preview_table(reference: Callable[[np.ndarray], np.ndarray], end: float, dt: float,
+                  steps: Sequence[float] = ()) -> tuple[list[float], list[float]]:
+    """A reference function as a preview table for :func:`build_mpc_fmu`: its values at
+    every multiple of ``dt`` [s] up to ``end`` [s], and at each time of ``steps`` [s] (a
+    scenario's ``Reference.steps``) a row before the step (its value 1e-6 s earlier) and one
+    after it. Where the reference is piecewise constant between steps the table gives its
+    values at every sample time, and at the MPC's output points (multiples of ``dt``)."""
+    t_rows: list[float] = []
+    y_rows: list[float] = []
+    for t in np.round(np.arange(0.0, end + 1e-9, dt), 10):
+        if any(abs(t - s) < 1e-9 for s in steps):
+            t_rows.append(float(t))
+            y_rows.append(float(reference(np.array([t - 1e-6]))[0]))
+        t_rows.append(float(t))
+        y_rows.append(float(reference(np.array([t]))[0]))
+    return t_rows, y_rows
+
+
 def mpc_controller_functions(ctrl: Any) -> list[ca.Function]:
     """The CasADi Functions the MPC core evaluates besides the MPC's and the EKF's own (with a
     voltage drive): ``ctrl_contraction(T, F) -> c`` (:func:`~.prediction.prediction`, the

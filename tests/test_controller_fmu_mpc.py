@@ -28,7 +28,12 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
 from tcp_muscle.cli.main import main
-from tcp_muscle.controllers.controller_fmu import IDENTIFIER, FMUController, build_mpc_fmu
+from tcp_muscle.controllers.controller_fmu import (
+    IDENTIFIER,
+    FMUController,
+    build_mpc_fmu,
+    preview_table,
+)
 from tcp_muscle.controllers.prediction import prediction
 from tcp_muscle.experiments.loop import TrackingSettings, make_controller, make_plant, run_loop
 from tcp_muscle.experiments.scenarios import reference_from_points
@@ -41,21 +46,7 @@ P = presets.paper_3x3()
 SC = TrackingSettings(controller="mpc").make_scenario()
 
 
-def standard_table(dt: float = 0.2, extra: float = 40.0) -> tuple[list[float], list[float]]:
-    """The standard scenario's reference as a table: every sample time to the end of the run
-    plus a horizon, each step time twice (the value before it, then after it)."""
-    t_rows: list[float] = []
-    y_rows: list[float] = []
-    for t in np.round(np.arange(0.0, SC.duration + extra + 1e-9, dt), 10):
-        if any(abs(t - s) < 1e-9 for s in SC.reference.steps):
-            t_rows.append(float(t))
-            y_rows.append(float(SC.reference(np.array([t - 1e-6]))[0]))
-        t_rows.append(float(t))
-        y_rows.append(float(SC.reference(np.array([t]))[0]))
-    return t_rows, y_rows
-
-
-TABLE = standard_table()
+TABLE = preview_table(SC.reference, SC.duration + 40.0, 0.2, SC.reference.steps)
 REF = reference_from_points(*TABLE, name="standard_table")
 
 
