@@ -107,8 +107,9 @@ class CEKF:
 
 
 def standard_ekf(**estimator) -> EKF:
-    """The EKF of ``track --controller mpc`` (``make_controller("mpc", ...)``)."""
-    return make_controller("mpc", P, estimator=estimator or None).estimator
+    """The EKF of ``track --controller mpc`` (``make_controller("mpc", ...)``; the MPC's
+    solver does not enter the estimator: the Python one, which builds nothing)."""
+    return make_controller("mpc", P, solver="gn", estimator=estimator or None).estimator
 
 
 def record(plant=None, **kw) -> tuple[list, EKF]:
@@ -253,6 +254,7 @@ def test_standard_closed_loop_replay(folder, standard_run):
     assert live._F_ref_measured                    # and the load prior row was used after it
 
 
+@pytest.mark.slow
 def test_outliers_and_a_lost_sample(folder):
     """1 % of the lengths 1 mm off (gated, Huber-weighted) and a NaN sample."""
     calls, live = record(plant=OutlierSensor(library(), 0.01, 1e-3, seed=3))
@@ -294,6 +296,7 @@ def test_an_outlier_that_looks_like_a_jump_is_undone(standard):
     assert all(k > 300 for k in ekf.jumps), ekf.jumps
 
 
+@pytest.mark.slow
 def test_untold_delay_monitor_adaptation_and_wary(folder):
     """An untold 0.2 s length delay: the monitor flags the length, its noise is rescaled and
     the filter turns wary (the length-implied temperature reported)."""
@@ -303,6 +306,7 @@ def test_untold_delay_monitor_adaptation_and_wary(folder):
     assert worst["_inconsistent"] > 0 and worst["_wary"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.2, 0.3])
 def test_told_delay(folder, delay):
     """A told length delay, a whole number of samples (0.2 s) and not (0.3 s: the length's
@@ -315,6 +319,7 @@ def test_told_delay(folder, delay):
     _check(worst)
 
 
+@pytest.mark.slow
 def test_measured_temperature(folder):
     """use_temperature: two channels (2x2 innovation covariance), a temperature outlier."""
     calls, live = record(use_temperature=True)
@@ -331,6 +336,7 @@ def test_measured_temperature(folder):
     assert worst["_last"]["outliers_temperature"] >= 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", ["natural_heat_loss", "two_states", "switches_off"])
 def test_other_builds_on_the_standard_sequence(folder, standard_run, variant):
     """The natural heat loss (the thermal step a Runge-Kutta step, not affine), the two-state
@@ -339,7 +345,8 @@ def test_other_builds_on_the_standard_sequence(folder, standard_run, variant):
     powers."""
     calls, _ = standard_run
     if variant == "natural_heat_loss":
-        ekf = make_controller("mpc", P.replace(heat_loss_model="natural")).estimator
+        ekf = make_controller("mpc", P.replace(heat_loss_model="natural"),
+                              solver="gn").estimator
     elif variant == "two_states":
         ekf = standard_ekf(heat_disturbance=False)
         assert ekf.n == 2
@@ -350,6 +357,7 @@ def test_other_builds_on_the_standard_sequence(folder, standard_run, variant):
     _check(worst)
 
 
+@pytest.mark.slow
 def test_measured_resistance_with_calibration(folder):
     """Self-sensing (``measure_resistance``: the resistance channel, R_ref calibrated from the
     first resistance), with resistance outliers and a lost resistance sample."""
@@ -471,7 +479,7 @@ def test_careless_inputs_match_python(folder):
     """Random sequences with careless measurements (NaN, inf, zero, negative, far off) and
     powers from 0 to 10 W: the C filter follows the Python one, and no non-finite length or
     temperature makes the state non-finite."""
-    ekf = make_controller("mpc", P, use_temperature=True).estimator
+    ekf = make_controller("mpc", P, solver="gn", use_temperature=True).estimator
     cekf = CEKF(ekf, folder / "careless", "ekf_test_careless")
     rng = np.random.default_rng(11)
     pr = ekf.pred
