@@ -201,6 +201,32 @@ def test_measuring_the_temperature_too_gives_the_python_mpcs_commands(tmp_path):
     assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
 
 
+def test_a_told_sensor_delay_gives_the_python_mpcs_commands(tmp_path):
+    """``--sensor-delay 0.3`` (a fractional number of samples: the estimator compares the
+    length with its interpolated prediction and brings the estimate forward), the plant's
+    length 0.3 s late: 60 s, library plant, the Python controller's commands."""
+    path = build_mpc_fmu(tmp_path / "d.fmu", make_controller("mpc", P, sensor_delay=0.3), 3,
+                         reference=TABLE)
+
+    from tcp_muscle.runtime.sensors import rig_plant
+
+    def run(c):
+        pl = rig_plant(make_plant("library", P, SC.T_amb, SC.T_amb, SC.load, 1e-5, 0),
+                       length_delay=0.3, seed=0)
+        try:
+            return run_loop(pl, c, REF, 60.0, 0.2, SC.load, [], SC.T_amb,
+                            L0=prediction(P).L0)
+        finally:
+            pl.close()
+            if isinstance(c, FMUController):
+                c.close()
+
+    a = run(make_controller("mpc", P, sensor_delay=0.3, solver="c"))
+    b = run(FMUController(path))
+    assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
+
+
 def test_without_a_table_the_reference_is_held_over_the_horizon(fmus):
     """The FMU built without a preview table plans for contraction_ref held: the Python
     controller with a reference that holds r(t) over its horizon gives the same commands."""
@@ -382,7 +408,7 @@ def test_the_command_line_builds_the_mpc_and_refuses_what_it_cannot(tmp_path, ca
     assert "MPC + EKF, reference from the preview table ref.csv" in said and out.is_file()
     assert read_model_description(str(out)).fmiVersion == "2.0"
     for args, word in ((["--measure", "resistance"], "allowed: length, temperature"),
-                       (["--sensor-delay", "0.2"], "allowed: 0"),
+                       (["--sensor-delay", "-0.2"], "allowed: [0, 10] s"),
                        (["--reference", str(tmp_path / "none.csv")], "no such file"),
                        (["--platforms", "x86_64-plan9"], "x86_64-plan9")):
         assert main(["build-controller-fmu", "--controller", "mpc", *args,
@@ -412,3 +438,113 @@ def test_the_docs_variable_table_is_the_generated_one():
 
     doc = (HERE.parent / "docs" / "controller-fmu.md").read_text()
     assert markdown_table(make_controller("mpc", P, drive="voltage"), preview=True) in doc
+
+
+# ------------------------------------------------------------ other models, masters, platforms
+
+@pytest.mark.slow
+@pytest.mark.long
+def test_the_natural_heat_loss_gives_the_python_mpcs_commands(tmp_path):
+    """The controller's model with the natural heat loss (the MPC linearises the temperature
+    rows along the plan, the non-affine path of the generated C): 80 s, library plant, the
+    same commands as the Python controller with solver c. (Long: the generated linearisation
+    takes minutes to compile.)"""
+    p = P.replace(heat_loss_model="natural")
+    sc = TrackingSettings(controller="mpc", params=p).make_scenario()
+    table = preview_table(sc.reference, sc.duration + 40.0, 0.2, sc.reference.steps)
+    ref = reference_from_points(*table)
+    path = build_mpc_fmu(tmp_path / "nat.fmu", make_controller("mpc", p), 3, reference=table)
+
+    def run(c):
+        pl = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
+        try:
+            return run_loop(pl, c, ref, 80.0, 0.2, sc.load, [], sc.T_amb,
+                            L0=prediction(p).L0)
+        finally:
+            pl.close()
+            if isinstance(c, FMUController):
+                c.close()
+
+    a = run(make_controller("mpc", p, solver="c"))
+    b = run(FMUController(path))
+    assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9
+
+
+@pytest.mark.slow
+def test_ecos_runs_the_mpc_loop_as_the_runtime_does(tmp_path):
+    """``build-ssp --controller mpc --reference``: ecos (a Jacobi master) runs the archive as
+    the project's runtime runs the same algorithm (run_jacobi), within 1e-9, 120 s with the
+    standard reference."""
+    from tcp_muscle.experiments.ssp import run_ecos, run_jacobi
+
+    ref_csv = tmp_path / "ref.csv"
+    ref_csv.write_text("time,contraction\n" + "".join(
+        f"{t!r},{y!r}\n" for t, y in zip(*TABLE, strict=True)))
+    ssp = tmp_path / "loop.ssp"
+    assert main(["build-ssp", "--controller", "mpc", "--reference", str(ref_csv), "--out",
+                 str(ssp)]) == 0
+    a = run_ecos(ssp, 120.0, 0.2, REF, [])
+    b = run_jacobi(ssp, 120.0, 0.2, REF, [])
+    for k in ("length", "T", "u"):
+        assert np.max(np.abs(a[k] - b[k])) <= 1e-9, k
+    assert a["u"].max() > 4.0
+
+
+PLATFORM_NAMES = ("x86_64-linux", "aarch64-linux", "x86_64-windows")
+
+
+@pytest.mark.slow
+@pytest.mark.long
+def test_every_platform_gives_the_same_commands(tmp_path):
+    """``--platforms all`` (zig): the aarch64 binary under qemu-aarch64 and the Windows one
+    under wine, driven by the same C host as the host's (tests/c_host/portable_host.c: a held
+    reference 0.03 for 3 s then 0, a held measured length), give the host's commands and
+    estimates bit for bit (FMI 3.0)."""
+    from tcp_muscle.fmu_build.core_build import fmi_headers
+    from tcp_muscle.fmu_build.platforms import PLATFORMS, zig_cc
+
+    fmu = tmp_path / "all.fmu"
+    assert main(["build-controller-fmu", "--controller", "mpc", "--platforms", "all",
+                 "--out", str(fmu)]) == 0
+    x = tmp_path / "x"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(x)
+        assert len([n for n in z.namelist() if n.startswith("binaries/")]) == 5
+    md = read_model_description(str(fmu))
+    vr = {m.name: m.valueReference for m in md.modelVariables}
+    env = dict(__import__("os").environ, VR_P=str(vr["contraction_ref"]),
+               VR_F=str(vr["length"]), VR_T=str(vr["P_heat"]), VR_L=str(vr["T_est"]))
+    rows = {}
+    for name in PLATFORM_NAMES:
+        exe = tmp_path / f"host-{name}{'.exe' if name.endswith('windows') else ''}"
+        cc = ["cc"] if name == "x86_64-linux" else [*zig_cc(), "-target",
+                                                    PLATFORMS[name].zig_target]
+        libs = [] if name.endswith("windows") else ["-ldl"]
+        subprocess.run([*cc, "-std=gnu11", "-O1", f"-I{fmi_headers()}",
+                        str(HERE / "c_host" / "portable_host.c"), "-o", str(exe), *libs, "-lm"],
+                       check=True, capture_output=True, timeout=900)
+        pl = PLATFORMS[name]
+        lib = x / "binaries" / pl.folder(3) / f"{IDENTIFIER}{pl.suffix}"
+        args = [md.guid, "3", "cs", "6.0", "0.2", "3.0", "0.03", "0.0995"]
+        run_env = dict(env)
+        if name == "aarch64-linux":
+            qemu = shutil.which("qemu-aarch64")
+            assert qemu, "qemu-aarch64 is needed (Debian: apt-get install qemu-user)"
+            cmd = [qemu, "-L", "/usr/aarch64-linux-gnu", str(exe), str(lib), *args]
+        elif name == "x86_64-windows":
+            wine = shutil.which("wine64") or shutil.which("wine")
+            assert wine, "wine64 is needed (Debian: apt-get install wine64)"
+            run_env.update(WINEPREFIX=str(tmp_path / "wine"), WINEDEBUG="-all",
+                           WINEDLLOVERRIDES="mscoree,mshtml=")
+            cmd = [wine, str(exe), "Z:" + str(lib).replace("/", "\\"), *args]
+        else:
+            cmd = [str(exe), str(lib), *args]
+        r = subprocess.run(cmd, capture_output=True, text=True, env=run_env, timeout=900)
+        assert r.returncode == 0 and "DONE ok" in r.stdout, (name, r.stdout[-2000:],
+                                                              r.stderr[-2000:])
+        rows[name] = [ln for ln in r.stdout.splitlines() if ln.startswith("ROW ")]
+    assert len(rows["x86_64-linux"]) == 30
+    assert max(float(r.split()[2]) for r in rows["x86_64-linux"]) > 1.0   # it heated
+    for name in PLATFORM_NAMES[1:]:
+        assert rows[name] == rows["x86_64-linux"], name

@@ -24,10 +24,13 @@ def _controller(args: argparse.Namespace):
                          "only (its temperature guard acts on the estimator's temperature, "
                          "which the PID FMU does not carry); allowed: length, or --controller "
                          "mpc --measure temperature")
-    if not (math.isfinite(args.sensor_delay) and args.sensor_delay == 0.0):
-        raise ValueError(f"--sensor-delay {args.sensor_delay!r}: the controller FMU does not "
-                         "model a measurement delay (the PID never does, the MPC's C "
-                         "estimator not yet); allowed: 0")
+    if args.controller == "pid" and not (math.isfinite(args.sensor_delay)
+                                         and args.sensor_delay == 0.0):
+        raise ValueError(f"--sensor-delay {args.sensor_delay!r}: the PID with a length "
+                         "measurement does not model a measurement delay (the MPC's estimator "
+                         "does: --controller mpc); allowed: 0")
+    if not (math.isfinite(args.sensor_delay) and 0.0 <= args.sensor_delay <= 10.0):
+        raise ValueError(f"--sensor-delay {args.sensor_delay!r}: allowed: [0, 10] s")
     if args.reference and args.controller != "mpc":
         raise ValueError("--reference: a preview table is for the MPC (the PID needs no "
                          "preview); allowed with --controller mpc")
@@ -47,7 +50,8 @@ def _controller(args: argparse.Namespace):
     if args.controller == "mpc":
         return make_controller("mpc", p, args.dt, args.t_max, P_max, T_amb, args.load,
                                use_temperature=args.measure == "temperature",
-                               drive=args.drive, V_max=args.voltage_max)
+                               drive=args.drive, V_max=args.voltage_max,
+                               sensor_delay=args.sensor_delay)
     return make_controller("pid", p, args.dt, args.t_max, P_max, T_amb, args.load,
                            drive=args.drive, V_max=args.voltage_max)
 
@@ -98,7 +102,8 @@ def register(sub, common) -> None:
                     help="the command: power P_heat [W] (default) or voltage V [V] (the "
                     "planned power converted with the model's resistance)")
     sp.add_argument("--sensor-delay", type=float, default=0.0, metavar="S",
-                    help="measurement delay [s] the estimator models (0 only, in this build)")
+                    help="measurement delay [s] the MPC's estimator models (default 0; the "
+                    "PID: 0 only)")
     sp.add_argument("--reference", metavar="FILE.csv",
                     help="MPC: a preview table compiled into the FMU (columns time [s], "
                     "contraction [1], as track --reference reads): the plan tracks it over "

@@ -99,7 +99,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
         fmu_path=Path(args.fmu) if args.fmu else None, dt=args.dt, T_max=args.t_max,
         P_max=args.p_max, seed=args.seed, noise_length=args.noise,
         use_temperature=args.use_temperature or args.measure == "temperature",
-        solver=args.solver, bound=args.bound,
+        solver=args.solver if args.solver is not None else TrackingSettings.solver,
+        bound=args.bound,
         sensor_delay=args.sensor_delay, T_sensor_lag=args.sensor_lag,
         T_sensor_at=args.sensor_at, drive=args.drive, V_max=args.voltage_max,
         measure_resistance=args.measure == "resistance",
@@ -244,10 +245,10 @@ def register(sub, common) -> None:
     sp.add_argument("--plant-supply-limit", type=float, default=0.0, metavar="W",
                     help="the plant's supply caps the heating input at this power [W] (or "
                     "voltage [V] with --drive voltage; default 0: none)")
-    sp.add_argument("--solver", choices=("gn", "c", "sqpmethod", "ipopt"), default="gn",
-                    help="MPC solver (default gn: Gauss-Newton SQP with qpOASES; c: the same "
-                    "iterations in the generated C with DAQP, what the MPC controller FMU "
-                    "runs)")
+    sp.add_argument("--solver", choices=("gn", "c", "sqpmethod", "ipopt"), default=None,
+                    help="MPC solver (default: the tracking settings' default; gn: "
+                    "Gauss-Newton SQP with qpOASES; c: the same iterations in the generated "
+                    "C with DAQP, what the MPC controller FMU runs)")
     sp.add_argument("--bound", action="store_true",
                     help="also compute the best RMSE any controller can reach on this run "
                     "under the same limits, strain limit included, knowing the load schedule "
