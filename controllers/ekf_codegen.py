@@ -12,8 +12,16 @@ ekf_core.c`` for one :class:`~.estimator.EKF` object.
   SciPy, the model's L0, G and C), each written with ``repr`` so the C constant is the Python
   float bit for bit;
 * a copy of ``ekf_core.c`` / ``ekf_core.h`` (the hand C of the update around the generated
-  functions: the iterated update, the tentative load jump, the load prior, the Joseph form,
-  the covariance matching and the innovation monitor).
+  functions: the robust gate's use, the tentative load jump and its undoing, the load prior,
+  the iterated update with its stop rule, the Joseph form, the covariance matching, the
+  innovation monitor, the wary cross-check, a told length delay and the R_ref calibration).
+
+The C gives the Python filter's numbers bit for bit on the machine it is tested on: the
+hand C follows the Python operations in order, with Python's min/max and NumPy's clip rules,
+Python's ``math.hypot`` and ``x ** 2`` (the C library's ``pow``), and the small matrix
+products summed as NumPy's OpenBLAS does (fused multiply-adds for general products, plain
+sums for a row or column); the 2x2 innovation covariance is solved by LU with partial
+pivoting as ``numpy.linalg.solve``.
 
 :func:`check_ekf_supported` refuses a setting the C filter does not provide, naming it and what
 is supported.
@@ -27,10 +35,12 @@ from pathlib import Path
 
 import casadi as ca
 
+from tcp_muscle.fmu_build.cores import controller as controller_cores
+
 from .estimator import EKF
 
 #: the hand-written C of the filter (beside the muscle's and the PID's cores)
-CORE_DIR = Path(__file__).resolve().parents[1] / "fmu_build" / "cores" / "controller"
+CORE_DIR = Path(controller_cores.__file__).resolve().parent
 CORE_FILES = ("ekf_core.c", "ekf_core.h")
 
 
