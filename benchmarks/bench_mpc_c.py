@@ -40,7 +40,7 @@ def record_standard(duration: float | None = None) -> list[tuple[tuple, dict]]:
 
     mpc_mod.MPC.solve = solve          # type: ignore[method-assign]
     try:
-        s = run_tracking("mpc", "standard", png=False, duration=duration)
+        s = run_tracking("mpc", "standard", png=False, duration=duration, solver="gn")
     finally:
         mpc_mod.MPC.solve = orig       # type: ignore[method-assign]
     if s["status"] != "ok":

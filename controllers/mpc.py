@@ -227,7 +227,7 @@ class MPC:
             Ts.append(z[0])
         return ca.vertcat(*Ts)
 
-    def trajectory_sensitivities(self) -> ca.Function:
+    def trajectory_sensitivities(self, sym: Any = ca.SX) -> ca.Function:
         """``(T, dT/du)``: the core temperatures at every sample of the horizon from ``z0``
         under the moves ``u`` (+ ``d``) by the library's (nonlinear) one-node step, and their
         sensitivities to the moves, for a heat loss that is not affine (whose sensitivities
@@ -243,22 +243,25 @@ class MPC:
         its derivatives to O(h^2 a' f) and only steer the Gauss-Newton iterations (the
         temperatures themselves are the step's). Two nodes: every sample, by the
         exponential-Euler step of both nodes and its sensitivities
-        (:func:`~.prediction.exponential_euler_2`; S a 2 x N matrix, the core's row kept)."""
+        (:func:`~.prediction.exponential_euler_2`; S a 2 x N matrix, the core's row kept).
+
+        ``sym=casadi.MX``: the same operations with each step a call of the step's Function
+        (compact generated C: the C core's ``mpc_lin``) instead of the steps inlined."""
         if self.nz == 2:
-            return self._two_node_sensitivities()
+            return self._two_node_sensitivities(sym)
         N, p = self.N, self.params
         z, P, Ta, h = ca.SX.sym("z"), ca.SX.sym("P"), ca.SX.sym("Ta"), ca.SX.sym("h")
         a = ca.jacobian(thermal.thermal_rhs(p, z, P, Ta), z)
         Ad = ca.exp(a * h)
         gs = ca.Function("step_sens", [z, P, Ta, h],
                          [self.pred.step(z, P, Ta, h), Ad, (Ad - 1.0) / (a * self.pred.C)])
-        z0, u = ca.SX.sym("z0"), ca.SX.sym("u", N)
-        Tamb, d = ca.SX.sym("Tamb"), ca.SX.sym("d")
+        z0, u = sym.sym("z0"), sym.sym("u", N)
+        Tamb, d = sym.sym("Tamb"), sym.sym("d")
         needed = sorted(set(self.out_idx.tolist()) | set(self.node_idx.tolist()))
         zk = z0
-        S = ca.SX(1, N)
-        Ts = [ca.SX(1, 1)] * self.M
-        rows = [ca.SX(1, N)] * self.M
+        S = sym(1, N)
+        Ts = [sym(1, 1)] * self.M
+        rows = [sym(1, N)] * self.M
         last = -1
         for i in needed:
             j = int(self.block[i])
@@ -270,16 +273,40 @@ class MPC:
         return ca.Function("trajectory_sens", [z0, u, Tamb, d],
                            [ca.vertcat(*Ts), ca.vertcat(*rows)])
 
-    def _two_node_sensitivities(self) -> ca.Function:
+    def linearise_function(self, sym: Any = ca.SX) -> ca.Function:
+        """``(z0, T_amb, ub, d) -> (Tb, Gb, To, Go)`` of :meth:`_linearise` for a heat loss that
+        is not affine: :meth:`trajectory_sensitivities` (``sym``) at the block ends and the
+        output points."""
+        oi = self.out_idx.tolist()
+        T0x = ca.MX.sym("T0", self.nz)
+        Tax, dx = ca.MX.sym("Tamb"), ca.MX.sym("d")
+        ubx_ = ca.MX.sym("ub", self.N)
+        Tbf, Gf = self.trajectory_sensitivities(sym)(T0x, ubx_, Tax, dx)
+        Gf = ca.densify(Gf)
+        return ca.Function(
+            "linearise", [T0x, Tax, ubx_, dx],
+            [ca.densify(v) for v in (Tbf[self.node_idx.tolist()],
+                                     Gf[self.node_idx.tolist(), :], Tbf[oi], Gf[oi, :])],
+            ["z0", "T_amb", "ub", "d"], ["Tb", "Gb", "To", "Go"])
+
+    def _two_node_sensitivities(self, sym: Any = ca.SX) -> ca.Function:
         N, dt = self.N, self.s.dt
-        z0, u = ca.SX.sym("z0", 2), ca.SX.sym("u", N)
-        Tamb, d = ca.SX.sym("Tamb"), ca.SX.sym("d")
+        z0, u = sym.sym("z0", 2), sym.sym("u", N)
+        Tamb, d = sym.sym("Tamb"), sym.sym("d")
         zk = z0
-        S = ca.SX(2, N)
+        S = sym(2, N)
         Ts, rows = [], []
+        step = None
+        if sym is ca.MX:          # one step Function, called at every sample
+            zs, Ps, Tas = ca.SX.sym("z", 2), ca.SX.sym("P"), ca.SX.sym("Ta")
+            step = ca.Function("exp_euler_2_step", [zs, Ps, Tas],
+                               list(exponential_euler_2(self.params, zs, Ps, Tas, dt)))
         for i in range(self.M):
             j = int(self.block[i])
-            zk, E, B = exponential_euler_2(self.params, zk, u[j] + d, Tamb, dt)
+            if step is not None:
+                zk, E, B = step(zk, u[j] + d, Tamb)
+            else:
+                zk, E, B = exponential_euler_2(self.params, zk, u[j] + d, Tamb, dt)
             S = ca.mtimes(E, S)
             S[:, j] = S[:, j] + B
             Ts.append(zk[0])
@@ -306,6 +333,13 @@ class MPC:
         # temperatures at the block ends and the output points, the outputs from them
         self._traj_T = BufferedFunction(ca.Function(
             "traj_temperatures", [T0, u, Tamb, dd], [ca.densify(Tt), ca.densify(Tf[oi])]))
+        #: the same with each sample's step a call (compact generated C: the C core's)
+        T0m, um, Tam, dm = (ca.MX.sym("T0", self.nz), ca.MX.sym("u", N), ca.MX.sym("Tamb"),
+                            ca.MX.sym("d"))
+        Tfm = self._trajectory(T0m, um, Tam, dm)
+        self.traj_temperatures_mx = ca.Function(
+            "traj_temperatures", [T0m, um, Tam, dm],
+            [ca.densify(Tfm[self.node_idx.tolist()]), ca.densify(Tfm[oi])])
         self._traj_cold = BufferedFunction(dcf)
         slew_rows = s.slew is not None
         # slew: |u_j - u_{j-1}| <= slew * max(dt, h_{j-1})
@@ -362,16 +396,7 @@ class MPC:
         else:
             # the temperatures along the plan ub and their sensitivity to the moves, from the
             # library's (nonlinear) thermal step: Gauss-Newton on the temperatures as well
-            T0x = ca.MX.sym("T0", self.nz)
-            Tax, dx = ca.MX.sym("Tamb"), ca.MX.sym("d")
-            ubx_ = ca.MX.sym("ub", N)
-            Tbf, Gf = self.trajectory_sensitivities()(T0x, ubx_, Tax, dx)
-            Gf = ca.densify(Gf)
-            self._lin = BufferedFunction(ca.Function(
-                "linearise", [T0x, Tax, ubx_, dx],
-                [ca.densify(v) for v in (Tbf[self.node_idx.tolist()],
-                                         Gf[self.node_idx.tolist(), :], Tbf[oi], Gf[oi, :])],
-                ["z0", "T_amb", "ub", "d"], ["Tb", "Gb", "To", "Go"]))
+            self._lin = BufferedFunction(self.linearise_function())
         self._qp = {}
         self._nA = {}
         for soft in (False, True):

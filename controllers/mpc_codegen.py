@@ -81,7 +81,8 @@ def check_supported(mpc: MPC) -> None:
         raise ValueError(f"solver = {s.solver!r}: the C core is the Gauss-Newton solve; "
                          "allowed: gn, c")
     if s.slew is not None:
-        raise ValueError(f"slew = {s.slew!r} W/s: the C core has no slew rows; allowed: None")
+        raise ValueError(f"slew = {s.slew!r} W/s: the MPC's C core has no slew rows; allowed: "
+                         "None, or the Python solve (solver gn)")
 
 
 def _c(x: float) -> str:
@@ -116,14 +117,19 @@ def _renamed(name: str, f: ca.Function) -> ca.Function:
 
 def mpc_functions(mpc: MPC) -> list[ca.Function]:
     """The CasADi Functions of :data:`FUNCTIONS` (``mpc_lin`` only for a heat loss that is
-    not affine), each the Function the Python MPC calls, renamed."""
+    not affine), each the Function the Python MPC calls, renamed; the trajectories (``mpc_traj_T``,
+    ``mpc_lin``) in their MX form, which calls the thermal step's Function at each sample
+    where the Python MPC's SX form has the steps inlined (the same operations, a far smaller
+    C file: tests/test_mpc_c.py checks that both give the same doubles)."""
     fs = [_renamed("mpc_warm", mpc._warm.function),
           _renamed("mpc_cold", mpc._cold.function),
           _renamed("mpc_traj_warm", mpc._traj_warm.function),
           _renamed("mpc_traj_cold", mpc._traj_cold.function),
-          _renamed("mpc_traj_T", mpc._traj_T.function)]
+          _renamed("mpc_traj_T", mpc.traj_temperatures_mx)]
     if mpc._lin is not None:
-        fs.append(_renamed("mpc_lin", mpc._lin.function))
+        # the same operations with each thermal step a call (compact C; the Python MPC's own
+        # Function has the steps inlined)
+        fs.append(_renamed("mpc_lin", mpc.linearise_function(ca.MX)))
     return fs
 
 

@@ -46,8 +46,9 @@ def side_by_side(duration: float, params=None, T0: float = 298.15, load: float |
     sc = scenario("standard")
     F = sc.load if load is None else load
     ctrl = make_controller("mpc", p, F0=F, T0_guess=None if T0 == 298.15 else T0,
-                           drive=drive, V_max=V_max, qp=qp)
+                           drive=drive, V_max=V_max, qp=qp, solver="gn")
     s = ctrl.mpc.s
+    assert s.solver == "gn"
     cm = MPC(p, dt=s.dt, T_max=s.T_max, P_max=s.P_max, T_amb=s.T_amb, solver="c")
     orig = ctrl.mpc.solve
     rows = []
@@ -165,8 +166,8 @@ def test_closed_loop_equals_python():
     """The standard scenario (240 s, seed 0) with solver "c" against "gn" (qpOASES) and "gn"
     with qp "daqp", the library plant: the commands within 1e-6 W at every sample, the RMSE
     within 1e-6 relative."""
-    gn, c = _closed_loop("library"), _closed_loop("library", solver="c")
-    gd = _closed_loop("library", qp="daqp")
+    gn, c = _closed_loop("library", solver="gn"), _closed_loop("library", solver="c")
+    gd = _closed_loop("library", solver="gn", qp="daqp")
     assert len(c[0]) == 1200
     for label, ref in (("gn", gn), ("gn, qp daqp", gd)):
         dP = np.max(np.abs(c[0] - ref[0]))
@@ -182,7 +183,7 @@ def test_closed_loop_fmu_plant():
     smooth in its input at the 1e-14 W level (its temperature moves by about 1e-5 K), so the
     commands of two controllers that differ in the last bits part by up to about 1e-4 W: the
     RMSE within 1e-5 relative, the commands within 1e-3 W."""
-    gn, c = _closed_loop("fmu"), _closed_loop("fmu", solver="c")
+    gn, c = _closed_loop("fmu", solver="gn"), _closed_loop("fmu", solver="c")
     dP = np.max(np.abs(c[0] - gn[0]))
     rel = abs(c[1] - gn[1]) / gn[1]
     print(f"closed loop, FMU plant: max |dP| {dP:.3g} W, RMSE {gn[1]:.10g} vs {c[1]:.10g} "
@@ -368,3 +369,22 @@ def test_core_mpc_result_layout(cmpc):
     core: CoreMPC = cmpc._core
     assert core.lib.tcpm_mpc_result_sizeof() == ctypes.sizeof(core.Result)
     assert len(core.state_bytes()) == core.lib.tcpm_mpc_sizeof()
+
+
+@pytest.mark.parametrize("options", [{}, dict(thermal_nodes="two"),
+                                     dict(heat_loss_model="natural"),
+                                     dict(heat_loss_model="natural", thermal_nodes="two")])
+def test_generated_trajectories_are_the_pythons(options):
+    """The C core's trajectory Functions (MX: a call of the step at each sample) give the
+    doubles of the Python MPC's (SX: the steps inlined), bit for bit."""
+    import casadi as ca
+
+    m = MPC(dataclasses.replace(presets.paper_3x3(), **options))
+    z0, ub = np.full(m.nz, 331.0), np.linspace(0.3, 3.1, m.N)
+    pairs = [(m._traj_T.function, m.traj_temperatures_mx, (z0, ub, 298.15, 0.1))]
+    if m._lin is not None:        # (z0, T_amb, ub, d)
+        pairs.append((m._lin.function, m.linearise_function(ca.MX), (z0, 298.15, ub, 0.1)))
+    for f_py, f_c, args in pairs:
+        for a, b in zip(f_py(*args), f_c(*args), strict=True):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert (m._lin is None) == m.affine

@@ -131,7 +131,7 @@ def fmu_parameter_changes(path: Path, plant_params: Params | None) -> dict[str, 
 def make_controller(name: str, params: Params, dt: float = 0.2, T_max: float = DEFAULT_T_MAX,
                     P_max: float | None = None, T_amb: float = 298.15, F0: float = 0.981,
                     T0_guess: float | None = None, use_temperature: bool = False,
-                    solver: str = "gn", noise_length: float = 1e-5,
+                    solver: str = "c", noise_length: float = 1e-5,
                     estimator: dict | None = None, strain_limit: bool = True,
                     k_sigma: float = 2.0, sensor_delay: float = 0.0,
                     T_sensor_lag: float = 0.0, T_sensor_at: str = "core",
@@ -726,7 +726,7 @@ class TrackingSettings:
     noise_length: float = 1e-5
     seed: int = 0
     use_temperature: bool = False
-    solver: str = "gn"
+    solver: str = "c"              # the MPC's solve: "c" (the C core), "gn" (Python), ...
     bound: bool = False
     strain_limit: bool = True
     k_sigma: float = 2.0

@@ -452,9 +452,9 @@ def _controllers(ctx: _Ctx, data: dict) -> list[tuple[str, dict]]:
                 if k in c:
                     raise ctx.fail(f"{key}.{k}", "an MPC setting; this controller is a PID")
         solver = ctx.typed(c, "solver", f"{key}.solver", str, "gn")
-        if solver not in ("gn", "sqpmethod", "ipopt"):
-            raise ctx.fail(f"{key}.solver", f"{solver!r} is unknown; allowed: gn, sqpmethod, "
-                           "ipopt")
+        if solver not in ("gn", "c", "sqpmethod", "ipopt"):
+            raise ctx.fail(f"{key}.solver", f"{solver!r} is unknown; allowed: gn, c, "
+                           "sqpmethod, ipopt")
         mpc = ctx.table(c.get("mpc", {}), f"{key}.mpc", mpc_keys)
         est = ctx.table(c.get("estimator", {}), f"{key}.estimator", ekf_keys)
         for sect, cls, values in (("mpc", MPCSettings, mpc), ("estimator", EKFSettings, est)):
