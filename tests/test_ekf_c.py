@@ -142,7 +142,9 @@ def record(plant=None, **kw) -> tuple[list, EKF]:
     mp.setattr(est_mod.EKF, "reset", rec_reset)
     try:
         plant = plant if plant is not None else library()
-        run_experiment(TrackingSettings(controller="mpc", plant=plant, **kw), png=False)
+        # the Python MPC (its solve does not enter the estimator's inputs but the powers)
+        run_experiment(TrackingSettings(controller="mpc", plant=plant, **{"solver": "gn", **kw}),
+                       png=False)
     finally:
         mp.undo()
     assert len(seen) == 1, "one estimator in the run"
