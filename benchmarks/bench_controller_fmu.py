@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import subprocess
 import tempfile
+import time
 import warnings
 import zipfile
 from pathlib import Path
@@ -80,11 +81,15 @@ def record_standard_mpc(params=None, solver: str = "gn") -> dict[str, Any]:
     ctrl = make_controller("mpc", p, DT, 393.15, None, sc.T_amb, sc.load, solver=solver)
     fresh = make_controller("mpc", p, DT, 393.15, None, sc.T_amb, sc.load)
     seen: list[tuple[float, float]] = []
+    cpu: list[float] = []
     inner = ctrl.control
 
     def control(t, meas, reference, T_amb=None):
         seen.append((float(meas["length"]), float(reference(np.array([t]))[0])))
-        return inner(t, meas, reference, T_amb)
+        t0 = time.thread_time()
+        u = inner(t, meas, reference, T_amb)
+        cpu.append(time.thread_time() - t0)
+        return u
 
     ctrl.control = control                              # the recording wrapper
     plant = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
@@ -98,62 +103,84 @@ def record_standard_mpc(params=None, solver: str = "gn") -> dict[str, Any]:
     ins = np.asarray(seen)
     return dict(length=ins[:, 0], contraction_ref=ins[:, 1],
                 u=np.asarray([row["u"] for row in ctrl.log]),
-                seconds=np.asarray(ctrl.solve_times[1:]), controller=ctrl, fresh=fresh)
+                seconds=np.asarray(ctrl.solve_times[1:]), cpu_seconds=np.asarray(cpu[1:]),
+                controller=ctrl, fresh=fresh)
 
 
 def mpc_rows(quick: bool = False) -> list[dict]:
     """The MPC controller FMU's rows: the standard scenario under the Python MPC (solver
-    "gn", what ``track --controller mpc`` runs) records the inputs and the MPC's solve time
-    per sample. The FMU built from a fresh controller of the same settings with the
-    scenario's reference as its preview table replays the recorded inputs in the C driver,
-    one pass of the 1200 samples per process (each pass the run itself), in 5 processes (2
-    with ``quick``): doStep p50 and p99 over all passes. doStep is the whole sample (the
-    EKF's update and prediction, the limits and the solve), the Python figure the solve alone.
-    Memory: the FMU without a table over 1e5 samples (1e4 with ``quick``; the recording
-    repeats, each repetition a jump of the measured length back to the cold start)."""
+    "gn": the Gauss-Newton iterations with qpOASES) records the inputs, the MPC's solve time
+    per sample (wall clock) and the whole sample's thread CPU time (``control``: EKF and
+    solve). The FMU built from a fresh controller of the same settings with the scenario's
+    reference as its preview table replays the recorded inputs in the C driver, one pass of
+    the 1200 samples per process (each pass the run itself), in 5 processes (2 with
+    ``quick``), timed by the wall clock and by the thread's CPU time (on a loaded machine the
+    wall clock's p99 is another process's time slice): the median over the passes of each
+    pass's p50 and p99. doStep is the whole sample (the EKF's update and prediction, the
+    limits, the solve). Memory: the FMU without a table over 1e5 samples (1e4 with ``quick``;
+    the recording repeats, each repetition a jump of the measured length back to the cold
+    start)."""
     from tcp_muscle.controllers.controller_fmu import build_mpc_fmu, preview_table
     from tcp_muscle.experiments.scenarios import standard_for
 
     n = 10_000 if quick else 100_000
     passes = 2 if quick else 5
     rec = record_standard_mpc()
-    py_s = rec["seconds"]
     sc = standard_for(rec["controller"].mpc.params)
     table = preview_table(sc.reference, sc.duration + 40.0, DT, sc.reference.steps)
     with tempfile.TemporaryDirectory(prefix="tcpm_bench_mpcctl_") as tmp:
         td = Path(tmp)
         inputs = write_inputs(rec, td / "inputs.txt")
-        exe = _driver(td)
+        wall, cpu = _driver(td), _driver(td, cpu_time=True)
         fmu = build_mpc_fmu(td / "ctrl" / "Controller.fmu", rec["fresh"], 3, reference=table)
-        runs = [step_times(fmu, inputs, len(rec["length"]), td, exe) for _ in range(passes)]
+        m = len(rec["length"])
+        runs = {k: [step_times(fmu, inputs, m, td, exe) for _ in range(passes)]
+                for k, exe in (("wall", wall), ("cpu", cpu))}
         hold = build_mpc_fmu(td / "hold" / "Controller.fmu", rec["fresh"], 3)
-        mem = step_times(hold, inputs, n, td, exe)
-    p50 = float(np.median([r["p50_ns"] for r in runs]))
-    p99 = float(np.median([r["p99_ns"] for r in runs]))
-    py50, py99 = float(np.median(py_s)) * 1e9, float(np.percentile(py_s, 99)) * 1e9
-    return [
-        dict(name="controller FMU doStep p50 (MPC + EKF, C driver)", value=p50 / 1e3,
-             unit="us", target="<= 200", baseline="Python MPC solve per sample (gn, qpOASES)",
-             baseline_value=py50 / 1e3, ratio=py50 / p50),
-        dict(name="controller FMU doStep p99 (MPC + EKF, C driver)", value=p99 / 1e3,
-             unit="us", target="<= 500", baseline="Python MPC solve p99",
-             baseline_value=py99 / 1e3, ratio=py99 / p99),
-        dict(name="controller FMU speed-up over the Python MPC's solve (p50)",
-             value=py50 / p50, unit="x", target=">= 5", baseline="", baseline_value=None,
-             ratio=None),
+        mem = step_times(hold, inputs, n, td, wall)
+
+    def med(kind: str, q: str) -> float:
+        return float(np.median([r[q] for r in runs[kind]]))
+
+    py50, py99 = (float(np.percentile(rec["seconds"], q)) * 1e9 for q in (50, 99))
+    pc50, pc99 = (float(np.percentile(rec["cpu_seconds"], q)) * 1e9 for q in (50, 99))
+    rows = []
+    for kind, base50, base99, what in (
+            ("cpu", pc50, pc99, "Python MPCController.control per sample (EKF + solve), "
+             "thread CPU time"),
+            ("wall", py50, py99, "Python MPC solve per sample (gn, qpOASES), wall clock")):
+        p50, p99 = med(kind, "p50_ns"), med(kind, "p99_ns")
+        rows += [dict(name=f"MPC controller FMU doStep p50 ({kind} time, C driver)",
+                      value=p50 / 1e3, unit="us", target="<= 200", baseline=what,
+                      baseline_value=base50 / 1e3, ratio=base50 / p50),
+                 dict(name=f"MPC controller FMU doStep p99 ({kind} time, C driver)",
+                      value=p99 / 1e3, unit="us", target="<= 500", baseline=what + ", p99",
+                      baseline_value=base99 / 1e3, ratio=base99 / p99)]
+    rows += [
+        dict(name="MPC controller FMU speed-up over the Python MPC's solve (p50, wall)",
+             value=py50 / med("wall", "p50_ns"), unit="x", target=">= 5", baseline="",
+             baseline_value=None, ratio=None),
         dict(name=f"MPC controller FMU peak RSS after {n:.0e} steps",
              value=mem["rss_end_kb"] / 1e3, unit="MB", target="<= 1.05x",
              baseline="peak RSS after 1e3 steps", baseline_value=mem["rss_1e3_kb"] / 1e3,
-             ratio=mem["rss_end_kb"] / mem["rss_1e3_kb"]),
-    ]
+             ratio=mem["rss_end_kb"] / mem["rss_1e3_kb"])]
+    return rows
 
 
-def _driver(td: Path) -> Path:
+def _driver(td: Path, cpu_time: bool = False) -> Path:
+    """The C driver ``controller_step.c`` compiled into ``td``; ``cpu_time``: timing the
+    thread's CPU time (``CLOCK_THREAD_CPUTIME_ID``) instead of the monotonic clock, so that
+    another process's time slice on a loaded machine does not enter a step's time."""
     from tcp_muscle.fmu_build.core_build import fmi_headers
 
-    exe = td / "controller_step"
-    subprocess.run(["cc", "-O2", f"-I{fmi_headers()}", str(HERE / "controller_step.c"), "-o",
-                    str(exe), "-ldl", "-lm"], check=True)
+    src = HERE / "controller_step.c"
+    exe = td / ("controller_step_cpu" if cpu_time else "controller_step")
+    if cpu_time:
+        text = src.read_text().replace("CLOCK_MONOTONIC", "CLOCK_THREAD_CPUTIME_ID")
+        src = td / "controller_step_cpu.c"
+        src.write_text(text)
+    subprocess.run(["cc", "-O2", f"-I{fmi_headers()}", str(src), "-o", str(exe), "-ldl",
+                    "-lm"], check=True)
     return exe
 
 
