@@ -363,7 +363,7 @@ static int all_finite(const double *v, int n) {
 int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, const double *ref,
                    double P_prev, double T_amb, double d, const double *T_limit,
                    const double *P_upper, tcpm_mpc_result *res) {
-    mpc_work *w = (mpc_work *)wk->p;
+    mpc_work *w = wk != NULL ? (mpc_work *)wk->p : NULL;
     double Pu[MPC_N], ub[MPC_N], dP[MPC_N];
     const int N = MPC_N;
     int it = 0, status = TCPM_MPC_OK;
