@@ -46,21 +46,14 @@ CORE_FILES = ("ekf_core.c", "ekf_core.h")
 
 def check_ekf_supported(ekf: EKF) -> None:
     """``ValueError`` naming every setting of ``ekf`` the C filter does not provide (yet) and
-    what it supports: length, and optionally a temperature measured at the core or the
-    heater's resistance (with or without the R_ref calibration), a told length delay (whole
-    or fractional samples), one thermal node, no thermometer lag."""
+    what it supports: length, and optionally a temperature or the heater's resistance (with
+    or without the R_ref calibration), a told length delay (whole or fractional samples), one
+    or two thermal nodes, a thermometer lag and position."""
     s = ekf.s
     bad = []
-    if s.T_sensor_lag != 0.0:
-        bad.append(f"T_sensor_lag = {s.T_sensor_lag!r} s (supported: 0)")
-    if s.T_sensor_at != "core":
-        bad.append(f"T_sensor_at = {s.T_sensor_at!r} (supported: 'core')")
     if s.use_resistance and s.use_temperature:
         bad.append("use_temperature = True with use_resistance = True (supported: one of "
                    "the two beside the length)")
-    if ekf.thermal.n_nodes != 1:
-        bad.append(f"thermal_nodes of the model = {ekf.thermal.n_nodes} nodes (supported: one "
-                   "node)")
     if bad:
         raise ValueError("the C estimator does not provide: " + "; ".join(bad))
 
@@ -81,11 +74,13 @@ def generated_functions(ekf: EKF) -> list[ca.Function]:
     name so that they link beside the MPC's generated code)."""
     fs = ekf.functions()
     out = []
-    keys = ("h", "f", "gate") + (("h_resistance",) if ekf.s.use_resistance else ())
+    keys = ("h", "f", "gate") + (("h_resistance",) if ekf.s.use_resistance else ()) + \
+        (("thermal_f",) if ekf.thermal.n_extra else ())
     for key in keys:
         f = fs[key]
         args = f.sx_in()
-        out.append(ca.Function(f"ekf_{key}", args, f.call(args), f.name_in(), f.name_out()))
+        res = [ca.densify(r) for r in f.call(args)]      # dense: the C reads every entry
+        out.append(ca.Function(f"ekf_{key}", args, res, f.name_in(), f.name_out()))
     return out
 
 
@@ -95,7 +90,10 @@ def config_header(ekf: EKF, fs: list[ca.Function]) -> str:
     sig = s.sigma_length / pr.L0
     sz = [max(getattr(f, k)() for f in fs) for k in ("sz_w", "sz_iw", "sz_arg", "sz_res")]
     defs: dict[str, str] = dict(
-        EKF_N=str(ekf.n), EKF_NCORE=str(ekf.n_core), EKF_NZ="1",
+        EKF_N=str(ekf.n), EKF_NCORE=str(ekf.n_core), EKF_NZ=str(ekf.thermal.n_nodes),
+        # thermal states besides the core (a surface node, the thermometer's lagged reading)
+        # and the index of the state the thermometer reads
+        EKF_NEXTRA=str(ekf.thermal.n_extra), EKF_I_SENSOR=str(ekf.i_sensor),
         EKF_USE_TEMPERATURE=str(int(bool(s.use_temperature))),
         EKF_USE_RESISTANCE=str(int(bool(s.use_resistance))),
         EKF_CALIBRATE_R_REF=str(int(bool(s.use_resistance and s.calibrate_R_ref))),

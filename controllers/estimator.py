@@ -245,9 +245,11 @@ class EKF:
         """The CasADi Functions the filter evaluates (what a generated filter compiles, so the
         C and the Python filter share them): ``h`` (T, F) -> (contraction, [dc/dT, dc/dF]),
         ``f`` (T, P, T_amb) -> (T_next, dT_next/dT, dT_next/dP) of one node, ``gate``
-        (:func:`innovation_gate`) and ``h_resistance`` (:attr:`h_resistance`)."""
+        (:func:`innovation_gate`), ``h_resistance`` (:attr:`h_resistance`) and ``thermal_f``
+        (z, P, T_amb) -> (dz/dt, J, B) of the thermal states with a surface node or a
+        thermometer lag (:class:`~.thermal_model.ThermalModel`)."""
         return {"h": self._h.function, "f": self._f.function, "gate": self._gate.function,
-                "h_resistance": self.h_resistance}
+                "h_resistance": self.h_resistance, "thermal_f": self.thermal._f}
 
     @property
     def delay_fraction(self) -> float:

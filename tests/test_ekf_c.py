@@ -36,16 +36,22 @@ FIELDS = ("T", "F", "d", "std_T", "std_F", "std_d", "inconsistency", "inconsiste
           "length_temperature_excess")
 
 
-class Estimate(ctypes.Structure):
-    """tcpm_estimate of a one-node build (EKF_NZ = 1)."""
+def estimate_type(nz: int) -> type:
+    """tcpm_estimate of a build with ``nz`` thermal nodes (EKF_NZ)."""
 
-    _fields_ = [(n, ctypes.c_double) for n in ("T", "F", "d", "std_T", "std_F", "std_d")] + [
-        ("z", ctypes.c_double * 1), ("cov_zd", ctypes.c_double * 4),
-        ("consistent", ctypes.c_int), ("wary", ctypes.c_int),
-        ("inconsistency", ctypes.c_double), ("inconsistency_K", ctypes.c_double),
-        ("length_temperature_excess", ctypes.c_double),
-        ("jumps", ctypes.c_int), ("outliers_length", ctypes.c_int),
-        ("outliers_temperature", ctypes.c_int), ("outliers_resistance", ctypes.c_int)]
+    class Estimate(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_double) for n in ("T", "F", "d", "std_T", "std_F", "std_d")] + [
+            ("z", ctypes.c_double * nz), ("cov_zd", ctypes.c_double * ((nz + 1) ** 2)),
+            ("consistent", ctypes.c_int), ("wary", ctypes.c_int),
+            ("inconsistency", ctypes.c_double), ("inconsistency_K", ctypes.c_double),
+            ("length_temperature_excess", ctypes.c_double),
+            ("jumps", ctypes.c_int), ("outliers_length", ctypes.c_int),
+            ("outliers_temperature", ctypes.c_int), ("outliers_resistance", ctypes.c_int)]
+
+    return Estimate
+
+
+Estimate = estimate_type(1)
 
 
 SHIM = """#include <stddef.h>
@@ -68,7 +74,8 @@ class CEKF:
         dp, ip = ctypes.c_double, ctypes.c_void_p
         lib.ekf_test_state_size.restype = ctypes.c_size_t
         lib.ekf_test_estimate_size.restype = ctypes.c_size_t
-        assert lib.ekf_test_estimate_size() == ctypes.sizeof(Estimate)
+        self.Estimate = estimate_type(ekf.thermal.n_nodes)
+        assert lib.ekf_test_estimate_size() == ctypes.sizeof(self.Estimate)
         for fn, args in (("tcpm_ekf_reset", [ip, dp, dp]),
                          ("tcpm_ekf_update", [ip, dp, dp, dp, ip]),
                          ("tcpm_ekf_predict", [ip, dp, dp]),
@@ -77,13 +84,13 @@ class CEKF:
             getattr(lib, fn).restype = ctypes.c_int if fn == "tcpm_ekf_check" else None
         self.lib = lib
         self.state = ctypes.create_string_buffer(lib.ekf_test_state_size())
-        self.out = Estimate()
+        self.out = self.Estimate()
         self.T_amb = ekf.s.T_amb
 
     def reset(self, T0: float, F0: float) -> None:
         self.lib.tcpm_ekf_reset(self.state, T0, F0)
 
-    def update(self, meas: dict) -> Estimate:
+    def update(self, meas: dict):
         def val(k):
             v = meas.get(k)
             return math.nan if v is None else float(v)
@@ -97,8 +104,8 @@ class CEKF:
                                   self.T_amb if T_amb is None else float(T_amb))
 
     @property
-    def estimate(self) -> Estimate:
-        out = Estimate()
+    def estimate(self):
+        out = self.Estimate()
         self.lib.tcpm_ekf_estimate(self.state, ctypes.byref(out))
         return out
 
@@ -169,7 +176,7 @@ def py_fields(e: dict, ekf: EKF) -> dict:
     return out
 
 
-def c_fields(e: Estimate) -> dict:
+def c_fields(e) -> dict:
     out = {k: float(getattr(e, k)) for k in FIELDS}
     out["cov_zd"] = np.array(list(e.cov_zd))
     out["z"] = np.array(list(e.z))
@@ -185,8 +192,9 @@ def c_fields(e: Estimate) -> dict:
 def replay(calls: list, ekf: EKF, cekf: CEKF) -> dict:
     """Feed ``calls`` to a reset Python EKF and the C one; compare every estimate after every
     update and predict. Returns the largest relative difference per field (the denominator
-    floored at 1e-6 of the field's largest magnitude in the run, for fields through zero) and
-    the Python estimates' counts."""
+    floored at 1e-3 of the field's largest magnitude in the run: d and the length-implied
+    temperature excess pass through zero, and the excess is a difference of two temperatures),
+    the largest absolute difference per field (``_abs``) and the Python estimates' counts."""
     pys, cs = [], []
     assert calls[0][0] == "r"
     for c in calls:
@@ -204,19 +212,22 @@ def replay(calls: list, ekf: EKF, cekf: CEKF) -> dict:
         pys.append(py_fields(pe, ekf))
         cs.append(c_fields(ce))
     worst: dict[str, float] = {}
+    absd: dict[str, float] = {}
     for k in (*FIELDS, "cov_zd", "z"):
         a = np.array([np.atleast_1d(p[k]) for p in pys])
         b = np.array([np.atleast_1d(q[k]) for q in cs])
         assert np.all(np.isfinite(a) == np.isfinite(b)), k
-        scale = 1e-6 * max(float(np.nanmax(np.abs(a))), 1e-300)
+        scale = 1e-3 * max(float(np.nanmax(np.abs(a))), 1e-300)
         den = np.maximum(np.maximum(np.abs(a), np.abs(b)), scale)
         d = np.where(np.isfinite(a), np.abs(a - b) / den, 0.0)
         worst[k] = float(d.max())
+        absd[k] = float(np.where(np.isfinite(a), np.abs(a - b), 0.0).max())
     for k in ("consistent", "wary", "jumps", "outliers_length", "outliers_temperature",
               "outliers_resistance"):
         bad = [i for i, (p, q) in enumerate(zip(pys, cs, strict=True)) if p[k] != q[k]]
         assert not bad, f"{k} differs first at call {bad[0]}: {pys[bad[0]][k]} vs {cs[bad[0]][k]}"
     worst["_max"] = max(worst.values())
+    worst["_abs"] = absd
     worst["_last"] = pys[-1]
     worst["_jumps"] = [p["jumps"] for p in pys]
     worst["_inconsistent"] = sum(not p["consistent"] for p in pys)
@@ -236,7 +247,8 @@ def standard(folder) -> tuple[EKF, CEKF]:
 
 
 def _check(worst: dict) -> None:
-    print({k: f"{v:.2e}" for k, v in worst.items() if not k.startswith("_")})
+    print("relative", {k: f"{v:.2e}" for k, v in worst.items() if not k.startswith("_")})
+    print("absolute", {k: f"{v:.2e}" for k, v in worst["_abs"].items()})
     assert worst["_max"] <= TOL, worst
 
 
@@ -408,6 +420,33 @@ def test_ambient_set_at_run_time(folder):
     assert max(worst["_jumps"]) == 0        # no jump considered at the colder ambient
 
 
+@pytest.fixture(scope="module")
+def temperature_run() -> tuple[list, EKF]:
+    return record(use_temperature=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["lag", "two_nodes_surface", "two_nodes_lag",
+                                     "natural_lag"])
+def test_thermal_extras(folder, temperature_run, variant):
+    """A thermometer lag (the lagged reading a state) and a two-node model (the surface node
+    a state, the thermometer on it): the exponential-Euler step of the thermal states by the
+    matrix exponential (scipy's expm in Python, a degree-13 Pade in C: equal to rounding), on
+    the measurements and powers of a temperature-measuring run."""
+    calls, _ = temperature_run
+    two = P.replace(thermal_nodes="two")
+    params, kw = {"lag": (P, {"T_sensor_lag": 1.0}),
+                  "two_nodes_surface": (two, {"T_sensor_at": "surface"}),
+                  "two_nodes_lag": (two, {"T_sensor_lag": 0.5}),
+                  "natural_lag": (P.replace(heat_loss_model="natural"),
+                                  {"T_sensor_lag": 1.0})}[variant]
+    ekf = make_controller("mpc", params, solver="gn", use_temperature=True,
+                          **kw).estimator
+    assert ekf.thermal.n_extra >= 1
+    worst = replay(calls, ekf, CEKF(ekf, folder / variant, f"ekf_test_{variant}"))
+    _check(worst)
+
+
 # ------------------------------------------------------------------------------ safety
 def test_state_is_plain_data_save_restore_and_two_instances(standard_run, standard):
     """A copy of the state continues bit for bit (an FMU state is a memcpy); two instances in
@@ -539,12 +578,8 @@ def test_generated_functions_are_the_pythons(standard, folder):
 def test_unsupported_settings_are_refused_by_name():
     """Each setting the C filter does not provide is named, with what is supported."""
     check_ekf_supported(standard_ekf())
-    two = P.replace(thermal_nodes="two")
-    for p, kw, word in ((P, {"T_sensor_lag": 1.0}, r"T_sensor_lag = 1.0 s \(supported: 0\)"),
-                        (two, {"T_sensor_at": "surface"}, r"T_sensor_at = 'surface'"),
-                        (two, {}, r"thermal_nodes of the model = 2 nodes"),
-                        (P, {"use_resistance": True, "use_temperature": True},
-                         r"use_temperature = True with use_resistance = True")):
+    for p, kw, word in ((P, {"use_resistance": True, "use_temperature": True},
+                         r"use_temperature = True with use_resistance = True"),):
         e = EKF(p, T0=T_AMB, F0=0.981, heat_disturbance=True, **kw)
         with pytest.raises(ValueError, match=word):
             check_ekf_supported(e)

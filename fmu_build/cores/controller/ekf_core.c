@@ -113,6 +113,90 @@ static void gate_eval(double r, double S, double run, double g[5]) {
     call(ekf_gate, in, 6, out, 5);
 }
 
+#if EKF_NEXTRA > 0
+#define NTH (1 + EKF_NEXTRA)                     /* thermal states: core, extras */
+/* the matrix exponential of X (n x n, row-major, n <= NTH + 2) into E: scaling and squaring
+ * with the degree-13 Pade approximant (Higham, SIAM J. Matrix Anal. Appl. 26 (2005)
+ * 1179-1193), as scipy.linalg.expm to rounding (the estimator's ThermalModel.step) */
+#define XN (NTH + 2)
+static void lu_solve(double *A, double *B, int n) {   /* A X = B, X into B (n x n) */
+    int piv[XN];
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        for (int i = k + 1; i < n; i++)
+            if (fabs(A[i * n + k]) > fabs(A[p * n + k])) p = i;
+        piv[k] = p;
+        if (p != k)
+            for (int j = 0; j < n; j++) {
+                double t = A[k * n + j]; A[k * n + j] = A[p * n + j]; A[p * n + j] = t;
+                t = B[k * n + j]; B[k * n + j] = B[p * n + j]; B[p * n + j] = t;
+            }
+        for (int i = k + 1; i < n; i++) {
+            double l = A[i * n + k] / A[k * n + k];
+            A[i * n + k] = l;
+            for (int j = k + 1; j < n; j++) A[i * n + j] -= l * A[k * n + j];
+            for (int j = 0; j < n; j++) B[i * n + j] -= l * B[k * n + j];
+        }
+    }
+    (void)piv;
+    for (int k = n - 1; k >= 0; k--)
+        for (int j = 0; j < n; j++) {
+            double s = B[k * n + j];
+            for (int l = k + 1; l < n; l++) s -= A[k * n + l] * B[l * n + j];
+            B[k * n + j] = s / A[k * n + k];
+        }
+}
+
+static void mm(const double *A, const double *B, double *C, int n) {
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            for (int l = 0; l < n; l++) s += A[i * n + l] * B[l * n + j];
+            C[i * n + j] = s;
+        }
+}
+
+static void expm(const double *X, double *E, int n) {
+    static const double b[14] = {64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+                                 1187353796428800.0, 129060195264000.0, 10559470521600.0,
+                                 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0,
+                                 960960.0, 16380.0, 182.0, 1.0};
+    double A[XN * XN], A2[XN * XN], A4[XN * XN], A6[XN * XN], T1[XN * XN], T2[XN * XN];
+    double U[XN * XN], V[XN * XN];
+    double norm = 0.0;
+    for (int j = 0; j < n; j++) {
+        double c = 0.0;
+        for (int i = 0; i < n; i++) c += fabs(X[i * n + j]);
+        norm = pymax(norm, c);
+    }
+    int s = 0;
+    if (norm > 5.371920351148152) s = (int)ceil(log2(norm / 5.371920351148152));
+    double scale = ldexp(1.0, -s);
+    for (int i = 0; i < n * n; i++) A[i] = X[i] * scale;
+    mm(A, A, A2, n);
+    mm(A2, A2, A4, n);
+    mm(A4, A2, A6, n);
+    for (int i = 0; i < n * n; i++) T1[i] = b[13] * A6[i] + b[11] * A4[i] + b[9] * A2[i];
+    mm(A6, T1, T2, n);
+    for (int i = 0; i < n * n; i++)
+        T2[i] += b[7] * A6[i] + b[5] * A4[i] + b[3] * A2[i] + (i % (n + 1) == 0 ? b[1] : 0.0);
+    mm(A, T2, U, n);
+    for (int i = 0; i < n * n; i++) T1[i] = b[12] * A6[i] + b[10] * A4[i] + b[8] * A2[i];
+    mm(A6, T1, V, n);
+    for (int i = 0; i < n * n; i++)
+        V[i] += b[6] * A6[i] + b[4] * A4[i] + b[2] * A2[i] + (i % (n + 1) == 0 ? b[0] : 0.0);
+    for (int i = 0; i < n * n; i++) {
+        T1[i] = V[i] - U[i];
+        E[i] = V[i] + U[i];
+    }
+    lu_solve(T1, E, n);
+    for (int k = 0; k < s; k++) {
+        mm(E, E, T1, n);
+        memcpy(E, T1, sizeof(double) * (size_t)(n * n));
+    }
+}
+#endif
+
 /* EKF._step_jac: x one sample on with power [W] at Ta [K] (in place), its Jacobian Fm
  * (NS x NS); returns the core's change [K] */
 static double step_jac(double *x, double power, double Ta, double *Fm) {
@@ -121,20 +205,58 @@ static double step_jac(double *x, double power, double Ta, double *Fm) {
 #else
     double d = 0.0;
 #endif
+    for (int i = 0; i < NS * NS; i++) Fm[i] = 0.0;
+    for (int i = 0; i < NS; i++) Fm[i * NS + i] = 1.0;
+#if EKF_NEXTRA == 0
     double Tn, a, b;
     double in[3] = {x[0], power + d, Ta};
     double *out[3] = {&Tn, &a, &b};
     call(ekf_f, in, 3, out, 3);
     double dT = Tn - x[0];
     x[0] = Tn;
-    for (int i = 0; i < NS * NS; i++) Fm[i] = 0.0;
-    for (int i = 0; i < NS; i++) Fm[i * NS + i] = 1.0;
     Fm[0] = a;
 #if EKF_NCORE == 3
     Fm[2] = b;
 #endif
     (void)b;
     return dT;
+#else
+    /* ThermalModel.step: the thermal states (core, then the extras after the core states)
+     * by the exponential of [[J, f, B], [0, 0, 0]] dt */
+    int th[NTH];
+    double z[NTH], f[NTH], J[NTH * NTH], B[NTH], M[XN * XN] = {0}, E[XN * XN];
+    th[0] = 0;
+    for (int i = 1; i < NTH; i++) th[i] = EKF_NCORE - 1 + i;
+    for (int i = 0; i < NTH; i++) z[i] = x[th[i]];
+    {
+        casadi_int iw[EKF_SZ_IW];
+        double w[EKF_SZ_W], Pd = power + d;
+        const double *arg[EKF_SZ_ARG];
+        double *res[EKF_SZ_RES];
+        arg[0] = z;
+        arg[1] = &Pd;
+        arg[2] = &Ta;
+        res[0] = f;
+        res[1] = J;                          /* column-major */
+        res[2] = B;
+        ekf_thermal_f(arg, res, iw, w, 0);
+    }
+    for (int i = 0; i < NTH; i++) {
+        for (int j = 0; j < NTH; j++) M[i * XN + j] = J[j * NTH + i] * EKF_DT;
+        M[i * XN + NTH] = f[i] * EKF_DT;
+        M[i * XN + NTH + 1] = B[i] * EKF_DT;
+    }
+    expm(M, E, XN);
+    double dT = z[0] + E[NTH] - x[0];
+    for (int i = 0; i < NTH; i++) {
+        x[th[i]] = z[i] + E[i * XN + NTH];
+        for (int j = 0; j < NTH; j++) Fm[th[i] * NS + th[j]] = E[i * XN + j];
+#if EKF_NCORE == 3
+        Fm[th[i] * NS + 2] = E[i * XN + NTH + 1];
+#endif
+    }
+    return dT;
+#endif
 }
 
 /* Small dense products, row-major, summed in the order of the inner index as NumPy's
@@ -214,6 +336,7 @@ static void clip_state(double *x) {
 #if EKF_NCORE == 3
     x[2] = npclip(x[2], -EKF_D_MAX, EKF_D_MAX);
 #endif
+    for (int i = EKF_NCORE; i < NS; i++) x[i] = npclip(x[i], EKF_T_MIN, EKF_T_MAX);
 }
 
 /* EKF._rows: the iterated update's innovations y - h(xi) - H (x0 - xi) and rows H (m x NS)
@@ -264,9 +387,9 @@ static void rows(const tcpm_ekf *e, const double *xi, const double *x0, const in
         } else if (types[i] == ROW_LOAD_PRIOR) {
             h[1] = 1.0;
             res[i] = meas[i] - xi[1] - (x0[1] - xi[1]);
-        } else {
-            h[0] = 1.0;
-            res[i] = meas[i] - xi[0] - (x0[0] - xi[0]);
+        } else {                                  /* the thermometer's node */
+            h[EKF_I_SENSOR] = 1.0;
+            res[i] = meas[i] - xi[EKF_I_SENSOR] - (x0[EKF_I_SENSOR] - xi[EKF_I_SENSOR]);
         }
     }
 }
@@ -362,6 +485,7 @@ static void propagate(double *x, double *P, double power, double Ta) {
 #if EKF_NCORE == 3
     Q[2 * NS + 2] = EKF_Q_D2;
 #endif
+    for (int i = EKF_NCORE; i < NS; i++) Q[i * NS + i] = pysq(EKF_Q_T);
     double FP[NS * NS], FPF[NS * NS];
     matmul(Fm, P, FP, NS, NS, NS);
     matmul_t(FP, Fm, FPF, NS, NS, NS);
@@ -710,6 +834,13 @@ void tcpm_ekf_reset(tcpm_ekf *e, double T0, double F0) {
     e->x[2] = 0.0;
     e->P[2 * NS + 2] = EKF_P0_D2;
 #endif
+    /* every thermal state starts at the same (unknown) T: fully correlated */
+    for (int i = EKF_NCORE; i < NS; i++) {
+        e->x[i] = T0;
+        e->P[i * NS + i] = EKF_P0_T2;
+        e->P[i * NS] = e->P[i] = EKF_P0_T2;
+        for (int j = EKF_NCORE; j < NS; j++) e->P[i * NS + j] = EKF_P0_T2;
+    }
     for (int c = 0; c < EKF_NCH; c++) e->R_scale[c] = 1.0;
     e->F_ref = F0;
     e->F_ref_at = -1;
@@ -723,19 +854,24 @@ void tcpm_ekf_estimate(const tcpm_ekf *e, tcpm_estimate *o) {
     o->F = x[1];
     o->std_T = sqrt(P[0]);
     o->std_F = sqrt(P[NS + 1]);
-    o->z[0] = x[0];
+    /* the thermal nodes (core, then a surface node) and d: what the MPC predicts from */
+    int idx[EKF_NZ + 1];
+    idx[0] = 0;
+    for (int i = 1; i < EKF_NZ; i++) idx[i] = EKF_NCORE - 1 + i;
+    for (int i = 0; i < EKF_NZ; i++) o->z[i] = x[idx[i]];
 #if EKF_NCORE == 3
     o->d = x[2];
     o->std_d = sqrt(P[2 * NS + 2]);
-    o->cov_zd[0] = P[0];
-    o->cov_zd[1] = P[2];
-    o->cov_zd[2] = P[2 * NS];
-    o->cov_zd[3] = P[2 * NS + 2];
+    idx[EKF_NZ] = 2;
+    for (int i = 0; i <= EKF_NZ; i++)
+        for (int j = 0; j <= EKF_NZ; j++) o->cov_zd[i * (EKF_NZ + 1) + j] = P[idx[i] * NS + idx[j]];
 #else
     o->d = 0.0;
     o->std_d = 0.0;
-    o->cov_zd[0] = P[0];
-    o->cov_zd[1] = o->cov_zd[2] = o->cov_zd[3] = 0.0;
+    for (int i = 0; i <= EKF_NZ; i++)
+        for (int j = 0; j <= EKF_NZ; j++)
+            o->cov_zd[i * (EKF_NZ + 1) + j] =
+                (i < EKF_NZ && j < EKF_NZ) ? P[idx[i] * NS + idx[j]] : 0.0;
 #endif
     o->consistent = monitor_consistent(e);
     o->inconsistency = monitor_ratio(e);
