@@ -1,16 +1,22 @@
 /* tcp-muscle: the MPC controller's estimator in C, the same numbers as
  * controllers.estimator.EKF (see ekf_core.h). The model's formulas are the generated
  * functions of ekf_gen.c (CasADi, from the Python filter's own Functions): ekf_h (contraction
- * and its slopes), ekf_f (the thermal step and its derivatives), ekf_gate (the robust weight of
- * an innovation). This file is the update around them, written in the order of the Python
- * operations where the rounding depends on it, with Python's min/max and NumPy's clip rules.
+ * and its slopes), ekf_f (the one-node thermal step and its derivatives), ekf_gate (the robust
+ * weight of an innovation), ekf_h_resistance (self-sensing) and ekf_thermal_f (the thermal
+ * states' right-hand side with a surface node or a thermometer lag). This file is the update
+ * around them, written in the order of the Python operations where the rounding depends on
+ * it, with Python's min/max, hypot and x ** 2 and NumPy's clip rules, and the small products
+ * summed as NumPy's OpenBLAS sums them.
  *
- * Sizes: n = EKF_N states (T, F[, d]); at most two rows in an update (length and temperature
- * or resistance, or length and the load prior), so the innovation covariance S is 1x1 or 2x2 and is solved by
- * LU with partial pivoting (as numpy.linalg.solve, LAPACK getrf/getrs). A told length delay
- * of EKF_DELAY samples (EKF_FRAC of a sample less when it is not a whole number) keeps the
- * state at the latest length's time, holds the temperature or resistance back by as much and
- * brings the estimate forward with the stored powers (now_x, now_P). */
+ * Sizes: n = EKF_N states (T, F[, d], then a surface node and / or the thermometer's reading);
+ * at most two rows in an update (length and temperature or resistance, or length and the load
+ * prior), so the innovation covariance S is 1x1 or 2x2, solved by LU with partial pivoting
+ * (as numpy.linalg.solve, LAPACK getrf/getrs). A told length delay of EKF_DELAY samples
+ * (EKF_FRAC of a sample less when it is not a whole number) keeps the state at the latest
+ * length's time, holds the temperature or resistance back by as much and brings the estimate
+ * forward with the stored powers (now_x, now_P). Bit for bit with the Python filter except
+ * with a surface node or a thermometer lag (the matrix exponential: scipy's Pade there, this
+ * file's here, equal to rounding). */
 #include <float.h>
 #include <math.h>
 #include <string.h>
