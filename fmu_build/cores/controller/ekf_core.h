@@ -1,6 +1,7 @@
 /* tcp-muscle: the MPC controller's estimator in C (controllers.estimator.EKF: the iterated
- * extended Kalman filter of (T, F[, d]) with the robust gate, the tentative load jump, the
- * load prior, covariance matching and the windowed innovation monitor).
+ * extended Kalman filter of (T, F[, d], surface node, thermometer reading) with the robust
+ * gate, the tentative load jump, the load prior, covariance matching, the windowed innovation
+ * monitor and its cross-check, a told length delay and the R_ref calibration).
  *
  * Sizes and tuning are compiled in from ekf_config.h, written with the generated functions
  * (ekf_gen.c) by controllers.ekf_codegen.write_ekf_sources(ekf, dest) from the Python EKF
