@@ -287,6 +287,53 @@ def test_a_saved_state_continues_bit_for_bit(fmus, v):
         (s.fmu.deserializeFMUState if s.v3 else s.fmu.deSerializeFMUstate)(bytes(bad))
 
 
+def test_two_instances_in_one_process_do_not_share_state(fmus):
+    """Two instances of one FMU binary (one library in the process: no static mutable data,
+    each its own QP workspace) stepped in turn with different measurements give what each
+    gives alone."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    path = fmus[3, "power"]
+    md = read_model_description(str(path))
+    vr = {x.name: x.valueReference for x in md.modelVariables}
+    d = extract(str(path))
+    L0 = prediction(P).L0
+    runs = {"a": L0 * np.linspace(1.09, 1.03, 40), "b": L0 * np.linspace(1.02, 1.06, 40)}
+
+    def make(name):
+        f = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=IDENTIFIER,
+                      instanceName=name)
+        f.instantiate()
+        f.enterInitializationMode(startTime=0.0)
+        f.exitInitializationMode()
+        return f
+
+    def step(f, k, length):
+        f.setFloat64([vr["length"]], [float(length)])
+        f.doStep(0.2 * k, 0.2)
+        return f.getFloat64([vr["P_heat"], vr["T_est"], vr["F_est"]])
+
+    alone = {}
+    for name, lengths in runs.items():
+        f = make(name)
+        alone[name] = [step(f, k, x) for k, x in enumerate(lengths)]
+        f.terminate()
+        f.freeInstance()
+    fa, fb = make("a"), make("b")
+    both: dict[str, list] = {"a": [], "b": []}
+    for k in range(40):
+        both["a"].append(step(fa, k, runs["a"][k]))
+        both["b"].append(step(fb, k, runs["b"][k]))
+    for f in (fa, fb):
+        f.terminate()
+        f.freeInstance()
+    shutil.rmtree(d, ignore_errors=True)
+    assert np.array_equal(np.array(both["a"]), np.array(alone["a"]))
+    assert np.array_equal(np.array(both["b"]), np.array(alone["b"]))
+    assert not np.array_equal(np.array(alone["a"]), np.array(alone["b"]))
+
+
 @pytest.mark.parametrize("v", [3, 2])
 def test_unusable_measurements_are_skipped_and_careless_settings_refused(fmus, v):
     s = Slave(fmus[v, "power"])
@@ -443,12 +490,10 @@ def test_the_docs_variable_table_is_the_generated_one():
 # ------------------------------------------------------------ other models, masters, platforms
 
 @pytest.mark.slow
-@pytest.mark.long
 def test_the_natural_heat_loss_gives_the_python_mpcs_commands(tmp_path):
     """The controller's model with the natural heat loss (the MPC linearises the temperature
     rows along the plan, the non-affine path of the generated C): 80 s, library plant, the
-    same commands as the Python controller with solver c. (Long: the generated linearisation
-    takes minutes to compile.)"""
+    same commands as the Python controller with solver c."""
     p = P.replace(heat_loss_model="natural")
     sc = TrackingSettings(controller="mpc", params=p).make_scenario()
     table = preview_table(sc.reference, sc.duration + 40.0, 0.2, sc.reference.steps)
@@ -500,7 +545,7 @@ def test_every_platform_gives_the_same_commands(tmp_path):
     """``--platforms all`` (zig): the aarch64 binary under qemu-aarch64 and the Windows one
     under wine, driven by the same C host as the host's (tests/c_host/portable_host.c: a held
     reference 0.03 for 3 s then 0, a held measured length), give the host's commands and
-    estimates bit for bit (FMI 3.0)."""
+    estimates: aarch64 bit for bit, Windows within 1e-9 (its libm; FMI 3.0)."""
     from tcp_muscle.fmu_build.core_build import fmi_headers
     from tcp_muscle.fmu_build.platforms import PLATFORMS, zig_cc
 
@@ -546,5 +591,10 @@ def test_every_platform_gives_the_same_commands(tmp_path):
         rows[name] = [ln for ln in r.stdout.splitlines() if ln.startswith("ROW ")]
     assert len(rows["x86_64-linux"]) == 30
     assert max(float(r.split()[2]) for r in rows["x86_64-linux"]) > 1.0   # it heated
-    for name in PLATFORM_NAMES[1:]:
-        assert rows[name] == rows["x86_64-linux"], name
+    # aarch64 (glibc's libm, no fused multiply-add: -ffp-contract=off): bit for bit
+    assert rows["aarch64-linux"] == rows["x86_64-linux"]
+    # Windows: its C library's elementary functions (the equilibrium's exp, log, pow, trig)
+    # differ from glibc's in the last bit, and the plan moves by ~1e-12 W
+    host = np.array([[float(v) for v in r.split()[1:]] for r in rows["x86_64-linux"]])
+    win = np.array([[float(v) for v in r.split()[1:]] for r in rows["x86_64-windows"]])
+    assert np.max(np.abs(win - host)) <= 1e-9, np.max(np.abs(win - host), axis=0)
