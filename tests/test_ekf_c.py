@@ -575,7 +575,7 @@ def test_generated_functions_are_the_pythons(standard, folder):
             assert np.array_equal(got, want), (name, args, got, want)
 
 
-def test_unsupported_settings_are_refused_by_name():
+def test_unsupported_settings_are_refused_by_name(tmp_path):
     """Each setting the C filter does not provide is named, with what is supported."""
     check_ekf_supported(standard_ekf())
     for p, kw, word in ((P, {"use_resistance": True, "use_temperature": True},
@@ -584,4 +584,5 @@ def test_unsupported_settings_are_refused_by_name():
         with pytest.raises(ValueError, match=word):
             check_ekf_supported(e)
         with pytest.raises(ValueError, match=word):
-            write_ekf_sources(e, Path("."))
+            write_ekf_sources(e, tmp_path)
+        assert not list(tmp_path.iterdir())      # refused before anything is written
