@@ -274,25 +274,49 @@ static void qp_data(mpc_work *w, qp_slot *s, const double *ub, const double *ref
                     double P_prev, const double *Tlim, const double *Pu, int soft) {
     const int N = MPC_N, K = MPC_K;
     const double *Go = w->G + N * N;
+    /* J and wJ stored transposed (a move's column contiguous over the output points) */
     for (int k = 0; k < K; k++) {
         double c = w->dy[k] / MPC_Y_SCALE;
         for (int j = 0; j < N; j++) {
-            w->J[k * N + j] = Go[k * N + j] * c;               /* Go * (dy / y_scale) */
-            w->wJ[k * N + j] = MPC_W[k] * w->J[k * N + j];      /* w * J */
+            double Jkj = Go[k * N + j] * c;                      /* Go * (dy / y_scale) */
+            w->J[j * K + k] = Jkj;
+            w->wJ[j * K + k] = MPC_W[k] * Jkj;                   /* w * J */
         }
     }
     for (int j = 0; j < N; j++) w->du0[j] = j == 0 ? ub[0] : ub[j] - ub[j - 1];
     w->du0[0] -= P_prev;
+    /* J.T @ wJ and wJ.T @ e: each sum over the output points in their order, four sums at a
+       time (independent chains of additions) */
+    double e[MPC_K];
+    for (int k = 0; k < K; k++) e[k] = (w->y[k] - ref[k]) / MPC_Y_SCALE;
     for (int i = 0; i < N; i++) {
-        for (int j = 0; j < N; j++) {
-            double a = 0.0;
-            for (int k = 0; k < K; k++) a += w->J[k * N + i] * w->wJ[k * N + j];
-            w->Hq[i * N + j] = 2.0 * a + MPC_HDU[i][j];
+        const double *Ji = w->J + i * K;
+        int j = 0;
+        for (; j + 4 <= N; j += 4) {
+            const double *a0 = w->wJ + j * K, *a1 = a0 + K, *a2 = a1 + K, *a3 = a2 + K;
+            double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+            for (int k = 0; k < K; k++) {
+                s0 += Ji[k] * a0[k];
+                s1 += Ji[k] * a1[k];
+                s2 += Ji[k] * a2[k];
+                s3 += Ji[k] * a3[k];
+            }
+            w->Hq[i * N + j] = 2.0 * s0 + MPC_HDU[i][j];
+            w->Hq[i * N + j + 1] = 2.0 * s1 + MPC_HDU[i][j + 1];
+            w->Hq[i * N + j + 2] = 2.0 * s2 + MPC_HDU[i][j + 2];
+            w->Hq[i * N + j + 3] = 2.0 * s3 + MPC_HDU[i][j + 3];
         }
-        double e = 0.0;
-        for (int k = 0; k < K; k++) e += w->wJ[k * N + i] * ((w->y[k] - ref[k]) / MPC_Y_SCALE);
+        for (; j < N; j++) {
+            const double *a0 = w->wJ + j * K;
+            double s0 = 0.0;
+            for (int k = 0; k < K; k++) s0 += Ji[k] * a0[k];
+            w->Hq[i * N + j] = 2.0 * s0 + MPC_HDU[i][j];
+        }
+        const double *wi = w->wJ + i * K;
+        double ge = 0.0;
+        for (int k = 0; k < K; k++) ge += wi[k] * e[k];
         double dm = i < N - 1 ? w->du0[i] - w->du0[i + 1] : w->du0[i];   /* Dm.T @ du0 */
-        w->g[i] = 2.0 * e + 2.0 * MPC_W_DU * dm / (MPC_P_MAX * MPC_P_MAX);
+        w->g[i] = 2.0 * ge + 2.0 * MPC_W_DU * dm / (MPC_P_MAX * MPC_P_MAX);
     }
     const int n = s->n;
     memset(s->H, 0, sizeof(double) * (size_t)n * n);
