@@ -533,9 +533,8 @@ def check_mpc_supported(ctrl: Any) -> None:
         raise ValueError("the controller has run already (its estimator has taken "
                          f"{ekf._k} measurements): build the FMU from a fresh controller "
                          "(make_controller)")
-    if ctrl.mpc.nz != 1:
-        raise ValueError(f"thermal nodes = {ctrl.mpc.nz}: the controller FMU's MPC has one "
-                         "thermal node; allowed: 1")
+    if ctrl.mpc.nz > 7:
+        raise ValueError(f"thermal nodes = {ctrl.mpc.nz}: allowed: at most 7")
 
 
 def check_preview(times: Any, values: Any) -> tuple[np.ndarray, np.ndarray]:

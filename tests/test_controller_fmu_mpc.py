@@ -517,6 +517,38 @@ def test_the_natural_heat_loss_gives_the_python_mpcs_commands(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("model, kw", [(dict(thermal_nodes="two"), {}),
+                                       ({}, dict(use_temperature=True, T_sensor_lag=1.0))])
+def test_two_nodes_and_a_lagging_thermometer_give_the_python_mpcs_commands(tmp_path, model,
+                                                                          kw):
+    """Two thermal nodes (the MPC predicts from both, the EKF estimates the surface node) and
+    a thermometer with a told 1 s lag (the EKF's extra state): 120 s with the load step,
+    library plant, the Python controller's commands within 1e-9 W (the estimator's matrix
+    exponential agrees to rounding, ~5e-12 W)."""
+    p = P.replace(**model)
+    sc = TrackingSettings(controller="mpc", params=p).make_scenario()
+    table = preview_table(sc.reference, sc.duration + 40.0, 0.2, sc.reference.steps)
+    ref = reference_from_points(*table)
+    path = build_mpc_fmu(tmp_path / "m.fmu", make_controller("mpc", p, **kw), 3,
+                         reference=table)
+
+    def run(c):
+        pl = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
+        try:
+            return run_loop(pl, c, ref, 120.0, 0.2, sc.load, sc.load_steps, sc.T_amb,
+                            L0=prediction(p).L0)
+        finally:
+            pl.close()
+            if isinstance(c, FMUController):
+                c.close()
+
+    a = run(make_controller("mpc", p, solver="c", **kw))
+    b = run(FMUController(path))
+    assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
+
+
+@pytest.mark.slow
 def test_ecos_runs_the_mpc_loop_as_the_runtime_does(tmp_path):
     """``build-ssp --controller mpc --reference``: ecos (a Jacobi master) runs the archive as
     the project's runtime runs the same algorithm (run_jacobi), within 1e-9, 120 s with the

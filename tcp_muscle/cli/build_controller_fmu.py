@@ -31,6 +31,13 @@ def _controller(args: argparse.Namespace):
                          "does: --controller mpc); allowed: 0")
     if not (math.isfinite(args.sensor_delay) and 0.0 <= args.sensor_delay <= 10.0):
         raise ValueError(f"--sensor-delay {args.sensor_delay!r}: allowed: [0, 10] s")
+    if args.sensor_lag != 0.0 and not (args.controller == "mpc"
+                                       and args.measure == "temperature"):
+        raise ValueError(f"--sensor-lag {args.sensor_lag!r}: the thermometer's lag is told to "
+                         "the MPC's estimator; allowed with --controller mpc --measure "
+                         "temperature")
+    if not (math.isfinite(args.sensor_lag) and args.sensor_lag >= 0.0):
+        raise ValueError(f"--sensor-lag {args.sensor_lag!r}: must be a number of seconds >= 0")
     if args.reference and args.controller != "mpc":
         raise ValueError("--reference: a preview table is for the MPC (the PID needs no "
                          "preview); allowed with --controller mpc")
@@ -51,7 +58,8 @@ def _controller(args: argparse.Namespace):
         return make_controller("mpc", p, args.dt, args.t_max, P_max, T_amb, args.load,
                                use_temperature=args.measure == "temperature",
                                drive=args.drive, V_max=args.voltage_max,
-                               sensor_delay=args.sensor_delay)
+                               sensor_delay=args.sensor_delay,
+                               T_sensor_lag=args.sensor_lag)
     return make_controller("pid", p, args.dt, args.t_max, P_max, T_amb, args.load,
                            drive=args.drive, V_max=args.voltage_max)
 
@@ -104,6 +112,9 @@ def register(sub, common) -> None:
     sp.add_argument("--sensor-delay", type=float, default=0.0, metavar="S",
                     help="measurement delay [s] the MPC's estimator models (default 0; the "
                     "PID: 0 only)")
+    sp.add_argument("--sensor-lag", type=float, default=0.0, metavar="S",
+                    help="time constant [s] of the thermometer's lag the MPC's estimator "
+                    "models (with --measure temperature; default 0)")
     sp.add_argument("--reference", metavar="FILE.csv",
                     help="MPC: a preview table compiled into the FMU (columns time [s], "
                     "contraction [1], as track --reference reads): the plan tracks it over "
