@@ -259,7 +259,7 @@ def parameter_values(ctrl: PIDController) -> dict[str, float]:
 
 #: the variable kinds of the controller cores (their enum in ctrl_core.c, mpcctl_core.c)
 KINDS = ("C_TIME", "C_LENGTH", "C_REF", "C_TAMB", "C_OUT", "C_PARAM", "C_CONST", "C_IOUT")
-MPC_KINDS = KINDS + ("C_TMEAS",)
+MPC_KINDS = KINDS + ("C_TMEAS", "C_RMEAS")
 
 
 def _vars_header(table: list[dict[str, Any]], kinds: Sequence[str] = KINDS) -> str:
@@ -601,6 +601,10 @@ def _measures_temperature(ctrl: Any) -> bool:
     return bool(ctrl.estimator.s.use_temperature)
 
 
+def _measures_resistance(ctrl: Any) -> bool:
+    return bool(ctrl.estimator.s.use_resistance)
+
+
 def mpc_variable_table(ctrl: Any, preview: bool = False) -> list[dict[str, Any]]:
     """The MPC controller FMU's variables in value-reference order (as
     :func:`variable_table`); ``preview``: the build has a preview table."""
@@ -633,6 +637,13 @@ def mpc_variable_table(ctrl: Any, preview: bool = False) -> list[dict[str, Any]]
                         "measured core temperature at the step's start; not finite or not "
                         "above 0 K is not used (see status)", "C_TMEAS", start=T0,
                         nominal=300.0, rng="any (used if finite and > 0 K)"))
+    if _measures_resistance(ctrl):
+        R0 = float(electrical.resistance(p, T0, float(pr.contraction(T0, F0))))
+        rows.append(row("R", "input", "discrete", "Ohm",
+                        "measured heater resistance at the step's start (self-sensing; the "
+                        "model's R_ref is calibrated by the first one); not finite or not "
+                        "above 0 Ohm is not used (see status)", "C_RMEAS", start=R0,
+                        nominal=R0, rng="any (used if finite and > 0 Ohm)"))
     rows += [row("contraction_ref", "input", "discrete", "1", ref_desc, "C_REF", start=0.0,
                  rng="finite"),
              row("T_amb", "input", "discrete", "K",
@@ -699,6 +710,7 @@ def _mpc_config_header(ctrl: Any, table: list[dict[str, Any]], token: str,
         CTRL_T_MIN=_c(T_MIN), CTRL_T_MAX_MODEL=_c(T_MAX),
         CTRL_START_LENGTH=_c(start["length"]), CTRL_DRIVE="0" if ctrl.drive is None else "1",
         CTRL_USE_T=str(int(_measures_temperature(ctrl))),
+        CTRL_USE_R=str(int(_measures_resistance(ctrl))),
         CTRL_P_START=arr([values[n] for n, *_ in P]),
         CTRL_P_LO=arr([lo for *_, (lo, _, _) in P]), CTRL_P_HI=arr([hi for *_, (_, _, hi) in P]),
         CTRL_P_LO_OPEN=arr([o for *_, (_, o, _) in P], lambda b: str(int(b))),
@@ -813,7 +825,8 @@ def build_mpc_fmu(out: Path, ctrl: Any, fmi_version: int = 3, *,
     parse_platforms(platforms)
     s = ctrl.mpc.s
     heat = heating_output(ctrl)[0]
-    measured = "length, T" if _measures_temperature(ctrl) else "length"
+    measured = "length, T" if _measures_temperature(ctrl) else (
+        "length, R" if _measures_resistance(ctrl) else "length")
     text = (f"MPC contraction controller of a twisted-and-coiled polymer muscle (tcp-muscle "
             f"{tcp_muscle.__version__}, FMI {fmi_version}.0 Co-Simulation): EKF of "
             f"temperature, load and heat-flow error with its consistency monitor, Gauss-Newton "
@@ -933,9 +946,10 @@ class FMUController:
         length = meas.get("length")
         values = {"length": math.nan if length is None else float(length),
                   "contraction_ref": float(reference(np.array([t]))[0])}
-        if "T" in self._vr:          # an MPC FMU built to measure the temperature
-            T_meas = meas.get("T")
-            values["T"] = math.nan if T_meas is None else float(T_meas)
+        for name in ("T", "R"):      # an MPC FMU built to measure T or R as well
+            if name in self._vr:
+                x = meas.get(name)
+                values[name] = math.nan if x is None else float(x)
         if T_amb is not None:
             values["T_amb"] = float(T_amb)
         self._set(values)

@@ -276,8 +276,7 @@ def test_every_variable_is_documented_with_its_unit_and_sources_ship(fmus, v):
 
 
 def test_the_command_line_refuses_what_is_not_built_yet(capsys):
-    for args, word in ((["--controller", "mpc", "--measure", "resistance"],
-                        "allowed: length, temperature"),
+    for args, word in ((["--measure", "resistance"], "allowed: length"),
                        (["--measure", "temperature"], "allowed: length"),
                        (["--sensor-delay", "0.2"], "allowed: 0"),
                        (["--dt", "0.5"], "dt = 0.5 s is out of range")):

@@ -201,6 +201,33 @@ def test_measuring_the_temperature_too_gives_the_python_mpcs_commands(tmp_path):
     assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
 
 
+def test_self_sensing_gives_the_python_mpcs_commands(tmp_path):
+    """``--measure resistance``: the FMU's input R (the plant's heater resistance, noise 2e-3
+    Ohm) goes into the EKF, the model's R_ref calibrated by the first one, as the Python
+    controller's does; 60 s, library plant."""
+    ctrl = make_controller("mpc", P, use_resistance=True)
+    path = build_mpc_fmu(tmp_path / "r.fmu", ctrl, 3, reference=TABLE)
+    md = read_model_description(str(path))
+    assert any(x.name == "R" and x.causality == "input" and x.unit == "Ohm"
+               for x in md.modelVariables)
+
+    def run(c):
+        pl = make_plant("library", P, SC.T_amb, SC.T_amb, SC.load, 1e-5, 0,
+                        measure_resistance=True, noise_resistance=2e-3)
+        try:
+            return run_loop(pl, c, REF, 60.0, 0.2, SC.load, [], SC.T_amb,
+                            L0=prediction(P).L0)
+        finally:
+            pl.close()
+            if isinstance(c, FMUController):
+                c.close()
+
+    a = run(make_controller("mpc", P, use_resistance=True, solver="c"))
+    b = run(FMUController(path))
+    assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
+
+
 def test_a_told_sensor_delay_gives_the_python_mpcs_commands(tmp_path):
     """``--sensor-delay 0.3`` (a fractional number of samples: the estimator compares the
     length with its interpolated prediction and brings the estimate forward), the plant's
@@ -454,7 +481,8 @@ def test_the_command_line_builds_the_mpc_and_refuses_what_it_cannot(tmp_path, ca
     said = capsys.readouterr().out
     assert "MPC + EKF, reference from the preview table ref.csv" in said and out.is_file()
     assert read_model_description(str(out)).fmiVersion == "2.0"
-    for args, word in ((["--measure", "resistance"], "allowed: length, temperature"),
+    for args, word in ((["--sensor-lag", "1.0"], "allowed with --controller mpc --measure "
+                        "temperature"),
                        (["--sensor-delay", "-0.2"], "allowed: [0, 10] s"),
                        (["--reference", str(tmp_path / "none.csv")], "no such file"),
                        (["--platforms", "x86_64-plan9"], "x86_64-plan9")):

@@ -15,15 +15,11 @@ def _controller(args: argparse.Namespace):
     from tcp_muscle.controllers.settings import check_sample_time, default_power_limit
     from tcp_muscle.experiments.loop import make_controller
 
-    if args.measure == "resistance":
-        raise ValueError("--measure resistance: the controller FMU's estimator measures the "
-                         "length and, with the MPC, the core temperature; allowed: length, "
-                         "temperature (--controller mpc)")
     if args.controller == "pid" and args.measure != "length":
         raise ValueError(f"--measure {args.measure}: the PID controller FMU measures the length "
                          "only (its temperature guard acts on the estimator's temperature, "
                          "which the PID FMU does not carry); allowed: length, or --controller "
-                         "mpc --measure temperature")
+                         "mpc --measure temperature|resistance")
     if args.controller == "pid" and not (math.isfinite(args.sensor_delay)
                                          and args.sensor_delay == 0.0):
         raise ValueError(f"--sensor-delay {args.sensor_delay!r}: the PID with a length "
@@ -57,6 +53,7 @@ def _controller(args: argparse.Namespace):
     if args.controller == "mpc":
         return make_controller("mpc", p, args.dt, args.t_max, P_max, T_amb, args.load,
                                use_temperature=args.measure == "temperature",
+                               use_resistance=args.measure == "resistance",
                                drive=args.drive, V_max=args.voltage_max,
                                sensor_delay=args.sensor_delay,
                                T_sensor_lag=args.sensor_lag)
@@ -89,7 +86,7 @@ def _cmd(args: argparse.Namespace) -> int:
     what = "PID" if args.controller == "pid" else (
         "MPC + EKF, reference " + (f"from the preview table {Path(args.reference).name}"
                                    if preview is not None else "held over the horizon"))
-    measured = "length and temperature" if args.measure == "temperature" else "length"
+    measured = "length" if args.measure == "length" else f"length and {args.measure}"
     print(f"wrote {path} ({what}, {args.drive} drive, {measured} measured, dt {args.dt:g} s, "
           f"FMI {args.fmi_version}.0 Co-Simulation; binaries: {names}; C sources)")
     return 0
@@ -105,7 +102,8 @@ def register(sub, common) -> None:
                     "mpc runs them; the QP solved by DAQP)")
     sp.add_argument("--measure", choices=("length", "temperature", "resistance"),
                     default="length", help="what the controller measures: the length "
-                    "(default), or the length and the core temperature (MPC only)")
+                    "(default), or the length and the temperature or the heater's resistance "
+                    "(self-sensing; MPC only)")
     sp.add_argument("--drive", choices=("power", "voltage"), default="power",
                     help="the command: power P_heat [W] (default) or voltage V [V] (the "
                     "planned power converted with the model's resistance)")

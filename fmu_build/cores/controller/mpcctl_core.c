@@ -4,8 +4,9 @@
  *
  * One Co-Simulation step is one sample, MPCController.control (controllers/mpc.py) in C:
  *   1. the EKF's measurement update with the inputs set for t (ekf_core.h): a length that is
- *      not finite or outside (0, CTRL_LENGTH_MAX] m, a temperature that is not finite or not
- *      above 0 K, is not measured this sample (status 1); the estimate is then the prediction;
+ *      not finite or outside (0, CTRL_LENGTH_MAX] m, a temperature or resistance that is not
+ *      finite or not above 0, is not measured this sample (status 1); the estimate is then
+ *      the prediction;
  *   2. the temperature limit at each block end (mpcctl_limits.h: back-off from the estimate's
  *      covariance, widened while inconsistent, the strain limit at F + k_sigma std_F);
  *   3. the reference over the horizon, r(t + MPC_OUT_TIMES): the compiled-in preview table
@@ -33,7 +34,7 @@
 #include "tcpm_core.h"
 
 /* variable kinds of this core (tcpm_vars.h) */
-enum { C_TIME, C_LENGTH, C_REF, C_TAMB, C_OUT, C_PARAM, C_CONST, C_IOUT, C_TMEAS };
+enum { C_TIME, C_LENGTH, C_REF, C_TAMB, C_OUT, C_PARAM, C_CONST, C_IOUT, C_TMEAS, C_RMEAS };
 /* the Float64 outputs (C_OUT idx) and the Int32/Boolean ones (C_IOUT idx) */
 enum { O_U, O_P, O_Y, O_RNEXT, O_CPLAN, O_TEST, O_FEST, O_DEST, O_STDT, O_STDF, O_TLIM,
        O_TCAP, O_SLACK, O_INC };
@@ -102,8 +103,13 @@ static void sample(tcpm_model *m) {
     if (isfinite(m->T_meas) && m->T_meas > 0.0) T_meas = m->T_meas;
     else skipped = 1;
 #endif
+    double R_meas = NAN;
+#if CTRL_USE_R
+    if (isfinite(m->R_meas) && m->R_meas > 0.0) R_meas = m->R_meas;
+    else skipped = 1;
+#endif
     tcpm_estimate est;
-    tcpm_ekf_update(&m->ekf, length, T_meas, NAN, &est);
+    tcpm_ekf_update(&m->ekf, length, T_meas, R_meas, &est);
     /* the temperature limits */
     mpcctl_backoff b = {CTRL_T_MAX, p[P_TMARGIN], p[P_KSIGMA], p[P_BACKOFF_H], p[P_WIDEN_MAX],
                         p[P_INC_MARGIN], p[P_INC_MAX], p[P_EXCESS_MAX]};
@@ -394,6 +400,7 @@ int core_get_real(tcpm_core *c, unsigned vr, double *v, const char *fn, char *ms
     case C_TIME: *v = c->time; return 0;
     case C_LENGTH: *v = m->length; return 0;
     case C_TMEAS: *v = m->T_meas; return 0;
+    case C_RMEAS: *v = m->R_meas; return 0;
     case C_REF: *v = m->ref; return 0;
     case C_TAMB: *v = m->Tamb; return 0;
     case C_OUT: *v = out_value(m, x->idx); return 0;
@@ -420,6 +427,7 @@ int core_check_real(const tcpm_core *c, unsigned vr, double v, tcpm_set_rights r
     switch (x->kind) {
     case C_LENGTH:   /* a measurement: any value; one that is not usable is skipped */
     case C_TMEAS:
+    case C_RMEAS:
         if (!rights.inputs) break;
         return 0;
     case C_REF:
@@ -458,6 +466,7 @@ void core_set_real(tcpm_core *c, unsigned vr, double v) {
     switch (x->kind) {
     case C_LENGTH: m->length = v; break;
     case C_TMEAS: m->T_meas = v; break;
+    case C_RMEAS: m->R_meas = v; break;
     case C_REF: m->ref = v; break;
     case C_TAMB: m->Tamb = v; break;
     case C_PARAM: m->p[x->idx] = v; break;
