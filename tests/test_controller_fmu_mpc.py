@@ -596,6 +596,22 @@ def test_ecos_runs_the_mpc_loop_as_the_runtime_does(tmp_path):
     assert a["u"].max() > 4.0
 
 
+@pytest.mark.slow
+def test_libcosim_runs_the_fmi2_mpc_loop_as_the_runtime_does(tmp_path):
+    """The FMI 2.0 archive in libcosim (its step an integer of nanoseconds: 0.2 s comes back
+    as a double within 1e-9 of the sample time, which the FMU accepts): the runtime's Jacobi
+    loop within 1e-9 over 60 s."""
+    from tcp_muscle.experiments.ssp import build_ssp, run_jacobi, run_libcosim
+
+    ssp = build_ssp(tmp_path / "loop2.ssp", P, fmi_version=2, controller="mpc",
+                    reference=TABLE)
+    a = run_libcosim(ssp, 60.0, 0.2, REF, [])
+    b = run_jacobi(ssp, 60.0, 0.2, REF, [])
+    for k in ("length", "T", "u"):
+        assert np.max(np.abs(a[k] - b[k])) <= 1e-9, k
+    assert a["u"].max() > 4.0
+
+
 PLATFORM_NAMES = ("x86_64-linux", "aarch64-linux", "x86_64-windows")
 
 
