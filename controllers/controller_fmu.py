@@ -523,6 +523,10 @@ def check_mpc_supported(ctrl: Any) -> None:
                          "estimator is the EKF; allowed: EKF")
     check_mpc(ctrl.mpc)
     check_ekf_supported(ctrl.estimator)
+    lag = getattr(ctrl.estimator.s, "length_sensor_lag", 0.0)
+    if lag:
+        raise ValueError(f"length_sensor_lag = {lag!r} s: the C estimator does not model a "
+                         "lagging length sensor; allowed: 0")
     if ctrl.drive is not None and not isinstance(ctrl.drive, VoltageDrive):
         raise ValueError(f"drive = {type(ctrl.drive).__name__}: allowed: None (power), "
                          "VoltageDrive")

@@ -472,6 +472,18 @@ def test_every_variable_is_documented_and_the_sources_ship(fmus, v):
     assert md.modelExchange is None
 
 
+def test_settings_the_c_core_lacks_are_refused_naming_them(tmp_path):
+    """A lagging length sensor (told to the Python EKF) and a slew limit are refused at build
+    time with a message naming the setting; nothing is written."""
+    ctrl = make_controller("mpc", P)
+    ctrl.estimator.s.length_sensor_lag = 0.5      # (the field, where the EKF has it)
+    with pytest.raises(ValueError, match=r"length_sensor_lag = 0.5 s.*allowed: 0"):
+        build_mpc_fmu(tmp_path / "x.fmu", ctrl, 3)
+    with pytest.raises(ValueError, match="slew = 2.0 W/s"):
+        build_mpc_fmu(tmp_path / "y.fmu", make_controller("mpc", P, slew=2.0), 3)
+    assert not (tmp_path / "x.fmu").exists() and not (tmp_path / "y.fmu").exists()
+
+
 def test_the_command_line_builds_the_mpc_and_refuses_what_it_cannot(tmp_path, capsys):
     ref = tmp_path / "ref.csv"
     ref.write_text("time,contraction\n0,-0.09\n5,-0.09\n5,-0.02\n60,-0.02\n")
