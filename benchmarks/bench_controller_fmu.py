@@ -1,5 +1,5 @@
-"""Benchmark of the controller FMU (the PID of ``tcp-muscle track --controller pid`` in C),
-every ratio measured in one run.
+"""Benchmark of the controller FMUs (the PID and the MPC of ``tcp-muscle track`` in C), every
+ratio measured in one run (the MPC's rows: :func:`mpc_rows`).
 
 The standard scenario (library plant, seed 0) is run once with the Python PID
 (:func:`~tcp_muscle.experiments.loop.run_loop`), which records the controller's time per
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import subprocess
 import tempfile
+import time
 import warnings
 import zipfile
 from pathlib import Path
@@ -66,12 +67,120 @@ def record_standard(params=None) -> dict[str, Any]:
                 seconds=np.asarray(ctrl.solve_times[1:]), controller=ctrl)
 
 
-def _driver(td: Path) -> Path:
+def record_standard_mpc(params=None, solver: str = "gn") -> dict[str, Any]:
+    """The standard scenario under the Python MPC of ``track --controller mpc`` (``solver``,
+    library plant, seed 0), as :func:`record_standard`: the inputs per sample, the commands
+    ``u`` [W], the MPC's solve time per sample ``seconds`` [s] (its first left out) and the
+    controller."""
+    from tcp_muscle.experiments.loop import make_controller, make_plant, run_loop
+    from tcp_muscle.experiments.scenarios import standard_for
+    from tcp_muscle.model import presets
+
+    p = params if params is not None else presets.paper_3x3()
+    sc = standard_for(p)
+    ctrl = make_controller("mpc", p, DT, 393.15, None, sc.T_amb, sc.load, solver=solver)
+    fresh = make_controller("mpc", p, DT, 393.15, None, sc.T_amb, sc.load)
+    seen: list[tuple[float, float]] = []
+    cpu: list[float] = []
+    inner = ctrl.control
+
+    def control(t, meas, reference, T_amb=None):
+        seen.append((float(meas["length"]), float(reference(np.array([t]))[0])))
+        t0 = time.thread_time()
+        u = inner(t, meas, reference, T_amb)
+        cpu.append(time.thread_time() - t0)
+        return u
+
+    ctrl.control = control                              # the recording wrapper
+    plant = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            run_loop(plant, ctrl, sc.reference, sc.duration, DT, sc.load, sc.load_steps,
+                     sc.T_amb)
+    finally:
+        plant.close()
+    ins = np.asarray(seen)
+    return dict(length=ins[:, 0], contraction_ref=ins[:, 1],
+                u=np.asarray([row["u"] for row in ctrl.log]),
+                seconds=np.asarray(ctrl.solve_times[1:]), cpu_seconds=np.asarray(cpu[1:]),
+                controller=ctrl, fresh=fresh)
+
+
+def mpc_rows(quick: bool = False) -> list[dict]:
+    """The MPC controller FMU's rows: the standard scenario under the Python MPC (solver
+    "gn": the Gauss-Newton iterations with qpOASES) records the inputs, the MPC's solve time
+    per sample (wall clock) and the whole sample's thread CPU time (``control``: EKF and
+    solve). The FMU built from a fresh controller of the same settings with the scenario's
+    reference as its preview table replays the recorded inputs in the C driver, one pass of
+    the 1200 samples per process (each pass the run itself), in 5 processes (2 with
+    ``quick``), timed by the wall clock and by the thread's CPU time (on a loaded machine the
+    wall clock's p99 is another process's time slice): the median over the passes of each
+    pass's p50 and p99. doStep is the whole sample (the EKF's update and prediction, the
+    limits, the solve). Memory: the FMU without a table over 1e5 samples (1e4 with ``quick``;
+    the recording repeats, each repetition a jump of the measured length back to the cold
+    start)."""
+    from tcp_muscle.controllers.controller_fmu import build_mpc_fmu, preview_table
+    from tcp_muscle.experiments.scenarios import standard_for
+
+    n = 10_000 if quick else 100_000
+    passes = 2 if quick else 5
+    rec = record_standard_mpc()
+    sc = standard_for(rec["controller"].mpc.params)
+    table = preview_table(sc.reference, sc.duration + 40.0, DT, sc.reference.steps)
+    with tempfile.TemporaryDirectory(prefix="tcpm_bench_mpcctl_") as tmp:
+        td = Path(tmp)
+        inputs = write_inputs(rec, td / "inputs.txt")
+        wall, cpu = _driver(td), _driver(td, cpu_time=True)
+        fmu = build_mpc_fmu(td / "ctrl" / "Controller.fmu", rec["fresh"], 3, reference=table)
+        m = len(rec["length"])
+        runs = {k: [step_times(fmu, inputs, m, td, exe) for _ in range(passes)]
+                for k, exe in (("wall", wall), ("cpu", cpu))}
+        hold = build_mpc_fmu(td / "hold" / "Controller.fmu", rec["fresh"], 3)
+        mem = step_times(hold, inputs, n, td, wall)
+
+    def med(kind: str, q: str) -> float:
+        return float(np.median([r[q] for r in runs[kind]]))
+
+    py50, py99 = (float(np.percentile(rec["seconds"], q)) * 1e9 for q in (50, 99))
+    pc50, pc99 = (float(np.percentile(rec["cpu_seconds"], q)) * 1e9 for q in (50, 99))
+    rows = []
+    for kind, base50, base99, what in (
+            ("cpu", pc50, pc99, "Python MPCController.control per sample (EKF + solve), "
+             "thread CPU time"),
+            ("wall", py50, py99, "Python MPC solve per sample (gn, qpOASES), wall clock")):
+        p50, p99 = med(kind, "p50_ns"), med(kind, "p99_ns")
+        rows += [dict(name=f"MPC controller FMU doStep p50 ({kind} time, C driver)",
+                      value=p50 / 1e3, unit="us", target="<= 200", baseline=what,
+                      baseline_value=base50 / 1e3, ratio=base50 / p50),
+                 dict(name=f"MPC controller FMU doStep p99 ({kind} time, C driver)",
+                      value=p99 / 1e3, unit="us", target="<= 500", baseline=what + ", p99",
+                      baseline_value=base99 / 1e3, ratio=base99 / p99)]
+    rows += [
+        dict(name="MPC controller FMU speed-up over the Python MPC's solve (p50, wall)",
+             value=py50 / med("wall", "p50_ns"), unit="x", target=">= 5", baseline="",
+             baseline_value=None, ratio=None),
+        dict(name=f"MPC controller FMU peak RSS after {n:.0e} steps",
+             value=mem["rss_end_kb"] / 1e3, unit="MB", target="<= 1.05x",
+             baseline="peak RSS after 1e3 steps", baseline_value=mem["rss_1e3_kb"] / 1e3,
+             ratio=mem["rss_end_kb"] / mem["rss_1e3_kb"])]
+    return rows
+
+
+def _driver(td: Path, cpu_time: bool = False) -> Path:
+    """The C driver ``controller_step.c`` compiled into ``td``; ``cpu_time``: timing the
+    thread's CPU time (``CLOCK_THREAD_CPUTIME_ID``) instead of the monotonic clock, so that
+    another process's time slice on a loaded machine does not enter a step's time."""
     from tcp_muscle.fmu_build.core_build import fmi_headers
 
-    exe = td / "controller_step"
-    subprocess.run(["cc", "-O2", f"-I{fmi_headers()}", str(HERE / "controller_step.c"), "-o",
-                    str(exe), "-ldl", "-lm"], check=True)
+    src = HERE / "controller_step.c"
+    exe = td / ("controller_step_cpu" if cpu_time else "controller_step")
+    if cpu_time:
+        text = src.read_text().replace("CLOCK_MONOTONIC", "CLOCK_THREAD_CPUTIME_ID")
+        src = td / "controller_step_cpu.c"
+        src.write_text(text)
+    subprocess.run(["cc", "-O2", f"-I{fmi_headers()}", str(src), "-o", str(exe), "-ldl",
+                    "-lm"], check=True)
     return exe
 
 
@@ -135,7 +244,7 @@ def run(quick: bool = False) -> list[dict]:
         dict(name=f"controller FMU peak RSS after {n:.0e} steps", value=c["rss_end_kb"] / 1e3,
              unit="MB", target="<= 1.05x", baseline="peak RSS after 1e3 steps",
              baseline_value=c["rss_1e3_kb"] / 1e3, ratio=c["rss_end_kb"] / c["rss_1e3_kb"]),
-    ]
+    ] + mpc_rows(quick)
 
 
 def main() -> int:

@@ -271,6 +271,22 @@ class EKF:
         self._k = 0
         self.reset(T0, F0)
 
+    def functions(self) -> dict[str, ca.Function]:
+        """The CasADi Functions the filter evaluates (what a generated filter compiles, so the
+        C and the Python filter share them): ``h`` (T, F) -> (contraction, [dc/dT, dc/dF]),
+        ``f`` (T, P, T_amb) -> (T_next, dT_next/dT, dT_next/dP) of one node, ``gate``
+        (:func:`innovation_gate`), ``h_resistance`` (:attr:`h_resistance`) and ``thermal_f``
+        (z, P, T_amb) -> (dz/dt, J, B) of the thermal states with a surface node or a
+        thermometer lag (:class:`~.thermal_model.ThermalModel`)."""
+        return {"h": self._h.function, "f": self._f.function, "gate": self._gate.function,
+                "h_resistance": self.h_resistance, "thermal_f": self.thermal._f}
+
+    @property
+    def delay_fraction(self) -> float:
+        """With a told ``sensor_delay`` that is not a whole number of samples: the fraction of
+        a sample by which the length's instant follows the state's time (0 otherwise)."""
+        return self._frac
+
     # ------------------------------------------------------------------ indices and state
     @property
     def i_sensor(self) -> int:

@@ -43,6 +43,15 @@ through CasADi ``sqpmethod`` + qpOASES is ~10x slower per solve (its per-call se
 dominates), IPOPT ~50x slower; all reach the same RMSE (the output nonlinearity is mild).
 ``solver`` can be "gn", "sqpmethod" or "ipopt" to reproduce the comparison
 (``benchmarks/bench_mpc.py`` has the timings).
+
+``solver="c"`` runs the same Gauss-Newton solve in C (the core of the controller FMU,
+``fmu_build/cores/controller/mpc_core.c``, through ctypes): the formulas are CasADi's C of this
+object's Functions (:mod:`.mpc_codegen`), the NumPy steps of :meth:`MPC.solve` are written
+again in C, and the QP is solved by DAQP (Arnstrom, Bemporad & Axehill, IEEE TAC 67 (2022)),
+hot-started from the last solution's active set. DAQP solves these QPs to about 1e-12 W of
+the exact KKT solution, qpOASES (with its regularisation) to about 1e-7 W; ``qp="daqp"``
+makes the Python solve use DAQP too (the ``daqp`` binding of the same version), which the C
+core then equals to about 1e-12 W (``tests/test_mpc_c.py``, ``benchmarks/bench_mpc_c.py``).
 """
 
 from __future__ import annotations
@@ -62,6 +71,7 @@ from tcp_muscle.model import Params, thermal
 from tcp_muscle.model.coil import NEWTON_TOL, RESIDUAL_GUARANTEE
 
 from .buffered import BufferedFunction
+from .mpc_codegen import DAQP_INF, QP_ITER_LIMIT, SLACK_SCALE
 from .prediction import (
     NEWTON_ITERATIONS,
     Prediction,
@@ -107,8 +117,10 @@ class MPCSettings:
     y_scale: float = 2e-3          # contraction error scale [1]
     w_du: float = 2e-3             # move penalty
     rho: float = 1e3               # L1 penalty per K of violation per node
-    solver: str = "gn"             # "gn" | "sqpmethod" | "ipopt"
+    solver: str = "gn"             # "gn" | "c" | "sqpmethod" | "ipopt"
     max_iter: int = 2              # Gauss-Newton iterations per sample (solver="gn")
+    qp: str = "qpoases"            # the QP solver of solver="gn": "qpoases" | "daqp" (the C
+                                   # core's, solver="c")
     tol: float = 0.1               # GN stop: max |dP| / P_max (module docstring)
     T_amb: float = 298.15
 
@@ -195,6 +207,13 @@ class MPC:
                 f(*self._qp_data(lin, np.zeros(self.N), np.zeros(self.K), 0.0,
                                  np.full(self.N, 390.0), np.full(self.N, s.P_max), soft),
                   np.zeros((2 if soft else 1) * self.N), np.zeros(self._nA[soft]))
+        #: the C core (solver "c": :class:`~.mpc_codegen.CoreMPC`), else None
+        self._core = None
+        if s.solver == "c":
+            from .mpc_codegen import CoreMPC
+
+            self._core = CoreMPC(self)
+        self._core_restarts = 0
 
     # ----------------------------------------------------------------------------- model
     def _trajectory(self, z0, u, Tamb, d=0.0):
@@ -208,7 +227,7 @@ class MPC:
             Ts.append(z[0])
         return ca.vertcat(*Ts)
 
-    def trajectory_sensitivities(self) -> ca.Function:
+    def trajectory_sensitivities(self, sym: Any = ca.SX) -> ca.Function:
         """``(T, dT/du)``: the core temperatures at every sample of the horizon from ``z0``
         under the moves ``u`` (+ ``d``) by the library's (nonlinear) one-node step, and their
         sensitivities to the moves, for a heat loss that is not affine (whose sensitivities
@@ -224,22 +243,25 @@ class MPC:
         its derivatives to O(h^2 a' f) and only steer the Gauss-Newton iterations (the
         temperatures themselves are the step's). Two nodes: every sample, by the
         exponential-Euler step of both nodes and its sensitivities
-        (:func:`~.prediction.exponential_euler_2`; S a 2 x N matrix, the core's row kept)."""
+        (:func:`~.prediction.exponential_euler_2`; S a 2 x N matrix, the core's row kept).
+
+        ``sym=casadi.MX``: the same operations with each step a call of the step's Function
+        (compact generated C: the C core's ``mpc_lin``) instead of the steps inlined."""
         if self.nz == 2:
-            return self._two_node_sensitivities()
+            return self._two_node_sensitivities(sym)
         N, p = self.N, self.params
         z, P, Ta, h = ca.SX.sym("z"), ca.SX.sym("P"), ca.SX.sym("Ta"), ca.SX.sym("h")
         a = ca.jacobian(thermal.thermal_rhs(p, z, P, Ta), z)
         Ad = ca.exp(a * h)
         gs = ca.Function("step_sens", [z, P, Ta, h],
                          [self.pred.step(z, P, Ta, h), Ad, (Ad - 1.0) / (a * self.pred.C)])
-        z0, u = ca.SX.sym("z0"), ca.SX.sym("u", N)
-        Tamb, d = ca.SX.sym("Tamb"), ca.SX.sym("d")
+        z0, u = sym.sym("z0"), sym.sym("u", N)
+        Tamb, d = sym.sym("Tamb"), sym.sym("d")
         needed = sorted(set(self.out_idx.tolist()) | set(self.node_idx.tolist()))
         zk = z0
-        S = ca.SX(1, N)
-        Ts = [ca.SX(1, 1)] * self.M
-        rows = [ca.SX(1, N)] * self.M
+        S = sym(1, N)
+        Ts = [sym(1, 1)] * self.M
+        rows = [sym(1, N)] * self.M
         last = -1
         for i in needed:
             j = int(self.block[i])
@@ -251,16 +273,40 @@ class MPC:
         return ca.Function("trajectory_sens", [z0, u, Tamb, d],
                            [ca.vertcat(*Ts), ca.vertcat(*rows)])
 
-    def _two_node_sensitivities(self) -> ca.Function:
+    def linearise_function(self, sym: Any = ca.SX) -> ca.Function:
+        """``(z0, T_amb, ub, d) -> (Tb, Gb, To, Go)`` of :meth:`_linearise` for a heat loss that
+        is not affine: :meth:`trajectory_sensitivities` (``sym``) at the block ends and the
+        output points."""
+        oi = self.out_idx.tolist()
+        T0x = ca.MX.sym("T0", self.nz)
+        Tax, dx = ca.MX.sym("Tamb"), ca.MX.sym("d")
+        ubx_ = ca.MX.sym("ub", self.N)
+        Tbf, Gf = self.trajectory_sensitivities(sym)(T0x, ubx_, Tax, dx)
+        Gf = ca.densify(Gf)
+        return ca.Function(
+            "linearise", [T0x, Tax, ubx_, dx],
+            [ca.densify(v) for v in (Tbf[self.node_idx.tolist()],
+                                     Gf[self.node_idx.tolist(), :], Tbf[oi], Gf[oi, :])],
+            ["z0", "T_amb", "ub", "d"], ["Tb", "Gb", "To", "Go"])
+
+    def _two_node_sensitivities(self, sym: Any = ca.SX) -> ca.Function:
         N, dt = self.N, self.s.dt
-        z0, u = ca.SX.sym("z0", 2), ca.SX.sym("u", N)
-        Tamb, d = ca.SX.sym("Tamb"), ca.SX.sym("d")
+        z0, u = sym.sym("z0", 2), sym.sym("u", N)
+        Tamb, d = sym.sym("Tamb"), sym.sym("d")
         zk = z0
-        S = ca.SX(2, N)
+        S = sym(2, N)
         Ts, rows = [], []
+        step = None
+        if sym is ca.MX:          # one step Function, called at every sample
+            zs, Ps, Tas = ca.SX.sym("z", 2), ca.SX.sym("P"), ca.SX.sym("Ta")
+            step = ca.Function("exp_euler_2_step", [zs, Ps, Tas],
+                               list(exponential_euler_2(self.params, zs, Ps, Tas, dt)))
         for i in range(self.M):
             j = int(self.block[i])
-            zk, E, B = exponential_euler_2(self.params, zk, u[j] + d, Tamb, dt)
+            if step is not None:
+                zk, E, B = step(zk, u[j] + d, Tamb)
+            else:
+                zk, E, B = exponential_euler_2(self.params, zk, u[j] + d, Tamb, dt)
             S = ca.mtimes(E, S)
             S[:, j] = S[:, j] + B
             Ts.append(zk[0])
@@ -287,6 +333,13 @@ class MPC:
         # temperatures at the block ends and the output points, the outputs from them
         self._traj_T = BufferedFunction(ca.Function(
             "traj_temperatures", [T0, u, Tamb, dd], [ca.densify(Tt), ca.densify(Tf[oi])]))
+        #: the same with each sample's step a call (compact generated C: the C core's)
+        T0m, um, Tam, dm = (ca.MX.sym("T0", self.nz), ca.MX.sym("u", N), ca.MX.sym("Tamb"),
+                            ca.MX.sym("d"))
+        Tfm = self._trajectory(T0m, um, Tam, dm)
+        self.traj_temperatures_mx = ca.Function(
+            "traj_temperatures", [T0m, um, Tam, dm],
+            [ca.densify(Tfm[self.node_idx.tolist()]), ca.densify(Tfm[oi])])
         self._traj_cold = BufferedFunction(dcf)
         slew_rows = s.slew is not None
         # slew: |u_j - u_{j-1}| <= slew * max(dt, h_{j-1})
@@ -343,16 +396,7 @@ class MPC:
         else:
             # the temperatures along the plan ub and their sensitivity to the moves, from the
             # library's (nonlinear) thermal step: Gauss-Newton on the temperatures as well
-            T0x = ca.MX.sym("T0", self.nz)
-            Tax, dx = ca.MX.sym("Tamb"), ca.MX.sym("d")
-            ubx_ = ca.MX.sym("ub", N)
-            Tbf, Gf = self.trajectory_sensitivities()(T0x, ubx_, Tax, dx)
-            Gf = ca.densify(Gf)
-            self._lin = BufferedFunction(ca.Function(
-                "linearise", [T0x, Tax, ubx_, dx],
-                [ca.densify(v) for v in (Tbf[self.node_idx.tolist()],
-                                         Gf[self.node_idx.tolist(), :], Tbf[oi], Gf[oi, :])],
-                ["z0", "T_amb", "ub", "d"], ["Tb", "Gb", "To", "Go"]))
+            self._lin = BufferedFunction(self.linearise_function())
         self._qp = {}
         self._nA = {}
         for soft in (False, True):
@@ -402,8 +446,9 @@ class MPC:
             self._nlp = ca.nlpsol("mpc", s.solver, nlp, opts)
             self._lbx = [0.0] * N + [0.0] * N
             self._ubx = [s.P_max] * N + [np.inf] * N
-        elif s.solver != "gn":
-            raise ValueError(f"solver = {s.solver!r} is unknown; allowed: gn, sqpmethod, ipopt")
+        elif s.solver not in ("gn", "c"):
+            raise ValueError(f"solver = {s.solver!r} is unknown; allowed: gn, c, sqpmethod, "
+                             "ipopt")
 
     def _linearise(self, z0: np.ndarray, F: float, Tamb: float, ub: np.ndarray, d: float
                    ) -> tuple[np.ndarray, ...]:
@@ -496,8 +541,40 @@ class MPC:
             lba = np.concatenate([lba, -self._dmax - du0])
         return H, g, A, lba, uba, lbx, ubx
 
+    def _daqp_solve(self, data: tuple[np.ndarray, ...], lam: np.ndarray, soft: bool
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The QP ``data`` of :meth:`_qp_data` by DAQP (``qp="daqp"``, what the C core solves):
+        the variables' bounds first, then the rows; the soft QP's slacks in units of
+        :data:`SLACK_SCALE`; hot-started from the active set of ``lam`` (the duals of the last
+        solution: nonzero = active, negative = at the lower bound). Returns (x, duals), x NaN
+        when DAQP fails."""
+        import daqp
+
+        H, g, A, lba, uba, lbx, ubx = data
+        N = self.N
+        if soft:
+            sc = SLACK_SCALE
+            H = H.copy()
+            H[N:, N:] = np.eye(N) * (1e-8 * (sc * sc))
+            g = g.copy()
+            g[N:] = self.s.rho * sc
+            A = A.copy()
+            A[:, N:] = np.eye(N) * -sc
+        bu = np.minimum(np.concatenate([ubx, uba]), DAQP_INF)
+        bl = np.maximum(np.concatenate([lbx, lba]), -DAQP_INF)
+        sense = np.where(lam != 0.0, np.where(lam < 0.0, 3, 1), 0).astype(np.intc)
+        x, _, flag, info = daqp.solve(np.ascontiguousarray(H), np.ascontiguousarray(g),
+                                      np.ascontiguousarray(A), bu, bl, sense,
+                                      iter_limit=QP_ITER_LIMIT, eq_reduction=-1)
+        if flag < 0:
+            return np.full(len(g), np.nan), np.zeros(len(bu))
+        return np.asarray(x), np.asarray(info["lam"])
+
     # ----------------------------------------------------------------------------- solve
     def reset(self):
+        if getattr(self, "_core", None) is not None:
+            self._core.reset()
+            self._core_restarts = 0
         self._plan = None
         self._path = None
         self._lam = {}
@@ -558,6 +635,18 @@ class MPC:
             np.broadcast_to(np.asarray(P_upper, dtype=float), (self.N,)), 0.0, s.P_max)
         self._Pu = Pu
         t0 = time.perf_counter()
+        if self._core is not None:
+            r = self._core.solve(z0, F, ref, P_prev, Tamb, d, Tlim,
+                                 None if P_upper is None else Pu)
+            elapsed = time.perf_counter() - t0
+            n = self._core.newton_restarts
+            self.newton_restarts += n - self._core_restarts
+            self._core_restarts = n
+            ub = np.array(r.plan)
+            self._plan = ub
+            return MPCResult(float(r.power), ub.copy(), np.array(r.temperatures),
+                             np.array(r.outputs), int(r.iterations), elapsed,
+                             "ok" if r.status == 0 else "qp_failed", float(r.slack_max))
         ub = self._warm_plan(P_prev)
         it = 0
         status = "ok"
@@ -568,7 +657,8 @@ class MPC:
             for _attempt in range(2):
                 lam = self._lam.get(soft)
                 if lam is None:
-                    lam = np.zeros(self._nA[soft])
+                    lam = np.zeros(self._nA[soft] + (self.N * (2 if soft else 1)
+                                                     if s.qp == "daqp" else 0))
                 x0 = np.zeros((2 if soft else 1) * self.N)
                 ub = self._warm_plan(P_prev)
                 failed = False
@@ -576,8 +666,11 @@ class MPC:
                     it = k
                     lin = self._linearise(z0, F, Tamb, ub, d)
                     Tb, Gam = lin[0], lin[1]
-                    x, lam_a = self._qp[soft](*self._qp_data(lin, ub, ref, P_prev, Tlim, Pu,
-                                                             soft), x0, lam)
+                    data = self._qp_data(lin, ub, ref, P_prev, Tlim, Pu, soft)
+                    if s.qp == "daqp":
+                        x, lam_a = self._daqp_solve(data, lam, soft)
+                    else:
+                        x, lam_a = self._qp[soft](*data, x0, lam)
                     dP = x[:self.N].copy()
                     if not np.all(np.isfinite(x)):
                         failed = True
