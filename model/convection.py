@@ -17,10 +17,10 @@ C, where the heat loss sits on the critical path of every model call:
   at z = 1); it is evaluated by its [6/6] Pade approximant in z (:func:`prandtl_factor`): two
   polynomials and one division instead of four square roots, a logarithm and an exponential,
   within 1.4e-15 relative of the formula for T_f >= 150 K and 1e-11 for every T_f >= 0.
-* the coil's blend (1 - w) h_rope + w h_coil, w = delta^2 / (delta^2 + s^2), Langmuir's
-  film delta = (d/2) (exp(2/Nu_D) - 1), is (P + Q u^2) / (u^2 + sigma^2) with
-  u = exp(2/Nu_D) - 1, sigma = 2 s / d (:func:`blended_natural_convection`): one division
-  after the film's exponential, the rest ready while it runs.
+* the coil's blend (1 - w) h_rope + w h_coil weighs the rope's Langmuir film by its conduction
+  resistance 2/Nu_D, w = 1 / (1 + (rho_s Nu_D / 2)^4) (:func:`film_resistance_weight`): it is
+  (Q + Nu_D^4 P) / (1 + c Nu_D^4) (:func:`blended_natural_convection`), two squarings and one
+  division after the rope's Nusselt number, no exponential after the correlation's own.
 
 The docstrings give the formulas as published; the tests check the forms against them.
 
@@ -271,6 +271,21 @@ def conduction_film_thickness(nusselt: Value, diameter: float) -> Value:
     return 0.5 * diameter * (_exp(2.0 / nusselt) - 1.0)
 
 
+def film_resistance_weight(nusselt: Value, diameter: float, gap: float) -> Value:
+    """Weight w [1] of the coil envelope in the blended natural convection of a coil of a rope
+    of ``diameter`` d [m] with the clear ``gap`` s [m] between turns, from the rope's
+    horizontal-cylinder ``nusselt`` number Nu_D: w = rho^4 / (rho^4 + rho_s^4), the ratio of
+    the conduction resistances of Langmuir's film (I. Langmuir, Phys. Rev. 34 (1912) 401-422:
+    Nu_D = 2 / ln(1 + 2 delta / d)): rho = ln(1 + 2 delta / d) = 2 / Nu_D of the rope's own
+    film of thickness delta (:func:`conduction_film_thickness`) and rho_s = ln(1 + 2 s / d) of
+    a film that just fills the gap. Equal to 1 / (1 + (rho_s Nu_D / 2)^4); 1/2 where the film
+    fills the gap (delta = s), -> 1 for touching turns (1 at s = 0), -> 0 far apart."""
+    rho_s = math.log1p(2.0 * gap / diameter)
+    m = 0.5 * rho_s * nusselt
+    m2 = m * m
+    return 1.0 / (1.0 + m2 * m2)
+
+
 def natural_convection_coefficient(temperature_difference: Value, film_temperature: Value,
                                    diameter: float, length: float, orientation: str,
                                    factor: Value = 1.0) -> Value:
@@ -318,9 +333,9 @@ def blended_natural_convection(temperature_difference: Value, film_temperature: 
     """(1 - w) h_rope ``rope_factor`` + w h_coil ``coil_factor`` [W/(m^2 K) times the factors]
     of a coil in one pass: h_rope and h_coil the correlations of
     :func:`natural_convection_coefficient` on the rope (diameter ``rope_diameter``) and on the
-    coil's envelope (``coil_diameter``), both of length ``length``; w = delta^2 /
-    (delta^2 + s^2) with delta the rope's :func:`conduction_film_thickness` of its
-    horizontal-cylinder Nusselt number and s = ``gap`` [m].
+    coil's envelope (``coil_diameter``), both of length ``length``; w the
+    :func:`film_resistance_weight` of the rope's horizontal-cylinder Nusselt number, its
+    diameter and s = ``gap`` [m].
 
     Evaluated in a form that is short in time (the same value within rounding; the tests
     compare it with the printed formula to 1e-12 relative):
@@ -329,11 +344,12 @@ def blended_natural_convection(temperature_difference: Value, film_temperature: 
       Gr scales as the cube of its length, so Ra_D^(1/6) of another diameter is the same
       exponential times a constant (D'/D)^(1/2), and the thin-cylinder factors of the two
       diameters share exp(-(C/4) ln Gr_L);
-    * with u = exp(2/Nu_D) - 1, delta = (d/2) u, so w = u^2 / (u^2 + sigma^2) and
-      1 - w = sigma^2 / (u^2 + sigma^2), sigma = 2 s / d a number: the blend is
-      (P + Q u^2) / (u^2 + sigma^2) with P = sigma^2 h_rope ``rope_factor`` and
-      Q = h_coil ``coil_factor``, both computed while the film's exponential runs; after it
-      only a subtraction, a square, a multiply-add and one division remain;
+    * with rho = 2/Nu_D and rho_s of :func:`film_resistance_weight`, w = 1 / (1 + m) and
+      1 - w = m / (1 + m), m = (rho_s Nu_D / 2)^4 = c Nu_D^4 (c = (rho_s/2)^4 a number): the
+      blend is (Q + Nu_D^4 P) / (1 + c Nu_D^4) with
+      P = c h_rope ``rope_factor`` and Q = h_coil ``coil_factor``; after the Nusselt root
+      only three squarings, a multiply-add each for the numerator and the denominator and one
+      division remain (no exponential after the correlation's own);
     * the constants of the geometry (sigma^2, (D'/D)^(1/2), 1/L, 1/d, 1/D, the thin-cylinder
       powers) are numbers for float arguments, folded once (into the native FMU's C at its
       generation), and multiplied in where the symbols do not wait for them.
@@ -343,30 +359,30 @@ def blended_natural_convection(temperature_difference: Value, film_temperature: 
                          "'horizontal'")
     air = air_properties(film_temperature)
     d, D = rope_diameter, coil_diameter
-    sigma2 = (2.0 * gap / d)**2                                  # (2 s / d)^2, a number
+    c = (0.5 * math.log1p(2.0 * gap / d))**4                  # (rho_s / 2)^4, a number
     ref = d if orientation == "horizontal" else length
     log_gr = _log(grashof(temperature_difference, film_temperature, ref))
     root = _exp(log_gr * (1.0 / 6.0) + math.log(0.387))        # 0.387 Gr_ref^(1/6)
     phi_c = prandtl_factor(film_temperature, CYLINDER_C)
-    # the rope as a horizontal cylinder: its film (the constant into phi_c, off the path)
+    # the rope as a horizontal cylinder: its film resistance 2/Nu (the constant into phi_c)
     rope_root = CYLINDER_A + (phi_c if orientation == "horizontal"
                               else phi_c * (d / length)**0.5) * root
     nu_rope_h = rope_root * rope_root
-    u = _exp(2.0 / nu_rope_h) - 1.0
-    u2 = u * u
+    nu2 = nu_rope_h * nu_rope_h
+    nu4 = nu2 * nu2
     if orientation == "horizontal":
         coil_root = CYLINDER_A + (phi_c * (D / d)**0.5) * root
         nu_coil = coil_root * coil_root
         k = air.conductivity
-        P = nu_rope_h * (k * (rope_factor * (sigma2 / d)))
+        P = nu_rope_h * (k * (rope_factor * (c / d)))
         Q = nu_coil * (k * (coil_factor * (1.0 / D)))
-        return (P + Q * u2) / (u2 + sigma2)
+        return (Q + nu4 * P) / (1.0 + c * nu4)
     plate_root = PLATE_A + prandtl_factor(film_temperature, PLATE_C) * root
     B, C = thin_cylinder_coefficients(PR_AIR)
     xi_c = _exp(log_gr * (-0.25 * C))
     f_rope = 1.0 + B * (32.0**0.5 * length / d)**C * xi_c
     f_coil = 1.0 + B * (32.0**0.5 * length / D)**C * xi_c
     plate = (plate_root * plate_root) * (air.conductivity * (1.0 / length))
-    P = plate * (f_rope * (rope_factor * sigma2))
+    P = plate * (f_rope * (rope_factor * c))
     Q = plate * (f_coil * coil_factor)
-    return (P + Q * u2) / (u2 + sigma2)
+    return (Q + nu4 * P) / (1.0 + c * nu4)

@@ -29,7 +29,7 @@ from scipy.optimize import brentq
 
 from .convection import (
     blended_natural_convection,
-    conduction_film_thickness,
+    film_resistance_weight,
     natural_convection_coefficient,
     nusselt_horizontal,
 )
@@ -121,20 +121,19 @@ def turn_gap(p: Params) -> float:
 
 def coil_weight(p: Params, surface_temperature: Value, ambient: Value) -> Value:
     """Weight w [1] of the coil envelope in the ``blended`` natural convection:
-    w = delta^2 / (delta^2 + s^2), delta the rope's conduction film
-    (:func:`.convection.conduction_film_thickness` of the horizontal-cylinder Nusselt number
-    on D = 2a: each turn's own boundary layer) and s = :func:`turn_gap`. w -> 0 for turns far
-    apart (each turn loses heat as a rope), w -> 1 where the films of adjacent turns merge
-    (the coil loses heat as a cylinder of its outer diameter, Langmuir's coiled-filament
-    effect); w = 1 for touching turns. Smooth in the temperatures."""
+    :func:`.convection.film_resistance_weight`, w = rho^4 / (rho^4 + rho_s^4) with
+    rho = 2 / Nu_D the conduction resistance of the rope's Langmuir film (the
+    horizontal-cylinder Nusselt number on D = 2a: each turn's own boundary layer) and
+    rho_s = ln(1 + s / a) that of a film filling the gap s = :func:`turn_gap`. w -> 0 for
+    turns far apart (each turn loses heat as a rope), w -> 1 where the films of adjacent turns
+    merge (the coil loses heat as a cylinder of its outer diameter, Langmuir's coiled-filament
+    effect); w = 1/2 where the film's thickness equals the gap, w = 1 for touching turns.
+    Smooth in the temperatures."""
     dT = surface_temperature - ambient
     magnitude = (dT * dT + DT_SMOOTH**2)**0.5
     film = 0.5 * (surface_temperature + ambient)
     d = 2.0 * rope_envelope_radius(p)
-    delta = conduction_film_thickness(nusselt_horizontal(magnitude, film, d), d)
-    s = turn_gap(p)
-    d2 = delta * delta
-    return d2 / (d2 + s * s)
+    return film_resistance_weight(nusselt_horizontal(magnitude, film, d), d, turn_gap(p))
 
 
 def convection_coefficient(p: Params, surface_temperature: Value, ambient: Value) -> Value:

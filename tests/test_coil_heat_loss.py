@@ -92,7 +92,7 @@ def _loss(p, T=T_S):
 
 @pytest.mark.parametrize("orientation", ["horizontal", "vertical"])
 def test_blended_is_rope_far_apart_and_coil_touching(orientation):
-    """Turns far apart (coil angle 85 deg: gap 91 mm against a 4 mm film): blended within 1 %
+    """Turns far apart (coil angle 85 deg: gap 91 mm against a 3 mm film): blended within 1 %
     of 'rope'; touching turns (gap 0): equal to 'coil'; nearly touching (gap 0.02 a) within
     1 % of 'coil'."""
     kw = dict(orientation=orientation, radiation_view="none")
@@ -112,10 +112,12 @@ def test_blended_is_rope_far_apart_and_coil_touching(orientation):
             _loss(_natural(convection_geometry="coil", **touching)), rel=rel)
 
 
-def test_blend_weight_is_langmuirs_film_over_the_gap():
-    """w = delta^2 / (delta^2 + s^2) with delta = a (exp(2/Nu_D) - 1) of the rope's horizontal
-    Churchill-Chu Nusselt number (written out here on the library's air), and the blended loss
-    (1 - w) Q_rope + w Q_coil; smooth: the complex-step slope equals a central difference."""
+def test_blend_weight_is_langmuirs_film_resistance_over_the_gaps():
+    """w = rho^4 / (rho^4 + rho_s^4), rho = ln(1 + delta/a) the conduction resistance of
+    Langmuir's film delta = a (exp(2/Nu_D) - 1) of the rope's horizontal Churchill-Chu Nusselt
+    number (written out here on the library's air) and rho_s = ln(1 + s/a) that of a film
+    filling the gap, and the blended loss (1 - w) Q_rope + w Q_coil; smooth: the complex-step
+    slope equals a central difference."""
     p = _natural(radiation_view="none")
     a = rope_envelope_radius(p)
     h_rope = thermal.convection_coefficient(p.replace(convection_geometry="rope"), T_S, T_A)
@@ -124,7 +126,8 @@ def test_blend_weight_is_langmuirs_film_over_the_gap():
     Nu = convection.nusselt_horizontal(100.0, 350.0, 2 * a)
     delta = a * (math.exp(2 / Nu) - 1)
     s = thermal.turn_gap(p)
-    w = delta**2 / (delta**2 + s**2)
+    rho, rho_s = math.log(1 + delta / a), math.log(1 + s / a)
+    w = rho**4 / (rho**4 + rho_s**4)
     assert thermal.coil_weight(p, T_S, T_A) == pytest.approx(w, rel=1e-6)
     assert 0.5 < w < 0.95            # paper_3x3: the films of adjacent turns merge
     assert Nu * k / (2 * a) == pytest.approx(
@@ -141,11 +144,40 @@ def test_blend_weight_is_langmuirs_film_over_the_gap():
         assert float(cs) == pytest.approx(fd, rel=1e-6)
 
 
+def test_blend_weight_limits_and_midpoint():
+    """The resistance weight of the film (convection.film_resistance_weight): exactly 1/2 where
+    Langmuir's film is as thick as the gap (Nu_D = 2 / ln(1 + 2 s / d)), 1 for touching turns,
+    -> 1 as the gap closes and -> 0 as it opens (as (rho / ln(2 s / d))^4), monotone in the
+    gap and in the film's thickness, and inside (0, 1)."""
+    from tcp_muscle.model import convection
+    d = 1.39e-3
+    for s in (1e-5, 1.45e-3, 2.5e-3, 0.09):
+        Nu_half = 2 / math.log(1 + 2 * s / d)         # delta = (d/2)(exp(2/Nu) - 1) = s
+        assert d / 2 * (math.exp(2 / Nu_half) - 1) == pytest.approx(s, rel=1e-12)
+        assert convection.film_resistance_weight(Nu_half, d, s) == pytest.approx(0.5,
+                                                                                  rel=1e-14)
+    Nu = np.array([0.5, 1.0, 1.2, 2.0, 4.0])
+    assert np.all(convection.film_resistance_weight(Nu, d, 0.0) == 1.0)
+    m = (0.5 * math.log(1 + 2e-5 / d) * Nu)**4      # (rho_s / rho)^4 at a 10 um gap
+    w_tight = convection.film_resistance_weight(Nu, d, 1e-5)
+    np.testing.assert_allclose(1.0 - w_tight, m / (1 + m), rtol=1e-5)
+    assert np.all(1.0 - w_tight < 1e-5)
+    gaps = np.geomspace(1e-6, 1e3, 40)
+    for nu in Nu:
+        w = np.array([convection.film_resistance_weight(float(nu), d, float(g)) for g in gaps])
+        assert np.all(np.diff(w) < 0) and np.all((w > 0) & (w < 1))
+        far = (2 / nu / np.log(1 + 2 * gaps[-1] / d))**4
+        assert w[-1] == pytest.approx(far / (1 + far), rel=1e-12) and w[-1] < 0.01
+    # a thicker film (smaller Nu) weighs the coil more
+    assert np.all(np.diff(convection.film_resistance_weight(Nu, d, 1.45e-3)) < 0)
+
+
 def _printed_blend(dT, Tf, d, D, L, orientation, gap, rf, cf):
     """(1 - w) h_rope rf + w h_coil cf as printed: Churchill-Chu with its powers, Popiel's
     slender-cylinder factor, Gr = g beta dT L^3 / nu^2 on the library's air (Sutherland),
-    w = delta^2 / (delta^2 + s^2), delta = (d/2) (exp(2/Nu_D) - 1) of the rope's horizontal
-    Nusselt number."""
+    w = rho^4 / (rho^4 + rho_s^4), rho = ln(1 + 2 delta / d) of Langmuir's film
+    delta = (d/2) (exp(2/Nu_D) - 1) of the rope's horizontal Nusselt number, rho_s =
+    ln(1 + 2 s / d)."""
     from tcp_muscle.model import convection
     air = convection.air_properties(Tf)
     k, nu, Pr = air.conductivity, air.kinematic_viscosity, air.prandtl
@@ -166,17 +198,18 @@ def _printed_blend(dT, Tf, d, D, L, orientation, gap, rf, cf):
         return plate * (1 + B * xi**C) * k / L
 
     delta = d / 2 * (np.exp(2 / cylinder(d)) - 1)
-    w = delta**2 / (delta**2 + gap**2)
+    rho, rho_s = np.log(1 + 2 * delta / d), np.log(1 + 2 * gap / d)
+    w = rho**4 / (rho**4 + rho_s**4)
     return (1 - w) * h(d) * rf + w * h(D) * cf
 
 
 @pytest.mark.parametrize("orientation", ["horizontal", "vertical"])
 @pytest.mark.parametrize("gap", [0.0, 1.45e-3, 0.09])
 def test_blend_in_its_short_form_is_the_printed_formula(orientation, gap):
-    """The library's one-division form of the blend (u = exp(2/Nu) - 1, (P + Q u^2) /
-    (u^2 + sigma^2)) against the printed formula within 1e-12 relative: floats over 1-300 K of
-    excess, arrays, and the complex-step slope (the native FMU's partials come from the same
-    expression) against the printed formula's own complex step."""
+    """The library's one-division form of the blend ((Q + Nu^4 P) / (1 + c Nu^4), no
+    exponential after the Nusselt number) against the printed formula within 1e-12 relative:
+    floats over 1-300 K of excess, arrays, and the complex-step slope (the native FMU's partials
+    come from the same expression) against the printed formula's own complex step."""
     from tcp_muscle.model import convection
     d, D, L = 1.39e-3, 3.96e-3, 0.1
     Ta = 300.0
