@@ -1,7 +1,8 @@
 """FMU robustness: misuse of the FMI API, long runs, many instances.
 
-Every case runs in its own interpreter (``tests/fixtures/fmu_harness.py``), so a crash of the host
-is a negative return code and a failed test, never a crashed session.
+Every case runs in its own process (``tests/fixtures/fmu_harness.py``: the misuse cases in a child
+forked from a parent that has imported fmpy, numpy and scipy, the others in a fresh interpreter),
+so a crash of the host is a negative return code and a failed test, never a crashed session.
 
 **Misuse.** Each case makes one FMI call through fmpy's low-level ctypes API and is judged
 against FMI 3.0: "When detecting illegal arguments or a function call not allowed in the current
@@ -41,7 +42,7 @@ from scipy.integrate import solve_ivp
 
 from tcp_muscle.model import coil_equilibrium, presets, thermal
 from tests.fixtures.fmu_builds import built
-from tests.fixtures.fmu_harness import STATUS, run_child
+from tests.fixtures.fmu_harness import STATUS, run_child, run_forked
 
 OK, ERROR = "fmi3OK", "fmi3Error"
 
@@ -545,7 +546,7 @@ f.freeFMUState(st)
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_misuse(fmu, case):
     case = LAYER_CASES.get(case.id) or replace(case, words=LAYER_WORDS.get(case.id, case.words))
-    child = run_child(fmu, case.body + f"healthy(FMU, {case.kind!r})\n")
+    child = run_forked(fmu, case.body + f"healthy(FMU, {case.kind!r})\n")
     if child.crashed:
         observed = child.crash_name()
     else:
