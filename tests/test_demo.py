@@ -19,11 +19,28 @@ CLI = [sys.executable, "-c", "import sys; from tcp_muscle.cli import main; sys.e
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    from tcp_muscle.experiments.demo import run_demo
+def demo_cli(tmp_path_factory):
+    """``tcp-muscle demo --quick --preset NAME`` run once per preset for this module: (the
+    finished process, its output folder)."""
+    runs: dict = {}
 
-    out = tmp_path_factory.mktemp("demo")
-    return out, run_demo(out, quick=True)
+    def run(name: str):
+        if name not in runs:
+            d = tmp_path_factory.mktemp(f"demo_{name}")
+            r = subprocess.run([*CLI, "demo", "--quick", "--preset", name, "--out",
+                                str(d / "out")], capture_output=True, text=True, cwd=d)
+            runs[name] = r, d / "out"
+        return runs[name]
+    return run
+
+
+@pytest.fixture(scope="module")
+def demo(demo_cli):
+    """The paper's muscle through the README's main command (shortened): the output folder and
+    its summary.json."""
+    r, out = demo_cli("paper_3x3")
+    assert r.returncode == 0, r.stderr[-3000:]
+    return out, json.loads((out / "summary.json").read_text())
 
 
 @pytest.mark.slow
@@ -120,19 +137,18 @@ def test_demo_plan_stays_inside_the_model_for_every_preset(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(presets.PRESETS))
-def test_demo_runs_for_every_preset(name, tmp_path):
+def test_demo_runs_for_every_preset(name, demo_cli):
     """``tcp-muscle demo --preset NAME --quick`` ends with its summary for every preset it
     offers: exit 0, no traceback, tracking within the preset's temperature limit."""
-    r = subprocess.run([*CLI, "demo", "--quick", "--preset", name, "--out",
-                        str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path)
+    r, out = demo_cli(name)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "Traceback" not in r.stderr + r.stdout
-    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    s = json.loads((out / "summary.json").read_text())
     assert s["params"] == f"preset {name}"
     for c in ("mpc", "pid"):
         assert s[c]["summary"]["max_temperature"] <= s["plan"]["T_max_K"] + 1.0, c
         assert np.isfinite(s[c]["summary"]["rmse"])
-    assert (tmp_path / "out" / "summary.md").is_file()
+    assert (out / "summary.md").is_file()
 
 
 def _readme_command(marker: str) -> str:
