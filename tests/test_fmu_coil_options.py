@@ -3,14 +3,13 @@
 each option's Co-Simulation run conserves energy (to 1e-9 of the heat input), and the options
 leave the linear default's generated code untouched.
 
-Each FMU run happens in a subprocess (tests/fixtures/fmu_probe.py).
+Each FMU run happens in its own process (tests/fixtures/fmu_probe.py, forked from a warm
+parent: tests/fixtures/fork_server.py).
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -19,8 +18,8 @@ import pytest
 from scipy.integrate import simpson
 
 from tcp_muscle.model import presets, thermal
+from tests.fixtures.fork_server import run_module
 
-ROOT = Path(__file__).resolve().parents[1]
 NEW = ("convection_geometry", "radiation_view", "heater_node")
 OPTIONS = {
     "blended-helix": dict(heat_loss_model="natural"),
@@ -45,9 +44,9 @@ def _build(core, version, path, p):
 
 
 def _probe(mode: str, fmu: Path, args: dict):
-    r = subprocess.run([sys.executable, "-m", "tests.fixtures.fmu_probe", mode, str(fmu),
-                        json.dumps(args)], capture_output=True, text=True, timeout=900,
-                       cwd=ROOT)
+    # in its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_module("tests.fixtures.fmu_probe", mode, str(fmu), json.dumps(args),
+                   timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.splitlines()[-1])
 

@@ -3,14 +3,13 @@ versions against the power-driven FMU at P = V^2 / R and P = I^2 R, against each
 energy balance of a heating run, directional derivatives against finite differences, and the
 validation of R_ref and alpha_R at fmi3Set*.
 
-Each FMU run happens in a subprocess (tests/fixtures/fmu_probe.py).
+Each FMU run happens in its own process (tests/fixtures/fmu_probe.py, forked from a warm
+parent: tests/fixtures/fork_server.py).
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +17,8 @@ import pytest
 
 from tcp_muscle.model import presets, thermal
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_module
 
-ROOT = Path(__file__).resolve().parents[1]
 #: a resistance that also depends on the contraction (the coupling through the mechanics)
 P = presets.paper_3x3(R_contraction=-0.4)
 KINDS = [("native", 3), ("native", 2), ("python", 3), ("python", 2)]
@@ -45,9 +44,9 @@ def fmus(tmp_path_factory) -> dict[tuple[str, int, str], Path]:
 
 
 def _probe(mode: str, fmu: Path, args: dict):
-    r = subprocess.run([sys.executable, "-m", "tests.fixtures.fmu_probe", mode, str(fmu),
-                        json.dumps(args)], capture_output=True, text=True, timeout=600,
-                       cwd=ROOT)
+    # in its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_module("tests.fixtures.fmu_probe", mode, str(fmu), json.dumps(args),
+                   timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.splitlines()[-1])
 

@@ -3,14 +3,13 @@ and both FMI versions, against the closed form of the linear 2x2 system (steady 
 constants, the exact step response), and the energy balance of the natural heat loss with the
 voltage drive.
 
-Each FMU run happens in a subprocess (tests/fixtures/fmu_probe.py).
+Each FMU run happens in its own process (tests/fixtures/fmu_probe.py, forked from a warm
+parent: tests/fixtures/fork_server.py).
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +18,8 @@ from scipy.linalg import expm
 
 from tcp_muscle.model import presets, thermal
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_module
 
-ROOT = Path(__file__).resolve().parents[1]
 P = presets.paper_3x3(thermal_nodes="two", core_fraction=0.4, internal_conductance=0.6)
 KINDS = [("native", 3), ("native", 2), ("python", 3), ("python", 2)]
 TA = 298.15
@@ -47,9 +46,9 @@ def fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
 
 
 def _probe(mode: str, fmu: Path, args: dict):
-    r = subprocess.run([sys.executable, "-m", "tests.fixtures.fmu_probe", mode, str(fmu),
-                        json.dumps(args)], capture_output=True, text=True, timeout=600,
-                       cwd=ROOT)
+    # in its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_module("tests.fixtures.fmu_probe", mode, str(fmu), json.dumps(args),
+                   timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.splitlines()[-1])
 
