@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_code
 
 OUTPUTS = ["T", "length", "contraction", "actuation_strain", "stiffness", "recovery_torque",
            "bending_moment", "end_torque", "heat_loss"]
@@ -46,8 +47,8 @@ print(json.dumps({k: r[k].tolist() for k in ["time", *outs]}))
 
 
 def _simulate(fmu: Path, kind: str) -> dict[str, np.ndarray]:
-    r = subprocess.run([sys.executable, "-c", RUN, str(fmu), kind, json.dumps(OUTPUTS)],
-                       capture_output=True, text=True, timeout=600)
+    # its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_code(RUN, str(fmu), kind, json.dumps(OUTPUTS), timeout=600)
     assert r.returncode == 0, r.stderr
     return {k: np.array(v) for k, v in json.loads(r.stdout.splitlines()[-1]).items()}
 
@@ -108,8 +109,7 @@ def test_cores_agree_on_a_grid_of_loads_and_temperatures(cores):
     temperatures across the model's range (the same warm-start path in both)."""
     res = {}
     for core in ("python", "native"):
-        r = subprocess.run([sys.executable, "-c", GRID, str(cores[(core, 3)]),
-                            json.dumps(OUTPUTS)], capture_output=True, text=True, timeout=600)
+        r = run_code(GRID, str(cores[(core, 3)]), json.dumps(OUTPUTS), timeout=600)
         assert r.returncode == 0, r.stderr
         res[core] = json.loads(r.stdout.splitlines()[-1])
     ok = [r is not None for r in res["python"]]

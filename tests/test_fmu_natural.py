@@ -8,8 +8,6 @@ Each FMU run happens in a subprocess (a crash is a failed assertion, not a dead 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +15,7 @@ import pytest
 
 from tcp_muscle.model import presets, thermal
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_code
 
 ROOT = Path(__file__).resolve().parents[1]
 P = presets.paper_3x3(heat_loss_model="natural", orientation="horizontal", emissivity=0.8)
@@ -65,8 +64,8 @@ print(json.dumps(out))
 
 
 def _run(script: str, *args: str) -> str:
-    r = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True,
-                       timeout=600, cwd=ROOT)
+    # its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_code(script, *args, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return r.stdout.splitlines()[-1]
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import os
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from tcp_muscle.fmu_build.core_build import fmi_headers
 from tcp_muscle.model import OverloadError, coil_equilibrium, presets, thermal
 from tcp_muscle.model import coil as coil_module
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_code
 
 HERE = Path(__file__).parent
 KINDS = [("native", 3), ("native", 2), ("python", 3), ("python", 2)]
@@ -54,8 +54,8 @@ F_MID = 0.6
 
 
 def simulate(fmu: Path, P: float, F: float) -> tuple[float, float, float, str]:
-    r = subprocess.run([sys.executable, "-c", SIMULATE, str(fmu), repr(P), repr(F)],
-                       capture_output=True, text=True, timeout=600)
+    # its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_code(SIMULATE, str(fmu), repr(P), repr(F), timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     t_end, T_end, T_top = map(float, r.stdout.split("END ")[1].split())
     return t_end, T_end, T_top, r.stdout
@@ -141,8 +141,7 @@ except Exception as e:
 @pytest.mark.parametrize("core,v", [("native", 3), ("native", 2), ("python", 3)])
 @pytest.mark.parametrize("T", [-1.0, 500.0, float("nan")])
 def test_start_value_of_T_out_of_range_is_refused(fmus, core, v, T):
-    r = subprocess.run([sys.executable, "-c", START, str(fmus[core, v]), repr(T)],
-                       capture_output=True, text=True, timeout=300)
+    r = run_code(START, str(fmus[core, v]), repr(T), timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "SET REFUSED" in r.stdout, r.stdout
     assert "start value T" in r.stdout + r.stderr and "allowed: [233.15, 453.15] K" in \

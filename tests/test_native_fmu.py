@@ -30,6 +30,7 @@ from tcp_muscle.model import (
     thermal,
 )
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_path
 
 HERE = Path(__file__).parent
 COMPARE = HERE / "fixtures" / "native_compare.py"
@@ -49,8 +50,8 @@ def fmus(tmp_path_factory):
 
 
 def run(mode: str, fmu: Path, args: dict | None = None):
-    r = subprocess.run([sys.executable, str(COMPARE), mode, str(fmu), json.dumps(args or {})],
-                       capture_output=True, text=True)
+    # its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_path(COMPARE, mode, str(fmu), json.dumps(args or {}), timeout=900)
     assert r.returncode == 0, f"{mode} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}"
     line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
     return json.loads(line[7:])

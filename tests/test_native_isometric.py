@@ -28,6 +28,7 @@ from tcp_muscle.fmu_build.platforms import PLATFORMS, zig_cc
 from tcp_muscle.fmu_build.variables import length_set_range
 from tcp_muscle.model import coil_equilibrium, coil_isometric, coil_sensitivity, presets, thermal
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_code, run_path
 
 pytestmark = pytest.mark.slow
 HERE = Path(__file__).parent
@@ -52,8 +53,8 @@ def fmus(tmp_path_factory):
 
 
 def run(mode: str, fmu: Path, args: dict):
-    r = subprocess.run([sys.executable, str(DRIVER), mode, str(fmu), json.dumps(args)],
-                       capture_output=True, text=True, timeout=900)
+    # its own process, forked from a warm parent (tests/fixtures/fork_server.py)
+    r = run_path(DRIVER, mode, str(fmu), json.dumps(args), timeout=900)
     assert r.returncode == 0, f"{mode} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}"
     return json.loads(next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))[7:])
 
@@ -203,8 +204,7 @@ def _coupling(fmu: Path, h: float) -> list:
     code += ("\nimport json, os, sys\n"
              f"print('RESULT ' + json.dumps(hang_mass({str(fmu)!r}, h={h!r}, t_end=30.0)))\n"
              "sys.stdout.flush()\nos._exit(0)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=600)
+    r = run_code(code, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     return json.loads(next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))[7:])
 
