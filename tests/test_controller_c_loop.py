@@ -1,5 +1,6 @@
 """The closed loop of the muscle FMU and the controller FMU in a C host
-(``tests/c_host/loop_host.c``: no Python between the two FMUs, FMI 3.0, the host's build)
+(``tests/c_host/loop_host.c``: no Python between the two FMUs, FMI 3.0 and 2.0, the host's
+build)
 gives the loop of ``tcp-muscle track --controller fmu:`` in the project's runtime (fmpy, the
 muscle FMU's Co-Simulation step): the same commands and temperatures bit for bit."""
 
@@ -10,6 +11,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fmpy import read_model_description
 
 from tcp_muscle.controllers.controller_fmu import IDENTIFIER, FMUController, build_pid_fmu
@@ -24,19 +26,20 @@ P = presets.paper_3x3()
 DT, T_END, T_SWITCH, R0, R1, F, T_AMB = 0.2, 60.0, 20.0, -0.04, 0.03, 1.2, 298.15
 
 
-def _c_loop(muscle: Path, ctrl: Path, td: Path) -> np.ndarray:
+def _c_loop(muscle: Path, ctrl: Path, td: Path, v: int) -> np.ndarray:
     exe = td / "loop_host"
     subprocess.run(["cc", "-std=c99", "-O1", f"-I{fmi_headers()}", str(HOST), "-o", str(exe),
                     "-ldl", "-lm"], check=True)
-    args = []
+    args = [str(v)]
     for fmu, ident, name in ((muscle, "TCPMuscle", "m"), (ctrl, IDENTIFIER, "c")):
         x = td / name
         with zipfile.ZipFile(fmu) as z:
             z.extractall(x)
         md = read_model_description(str(fmu))
-        args += [str(x / "binaries" / "x86_64-linux" / f"{ident}.so"), md.guid]
-        if name == "m":
-            args.append(str(x / "resources"))
+        args += [str(x / "binaries" / ("x86_64-linux" if v == 3 else "linux64") /
+                     f"{ident}.so"), md.guid]
+        if name == "m":   # FMI 2.0: the resource folder's URI
+            args.append(str(x / "resources") if v == 3 else (x / "resources").as_uri())
         else:
             vm = {v.name: v.valueReference for v in read_model_description(str(muscle))
                   .modelVariables}
@@ -51,11 +54,12 @@ def _c_loop(muscle: Path, ctrl: Path, td: Path) -> np.ndarray:
                      if ln.startswith("ROW ")])
 
 
-def test_the_two_fmus_in_c_give_the_runtimes_loop(tmp_path):
-    muscle = build_native_fmu(tmp_path / "muscle" / "TCPMuscle.fmu", P, 3)
+@pytest.mark.parametrize("v", [3, 2])
+def test_the_two_fmus_in_c_give_the_runtimes_loop(tmp_path, v):
+    muscle = build_native_fmu(tmp_path / "muscle" / "TCPMuscle.fmu", P, v)
     ctrl = build_pid_fmu(tmp_path / "ctrl" / "Controller.fmu",
-                         make_controller("pid", P, DT, 393.15, None, T_AMB, F), 3)
-    rows = _c_loop(muscle, ctrl, tmp_path)
+                         make_controller("pid", P, DT, 393.15, None, T_AMB, F), v)
+    rows = _c_loop(muscle, ctrl, tmp_path, v)
     n = int(round(T_END / DT))
     assert rows.shape == (n, 4)
 
