@@ -7,13 +7,12 @@
  * Run under valgrind, the heap allocations it reports do not grow with N when a step allocates
  * nothing.
  */
-#include <dlfcn.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
 
-#include "fmi3Functions.h"
+#include "cs_fmu.h"
 
 /* in place (glibc's qsort may allocate, which would count against the FMU) */
 static void shell_sort(double *a, int n) {
@@ -28,20 +27,11 @@ static void shell_sort(double *a, int n) {
 
 int main(int argc, char **argv) {
     if (argc != 7) return 2;
-    void *l = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!l) return 3;
-    fmi3InstantiateCoSimulationTYPE *inst = dlsym(l, "fmi3InstantiateCoSimulation");
-    fmi3EnterInitializationModeTYPE *ei = dlsym(l, "fmi3EnterInitializationMode");
-    fmi3ExitInitializationModeTYPE *xi = dlsym(l, "fmi3ExitInitializationMode");
-    fmi3SetFloat64TYPE *set = dlsym(l, "fmi3SetFloat64");
-    fmi3GetFloat64TYPE *get = dlsym(l, "fmi3GetFloat64");
-    fmi3DoStepTYPE *step = dlsym(l, "fmi3DoStep");
-    fmi3FreeInstanceTYPE *fr = dlsym(l, "fmi3FreeInstance");
-    fmi3Instance c = inst("c", argv[2], NULL, 0, 0, 0, 0, NULL, 0, NULL, NULL, NULL);
-    if (!c || ei(c, 0, 0, 0.0, 0, 0) != fmi3OK || xi(c) != fmi3OK) return 4;
-    fmi3ValueReference vin[2] = {(fmi3ValueReference)atoi(argv[3]),
-                                 (fmi3ValueReference)atoi(argv[4])};
-    fmi3ValueReference vout[1] = {(fmi3ValueReference)atoi(argv[5])};
+    cs_fmu c;
+    if (cs_load(&c, 3, argv[1])) return 3;
+    if (cs_instantiate(&c, "c", argv[2], NULL) || cs_initialize(&c)) return 4;
+    const unsigned vin[2] = {(unsigned)atoi(argv[3]), (unsigned)atoi(argv[4])};
+    const unsigned vout[1] = {(unsigned)atoi(argv[5])};
     int n = atoi(argv[6]);
     double *ns = malloc((size_t)n * sizeof *ns), t = 0.0, sum = 0.0;
     if (!ns) return 5;
@@ -49,12 +39,9 @@ int main(int argc, char **argv) {
         double in[2] = {0.1 * (1 - 0.03 * (0.5 + 0.5 * sin(k * 0.01))),
                         0.02 + 0.02 * sin(k * 0.003)};
         struct timespec a, b;
-        fmi3Boolean e1, e2, e3;
-        double last, u;
+        double u;
         clock_gettime(CLOCK_MONOTONIC, &a);
-        if (set(c, vin, 2, in, 2) != fmi3OK || step(c, t, 0.2, 1, &e1, &e2, &e3, &last) != fmi3OK
-            || get(c, vout, 1, &u, 1) != fmi3OK)
-            return 6;
+        if (cs_set(&c, vin, 2, in) || cs_step(&c, t, 0.2) || cs_get(&c, vout, 1, &u)) return 6;
         clock_gettime(CLOCK_MONOTONIC, &b);
         ns[k] = (double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec);
         t += 0.2;
@@ -63,6 +50,6 @@ int main(int argc, char **argv) {
     shell_sort(ns, n);
     printf("STEPS %d %.0f %.0f %.17g\n", n, ns[n / 2], ns[(int)(n * 0.99)], sum);
     free(ns);
-    fr(c);
+    cs_finish(&c);
     return 0;
 }
