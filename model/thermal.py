@@ -211,9 +211,14 @@ def effective_emissivity(p: Params) -> Value:
 
 def radiation_loss(p: Params, surface_temperature: Value, ambient: Value) -> Value:
     """Radiation to surroundings at ``ambient``: eps_eff sigma A_s (T_s^4 - T_amb^4) [W]
-    (:func:`effective_emissivity`: eps itself for ``radiation_view = "none"``)."""
+    (:func:`effective_emissivity`: eps itself for ``radiation_view = "none"``).
+
+    The difference of fourth powers is evaluated factored, (T_s - T_a)(T_s + T_a)(T_s^2 +
+    T_a^2): zero exactly at T_s = T_a and of the sign of T_s - T_a whatever the evaluation of
+    the powers (NumPy's x**4 on arrays and Python's on floats differ by an ulp)."""
+    Ts, Ta = surface_temperature, ambient
     return effective_emissivity(p) * STEFAN_BOLTZMANN * surface_area(p) * (
-        surface_temperature**4 - ambient**4)
+        (Ts - Ta) * (Ts + Ta) * (Ts * Ts + Ta * Ta))
 
 
 def heat_loss(p: Params, temperature: Value, ambient: Value) -> Value:

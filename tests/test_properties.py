@@ -495,7 +495,10 @@ def test_thermal_options_finite_and_consistent(nodes, loss, orientation, eps, fa
     assert x[0] == pytest.approx(T, rel=1e-11, abs=1e-9)
     C = thermal.heat_capacity(p)
     rhs = call(thermal.state_rhs, p, list(x), Pq, Ta)
-    assert max(abs(r) for r in rhs) * C <= 1e-8 * (abs(Pq) + 1e-6)
+    # a heat flow G (T1 - T2) between temperatures known to an ulp is known to G ulp(T) at best
+    # (two nodes: the internal conductance Gi; 8 ulps of the larger temperature)
+    floor = 8.0 * np.finfo(float).eps * max(T, Ta) * (Gi if nodes == "two" else 0.0)
+    assert max(abs(r) for r in rhs) * C <= 1e-8 * (abs(Pq) + 1e-6) + floor
     if T > Ta:       # every node at T, no heating: the stored heat decreases
         r0 = call(thermal.state_rhs, p, thermal.initial_state(p, T), 0.0, Ta)
         assert sum(c * r for c, r in zip(thermal.node_capacities(p), r0, strict=True)) < 0.0
