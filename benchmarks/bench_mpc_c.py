@@ -67,7 +67,7 @@ def replay(calls, **mpc_kw) -> tuple[np.ndarray, np.ndarray]:
 def c_driver(calls, passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """The bare C solve times [s] (``passes`` passes over ``calls``) and the commands [W]."""
     from tcp_muscle.controllers.mpc import MPC
-    from tcp_muscle.controllers.mpc_codegen import load_core_library
+    from tcp_muscle.controllers.mpc_codegen import load_core_library, tuning_struct
     from tcp_muscle.model import presets
 
     m = MPC(presets.paper_3x3())
@@ -90,8 +90,10 @@ def c_driver(calls, passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
     times = np.zeros(n * passes)
     power = np.zeros(n)
     dp = ctypes.POINTER(ctypes.c_double)
-    lib.tcpm_mpc_replay.argtypes = [ctypes.c_int, ctypes.c_int, dp, dp, dp]
-    if lib.tcpm_mpc_replay(n, passes, inp.ctypes.data_as(dp), times.ctypes.data_as(dp),
+    lib.tcpm_mpc_replay.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p, dp, dp, dp]
+    tun = tuning_struct(m)
+    if lib.tcpm_mpc_replay(n, passes, ctypes.byref(tun), inp.ctypes.data_as(dp),
+                           times.ctypes.data_as(dp),
                            power.ctypes.data_as(dp)) != 0:
         raise RuntimeError("tcpm_mpc_work_init failed")
     return times * 1e-9, power

@@ -13,9 +13,11 @@
 
 int tcpm_mpc_replay_stride(void) { return STRIDE; }
 
-/* n samples of `in`, `passes` times over (a fresh state each pass); times_ns[n * passes] and
-   power[n] (the last pass's commands). Returns 0, or -1 when the work cannot be set up. */
-int tcpm_mpc_replay(int n, int passes, const double *in, double *times_ns, double *power) {
+/* n samples of `in`, `passes` times over (a fresh state each pass) with the settings t;
+   times_ns[n * passes] and power[n] (the last pass's commands). Returns 0, or -1 when the work
+   cannot be set up. */
+int tcpm_mpc_replay(int n, int passes, const tcpm_mpc_tuning *t, const double *in,
+                    double *times_ns, double *power) {
     tcpm_mpc m;
     tcpm_mpc_work w;
     tcpm_mpc_result r;
@@ -28,7 +30,7 @@ int tcpm_mpc_replay(int n, int passes, const double *in, double *times_ns, doubl
             const double *Tlim = tail + 3, *Pu = Tlim + MPC_N + 1;
             struct timespec a, b;
             clock_gettime(CLOCK_MONOTONIC, &a);
-            tcpm_mpc_solve(&m, &w, z0, s[MPC_NZ], ref, tail[0], tail[1], tail[2], Tlim,
+            tcpm_mpc_solve(&m, &w, t, z0, s[MPC_NZ], ref, tail[0], tail[1], tail[2], Tlim,
                            Tlim[MPC_N] != 0.0 ? Pu : NULL, &r);
             clock_gettime(CLOCK_MONOTONIC, &b);
             times_ns[(long)p * n + k] = (double)(b.tv_sec - a.tv_sec) * 1e9 +

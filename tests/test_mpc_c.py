@@ -38,18 +38,20 @@ COMMAND_TOL = 1e-7
 
 def side_by_side(duration: float, params=None, T0: float = 298.15, load: float | None = None,
                  load_steps=None, drive: str = "power", V_max: float | None = None,
-                 qp: str = "qpoases"):
+                 qp: str = "qpoases", **mpc_kw):
     """Run the standard closed loop with solver "gn" for ``duration`` [s]; at every sample
     give a solver-"c" MPC the same inputs. Returns (rows, c_mpc), a row per sample:
-    (gn result, c result, z0, T_limit, P_upper)."""
+    (gn result, c result, z0, T_limit, P_upper). ``mpc_kw``: settings of both MPCs
+    (``make_controller``'s P_max, T_amb, or MPCSettings' fields)."""
     p = params or presets.paper_3x3()
     sc = scenario("standard")
     F = sc.load if load is None else load
     ctrl = make_controller("mpc", p, F0=F, T0_guess=None if T0 == 298.15 else T0,
-                           drive=drive, V_max=V_max, qp=qp, solver="gn")
+                           drive=drive, V_max=V_max, qp=qp, solver="gn", **mpc_kw)
     s = ctrl.mpc.s
     assert s.solver == "gn"
-    cm = MPC(p, dt=s.dt, T_max=s.T_max, P_max=s.P_max, T_amb=s.T_amb, solver="c")
+    extra = {k: getattr(s, k) for k in mpc_kw if k not in ("P_max", "T_amb")}
+    cm = MPC(p, dt=s.dt, T_max=s.T_max, P_max=s.P_max, T_amb=s.T_amb, solver="c", **extra)
     orig = ctrl.mpc.solve
     rows = []
 
@@ -273,16 +275,87 @@ def test_unsupported_settings_refused():
 
 
 def test_generated_constants_are_the_objects(tmp_path, cmpc):
-    """mpc_config.h / mpc_data.h carry the Python object's numbers exactly (repr round trip)."""
+    """mpc_config.h / mpc_tuning.h carry the Python object's numbers exactly (repr round
+    trip); the per-run settings are in mpc_tuning.h only (never in what the solve compiles)."""
     write_mpc_sources(cmpc, tmp_path)
     cfg = (tmp_path / "mpc_config.h").read_text()
     assert f"#define MPC_N {cmpc.N} " in cfg and f"#define MPC_K {cmpc.K} " in cfg
-    assert f"#define MPC_P_MAX ({cmpc.s.P_max!r})" in cfg
-    data = (tmp_path / "mpc_data.h").read_text()
-    body = data.split("MPC_HDU")[1].split("};")[0]
-    nums = [float(x) for x in body.replace("{", " ").replace("}", " ").replace("=", " ")
-            .replace("[", " ").replace("]", " ").replace(",", " ").split()]
-    assert np.array_equal(np.array(nums[2:]), cmpc._Hdu.ravel())     # after the two dims
+    tun = (tmp_path / "mpc_tuning.h").read_text()
+    assert f"#define MPC_P_MAX ({cmpc.s.P_max!r})" in tun
+    assert f"#define MPC_G_LOW ({cmpc.G_low!r})" in tun
+    for name in ("MPC_P_MAX", "MPC_T_AMB", "MPC_W_DU", "MPC_G_LOW", "MPC_HDU"):
+        for h in ("mpc_config.h", "mpc_data.h"):
+            assert name not in (tmp_path / h).read_text(), (name, h)
+
+
+def test_move_hessian_is_the_pythons(cmpc):
+    """The C core's move-penalty Hessian from its run-time tuning: the Python MPC's _Hdu,
+    the same doubles, for the default settings and for others."""
+    assert np.array_equal(cmpc._core.move_hessian(), cmpc._Hdu)
+    m = MPC(presets.paper_3x3(), P_max=0.3712345, w_du=7.3e-3, solver="c")
+    assert np.array_equal(m._core.move_hessian(), m._Hdu)
+    assert not np.array_equal(m._Hdu, cmpc._Hdu)
+
+
+def test_tuning_out_of_range_refused(cmpc):
+    """A tuning outside the core's range: a clear error at construction, and a solve given
+    one refuses (status 1, zero power before any plan), never a NaN that travels."""
+    from tcp_muscle.controllers.mpc_codegen import Tuning, tuning_struct
+
+    core: CoreMPC = cmpc._core
+    t = tuning_struct(cmpc)
+    assert core.lib.tcpm_mpc_tuning_check(ctypes.byref(t)) == 0
+    for field, bad in (("P_max", 0.0), ("G_low", math.nan), ("y_scale", -1.0),
+                       ("max_iter", 0), ("rho", math.inf)):
+        t2 = Tuning.from_buffer_copy(t)
+        setattr(t2, field, bad)
+        assert core.lib.tcpm_mpc_tuning_check(ctypes.byref(t2)) == -1, field
+    saved = core.tuning
+    try:
+        core.tuning = Tuning.from_buffer_copy(t)
+        core.tuning.P_max = -1.0
+        cmpc.reset()
+        r = cmpc.solve(**_inputs(cmpc))
+        assert r.status == "qp_failed" and r.power == 0.0
+        assert np.all(np.isfinite(r.temperatures))
+    finally:
+        core.tuning = saved
+        cmpc.reset()
+    # settings changed past MPCSettings' checks: the core's construction names the field
+    m = MPC(presets.paper_3x3())
+    m.s.rho = -1.0
+    with pytest.raises(ValueError, match="rho = -1.0 is out of the C core's range; allowed: "
+                                         "finite, >= 0"):
+        CoreMPC(m)
+
+
+def test_natural_heat_loss_ambients_share_one_library():
+    """For a heat loss that is not affine G_low and the back-off tube depend on T_amb: still
+    one library (G_low is run-time data, the tube is the controller core's header)."""
+    p = dataclasses.replace(presets.paper_3x3(), heat_loss_model="natural")
+    a = MPC(p, T_amb=295.0, solver="c")
+    b = MPC(p, T_amb=305.0, P_max=0.6, solver="c")
+    assert a.G_low != b.G_low
+    assert a._core.lib._name == b._core.lib._name
+    assert a._core.tuning.G_low == a.G_low and b._core.tuning.G_low == b.G_low
+
+
+def test_settings_share_one_library():
+    """Two MPCs of one model that differ only in P_max, T_amb and the weights load ONE compiled
+    library (the same file, its digest in the name), and each still gives its "gn" twin's
+    commands on a closed loop."""
+    kw_a = dict(P_max=0.55, T_amb=296.0, w_du=4e-3, y_scale=2.5e-3, rho=2e3)
+    kw_b = dict(P_max=0.42, T_amb=301.0, w_du=1e-3, y_scale=1.5e-3, rho=5e2)
+    rows_a, cm_a = side_by_side(40.0, **kw_a)
+    rows_b, cm_b = side_by_side(40.0, **kw_b)
+    assert cm_a.s.P_max == 0.55 and cm_b.s.T_amb == 301.0 and cm_b.s.w_du == 1e-3
+    assert cm_a._core.lib._name == cm_b._core.lib._name
+    assert cm_a._core.tuning.P_max != cm_b._core.tuning.P_max
+    assert_same(rows_a, "P_max 0.55 W, T_amb 296 K")
+    assert_same(rows_b, "P_max 0.42 W, T_amb 301 K")
+    # the two runs differ (the settings reach the solve)
+    assert max(abs(ra.power - rb.power)
+               for (ra, *_), (rb, *_) in zip(rows_a, rows_b, strict=True)) > 1e-3
 
 
 def test_core_is_c99_without_warnings(tmp_path, cmpc):

@@ -52,6 +52,7 @@ typedef struct {
     double X[3 * MPC_K], ST[3 * MPC_K], SF[3 * MPC_K], xref[3 * MPC_K];
     double J[MPC_K * MPC_N], wJ[MPC_K * MPC_N];
     double Hq[MPC_N * MPC_N], g[MPC_N], du0[MPC_N];
+    double Hdu[MPC_N * MPC_N];     /* the move penalty's Hessian of the solve's tuning */
     double Tt[MPC_N], To[MPC_K];
 #if !MPC_AFFINE
     double Gb[MPC_N * MPC_N], Go[MPC_K * MPC_N];   /* mpc_lin's, column-major */
@@ -61,6 +62,32 @@ typedef struct {
 size_t tcpm_mpc_sizeof(void) { return sizeof(tcpm_mpc); }
 size_t tcpm_mpc_work_sizeof(void) { return sizeof(tcpm_mpc_work); }
 size_t tcpm_mpc_result_sizeof(void) { return sizeof(tcpm_mpc_result); }
+size_t tcpm_mpc_tuning_sizeof(void) { return sizeof(tcpm_mpc_tuning); }
+
+int tcpm_mpc_tuning_check(const tcpm_mpc_tuning *t) {
+    if (t == NULL) return -1;
+    if (!(isfinite(t->P_max) && t->P_max > 0.0)) return -1;
+    if (!isfinite(t->T_amb)) return -1;
+    if (!(isfinite(t->G_low) && t->G_low > 0.0)) return -1;
+    if (!(isfinite(t->rho) && t->rho >= 0.0)) return -1;
+    if (!(isfinite(t->y_scale) && t->y_scale > 0.0)) return -1;
+    if (!(isfinite(t->w_du) && t->w_du >= 0.0)) return -1;
+    if (!(isfinite(t->tol) && t->tol >= 0.0)) return -1;
+    if (t->max_iter < 1) return -1;
+    return 0;
+}
+
+/* MPC._build: _Hdu = 2 * w_du * (Dm.T @ Dm) / P_max**2, Dm = I - (ones below the diagonal):
+   Dm'Dm is 2 on the diagonal but its last entry 1, -1 beside it, exact small integers */
+void tcpm_mpc_move_hessian(const tcpm_mpc_tuning *t, double *H) {
+    const int N = MPC_N;
+    double c = 2.0 * t->w_du, P2 = t->P_max * t->P_max;
+    for (int i = 0; i < N; i++)
+        for (int j = 0; j < N; j++) {
+            double dd = i == j ? (i < N - 1 ? 2.0 : 1.0) : (i - j == 1 || j - i == 1 ? -1.0 : 0.0);
+            H[i * N + j] = c * dd / P2;
+        }
+}
 int tcpm_mpc_newton_restarts(const tcpm_mpc *m) { return m->newton_restarts; }
 int tcpm_mpc_qp_iterations(const tcpm_mpc_work *w) {
     return w->p != NULL ? ((const mpc_work *)w->p)->qp_iterations : 0;
@@ -205,9 +232,10 @@ void tcpm_mpc_reset(tcpm_mpc *m) { memset(m, 0, sizeof(*m)); }
 
 /* ------------------------------------------------------------------------------ the model */
 /* MPC._warm_plan: the previous plan shifted by one sample (or P_prev held), capped */
-static void warm_plan(const tcpm_mpc *m, double P_prev, const double *Pu, double *ub) {
+static void warm_plan(const tcpm_mpc *m, double P_max, double P_prev, const double *Pu,
+                      double *ub) {
     for (int j = 0; j < MPC_N; j++) {
-        double v = m->have_plan ? m->plan[MPC_SHIFT[j]] : npclip(P_prev, 0.0, MPC_P_MAX);
+        double v = m->have_plan ? m->plan[MPC_SHIFT[j]] : npclip(P_prev, 0.0, P_max);
         ub[j] = npmin(v, Pu[j]);
     }
 }
@@ -270,13 +298,14 @@ static void linearise(tcpm_mpc *m, mpc_work *w, const double *z0, double F, doub
 
 /* MPC._qp_data: the condensed Gauss-Newton QP in dP = u - ub (and the slacks if soft) into the
    slot's H, f, A, bounds (DAQP: the variables' bounds first, then the rows) */
-static void qp_data(mpc_work *w, qp_slot *s, const double *ub, const double *ref,
-                    double P_prev, const double *Tlim, const double *Pu, int soft) {
+static void qp_data(mpc_work *w, qp_slot *s, const tcpm_mpc_tuning *t, const double *ub,
+                    const double *ref, double P_prev, const double *Tlim, const double *Pu,
+                    int soft) {
     const int N = MPC_N, K = MPC_K;
     const double *Go = w->G + N * N;
     /* J and wJ stored transposed (a move's column contiguous over the output points) */
     for (int k = 0; k < K; k++) {
-        double c = w->dy[k] / MPC_Y_SCALE;
+        double c = w->dy[k] / t->y_scale;
         for (int j = 0; j < N; j++) {
             double Jkj = Go[k * N + j] * c;                      /* Go * (dy / y_scale) */
             w->J[j * K + k] = Jkj;
@@ -288,7 +317,7 @@ static void qp_data(mpc_work *w, qp_slot *s, const double *ub, const double *ref
     /* J.T @ wJ and wJ.T @ e: each sum over the output points in their order, four sums at a
        time (independent chains of additions) */
     double e[MPC_K];
-    for (int k = 0; k < K; k++) e[k] = (w->y[k] - ref[k]) / MPC_Y_SCALE;
+    for (int k = 0; k < K; k++) e[k] = (w->y[k] - ref[k]) / t->y_scale;
     for (int i = 0; i < N; i++) {
         const double *Ji = w->J + i * K;
         int j = 0;
@@ -301,22 +330,22 @@ static void qp_data(mpc_work *w, qp_slot *s, const double *ub, const double *ref
                 s2 += Ji[k] * a2[k];
                 s3 += Ji[k] * a3[k];
             }
-            w->Hq[i * N + j] = 2.0 * s0 + MPC_HDU[i][j];
-            w->Hq[i * N + j + 1] = 2.0 * s1 + MPC_HDU[i][j + 1];
-            w->Hq[i * N + j + 2] = 2.0 * s2 + MPC_HDU[i][j + 2];
-            w->Hq[i * N + j + 3] = 2.0 * s3 + MPC_HDU[i][j + 3];
+            w->Hq[i * N + j] = 2.0 * s0 + w->Hdu[i * N + j];
+            w->Hq[i * N + j + 1] = 2.0 * s1 + w->Hdu[i * N + j + 1];
+            w->Hq[i * N + j + 2] = 2.0 * s2 + w->Hdu[i * N + j + 2];
+            w->Hq[i * N + j + 3] = 2.0 * s3 + w->Hdu[i * N + j + 3];
         }
         for (; j < N; j++) {
             const double *a0 = w->wJ + j * K;
             double s0 = 0.0;
             for (int k = 0; k < K; k++) s0 += Ji[k] * a0[k];
-            w->Hq[i * N + j] = 2.0 * s0 + MPC_HDU[i][j];
+            w->Hq[i * N + j] = 2.0 * s0 + w->Hdu[i * N + j];
         }
         const double *wi = w->wJ + i * K;
         double ge = 0.0;
         for (int k = 0; k < K; k++) ge += wi[k] * e[k];
         double dm = i < N - 1 ? w->du0[i] - w->du0[i + 1] : w->du0[i];   /* Dm.T @ du0 */
-        w->g[i] = 2.0 * ge + 2.0 * MPC_W_DU * dm / (MPC_P_MAX * MPC_P_MAX);
+        w->g[i] = 2.0 * ge + 2.0 * t->w_du * dm / (t->P_max * t->P_max);
     }
     const int n = s->n;
     memset(s->H, 0, sizeof(double) * (size_t)n * n);
@@ -337,7 +366,7 @@ static void qp_data(mpc_work *w, qp_slot *s, const double *ub, const double *ref
            eps_s * scale^2 instead of eps_s (far better conditioned for DAQP's Cholesky) */
         for (int i = 0; i < N; i++) {
             s->H[(N + i) * n + N + i] = MPC_EPS_S * (MPC_SLACK_SCALE * MPC_SLACK_SCALE);
-            s->f[N + i] = MPC_RHO * MPC_SLACK_SCALE;
+            s->f[N + i] = t->rho * MPC_SLACK_SCALE;
             s->A[i * n + N + i] = -MPC_SLACK_SCALE;
             s->bl[N + i] = 0.0;
             s->bu[N + i] = MPC_INF;
@@ -384,16 +413,18 @@ static int all_finite(const double *v, int n) {
 }
 
 /* ------------------------------------------------------------------------------ MPC.solve */
-int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, const double *ref,
-                   double P_prev, double T_amb, double d, const double *T_limit,
-                   const double *P_upper, tcpm_mpc_result *res) {
+int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const tcpm_mpc_tuning *t, const double *z0,
+                   double F, const double *ref, double P_prev, double T_amb, double d,
+                   const double *T_limit, const double *P_upper, tcpm_mpc_result *res) {
     mpc_work *w = wk != NULL ? (mpc_work *)wk->p : NULL;
     double Pu[MPC_N], ub[MPC_N], dP[MPC_N];
     const int N = MPC_N;
     int it = 0, status = TCPM_MPC_OK;
+    int tuned = tcpm_mpc_tuning_check(t) == 0;
+    double P_max = tuned ? t->P_max : NAN;
     for (int j = 0; j < N; j++)
-        Pu[j] = P_upper == NULL ? MPC_P_MAX : npclip(P_upper[j], 0.0, MPC_P_MAX);
-    int valid = w != NULL && all_finite(z0, MPC_NZ) && isfinite(F) && all_finite(ref, MPC_K) &&
+        Pu[j] = P_upper == NULL ? P_max : npclip(P_upper[j], 0.0, P_max);
+    int valid = tuned && w != NULL && all_finite(z0, MPC_NZ) && isfinite(F) && all_finite(ref, MPC_K) &&
                 isfinite(P_prev) && isfinite(T_amb) && isfinite(d) &&
                 all_finite(T_limit, N) && (P_upper == NULL || all_finite(P_upper, N));
     if (!valid) {
@@ -407,7 +438,9 @@ int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, c
         m->have_plan = 1;
         res->power = ub[0];
         memcpy(res->plan, ub, sizeof(ub));
-        for (int j = 0; j < N; j++) res->temperatures[j] = m->have_last ? m->last_T[j] : MPC_T_AMB;
+        /* before any trajectory: the settings' ambient (else the solve's, else 0 K: finite) */
+        double T_rest = t != NULL && isfinite(t->T_amb) ? t->T_amb : isfinite(T_amb) ? T_amb : 0.0;
+        for (int j = 0; j < N; j++) res->temperatures[j] = m->have_last ? m->last_T[j] : T_rest;
         for (int i = 0; i < MPC_K; i++) res->outputs[i] = m->have_last ? m->last_y[i] : 0.0;
         res->iterations = 0;
         res->status = TCPM_MPC_QP_FAILED;
@@ -415,9 +448,10 @@ int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, c
         return res->status;
     }
     w->qp_iterations = 0;
-    warm_plan(m, P_prev, Pu, ub);
+    tcpm_mpc_move_hessian(t, w->Hdu);
+    warm_plan(m, P_max, P_prev, Pu, ub);
     /* zero power cools monotonically towards T_amb + d / G: the hard QP is feasible */
-    double T_inf = T_amb + d / MPC_G_LOW;
+    double T_inf = T_amb + d / t->G_low;
     double zmax = z0[0], tmin = T_limit[0];
     for (int i = 1; i < MPC_NZ; i++) zmax = npmax(zmax, z0[i]);
     for (int j = 1; j < N; j++) tmin = npmin(tmin, T_limit[j]);
@@ -428,12 +462,12 @@ int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, c
         int have = soft ? m->have_sense_soft : m->have_sense_hard;
         const int *saved = soft ? m->sense_soft : m->sense_hard;
         for (int i = 0; i < s->m; i++) sense_cur[i] = have ? saved[i] : 0;
-        warm_plan(m, P_prev, Pu, ub);
+        warm_plan(m, P_max, P_prev, Pu, ub);
         int failed = 0;
-        for (int k = 1; k <= MPC_MAX_ITER; k++) {
+        for (int k = 1; k <= t->max_iter; k++) {
             it = k;
             linearise(m, w, z0, F, T_amb, ub, d);
-            qp_data(w, s, ub, ref, P_prev, T_limit, Pu, soft);
+            qp_data(w, s, t, ub, ref, P_prev, T_limit, Pu, soft);
             if (slot_solve(s, sense_cur, sense_new, &w->qp_iterations) != 0 || !all_finite(s->x, s->n)) {
                 failed = 1;
                 break;
@@ -457,13 +491,13 @@ int tcpm_mpc_solve(tcpm_mpc *m, tcpm_mpc_work *wk, const double *z0, double F, c
                 step = npmax(step, fabs(dP[j]));
             }
             memcpy(sense_cur, sense_new, sizeof(int) * (size_t)s->m);
-            if (step <= MPC_TOL * MPC_P_MAX) break;
+            if (step <= t->tol * P_max) break;
         }
         if (failed) {
             if (soft) {
                 m->have_sense_soft = 0;
                 status = TCPM_MPC_QP_FAILED;
-                warm_plan(m, P_prev, Pu, ub);
+                warm_plan(m, P_max, P_prev, Pu, ub);
                 break;
             }
             m->have_sense_hard = 0;

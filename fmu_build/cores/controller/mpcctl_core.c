@@ -29,6 +29,7 @@
 #include "ctrl_gen.h"
 #include "ctrl_shared.h"
 #include "ctrl_sizes.h"
+#include "mpc_tuning.h"
 #include "mpcctl_limits.h"
 #include "tcpm_config.h"
 #include "tcpm_core.h"
@@ -40,6 +41,8 @@ enum { O_U, O_P, O_Y, O_RNEXT, O_CPLAN, O_TEST, O_FEST, O_DEST, O_STDT, O_STDF, 
        O_TCAP, O_SLACK, O_INC };
 enum { I_STATUS, I_NSKIPPED, I_NQPFAIL, I_ITER, I_JUMPS, I_OUTLIERS, I_CONSISTENT, I_WARY };
 
+/* the MPC's per-run settings, compiled in from the Python controller's (mpc_tuning.h) */
+static const tcpm_mpc_tuning MPC_TUNING = MPC_TUNING_INIT;
 static const double P_START[MPCCTL_NP] = CTRL_P_START;
 static const double P_LO[MPCCTL_NP] = CTRL_P_LO;
 static const double P_HI[MPCCTL_NP] = CTRL_P_HI;
@@ -148,7 +151,7 @@ static void sample(tcpm_model *m) {
     P_upper = Pu;
 #endif
     tcpm_mpc_result res;
-    tcpm_mpc_solve(&m->mpc, m->work, est.z, F_hat, ref, m->P_prev, m->Tamb, est.d, Tlim,
+    tcpm_mpc_solve(&m->mpc, m->work, &MPC_TUNING, est.z, F_hat, ref, m->P_prev, m->Tamb, est.d, Tlim,
                    P_upper, &res);
     memcpy(m->last_T, res.temperatures, sizeof m->last_T);
     m->have_last = 1;
