@@ -550,3 +550,30 @@ def test_structural_plant_delays_the_measurement_and_is_two_node(tmp_path):
         p.write_text(edit(STRUCTURED))
         with pytest.raises(SpecError, match=key.replace(".", r"\.")):
             load_spec(p)
+
+
+def test_default_solver_is_c_and_gives_the_gn_rows(tmp_path):
+    """An MPC that leaves the solver out runs the C core ("c", no solver key in its settings,
+    so its id is not a "gn" run's); one naming "gn" keeps the key; a PID keeps the "gn" it
+    always had. The C core's rows equal the Python solve's within 1e-6 relative."""
+    from tcp_muscle.experiments.campaign.run import METRICS
+
+    extra = '\n[[controller]]\nname = "mpc_gn"\ntype = "mpc"\nsolver = "gn"\n'
+    spec = load_spec(write_spec(tmp_path, extra=extra))
+    runs = {(r.plant, r.controller, r.scenario): r for r in spec.runs}
+    assert "solver" not in runs["nominal", "mpc", "step"].settings["controller"]
+    assert runs["nominal", "mpc_gn", "step"].settings["controller"]["solver"] == "gn"
+    assert runs["nominal", "pid", "step"].settings["controller"]["solver"] == "gn"
+    numeric = [k for k in METRICS if k not in TIMING_COLUMNS]
+    for sc in ("step", "from_csv"):
+        c, gn = runs["nominal", "mpc", sc], runs["nominal", "mpc_gn", sc]
+        assert c.run_id != gn.run_id
+        rc = run_one(spec, c.run_id, tmp_path / f"c_{sc}")
+        rg = run_one(spec, gn.run_id, tmp_path / f"gn_{sc}")
+        assert rc["status"] == rg["status"] == "ok"
+        for k in numeric:
+            a, b = rc[k], rg[k]
+            if isinstance(a, float) and isinstance(b, float):
+                assert math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-12), (sc, k, a, b)
+            else:
+                assert a == b, (sc, k, a, b)

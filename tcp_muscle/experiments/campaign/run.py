@@ -21,6 +21,11 @@ import numpy as np
 
 from tcp_muscle.model import Params
 
+#: the MPC's solver when a controller of the spec leaves it out (then absent from the run's
+#: settings and id): the C core, whose rows equal the Python solve's ("gn") within 1e-6
+#: relative (tests/test_campaign.py)
+DEFAULT_SOLVER = "c"
+
 #: the result columns measured by wall clock: they differ between repeats of the same run
 TIMING_COLUMNS = ("solve_p50_ms", "solve_p95_ms", "solve_max_ms", "wall_s")
 
@@ -50,7 +55,8 @@ def settings_to_tracking(settings: dict, fmu_path: Path | None = None):
         fmu_path=fmu_path if pl["kind"] == "fmu" else None, dt=settings["dt"],
         T_max=settings["T_max"], P_max=settings["P_max"], T0_guess=c["T0_guess"],
         noise_length=settings["noise_length"], seed=settings["seed"],
-        use_temperature=c["use_temperature"], solver=c["solver"], bound=settings["bound"],
+        use_temperature=c["use_temperature"], solver=c.get("solver", DEFAULT_SOLVER),
+        bound=settings["bound"],
         strain_limit=c["strain_limit"], k_sigma=c["k_sigma"], mpc=dict(c["mpc"]),
         estimator=dict(c["estimator"]), sensor_delay=c["sensor_delay"],
         T_sensor_lag=c["T_sensor_lag"], T_sensor_at=c["T_sensor_at"],

@@ -21,7 +21,8 @@ Tables (all optional except ``[[controller]]`` and ``[[scenario]]``)::
                       strain_limit, t0_guess, mpc = {...}, estimator = {...}, and what the
                       estimator is told: sensor_delay [s], T_sensor_lag [s], T_sensor_at,
                       length_sensor_lag [s] (in a run's settings only when given, so the
-                      ids of the runs without it stay)
+                      ids of the runs without it stay); the MPC's solver (default "c",
+                      ``run.DEFAULT_SOLVER``) likewise
     [[scenario]]      name, builtin (default: name) | reference = "ref.csv", duration,
                       load, load_steps = [[t, N]], t_amb, ambient_steps = [[t, K]],
                       tell_ambient
@@ -432,6 +433,8 @@ def _controllers(ctx: _Ctx, data: dict) -> list[tuple[str, dict]]:
     from tcp_muscle.controllers.estimator import EKFSettings
     from tcp_muscle.controllers.mpc import MPCSettings
 
+    from .run import DEFAULT_SOLVER
+
     items = data.get("controller")
     if not isinstance(items, list) or not items:
         raise ctx.fail("controller", "missing: give at least one [[controller]] table")
@@ -454,7 +457,8 @@ def _controllers(ctx: _Ctx, data: dict) -> list[tuple[str, dict]]:
             for k in ("solver", "k_sigma", "t0_guess", "mpc", "estimator"):
                 if k in c:
                     raise ctx.fail(f"{key}.{k}", "an MPC setting; this controller is a PID")
-        solver = ctx.typed(c, "solver", f"{key}.solver", str, "gn")
+        solver = ctx.typed(c, "solver", f"{key}.solver", str,
+                           DEFAULT_SOLVER if kind == "mpc" else "gn")
         if solver not in ("gn", "c", "sqpmethod", "ipopt"):
             raise ctx.fail(f"{key}.solver", f"{solver!r} is unknown; allowed: gn, c, "
                            "sqpmethod, ipopt")
@@ -471,7 +475,10 @@ def _controllers(ctx: _Ctx, data: dict) -> list[tuple[str, dict]]:
             "type": kind,
             "use_temperature": ctx.typed(c, "use_temperature", f"{key}.use_temperature",
                                          bool, False),
-            "solver": solver,
+            # the solver is in the settings (and the id) when the spec names it; an MPC that
+            # leaves it to the default has none (DEFAULT_SOLVER); a PID keeps the "gn" it
+            # always had (it has no solver): their ids stay as they were
+            **({"solver": solver} if "solver" in c or kind == "pid" else {}),
             "k_sigma": ctx.number(c, "k_sigma", f"{key}.k_sigma", 2.0, lo=0.0),
             "strain_limit": ctx.typed(c, "strain_limit", f"{key}.strain_limit", bool, True),
             "T0_guess": ctx.number(c, "t0_guess", f"{key}.t0_guess", None, lo=0.0,
