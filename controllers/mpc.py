@@ -48,7 +48,9 @@ dominates), IPOPT ~50x slower; all reach the same RMSE (the output nonlinearity 
 ``fmu_build/cores/controller/mpc_core.c``, through ctypes): the formulas are CasADi's C of this
 object's Functions (:mod:`.mpc_codegen`), the NumPy steps of :meth:`MPC.solve` are written
 again in C, and the QP is solved by DAQP (Arnstrom, Bemporad & Axehill, IEEE TAC 67 (2022)),
-hot-started from the last solution's active set. DAQP solves these QPs to about 1e-12 W of
+hot-started from the last solution's active set. The settings' scalars (P_max, T_amb, the
+weights, the stop rule, ``G_low``) are the solve's run-time data, not compiled in: MPCs of one
+model and grid share one host library. DAQP solves these QPs to about 1e-12 W of
 the exact KKT solution, qpOASES (with its regularisation) to about 1e-7 W; ``qp="daqp"``
 makes the Python solve use DAQP too (the ``daqp`` binding of the same version), which the C
 core then equals to about 1e-12 W (``tests/test_mpc_c.py``, ``benchmarks/bench_mpc_c.py``).

@@ -82,12 +82,18 @@ int tcpm_mpc_tuning_check(const tcpm_mpc_tuning *t) {
 void tcpm_mpc_move_hessian(const tcpm_mpc_tuning *t, double *H) {
     const int N = MPC_N;
     double c = 2.0 * t->w_du, P2 = t->P_max * t->P_max;
-    for (int i = 0; i < N; i++)
-        for (int j = 0; j < N; j++) {
-            double dd = i == j ? (i < N - 1 ? 2.0 : 1.0) : (i - j == 1 || j - i == 1 ? -1.0 : 0.0);
-            H[i * N + j] = c * dd / P2;
+    /* the zeros of Dm'Dm give +0.0 (c >= 0, P2 > 0 finite): only the three diagonals */
+    memset(H, 0, sizeof(double) * (size_t)N * N);
+    double off = c * -1.0 / P2;
+    for (int i = 0; i < N; i++) {
+        H[i * N + i] = c * (i < N - 1 ? 2.0 : 1.0) / P2;
+        if (i + 1 < N) {
+            H[i * N + i + 1] = off;
+            H[(i + 1) * N + i] = off;
         }
+    }
 }
+
 int tcpm_mpc_newton_restarts(const tcpm_mpc *m) { return m->newton_restarts; }
 int tcpm_mpc_qp_iterations(const tcpm_mpc_work *w) {
     return w->p != NULL ? ((const mpc_work *)w->p)->qp_iterations : 0;
