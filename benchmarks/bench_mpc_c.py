@@ -99,8 +99,27 @@ def c_driver(calls, passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
     return times * 1e-9, power
 
 
+def construction_times() -> tuple[float, float]:
+    """Seconds to construct ``MPC(solver="c")`` and ``MPC(solver="gn")`` of the standard model
+    with settings no earlier MPC had (P_max, T_amb, w_du): the C core's host library is the
+    model's (its tuning is run-time data), so nothing is compiled once it is cached."""
+    from tcp_muscle.controllers.mpc import MPC
+    from tcp_muscle.model import presets
+
+    p = presets.paper_3x3()
+    MPC(p, solver="c")                      # the model's library built (or cached)
+    kw = dict(P_max=0.4321, T_amb=301.7, w_du=3.3e-3)
+    t0 = time.perf_counter()
+    MPC(p, solver="c", **kw)
+    t_c = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    MPC(p, solver="gn", **kw)
+    return t_c, time.perf_counter() - t0
+
+
 def run(quick: bool = False) -> list[dict]:
     """Rows in the format of ``tcp-muscle bench``."""
+    t_build, t_gn_build = construction_times()
     calls = record_standard(100.0 if quick else None)
     t_gn, P_gn = replay(calls)
     t_gd, P_gd = replay(calls, qp="daqp")
@@ -127,6 +146,9 @@ def run(quick: bool = False) -> list[dict]:
         dict(name="MPC solve p99, C driver (tcpm_mpc_solve)", value=pct(t_d, 99) * 1e3,
              unit="us", target="", baseline="solver gn (qpOASES) p99 [us]",
              baseline_value=g99 * 1e3, ratio=g99 / pct(t_d, 99)),
+        dict(name="MPC(solver c) build, other P_max/T_amb/w_du", value=t_build,
+             unit="s", target="", baseline="MPC(solver gn) build, same settings",
+             baseline_value=t_gn_build, ratio=t_gn_build / t_build),
         dict(name="MPC max |command c - gn|, same inputs", value=float(np.max(np.abs(P_c - P_gn))),
              unit="W", target="<= 1e-7", baseline=f"{len(calls)} solves", baseline_value=None,
              ratio=None),
