@@ -108,12 +108,11 @@ def construction_times() -> tuple[float, float]:
 
     p = presets.paper_3x3()
     MPC(p, solver="c")                      # the model's library built (or cached)
-    kw = dict(P_max=0.4321, T_amb=301.7, w_du=3.3e-3)
     t0 = time.perf_counter()
-    MPC(p, solver="c", **kw)
+    MPC(p, solver="c", P_max=0.4321, T_amb=301.7, w_du=3.3e-3)
     t_c = time.perf_counter() - t0
     t0 = time.perf_counter()
-    MPC(p, solver="gn", **kw)
+    MPC(p, solver="gn", P_max=0.4321, T_amb=301.7, w_du=3.3e-3)
     return t_c, time.perf_counter() - t0
 
 
