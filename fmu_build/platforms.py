@@ -14,12 +14,14 @@ macOS.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import platform as _platform
 import re
 import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -171,13 +173,82 @@ def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path]
         if p.name.endswith("-linux"):
             cmd += ["-fPIC", "-lm"]
     out.parent.mkdir(parents=True, exist_ok=True)
+    cached = _cache_entry(cmd, sources, out)
+    if cached is not None and cached.is_file():
+        shutil.copyfile(cached, out)
+        os.chmod(out, 0o755)
+        return out
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=cwd)
     if r.returncode != 0:
         raise RuntimeError(f"compiling the native FMU for {name} failed ({' '.join(cmd)}):\n"
                            f"{r.stderr}")
     for extra in (".pdb", ".lib"):   # zig's debug database and import library: not shipped
         out.with_suffix(extra).unlink(missing_ok=True)
+    if cached is not None:
+        _store(out, cached)
     return out
+
+
+#: ``TCPM_BUILD_CACHE=0`` compiles every binary afresh (the binary cache is on otherwise)
+BUILD_CACHE_ENV = "TCPM_BUILD_CACHE"
+_COMPILERS: dict[tuple[str, ...], str] = {}
+
+
+def _compiler_identity(compiler: tuple[str, ...]) -> str:
+    """The compiler's command and ``--version`` text (once per process)."""
+    if compiler not in _COMPILERS:
+        r = subprocess.run([*compiler, "--version"], capture_output=True, text=True,
+                           timeout=120)
+        _COMPILERS[compiler] = " ".join(compiler) + "\0" + r.stdout + r.stderr
+    return _COMPILERS[compiler]
+
+
+def _cache_entry(cmd: list[str], sources: Sequence[Path], out: Path) -> Path | None:
+    """Where the binary of ``cmd`` is cached, or None when the cache is off.
+
+    Content-addressed: the key hashes the compiler (its ``--version``), every argument of the
+    command with the output by its name, each include folder's ``.h``/``.c`` files and each
+    file named on the command line (sources, object files) by name and contents. Compilation
+    is deterministic (the binaries are reproducible), so a cached binary is the one the
+    command would write."""
+    if os.environ.get(BUILD_CACHE_ENV, "1").strip().lower() in ("0", "no", "off", "false"):
+        return None
+    from .host_library import default_cache_dir
+
+    source_names = {str(s): s for s in sources} | {s.name: s for s in sources}
+    n_compiler = 1 if cmd[0] != sys.executable else 4    # cc, or python -m ziglang cc
+    h = hashlib.sha256(b"tcpm-binary-1\0")
+    h.update(_compiler_identity(tuple(cmd[:n_compiler])).encode())
+    for arg in cmd[n_compiler:]:
+        if arg == str(out):
+            h.update(b"\0out\0" + out.name.encode())
+        elif arg.startswith("-I") and Path(arg[2:]).is_dir():
+            h.update(b"\0inc\0" + Path(arg[2:]).name.encode())
+            for f in sorted(Path(arg[2:]).iterdir()):
+                if f.suffix in (".h", ".c") and f.is_file():
+                    h.update(b"\0" + f.name.encode() + b"\0" + f.read_bytes())
+        elif arg in source_names:
+            f = source_names[arg]
+            h.update(b"\0src\0" + f.name.encode() + b"\0" + f.read_bytes())
+        elif not arg.startswith("-") and Path(arg).is_file():
+            h.update(b"\0file\0" + Path(arg).name.encode() + b"\0" + Path(arg).read_bytes())
+        else:
+            h.update(b"\0arg\0" + arg.encode())
+    return default_cache_dir() / "bin" / h.hexdigest()[:32] / out.name
+
+
+def _store(built: Path, entry: Path) -> None:
+    """Copy ``built`` into the cache at ``entry`` (atomically: concurrent builders of the same
+    binary leave one complete file)."""
+    entry.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=entry.parent, prefix=".bin_")
+    os.close(fd)
+    try:
+        shutil.copyfile(built, tmp)
+        os.replace(tmp, entry)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def fmi_functions(fmi_version: int, header_dir: Path) -> set[str]:

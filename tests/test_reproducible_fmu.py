@@ -35,7 +35,9 @@ def _members_are_normalised(fmu: Path) -> None:
 
 
 @pytest.mark.parametrize("backend", ["python", "native"])
-def test_two_builds_are_byte_identical(tmp_path, backend):
+def test_two_builds_are_byte_identical(tmp_path, backend, monkeypatch):
+    # the second build compiles afresh (not a copy from the binary cache)
+    monkeypatch.setenv("TCPM_BUILD_CACHE", "0")
     a, b, fmu = _two(backend, tmp_path)
     assert a == b
     _members_are_normalised(fmu)
