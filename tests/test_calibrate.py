@@ -4,8 +4,6 @@ one-line errors (exit code 2) for bad data."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -109,15 +107,17 @@ BAD = {
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_data_one_line_exit_2(tmp_path, case):
+def test_bad_data_one_line_exit_2(tmp_path, case, capsys):
+    """In this process (``main``, as the ``tcp-muscle`` script calls it: an exception it lets
+    through fails the test); test_docs.py runs a bad argument as a separate process."""
     text, needle = BAD[case]
     f = tmp_path / f"{case}.csv"
     f.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "calibrate", "--data", str(f)],
-                       capture_output=True, text=True)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    code = main(["calibrate", "--data", str(f)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
     assert needle in lines[0]
 
 

@@ -158,24 +158,55 @@ def _minimal(sp) -> list[str]:
 CLI = ["-c", "import sys; from tcp_muscle.cli import main; sys.exit(main())"]
 
 
-@pytest.mark.parametrize("name", sorted(_subcommands()))
-def test_every_command_gives_a_one_line_error_and_exit_2_on_bad_arguments(name, tmp_path):
-    """What the README promises for bad arguments, for every command: an unknown option, and
-    (where the command takes one) an unknown preset."""
-    import subprocess
-    import sys
-
+def _bad_argument_cases(name: str) -> list[tuple[list[str], str]]:
+    """(arguments, the word the error must name): an unknown option, and (where the command
+    takes one) an unknown preset."""
     minimal = _minimal(_subcommands()[name])
     cases = [([*minimal, "--no-such-option"], "--no-such-option")]
     if "--preset" in _subcommands()[name]._option_string_actions:
         cases.append(([*minimal, "--preset", "no_such_preset"], "no_such_preset"))
-    for args, needle in cases:
+    return cases
+
+
+def _assert_one_line_error(code: int, err: str, args: list[str], needle: str) -> None:
+    assert code == 2, (args, err[-500:])
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in err, lines
+    assert needle in lines[0], lines
+
+
+@pytest.mark.parametrize("name", sorted(_subcommands()))
+def test_every_command_gives_a_one_line_error_and_exit_2_on_bad_arguments(
+        name, tmp_path, monkeypatch, capsys):
+    """What the README promises for bad arguments, for every command: an unknown option, and
+    (where the command takes one) an unknown preset. In this process (``main``, as the
+    ``tcp-muscle`` script calls it: an exception it lets through fails the test);
+    :func:`test_a_bad_argument_in_a_subprocess_gives_one_line` checks the process itself."""
+    from tcp_muscle.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    for args, needle in _bad_argument_cases(name):
+        capsys.readouterr()
+        try:
+            code = main([name, *args])
+        except SystemExit as e:                      # argparse's errors
+            code = e.code
+        captured = capsys.readouterr()
+        assert captured.out == "", (args, captured.out[-500:])
+        _assert_one_line_error(code, captured.err, args, needle)
+    assert not [p for p in tmp_path.iterdir()], "nothing may be written on bad arguments"
+
+
+@pytest.mark.parametrize("name", ["equilibrium"])
+def test_a_bad_argument_in_a_subprocess_gives_one_line(name, tmp_path):
+    """The same as a separate process: nothing else (no warning at import) reaches stderr."""
+    import subprocess
+    import sys
+
+    for args, needle in _bad_argument_cases(name):
         r = subprocess.run([sys.executable, *CLI, name, *args], capture_output=True,
                            text=True, cwd=tmp_path)
-        assert r.returncode == 2, (args, r.stderr[-500:])
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in r.stderr, lines
-        assert needle in lines[0], lines
+        _assert_one_line_error(r.returncode, r.stderr, args, needle)
     assert not [p for p in tmp_path.iterdir()], "nothing may be written on bad arguments"
 
 

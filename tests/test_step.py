@@ -269,6 +269,23 @@ def test_cli_argparse_errors_exit_2(capsys):
 CLI = [sys.executable, "-c", "import sys; from tcp_muscle.cli import main; sys.exit(main())"]
 
 
+class Done:
+    """What a command run in this process gave: exit code, stdout, stderr."""
+
+    def __init__(self, returncode: int, stdout: str, stderr: str):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def run_cli(capsys, args: list[str]) -> Done:
+    """``tcp-muscle ARGS`` in this process (``main``, as the script calls it: an exception it
+    lets through fails the test; the process boundary itself is checked by
+    :func:`test_cli_error_in_a_subprocess_has_no_traceback`)."""
+    capsys.readouterr()
+    code = main(args)
+    out = capsys.readouterr()
+    return Done(code, out.out, out.err)
+
+
 def test_cli_error_in_a_subprocess_has_no_traceback(tmp_path):
     r = subprocess.run([*CLI, "step", "--power", "-2", "--load", "1", "--out", str(tmp_path)],
                        capture_output=True, text=True)
@@ -279,14 +296,14 @@ def test_cli_error_in_a_subprocess_has_no_traceback(tmp_path):
 
 @pytest.mark.slow
 def test_cli_step_past_the_temperature_range_ends_with_one_line_and_writes_what_it_has(
-        real, tmp_path):
+        real, tmp_path, capsys):
     """5 W under 0.5 N heats paper_3x3 towards 454 K, above the model's 453.15 K: the run ends
     where the thermal solution crosses 453.15 K, with a one-line error naming the limit, the
     time and the values, exit 1, CSV and summary of what was recorded, no traceback."""
     power, load, T_top = 5.0, 0.5, 453.15
     out = tmp_path / "out"
-    r = subprocess.run([*CLI, "step", "--power", str(power), "--load", str(load), "--fmu",
-                        str(real), "--out", str(out)], capture_output=True, text=True)
+    r = run_cli(capsys, ["step", "--power", str(power), "--load", str(load), "--fmu",
+                         str(real), "--out", str(out)])
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr + r.stdout
     err = r.stderr.strip().splitlines()
@@ -309,16 +326,15 @@ def test_cli_step_past_the_temperature_range_ends_with_one_line_and_writes_what_
 
 
 @pytest.mark.slow
-def test_cli_step_overload_names_the_strain_limit(real, tmp_path):
+def test_cli_step_overload_names_the_strain_limit(real, tmp_path, capsys):
     """Heating under 1.5 N reaches the strain limit (library: OverloadError); the CLI names
     it, with the load, and exits 1; the other power's response is complete."""
     from tcp_muscle.model import OverloadError
 
     with pytest.raises(OverloadError):
         coil_equilibrium(P, 420.0, 1.5)
-    r = subprocess.run([*CLI, "step", "--power", "1", "--power", "5", "--load", "1.5",
-                        "--duration", "30", "--fmu", str(real), "--out", str(tmp_path)],
-                       capture_output=True, text=True)
+    r = run_cli(capsys, ["step", "--power", "1", "--power", "5", "--load", "1.5",
+                         "--duration", "30", "--fmu", str(real), "--out", str(tmp_path)])
     assert r.returncode == 1 and "Traceback" not in r.stderr + r.stdout
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and "overload" in err[0] and "strain_limit" in err[0], r.stderr
@@ -328,11 +344,11 @@ def test_cli_step_overload_names_the_strain_limit(real, tmp_path):
 
 
 @pytest.mark.parametrize("content", [b"not an fmu", b"PK\x05\x06" + b"\0" * 18])
-def test_cli_step_fmu_that_is_not_an_fmu_exits_2(tmp_path, content):
+def test_cli_step_fmu_that_is_not_an_fmu_exits_2(tmp_path, content, capsys):
     bad = tmp_path / "bad.fmu"
     bad.write_bytes(content)     # a text file, and an empty zip archive
-    r = subprocess.run([*CLI, "step", "--power", "1", "--load", "0.5", "--fmu", str(bad),
-                        "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    r = run_cli(capsys, ["step", "--power", "1", "--load", "0.5", "--fmu", str(bad),
+                         "--out", str(tmp_path / "out")])
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     err = r.stderr.strip().splitlines()
