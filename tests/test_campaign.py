@@ -39,7 +39,7 @@ worst = 2
 kind = "{kind}"
 {fmu}
 [plant.monte_carlo]
-samples = 2
+samples = {samples}
 seed = 5
 h_conv = {{ dist = "uniform", low = 0.7, high = 1.3 }}
 specific_heat = {{ dist = "normal", mean = 1.0, std = 0.1 }}
@@ -65,11 +65,14 @@ load_steps = [[1.6, 1.3]]
 
 
 def write_spec(d: Path, kind: str = "library", fmu: Path | None = None,
-               duration: float = 3.0, extra: str = "") -> Path:
-    """A 12-run spec (3 plants x 2 controllers x 2 scenarios) of very short runs in ``d``."""
+               duration: float = 3.0, extra: str = "", samples: int = 2) -> Path:
+    """A spec of very short runs in ``d``: (1 + ``samples``) plants x 2 controllers x 2
+    scenarios (12 runs by default). The Monte Carlo draws are sequential, so a spec with fewer
+    samples holds a subset of the runs (same ids) of one with more."""
     d.mkdir(parents=True, exist_ok=True)
     (d / "ref.csv").write_text("time,contraction\n0,-0.09\n1,-0.09\n1,-0.05\n3,-0.05\n")
-    text = SPEC.format(kind=kind, fmu=f'fmu = "{fmu}"' if fmu else "", duration=duration)
+    text = SPEC.format(kind=kind, fmu=f'fmu = "{fmu}"' if fmu else "", duration=duration,
+                       samples=samples)
     p = d / "tiny.toml"
     p.write_text(text + extra)
     return p
@@ -222,9 +225,30 @@ def test_not_toml_and_negative_power_name_the_problem(tmp_path):
 
 
 # ------------------------------------------------------------------------------ running
+#: Monte Carlo samples of the campaigns that run: 2 plants x 2 controllers x 2 scenarios = 8
+#: runs (a run costs about a second, nearly all of it setting the run up, whatever its length)
+RUN_SAMPLES = 1
+
+
+def step_only_spec(d: Path) -> Path:
+    """The serial campaign's spec without its second scenario: 4 of its runs (the failing one
+    among them), with the same ids."""
+    p = write_spec(d, samples=RUN_SAMPLES)
+    p.write_text(p.read_text().split('[[scenario]]\nname = "from_csv"')[0])
+    return p
+
+
+def serial_rows_of(out: Path, spec) -> list[dict]:
+    """The serial campaign's rows of the runs of ``spec`` (all of them among the serial ones)."""
+    ids = spec.by_id()
+    rows = [r for r in table(out) if r["run_id"] in ids]
+    assert len(rows) == len(ids)
+    return rows
+
+
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory):
-    """The 12-run campaign on one worker, with the always-failing run injected."""
+    """The 8-run campaign on one worker, with the always-failing run injected."""
     d = tmp_path_factory.mktemp("serial")
     attempts = d / "attempts"
     attempts.mkdir()
@@ -233,7 +257,7 @@ def serial(tmp_path_factory):
     old = os.environ.get("TCP_MUSCLE_TEST_ATTEMPTS")
     os.environ["TCP_MUSCLE_TEST_ATTEMPTS"] = str(attempts)
     try:
-        spec = load_spec(write_spec(d))
+        spec = load_spec(write_spec(d, samples=RUN_SAMPLES))
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             res = run_campaign(spec, d / "out", workers=1, progress=False, task=flaky)
@@ -365,7 +389,8 @@ def test_an_old_out_with_a_changed_spec_is_refused_naming_the_keys(serial, tmp_p
 
     spec, _, out, _ = serial
     before = sorted(p.name for p in (out / "results").iterdir())
-    text = spec.path.read_text().replace("samples = 2", "samples = 3").replace(
+    text = spec.path.read_text().replace(f"samples = {RUN_SAMPLES}",
+                                         f"samples = {RUN_SAMPLES + 1}").replace(
         "worst = 2", "worst = 1")
     p = spec.path.parent / "changed.toml"
     p.write_text(text)
@@ -401,30 +426,35 @@ def test_two_workers_give_the_serial_rows_even_when_a_worker_is_killed(serial, t
         os.kill(pid, signal.SIGKILL)
         killed.append(pid)
 
-    spec2 = load_spec(write_spec(tmp_path / "spec"))
+    spec2 = load_spec(step_only_spec(tmp_path / "spec"))       # 4 of the serial runs
     res = run_campaign(spec2, tmp_path / "out", workers=2, progress=False, task=flaky,
                        on_result=kill_one)
     assert killed, "no worker was busy after the first result"
     with pytest.raises(ProcessLookupError):
         os.kill(killed[0], 0)                      # the killed worker is gone
     rows2 = table(tmp_path / "out")
-    assert len(rows2) == len(spec.runs) == res.rows.__len__()
-    assert_rows_equal(table(out1), rows2)
+    assert len(rows2) == len(spec2.runs) == res.rows.__len__() == len(spec.runs) // 2
+    assert_rows_equal(serial_rows_of(out1, spec2), rows2)
     # some run was started by the killed worker and finished by another
     retried = [f for f in attempts.iterdir() if len(set(f.read_text().split())) > 1]
     assert retried
 
 
 @pytest.mark.slow
-def test_resume_after_sigkill_of_the_command_gives_every_id_once(tmp_path, tcp_fmu):
-    """The command SIGKILLed halfway (its whole process group: driver and workers), then run
+def test_resume_after_sigkill_of_the_command_gives_every_id_once(tmp_path, tcp_fmu,
+                                                                 capsys):
+    """The command SIGKILLed halfway (its whole process group: driver and worker), then run
     again into the same folder: the stored runs are skipped, every id is stored once, and the
     rows equal those of an uninterrupted campaign."""
-    spec_path = write_spec(tmp_path, kind="fmu", fmu=tcp_fmu)
+    from tcp_muscle.cli import main
+
+    spec_path = write_spec(tmp_path, kind="fmu", fmu=tcp_fmu, samples=RUN_SAMPLES)
     spec = load_spec(spec_path)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "tcp_muscle.cli", "campaign", str(spec_path), "--out",
-           str(out), "--workers", "2", "--no-progress", "--batch-rows", "1"]
+    args = ["campaign", str(spec_path), "--out", str(out), "--no-progress", "--batch-rows",
+            "1"]
+    # one worker: the process group is the driver and its worker process
+    cmd = [sys.executable, "-m", "tcp_muscle.cli", *args, "--workers", "1"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True, env=env)
@@ -440,9 +470,13 @@ def test_resume_after_sigkill_of_the_command_gives_every_id_once(tmp_path, tcp_f
     stored = {r["run_id"] for f in parts.glob("part-*.parquet")
               for r in pq.read_table(f).to_pylist()}
     assert 3 <= len(stored) < len(spec.runs)
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert f"{len(stored)} already stored" in r.stderr
+    # run again (in this process: what is tested is the folder the killed one left, not the
+    # process boundary; one worker does the rest)
+    capsys.readouterr()
+    code = main([*args, "--workers", "1"])
+    err = capsys.readouterr().err
+    assert code == 0, err[-2000:]
+    assert f"{len(stored)} already stored" in err
     rows = table(out)
     ids = [x["run_id"] for x in rows]
     assert sorted(ids) == sorted(x.run_id for x in spec.runs) and len(set(ids)) == len(ids)
@@ -480,19 +514,26 @@ def test_fmu_with_parameters_set_equals_the_fmu_built_with_them(tcp_fmu):
 @pytest.mark.slow
 def test_an_existing_scheduler_by_address_gives_the_same_rows(serial, tmp_path, monkeypatch):
     """``scheduler=ADDRESS`` runs on a cluster started elsewhere (here: a local one with its
-    own scheduler), with the FMU-less library plant; the rows equal the serial ones."""
+    own scheduler), with the FMU-less library plant; the rows equal the serial ones. (A
+    cluster of separate processes started the way docs/campaigns.md does is
+    tests/test_campaign_cluster.py's.)"""
     from distributed import LocalCluster
 
     from tests.fixtures.campaign_task import flaky
 
     spec, _, out1, _ = serial
     monkeypatch.delenv("TCP_MUSCLE_TEST_ATTEMPTS", raising=False)
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+    small = load_spec(step_only_spec(tmp_path / "spec"))       # 4 of the serial runs
+    assert len(small.runs) == len(spec.runs) // 2
+    # the cluster's worker a thread of this process (no worker process to start: what is
+    # tested is the client reaching a scheduler by its TCP address)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
                       dashboard_address=":0") as cluster:
-        res = run_campaign(load_spec(write_spec(tmp_path / "spec")), tmp_path / "out",
-                           scheduler=cluster.scheduler_address, progress=False, task=flaky)
-    assert res.workers == 1 and res.ran == len(spec.runs)
-    assert_rows_equal(table(out1), table(tmp_path / "out"))
+        assert cluster.scheduler_address.startswith("tcp://")
+        res = run_campaign(small, tmp_path / "out", scheduler=cluster.scheduler_address,
+                           progress=False, task=flaky)
+    assert res.workers == 1 and res.ran == len(small.runs) and res.failed == 1
+    assert_rows_equal(serial_rows_of(out1, small), table(tmp_path / "out"))
 
 
 STRUCTURED = """
