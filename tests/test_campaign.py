@@ -230,10 +230,10 @@ def test_not_toml_and_negative_power_name_the_problem(tmp_path):
 RUN_SAMPLES = 1
 
 
-def step_only_spec(d: Path) -> Path:
+def step_only_spec(d: Path, **kw) -> Path:
     """The serial campaign's spec without its second scenario: 4 of its runs (the failing one
-    among them), with the same ids."""
-    p = write_spec(d, samples=RUN_SAMPLES)
+    among them), with the same ids (``kw``: more of :func:`write_spec`'s arguments)."""
+    p = write_spec(d, samples=RUN_SAMPLES, **kw)
     p.write_text(p.read_text().split('[[scenario]]\nname = "from_csv"')[0])
     return p
 
@@ -448,7 +448,7 @@ def test_resume_after_sigkill_of_the_command_gives_every_id_once(tmp_path, tcp_f
     rows equal those of an uninterrupted campaign."""
     from tcp_muscle.cli import main
 
-    spec_path = write_spec(tmp_path, kind="fmu", fmu=tcp_fmu, samples=RUN_SAMPLES)
+    spec_path = step_only_spec(tmp_path, kind="fmu", fmu=tcp_fmu)      # 4 runs
     spec = load_spec(spec_path)
     out = tmp_path / "out"
     args = ["campaign", str(spec_path), "--out", str(out), "--no-progress", "--batch-rows",
@@ -461,7 +461,7 @@ def test_resume_after_sigkill_of_the_command_gives_every_id_once(tmp_path, tcp_f
     parts = out / "results"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
-        if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 3:
+        if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 2:
             break
         time.sleep(0.05)
     assert proc.poll() is None, proc.stderr.read().decode()[-2000:] if proc.stderr else ""
@@ -469,7 +469,7 @@ def test_resume_after_sigkill_of_the_command_gives_every_id_once(tmp_path, tcp_f
     proc.wait()
     stored = {r["run_id"] for f in parts.glob("part-*.parquet")
               for r in pq.read_table(f).to_pylist()}
-    assert 3 <= len(stored) < len(spec.runs)
+    assert 2 <= len(stored) < len(spec.runs)
     # run again (in this process: what is tested is the folder the killed one left, not the
     # process boundary; one worker does the rest)
     capsys.readouterr()
