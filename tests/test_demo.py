@@ -18,17 +18,48 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-c", "import sys; from tcp_muscle.cli import main; sys.exit(main())"]
 
 
+#: the preset whose demo runs as the README's main command does, a process of its own; the
+#: other presets' demos run in this process (``main``, as the script calls it), which checks
+#: the same code for one interpreter start-up less each
+MAIN_PRESET = "paper_3x3"
+
+
+class Done:
+    """What a command run in this process gave: exit code, stdout, stderr."""
+
+    def __init__(self, returncode: int, stdout: str, stderr: str):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
 @pytest.fixture(scope="module")
 def demo_cli(tmp_path_factory):
     """``tcp-muscle demo --quick --preset NAME`` run once per preset for this module: (the
-    finished process, its output folder)."""
+    finished process, or for presets other than :data:`MAIN_PRESET` the in-process run, and
+    its output folder)."""
+    import contextlib
+    import io
+    import os
+
+    from tcp_muscle.cli import main
+
     runs: dict = {}
 
     def run(name: str):
         if name not in runs:
             d = tmp_path_factory.mktemp(f"demo_{name}")
-            r = subprocess.run([*CLI, "demo", "--quick", "--preset", name, "--out",
-                                str(d / "out")], capture_output=True, text=True, cwd=d)
+            args = ["demo", "--quick", "--preset", name, "--out", str(d / "out")]
+            if name == MAIN_PRESET:
+                r = subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=d)
+            else:
+                out, err = io.StringIO(), io.StringIO()
+                here = os.getcwd()
+                os.chdir(d)
+                try:
+                    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                        code = main(args)     # an exception it lets through fails the test
+                finally:
+                    os.chdir(here)
+                r = Done(code, out.getvalue(), err.getvalue())
             runs[name] = r, d / "out"
         return runs[name]
     return run
@@ -38,7 +69,7 @@ def demo_cli(tmp_path_factory):
 def demo(demo_cli):
     """The paper's muscle through the README's main command (shortened): the output folder and
     its summary.json."""
-    r, out = demo_cli("paper_3x3")
+    r, out = demo_cli(MAIN_PRESET)
     assert r.returncode == 0, r.stderr[-3000:]
     return out, json.loads((out / "summary.json").read_text())
 
