@@ -232,9 +232,12 @@ RUN_SAMPLES = 1
 
 def step_only_spec(d: Path, **kw) -> Path:
     """The serial campaign's spec without its second scenario: 4 of its runs (the failing one
-    among them), with the same ids (``kw``: more of :func:`write_spec`'s arguments)."""
+    among them), with the same ids (``kw``: more of :func:`write_spec`'s arguments), and no
+    worst runs' traces in its report (``worst = 0``: for the tests about the table)."""
     p = write_spec(d, samples=RUN_SAMPLES, **kw)
-    p.write_text(p.read_text().split('[[scenario]]\nname = "from_csv"')[0])
+    text = p.read_text().split('[[scenario]]\nname = "from_csv"')[0]
+    assert "worst = 2\n" in text
+    p.write_text(text.replace("worst = 2\n", "worst = 0\n"))
     return p
 
 
