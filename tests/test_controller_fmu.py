@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -31,6 +30,7 @@ from tcp_muscle.controllers.prediction import prediction
 from tcp_muscle.experiments.loop import TrackingSettings, make_controller, make_plant, run_loop
 from tcp_muscle.model import presets
 from tests.fixtures.fmu_builds import built_controller
+from tests.fixtures.fork_server import run_path
 
 HERE = Path(__file__).parent
 P = presets.paper_3x3()
@@ -57,13 +57,37 @@ def _loop(ctrl, kind: str, steps, drive: str = "power", seed: int = 0, noise: fl
             ctrl.close()
 
 
+@pytest.fixture(scope="module")
+def runs(fmus):
+    """runs(name, *key): a closed loop the tests share, run on first use (the results are
+    only read): ``("python pid on the fmu",)`` the Python PID on the standard scenario with the
+    muscle FMU as the plant; ``("heavy load", v, drive)`` the FMU controller of that FMI
+    version and drive on the heavy-load run (:data:`HEAVY`, the library plant, seed 3)."""
+    made: dict = {}
+
+    def get(*key):
+        if key not in made:
+            if key[0] == "python pid on the fmu":
+                made[key] = _loop(make_controller("pid", P), "fmu", None)
+            else:
+                _, v, drive = key
+                made[key] = _loop(FMUController(fmus[v, drive]), "library", HEAVY, drive,
+                                  seed=3)
+        return made[key]
+    return get
+
+
+#: the heavy-load run: an unannounced 2.0 N load at 60 s, back to 1.2 N at 150 s [(s, N)]
+HEAVY = [(60.0, 2.0), (150.0, 1.2)]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("v", [3, 2])
-def test_closed_loop_with_the_muscle_fmu_equals_the_python_pid(fmus, v):
+def test_closed_loop_with_the_muscle_fmu_equals_the_python_pid(fmus, runs, v):
     """The standard scenario (240 s, the unannounced load step), length noise 1e-5 m, the
     muscle FMU as the plant: every command within 1e-6 W of the Python PID's (they are equal)
     and the same RMSE within 1e-6 relative."""
-    a = _loop(make_controller("pid", P), "fmu", None)
+    a = runs("python pid on the fmu")   # the same run for both versions
     b = _loop(FMUController(fmus[v, "power"]), "fmu", None)
     assert a.status == b.status == "ok" and a.P.size == b.P.size == 1200
     assert np.max(np.abs(a.P - b.P)) <= 1e-6
@@ -74,16 +98,15 @@ def test_closed_loop_with_the_muscle_fmu_equals_the_python_pid(fmus, v):
 
 
 @pytest.mark.parametrize("drive", ["power", "voltage"])
-def test_the_c_law_equals_the_python_pid_where_the_strain_guard_binds(fmus, drive):
+def test_the_c_law_equals_the_python_pid_where_the_strain_guard_binds(runs, drive):
     """A run no other test makes: an unannounced 2.0 N load at 60 s (above the load whose
     strain limit lies below T_max), back to 1.2 N at 150 s, noise seed 3. The strain guard
     caps the reference in the Python PID (its smallest cap is a contraction below the
     reference), and the FMU's commands, model temperature and load estimate are the Python
     controller's to 1e-9."""
-    steps = [(60.0, 2.0), (150.0, 1.2)]
     py = make_controller("pid", P, drive=drive)
-    a = _loop(py, "library", steps, drive, seed=3)
-    b = _loop(FMUController(fmus[3, drive]), "library", steps, drive, seed=3)
+    a = _loop(py, "library", HEAVY, drive, seed=3)
+    b = runs("heavy load", 3, drive)
     assert a.status == b.status == "ok"
     assert py.r_max_min < 0.0   # the guard bound (a cap below any reference)
     assert np.max(np.abs(a.P - b.P)) <= 1e-9
@@ -241,9 +264,9 @@ def test_a_saved_state_continues_bit_for_bit(fmus, v):
 @pytest.mark.parametrize("v", [3, 2])
 def test_random_call_sequences_never_crash_nor_give_nan(fmus, v):
     for seed in (1, 2, 3):
-        r = subprocess.run([sys.executable, str(HERE / "fixtures" / "controller_calls.py"),
-                            str(fmus[v, "power"]), str(seed), "400"], capture_output=True,
-                           text=True, timeout=600)
+        # each in a process of its own: a child of the warm parent (fork_server.py)
+        r = run_path(HERE / "fixtures" / "controller_calls.py", str(fmus[v, "power"]),
+                     str(seed), "400", timeout=600)
         assert r.returncode == 0, r.stderr[-2000:]
         res = json.loads(r.stdout.split("RESULT ", 1)[1])
         assert res["counts"]["ok"] > 50 and res["counts"]["error"] > 50, res["counts"]
@@ -342,7 +365,7 @@ def test_a_step_allocates_nothing_valgrind(fmus, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("v", [3, 2])
-def test_the_sources_alone_compile_to_the_same_controller(fmus, tmp_path, v):
+def test_the_sources_alone_compile_to_the_same_controller(fmus, runs, tmp_path, v):
     """``sources/`` with its build description (FMI 3.0 ``buildDescription.xml``, FMI 2.0
     ``<SourceFiles>``) compiled as C99 by the system compiler, in place of the shipped
     binary: the same commands on the heavy-load run."""
@@ -369,9 +392,8 @@ def test_the_sources_alone_compile_to_the_same_controller(fmus, tmp_path, v):
         for f in sorted(x.rglob("*")):
             if f.is_file():
                 z.write(f, f.relative_to(x).as_posix())
-    steps = [(60.0, 2.0), (150.0, 1.2)]
-    a = _loop(FMUController(fmus[v, "power"]), "library", steps, seed=3)
-    b = _loop(FMUController(rebuilt), "library", steps, seed=3)
+    a = runs("heavy load", v, "power")   # the shipped binary's run
+    b = _loop(FMUController(rebuilt), "library", HEAVY, seed=3)
     assert np.array_equal(a.P, b.P) and a.P.max() > 1.0
 
 

@@ -10,14 +10,13 @@ crash or a hang fails the case it happened in.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
 import pytest
 
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_path
 
 HERE = Path(__file__).parent
 ABUSE = HERE / "fixtures" / "fmi_abuse.py"
@@ -39,8 +38,8 @@ def fmus(tmp_path_factory):
 
 
 def run(mode: str, fmu_dir: Path, args: dict):
-    r = subprocess.run([sys.executable, str(ABUSE), mode, str(fmu_dir), json.dumps(args)],
-                       capture_output=True, text=True, timeout=1200)
+    # a child of the warm parent (tests/fixtures/fork_server.py), ended after 1200 s
+    r = run_path(ABUSE, mode, str(fmu_dir), json.dumps(args), timeout=1200)
     assert r.returncode == 0, f"{mode} failed ({r.returncode}):\n{r.stdout[-3000:]}\n" \
                               f"{r.stderr[-3000:]}"
     return json.loads(r.stdout.split("RESULT ", 1)[1])
