@@ -7,6 +7,8 @@ The FMUs are built once per session (session fixture ``fmus``).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -20,6 +22,7 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
+from tcp_muscle.cli.main import main
 from tcp_muscle.fmu_build.variables import variable_table
 from tcp_muscle.model import (
     OverloadError,
@@ -30,6 +33,7 @@ from tcp_muscle.model import (
     thermal,
 )
 from tests.fixtures.fmu_builds import built
+from tests.fixtures.fork_server import run_code
 
 OUTPUTS = ["length", "contraction", "actuation_strain", "stiffness", "recovery_torque",
            "bending_moment", "end_torque", "heat_loss"]
@@ -42,13 +46,14 @@ def fmus(tmp_path_factory, tcp_fmu):
     pfile = d / "iso_params.json"
     presets.paper_3x3(**ISO_PARAMS).to_json(str(pfile))
 
-    def iso():   # through the CLI, with --params
+    def iso():   # through the command line's entry point (in this process), with --params
         out = d / "TCPMuscleIsometric.fmu"
-        r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "build-fmu", "--params",
-                            str(pfile), "--causality", "isometric", "--out", str(out)],
-                           capture_output=True, text=True)
-        assert r.returncode == 0, r.stderr
-        assert "Python core, FMI 3.0" in r.stdout
+        said = io.StringIO()
+        with contextlib.redirect_stdout(said):
+            rc = main(["build-fmu", "--params", str(pfile), "--causality", "isometric",
+                       "--out", str(out)])
+        assert rc == 0, said.getvalue()
+        assert "Python core, FMI 3.0" in said.getvalue()
         return out
 
     return dict(isotonic=tcp_fmu, isometric=iso(), dir=d)
@@ -88,17 +93,18 @@ def test_validate_clean(fmus):
     assert validate_fmu(str(fmus["isometric"])) == []
 
 
-def test_cli_rejects_bad_arguments(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "build-fmu", "--out",
-                        str(tmp_path / "x.zip")], capture_output=True, text=True)
-    assert r.returncode == 2 and "must end in .fmu" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+def test_cli_rejects_bad_arguments(tmp_path, capsys):
+    # the command line's entry point in this process (``python -m tcp_muscle.cli`` is
+    # ``sys.exit(main())``): an uncaught exception would fail the test as a traceback would
+    assert main(["build-fmu", "--out", str(tmp_path / "x.zip")]) == 2
+    err = capsys.readouterr().err
+    assert "must end in .fmu" in err
+    assert len(err.strip().splitlines()) == 1
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({**presets.paper_3x3().to_dict(), "strain_limit": 3.0}))
-    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "build-fmu", "--params",
-                        str(bad), "--out", str(tmp_path / "b.fmu")], capture_output=True,
-                       text=True)
-    assert r.returncode == 2 and "strain_limit" in r.stderr
+    assert main(["build-fmu", "--params", str(bad), "--out", str(tmp_path / "b.fmu")]) == 2
+    err = capsys.readouterr().err
+    assert "strain_limit" in err and len(err.strip().splitlines()) == 1
 
 
 def test_model_description_variables(fmus):
@@ -240,11 +246,27 @@ def _rel_err(a, b, scale):
     return np.abs(a - b) / np.maximum(np.abs(b), 1e-6 * scale)
 
 
+@pytest.fixture(scope="module")
+def me_runs(build):
+    """me_runs(core, version): the Model Exchange run of :data:`PROFILE` (80 s, CVode at
+    rtol 1e-8, rows every 0.25 s) of that build, simulated once and read by the two tests
+    below (the outputs against the library at the run's own T, and ME against CS)."""
+    made: dict = {}
+
+    def get(core: str, version: int):
+        if (core, version) not in made:
+            made[core, version] = simulate_fmu(
+                str(build(core, version)), fmi_type="ModelExchange", stop_time=80.0,
+                output_interval=0.25, relative_tolerance=1e-8, input=PROFILE,
+                output=["T", "F_load", *OUTPUTS])
+        return made[core, version]
+    return get
+
+
 @pytest.mark.parametrize("core,version", BUILDS)
-def test_outputs_equal_library_along_heating_and_cooling(build, core, version):
+def test_outputs_equal_library_along_heating_and_cooling(me_runs, core, version):
     p = presets.paper_3x3()
-    r = simulate_fmu(str(build(core, version)), fmi_type="ModelExchange", stop_time=80.0,
-                     output_interval=0.25, input=PROFILE, output=["T", "F_load", *OUTPUTS])
+    r = me_runs(core, version)
     assert r["T"].max() > 380.0 and r["T"][-1] < 310.0   # heated, then cooled
     ref = {k: [] for k in OUTPUTS}
     for T, F in zip(r["T"], r["F_load"], strict=True):
@@ -262,11 +284,11 @@ def test_outputs_equal_library_along_heating_and_cooling(build, core, version):
 
 
 @pytest.mark.parametrize("core,version", BUILDS)
-def test_model_exchange_and_co_simulation_agree(build, core, version):
-    kw = dict(stop_time=80.0, output_interval=0.5, input=PROFILE, output=["T", *OUTPUTS])
-    fmu = str(build(core, version))
-    me = simulate_fmu(fmu, fmi_type="ModelExchange", relative_tolerance=1e-8, **kw)
-    cs = simulate_fmu(fmu, fmi_type="CoSimulation", **kw)
+def test_model_exchange_and_co_simulation_agree(build, me_runs, core, version):
+    me = me_runs(core, version)   # rows every 0.25 s: every CS sample time is among them
+    cs = simulate_fmu(str(build(core, version)), fmi_type="CoSimulation", stop_time=80.0,
+                      output_interval=0.5, input=PROFILE, output=["T", *OUTPUTS])
+    assert cs["time"].size == 161
     # ME adds an after-event row at the input jump; CS samples before applying the new input
     idx = [int(np.flatnonzero(np.isclose(me["time"], t))[0]) for t in cs["time"]]
     dT = np.abs(me["T"][idx] - cs["T"])
@@ -358,11 +380,17 @@ CLEAN_EXIT = len(sys.argv) > 2 and sys.argv[2] == "clean-exit"
 '''
 
 
-def _run(fmu: Path, body: str,
-         clean_exit: bool = False) -> subprocess.CompletedProcess:
+def _run(fmu: Path, body: str, clean_exit: bool = False):
+    """``body`` after :data:`PRELUDE` in a process of its own: a child of the warm parent
+    (tests/fixtures/fork_server.py: fmpy, numpy, scipy imported, no FMU loaded), or with
+    ``clean_exit`` a fresh interpreter, since that test is about the interpreter's own exit
+    (a forked child leaves through ``os._exit``)."""
     code = PRELUDE + textwrap.dedent(body)
-    args = [sys.executable, "-c", code, str(fmu)] + (["clean-exit"] if clean_exit else [])
-    r = subprocess.run(args, capture_output=True, text=True)
+    if clean_exit:
+        r = subprocess.run([sys.executable, "-c", code, str(fmu), "clean-exit"],
+                           capture_output=True, text=True)
+    else:
+        r = run_code(code, str(fmu))
     assert r.returncode == 0, f"subprocess failed ({r.returncode}):\n{r.stdout}\n{r.stderr}"
     assert "HEALTHY" in r.stdout, r.stdout
     return r
