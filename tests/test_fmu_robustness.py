@@ -1,8 +1,9 @@
 """FMU robustness: misuse of the FMI API, long runs, many instances.
 
-Every case runs in its own process (``tests/fixtures/fmu_harness.py``: the misuse cases in a child
-forked from a parent that has imported fmpy, numpy and scipy, the others in a fresh interpreter),
-so a crash of the host is a negative return code and a failed test, never a crashed session.
+Every case runs in its own process (``tests/fixtures/fmu_harness.py``: in a child forked from a
+parent that has imported fmpy, numpy and scipy; the runs that measure the resident set, the long
+runs and the many instances, in a fresh interpreter), so a crash of the host is a negative
+return code and a failed test, never a crashed session.
 
 **Misuse.** Each case makes one FMI call through fmpy's low-level ctypes API and is judged
 against FMI 3.0: "When detecting illegal arguments or a function call not allowed in the current
@@ -596,7 +597,7 @@ def full_run(f, kind):
 def test_reset_then_full_run_equals_fresh_instance(core_fmu, kind):
     """fmi3Reset returns the instance to Instantiated with default values: a full run after the
     reset is bitwise the run of a fresh instance, also after an error and a changed parameter."""
-    child = run_child(core_fmu, dedent(f"""
+    child = run_forked(core_fmu, dedent(f"""
         kind = {kind!r}
         md, fresh, vr = open_fmu(FMU, kind, "fresh")
     """) + _RUN + dedent("""
@@ -633,7 +634,7 @@ def test_reset_then_full_run_equals_fresh_instance(core_fmu, kind):
 def test_terminate_then_free(core_fmu):
     """fmi3Terminate -> Terminated: getters still answer (allowed there), fmi3FreeInstance
     releases the instance, and the process goes on with new instances."""
-    child = run_child(core_fmu, """
+    child = run_forked(core_fmu, """
         import gc
         md, f, vr = open_fmu(FMU, "cs")
         start(f, "cs")
@@ -657,7 +658,7 @@ def test_terminate_then_free(core_fmu):
 
 def test_free_then_instantiate_again(core_fmu):
     """Instantiate, run, free, five times in one process: every run is bitwise the first."""
-    child = run_child(core_fmu, 'md, f, vr = open_fmu(FMU, "me", "vrs"); f.freeInstance()\n'
+    child = run_forked(core_fmu, 'md, f, vr = open_fmu(FMU, "me", "vrs"); f.freeInstance()\n'
                       + _RUN + dedent("""
         runs = []
         for i in range(5):
@@ -677,7 +678,7 @@ def test_double_free_is_unreachable_through_fmuplant(fmu):
     here. Instead: FMUPlant (our host code) frees its instance exactly once however often it is
     closed (close twice, context exit, __del__), and refuses use after close. (fmpy's own
     ``freeInstance`` has no guard: a second call would pass the stale pointer again.)"""
-    child = run_child(fmu, """
+    child = run_forked(fmu, """
         import gc
         import fmpy.fmi3
         from tcp_muscle.runtime.plant import FMUPlant, PlantClosedError
@@ -968,7 +969,7 @@ def test_memory_flat_over_1e5_steps_and_1000_instances(core_fmu):
 def test_instances_in_threads_equal_one_alone(core_fmu):
     """Four instances, each with its own heating schedule, stepped at the same time in four
     threads: every one's outputs are bitwise those of the same instance run alone."""
-    child = run_child(core_fmu, """
+    child = run_forked(core_fmu, """
         import threading
         OUT = None
         def run(i, name):
