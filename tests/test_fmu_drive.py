@@ -61,13 +61,25 @@ def _resistance(T: float, c: float) -> float:
     return P.R_ref * (1.0 + P.alpha_R * (T - P.T_ref)) * (1.0 + P.R_contraction * c)
 
 
+KNOWNS = ["T", "V", "T_amb", "F_load"]
+UNKNOWNS = ["der(T)", "R", "I", "P_heat", "heat_loss"]
+
+
+@pytest.fixture(scope="module")
+def voltage_points(fmus) -> dict[tuple[str, int], list[dict]]:
+    """Each voltage build's outputs, derivatives and directional derivatives at
+    :data:`POINTS` (one probe a build, read by the two tests below: the probe reads the
+    outputs and der(T) before the directional derivatives)."""
+    args = dict(points=_points("V"), outputs=OUT_V, unknowns=UNKNOWNS, knowns=KNOWNS)
+    return {k: _probe("points", fmus[(*k, "voltage")], args) for k in KINDS}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("core,version", KINDS)
-def test_voltage_drive_is_the_power_drive_at_V2_over_R(fmus, core, version):
+def test_voltage_drive_is_the_power_drive_at_V2_over_R(fmus, voltage_points, core, version):
     """The voltage-driven FMU's R, I and P_heat are the closed forms at its T and contraction,
     and its der(T) is the power-driven FMU's at P = V^2 / R (1e-12 relative)."""
-    rows = _probe("points", fmus[(core, version, "voltage")],
-                  dict(points=_points("V"), outputs=OUT_V))
+    rows = voltage_points[(core, version)]
     powers = []
     for (T, V, _, _), row in zip(POINTS, rows, strict=True):
         o = row["out"]
@@ -109,16 +121,11 @@ def test_current_drive_is_the_power_drive_at_I2_R(fmus, core):
         assert row["der"][0] == pytest.approx(r0["der"][0], rel=1e-12, abs=1e-15)
 
 
-KNOWNS = ["T", "V", "T_amb", "F_load"]
-UNKNOWNS = ["der(T)", "R", "I", "P_heat", "heat_loss"]
-
-
 @pytest.mark.slow
-def test_cores_and_fmi_versions_agree(fmus):
+def test_cores_and_fmi_versions_agree(voltage_points):
     """Outputs, derivatives and directional derivatives of the voltage drive: the four builds
     agree to 1e-9 (relative)."""
-    args = dict(points=_points("V"), outputs=OUT_V, unknowns=UNKNOWNS, knowns=KNOWNS)
-    runs = {k: _probe("points", fmus[(*k, "voltage")], args) for k in KINDS}
+    runs = voltage_points
     base = runs[("native", 3)]
     for k, rows in runs.items():
         for row, b in zip(rows, base, strict=True):

@@ -11,7 +11,6 @@ import json
 import math
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
+from tcp_muscle.cli.main import main
 from tcp_muscle.fmu_build.core_build import fmi_headers
 from tcp_muscle.fmu_build.variables import EVENT_INDICATORS
 from tcp_muscle.model import (
@@ -106,16 +106,17 @@ def test_binary_needs_libc_and_libm_only(fmus):
                and not s.isupper()), "only fmi3* symbols are exported"
 
 
-def test_cli_builds_native_and_rejects_bad_combinations(tmp_path):
-    cli = [sys.executable, "-m", "tcp_muscle.cli", "build-fmu"]
-    r = subprocess.run([*cli, "--platforms", "all", "--out", str(tmp_path / "x.fmu")],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "needs --backend native" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+def test_cli_builds_native_and_rejects_bad_combinations(tmp_path, capsys):
+    # the command line's entry point in this process (``python -m tcp_muscle.cli`` is
+    # ``sys.exit(main())``): an uncaught exception would fail the test as a traceback would
+    assert main(["build-fmu", "--platforms", "all", "--out", str(tmp_path / "x.fmu")]) == 2
+    err = capsys.readouterr().err
+    assert "needs --backend native" in err
+    assert len(err.strip().splitlines()) == 1
     # the Python-backed FMU comes in FMI 2.0 too (the FMI layer over the Python core)
-    r = subprocess.run([*cli, "--fmi-version", "2", "--out", str(tmp_path / "y.fmu")],
-                       capture_output=True, text=True)
-    assert r.returncode == 0 and "FMI 2.0" in r.stdout, r.stderr
+    rc = main(["build-fmu", "--fmi-version", "2", "--out", str(tmp_path / "y.fmu")])
+    said = capsys.readouterr()
+    assert rc == 0 and "FMI 2.0" in said.out, said.err
     with zipfile.ZipFile(tmp_path / "y.fmu") as z:
         assert 'fmiVersion="2.0"' in z.read("modelDescription.xml").decode()
 

@@ -14,7 +14,6 @@ import math
 import os
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -298,12 +297,14 @@ def test_aarch64_binary_under_qemu_gives_the_linux_numbers(two_platforms, kind):
     assert worst <= 1e-12, worst
 
 
-def test_cli_builds_the_native_isometric_fmu(tmp_path):
+def test_cli_builds_the_native_isometric_fmu(tmp_path, capsys):
+    from tcp_muscle.cli.main import main  # the entry point of ``python -m tcp_muscle.cli``
+
     out = tmp_path / "N2.fmu"
-    r = subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "build-fmu", "--backend",
-                        "native", "--causality", "isometric", "--fmi-version", "2", "--out",
-                        str(out)], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0 and "isometric, native backend, FMI 2.0" in r.stdout, r.stderr
+    rc = main(["build-fmu", "--backend", "native", "--causality", "isometric",
+               "--fmi-version", "2", "--out", str(out)])
+    said = capsys.readouterr()
+    assert rc == 0 and "isometric, native backend, FMI 2.0" in said.out, said.err
     md = read_model_description(str(out))
     assert md.fmiVersion == "2.0" and md.coSimulation.modelIdentifier == "TCPMuscleIsometric"
     assert any(v.name == "length_set" for v in md.modelVariables)
