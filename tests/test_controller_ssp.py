@@ -46,6 +46,19 @@ def ssps(tmp_path_factory) -> dict[int, Path]:
     return out
 
 
+@pytest.fixture(scope="module")
+def jacobi(ssps):
+    """jacobi(v): the project runtime's Jacobi run of the FMI ``v`` archive on the standard
+    scenario (with its load step), run on first use and shared (the results are only read)."""
+    made: dict = {}
+
+    def get(v: int) -> dict:
+        if v not in made:
+            made[v] = run_jacobi(ssps[v], SC.duration, 0.2, SC.reference, SC.load_steps)
+        return made[v]
+    return get
+
+
 def test_the_archive_holds_both_fmus_and_validates_against_the_ssp_schema(ssps, tmp_path):
     with zipfile.ZipFile(ssps[3]) as z:
         assert sorted(z.namelist()) == ["SystemStructure.ssd", "resources/controller.fmu",
@@ -88,9 +101,9 @@ class OneSampleLate:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("v", [3, 2])
-def test_ecos_runs_the_loop_as_the_runtime_and_the_python_pid_do(ssps, v, tmp_path):
+def test_ecos_runs_the_loop_as_the_runtime_and_the_python_pid_do(ssps, jacobi, v, tmp_path):
     a = run_ecos(ssps[v], SC.duration, 0.2, SC.reference, SC.load_steps)
-    b = run_jacobi(ssps[v], SC.duration, 0.2, SC.reference, SC.load_steps)
+    b = jacobi(v)
     for k in ("length", "T", "u"):
         assert np.max(np.abs(a[k] - b[k])) <= 1e-9, k
     assert a["u"].max() > 1.0 and a["T"].max() > 330.0
@@ -111,9 +124,9 @@ def test_ecos_runs_the_loop_as_the_runtime_and_the_python_pid_do(ssps, v, tmp_pa
 
 
 @pytest.mark.slow
-def test_libcosim_runs_the_fmi2_loop_as_the_runtime_does(ssps):
+def test_libcosim_runs_the_fmi2_loop_as_the_runtime_does(ssps, jacobi):
     a = run_libcosim(ssps[2], SC.duration, 0.2, SC.reference, SC.load_steps)
-    b = run_jacobi(ssps[2], SC.duration, 0.2, SC.reference, SC.load_steps)
+    b = jacobi(2)
     for k in ("length", "T", "u"):
         assert np.max(np.abs(a[k] - b[k])) <= 1e-9, k
     assert math.isclose(a["time"][-1], SC.duration)

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from tcp_muscle.fmu_build.core_build import build_native_fmu, fmi_headers
+from tcp_muscle.fmu_build.core_build import fmi_headers
+from tests.fixtures.fmu_builds import built
 
 pytestmark = pytest.mark.slow
 
@@ -44,7 +45,7 @@ def _compile_from_description(x: Path) -> Path:
 
 @pytest.mark.parametrize("v", [3, 2])
 def test_source_fmu_compiles_from_its_build_description_and_runs(tmp_path, v):
-    fmu = build_native_fmu(tmp_path / f"N{v}.fmu", fmi_version=v)
+    fmu = built("native", fmi_version=v)   # the run's shared build (only read here)
     x = tmp_path / "x"
     with zipfile.ZipFile(fmu) as z:
         z.extractall(x)
