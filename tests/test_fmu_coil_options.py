@@ -18,6 +18,7 @@ import pytest
 from scipy.integrate import simpson
 
 from tcp_muscle.model import presets, thermal
+from tests.fixtures.fmu_builds import built
 from tests.fixtures.fork_server import run_module
 
 NEW = ("convection_geometry", "radiation_view", "heater_node")
@@ -27,20 +28,18 @@ OPTIONS = {
                             convection_geometry="coil"),
     "rope-none": dict(heat_loss_model="natural", convection_geometry="rope",
                       radiation_view="none"),
-    "two-surface-natural": dict(heat_loss_model="natural", thermal_nodes="two",
-                                heater_node="surface", internal_conductance=0.2),
+    "two-surface-natural-coil": dict(heat_loss_model="natural", thermal_nodes="two",
+                                     heater_node="surface", internal_conductance=0.2,
+                                     convection_geometry="coil"),
     "two-surface-linear": dict(thermal_nodes="two", heater_node="surface",
                                internal_conductance=0.2),
 }
 
 
-def _build(core, version, path, p):
-    from tcp_muscle.fmu_build.build import build_fmu
-    from tcp_muscle.fmu_build.core_build import build_native_fmu
-
-    if core == "native":
-        return build_native_fmu(path, params=p, fmi_version=version)
-    return build_fmu(path, params=p, fmi_version=version)
+def _build(core, version, p):
+    # the run's shared build of the variant (tests/fixtures/fmu_builds.py; tests only read it):
+    # the FMI 3.0 build of the two-node natural option serves both tests below
+    return built(core, "M.fmu", p, fmi_version=version)
 
 
 def _probe(mode: str, fmu: Path, args: dict):
@@ -53,12 +52,13 @@ def _probe(mode: str, fmu: Path, args: dict):
 
 @pytest.mark.parametrize("core", ["native", "python"])
 @pytest.mark.parametrize("version", [3, 2])
-def test_new_options_are_parameters(tmp_path, core, version):
+def test_new_options_are_parameters(core, version):
     """Each new option is a String variable of the modelDescription with its value as start
     (the native core: compiled in, a constant; the Python core: a fixed parameter)."""
-    p = presets.paper_3x3(heat_loss_model="natural", thermal_nodes="two",
-                          heater_node="surface", convection_geometry="coil")
-    fmu = _build(core, version, tmp_path / "M.fmu", p)
+    p = presets.paper_3x3(**OPTIONS["two-surface-natural-coil"])
+    assert (p.convection_geometry, p.radiation_view, p.heater_node) == ("coil", "helix",
+                                                                       "surface")
+    fmu = _build(core, version, p)
     with zipfile.ZipFile(fmu) as z:
         xml = z.read("modelDescription.xml").decode()
     for name, value in (("convection_geometry", "coil"), ("radiation_view", "helix"),
@@ -72,11 +72,11 @@ def test_new_options_are_parameters(tmp_path, core, version):
 @pytest.mark.slow
 @pytest.mark.parametrize("core", ["native", "python"])
 @pytest.mark.parametrize("option", list(OPTIONS))
-def test_energy_balance_in_co_simulation(tmp_path, core, option):
+def test_energy_balance_in_co_simulation(core, option):
     """1.5 W for 20 s in steps of 0.01 s: the heat input P t equals the stored heat
     sum C_i (T_i - T_0) plus the integral of the FMU's heat_loss (Simpson's rule) to 1e-9."""
     p = presets.paper_3x3(**OPTIONS[option])
-    fmu = _build(core, 3, tmp_path / "M.fmu", p)
+    fmu = _build(core, 3, p)
     two = thermal.n_states(p) == 2
     h, n, P = 0.01, 2000, 1.5
     outs = ["T", "heat_loss"] + (["T_surface"] if two else [])
