@@ -90,15 +90,8 @@ def test_the_archive_holds_five_components_and_validates_against_the_ssp_schema(
 @pytest.mark.parametrize("v", [3, 2])
 def test_ecos_runs_the_pair_as_the_runtime_does_in_the_same_coupling_order(ecos_runs, v,
                                                                           tmp_path):
-    # FMI 2.0: the runtime's first 30 s (the step at 20 s and 10 s of its response) against
-    # ecos's; the whole 60 s of the FMI 2.0 ecos run is the FMI 3.0 one's (the next test)
-    duration = DURATION if v == 3 else 30.0
-    b = run_pair_jacobi(duration, example_references(), fmi_version=v, workdir=tmp_path)
-    n = b["time"].size
-    assert n == round(duration / 0.2)
-    full = ecos_runs[v]
-    assert np.ptp(b["P1"][b["time"] > 20.0]) > 0.1   # the step's response is in the window
-    a = {key: x[:n] for key, x in full.items()}
+    a = ecos_runs[v]
+    b = run_pair_jacobi(DURATION, example_references(), fmi_version=v, workdir=tmp_path)
     assert np.allclose(a["time"], b["time"], rtol=0, atol=1e-9)
     assert np.max(np.abs(a["theta"] - b["theta"])) <= 1e-9          # [rad], every sample
     assert np.max(np.abs(a["omega"] - b["omega"])) <= 1e-8          # [rad/s]
@@ -110,7 +103,7 @@ def test_ecos_runs_the_pair_as_the_runtime_does_in_the_same_coupling_order(ecos_
         assert np.max(np.abs(a[key] - b[key])) <= 1e-9, key
     # the run does something: muscle 1 shortened after 20 s winds the joint to a positive
     # angle, and at the end of the plateau the tendons' torques balance
-    assert full["theta"][-1] > 0.4 and abs(full["F1"][-1] - full["F2"][-1]) < 1e-3
+    assert a["theta"][-1] > 0.4 and abs(a["F1"][-1] - a["F2"][-1]) < 1e-3
 
 
 @pytest.mark.slow
