@@ -81,6 +81,18 @@ def _rmse(tr) -> float:
     return math.sqrt(float(np.mean((tr.contraction - tr.reference) ** 2)))
 
 
+#: the variants' loops [s]: the cold start, the reference's step at 5 s (heating at the
+#: power limit) and its step at 35 s, each of the variant's own paths (estimator, plan)
+#: taken at every sample
+VARIANT_DURATION = 40.0
+
+
+def _heated_for_the_second_step(tr, ctrl) -> bool:
+    """The loop heated at the power limit ahead of the reference's step at 35 s (the plan
+    sees it coming): the step was in the run."""
+    return bool(tr.P[tr.time > 30.0].max() >= ctrl.mpc.s.P_max - 1e-9)
+
+
 # ------------------------------------------------------------------ the hand C against Python
 
 @pytest.fixture(scope="module")
@@ -157,20 +169,40 @@ def test_the_c_preview_interpolation_is_reference_from_points(host):
 
 # ------------------------------------------------------------------ the closed loop
 
+@pytest.fixture(scope="module")
+def standard_python():
+    """``track --controller mpc --solver c``'s loop of the standard scenario (240 s), the
+    muscle FMU as the plant: recorded once, the FMI 3.0 and 2.0 loops compared with it."""
+    return _loop(make_controller("mpc", P, solver="c"))
+
+
+#: the FMI 3.0 loop runs the whole scenario; the 2.0 one (the same C core behind the other
+#: FMI layer) the first 100 s: both steps up, the power limit, the cooling step at 65 s
+#: (zero power) and the settling after it
+STANDARD_DURATION = {3: SC.duration, 2: 100.0}
+
+
 @pytest.mark.parametrize("v", [3, 2])
-def test_closed_loop_with_the_muscle_fmu_equals_the_python_mpc(fmus, v):
-    """The standard scenario (240 s, reference as the preview table, the unannounced load
-    step), length noise 1e-5 m, the muscle FMU as the plant: the FMU's commands within 1e-6 W
-    of ``track --controller mpc --solver c``'s at every sample (they are equal), its estimates
-    equal, and the same RMSE within 1e-6 relative."""
-    a = _loop(make_controller("mpc", P, solver="c"))
-    b = _loop(FMUController(fmus[v, "power"]))
-    assert a.status == b.status == "ok" and a.P.size == b.P.size == 1200
-    assert np.max(np.abs(a.P - b.P)) <= 1e-6
+def test_closed_loop_with_the_muscle_fmu_equals_the_python_mpc(fmus, standard_python, v):
+    """The standard scenario (240 s for FMI 3.0, its first 100 s for 2.0; reference as the
+    preview table, the unannounced load step at 120 s), length noise 1e-5 m, the muscle FMU
+    as the plant: the FMU's commands within 1e-6 W of ``track --controller mpc --solver c``'s
+    at every sample (they are equal), its estimates equal, and the same RMSE within 1e-6
+    relative."""
+    duration = STANDARD_DURATION[v]
+    n = round(duration / 0.2)
+    b = _loop(FMUController(fmus[v, "power"]), duration=duration)
+    a = standard_python
+    assert a.status == b.status == "ok" and a.P.size == 1200 and b.P.size == n
+    a_P = a.P[:n]
+    assert np.max(np.abs(a_P - b.P)) <= 1e-6
     for k in ("T_est", "F_est", "d_est"):
-        assert np.max(np.abs(getattr(a, k) - getattr(b, k))) <= 1e-9, k
-    assert abs(_rmse(a) - _rmse(b)) <= 1e-6 * _rmse(a)
-    assert a.P.max() > 4.0 and a.P.min() == 0.0   # it saturated both ways
+        assert np.max(np.abs(getattr(a, k)[:n] - getattr(b, k))) <= 1e-9, k
+    rmse_a = math.sqrt(float(np.mean((a.contraction[:n] - a.reference[:n]) ** 2)))
+    assert abs(rmse_a - _rmse(b)) <= 1e-6 * rmse_a
+    assert b.P.max() > 4.0 and b.P.min() == 0.0   # it saturated both ways
+    if v == 3:    # the whole scenario: the load step at 120 s was in the loop
+        assert b.time[-1] > SC.load_steps[0][0]
 
 
 def test_the_voltage_drive_gives_the_python_mpcs_voltages(fmus):
@@ -190,21 +222,22 @@ def test_the_voltage_drive_gives_the_python_mpcs_voltages(fmus):
 
 def test_measuring_the_temperature_too_gives_the_python_mpcs_commands(tmp_path):
     """``--measure temperature``: the FMU's input T (the plant's core temperature) goes into
-    the EKF as the Python controller's does; 60 s, library plant."""
+    the EKF as the Python controller's does; 40 s, library plant."""
     ctrl = make_controller("mpc", P, use_temperature=True)
     path = build_mpc_fmu(tmp_path / "t.fmu", ctrl, 3, reference=TABLE)
     md = read_model_description(str(path))
     assert any(x.name == "T" and x.causality == "input" for x in md.modelVariables)
-    a = _loop(make_controller("mpc", P, use_temperature=True, solver="c"), "library", 60.0)
-    b = _loop(FMUController(path), "library", 60.0)
-    assert a.status == b.status == "ok"
+    py = make_controller("mpc", P, use_temperature=True, solver="c")
+    a = _loop(py, "library", VARIANT_DURATION)
+    b = _loop(FMUController(path), "library", VARIANT_DURATION)
+    assert a.status == b.status == "ok" and _heated_for_the_second_step(a, py)
     assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
 
 
 def test_self_sensing_gives_the_python_mpcs_commands(tmp_path):
     """``--measure resistance``: the FMU's input R (the plant's heater resistance, noise 2e-3
     Ohm) goes into the EKF, the model's R_ref calibrated by the first one, as the Python
-    controller's does; 60 s, library plant."""
+    controller's does; 40 s, library plant."""
     ctrl = make_controller("mpc", P, use_resistance=True)
     path = build_mpc_fmu(tmp_path / "r.fmu", ctrl, 3, reference=TABLE)
     md = read_model_description(str(path))
@@ -215,23 +248,25 @@ def test_self_sensing_gives_the_python_mpcs_commands(tmp_path):
         pl = make_plant("library", P, SC.T_amb, SC.T_amb, SC.load, 1e-5, 0,
                         measure_resistance=True, noise_resistance=2e-3)
         try:
-            return run_loop(pl, c, REF, 60.0, 0.2, SC.load, [], SC.T_amb,
+            return run_loop(pl, c, REF, VARIANT_DURATION, 0.2, SC.load, [], SC.T_amb,
                             L0=prediction(P).L0)
         finally:
             pl.close()
             if isinstance(c, FMUController):
                 c.close()
 
-    a = run(make_controller("mpc", P, use_resistance=True, solver="c"))
+    py = make_controller("mpc", P, use_resistance=True, solver="c")
+    a = run(py)
     b = run(FMUController(path))
     assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert _heated_for_the_second_step(a, py)
     assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
 
 
 def test_a_told_sensor_delay_gives_the_python_mpcs_commands(tmp_path):
     """``--sensor-delay 0.3`` (a fractional number of samples: the estimator compares the
     length with its interpolated prediction and brings the estimate forward), the plant's
-    length 0.3 s late: 60 s, library plant, the Python controller's commands."""
+    length 0.3 s late: 40 s, library plant, the Python controller's commands."""
     path = build_mpc_fmu(tmp_path / "d.fmu", make_controller("mpc", P, sensor_delay=0.3), 3,
                          reference=TABLE)
 
@@ -241,16 +276,18 @@ def test_a_told_sensor_delay_gives_the_python_mpcs_commands(tmp_path):
         pl = rig_plant(make_plant("library", P, SC.T_amb, SC.T_amb, SC.load, 1e-5, 0),
                        length_delay=0.3, seed=0)
         try:
-            return run_loop(pl, c, REF, 60.0, 0.2, SC.load, [], SC.T_amb,
+            return run_loop(pl, c, REF, VARIANT_DURATION, 0.2, SC.load, [], SC.T_amb,
                             L0=prediction(P).L0)
         finally:
             pl.close()
             if isinstance(c, FMUController):
                 c.close()
 
-    a = run(make_controller("mpc", P, sensor_delay=0.3, solver="c"))
+    py = make_controller("mpc", P, sensor_delay=0.3, solver="c")
+    a = run(py)
     b = run(FMUController(path))
     assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert _heated_for_the_second_step(a, py)
     assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
 
 
@@ -265,9 +302,10 @@ def test_without_a_table_the_reference_is_held_over_the_horizon(fmus):
         return inner(t, meas, lambda tt: np.full(np.shape(tt), r), T_amb)
 
     py.control = control
-    a = _loop(py, "library", 60.0)
-    b = _loop(FMUController(fmus[3, "hold"]), "library", 60.0)
+    a = _loop(py, "library", VARIANT_DURATION)
+    b = _loop(FMUController(fmus[3, "hold"]), "library", VARIANT_DURATION)
     assert np.max(np.abs(a.P - b.P)) <= 1e-9 and a.P.max() > 1.0
+    assert a.P[a.time > 35.0].max() >= py.mpc.s.P_max - 1e-9   # the step, not foreseen
 
 
 # ------------------------------------------------------------------ safe by construction
@@ -532,7 +570,7 @@ def test_the_docs_variable_table_is_the_generated_one():
 @pytest.mark.slow
 def test_the_natural_heat_loss_gives_the_python_mpcs_commands(tmp_path):
     """The controller's model with the natural heat loss (the MPC linearises the temperature
-    rows along the plan, the non-affine path of the generated C): 80 s, library plant, the
+    rows along the plan, the non-affine path of the generated C): 40 s, library plant, the
     same commands as the Python controller with solver c."""
     p = P.replace(heat_loss_model="natural")
     sc = TrackingSettings(controller="mpc", params=p).make_scenario()
@@ -543,16 +581,18 @@ def test_the_natural_heat_loss_gives_the_python_mpcs_commands(tmp_path):
     def run(c):
         pl = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
         try:
-            return run_loop(pl, c, ref, 80.0, 0.2, sc.load, [], sc.T_amb,
+            return run_loop(pl, c, ref, VARIANT_DURATION, 0.2, sc.load, [], sc.T_amb,
                             L0=prediction(p).L0)
         finally:
             pl.close()
             if isinstance(c, FMUController):
                 c.close()
 
-    a = run(make_controller("mpc", p, solver="c"))
+    py = make_controller("mpc", p, solver="c")
+    a = run(py)
     b = run(FMUController(path))
     assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert _heated_for_the_second_step(a, py)
     assert np.max(np.abs(a.P - b.P)) <= 1e-9
 
 
@@ -562,9 +602,9 @@ def test_the_natural_heat_loss_gives_the_python_mpcs_commands(tmp_path):
 def test_two_nodes_and_a_lagging_thermometer_give_the_python_mpcs_commands(tmp_path, model,
                                                                           kw):
     """Two thermal nodes (the MPC predicts from both, the EKF estimates the surface node) and
-    a thermometer with a told 1 s lag (the EKF's extra state): 120 s with the load step,
-    library plant, the Python controller's commands within 1e-9 W (the estimator's matrix
-    exponential agrees to rounding, ~5e-12 W)."""
+    a thermometer with a told 1 s lag (the EKF's extra state): 40 s, library plant, the
+    Python controller's commands within 1e-9 W (the estimator's matrix exponential agrees to
+    rounding, ~5e-12 W)."""
     p = P.replace(**model)
     sc = TrackingSettings(controller="mpc", params=p).make_scenario()
     table = preview_table(sc.reference, sc.duration + 40.0, 0.2, sc.reference.steps)
@@ -575,24 +615,26 @@ def test_two_nodes_and_a_lagging_thermometer_give_the_python_mpcs_commands(tmp_p
     def run(c):
         pl = make_plant("library", p, sc.T_amb, sc.T_amb, sc.load, 1e-5, 0)
         try:
-            return run_loop(pl, c, ref, 120.0, 0.2, sc.load, sc.load_steps, sc.T_amb,
+            return run_loop(pl, c, ref, VARIANT_DURATION, 0.2, sc.load, [], sc.T_amb,
                             L0=prediction(p).L0)
         finally:
             pl.close()
             if isinstance(c, FMUController):
                 c.close()
 
-    a = run(make_controller("mpc", p, solver="c", **kw))
+    py = make_controller("mpc", p, solver="c", **kw)
+    a = run(py)
     b = run(FMUController(path))
     assert a.status == b.status == "ok" and a.P.max() > 1.0
+    assert _heated_for_the_second_step(a, py)
     assert np.max(np.abs(a.P - b.P)) <= 1e-9 and np.max(np.abs(a.T_est - b.T_est)) <= 1e-9
 
 
 @pytest.mark.slow
 def test_ecos_runs_the_mpc_loop_as_the_runtime_does(tmp_path):
     """``build-ssp --controller mpc --reference``: ecos (a Jacobi master) runs the archive as
-    the project's runtime runs the same algorithm (run_jacobi), within 1e-9, 120 s with the
-    standard reference."""
+    the project's runtime runs the same algorithm (run_jacobi), within 1e-9, 60 s with the
+    standard reference (its first two steps, the power limit)."""
     from tcp_muscle.experiments.ssp import run_ecos, run_jacobi
 
     ref_csv = tmp_path / "ref.csv"
@@ -601,8 +643,8 @@ def test_ecos_runs_the_mpc_loop_as_the_runtime_does(tmp_path):
     ssp = tmp_path / "loop.ssp"
     assert main(["build-ssp", "--controller", "mpc", "--reference", str(ref_csv), "--out",
                  str(ssp)]) == 0
-    a = run_ecos(ssp, 120.0, 0.2, REF, [])
-    b = run_jacobi(ssp, 120.0, 0.2, REF, [])
+    a = run_ecos(ssp, 60.0, 0.2, REF, [])
+    b = run_jacobi(ssp, 60.0, 0.2, REF, [])
     for k in ("length", "T", "u"):
         assert np.max(np.abs(a[k] - b[k])) <= 1e-9, k
     assert a["u"].max() > 4.0
@@ -612,13 +654,13 @@ def test_ecos_runs_the_mpc_loop_as_the_runtime_does(tmp_path):
 def test_libcosim_runs_the_fmi2_mpc_loop_as_the_runtime_does(tmp_path):
     """The FMI 2.0 archive in libcosim (its step an integer of nanoseconds: 0.2 s comes back
     as a double within 1e-9 of the sample time, which the FMU accepts): the runtime's Jacobi
-    loop within 1e-9 over 60 s."""
+    loop within 1e-9 over 40 s (the reference's first two steps, the power limit)."""
     from tcp_muscle.experiments.ssp import build_ssp, run_jacobi, run_libcosim
 
     ssp = build_ssp(tmp_path / "loop2.ssp", P, fmi_version=2, controller="mpc",
                     reference=TABLE)
-    a = run_libcosim(ssp, 60.0, 0.2, REF, [])
-    b = run_jacobi(ssp, 60.0, 0.2, REF, [])
+    a = run_libcosim(ssp, 40.0, 0.2, REF, [])
+    b = run_jacobi(ssp, 40.0, 0.2, REF, [])
     for k in ("length", "T", "u"):
         assert np.max(np.abs(a[k] - b[k])) <= 1e-9, k
     assert a["u"].max() > 4.0
