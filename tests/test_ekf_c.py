@@ -119,9 +119,17 @@ def standard_ekf(**estimator) -> EKF:
     return make_controller("mpc", P, solver="gn", estimator=estimator or None).estimator
 
 
-def record(plant=None, **kw) -> tuple[list, EKF]:
-    """A closed-loop run of the Python MPC: the estimator's calls in order, ``("u", meas)``
-    and ``("p", power, T_amb)``, and the run's EKF."""
+#: the recorded runs [s]: the standard scenario's first 100 s (its reference steps at 5, 35,
+#: 65 and 95 s: heating at the power limit, cooling at zero power), 500 samples; the runs
+#: about the untold load step (at 120 s) keep it (STANDARD_RUN)
+RUN = 100.0
+STANDARD_RUN = 160.0
+
+
+def record(plant=None, duration: float = RUN, **kw) -> tuple[list, EKF]:
+    """A closed-loop run of the Python MPC over ``duration`` [s] of the standard scenario:
+    the estimator's calls in order, ``("u", meas)`` and ``("p", power, T_amb)``, and the
+    run's EKF."""
     calls: list = []
     seen: list[EKF] = []
     update, predict, reset = EKF.update, EKF.predict, EKF.reset
@@ -150,8 +158,8 @@ def record(plant=None, **kw) -> tuple[list, EKF]:
     try:
         plant = plant if plant is not None else library()
         # the Python MPC (its solve does not enter the estimator's inputs but the powers)
-        run_experiment(TrackingSettings(controller="mpc", plant=plant, **{"solver": "gn", **kw}),
-                       png=False)
+        run_experiment(TrackingSettings(controller="mpc", plant=plant, duration=duration,
+                                        **{"solver": "gn", **kw}), png=False)
     finally:
         mp.undo()
     assert len(seen) == 1, "one estimator in the run"
@@ -254,13 +262,13 @@ def _check(worst: dict) -> None:
 
 @pytest.fixture(scope="module")
 def standard_run() -> tuple[list, EKF]:
-    return record()
+    return record(duration=STANDARD_RUN)
 
 
 # ------------------------------------------------------------------------------ the cases
 def test_standard_closed_loop_replay(folder, standard_run):
-    """The standard scenario as ``track --controller mpc`` runs it (its untold load step
-    included: a jump detected and confirmed)."""
+    """The standard scenario as ``track --controller mpc`` runs it, its first 160 s (its
+    untold load step at 120 s included: a jump detected and confirmed)."""
     calls, live = standard_run
     worst = replay(calls, live, CEKF(live, folder / "live", "ekf_test_live"))
     _check(worst)
@@ -334,9 +342,10 @@ def test_told_delay(folder, delay):
 
 
 @pytest.mark.slow
-def test_measured_temperature(folder):
+def test_measured_temperature(folder, temperature_run):
     """use_temperature: two channels (2x2 innovation covariance), a temperature outlier."""
-    calls, live = record(use_temperature=True)
+    calls, live = temperature_run
+    calls = list(calls)     # (the run is shared: the outliers go into a copy)
     cekf = CEKF(live, folder / "temperature", "ekf_test_temperature")
     n_up = [i for i, c in enumerate(calls) if c[0] == "u"]
     for j, k in enumerate(n_up[100::97]):
