@@ -149,33 +149,60 @@ def test_power_upper_limit():
     assert_same(rows, "voltage drive, V_max 4 V")
 
 
-def test_natural_heat_loss():
+NATURAL = dataclasses.replace(presets.paper_3x3(), heat_loss_model="natural")
+
+
+@pytest.fixture(scope="module")
+def natural():
+    """The standard loop's first 40 s with the natural heat loss (the MPC's construction, a
+    few seconds, made once: its solver-"c" MPC serves the ambients' test too)."""
+    return side_by_side(40.0, params=NATURAL)
+
+
+def test_natural_heat_loss(natural):
     """The natural heat loss: the temperatures are linearised along the plan (mpc_lin)."""
-    p = dataclasses.replace(presets.paper_3x3(), heat_loss_model="natural")
-    rows, cm = side_by_side(40.0, params=p)
-    assert not cm.affine
+    rows, cm = natural
+    assert not cm.affine and len(rows) == 200
     assert_same(rows, "natural heat loss")
 
 
 # ---------------------------------------------------------------------------- closed loop
 def _closed_loop(plant: str, **kw) -> tuple[np.ndarray, float]:
+    P, rmse, _ = _closed_loop_trace(plant, **kw)
+    return P, rmse
+
+
+def _closed_loop_trace(plant: str, **kw):
+    """The standard loop (``kw``: its settings, e.g. ``duration``): commands [W], RMSE of the
+    summary, the trace."""
     s = run_tracking("mpc", "standard", png=False, return_trace=True, plant=plant, **kw)
     assert s["status"] == "ok"
-    return s["_trace"].P, float(s["rmse"])
+    return s["_trace"].P, float(s["rmse"]), s["_trace"]
+
+
+def _rmse_to(tr, n: int) -> float:
+    """The contraction's RMSE over the trace's first ``n`` samples."""
+    return math.sqrt(float(np.mean((tr.contraction[:n] - tr.reference[:n]) ** 2)))
 
 
 def test_closed_loop_equals_python():
-    """The standard scenario (240 s, seed 0) with solver "c" against "gn" (qpOASES) and "gn"
-    with qp "daqp", the library plant: the commands within 1e-6 W at every sample, the RMSE
-    within 1e-6 relative."""
-    gn, c = _closed_loop("library", solver="gn"), _closed_loop("library", solver="c")
-    gd = _closed_loop("library", solver="gn", qp="daqp")
+    """The standard scenario (240 s, seed 0) with solver "c" against "gn" (qpOASES), the
+    library plant: the commands within 1e-6 W at every sample, the RMSE within 1e-6 relative;
+    and over its first 100 s (both steps up, the power limit, the cooling step at 65 s) "c"
+    against "gn" with qp "daqp", the same bounds."""
+    gn = _closed_loop("library", solver="gn")
+    *c, c_trace = _closed_loop_trace("library", solver="c")
     assert len(c[0]) == 1200
-    for label, ref in (("gn", gn), ("gn, qp daqp", gd)):
-        dP = np.max(np.abs(c[0] - ref[0]))
-        rel = abs(c[1] - ref[1]) / ref[1]
+    P_gd, _, gd_trace = _closed_loop_trace("library", solver="gn", qp="daqp", duration=100.0)
+    assert len(P_gd) == 500
+    gd = (P_gd, _rmse_to(gd_trace, 500))
+    c100 = (c[0][:500], _rmse_to(c_trace, 500))         # the full "c" loop's first 100 s
+    assert c100[0].max() > 4.0 and c100[0].min() == 0.0   # it saturated both ways
+    for label, (mine, ref) in (("gn", (c, gn)), ("gn, qp daqp", (c100, gd))):
+        dP = np.max(np.abs(mine[0] - ref[0]))
+        rel = abs(mine[1] - ref[1]) / ref[1]
         print(f"closed loop c vs {label}: max |dP| {dP:.3g} W, RMSE {ref[1]:.10g} vs "
-              f"{c[1]:.10g} ({rel:.3g} relative)")
+              f"{mine[1]:.10g} ({rel:.3g} relative)")
         assert dP <= 1e-6
         assert rel <= 1e-6
 
@@ -329,12 +356,12 @@ def test_tuning_out_of_range_refused(cmpc):
         CoreMPC(m)
 
 
-def test_natural_heat_loss_ambients_share_one_library():
+def test_natural_heat_loss_ambients_share_one_library(natural):
     """For a heat loss that is not affine G_low and the back-off tube depend on T_amb: still
     one library (G_low is run-time data, the tube is the controller core's header)."""
-    p = dataclasses.replace(presets.paper_3x3(), heat_loss_model="natural")
-    a = MPC(p, T_amb=295.0, solver="c")
-    b = MPC(p, T_amb=305.0, P_max=0.6, solver="c")
+    _, a = natural          # the standard scenario's ambient, 298.15 K
+    b = MPC(NATURAL, T_amb=305.0, P_max=0.6, solver="c")
+    assert a.s.T_amb == 298.15 and b.s.T_amb == 305.0
     assert a.G_low != b.G_low
     assert a._core.lib._name == b._core.lib._name
     assert a._core.tuning.G_low == a.G_low and b._core.tuning.G_low == b.G_low
