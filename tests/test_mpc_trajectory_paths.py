@@ -57,11 +57,23 @@ CASES = {
 }
 
 
+@pytest.fixture(scope="module")
+def mpcs() -> dict[str, MPC]:
+    """The cases' MPCs, each built once in the module (a natural heat loss's takes seconds)."""
+    return {}
+
+
+def _mpc(mpcs: dict[str, MPC], case: str) -> MPC:
+    if case not in mpcs:
+        mpcs[case] = MPC(CASES[case], T_amb=T_AMB)
+    return mpcs[case]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
-def test_closed_loop_trajectory_equals_the_library_equilibrium(case):
+def test_closed_loop_trajectory_equals_the_library_equilibrium(mpcs, case):
     p = CASES[case]
-    mpc = MPC(p, T_amb=T_AMB)
+    mpc = _mpc(mpcs, case)
     step = prediction(p).state_step(mpc.s.dt)
     z = np.full(mpc.nz, T_AMB)
     P_prev, restarts_steady = 0.0, []
@@ -128,9 +140,11 @@ def test_a_residual_inside_the_guarantee_but_above_the_newton_tolerance_is_solve
     np.testing.assert_allclose(y, _library_outputs(mpc.params, To, F), rtol=1e-9, atol=1e-12)
 
 
-def test_without_a_linearisation_every_point_is_solved_from_the_reference_state():
-    p = presets.paper_3x3(heat_loss_model="natural")
-    mpc = MPC(p, T_amb=T_AMB)
+def test_without_a_linearisation_every_point_is_solved_from_the_reference_state(mpcs):
+    p = CASES["natural-one-node"]
+    # the closed loop's MPC when it ran before (the cold path uses none of its past solves);
+    # never one the closed loop would then start from
+    mpc = mpcs.get("natural-one-node") or MPC(p, T_amb=T_AMB)
     z0 = np.array([360.0])
     plan = np.full(mpc.N, 1.0)
     F = 1.2
