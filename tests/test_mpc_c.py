@@ -474,12 +474,17 @@ def test_core_mpc_result_layout(cmpc):
 @pytest.mark.parametrize("options", [{}, dict(thermal_nodes="two"),
                                      dict(heat_loss_model="natural"),
                                      dict(heat_loss_model="natural", thermal_nodes="two")])
-def test_generated_trajectories_are_the_pythons(options):
+def test_generated_trajectories_are_the_pythons(request, options):
     """The C core's trajectory Functions (MX: a call of the step at each sample) give the
-    doubles of the Python MPC's (SX: the steps inlined), bit for bit."""
+    doubles of the Python MPC's (SX: the steps inlined), bit for bit. (The natural heat
+    loss's: the natural fixture's MPC, the Functions its construction made.)"""
     import casadi as ca
 
-    m = MPC(dataclasses.replace(presets.paper_3x3(), **options))
+    if options == dict(heat_loss_model="natural"):
+        m = request.getfixturevalue("natural")[1]
+        assert m.params == NATURAL
+    else:
+        m = MPC(dataclasses.replace(presets.paper_3x3(), **options))
     z0, ub = np.full(m.nz, 331.0), np.linspace(0.3, 3.1, m.N)
     pairs = [(m._traj_T.function, m.traj_temperatures_mx, (z0, ub, 298.15, 0.1))]
     if m._lin is not None:        # (z0, T_amb, ub, d)
