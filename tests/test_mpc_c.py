@@ -208,11 +208,16 @@ def test_closed_loop_equals_python():
 
 
 def test_closed_loop_fmu_plant():
-    """The same against the muscle FMU (``tcp-muscle track``'s plant). The FMU's step is not
-    smooth in its input at the 1e-14 W level (its temperature moves by about 1e-5 K), so the
-    commands of two controllers that differ in the last bits part by up to about 1e-4 W: the
-    RMSE within 1e-5 relative, the commands within 1e-3 W."""
-    gn, c = _closed_loop("fmu", solver="gn"), _closed_loop("fmu", solver="c")
+    """The same against the muscle FMU (``tcp-muscle track``'s plant), over the standard
+    scenario's first 100 s (both steps up, the power limit, the cooling step at 65 s; the
+    full scenario is the library plant's above). The FMU's step is not smooth in its input at
+    the 1e-14 W level (its temperature moves by about 1e-5 K), so the commands of two
+    controllers that differ in the last bits part by up to about 1e-4 W: the RMSE within
+    1e-5 relative, the commands within 1e-3 W."""
+    gn = _closed_loop("fmu", solver="gn", duration=100.0)
+    c = _closed_loop("fmu", solver="c", duration=100.0)
+    assert len(c[0]) == len(gn[0]) == 500
+    assert c[0].max() > 4.0 and c[0].min() == 0.0      # it saturated both ways
     dP = np.max(np.abs(c[0] - gn[0]))
     rel = abs(c[1] - gn[1]) / gn[1]
     print(f"closed loop, FMU plant: max |dP| {dP:.3g} W, RMSE {gn[1]:.10g} vs {c[1]:.10g} "
