@@ -101,17 +101,18 @@ def _check_tracks(rows: np.ndarray) -> None:
     assert abs(contraction[-1] - R1) < 1e-3, contraction[-1]
 
 
-@pytest.mark.parametrize("controller", ["pid", "mpc"])
-@pytest.mark.parametrize("v", [3, 2])
-def test_the_hosts_loop_tracks_the_reference(tmp_path, v, controller):
-    muscle = built("native", fmi_version=v)
-    ctrl = built_controller(v, controller=controller)
-    _check_tracks(_loop(tmp_path, "x86_64-linux", v, muscle, ctrl))
-
-
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
+    """The module's folder: the C hosts compiled once, each FMU extracted once."""
     return tmp_path_factory.mktemp("loop_platforms")
+
+
+@pytest.mark.parametrize("controller", ["pid", "mpc"])
+@pytest.mark.parametrize("v", [3, 2])
+def test_the_hosts_loop_tracks_the_reference(work, v, controller):
+    muscle = built("native", fmi_version=v)
+    ctrl = built_controller(v, controller=controller)
+    _check_tracks(_loop(work, "x86_64-linux", v, muscle, ctrl))
 
 
 @pytest.mark.slow
