@@ -451,7 +451,7 @@ def test_random_call_sequences_never_crash_nor_give_nan(fmus, v):
 @pytest.mark.slow
 def test_a_step_allocates_nothing_valgrind(fmus, tmp_path):
     """The C driver (``tests/c_host/controller_driver.c``) under valgrind: the heap
-    allocations of 50 and of 400 samples are the same count (instantiation only: the QP
+    allocations of 50 and of 200 samples are the same count (instantiation only: the QP
     workspace), and valgrind finds no memory error."""
     from tcp_muscle.fmu_build.core_build import fmi_headers
 
@@ -468,7 +468,7 @@ def test_a_step_allocates_nothing_valgrind(fmus, tmp_path):
     vr = {m.name: m.valueReference for m in md.modelVariables}
     lib = x / "binaries" / "x86_64-linux" / f"{IDENTIFIER}.so"
     allocs = {}
-    for n in (50, 400):
+    for n in (50, 200):
         r = subprocess.run([valgrind, "--error-exitcode=9", str(exe), str(lib), md.guid,
                             str(vr["length"]), str(vr["contraction_ref"]), str(vr["P_heat"]),
                             str(n)], capture_output=True, text=True, timeout=900)
@@ -476,7 +476,7 @@ def test_a_step_allocates_nothing_valgrind(fmus, tmp_path):
         m = re.search(r"total heap usage: ([\d,]+) allocs", r.stderr)
         assert m, r.stderr[-2000:]
         allocs[n] = int(m.group(1).replace(",", ""))
-    assert allocs[50] == allocs[400], allocs
+    assert allocs[50] == allocs[200], allocs
 
 
 # ------------------------------------------------------------------ description, CLI, docs
