@@ -17,6 +17,14 @@ import pytest
 from tests.fixtures import fmu_builds
 
 
+#: the suite runs one process per core (pytest-xdist): BLAS threads of its own in each would
+#: only compete for the same cores (OpenBLAS's wake-up of its threads made a 4x4
+#: scipy.linalg.solve 2.5 ms instead of 0.03 ms on two busy cores). Set before NumPy loads
+#: OpenBLAS: here for a plain run, inherited by the xdist workers and subprocesses.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+
 def pytest_configure(config) -> None:
     # the controller (or a plain run) owns the shared build folder; xdist workers inherit it
     if os.environ.get("PYTEST_XDIST_WORKER") is None and not os.environ.get(fmu_builds.ENV):
