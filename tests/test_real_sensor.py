@@ -17,6 +17,9 @@ from tcp_muscle.runtime.sensors import DropoutSensor, OutlierSensor
 
 P = presets.paper_3x3()
 T_AMB = 298.15
+#: [s] the standard scenario cut after its untold load step (120 s) and the fan (100 s) have
+#: had 60-80 s to show; the nominal runs and those compared with them share it
+NOMINAL_DURATION = 180.0
 
 
 def library(load: float = 0.981, seed: int = 0) -> LibraryPlant:
@@ -31,7 +34,7 @@ def run(controller: str, plant, **kw) -> dict:
 
 @pytest.fixture(scope="module")
 def nominal() -> dict:
-    return {c: run(c, library()) for c in ("mpc", "pid")}
+    return {c: run(c, library(), duration=NOMINAL_DURATION) for c in ("mpc", "pid")}
 
 
 # ------------------------------------------------------------------------------ the gate
@@ -101,8 +104,9 @@ def test_mpc_length_outliers(nominal):
     outliers counted in the summary and named in a warning, the standard scenario's one load
     step still detected and no other."""
     pl = OutlierSensor(library(), 0.01, 1e-3, seed=1)
-    s = run("mpc", pl)
+    s = run("mpc", pl, duration=NOMINAL_DURATION)
     assert s["status"] == "ok"
+    assert nominal["mpc"]["_trace"].F_load[-1] == pytest.approx(1.4715)   # the step is in
     assert s["rmse"] <= 1.1 * nominal["mpc"]["rmse"]
     n = s["estimator"]["outliers_rejected"].get("length", 0)
     assert n >= 0.8 * pl.count
@@ -123,7 +127,7 @@ def test_mpc_length_outliers(nominal):
 def test_one_nan_length(nominal, controller):
     """One lost length sample (NaN) at 40 s: the controller skips it; the PID holds its output
     and integrator (RMSE within 1.05x nominal) and says so."""
-    s = run(controller, DropoutSensor(library(), at=[200]))
+    s = run(controller, DropoutSensor(library(), at=[200]), duration=NOMINAL_DURATION)
     assert s["status"] == "ok"
     assert s["rmse"] <= 1.05 * nominal[controller]["rmse"]
     assert np.all(np.isfinite(s["_trace"].P))
@@ -162,9 +166,12 @@ def test_untold_heavier_load_length_only():
     """The load 2.5x the told one, length only, standard scenario without its load step: the
     load prior (the load settled after the jump detected at the start) keeps the estimate
     from drifting along the direction the length cannot see, the MPC is not worse than the
-    PID and the summary names the estimated and the told load."""
+    PID and the summary names the estimated and the told load. The first 120 s: without the
+    prior (``load_prior_sigma = 0``) the estimate drifts by 0.13 N in them and the MPC is
+    worse than the PID."""
     F = 2.5 * 0.981
-    s = {c: run(c, HeavierLoad(library(), 2.5), load_steps=[]) for c in ("mpc", "pid")}
+    s = {c: run(c, HeavierLoad(library(), 2.5), load_steps=[], duration=120.0)
+         for c in ("mpc", "pid")}
     assert s["mpc"]["status"] == "ok" and s["pid"]["status"] == "ok"
     assert s["mpc"]["rmse"] <= s["pid"]["rmse"]
     tr = s["mpc"]["_trace"]
@@ -202,10 +209,10 @@ def two_node_surface_sensor(ratio: float) -> object:
 
 @pytest.mark.parametrize("ratio", [4.0, 10.0])
 def test_core_limit_with_an_untold_surface_thermometer(ratio):
-    """The thermometer reads the surface, 10-20 K below the core on the unreachable scenario:
-    the MPC backs off by the temperature the length implies, and the core stays within
-    T_max + 2 K."""
-    s = run("mpc", two_node_surface_sensor(ratio), scenario="unreachable",
+    """The thermometer reads the surface, 10-20 K below the core on the unreachable scenario
+    (to 5 s after its drop: the hold above reach is the event): the MPC backs off by the
+    temperature the length implies, and the core stays within T_max + 2 K."""
+    s = run("mpc", two_node_surface_sensor(ratio), scenario="unreachable", duration=45.0,
             use_temperature=True)
     assert s["status"] == "ok"
     assert s["max_temperature"] <= T_MAX + 2.0
@@ -215,8 +222,8 @@ def test_core_limit_with_an_untold_surface_thermometer(ratio):
 @pytest.mark.parametrize("R_ref, alpha_R", [(0.95, 0.8), (1 / 0.95, 1.25)])
 def test_core_limit_self_sensing_with_a_wrong_resistance_model(R_ref, alpha_R, monkeypatch):
     """Self-sensing with the plant's R_ref and alpha_R unlike the model's (5 % / 20 %), the
-    unreachable scenario: R_ref calibrated at rest (its factor measured), the core within
-    T_max + 2 K."""
+    unreachable scenario to 5 s after its drop: R_ref calibrated at rest (its factor
+    measured), the core within T_max + 2 K."""
     import dataclasses
 
     plant = dataclasses.replace(P, R_ref=P.R_ref * R_ref, alpha_R=P.alpha_R * alpha_R)
@@ -230,33 +237,43 @@ def test_core_limit_self_sensing_with_a_wrong_resistance_model(R_ref, alpha_R, m
         return captured["c"]
 
     monkeypatch.setattr(loop, "make_controller", spy)
-    s = run("mpc", "library", scenario="unreachable", plant_params=plant, drive="voltage",
-            measure_resistance=True)
+    s = run("mpc", "library", scenario="unreachable", duration=45.0, plant_params=plant,
+            drive="voltage", measure_resistance=True)
     assert s["status"] == "ok"
     assert s["max_temperature"] <= T_MAX + 2.0
     assert captured["c"].estimator.R_calibration == pytest.approx(R_ref, rel=2e-3)
 
 
 # ------------------------------------------------------------------------------ the bound
-BOUND_CASES = [(sc, c, {}) for sc in ("standard", "step", "load_step", "sine", "unreachable")
-               for c in ("mpc", "pid")] + [("standard", "mpc", {"load": 2.4525})]
+#: the standard scenario to 10 s after its load step (the other scenarios are 40-82 s long),
+#: but under 2.4525 N whole: the MPC beats the re-planning figure over the full run only
+BOUND_CASES = [("standard", ("mpc", "pid"), {"duration": 130.0})] + [
+    (sc, ("mpc", "pid"), {}) for sc in ("step", "load_step", "sine", "unreachable")] + [
+    ("standard", ("mpc",), {"load": 2.4525})]
 
 
-@pytest.mark.parametrize("scenario_name, controller, kw", BOUND_CASES)
-def test_no_controller_beats_the_bound(scenario_name, controller, kw):
+@pytest.mark.parametrize("scenario_name, controllers, kw", BOUND_CASES)
+def test_no_controller_beats_the_bound(scenario_name, controllers, kw):
     """Every scenario of the suite with a constant ambient, both controllers, the library
     plant without noise: the RMSE is never below ``rmse_bound`` (the clairvoyant optimum under
     the same limits, strain limit included). Under a 2.4525 N load the causal re-planning
-    figure is beaten (a strategy, not a bound; it was reported as the bound), the bound not."""
-    s = run_experiment(TrackingSettings(controller=controller, scenario=scenario_name,
-                                        plant="library", noise_length=0.0, bound=True, **kw),
-                       png=False)
-    assert s["status"] == "ok"
-    assert s["rmse_bound"] is not None and s["rmse_bound"] > 0
-    assert s["rmse"] >= s["rmse_bound"] * (1 - 1e-6)
-    assert s["rmse_bound"] <= s["rmse_replanning"] * (1 + 1e-6)
-    if kw:
-        assert s["rmse"] < s["rmse_replanning"]
+    figure is beaten (a strategy, not a bound; it was reported as the bound), the bound not.
+    The bound is the plant's under the scenario and the limits, whichever controller runs:
+    computed with the first controller's run, it bounds the others' (same scenario, plant,
+    limits)."""
+    runs = [run_experiment(TrackingSettings(controller=c, scenario=scenario_name,
+                                            plant="library", noise_length=0.0, bound=(i == 0),
+                                            **kw), png=False)
+            for i, c in enumerate(controllers)]
+    b = runs[0]
+    assert b["rmse_bound"] is not None and b["rmse_bound"] > 0
+    assert b["rmse_bound"] <= b["rmse_replanning"] * (1 + 1e-6)
+    for s in runs:
+        assert s["status"] == "ok" and s["P_max"] == b["P_max"]
+        assert s["duration_s"] == b["duration_s"]
+        assert s["rmse"] >= b["rmse_bound"] * (1 - 1e-6)
+    if "load" in kw:
+        assert b["rmse"] < b["rmse_replanning"]
 
 
 # ------------------------------------------------------------------------------ track flags
@@ -324,18 +341,24 @@ class Fan:
         self.inner.close()
 
 
-def test_fan_fails_the_length_only_pid_loudly(nominal):
+@pytest.fixture(scope="module")
+def fan_run() -> dict:
+    """The length-only PID on the standard scenario, heat loss x2 from 100 s."""
+    return run("pid", Fan(library(), 100.0, 2.0), duration=NOMINAL_DURATION)
+
+
+def test_fan_fails_the_length_only_pid_loudly(nominal, fan_run):
     """Heat loss x2 from 100 s, length only: the PID's strain guard estimates the load at its
     open-loop model temperature, which the fan makes too high; it tracks within 1.5x its
     nominal RMSE or its summary names a heat-loss change as a cause."""
-    s = run("pid", Fan(library(), 100.0, 2.0))
+    s = fan_run
     assert s["status"] == "ok"
     named = [w for w in s["warnings"] if "heat loss unlike the model's" in w]
     assert s["rmse"] <= 1.5 * nominal["pid"]["rmse"] or named
     assert not any("followed as closely as the limits permit" in w for w in s["warnings"])
 
 
-def test_length_only_pid_consistency_names_the_fan(nominal, monkeypatch):
+def test_length_only_pid_consistency_names_the_fan(nominal, fan_run, monkeypatch):
     """The length-only PID's own check (its open-loop model's length against the measured,
     the estimator's chi-square test): consistent on the nominal run, whose untold 1.5x load
     step is a step, not an inconsistency; the fan makes the length channel inconsistent from
@@ -345,7 +368,8 @@ def test_length_only_pid_consistency_names_the_fan(nominal, monkeypatch):
 
     n = nominal["pid"]
     assert n["estimator_consistent"] is True and n["inconsistencies"] == []
-    s = run("pid", Fan(library(), 100.0, 2.0))
+    assert n["_trace"].F_load[-1] == pytest.approx(1.4715)       # the load step is in
+    s = fan_run
     assert s["estimator_consistent"] is False
     ivs = [iv for iv in s["inconsistencies"] if iv["channel"] == "length"]
     assert ivs and 100.0 <= ivs[0]["start"] <= 110.0
@@ -360,7 +384,7 @@ def test_length_only_pid_consistency_names_the_fan(nominal, monkeypatch):
         return orig(self, *a, **k)
 
     monkeypatch.setattr(PIDController, "control", unchecked)
-    b = run("pid", library())
+    b = run("pid", library(), duration=NOMINAL_DURATION)
     assert "estimator_consistent" not in b
     np.testing.assert_array_equal(b["_trace"].P, n["_trace"].P)
 
@@ -410,7 +434,7 @@ def test_told_delay_between_samples():
     consistent, gates no sample, and tracks better than told 0.2 s, told 0.4 s or untold."""
     from tcp_muscle.runtime.sensors import DelayedSensor
 
-    s = {d: run("mpc", DelayedSensor(library(), 0.3), sensor_delay=d)
+    s = {d: run("mpc", DelayedSensor(library(), 0.3), sensor_delay=d, duration=100.0)
          for d in (0.0, 0.2, 0.3, 0.4)}
     assert all(x["status"] == "ok" for x in s.values())
     assert s[0.3]["estimator_consistent"]
@@ -487,7 +511,7 @@ def test_untold_delay_gives_one_length_warning():
     counts the rejected samples by channel."""
     from tcp_muscle.runtime.sensors import DelayedSensor
 
-    s = run("mpc", DelayedSensor(library(), 0.2))
+    s = run("mpc", DelayedSensor(library(), 0.2), duration=100.0)
     assert s["status"] == "ok"
     length_lines = [w for w in s["warnings"] if "length" in w]
     assert len(length_lines) == 1, s["warnings"]

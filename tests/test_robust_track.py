@@ -286,9 +286,25 @@ def test_protocols_are_implemented(fmu):
 
 # ------------------------------------------------------------------------------ CLI
 def _cli(*argv, env_cache):
+    """``tcp-muscle track`` in a child process (what a user runs: the exit code, the FMU's log
+    kept off the terminal)."""
     env = dict(os.environ, TCP_MUSCLE_CACHE=str(env_cache))
     return subprocess.run([sys.executable, "-m", "tcp_muscle.cli", "track", *argv],
                           capture_output=True, text=True, env=env, check=False)
+
+
+def _cli_here(capsys, *argv):
+    """``tcp-muscle track`` called in this process (``cli.main.main``, argparse's exit caught):
+    the same return code and output as the child process of :func:`_cli`, without its start."""
+    from tcp_muscle.cli.main import main
+
+    capsys.readouterr()
+    try:
+        rc = main(["track", *argv])
+    except SystemExit as e:                       # argparse errors
+        rc = e.code
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(["tcp-muscle", "track", *argv], rc, out.out, out.err)
 
 
 def _one_line_error(proc):
@@ -306,8 +322,8 @@ def _one_line_error(proc):
     (["--plant", "library", "--fmu", __file__], "--plant library"),
     (["--fmu", __file__], "not an FMU"),
 ])
-def test_cli_refuses_bad_arguments(argv, msg, tmp_path, cache):
-    proc = _cli(*argv, "--duration", "1", "--out", str(tmp_path / "x"), env_cache=cache)
+def test_cli_refuses_bad_arguments(argv, msg, tmp_path, capsys):
+    proc = _cli_here(capsys, *argv, "--duration", "1", "--out", str(tmp_path / "x"))
     assert proc.returncode == 2
     assert msg in _one_line_error(proc)
 
@@ -329,11 +345,11 @@ def test_cli_plant_error_exit_1(fmu_weak, tmp_path, cache):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["pid", "mpc"])
-def test_cli_heavy_load_runs(controller, fmu, tmp_path, cache):
+def test_cli_heavy_load_runs(controller, fmu, tmp_path, capsys):
     """--load 5 used to end in a traceback: the strain guard keeps the run alive."""
     out = tmp_path / controller
-    proc = _cli("--controller", controller, "--load", "5", "--duration", "15", "--fmu",
-                str(fmu), "--out", str(out), env_cache=cache)
+    proc = _cli_here(capsys, "--controller", controller, "--load", "5", "--duration", "15",
+                     "--fmu", str(fmu), "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
     s = json.loads((out / "summary.json").read_text())
@@ -341,9 +357,9 @@ def test_cli_heavy_load_runs(controller, fmu, tmp_path, cache):
 
 
 @pytest.mark.slow
-def test_cli_warns_about_a_load_step_after_the_end(fmu, tmp_path, cache):
-    proc = _cli("--controller", "pid", "--load-step", "500:1.2", "--duration", "2", "--fmu",
-                str(fmu), "--out", str(tmp_path / "w"), env_cache=cache)
+def test_cli_warns_about_a_load_step_after_the_end(fmu, tmp_path, capsys):
+    proc = _cli_here(capsys, "--controller", "pid", "--load-step", "500:1.2", "--duration",
+                     "2", "--fmu", str(fmu), "--out", str(tmp_path / "w"))
     assert proc.returncode == 0
     assert "warning: load step at t = 500 s is after the end of the run" in proc.stderr
 
