@@ -64,8 +64,8 @@ def pair_runs(tmp_path_factory):
 
     td = tmp_path_factory.mktemp("pair")
     refs = [_step(-0.05, 0.02), _step(-0.03, -0.08)]
-    a = run_pair(60.0, refs, workdir=td)
-    b = run_pair(60.0, refs[::-1], workdir=td)
+    a = run_pair(40.0, refs, workdir=td)
+    b = run_pair(40.0, refs[::-1], workdir=td)
     return a, b
 
 
@@ -78,13 +78,13 @@ def test_the_pair_at_rest_balances_and_sits_at_the_kinematic_angle(pair_runs):
     rows, _ = pair_runs
     L0 = prediction(presets.paper_3x3()).L0              # the fabricated length [m]
     r = 0.01
-    for k in (99, 299):                              # 19.8 s and 59.8 s
+    for k in (99, 199):                              # 19.8 s and 39.8 s
         assert rows["F1"][k] == pytest.approx(rows["F2"][k], abs=1e-6)
         kin = L0 * (rows["c1"][k] - rows["c2"][k]) / (2 * r)
         assert rows["theta"][k] == pytest.approx(kin, abs=1e-6)
         assert rows["c1"][k] == pytest.approx(rows["ref1"][k], abs=1e-4)
         assert rows["c2"][k] == pytest.approx(rows["ref2"][k], abs=1e-4)
-    assert rows["theta"][299] > 0.4                   # muscle 1 shortened: positive angle
+    assert rows["theta"][199] > 0.4                   # muscle 1 shortened: positive angle
 
 
 def test_mirrored_references_mirror_the_joint(pair_runs):

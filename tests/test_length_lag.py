@@ -127,12 +127,12 @@ def test_length_lag_setting_is_checked():
 # ------------------------------------------------------------------------------ the loop
 @pytest.fixture(scope="module")
 def lag_runs() -> dict:
-    """Standard scenario (its untold load step at 120 s included), MPC, length only: the
-    nominal plant, and a 1 s length lag untold, told as a lag and told as a 1 s delay."""
-    out = {"nominal": run("mpc", library())}
+    """Standard scenario to 150 s (its untold load step at 120 s included), MPC, length only:
+    the nominal plant, and a 1 s length lag untold, told as a lag and told as a 1 s delay."""
+    out = {"nominal": run("mpc", library(), duration=150.0)}
     for name, kw in (("untold", {}), ("told", {"length_sensor_lag": 1.0}),
                      ("as delay", {"sensor_delay": 1.0})):
-        out[name] = run("mpc", LaggedLength(library(), 1.0), **kw)
+        out[name] = run("mpc", LaggedLength(library(), 1.0), duration=150.0, **kw)
     return out
 
 

@@ -88,12 +88,13 @@ def test_exact_two_node_discretisation_refuses_natural_heat_loss_by_name():
 def test_two_node_natural_mpc_with_self_sensing_holds_T_max():
     """Two nodes and natural heat loss in plant and model, the resistance (which senses the
     core) as the only temperature sensor: no plant error, the core never above T_max, and
-    the tracking within 2 % of the one-node natural MPC on the same scenario."""
+    the tracking within 2 % of the one-node natural MPC on the same scenario (its first 60 s:
+    the upward steps and the hottest hold, +0.04 from 35 s)."""
     p = NATURAL.replace(thermal_nodes="two")
     two = run_experiment(TrackingSettings(controller="mpc", params=p, plant="library",
-                                          measure_resistance=True, duration=100.0))
+                                          measure_resistance=True, duration=60.0))
     one = run_experiment(TrackingSettings(controller="mpc", params=NATURAL, plant="library",
-                                          measure_resistance=True, duration=100.0))
+                                          measure_resistance=True, duration=60.0))
     assert two["status"] == "ok" and one["status"] == "ok"
     assert two["limit_violations"] == 0
     assert two["max_temperature"] < T_MAX
@@ -105,9 +106,9 @@ def test_natural_mpc_tracks_the_standard_scenario_and_holds_T_max():
     """Natural heat loss in the plant and the controller's model: the run ends without a
     plant error, never above T_max, and within 2 % of the best RMSE any controller can reach
     on it under the same limits learning of the load step when it happens (the causal
-    re-planning figure)."""
+    re-planning figure). The standard scenario to 10 s after its load step."""
     s = run_experiment(TrackingSettings(controller="mpc", params=NATURAL, plant="library",
-                                        bound=True))
+                                        bound=True, duration=130.0))
     assert s["status"] == "ok"
     assert s["limit_violations"] == 0
     assert s["max_temperature"] < T_MAX

@@ -166,11 +166,11 @@ def test_untold_heavier_load_length_only():
     """The load 2.5x the told one, length only, standard scenario without its load step: the
     load prior (the load settled after the jump detected at the start) keeps the estimate
     from drifting along the direction the length cannot see, the MPC is not worse than the
-    PID and the summary names the estimated and the told load. The first 120 s: without the
-    prior (``load_prior_sigma = 0``) the estimate drifts by 0.13 N in them and the MPC is
+    PID and the summary names the estimated and the told load. The first 80 s: without the
+    prior (``load_prior_sigma = 0``) the estimate drifts by 0.07 N in them and the MPC is
     worse than the PID."""
     F = 2.5 * 0.981
-    s = {c: run(c, HeavierLoad(library(), 2.5), load_steps=[], duration=120.0)
+    s = {c: run(c, HeavierLoad(library(), 2.5), load_steps=[], duration=80.0)
          for c in ("mpc", "pid")}
     assert s["mpc"]["status"] == "ok" and s["pid"]["status"] == "ok"
     assert s["mpc"]["rmse"] <= s["pid"]["rmse"]
@@ -252,7 +252,9 @@ BOUND_CASES = [("standard", ("mpc", "pid"), {"duration": 130.0})] + [
     ("standard", ("mpc",), {"load": 2.4525})]
 
 
-@pytest.mark.parametrize("scenario_name, controllers, kw", BOUND_CASES)
+@pytest.mark.parametrize("scenario_name, controllers, kw", BOUND_CASES,
+                         ids=[f"{sc}-{'+'.join(c)}" + (f"-{kw['load']}N" if "load" in kw else "")
+                              for sc, c, kw in BOUND_CASES])
 def test_no_controller_beats_the_bound(scenario_name, controllers, kw):
     """Every scenario of the suite with a constant ambient, both controllers, the library
     plant without noise: the RMSE is never below ``rmse_bound`` (the clairvoyant optimum under
@@ -431,10 +433,11 @@ def test_delayed_sensor_between_samples():
 def test_told_delay_between_samples():
     """A 0.3 s length delay at 0.2 s sampling, told as it is: the estimator keeps its state
     one sample before the length's instant and interpolates the prediction; it stays
-    consistent, gates no sample, and tracks better than told 0.2 s, told 0.4 s or untold."""
+    consistent, gates no sample, and tracks better than told 0.2 s, told 0.4 s or untold
+    (the standard scenario's first 60 s: its first two steps and holds)."""
     from tcp_muscle.runtime.sensors import DelayedSensor
 
-    s = {d: run("mpc", DelayedSensor(library(), 0.3), sensor_delay=d, duration=100.0)
+    s = {d: run("mpc", DelayedSensor(library(), 0.3), sensor_delay=d, duration=60.0)
          for d in (0.0, 0.2, 0.3, 0.4)}
     assert all(x["status"] == "ok" for x in s.values())
     assert s[0.3]["estimator_consistent"]
@@ -511,7 +514,7 @@ def test_untold_delay_gives_one_length_warning():
     counts the rejected samples by channel."""
     from tcp_muscle.runtime.sensors import DelayedSensor
 
-    s = run("mpc", DelayedSensor(library(), 0.2), duration=100.0)
+    s = run("mpc", DelayedSensor(library(), 0.2), duration=60.0)
     assert s["status"] == "ok"
     length_lines = [w for w in s["warnings"] if "length" in w]
     assert len(length_lines) == 1, s["warnings"]

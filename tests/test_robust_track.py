@@ -18,13 +18,13 @@ from tcp_muscle.experiments.loop import (
     ARRAYS,
     LibraryPlant,
     Trace,
-    fmu_for,
     fmu_params,
     run_tracking,
     summarize,
 )
 from tcp_muscle.model import coil_equilibrium, presets
 from tcp_muscle.model.coil import surface_strain
+from tests.fixtures.fmu_builds import built
 
 T_MAX = 393.15
 P = presets.paper_3x3()
@@ -36,18 +36,19 @@ def cache(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def plants(cache):
+def plants():
     """Every plant FMU of the module, built before any runs (a run imports the FMU's bundled
-    packages into this interpreter): nominal; ``hot`` cools 30 % worse than the controller's
+    packages into this interpreter) and shared with the other modules of the test run
+    (``tests.fixtures.fmu_builds``): nominal; ``hot`` cools 30 % worse than the controller's
     model (heats more easily); ``cool`` cools 40 % better; ``weak`` has a strain limit of
     0.08 where the controller believes 0.1; ``fast`` has 30 % less heat capacity (a faster
     thermal response); ``tight`` a 10 % smaller coil radius (less contraction per K)."""
-    return {"nominal": fmu_for(P, cache),
-            "fast": fmu_for(dataclasses.replace(P, specific_heat=0.7 * P.specific_heat), cache),
-            "tight": fmu_for(dataclasses.replace(P, coil_radius=0.9 * P.coil_radius), cache),
-            "hot": fmu_for(dataclasses.replace(P, h_conv=0.7 * P.h_conv), cache),
-            "cool": fmu_for(dataclasses.replace(P, h_conv=1.4 * P.h_conv), cache),
-            "weak": fmu_for(dataclasses.replace(P, strain_limit=0.08), cache)}
+    return {"nominal": built(params=P),
+            "fast": built(params=dataclasses.replace(P, specific_heat=0.7 * P.specific_heat)),
+            "tight": built(params=dataclasses.replace(P, coil_radius=0.9 * P.coil_radius)),
+            "hot": built(params=dataclasses.replace(P, h_conv=0.7 * P.h_conv)),
+            "cool": built(params=dataclasses.replace(P, h_conv=1.4 * P.h_conv)),
+            "weak": built(params=dataclasses.replace(P, strain_limit=0.08))}
 
 
 @pytest.fixture(scope="module")

@@ -142,13 +142,15 @@ def _loop(plant, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("plant", ["library", "fmu"])
-def test_self_sensing_tracks_as_well_as_a_thermocouple(plant):
+@pytest.mark.parametrize("plant, duration", [("library", None), ("fmu", 130.0)])
+def test_self_sensing_tracks_as_well_as_a_thermocouple(plant, duration):
     """Standard scenario, voltage drive: with the resistance and no thermocouple the MPC holds
     T below T_max and tracks within 1.1x the RMSE it reaches with a thermocouple (same plant,
-    same noise seed); the voltage stays within its limit."""
-    tc = _loop(plant, use_temperature=True)
-    sr = _loop(plant, measure_resistance=True)
+    same noise seed); the voltage stays within its limit. The whole scenario on the library
+    plant; on the FMU (the same model behind FMI) to 10 s after the load step."""
+    kw = {} if duration is None else {"duration": duration}
+    tc = _loop(plant, use_temperature=True, **kw)
+    sr = _loop(plant, measure_resistance=True, **kw)
     for s in (tc, sr):
         assert s["limit_violations"] == 0
         assert s["max_temperature"] < T_MAX

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tcp_muscle.cli import main
-from tcp_muscle.experiments.loop import fmu_for, run_tracking
+from tcp_muscle.experiments.loop import run_tracking
 from tcp_muscle.model import coil_equilibrium, presets
 
 T_MAX = 393.15
@@ -18,8 +18,9 @@ P = presets.paper_3x3()
 
 
 @pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return fmu_for(presets.paper_3x3(), tmp_path_factory.mktemp("fmu_cache"))
+def fmu(tcp_fmu):
+    """The FMU of ``paper_3x3`` (the run's shared build)."""
+    return tcp_fmu
 
 
 def _run(controller, scenario, duration, fmu, **kw):
