@@ -37,6 +37,13 @@ def nominal() -> dict:
     return {c: run(c, library(), duration=NOMINAL_DURATION) for c in ("mpc", "pid")}
 
 
+def prefix_rmse(trace, n: int) -> float:
+    """The RMSE (contraction against reference) of a trace's first ``n`` samples: what a run
+    of ``n`` samples reports, a shorter run being the longer one's first samples."""
+    e = trace.contraction[:n] - trace.reference[:n]
+    return float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2)))
+
+
 # ------------------------------------------------------------------------------ the gate
 def test_gate_weights():
     """The CasADi gate: weight 1 inside k std, the Huber weight k/|nu| between k and the gate,
@@ -126,10 +133,16 @@ def test_mpc_length_outliers(nominal):
 @pytest.mark.parametrize("controller", ["mpc", "pid"])
 def test_one_nan_length(nominal, controller):
     """One lost length sample (NaN) at 40 s: the controller skips it; the PID holds its output
-    and integrator (RMSE within 1.05x nominal) and says so."""
-    s = run(controller, DropoutSensor(library(), at=[200]), duration=NOMINAL_DURATION)
+    and integrator (RMSE within 1.05x nominal's over the same 60 s) and says so."""
+    s = run(controller, DropoutSensor(library(), at=[200]), duration=60.0)
+    tr, tn = s["_trace"], nominal[controller]["_trace"]
     assert s["status"] == "ok"
-    assert s["rmse"] <= 1.05 * nominal[controller]["rmse"]
+    # the run is the nominal one until the NaN (a run is causal: a shorter one is a longer
+    # one's beginning), so nominal's RMSE over the same 60 s is its trace's over them
+    np.testing.assert_array_equal(tr.P[:200], tn.P[:200])
+    assert prefix_rmse(tn, tn.time.size) == pytest.approx(nominal[controller]["rmse"],
+                                                          rel=1e-12)
+    assert s["rmse"] <= 1.05 * prefix_rmse(tn, tr.time.size)
     assert np.all(np.isfinite(s["_trace"].P))
     if controller == "pid":
         assert s["samples_held"] == 1
@@ -386,9 +399,9 @@ def test_length_only_pid_consistency_names_the_fan(nominal, fan_run, monkeypatch
         return orig(self, *a, **k)
 
     monkeypatch.setattr(PIDController, "control", unchecked)
-    b = run("pid", library(), duration=NOMINAL_DURATION)
+    b = run("pid", library(), duration=130.0)                  # the load step inside
     assert "estimator_consistent" not in b
-    np.testing.assert_array_equal(b["_trace"].P, n["_trace"].P)
+    np.testing.assert_array_equal(b["_trace"].P, n["_trace"].P[:650])
 
 
 # ------------------------------------------------------------------------------ fractional delay
