@@ -188,11 +188,11 @@ def test_told_supply_limit_gives_consistent_estimates(controller):
     powers the plant never got and the estimate reads inconsistent; told, their P_max is the
     supply's, the estimate is consistent and the summary names the supply as the limit of
     the unreachable holds, with the power sat at it ("followed as closely as the limits
-    permit")."""
+    permit"). The standard scenario to 70 s: its top hold (+0.04 from 35 s) inside."""
     from tcp_muscle.experiments.loop import FOLLOWED
 
-    untold = run(controller, SupplyLimit(library(), 2.5), duration=100.0)
-    told = run(controller, SupplyLimit(library(), 2.5), duration=100.0, supply_limit=2.5)
+    untold = run(controller, SupplyLimit(library(), 2.5), duration=70.0)
+    told = run(controller, SupplyLimit(library(), 2.5), duration=70.0, supply_limit=2.5)
     assert untold["estimator_consistent"] is False
     assert told["estimator_consistent"] is True
     assert told["P_max"] == 2.5 < untold["P_max"] and told["supply_limit_told"] == 2.5
@@ -209,7 +209,7 @@ def test_power_limit_too_low_for_t_max_is_unreachable():
     reachability used to ignore P_max)."""
     pr = prediction(P)
     assert T_AMB + 2.5 / pr.G < 393.15 - 15.0       # 2.5 W holds about 376 K
-    s = run("pid", library(), duration=100.0, supply_limit=2.5)
+    s = run("pid", library(), duration=70.0, supply_limit=2.5)
     assert s["reference_reachable"] is False and "P_max_plant" not in s
     assert any("the power limit P_max = 2.5 W allows" in x for x in s["warnings"])
 

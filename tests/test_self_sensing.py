@@ -142,12 +142,14 @@ def _loop(plant, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("plant, duration", [("library", None), ("fmu", 130.0)])
+@pytest.mark.parametrize("plant, duration", [
+    pytest.param("library", None, marks=pytest.mark.long), ("fmu", 130.0)])
 def test_self_sensing_tracks_as_well_as_a_thermocouple(plant, duration):
     """Standard scenario, voltage drive: with the resistance and no thermocouple the MPC holds
     T below T_max and tracks within 1.1x the RMSE it reaches with a thermocouple (same plant,
-    same noise seed); the voltage stays within its limit. The whole scenario on the library
-    plant; on the FMU (the same model behind FMI) to 10 s after the load step."""
+    same noise seed); the voltage stays within its limit. On the FMU to 10 s after the load
+    step; the whole scenario on the library plant (the same model; ``long``: the FMU's run
+    covers the property in the plain test command, within 4e-5 of the library's ratio)."""
     kw = {} if duration is None else {"duration": duration}
     tc = _loop(plant, use_temperature=True, **kw)
     sr = _loop(plant, measure_resistance=True, **kw)
