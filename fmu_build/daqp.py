@@ -20,7 +20,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .host_library import default_cache_dir
+from .cache_dir import default_cache_dir
 
 __all__ = ["DAQP_VERSION", "ENV_VAR", "SDIST_SHA256", "DaqpSources", "daqp_sdist",
            "daqp_sources"]

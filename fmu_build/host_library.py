@@ -22,6 +22,7 @@ import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from .cache_dir import default_cache_dir
 from .platforms import PLATFORMS, compile_for, host_platform
 
 __all__ = ["build_host_library", "build_objects", "default_cache_dir", "load_host_library"]
@@ -33,16 +34,6 @@ OBJECT_FLAGS = ("-std=gnu11", "-O2", "-fno-math-errno", "-fPIC", "-fvisibility=d
 
 #: libraries loaded in this process, by path (a CDLL is never unloaded)
 _LOADED: dict[str, ctypes.CDLL] = {}
-
-
-def default_cache_dir() -> Path:
-    """``$TCP_MUSCLE_CACHE`` or ``$XDG_CACHE_HOME/tcp-muscle`` (``~/.cache/tcp-muscle``): the
-    project's build cache (the FMU cache of :mod:`tcp_muscle.runtime.cache` is in it too)."""
-    env = os.environ.get("TCP_MUSCLE_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "tcp-muscle"
 
 
 def _digest(sources: Sequence[Path], include_dirs: Sequence[Path],

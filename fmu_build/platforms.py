@@ -26,6 +26,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from .cache_dir import default_cache_dir
+
 __all__ = ["PLATFORMS", "Platform", "check_binary", "compile_for", "exported_functions",
            "fmi_functions", "host_platform", "imported_libraries", "parse_platforms"]
 
@@ -213,8 +215,6 @@ def _cache_entry(cmd: list[str], sources: Sequence[Path], out: Path) -> Path | N
     command would write."""
     if os.environ.get(BUILD_CACHE_ENV, "1").strip().lower() in ("0", "no", "off", "false"):
         return None
-    from .host_library import default_cache_dir
-
     source_names = {str(s): s for s in sources} | {s.name: s for s in sources}
     n_compiler = 1 if cmd[0] != sys.executable else 4    # cc, or python -m ziglang cc
     h = hashlib.sha256(b"tcpm-binary-1\0")

@@ -16,7 +16,6 @@ import pytest
 
 from tests.fixtures import fmu_builds
 
-
 #: the suite runs one process per core (pytest-xdist): BLAS threads of its own in each would
 #: only compete for the same cores (OpenBLAS's wake-up of its threads made a 4x4
 #: scipy.linalg.solve 2.5 ms instead of 0.03 ms on two busy cores). Set before NumPy loads

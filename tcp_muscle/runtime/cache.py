@@ -9,16 +9,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from tcp_muscle.fmu_build.cache_dir import default_cache_dir
 from tcp_muscle.model import Params
-
-
-def default_cache_dir() -> Path:
-    """``$TCP_MUSCLE_CACHE`` or ``$XDG_CACHE_HOME/tcp-muscle`` (``~/.cache/tcp-muscle``)."""
-    env = os.environ.get("TCP_MUSCLE_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "tcp-muscle"
 
 
 def cached_fmu(p: Params, causality: str = "isotonic", cache_dir: Path | None = None,
