@@ -207,19 +207,6 @@ def grashof(temperature_difference: Value, film_temperature: Value, length: Valu
             * (inv_t3 * inv_t3))
 
 
-def log_grashof_squared(squared_difference: Value, film_temperature: Value,
-                        length: Value) -> Value:
-    """ln(Gr^2) [1] of :func:`grashof` from ``squared_difference`` = dT^2 [K^2] (> 0; callers
-    pass a smooth dT^2 + eps^2), as the sum of three logarithms that do not wait for each
-    other, ln(dT^2) + 4 ln(T_f + S_mu) - 12 ln T_f + 2 ln(GRASHOF_SCALE L^3): no square root of
-    dT^2 and no division by T_f^6 before a logarithm (each argument is one addition from the
-    temperatures; the last term a number for a float ``length``)."""
-    scale = GRASHOF_SCALE * (length * length * length)
-    log_scale = math.log(scale) if isinstance(scale, float) else _log(scale)
-    return (_log(squared_difference) + 4.0 * _log(film_temperature + S_MU)
-            - 12.0 * _log(film_temperature)) + 2.0 * log_scale
-
-
 def _churchill_chu(log_grashof: Value, prandtl_factor_: Value, offset: float) -> Value:
     """{a + 0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)}^2 from ``log_grashof`` = ln(Ra/Pr)
     and ``prandtl_factor_`` = Phi = Pr^(1/6) [1 + (c/Pr)^(9/16)]^(-8/27), ``offset`` = a:
@@ -299,7 +286,7 @@ def film_resistance_weight(nusselt: Value, diameter: float, gap: float) -> Value
     return 1.0 / (1.0 + m2 * m2)
 
 
-def natural_convection_coefficient(squared_difference: Value, film_temperature: Value,
+def natural_convection_coefficient(temperature_difference: Value, film_temperature: Value,
                                    diameter: float, length: float, orientation: str,
                                    factor: Value = 1.0) -> Value:
     """Mean natural-convection coefficient h [W/(m^2 K)] of an isothermal cylinder in air,
@@ -310,9 +297,8 @@ def natural_convection_coefficient(squared_difference: Value, film_temperature: 
 
     Parameters
     ----------
-    squared_difference : Value
-        (T_s - T_amb)^2 [K^2], > 0 (callers pass a smooth dT^2 + eps^2); the correlations
-        read |dT| through ln Gr (:func:`log_grashof_squared`).
+    temperature_difference : Value
+        |T_s - T_amb| [K], > 0 (callers pass a smooth, positive magnitude).
     film_temperature : Value
         (T_s + T_amb) / 2 [K].
     diameter, length : float
@@ -330,23 +316,22 @@ def natural_convection_coefficient(squared_difference: Value, film_temperature: 
                          "'horizontal'")
     air = air_properties(film_temperature)
     if orientation == "horizontal":
-        log_gr = 0.5 * log_grashof_squared(squared_difference, film_temperature, diameter)
+        log_gr = _log(grashof(temperature_difference, film_temperature, diameter))
         Nu = _churchill_chu(log_gr, prandtl_factor(film_temperature, CYLINDER_C), CYLINDER_A)
         return Nu * (air.conductivity * (factor / diameter))
-    log_gr = 0.5 * log_grashof_squared(squared_difference, film_temperature, length)
+    log_gr = _log(grashof(temperature_difference, film_temperature, length))
     plate = _churchill_chu(log_gr, prandtl_factor(film_temperature, PLATE_C), PLATE_A)
     # the plate Nusselt number last: the factors that do not wait for it are multiplied first
     return plate * (_thin_cylinder_factor(log_gr, length / diameter)
                     * (air.conductivity * (factor / length)))
 
 
-def blended_natural_convection(squared_difference: Value, film_temperature: Value,
+def blended_natural_convection(temperature_difference: Value, film_temperature: Value,
                                rope_diameter: float, coil_diameter: float, length: float,
                                orientation: str, gap: float, rope_factor: Value,
                                coil_factor: Value) -> Value:
     """(1 - w) h_rope ``rope_factor`` + w h_coil ``coil_factor`` [W/(m^2 K) times the factors]
-    of a coil in one pass at ``squared_difference`` = dT^2 [K^2] (> 0) and the film
-    temperature [K]: h_rope and h_coil the correlations of
+    of a coil in one pass: h_rope and h_coil the correlations of
     :func:`natural_convection_coefficient` on the rope (diameter ``rope_diameter``) and on the
     coil's envelope (``coil_diameter``), both of length ``length``; w the
     :func:`film_resistance_weight` of the rope's horizontal-cylinder Nusselt number, its
@@ -355,8 +340,6 @@ def blended_natural_convection(squared_difference: Value, film_temperature: Valu
     Evaluated in a form that is short in time (the same value within rounding; the tests
     compare it with the printed formula to 1e-12 relative):
 
-    * the logarithm of Gr^2 from ``squared_difference`` = dT^2 (:func:`log_grashof_squared`:
-      no square root before it), and the powers of Gr as exponentials of its multiples;
     * one logarithm and one exponential of the Grashof number for all three correlations:
       Gr scales as the cube of its length, so Ra_D^(1/6) of another diameter is the same
       exponential times a constant (D'/D)^(1/2), and the thin-cylinder factors of the two
@@ -378,8 +361,8 @@ def blended_natural_convection(squared_difference: Value, film_temperature: Valu
     d, D = rope_diameter, coil_diameter
     c = (0.5 * math.log1p(2.0 * gap / d))**4                  # (rho_s / 2)^4, a number
     ref = d if orientation == "horizontal" else length
-    log_gr2 = log_grashof_squared(squared_difference, film_temperature, ref)   # ln Gr^2
-    root = _exp(log_gr2 * (1.0 / 12.0) + math.log(0.387))      # 0.387 Gr_ref^(1/6)
+    log_gr = _log(grashof(temperature_difference, film_temperature, ref))
+    root = _exp(log_gr * (1.0 / 6.0) + math.log(0.387))        # 0.387 Gr_ref^(1/6)
     phi_c = prandtl_factor(film_temperature, CYLINDER_C)
     # the rope as a horizontal cylinder: its film resistance 2/Nu (the constant into phi_c)
     rope_root = CYLINDER_A + (phi_c if orientation == "horizontal"
@@ -396,7 +379,7 @@ def blended_natural_convection(squared_difference: Value, film_temperature: Valu
         return (Q + nu4 * P) / (1.0 + c * nu4)
     plate_root = PLATE_A + prandtl_factor(film_temperature, PLATE_C) * root
     B, C = thin_cylinder_coefficients(PR_AIR)
-    xi_c = _exp(log_gr2 * (-0.125 * C))                          # Gr_L^(-C/4)
+    xi_c = _exp(log_gr * (-0.25 * C))
     f_rope = 1.0 + B * (32.0**0.5 * length / d)**C * xi_c
     f_coil = 1.0 + B * (32.0**0.5 * length / D)**C * xi_c
     plate = (plate_root * plate_root) * (air.conductivity * (1.0 / length))

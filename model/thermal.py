@@ -40,9 +40,8 @@ from .values import Value
 #: Stefan-Boltzmann constant [W/(m^2 K^4)] (CODATA 2018, exact)
 STEFAN_BOLTZMANN = 5.670374419e-8
 #: temperature scale [K] of the smooth magnitude sqrt(dT^2 + DT_SMOOTH^2) that enters the
-#: correlation's Rayleigh number (as its square, through ln Gr^2): |dT|^(1/6..1/4) has an
-#: infinite slope at dT = 0, the smooth magnitude a finite one; it changes h by < 1e-6
-#: relative for |dT| > 100 DT_SMOOTH
+#: correlation's Rayleigh number: |dT|^(1/6..1/4) has an infinite slope at dT = 0, the smooth
+#: magnitude a finite one; it changes h by < 1e-6 relative for |dT| > 100 DT_SMOOTH
 DT_SMOOTH = 0.1
 #: temperature rise [K] over ``T_ref`` of the default operating point at which the temperature-
 #: dependent options report one conductance and time constant (120 degC over 25 degC)
@@ -153,10 +152,11 @@ def _natural_convection(p: Params, surface_temperature: Value, ambient: Value,
     ``"coil"`` (diameter D_o), length L_c0 (vertical), times ``factor`` (multiplied in before
     the correlation's last factor: :func:`.convection.natural_convection_coefficient`)."""
     dT = surface_temperature - ambient
+    magnitude = (dT * dT + DT_SMOOTH**2)**0.5
     film = 0.5 * (surface_temperature + ambient)
     d = 2.0 * rope_envelope_radius(p) if body == "rope" else coil_outer_diameter(p)
-    return natural_convection_coefficient(dT * dT + DT_SMOOTH**2, film, d, p.coil_length,
-                                          p.orientation, factor)
+    return natural_convection_coefficient(magnitude, film, d, p.coil_length, p.orientation,
+                                          factor)
 
 
 def _convective_conductance(p: Params, surface_temperature: Value, ambient: Value,
@@ -171,8 +171,9 @@ def _convective_conductance(p: Params, surface_temperature: Value, ambient: Valu
         return _natural_convection(p, surface_temperature, ambient,
                                    coil_envelope_area(p) * factor, "coil")
     dT = surface_temperature - ambient
+    magnitude = (dT * dT + DT_SMOOTH**2)**0.5
     film = 0.5 * (surface_temperature + ambient)
-    return blended_natural_convection(dT * dT + DT_SMOOTH**2, film, 2.0 * rope_envelope_radius(p),
+    return blended_natural_convection(magnitude, film, 2.0 * rope_envelope_radius(p),
                                       coil_outer_diameter(p), p.coil_length, p.orientation,
                                       turn_gap(p), surface_area(p) * factor,
                                       coil_envelope_area(p) * factor)

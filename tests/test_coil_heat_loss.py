@@ -216,8 +216,7 @@ def test_blend_in_its_short_form_is_the_printed_formula(orientation, gap):
 
     def lib(Ts, rf=0.7, cf=0.3):
         dT, Tf = Ts - Ta, 0.5 * (Ts + Ta)
-        return convection.blended_natural_convection(dT * dT, Tf, d, D, L, orientation, gap, rf,
-                                                     cf)
+        return convection.blended_natural_convection(dT, Tf, d, D, L, orientation, gap, rf, cf)
 
     def printed(Ts, rf=0.7, cf=0.3):
         return _printed_blend(Ts - Ta, 0.5 * (Ts + Ta), d, D, L, orientation, gap, rf, cf)

@@ -424,8 +424,8 @@ def _sutherland_air(T):
 
 def test_prandtl_and_grashof_equal_their_definitions():
     """Pr and Gr, evaluated as rational functions of the film temperature (the Sutherland
-    factors t^1.5 cancel), and ln(Gr^2) from dT^2, equal mu c_p / k and g beta dT L^3 / nu^2
-    (beta = 1/T) of the printed laws over their whole range of validity, 160-2000 K."""
+    factors t^1.5 cancel), equal mu c_p / k and g beta dT L^3 / nu^2 (beta = 1/T) of the
+    printed laws over their whole range of validity, 160-2000 K."""
     for T in np.linspace(160.0, 2000.0, 47):
         mu, k, nu = _sutherland_air(float(T))
         assert convection.prandtl_number(T) == pytest.approx(mu * 1007.0 / k, rel=1e-14)
@@ -436,9 +436,6 @@ def test_prandtl_and_grashof_equal_their_definitions():
             for L in (1e-4, 0.1, 10.0):
                 Gr = 9.80665 * dT * math.pow(L, 3) / (T * nu * nu)
                 assert convection.grashof(dT, T, L) == pytest.approx(Gr, rel=1e-13)
-                # the form the natural loss evaluates: ln(Gr^2) from dT^2, no square root
-                assert convection.log_grashof_squared(dT * dT, T, L) == pytest.approx(
-                    2.0 * math.log(Gr), rel=1e-13, abs=1e-13)
 
 
 def test_thin_cylinder_factor_equals_popiel_form():
