@@ -260,3 +260,18 @@ def test_campaign_cluster_dashboard_takes_a_free_port_without_a_warning():
                               dashboard_address=f":{port}", silence_logs=logging.ERROR):
                 pass
         assert [w for w in caught if "already in use" in str(w.message)]
+
+
+def test_the_command_uses_one_blas_thread_unless_told_otherwise():
+    """``tcp_muscle.cli`` sets the BLAS thread counts to 1 before NumPy loads, and keeps a
+    number the user's environment gives."""
+    probe = ("import os, sys; import tcp_muscle.cli; "
+             "print(os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'])")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env,
+                       check=True)
+    assert r.stdout.split() == ["1", "1"]
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                       env={**env, "OPENBLAS_NUM_THREADS": "4"}, check=True)
+    assert r.stdout.split() == ["4", "1"]
