@@ -187,7 +187,10 @@ def compile_for(name: str, sources: Sequence[Path], include_dirs: Sequence[Path]
     for extra in (".pdb", ".lib"):   # zig's debug database and import library: not shipped
         out.with_suffix(extra).unlink(missing_ok=True)
     if cached is not None:
-        _store(out, cached)
+        try:
+            _store(out, cached)
+        except OSError:     # a cache that cannot be written only costs the next compilation
+            pass
     return out
 
 

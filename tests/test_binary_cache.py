@@ -77,3 +77,14 @@ def test_the_cache_can_be_turned_off(cache, tmp_path, monkeypatch):
     src, inc = _sources(tmp_path)
     out = compile_for(host_platform(), [src], [inc], tmp_path / "a" / "f.so")
     assert out.is_file() and _entries(cache) == []
+
+
+def test_a_cache_that_cannot_be_written_does_not_stop_a_build(tmp_path, monkeypatch):
+    """The cache folder's parent is a file: the binary is compiled and written all the same."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("TCP_MUSCLE_CACHE", str(blocker / "cache"))
+    monkeypatch.delenv(platforms.BUILD_CACHE_ENV, raising=False)
+    src, inc = _sources(tmp_path)
+    out = compile_for(host_platform(), [src], [inc], tmp_path / "a" / "f.so")
+    assert out.is_file() and out.read_bytes()[:4] == b"\x7fELF"
