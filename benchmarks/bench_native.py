@@ -4,10 +4,13 @@
   of the native FMU against a trivial one-state C FMU written for the benchmark (the same FMI
   layer, build and compiler flags, variables and linear thermal ODE, constant outputs:
   ``native_trivial_model.c``), measured by a C driver (``native_cycle.c``: no interpreter in
-  between; the two FMUs in alternating rounds, the fastest round of each, so that a busy
-  machine slows both alike) and through fmpy's low-level API; the Python-backed FMU's cycle by
-  the same C driver. With valgrind on the PATH also the instructions per cycle (callgrind,
-  repeatable on a busy machine: the difference of two run lengths, so start-up cancels).
+  between; the FMUs in alternating rounds a few milliseconds apart: a ratio is the median
+  over the rounds of the ratio within a round, so that the machine's speed, which changes
+  from second to second on a shared host, cancels; the row gives the ratios' interquartile
+  range (``ratio_range``), and the values are the median rounds) and through fmpy's
+  low-level API; the Python-backed FMU's cycle by the same C driver. With valgrind on the
+  PATH also the instructions per cycle (callgrind, repeatable on a busy machine: the
+  difference of two run lengths, so start-up cancels).
 * the same cycle with the natural-convection heat loss (``heat_loss_model="natural"`` with its
   defaults: the blended convection of the coil, radiation with the helix's self view factor)
   against the linear one (time and instructions), and with the natural heat loss and two
@@ -18,9 +21,12 @@
   Python-backed FMU against the trivial C FMU (``bench_fmu.py``);
 * the thermal right-hand side alone (``gen_rhs`` of the FMU's generated C, compiled as its
   binary is, by ``native_rhs_latency.c``), natural heat loss against linear: its latency
-  (dependent calls) and throughput (independent calls). The FMU cycle pays about the whole
-  latency difference (the heat-loss chain does not overlap with the coil equilibrium), so
+  (dependent calls) and throughput (independent calls). The FMU cycle pays about the
+  throughput difference (the heat-loss chain overlaps little with the coil equilibrium), so
   this row says how much of the natural cycle's extra time is the heat-loss chain itself.
+  The latency row depends on the history of the process (the same function measured 42 or
+  59 ns after different predecessors in one process: the store-to-load dependency through
+  the arguments), so it is measured in a process of its own.
 
 ``python -m tcp_muscle.benchmarks.bench_native`` prints the table; ``tcp-muscle bench`` includes it.
 """
@@ -29,9 +35,11 @@ from __future__ import annotations
 
 import re
 import shutil
+import statistics
 import subprocess
 import tempfile
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -96,6 +104,20 @@ def _rhs_times(fmu: Path, p, td: Path) -> dict[str, float]:
             "throughput": float(got["RHS_THROUGHPUT_NS"])}
 
 
+def paired_ratio(values: Sequence[float], baselines: Sequence[float]
+                 ) -> tuple[float, float, float]:
+    """(median, first quartile, third quartile) [1] of the ratios values[i] / baselines[i] of
+    measurements taken in the same round (module docstring)."""
+    if len(values) != len(baselines) or not values:
+        raise ValueError(f"paired_ratio needs equally many values and baselines, >= 1; got "
+                         f"{len(values)} and {len(baselines)}")
+    r = sorted(v / b for v, b in zip(values, baselines, strict=True))
+    if len(r) == 1:
+        return r[0], r[0], r[0]
+    q1, _, q3 = statistics.quantiles(r, n=4, method="inclusive")
+    return statistics.median(r), q1, q3
+
+
 def _instructions(exe: Path, fmu: Path, td: Path) -> float | None:
     """Instructions per cycle under callgrind: (I(1200) - I(200)) / (5 x 1000), or None."""
     if not shutil.which("valgrind"):
@@ -138,12 +160,15 @@ def run(quick: bool = False) -> list[dict]:
         exe = _driver(td)
         rounds: dict[str, list[float]] = {"trivial": [], "native": [], "natural": [],
                                           "natural_two": [], "isometric": []}
-        for _ in range(3 if quick else 15):   # short alternating rounds, the fastest of each
+        for _ in range(5 if quick else 31):   # short alternating rounds (module docstring)
             for k, fmu_k in (("trivial", trivial), ("native", native), ("natural", natural),
                              ("natural_two", natural_two), ("isometric", isometric)):
                 rounds[k].append(_cycle_c(exe, fmu_k, n_c // 4))
-        c = {k: min(v) for k, v in rounds.items()}
-        c["python"] = min(_cycle_c(exe, python, max(n_c // 50, 100))
+        c = {k: statistics.median(v) for k, v in rounds.items()}
+        paired = {(a, b): paired_ratio(rounds[a], rounds[b])
+                  for a, b in (("native", "trivial"), ("natural", "native"),
+                               ("natural_two", "native"), ("isometric", "native"))}
+        c["python"] = statistics.median(_cycle_c(exe, python, max(n_c // 50, 100))
                           for _ in range(3 if quick else 7))
         ir = {k: _instructions(exe, fmu_k, td)
               for k, fmu_k in (("trivial", trivial), ("native", native),
@@ -159,19 +184,24 @@ def run(quick: bool = False) -> list[dict]:
             bf.simulate(fmu, 1)                       # warm-up
             sim[k] = min(bf.simulate(fmu, repeats))
     rows = [
-        dict(name="native FMU cycle, C driver", value=c["native"], unit="ns", target="<= 3x",
+        dict(name="native FMU cycle, C driver",
+             value=c["native"], unit="ns", target="<= 3x",
              baseline="trivial 1-state C FMU, same layer", baseline_value=c["trivial"],
-             ratio=c["native"] / c["trivial"]),
+             ratio=paired["native", "trivial"][0],
+             ratio_range=paired["native", "trivial"][1:]),
         dict(name="native FMU cycle, C driver: natural heat loss", value=c["natural"],
              unit="ns", target="<= 1.2x", baseline="native FMU, linear heat loss",
-             baseline_value=c["native"], ratio=c["natural"] / c["native"]),
+             baseline_value=c["native"], ratio=paired["natural", "native"][0],
+             ratio_range=paired["natural", "native"][1:]),
         dict(name="native FMU cycle, C driver: natural heat loss, two nodes",
              value=c["natural_two"], unit="ns", target="<= 1.2x",
              baseline="native FMU, linear heat loss, one node", baseline_value=c["native"],
-             ratio=c["natural_two"] / c["native"]),
-        dict(name="native FMU cycle, C driver: isometric", value=c["isometric"], unit="ns",
-             target="", baseline="native FMU, isotonic", baseline_value=c["native"],
-             ratio=c["isometric"] / c["native"]),
+             ratio=paired["natural_two", "native"][0],
+             ratio_range=paired["natural_two", "native"][1:]),
+        dict(name="native FMU cycle, C driver: isometric",
+             value=c["isometric"], unit="ns", target="", baseline="native FMU, isotonic",
+             baseline_value=c["native"], ratio=paired["isometric", "native"][0],
+             ratio_range=paired["isometric", "native"][1:]),
         dict(name="native thermal RHS latency: natural heat loss", value=rhs["natural"]["latency"],
              unit="ns", target="", baseline="linear heat loss",
              baseline_value=rhs["native"]["latency"],

@@ -1,7 +1,8 @@
 """Every performance figure of the project in one table (run by ``tcp-muscle bench``).
 
 Each benchmark module of this package exposes ``run(quick: bool = False) -> list[dict]``
-with rows ``name, value, unit, target, baseline, baseline_value, ratio`` measured in one run.
+with rows ``name, value, unit, target, baseline, baseline_value, ratio`` measured in one run
+(optionally ``ratio_range``: the interquartile range of a ratio measured in rounds).
 The optional do-mpc comparison needs the ``bench`` extra; it is checked before anything runs,
 and without it its rows say "not run" and name the extra. Progress goes to stderr.
 
@@ -276,7 +277,9 @@ def format_table(rows: list[dict]) -> str:
         lines.append(f"{str(r['name'])[:46]:46s} {value:>11s} {r['unit']:9s} "
                      f"{str(r.get('target', '')):9s} {str(r.get('baseline', ''))[:38]:38s} "
                      f"{(f'{bv:11.4g}' if bv is not None else ''):>11s} "
-                     f"{(f'{ratio:7.3g}' if ratio is not None else ''):>7s} {v}")
+                     f"{(f'{ratio:7.3g}' if ratio is not None else ''):>7s} {v}"
+                     + (" (ratio IQR {:.3g}-{:.3g})".format(*r["ratio_range"])
+                        if r.get("ratio_range") else ""))
     lines += [f"note: {n}" for n in notes]
     lines += [f"n/c{i + 1}: not comparable with the target: {w}" for i, w in enumerate(reasons)]
     return "\n".join(lines)

@@ -123,3 +123,26 @@ def test_table_has_a_verdict_column_and_says_when_not_comparable():
     assert "n/c1: not comparable with the target: load average up to 3.5 on 2 cores" in text
     assert bench.comparable(True, 0.0, 2).startswith("--quick")
     assert bench.comparable(False, 1.9, 2) == ""
+
+
+def test_paired_ratio_cancels_a_machine_that_changes_speed():
+    from tcp_muscle.benchmarks.bench_native import paired_ratio
+
+    # a shared host runs at one of two speeds (x1 or x1.6); the true ratio of the two figures
+    # is 1.2; the fast phase ended between the two figures of round 2
+    base = [200.0 * s for s in (1.6, 1.0, 1.6, 1.6, 1.6)]
+    value = [240.0 * s for s in (1.6, 1.6, 1.6, 1.6, 1.6)]
+    med, q1, q3 = paired_ratio(value, base)
+    assert (med, q1, q3) == pytest.approx((1.2, 1.2, 1.2), rel=1e-12)
+    assert min(value) / min(base) == pytest.approx(1.92)   # the ratio of the fastest rounds
+    r = paired_ratio([3.0, 2.0, 6.0, 8.0], [1.0, 1.0, 2.0, 2.0])   # ratios 3, 2, 3, 4
+    assert r == pytest.approx((3.0, 2.75, 3.25))   # inclusive quartiles of 2, 3, 3, 4
+    with pytest.raises(ValueError, match="equally many"):
+        paired_ratio([1.0, 2.0], [1.0])
+
+
+def test_table_shows_the_ratio_range():
+    row = dict(name="cycle", value=120.0, unit="ns", target="<= 1.2x", baseline="linear",
+               baseline_value=100.0, ratio=1.19, ratio_range=(1.15, 1.22))
+    line = bench.format_table([row]).splitlines()[-1]
+    assert "ratio IQR 1.15-1.22" in line and "pass" in line
