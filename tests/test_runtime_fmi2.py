@@ -75,3 +75,43 @@ def test_cli_track_with_fmi2(fmus, tmp_path, capsys):
         summaries[v] = json.loads((tmp_path / str(v) / "summary.json").read_text())
     assert summaries[2]["rmse"] == pytest.approx(summaries[3]["rmse"], rel=1e-9)
     assert summaries[2]["limit_violations"] == summaries[3]["limit_violations"]
+
+
+_AFTER_A_PLANT = """
+import gc, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from tcp_muscle.runtime.plant import FMUPlant
+path = sys.argv[1]
+for interface in ("ModelExchange", "CoSimulation"):
+    with FMUPlant(path, interface=interface) as p:
+        p.set_inputs(P_heat=1.0)
+        p.step(0.5)
+    del p
+gc.collect()
+md = read_model_description(path)
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                modelIdentifier=md.coSimulation.modelIdentifier)
+fmu.instantiate(loggingOn=True)   # fmpy's default callbacks: its varargs logger proxy
+vr = next(v.valueReference for v in md.modelVariables if v.name == "P_heat")
+try:
+    fmu.setReal([vr], [float("nan")])   # refused, and the FMU logs why
+except Exception as e:
+    print("refused", type(e).__name__)
+"""
+
+
+def test_a_closed_fmi2_plant_leaves_fmpys_logger_usable(fmus, tmp_path):
+    # fmpy points its one process-wide FMI 2.0 logger proxy at the logger of the last
+    # instance given one; a plant's logger that went through it would be freed with the plant
+    # and the next default-callback FMU that logs would crash the process
+    import subprocess
+    import sys
+
+    script = tmp_path / "after_plant.py"
+    script.write_text(_AFTER_A_PLANT, encoding="utf-8")
+    r = subprocess.run([sys.executable, str(script), str(fmus[2])], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, (r.returncode, r.stdout[-2000:], r.stderr[-2000:])
+    assert "refused FMICallException" in r.stdout
+    assert "P_heat = nan is not finite" in r.stdout   # fmpy's default logger printed it

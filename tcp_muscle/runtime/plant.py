@@ -324,8 +324,11 @@ class FMUPlant:
         fmi3 = str(self._md.fmiVersion).startswith("3")
         # kept alive as long as the instance
         self._logger = _logger(self._log) if fmi3 else _logger2(self._log)
-        fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface,
-                              logger=self._logger)
+        if fmi3:
+            fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface,
+                                  logger=self._logger)
+        else:
+            fmu = _instantiate_fmi2(self._unzipdir, self._md, self._interface, self._logger)
         self._fmu = fmu if fmi3 else Fmi2Instance(fmu)
         self._closed = False
         try:
@@ -734,6 +737,38 @@ def _logger2(log: deque):
         log.append((labels[status] if 0 <= status < len(labels) else str(status), text))
 
     return log_message
+
+
+def _instantiate_fmi2(unzipdir: str, md: Any, interface: str, log_message: Any) -> Any:
+    """An instantiated fmpy FMI 2.0 FMU (``interface`` ``"ModelExchange"`` or
+    ``"CoSimulation"``) whose logger callback is ``log_message`` itself.
+
+    fmpy's own ``instantiate_fmu(logger=...)`` routes every FMI 2.0 logger through one
+    process-wide varargs proxy and points that proxy at the last logger it was given: once
+    that instance and its logger are gone, any later FMU of the process that logs through
+    fmpy's default callbacks calls freed memory (a segmentation fault). The project's FMUs
+    pass the logger a finished message (no format arguments), so no proxy is needed."""
+    from fmpy.fmi2 import (
+        FMU2Model,
+        FMU2Slave,
+        calloc,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+        free,
+    )
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(log_message)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cs = interface == "CoSimulation"
+    kind = md.coSimulation if cs else md.modelExchange
+    fmu = (FMU2Slave if cs else FMU2Model)(guid=md.guid, unzipDirectory=unzipdir,
+                                           modelIdentifier=kind.modelIdentifier)
+    fmu.instantiate(callbacks=callbacks)   # the FMU object keeps the callbacks alive
+    return fmu
 
 
 def _unit(var) -> str:
