@@ -173,14 +173,10 @@ def _driver(td: Path, cpu_time: bool = False) -> Path:
     another process's time slice on a loaded machine does not enter a step's time."""
     from tcp_muscle.fmu_build.core_build import fmi_headers
 
-    src = HERE / "controller_step.c"
     exe = td / ("controller_step_cpu" if cpu_time else "controller_step")
-    if cpu_time:
-        text = src.read_text().replace("CLOCK_MONOTONIC", "CLOCK_THREAD_CPUTIME_ID")
-        src = td / "controller_step_cpu.c"
-        src.write_text(text)
-    subprocess.run(["cc", "-O2", f"-I{fmi_headers()}", str(src), "-o", str(exe), "-ldl",
-                    "-lm"], check=True)
+    clock = ["-DSAMPLE_CLOCK=CLOCK_THREAD_CPUTIME_ID"] if cpu_time else []
+    subprocess.run(["cc", "-O2", *clock, f"-I{fmi_headers()}", str(HERE / "controller_step.c"),
+                    "-o", str(exe), "-ldl", "-lm"], check=True)
     return exe
 
 

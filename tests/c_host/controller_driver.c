@@ -10,20 +10,8 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
-#include <time.h>
 
-#include "cs_fmu.h"
-
-/* in place (glibc's qsort may allocate, which would count against the FMU) */
-static void shell_sort(double *a, int n) {
-    for (int gap = n / 2; gap > 0; gap /= 2)
-        for (int i = gap; i < n; i++) {
-            double x = a[i];
-            int j = i;
-            for (; j >= gap && a[j - gap] > x; j -= gap) a[j] = a[j - gap];
-            a[j] = x;
-        }
-}
+#include "../../benchmarks/sample_timing.h"
 
 int main(int argc, char **argv) {
     if (argc != 7) return 2;
@@ -31,19 +19,15 @@ int main(int argc, char **argv) {
     if (cs_load(&c, 3, argv[1])) return 3;
     if (cs_instantiate(&c, "c", argv[2], NULL) || cs_initialize(&c)) return 4;
     const unsigned vin[2] = {(unsigned)atoi(argv[3]), (unsigned)atoi(argv[4])};
-    const unsigned vout[1] = {(unsigned)atoi(argv[5])};
+    const unsigned vout = (unsigned)atoi(argv[5]);
     int n = atoi(argv[6]);
     double *ns = malloc((size_t)n * sizeof *ns), t = 0.0, sum = 0.0;
     if (!ns) return 5;
     for (int k = 0; k < n; k++) {
         double in[2] = {0.1 * (1 - 0.03 * (0.5 + 0.5 * sin(k * 0.01))),
                         0.02 + 0.02 * sin(k * 0.003)};
-        struct timespec a, b;
         double u;
-        clock_gettime(CLOCK_MONOTONIC, &a);
-        if (cs_set(&c, vin, 2, in) || cs_step(&c, t, 0.2) || cs_get(&c, vout, 1, &u)) return 6;
-        clock_gettime(CLOCK_MONOTONIC, &b);
-        ns[k] = (double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec);
+        if (timed_sample(&c, vin, in, vout, t, 0.2, &u, &ns[k])) return 6;
         t += 0.2;
         sum += u;
     }
