@@ -33,6 +33,7 @@ import numpy as np
 
 import tcp_muscle
 from tcp_muscle.fmu_build.bundle import validate_and_place
+from tcp_muscle.fmu_build.casadi_c import generate_c
 from tcp_muscle.fmu_build.core_build import FMI_DIR, fmi_headers
 from tcp_muscle.fmu_build.fmi.description import (
     build_description3,
@@ -154,21 +155,6 @@ def controller_functions(ctrl: PIDController) -> list[ca.Function]:
     if ctrl.drive is not None:
         fs.append(ca.Function("ctrl_resistance", [T, cs], [electrical.resistance(p, T, cs)]))
     return fs
-
-
-def _generate(fs: list[ca.Function], src: Path) -> None:
-    cg = ca.CodeGenerator("ctrl_gen.c", {"with_header": True, "with_export": False,
-                                         "casadi_real": "double",
-                                         "casadi_int": "long long int"})
-    for f in fs:
-        cg.add(f)
-    cg.generate(str(src) + "/")
-    sz = [max(getattr(f, k)() for f in fs) for k in ("sz_w", "sz_iw", "sz_arg", "sz_res")]
-    (src / "ctrl_sizes.h").write_text(
-        "/* generated: the work sizes of the generated functions */\n"
-        f"#define CTRL_SZ_W {max(sz[0], 1)}\n#define CTRL_SZ_IW {max(sz[1], 1)}\n"
-        f"#define CTRL_SZ_ARG {max(sz[2], 1)}\n#define CTRL_SZ_RES {max(sz[3], 1)}\n",
-        encoding="utf-8")
 
 
 def heating_output(ctrl: PIDController) -> tuple[str, str, str]:
@@ -316,7 +302,7 @@ def _config_header(ctrl: PIDController, table: list[dict[str, Any]], token: str)
 def _stage(ctrl: PIDController, fmi_version: int, src: Path) -> tuple[list[dict], str]:
     src.mkdir(parents=True, exist_ok=True)
     table = variable_table(ctrl)
-    _generate(controller_functions(ctrl), src)
+    generate_c(controller_functions(ctrl), src, "ctrl", "CTRL")
     for name in LAYER_FILES:
         shutil.copy2(FMI_DIR / name, src / name)
     for name in PID_CORE_FILES:
@@ -749,7 +735,7 @@ def _stage_mpc(ctrl: Any, fmi_version: int, src: Path,
 
     src.mkdir(parents=True, exist_ok=True)
     table = mpc_variable_table(ctrl, preview is not None)
-    _generate(mpc_controller_functions(ctrl), src)
+    generate_c(mpc_controller_functions(ctrl), src, "ctrl", "CTRL")
     mpc_units = [f.name for f in write_mpc_sources(ctrl.mpc, src) if f.suffix == ".c"]
     ekf_units = [f.name for f in write_ekf_sources(ctrl.estimator, src) if f.suffix == ".c"]
     for name in LAYER_FILES:

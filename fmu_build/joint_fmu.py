@@ -41,6 +41,7 @@ from tcp_muscle.model import Params, presets
 from tcp_muscle.model import pulley as pl
 
 from .bundle import validate_and_place
+from .casadi_c import generate_c
 from .core_build import FMI_DIR, fmi_headers
 from .fmi.description import build_description3, model_description2, model_description3
 from .platforms import PLATFORMS, check_binary, compile_for, host_platform, parse_platforms
@@ -136,21 +137,6 @@ def joint_functions() -> list[ca.Function]:
     F = pl.tendon_forces(j, th, (L[0], L[1]), ca)              # type: ignore[arg-type]
     return [ca.Function("joint_rhs", [x, L, p], [ca.vertcat(x[1], acc)]),
             ca.Function("joint_forces", [th, L, p], [ca.vertcat(*F)])]
-
-
-def _generate(fs: list[ca.Function], src: Path) -> None:
-    cg = ca.CodeGenerator("joint_gen.c", {"with_header": True, "with_export": False,
-                                          "casadi_real": "double",
-                                          "casadi_int": "long long int"})
-    for f in fs:
-        cg.add(f)
-    cg.generate(str(src) + "/")
-    sz = [max(getattr(f, k)() for f in fs) for k in ("sz_w", "sz_iw", "sz_arg", "sz_res")]
-    (src / "joint_sizes.h").write_text(
-        "/* generated: the work sizes of the generated functions */\n"
-        f"#define JOINT_SZ_W {max(sz[0], 1)}\n#define JOINT_SZ_IW {max(sz[1], 1)}\n"
-        f"#define JOINT_SZ_ARG {max(sz[2], 1)}\n#define JOINT_SZ_RES {max(sz[3], 1)}\n",
-        encoding="utf-8")
 
 
 def variable_table(joint: pl.Pulley, k_max: float | None = None) -> list[dict[str, Any]]:
@@ -287,7 +273,7 @@ def build_joint_fmu(out: Path, joint: pl.Pulley, fmi_version: int = 3, *,
     with tempfile.TemporaryDirectory(prefix="tcpm_joint_") as td:
         src = Path(td) / "sources"
         src.mkdir(parents=True)
-        _generate(joint_functions(), src)
+        generate_c(joint_functions(), src, "joint", "JOINT")
         for name in LAYER_FILES:
             shutil.copy2(FMI_DIR / name, src / name)
         for c in CORE_DIR.glob("*.[ch]"):
