@@ -157,6 +157,53 @@ def controller_functions(ctrl: PIDController) -> list[ca.Function]:
     return fs
 
 
+def _row(name: str, causality: str, variability: str, unit: str, desc: str, kind: str,
+         idx: int = 0, start: float | None = None, lo: float | None = None,
+         hi: float | None = None, nominal: float | None = None, rng: str = "",
+         fmi_type: str = "Float64", **extra: Any) -> dict[str, Any]:
+    """One row of a controller FMU's variable table (:func:`variable_table`): the fields of
+    :func:`tcp_muscle.fmu_build.variables.variable_table`, the core's ``kind`` and ``idx``."""
+    return dict(name=name, causality=causality, variability=variability,
+                fmi_type=fmi_type, unit=unit, display_unit=DISPLAY.get(unit),
+                description=desc, start=start, min=lo, max=hi, nominal=nominal, range=rng,
+                kind=kind, idx=idx, **extra)
+
+
+def _command_rows(voltage: bool, heat: tuple[str, str, str],
+                  outputs: tuple[tuple[str | None, str, str], ...],
+                  int_outputs: tuple[tuple[str, str, str], ...],
+                  parameters: tuple[tuple[str, str, str, tuple[float, bool, float]], ...],
+                  values: dict[str, float],
+                  consts: tuple[tuple[str, str, str, float], ...]) -> list[dict[str, Any]]:
+    """The rows a PID's and an MPC's table build alike, after their inputs: the ``outputs``
+    (the entry named ``None`` is the command ``heat``, :func:`heating_output`;
+    ``P_heat_planned`` with a ``voltage`` drive only), the ``int_outputs`` (name, FMI type,
+    description), the tunable ``parameters`` (start from ``values``; ``V_max`` with a
+    ``voltage`` drive only) and the compiled-in ``consts`` (name, unit, description, value),
+    each list's ``idx`` its position in the list."""
+    rows = []
+    for i, (name, unit, desc) in enumerate(outputs):
+        if name is None:
+            name, unit, desc = heat
+        elif name == "P_heat_planned" and not voltage:
+            continue
+        rows.append(_row(name, "output", "discrete", unit, desc, "C_OUT", i))
+    for i, (name, t, desc) in enumerate(int_outputs):
+        rows.append(_row(name, "output", "discrete", "", desc, "C_IOUT", i, fmi_type=t))
+    for i, (name, unit, desc, (lo, lo_open, hi)) in enumerate(parameters):
+        if name == "V_max" and not voltage:
+            continue
+        rows.append(_row(name, "parameter", "tunable", unit, desc, "C_PARAM", i,
+                         start=values[name], lo=math.nextafter(lo, math.inf) if lo_open else lo,
+                         hi=None if math.isinf(hi) else hi,
+                         rng=_range_text(lo, lo_open, hi, unit), initial="exact"))
+    for name, unit, desc, v in consts:
+        rows.append(_row(name, "local", "constant", unit, desc + "; compiled in: rebuild with "
+                         "'tcp-muscle build-controller-fmu' for another value", "C_CONST",
+                         start=float(v)))
+    return rows
+
+
 def heating_output(ctrl: PIDController) -> tuple[str, str, str]:
     """(name, unit, description) of the command output: ``P_heat`` [W] or ``V`` [V]."""
     if ctrl.drive is None:
@@ -177,43 +224,19 @@ def variable_table(ctrl: PIDController) -> list[dict[str, Any]]:
     pr = prediction(p)
     L_rope = section_constants(p).length_rope
 
-    def row(name, causality, variability, unit, desc, kind, idx=0, start=None, lo=None,
-            hi=None, nominal=None, rng="", fmi_type="Float64", **extra):
-        return dict(name=name, causality=causality, variability=variability,
-                    fmi_type=fmi_type, unit=unit, display_unit=DISPLAY.get(unit),
-                    description=desc, start=start, min=lo, max=hi, nominal=nominal, range=rng,
-                    kind=kind, idx=idx, **extra)
-
     L_start = float(pr.length(ctrl.T_amb, ctrl.load.F))
-    rows = [row("time", "independent", "continuous", "s", "simulation time", "C_TIME"),
-            row("length", "input", "discrete", "m",
-                "measured coil length at the step's start; not finite or outside (0, straight "
-                "rope length] is skipped (see status)", "C_LENGTH", start=L_start,
-                nominal=pr.L0, rng="any (skipped unless in (0, straight rope length] m)"),
-            row("contraction_ref", "input", "discrete", "1",
-                "reference contraction (L0 - length) / L0 at the step's start (finite)",
-                "C_REF", start=0.0, rng="finite"),
-            row("T_amb", "input", "discrete", "K",
-                "the ambient temperature the controller is told (drives its thermal model)",
-                "C_TAMB", start=ctrl.T_amb, lo=T_MIN, hi=T_MAX, nominal=300.0,
-                rng=f"[{T_MIN:g}, {T_MAX:g}] K")]
-    heat = heating_output(ctrl)
-    for i, (name, unit, desc) in enumerate(OUTPUTS):
-        if name is None:
-            name, unit, desc = heat
-        elif name == "P_heat_planned" and ctrl.drive is None:
-            continue
-        rows.append(row(name, "output", "discrete", unit, desc, "C_OUT", i))
-    for i, (name, t, desc) in enumerate(INT_OUTPUTS):
-        rows.append(row(name, "output", "discrete", "", desc, "C_IOUT", i, fmi_type=t))
-    values = parameter_values(ctrl)
-    for i, (name, unit, desc, (lo, lo_open, hi)) in enumerate(PARAMETERS):
-        if name == "V_max" and ctrl.drive is None:
-            continue
-        rows.append(row(name, "parameter", "tunable", unit, desc, "C_PARAM", i,
-                        start=values[name], lo=math.nextafter(lo, math.inf) if lo_open else lo,
-                        hi=None if math.isinf(hi) else hi,
-                        rng=_range_text(lo, lo_open, hi, unit), initial="exact"))
+    rows = [_row("time", "independent", "continuous", "s", "simulation time", "C_TIME"),
+            _row("length", "input", "discrete", "m",
+                 "measured coil length at the step's start; not finite or outside (0, straight "
+                 "rope length] is skipped (see status)", "C_LENGTH", start=L_start,
+                 nominal=pr.L0, rng="any (skipped unless in (0, straight rope length] m)"),
+            _row("contraction_ref", "input", "discrete", "1",
+                 "reference contraction (L0 - length) / L0 at the step's start (finite)",
+                 "C_REF", start=0.0, rng="finite"),
+            _row("T_amb", "input", "discrete", "K",
+                 "the ambient temperature the controller is told (drives its thermal model)",
+                 "C_TAMB", start=ctrl.T_amb, lo=T_MIN, hi=T_MAX, nominal=300.0,
+                 rng=f"[{T_MIN:g}, {T_MAX:g}] K")]
     consts = (("dt", "s", "sample time: the FMU's fixed communication step", ctrl.pid.dt),
               ("T_max", "K", "temperature limit the strain table and the guard are built for",
                ctrl.T_max),
@@ -223,11 +246,8 @@ def variable_table(ctrl: PIDController) -> list[dict[str, Any]]:
               ("L0", "m", "fabricated coil length (contraction 0)", pr.L0),
               ("length_max", "m", "the straight rope length: the largest usable measurement",
                L_rope))
-    for name, unit, desc, v in consts:
-        rows.append(row(name, "local", "constant", unit, desc + "; compiled in: rebuild with "
-                        "'tcp-muscle build-controller-fmu' for another value", "C_CONST",
-                        start=float(v)))
-    return rows
+    return rows + _command_rows(ctrl.drive is not None, heating_output(ctrl), OUTPUTS,
+                                INT_OUTPUTS, PARAMETERS, parameter_values(ctrl), consts)
 
 
 def parameter_values(ctrl: PIDController) -> dict[str, float]:
@@ -604,63 +624,40 @@ def mpc_variable_table(ctrl: Any, preview: bool = False) -> list[dict[str, Any]]
     pr = prediction(p)
     L_rope = section_constants(p).length_rope
 
-    def row(name, causality, variability, unit, desc, kind, idx=0, start=None, lo=None,
-            hi=None, nominal=None, rng="", fmi_type="Float64", **extra):
-        return dict(name=name, causality=causality, variability=variability,
-                    fmi_type=fmi_type, unit=unit, display_unit=DISPLAY.get(unit),
-                    description=desc, start=start, min=lo, max=hi, nominal=nominal, range=rng,
-                    kind=kind, idx=idx, **extra)
-
     T0, F0 = float(ekf.x[0]), float(ekf.x[1])
     L_start = float(pr.length(T0, F0))
     ref_desc = ("reference contraction (L0 - length) / L0 at the step's start (finite); "
                 + ("not used by the plan: the compiled-in preview table gives the reference "
                    "over the horizon" if preview else
                    "held over the horizon (no preview table in this build)"))
-    rows = [row("time", "independent", "continuous", "s", "simulation time", "C_TIME"),
-            row("length", "input", "discrete", "m",
-                "measured coil length at the step's start; not finite or outside (0, straight "
-                "rope length] is not used (see status)", "C_LENGTH", start=L_start,
-                nominal=pr.L0, rng="any (used if in (0, straight rope length] m)")]
+    rows = [_row("time", "independent", "continuous", "s", "simulation time", "C_TIME"),
+            _row("length", "input", "discrete", "m",
+                 "measured coil length at the step's start; not finite or outside (0, straight "
+                 "rope length] is not used (see status)", "C_LENGTH", start=L_start,
+                 nominal=pr.L0, rng="any (used if in (0, straight rope length] m)")]
     if _measures_temperature(ctrl):
-        rows.append(row("T", "input", "discrete", "K",
-                        "measured core temperature at the step's start; not finite or not "
-                        "above 0 K is not used (see status)", "C_TMEAS", start=T0,
-                        nominal=300.0, rng="any (used if finite and > 0 K)"))
+        rows.append(_row("T", "input", "discrete", "K",
+                         "measured core temperature at the step's start; not finite or not "
+                         "above 0 K is not used (see status)", "C_TMEAS", start=T0,
+                         nominal=300.0, rng="any (used if finite and > 0 K)"))
     if _measures_resistance(ctrl):
         R0 = float(electrical.resistance(p, T0, float(pr.contraction(T0, F0))))
-        rows.append(row("R", "input", "discrete", "Ohm",
-                        "measured heater resistance at the step's start (self-sensing; the "
-                        "model's R_ref is calibrated by the first one); not finite or not "
-                        "above 0 Ohm is not used (see status)", "C_RMEAS", start=R0,
-                        nominal=R0, rng="any (used if finite and > 0 Ohm)"))
-    rows += [row("contraction_ref", "input", "discrete", "1", ref_desc, "C_REF", start=0.0,
-                 rng="finite"),
-             row("T_amb", "input", "discrete", "K",
-                 "the ambient temperature the controller is told (its prediction and "
-                 "estimator)", "C_TAMB", start=mpc.s.T_amb, lo=T_MIN, hi=T_MAX,
-                 nominal=300.0, rng=f"[{T_MIN:g}, {T_MAX:g}] K")]
+        rows.append(_row("R", "input", "discrete", "Ohm",
+                         "measured heater resistance at the step's start (self-sensing; the "
+                         "model's R_ref is calibrated by the first one); not finite or not "
+                         "above 0 Ohm is not used (see status)", "C_RMEAS", start=R0,
+                         nominal=R0, rng="any (used if finite and > 0 Ohm)"))
+    rows += [_row("contraction_ref", "input", "discrete", "1", ref_desc, "C_REF", start=0.0,
+                  rng="finite"),
+             _row("T_amb", "input", "discrete", "K",
+                  "the ambient temperature the controller is told (its prediction and "
+                  "estimator)", "C_TAMB", start=mpc.s.T_amb, lo=T_MIN, hi=T_MAX,
+                  nominal=300.0, rng=f"[{T_MIN:g}, {T_MAX:g}] K")]
     heat = heating_output(ctrl)
     if ctrl.drive is not None:
         heat = (heat[0], heat[1], "terminal voltage command, in [0, V_max]: the planned power "
                 "converted with the model's resistance at the sample's mid-point temperature "
                 "(of T_est and the plan's first block end)")
-    for i, (name, unit, desc) in enumerate(MPC_OUTPUTS):
-        if name is None:
-            name, unit, desc = heat
-        elif name == "P_heat_planned" and ctrl.drive is None:
-            continue
-        rows.append(row(name, "output", "discrete", unit, desc, "C_OUT", i))
-    for i, (name, t, desc) in enumerate(MPC_INT_OUTPUTS):
-        rows.append(row(name, "output", "discrete", "", desc, "C_IOUT", i, fmi_type=t))
-    values = mpc_parameter_values(ctrl)
-    for i, (name, unit, desc, (lo, lo_open, hi)) in enumerate(MPC_PARAMETERS):
-        if name == "V_max" and ctrl.drive is None:
-            continue
-        rows.append(row(name, "parameter", "tunable", unit, desc, "C_PARAM", i,
-                        start=values[name], lo=math.nextafter(lo, math.inf) if lo_open else lo,
-                        hi=None if math.isinf(hi) else hi,
-                        rng=_range_text(lo, lo_open, hi, unit), initial="exact"))
     s = mpc.s
     consts = (("dt", "s", "sample time: the FMU's fixed communication step", s.dt),
               ("T_max", "K", "temperature limit of the plan and the strain table", s.T_max),
@@ -675,11 +672,8 @@ def mpc_variable_table(ctrl: Any, preview: bool = False) -> list[dict[str, Any]]
                L_rope),
               ("horizon", "s", "the prediction horizon (the last block end)",
                float(mpc.node_times[-1])))
-    for name, unit, desc, v in consts:
-        rows.append(row(name, "local", "constant", unit, desc + "; compiled in: rebuild with "
-                        "'tcp-muscle build-controller-fmu' for another value", "C_CONST",
-                        start=float(v)))
-    return rows
+    return rows + _command_rows(ctrl.drive is not None, heat, MPC_OUTPUTS, MPC_INT_OUTPUTS,
+                                MPC_PARAMETERS, mpc_parameter_values(ctrl), consts)
 
 
 def _mpc_config_header(ctrl: Any, table: list[dict[str, Any]], token: str,
