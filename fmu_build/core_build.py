@@ -90,7 +90,7 @@ def _token(p: Params, fmi_version: int, extra: bytes = b"", causality: str = "is
     if causality != "isotonic":
         h.update(causality.encode())
     files = sorted(f for d in C_DIRS for f in d.glob("*.[ch]"))
-    for f in files + [NATIVE_CORE_DIR / "codegen.py", HERE / "core_build.py"]:
+    for f in files + [NATIVE_CORE_DIR / "codegen.py", HERE / "casadi_c.py", HERE / "core_build.py"]:
         h.update(f.read_bytes())
     d = h.hexdigest()
     return "{" + f"{d[:8]}-{d[8:12]}-{d[12:16]}-{d[16:20]}-{d[20:32]}" + "}"
