@@ -34,6 +34,7 @@ import numpy as np
 import tcp_muscle
 from tcp_muscle.fmu_build.bundle import validate_and_place
 from tcp_muscle.fmu_build.core_build import FMI_DIR, fmi_headers
+from tcp_muscle.fmu_build.cores import CS_ONLY_CORE
 from tcp_muscle.fmu_build.fmi.description import (
     build_description3,
     model_description2,
@@ -61,8 +62,10 @@ CORE_DIR = FMI_DIR.parent / "cores" / "controller"
 LAYER_FILES = ("fmi2.c", "fmi3.c", "tcpm_core.h", "tcpm_common.c")
 #: the compilation units, in build order (``fmi.c``: ``fmi3.c`` or ``fmi2.c``)
 SOURCE_UNITS = ("ctrl_gen.c", "ctrl_core.c", "tcpm_common.c", "fmi.c")
-#: the PID core's hand-written C (``ctrl_shared.h``: what it shares with the MPC core)
-PID_CORE_FILES = ("ctrl_core.c", "tcpm_model.h", "ctrl_shared.h")
+#: the PID core's hand-written C (``ctrl_shared.h``, ``ctrl_interface.h``: what it shares with
+#: the MPC core; ``cores/cs_only_core.h``, :data:`CS_ONLY_CORE`: with every Co-Simulation-only
+#: core)
+PID_CORE_FILES = ("ctrl_core.c", "tcpm_model.h", "ctrl_shared.h", "ctrl_interface.h")
 #: the tunable parameters, in the core's P_* order: name, unit, description, (lo, lo_open, hi)
 PARAMETERS: tuple[tuple[str, str, str, tuple[float, bool, float]], ...] = (
     ("Kp", "W", "proportional gain [W per unit contraction]", (0.0, True, math.inf)),
@@ -321,6 +324,7 @@ def _stage(ctrl: PIDController, fmi_version: int, src: Path) -> tuple[list[dict]
         shutil.copy2(FMI_DIR / name, src / name)
     for name in PID_CORE_FILES:
         shutil.copy2(CORE_DIR / name, src / name)
+    shutil.copy2(CS_ONLY_CORE, src / CS_ONLY_CORE.name)
     h = hashlib.sha256(f"fmi{fmi_version}".encode())
     h.update(json.dumps(table, sort_keys=True, default=str).encode())
     for c in sorted(src.iterdir()):
@@ -435,8 +439,8 @@ def _package(out: Path, td: Path, src: Path, units: list[str], table: list[dict[
 
 #: the MPC controller core's hand-written C (``mpcctl_model.h`` is staged as ``tcpm_model.h``;
 #: the estimator's ``ekf_core.c`` comes with :func:`~.ekf_codegen.write_ekf_sources`)
-MPC_CORE_FILES = ("mpcctl_core.c", "mpcctl_limits.h", "ctrl_shared.h", "mpc_core.c",
-                  "mpc_core.h")
+MPC_CORE_FILES = ("mpcctl_core.c", "mpcctl_limits.h", "ctrl_shared.h", "ctrl_interface.h",
+                  "mpc_core.c", "mpc_core.h")
 #: the MPC core's tunable parameters, in its P_* order: name, unit, description, range
 MPC_PARAMETERS: tuple[tuple[str, str, str, tuple[float, bool, float]], ...] = (
     ("k_sigma", "1", "back-off of the temperature limit in standard deviations of the "
@@ -756,6 +760,7 @@ def _stage_mpc(ctrl: Any, fmi_version: int, src: Path,
         shutil.copy2(FMI_DIR / name, src / name)
     for name in MPC_CORE_FILES:
         shutil.copy2(CORE_DIR / name, src / name)
+    shutil.copy2(CS_ONLY_CORE, src / CS_ONLY_CORE.name)
     shutil.copy2(CORE_DIR / "mpcctl_model.h", src / "tcpm_model.h")
     daqp = daqp_sources()
     daqp_units = []

@@ -42,6 +42,7 @@ from tcp_muscle.model import pulley as pl
 
 from .bundle import validate_and_place
 from .core_build import FMI_DIR, fmi_headers
+from .cores import CS_ONLY_CORE
 from .fmi.description import build_description3, model_description2, model_description3
 from .platforms import PLATFORMS, check_binary, compile_for, host_platform, parse_platforms
 from .variables import DISPLAY
@@ -292,6 +293,7 @@ def build_joint_fmu(out: Path, joint: pl.Pulley, fmi_version: int = 3, *,
             shutil.copy2(FMI_DIR / name, src / name)
         for c in CORE_DIR.glob("*.[ch]"):
             shutil.copy2(c, src / c.name)
+        shutil.copy2(CS_ONLY_CORE, src / CS_ONLY_CORE.name)
         h = hashlib.sha256(f"joint fmi{fmi_version}".encode())
         h.update(json.dumps(table, sort_keys=True, default=str).encode())
         for c in sorted(src.iterdir()):

@@ -1,6 +1,8 @@
 /* tcp-muscle MPC controller core: the variable access of the FMI layer (fmi/tcpm_core.h) for
  * the sampled MPC controller of tcpm_model.h (mpcctl_model.h); the layer's tcpm_common.c does
- * the value-reference lookup, the FMU states and the checks of the experiment and of a step.
+ * the value-reference lookup, the FMU states and the checks of the experiment and of a step,
+ * ctrl_interface.h and cs_only_core.h what this core shares with the PID core and with every
+ * Co-Simulation-only core.
  *
  * One Co-Simulation step is one sample, MPCController.control (controllers/mpc.py) in C:
  *   1. the EKF's measurement update with the inputs set for t (ekf_core.h): a length that is
@@ -34,8 +36,12 @@
 #include "tcpm_config.h"
 #include "tcpm_core.h"
 
-/* variable kinds of this core (tcpm_vars.h) */
-enum { C_TIME, C_LENGTH, C_REF, C_TAMB, C_OUT, C_PARAM, C_CONST, C_IOUT, C_TMEAS, C_RMEAS };
+#define CS_ONLY_ATTACHES_NOTHING 0   /* the QP solver's workspace: core_open below */
+#define CS_ONLY_NP MPCCTL_NP
+#define CTRL_MEASURES_T_R 1
+#include "ctrl_interface.h"   /* with cs_only_core.h: the kinds C_*, the parameter table,
+                                 * call, check_real */
+
 /* the Float64 outputs (C_OUT idx) and the Int32/Boolean ones (C_IOUT idx) */
 enum { O_U, O_P, O_Y, O_RNEXT, O_CPLAN, O_TEST, O_FEST, O_DEST, O_STDT, O_STDF, O_TLIM,
        O_TCAP, O_SLACK, O_INC };
@@ -43,48 +49,14 @@ enum { I_STATUS, I_NSKIPPED, I_NQPFAIL, I_ITER, I_JUMPS, I_OUTLIERS, I_CONSISTEN
 
 /* the MPC's per-run settings, compiled in from the Python controller's (mpc_tuning.h) */
 static const tcpm_mpc_tuning MPC_TUNING = MPC_TUNING_INIT;
-static const double P_START[MPCCTL_NP] = CTRL_P_START;
-static const double P_LO[MPCCTL_NP] = CTRL_P_LO;
-static const double P_HI[MPCCTL_NP] = CTRL_P_HI;
-static const int P_LO_OPEN[MPCCTL_NP] = CTRL_P_LO_OPEN;
-static const char *const P_NAMES[MPCCTL_NP] = CTRL_P_NAMES;
-static const char *const P_RANGE[MPCCTL_NP] = CTRL_P_RANGE;
-
-#if CTRL_STRAIN
-static const double STRAIN_LOADS[CTRL_STRAIN_N] = CTRL_STRAIN_LOADS;
-static const double STRAIN_TEMPS[CTRL_STRAIN_N] = CTRL_STRAIN_TEMPS;
-static const double STRAIN_DROP[CTRL_STRAIN_N - 1] = CTRL_STRAIN_DROP;
-#endif
 #if CTRL_PREVIEW_N
 static const double PREVIEW_T[CTRL_PREVIEW_N] = CTRL_PREVIEW_T;
 static const double PREVIEW_Y[CTRL_PREVIEW_N] = CTRL_PREVIEW_Y;
 #endif
 
-typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
-
-/* one generated function of scalars: n_in arguments, n_out results */
-static void call(gen_fn f, const double *in, int n_in, double *out, int n_out) {
-    casadi_int iw[CTRL_SZ_IW];
-    double w[CTRL_SZ_W];
-    const double *arg[CTRL_SZ_ARG];
-    double *res[CTRL_SZ_RES];
-    for (int i = 0; i < n_in; i++) arg[i] = &in[i];
-    for (int i = 0; i < n_out; i++) res[i] = &out[i];
-    f(arg, res, iw, w, 0);
-}
-
 #if CTRL_DRIVE
-static double contraction(double T, double F) {
-    double in[2] = {T, F}, out;
-    call(ctrl_contraction, in, 2, &out, 1);
-    return out;
-}
-
-static double resistance(double T, double c) {
-    double in[2] = {T, c}, out;
-    call(ctrl_resistance, in, 2, &out, 1);
-    return out;
-}
+/* the model's contraction [1] at the temperature T [K] and the load F [N] */
+static double contraction(double T, double F) { return call2(ctrl_contraction, T, F); }
 #endif
 
 /* the sample's time, as the Python loop has it (start + k dt, not a sum of steps) */
@@ -294,86 +266,22 @@ int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n) {
     return 0;
 }
 
-int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
-    if (!(fabs(h - CTRL_DT) <= 1e-9 * CTRL_DT)) {
-        snprintf(msg, n, "communicationStepSize = %.17g s is not the controller's sample time "
-                 "dt = %.17g s; allowed: dt (one step is one sample; rebuild the controller "
-                 "FMU with --dt for another)", h, CTRL_DT);
-        return TCPM_RANGE;
-    }
-    tcpm_model before = c->m;
-    sample(&c->m);
-    if (!step_finite(&c->m)) {
-        /* a value overflowed: the state of the step's start, zero power, the status raised;
-         * never a NaN out (the estimator predicts with the zero power where it stays finite) */
-        int skipped = c->m.n_skipped, failed = c->m.n_qp_failed;
-        c->m = before;
-        c->m.n_skipped = skipped;
-        c->m.n_qp_failed = failed;
-        c->m.u = c->m.P = c->m.P_prev = 0.0;
-        c->m.status = ST_FAILED;
-        tcpm_ekf trial = c->m.ekf;
-        tcpm_ekf_predict(&trial, 0.0, c->m.Tamb);
-        if (tcpm_ekf_check(&trial) == 0) c->m.ekf = trial;
-        c->m.n_samples++;
-    }
-    c->time += h;
-    return 0;
+/* a value overflowed: the state of the step's start, zero power, the status raised; never a
+ * NaN out (the estimator predicts with the zero power where it stays finite) */
+static void failed_step(tcpm_model *m, const tcpm_model *before) {
+    int skipped = m->n_skipped, failed = m->n_qp_failed;
+    *m = *before;
+    m->n_skipped = skipped;
+    m->n_qp_failed = failed;
+    m->u = m->P = m->P_prev = 0.0;
+    m->status = ST_FAILED;
+    tcpm_ekf trial = m->ekf;
+    tcpm_ekf_predict(&trial, 0.0, m->Tamb);
+    if (tcpm_ekf_check(&trial) == 0) m->ekf = trial;
+    m->n_samples++;
 }
 
-/* ---- Model Exchange: not provided (TCPM_HAS_ME 0: instantiation refuses it) */
-
-static int no_me(const char *fn, char *msg, size_t n) {
-    snprintf(msg, n, "%s: the controller FMU provides Co-Simulation only", fn);
-    return E_FORBIDDEN;
-}
-
-int core_derivatives(tcpm_core *c, double der[], const char *fn, char *msg, size_t n) {
-    (void)c; (void)der;
-    return no_me(fn, msg, n);
-}
-
-int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n) {
-    (void)c; (void)der;
-    return no_me(fn, msg, n);
-}
-
-void core_get_states(const tcpm_core *c, double x[]) { (void)c; (void)x; }
-
-int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, size_t n) {
-    (void)c; (void)x;
-    return no_me(fn, msg, n);
-}
-
-int core_partial(tcpm_core *c, unsigned unknown, unsigned known, double *d, const char *fn,
-                 char *msg, size_t n) {
-    (void)c; (void)unknown; (void)known;
-    *d = 0.0;
-    snprintf(msg, n, "%s: the controller FMU provides no derivatives", fn);
-    return E_FORBIDDEN;
-}
-
-int core_state_finite(double v, const char *fn, char *msg, size_t n) {
-    (void)v;
-    return no_me(fn, msg, n);
-}
-
-void core_event_indicators(tcpm_core *c, double z[TCPM_NZ]) {
-    (void)c;
-    for (int i = 0; i < TCPM_NZ; i++) z[i] = 1.0;
-}
-
-int core_limit_reached(tcpm_core *c, const char *fn, char *msg, size_t n) {
-    (void)c; (void)fn; (void)msg; (void)n;
-    return 0;
-}
-
-int core_check_start(const tcpm_core *c, const char *fn, char *msg, size_t n) {
-    (void)c; (void)fn; (void)msg; (void)n;
-    return 0;
-}
-
-/* ---- variable access */
+/* ---- variable access: the outputs (ctrl_interface.h reads and sets the rest) */
 
 static double out_value(const tcpm_model *m, int idx) {
     switch (idx) {
@@ -395,146 +303,17 @@ static double out_value(const tcpm_model *m, int idx) {
     }
 }
 
-int core_get_real(tcpm_core *c, unsigned vr, double *v, const char *fn, char *msg, size_t n) {
-    const tcpm_var *x = core_var(vr, V_F64, fn, msg, n);
-    if (!x) return E_VR;
-    const tcpm_model *m = &c->m;
-    switch (x->kind) {
-    case C_TIME: *v = c->time; return 0;
-    case C_LENGTH: *v = m->length; return 0;
-    case C_TMEAS: *v = m->T_meas; return 0;
-    case C_RMEAS: *v = m->R_meas; return 0;
-    case C_REF: *v = m->ref; return 0;
-    case C_TAMB: *v = m->Tamb; return 0;
-    case C_OUT: *v = out_value(m, x->idx); return 0;
-    case C_PARAM: *v = m->p[x->idx]; return 0;
-    default: *v = x->f64; return 0;
-    }
+static int int_value(const tcpm_model *m, const tcpm_var *x) {
+    const int out[] = {[I_STATUS] = m->status, [I_NSKIPPED] = m->n_skipped,
+                       [I_NQPFAIL] = m->n_qp_failed, [I_ITER] = m->iterations,
+                       [I_JUMPS] = m->jumps, [I_OUTLIERS] = m->outliers,
+                       [I_CONSISTENT] = m->consistent, [I_WARY] = m->wary};
+    if (x->kind != C_IOUT) return x->i32;
+    return x->idx >= 0 && x->idx < (int)(sizeof out / sizeof out[0]) ? out[x->idx] : 0;
 }
 
-static int check_param(int i, double v, const char *fn, char *msg, size_t n) {
-    int ok = isfinite(v) && (P_LO_OPEN[i] ? v > P_LO[i] : v >= P_LO[i]) && v <= P_HI[i];
-    if (!ok) {
-        snprintf(msg, n, "%s: parameter %s = %.17g is out of range; allowed: %s", fn, P_NAMES[i],
-                 v, P_RANGE[i]);
-        return E_VALUE;
-    }
-    return 0;
-}
-
-int core_check_real(const tcpm_core *c, unsigned vr, double v, tcpm_set_rights rights,
-                    const char *fn, char *msg, size_t n) {
-    (void)c;
-    const tcpm_var *x = core_var(vr, V_F64, fn, msg, n);
-    if (!x) return E_VR;
-    switch (x->kind) {
-    case C_LENGTH:   /* a measurement: any value; one that is not usable is skipped */
-    case C_TMEAS:
-    case C_RMEAS:
-        if (!rights.inputs) break;
-        return 0;
-    case C_REF:
-    case C_TAMB:
-        if (!rights.inputs) break;
-        if (x->kind == C_REF ? !isfinite(v)
-                             : !(isfinite(v) && CTRL_T_MIN <= v && v <= CTRL_T_MAX_MODEL)) {
-            snprintf(msg, n, "%s: input %s = %.17g is %s; allowed: %s", fn, x->name, v,
-                     isfinite(v) ? "out of range" : "not finite", x->range);
-            return E_VALUE;
-        }
-        return 0;
-    case C_PARAM:
-        if (!rights.tunable) {
-            snprintf(msg, n, "%s: tunable parameter '%s' cannot be set in this state", fn,
-                     x->name);
-            return E_FORBIDDEN;
-        }
-        return check_param(x->idx, v, fn, msg, n);
-    case C_CONST:
-        snprintf(msg, n, "%s: %s = %.17g is compiled into this controller FMU (requested %.17g); "
-                 "rebuild it with 'tcp-muscle build-controller-fmu' for another value", fn,
-                 x->name, x->f64, v);
-        return E_FORBIDDEN;
-    default:
-        snprintf(msg, n, "%s: %s (value reference %u) is not settable", fn, x->name, vr);
-        return E_FORBIDDEN;
-    }
-    snprintf(msg, n, "%s: input %s cannot be set in this state", fn, x->name);
-    return E_FORBIDDEN;
-}
-
-void core_set_real(tcpm_core *c, unsigned vr, double v) {
-    const tcpm_var *x = &TCPM_VARS[vr];
-    tcpm_model *m = &c->m;
-    switch (x->kind) {
-    case C_LENGTH: m->length = v; break;
-    case C_TMEAS: m->T_meas = v; break;
-    case C_RMEAS: m->R_meas = v; break;
-    case C_REF: m->ref = v; break;
-    case C_TAMB: m->Tamb = v; break;
-    case C_PARAM: m->p[x->idx] = v; break;
-    default: break;
-    }
-}
-
-int core_get_int(tcpm_core *c, unsigned vr, int type, int *v, const char *fn, char *msg,
-                 size_t n) {
-    const tcpm_var *x = core_var(vr, type, fn, msg, n);
-    if (!x) return E_VR;
-    const tcpm_model *m = &c->m;
-    if (x->kind != C_IOUT) {
-        *v = x->i32;
-        return 0;
-    }
-    switch (x->idx) {
-    case I_STATUS: *v = m->status; break;
-    case I_NSKIPPED: *v = m->n_skipped; break;
-    case I_NQPFAIL: *v = m->n_qp_failed; break;
-    case I_ITER: *v = m->iterations; break;
-    case I_JUMPS: *v = m->jumps; break;
-    case I_OUTLIERS: *v = m->outliers; break;
-    case I_CONSISTENT: *v = m->consistent; break;
-    case I_WARY: *v = m->wary; break;
-    default: *v = 0; break;
-    }
-    return 0;
-}
-
-int core_get_string(tcpm_core *c, unsigned vr, const char **v, const char *fn, char *msg,
-                    size_t n) {
-    (void)c;
-    const tcpm_var *x = core_var(vr, V_STR, fn, msg, n);
-    if (!x) return E_VR;
-    *v = x->str;
-    return 0;
-}
-
-int core_check_other(tcpm_core *c, unsigned vr, int type, int v, const char *s,
-                     tcpm_set_rights rights, const char *fn, char *msg, size_t n) {
-    (void)c; (void)v; (void)s; (void)rights;
-    const tcpm_var *x = core_var(vr, type, fn, msg, n);
-    if (!x) return E_VR;
-    snprintf(msg, n, "%s: %s (value reference %u) is not settable", fn, x->name, vr);
-    return E_FORBIDDEN;
-}
-
-void core_set_other(tcpm_core *c, unsigned vr, int v, const char *s) {
-    (void)c; (void)vr; (void)v; (void)s;
-}
-
-#define BAD(...) do { snprintf(msg, n, __VA_ARGS__); return E_VALUE; } while (0)
-
-int core_check_state(tcpm_core *self, const tcpm_core *state, const char *fn, char *msg,
-                     size_t n) {
-    (void)self;
-    const tcpm_model *m = &state->m;
-    if (!isfinite(state->time)) BAD("%s: the state's time %g is not finite", fn, state->time);
-    if (!isfinite(m->ref)) BAD("%s: the state's contraction_ref = %g is not finite", fn, m->ref);
-    if (!(isfinite(m->Tamb) && CTRL_T_MIN <= m->Tamb && m->Tamb <= CTRL_T_MAX_MODEL))
-        BAD("%s: the state's T_amb = %g K is out of range; allowed: [%g, %g] K", fn, m->Tamb,
-            CTRL_T_MIN, CTRL_T_MAX_MODEL);
-    for (int i = 0; i < MPCCTL_NP; i++)
-        if (check_param(i, m->p[i], fn, msg, n)) return E_VALUE;
+/* a deserialized state's controller values (ctrl_interface.h checked the rest) */
+static int check_state_values(const tcpm_model *m, const char *fn, char *msg, size_t n) {
     if (!step_finite(m) || !isfinite(m->t_start) || !isfinite(m->r_next))
         BAD("%s: the state holds a controller value that is not finite", fn);
     if (tcpm_ekf_check(&m->ekf) != 0) BAD("%s: the state's estimator values are out of range", fn);

@@ -1,6 +1,7 @@
 /* tcp-muscle joint core: the variable access of the FMI layer (fmi/tcpm_core.h) for the pulley
  * joint of tcpm_model.h; the layer's tcpm_common.c does the value-reference lookup, the FMU
- * states and the checks of the experiment and of a step.
+ * states and the checks of the experiment and of a step, cs_only_core.h what this core shares
+ * with every Co-Simulation-only core.
  *
  * A Co-Simulation step of h [s] integrates (theta, omega) with the muscle lengths L_1, L_2
  * held at their values at the step's start, by the integrator the project's runtime uses for
@@ -22,18 +23,17 @@
 #include "tcpm_config.h"
 #include "tcpm_core.h"
 
+#define CS_ONLY_FMU "the joint FMU"
+#define CS_ONLY_ATTACHES_NOTHING 1
+#define CS_ONLY_NP JOINT_NP
+#define CS_ONLY_PARAM(table) JOINT_P_##table
+#define CS_ONLY_HI_OPEN 1   /* the parameter table, its range check: cs_only_core.h */
+#include "cs_only_core.h"
+
 /* variable kinds of this core (tcpm_vars.h) */
 enum { J_TIME, J_LENGTH, J_OUT, J_PARAM, J_CONST, J_IOUT };
 /* the outputs (J_OUT idx) */
 enum { O_THETA, O_OMEGA, O_F1, O_F2 };
-
-static const double P_START[JOINT_NP] = JOINT_P_START;
-static const double P_LO[JOINT_NP] = JOINT_P_LO;
-static const double P_HI[JOINT_NP] = JOINT_P_HI;
-static const int P_LO_OPEN[JOINT_NP] = JOINT_P_LO_OPEN;
-static const int P_HI_OPEN[JOINT_NP] = JOINT_P_HI_OPEN;
-static const char *const P_NAMES[JOINT_NP] = JOINT_P_NAMES;
-static const char *const P_RANGE[JOINT_NP] = JOINT_P_RANGE;
 
 typedef int (*gen_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 
@@ -209,21 +209,6 @@ void core_init(tcpm_core *c) {
     m->L[1] = m->p[P_LREF2];
 }
 
-int core_open(tcpm_core *c, const char *resources, char *msg, size_t n) {
-    (void)c; (void)resources;
-    if (n) msg[0] = '\0';
-    return 0;
-}
-
-void core_close(tcpm_core *c) { (void)c; }
-
-void core_restore(tcpm_core *c, const tcpm_core *state) { *c = *state; }
-
-int core_exit_init(tcpm_core *c, const char *fn, char *msg, size_t n) {
-    (void)c; (void)fn; (void)msg; (void)n;
-    return 0;   /* every value was checked when it was set */
-}
-
 int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
     tcpm_model before = c->m;
     int e = integrate(&c->m, h, msg, n);
@@ -232,58 +217,6 @@ int core_cs_step(tcpm_core *c, double h, char *msg, size_t n) {
         return e;
     }
     c->time += h;
-    return 0;
-}
-
-/* ---- Model Exchange: not provided (TCPM_HAS_ME 0: instantiation refuses it) */
-
-static int no_me(const char *fn, char *msg, size_t n) {
-    snprintf(msg, n, "%s: the joint FMU provides Co-Simulation only", fn);
-    return E_FORBIDDEN;
-}
-
-int core_derivatives(tcpm_core *c, double der[], const char *fn, char *msg, size_t n) {
-    (void)c; (void)der;
-    return no_me(fn, msg, n);
-}
-
-int core_derivative(tcpm_core *c, double *der, const char *fn, char *msg, size_t n) {
-    (void)c; (void)der;
-    return no_me(fn, msg, n);
-}
-
-void core_get_states(const tcpm_core *c, double x[]) { (void)c; (void)x; }
-
-int core_set_states(tcpm_core *c, const double x[], const char *fn, char *msg, size_t n) {
-    (void)c; (void)x;
-    return no_me(fn, msg, n);
-}
-
-int core_partial(tcpm_core *c, unsigned unknown, unsigned known, double *d, const char *fn,
-                 char *msg, size_t n) {
-    (void)c; (void)unknown; (void)known;
-    *d = 0.0;
-    snprintf(msg, n, "%s: the joint FMU provides no derivatives", fn);
-    return E_FORBIDDEN;
-}
-
-int core_state_finite(double v, const char *fn, char *msg, size_t n) {
-    (void)v;
-    return no_me(fn, msg, n);
-}
-
-void core_event_indicators(tcpm_core *c, double z[TCPM_NZ]) {
-    (void)c;
-    for (int i = 0; i < TCPM_NZ; i++) z[i] = 1.0;
-}
-
-int core_limit_reached(tcpm_core *c, const char *fn, char *msg, size_t n) {
-    (void)c; (void)fn; (void)msg; (void)n;
-    return 0;
-}
-
-int core_check_start(const tcpm_core *c, const char *fn, char *msg, size_t n) {
-    (void)c; (void)fn; (void)msg; (void)n;
     return 0;
 }
 
@@ -310,30 +243,12 @@ int core_get_real(tcpm_core *c, unsigned vr, double *v, const char *fn, char *ms
     }
 }
 
-static int check_param(int i, double v, const char *fn, char *msg, size_t n) {
-    int ok = isfinite(v) && (P_LO_OPEN[i] ? v > P_LO[i] : v >= P_LO[i])
-             && (P_HI_OPEN[i] ? v < P_HI[i] : v <= P_HI[i]);
-    if (!ok) {
-        snprintf(msg, n, "%s: parameter %s = %.17g is out of range; allowed: %s", fn, P_NAMES[i],
-                 v, P_RANGE[i]);
-        return E_VALUE;
-    }
-    return 0;
-}
-
-int core_check_real(const tcpm_core *c, unsigned vr, double v, tcpm_set_rights rights,
-                    const char *fn, char *msg, size_t n) {
-    (void)c;
-    const tcpm_var *x = core_var(vr, V_F64, fn, msg, n);
-    if (!x) return E_VR;
+static int check_real(const tcpm_var *x, unsigned vr, double v, tcpm_set_rights rights,
+                      const char *fn, char *msg, size_t n) {
     switch (x->kind) {
     case J_LENGTH:
         if (!rights.inputs) break;
-        if (!(isfinite(v) && v > 0.0)) {
-            snprintf(msg, n, "%s: input %s = %.17g is %s; allowed: %s", fn, x->name, v,
-                     isfinite(v) ? "out of range" : "not finite", x->range);
-            return E_VALUE;
-        }
+        if (!(isfinite(v) && v > 0.0)) return input_out_of_range(x, v, fn, msg, n);
         return 0;
     case J_PARAM:
         if (!rights.state) {
@@ -347,11 +262,9 @@ int core_check_real(const tcpm_core *c, unsigned vr, double v, tcpm_set_rights r
                  "rebuild it for another value", fn, x->name, x->f64, v);
         return E_FORBIDDEN;
     default:
-        snprintf(msg, n, "%s: %s (value reference %u) is not settable", fn, x->name, vr);
-        return E_FORBIDDEN;
+        return not_settable(x, vr, fn, msg, n);
     }
-    snprintf(msg, n, "%s: input %s cannot be set in this state", fn, x->name);
-    return E_FORBIDDEN;
+    return input_not_now(x, fn, msg, n);
 }
 
 void core_set_real(tcpm_core *c, unsigned vr, double v) {
@@ -364,37 +277,9 @@ void core_set_real(tcpm_core *c, unsigned vr, double v) {
     }
 }
 
-int core_get_int(tcpm_core *c, unsigned vr, int type, int *v, const char *fn, char *msg,
-                 size_t n) {
-    const tcpm_var *x = core_var(vr, type, fn, msg, n);
-    if (!x) return E_VR;
-    *v = x->kind == J_IOUT ? c->m.n_steps : x->i32;
-    return 0;
+static int int_value(const tcpm_model *m, const tcpm_var *x) {
+    return x->kind == J_IOUT ? m->n_steps : x->i32;
 }
-
-int core_get_string(tcpm_core *c, unsigned vr, const char **v, const char *fn, char *msg,
-                    size_t n) {
-    (void)c;
-    const tcpm_var *x = core_var(vr, V_STR, fn, msg, n);
-    if (!x) return E_VR;
-    *v = x->str;
-    return 0;
-}
-
-int core_check_other(tcpm_core *c, unsigned vr, int type, int v, const char *s,
-                     tcpm_set_rights rights, const char *fn, char *msg, size_t n) {
-    (void)c; (void)v; (void)s; (void)rights;
-    const tcpm_var *x = core_var(vr, type, fn, msg, n);
-    if (!x) return E_VR;
-    snprintf(msg, n, "%s: %s (value reference %u) is not settable", fn, x->name, vr);
-    return E_FORBIDDEN;
-}
-
-void core_set_other(tcpm_core *c, unsigned vr, int v, const char *s) {
-    (void)c; (void)vr; (void)v; (void)s;
-}
-
-#define BAD(...) do { snprintf(msg, n, __VA_ARGS__); return E_VALUE; } while (0)
 
 int core_check_state(tcpm_core *self, const tcpm_core *state, const char *fn, char *msg,
                      size_t n) {
