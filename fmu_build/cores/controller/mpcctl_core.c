@@ -59,10 +59,12 @@ static const double PREVIEW_Y[CTRL_PREVIEW_N] = CTRL_PREVIEW_Y;
 static double contraction(double T, double F) { return call2(ctrl_contraction, T, F); }
 #endif
 
+#if CTRL_PREVIEW_N
 /* the sample's time, as the Python loop has it (start + k dt, not a sum of steps) */
 static double sample_time(const tcpm_model *m) {
     return m->t_start + (double)m->n_samples * CTRL_DT;
 }
+#endif
 
 /* one sample (MPCController.control; see the file's comment) */
 static void sample(tcpm_model *m) {
