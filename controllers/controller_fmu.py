@@ -266,7 +266,7 @@ def parameter_values(ctrl: PIDController) -> dict[str, float]:
                 V_max=ctrl.drive.V_max if ctrl.drive is not None else 1.0)
 
 
-#: the variable kinds of the controller cores (their enum in ctrl_core.c, mpcctl_core.c)
+#: the variable kinds of the controller cores (their enum in ctrl_interface.h)
 KINDS = ("C_TIME", "C_LENGTH", "C_REF", "C_TAMB", "C_OUT", "C_PARAM", "C_CONST", "C_IOUT")
 MPC_KINDS = KINDS + ("C_TMEAS", "C_RMEAS")
 
