@@ -218,8 +218,20 @@ def _client(workers: int, scheduler: str | None):
             cluster.close()
 
 
-#: results wait at most this long for the next one before the open batch is stored [s]
-_POLL_S = 0.002
+#: the client sleeps at most this long at a time while it waits for a result [s] (it wakes
+#: when a result arrives, or when the open batch is due to be stored)
+_WAIT_CAP_S = 1.0
+
+
+def _wait_ready(ac, timeout: float | None) -> None:
+    """Block until ``ac`` (a ``distributed.as_completed``) holds a finished result, at most
+    ``timeout`` [s] (None: :data:`_WAIT_CAP_S`). ``as_completed`` notifies its
+    ``thread_condition`` after each result it queues; the check runs under that condition,
+    so a result queued between the check and the wait still wakes it."""
+    cap = _WAIT_CAP_S if timeout is None else max(0.0, min(timeout, _WAIT_CAP_S))
+    cond = ac.thread_condition
+    with cond:
+        cond.wait_for(ac.has_ready, cap)
 
 
 def _killed_worker(e: BaseException) -> bool:
@@ -399,8 +411,9 @@ def _outcome(fut, result) -> tuple[dict | None, BaseException | None]:
 
 def _run_window(client, fn, token, pending: list[Run], handle, store) -> tuple[list[Run], float]:
     """Run ``pending`` with a bounded number of tasks in flight, submitted in chunks; the
-    results are gathered in the background (``as_completed(with_results=True)``). Returns the
-    runs whose worker died (to run alone) and the client's handling time [s]."""
+    results are gathered in the background (``as_completed(with_results=True)``). Between
+    results the client sleeps (:func:`_wait_ready`) until one arrives or the open batch is due.
+    Returns the runs whose worker died (to run alone) and the client's handling time [s]."""
     from distributed import as_completed
 
     todo = iter(pending)
@@ -430,7 +443,7 @@ def _run_window(client, fn, token, pending: list[Run], handle, store) -> tuple[l
         if not ac.has_ready():
             if store.due():
                 store.flush()
-            time.sleep(_POLL_S)
+            _wait_ready(ac, store.seconds_to_due())    # a blocking wait, not a poll
             continue
         t = time.perf_counter()
         for fut, result in ac.next_batch(block=False):

@@ -197,6 +197,12 @@ class ResultStore:
         """Whether the open batch is older than ``batch_seconds``."""
         return bool(self._batch) and time.monotonic() - self._batch_t0 >= self.batch_seconds
 
+    def seconds_to_due(self) -> float | None:
+        """Time until the open batch is due [s] (0 when it is; None when no batch is open)."""
+        if not self._batch:
+            return None
+        return max(0.0, self.batch_seconds - (time.monotonic() - self._batch_t0))
+
     def flush(self) -> None:
         """Store the open batch: its CSV lines (fsynced), then one Parquet part."""
         if not self._batch:
