@@ -416,6 +416,8 @@ def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = Non
     run can apply ``P_supply`` [W]: the power limit, or a lower supply limit the plant
     reports, included), which limit caps each sample ("strain", "voltage", "supply" (the
     power) or "") and the highest temperature [K]."""
+    import struct
+
     from tcp_muscle.controllers.drive import voltage_limited_temperature
     from tcp_muscle.controllers.limits import StrainLimit
 
@@ -424,6 +426,8 @@ def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = Non
     sl = StrainLimit(params, min(lo_T, params.T_ref), T_max, fraction=1.0)
     ymin, ymax, cap, T_top = [], [], [], []
     held: dict[tuple[float, float], tuple[float, str]] = {}
+    # the contractions per (load, ambient) by their bits: a trace holds few distinct pairs
+    ys: dict[bytes, tuple[float, float]] = {}
     for F, Ta in zip(trace.F_load, trace.T_amb, strict=True):
         key = (float(F), float(Ta))
         if key not in held:
@@ -446,8 +450,13 @@ def _reach(params: Params, trace: Trace, T_max: float, V_max: float | None = Non
         T_hi, why = held[key]
         cap.append(why)
         T_top.append(max(T_hi, Ta))
-        ymin.append(float(pr.contraction(Ta, F)))
-        ymax.append(float(pr.contraction(max(T_hi, Ta), F)))
+        bits = struct.pack("<dd", F, Ta)
+        y = ys.get(bits)
+        if y is None:
+            y = ys[bits] = (float(pr.contraction(Ta, F)),
+                            float(pr.contraction(max(T_hi, Ta), F)))
+        ymin.append(y[0])
+        ymax.append(y[1])
     return np.array(ymin), np.array(ymax), np.array(cap), np.array(T_top)
 
 
