@@ -160,7 +160,8 @@ def measure(quick: bool = False, workers: tuple[int, ...] = (1, 2)) -> dict[int,
     for n in workers:
         with tempfile.TemporaryDirectory() as tmp:
             res = run_campaign(spec, Path(tmp), workers=n, progress=True)
-        walls = [float(r["wall_s"]) for r in res.rows.values() if r["wall_s"] is not None]
+            # the rows are read from the folder: before it is removed
+            walls = [float(r["wall_s"]) for r in res.rows.values() if r["wall_s"] is not None]
         busy = sum(walls)
         out[n] = dict(workers=res.workers, elapsed_s=res.elapsed_s, busy_s=busy,
                       runs=len(walls), mean_run_s=busy / len(walls),

@@ -62,6 +62,7 @@ class FakeAsCompleted:
         self.queue: queue.Queue = queue.Queue()
         self.thread_condition = RecordingCondition()
         self.checks = 0
+        self.batches: list[int] = []
         self.timers: list[threading.Timer] = []
 
     def update(self, fs):
@@ -83,6 +84,8 @@ class FakeAsCompleted:
         out = []
         while not self.queue.empty():
             out.append(self.queue.get())
+        if out:
+            self.batches.append(len(out))
         return out
 
 
@@ -128,7 +131,21 @@ def test_the_client_sleeps_until_a_result_arrives(tmp_path, fake_cluster):
     # ~450 times over the 0.9 s
     assert ac.thread_condition.waits and all(ac.thread_condition.waits)
     assert len(ac.thread_condition.waits) <= 3 + 2
-    assert ac.checks <= 4 * 3 + 4
+    assert ac.checks <= 6 * 3 + 4
+
+
+def test_results_arriving_together_are_handled_as_one_batch(tmp_path, fake_cluster,
+                                                            monkeypatch):
+    """Woken by the first of a burst, the client lets the rest queue up (``_GATHER_S``, long
+    here against the burst's 40 ms) and handles them in one go, not with a wake-up each."""
+    monkeypatch.setattr(engine, "_GATHER_S", 0.5)
+    runs = [FakeRun(f"r{i}", {"delay": 0.2 + 0.01 * i}) for i in range(5)]
+    store = store_in(tmp_path, batch_seconds=1e9)
+    handled = []
+    engine._run_window(FakeClient(), None, None, runs,
+                       lambda run, res, err, client: handled.append(run.run_id), store)
+    assert sorted(handled) == [r.run_id for r in runs]
+    assert fake_cluster[0].batches == [5]
 
 
 def test_an_open_batch_is_stored_when_due_while_no_result_arrives(tmp_path, fake_cluster):

@@ -221,6 +221,10 @@ def _client(workers: int, scheduler: str | None):
 #: the client sleeps at most this long at a time while it waits for a result [s] (it wakes
 #: when a result arrives, or when the open batch is due to be stored)
 _WAIT_CAP_S = 1.0
+#: woken by a result, the client lets those arriving with it queue up this long [s], so that
+#: a stream of short runs is handled in batches, not with a wake-up (and the GIL taken from
+#: Dask's event loop) per result
+_GATHER_S = 0.002
 
 
 def _wait_ready(ac, timeout: float | None) -> None:
@@ -444,6 +448,8 @@ def _run_window(client, fn, token, pending: list[Run], handle, store) -> tuple[l
             if store.due():
                 store.flush()
             _wait_ready(ac, store.seconds_to_due())    # a blocking wait, not a poll
+            if ac.has_ready():
+                time.sleep(_GATHER_S)
             continue
         t = time.perf_counter()
         for fut, result in ac.next_batch(block=False):
