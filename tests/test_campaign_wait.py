@@ -197,3 +197,15 @@ def test_the_wait_wakes_on_a_result_of_dask_as_completed(monkeypatch):
         assert cond.waits == [True]                   # woken by the result
         fut, res = ac.next_batch(block=False)[0]
         assert fut.status == "finished" and res is None
+
+
+def test_a_dask_without_the_condition_falls_back_to_a_short_sleep(monkeypatch):
+    class Bare:   # an as_completed without the (undocumented) thread_condition
+        def has_ready(self) -> bool:
+            return False
+
+    slept: list[float] = []
+    monkeypatch.setattr(engine.time, "sleep", slept.append)
+    engine._wait_ready(Bare(), 0.5)
+    engine._wait_ready(Bare(), 0.0001)
+    assert slept == [engine._FALLBACK_SLEEP_S, 0.0001]

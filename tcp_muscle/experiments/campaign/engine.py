@@ -225,6 +225,9 @@ _WAIT_CAP_S = 1.0
 #: a stream of short runs is handled in batches, not with a wake-up (and the GIL taken from
 #: Dask's event loop) per result
 _GATHER_S = 0.002
+#: the sleep of :func:`_wait_ready` on a Dask whose ``as_completed`` has no
+#: ``thread_condition`` (an attribute Dask does not document) [s]
+_FALLBACK_SLEEP_S = 0.002
 
 
 def _wait_ready(ac, timeout: float | None) -> None:
@@ -233,7 +236,10 @@ def _wait_ready(ac, timeout: float | None) -> None:
     ``thread_condition`` after each result it queues; the check runs under that condition,
     so a result queued between the check and the wait still wakes it."""
     cap = _WAIT_CAP_S if timeout is None else max(0.0, min(timeout, _WAIT_CAP_S))
-    cond = ac.thread_condition
+    cond = getattr(ac, "thread_condition", None)
+    if cond is None:      # a Dask without it: a short sleep (the loop checks again)
+        time.sleep(min(cap, _FALLBACK_SLEEP_S))
+        return
     with cond:
         cond.wait_for(ac.has_ready, cap)
 
