@@ -327,6 +327,8 @@ class FMUPlant:
         if fmi3:
             fmu = instantiate_fmu(self._unzipdir, self._md, fmi_type=self._interface,
                                   logger=self._logger)
+        elif self._unzipdir is None:
+            raise RuntimeError("the FMU is not extracted")   # _open runs after extraction
         else:
             fmu = _instantiate_fmi2(self._unzipdir, self._md, self._interface, self._logger)
         self._fmu = fmu if fmi3 else Fmi2Instance(fmu)
