@@ -207,6 +207,7 @@ def _config_header(joint: pl.Pulley, k_max: float | None, token: str) -> str:
     units = [u for _, u, _, _ in PARAMETERS]
     defs = dict(
         TCPM_TOKEN=json.dumps(token), TCPM_HAS_ME="0", TCPM_NX="0", TCPM_T_NOMINAL="1.0",
+        TCPM_CS_ONLY_WHY=json.dumps("the joint's state is integrated inside each step"),
         JOINT_RTOL=_c(pl.RTOL), JOINT_ATOL=_c(pl.ATOL),
         JOINT_P_START=arr([values[n] for n, *_ in PARAMETERS]),
         JOINT_P_LO=arr([r[0] for r in ranges]), JOINT_P_HI=arr([r[2] for r in ranges]),

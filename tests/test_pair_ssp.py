@@ -315,3 +315,19 @@ def test_a_stiff_tendon_or_a_bad_joint_is_refused_before_anything_is_built(capsy
         build_joint_fmu(tmp_path / "j.fmu", pl.Pulley(r=0.01, J=2e-4, b=2e-3, k=95.0,
                                                        F_pre=1.0, L_ref=(0.11, 0.11)),
                         k_max=90.0)
+
+
+def test_model_exchange_is_refused_with_the_joints_own_reason(joints):
+    # the FMI layer's text for a Co-Simulation-only core comes from the core's builder
+    from fmpy.fmi3 import FMU3Model
+
+    path = joints[3]
+    md = read_model_description(str(path))
+    log: list[str] = []
+    m = FMU3Model(guid=md.guid, unzipDirectory=extract(str(path)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="j")
+    with pytest.raises(Exception, match="nstantiate"):
+        m.instantiate(logMessage=lambda env, st, cat, msg: log.append(msg.decode()))
+    assert any("Co-Simulation only (the joint's state is integrated inside each step)" in x
+               for x in log), log
+    assert not any("controller" in x for x in log), log

@@ -19,6 +19,9 @@
 #ifndef TCPM_HAS_ME
 #define TCPM_HAS_ME 1
 #endif
+#ifndef TCPM_CS_ONLY_WHY   /* why Model Exchange is not provided (TCPM_HAS_ME 0) */
+#define TCPM_CS_ONLY_WHY "a sampled controller has no continuous states"
+#endif
 
 typedef enum {
     Instantiated = 1 << 0,
@@ -136,7 +139,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     if (fmuType == fmi2ModelExchange && !TCPM_HAS_ME) {
         if (log) log(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: the FMU provides "
-                     "Co-Simulation only (a sampled controller has no continuous states)");
+                     "Co-Simulation only (" TCPM_CS_ONLY_WHY ")");
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, TCPM_TOKEN) != 0) {

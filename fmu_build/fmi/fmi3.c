@@ -18,6 +18,9 @@
 #ifndef TCPM_HAS_ME
 #define TCPM_HAS_ME 1
 #endif
+#ifndef TCPM_CS_ONLY_WHY   /* why Model Exchange is not provided (TCPM_HAS_ME 0) */
+#define TCPM_CS_ONLY_WHY "a sampled controller has no continuous states"
+#endif
 
 typedef enum {
     Instantiated = 1 << 0,
@@ -123,8 +126,7 @@ static fmi3Instance instantiate(int me, fmi3String name, fmi3String token,
     const char *fn = me ? "fmi3InstantiateModelExchange" : "fmi3InstantiateCoSimulation";
     if (me && !TCPM_HAS_ME) {
         if (log) log(env, fmi3Error, "logStatusError", "fmi3InstantiateModelExchange: the FMU "
-                     "provides Co-Simulation only (a sampled controller has no continuous "
-                     "states)");
+                     "provides Co-Simulation only (" TCPM_CS_ONLY_WHY ")");
         return NULL;
     }
     if (!name || !*name) {
