@@ -33,6 +33,8 @@ from tcp_muscle.model.coil import (
 )
 from tcp_muscle.model.section import rope_thermal_strains
 
+from .limits import params_key
+
 #: Unrolled Newton iterations (see the module docstring for the convergence table).
 NEWTON_ITERATIONS = 6
 #: Newton iterations of :meth:`Prediction.contraction_continuation` from a predicted start.
@@ -275,17 +277,21 @@ def _build(p: Params) -> Prediction:
                       tau)
 
 
-_CACHE: dict[int, Prediction] = {}
+_CACHE: dict[tuple, Prediction] = {}
 _STEPS: dict[int, dict] = {}
 
 
 def prediction(p: Params) -> Prediction:
-    """The :class:`Prediction` of a parameter set (cached per ``Params`` object)."""
-    pred = _CACHE.get(id(p))
-    if pred is None or pred.params is not p:
+    """The :class:`Prediction` of a parameter set, cached by value: equal sets (every field
+    equal in type and bits, :func:`.limits.params_key`) share one; a set that cannot be a key
+    is cached per object."""
+    value_key = params_key(p)
+    key = ("value", value_key) if value_key is not None else ("object", id(p))
+    pred = _CACHE.get(key)
+    if pred is None or (value_key is None and pred.params is not p):
         pred = _build(p)
         if len(_CACHE) > 32:
             _CACHE.clear()
             _STEPS.clear()
-        _CACHE[id(p)] = pred
+        _CACHE[key] = pred
     return pred

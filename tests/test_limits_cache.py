@@ -127,3 +127,21 @@ def test_reach_equals_the_per_sample_computation():
         assert ymin[i] == float(pr.contraction(Ta[i], F[i]))
         assert ymax[i] == float(pr.contraction(max(T_top[i], Ta[i]), F[i]))
     assert ymax[7] < float(pr.contraction(T_HIGH, 2.5))  # the strain limit caps 2.5 N
+
+
+def test_prediction_is_shared_by_equal_parameter_sets_and_not_by_others():
+    import dataclasses
+
+    from tcp_muscle.controllers.prediction import prediction
+    from tcp_muscle.model import presets
+
+    p = presets.paper_3x3()
+    twin = dataclasses.replace(p)                      # another object, every value equal
+    other = dataclasses.replace(p, T_ref=p.T_ref + 1e-9)
+    assert twin is not p
+    a = prediction(p)
+    assert prediction(twin) is a
+    b = prediction(other)
+    assert b is not a
+    T = p.T_ref + 30.0
+    assert float(b.contraction(T, 1.0)) != float(a.contraction(T, 1.0))
