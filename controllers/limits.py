@@ -8,9 +8,11 @@ stops with an error. For a load F the limit is therefore a temperature,
 
     T_strain(F) = the highest T with surface_strain(coil_equilibrium(T, F)) <= strain_limit,
 
-found by bisection on the library's own equilibrium (one source of truth; the growth of the
-strain with T under load is checked at every bracket). :class:`StrainLimit` tabulates it over
-the loads once and interpolates, so that the MPC can use it at every sample.
+found by bisection on the library's own equilibrium (one source of truth; the bisection
+assumes that the strain grows with T under a fixed load, as in a muscle that contracts when
+heated: the ends of the range are checked, the brackets in between are not).
+:class:`StrainLimit` tabulates it over the loads once and interpolates, so that the MPC can
+use it at every sample.
 
 A table costs a few thousand equilibria; a process keeps the last :data:`TABLE_CACHE_SIZE`
 tables, keyed by everything a table is computed from (each parameter's value and type, a float
