@@ -128,22 +128,10 @@ class Joint:
             self.fmu.instantiate(logMessage=lambda env, st, cat, msg:
                                  self.log.append(msg.decode()))
             self.fmu.enterInitializationMode(startTime=0.0)
-        else:   # callbacks of its own (fmpy's default ones share a varargs proxy whose
-            # logger another fmpy instance of the process may have replaced and freed)
-            from fmpy.fmi2 import (
-                calloc,
-                fmi2CallbackAllocateMemoryTYPE,
-                fmi2CallbackFreeMemoryTYPE,
-                fmi2CallbackFunctions,
-                fmi2CallbackLoggerTYPE,
-                free,
-            )
+        else:   # callbacks of its own, not fmpy's process-wide logger proxy
+            from tcp_muscle.runtime.plant import fmi2_callbacks
 
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, st, cat, msg:
-                                               self.log.append(msg.decode()))
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            cb = fmi2_callbacks(lambda env, name, st, cat, msg: self.log.append(msg.decode()))
             self._callbacks = cb
             self.fmu.instantiate(callbacks=cb)
             self.fmu.setupExperiment(startTime=0.0)

@@ -741,18 +741,17 @@ def _logger2(log: deque):
     return log_message
 
 
-def _instantiate_fmi2(unzipdir: str, md: Any, interface: str, log_message: Any) -> Any:
-    """An instantiated fmpy FMI 2.0 FMU (``interface`` ``"ModelExchange"`` or
-    ``"CoSimulation"``) whose logger callback is ``log_message`` itself.
+def fmi2_callbacks(log_message: Any) -> Any:
+    """fmpy FMI 2.0 callbacks (``fmi2CallbackFunctions``) whose logger is ``log_message``
+    itself, called as ``log_message(env, instance_name, status, category, message)``.
 
-    fmpy's own ``instantiate_fmu(logger=...)`` routes every FMI 2.0 logger through one
-    process-wide varargs proxy and points that proxy at the last logger it was given: once
-    that instance and its logger are gone, any later FMU of the process that logs through
-    fmpy's default callbacks calls freed memory (a segmentation fault). The project's FMUs
-    pass the logger a finished message (no format arguments), so no proxy is needed."""
+    fmpy's default callbacks and its ``instantiate_fmu(logger=...)`` route every FMI 2.0
+    logger through one process-wide varargs proxy that points at the last logger it was
+    given: once that logger is gone, any FMU of the process that logs through the proxy calls
+    freed memory (a segmentation fault). The project's FMUs pass the logger a finished message
+    (no format arguments), so no proxy is needed. Keep the returned object alive as long as
+    the instance (an fmpy FMU keeps the callbacks it was instantiated with)."""
     from fmpy.fmi2 import (
-        FMU2Model,
-        FMU2Slave,
         calloc,
         fmi2CallbackAllocateMemoryTYPE,
         fmi2CallbackFreeMemoryTYPE,
@@ -765,11 +764,19 @@ def _instantiate_fmi2(unzipdir: str, md: Any, interface: str, log_message: Any) 
     callbacks.logger = fmi2CallbackLoggerTYPE(log_message)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return callbacks
+
+
+def _instantiate_fmi2(unzipdir: str, md: Any, interface: str, log_message: Any) -> Any:
+    """An instantiated fmpy FMI 2.0 FMU (``interface`` ``"ModelExchange"`` or
+    ``"CoSimulation"``) with the callbacks of :func:`fmi2_callbacks`."""
+    from fmpy.fmi2 import FMU2Model, FMU2Slave
+
     cs = interface == "CoSimulation"
     kind = md.coSimulation if cs else md.modelExchange
     fmu = (FMU2Slave if cs else FMU2Model)(guid=md.guid, unzipDirectory=unzipdir,
                                            modelIdentifier=kind.modelIdentifier)
-    fmu.instantiate(callbacks=callbacks)   # the FMU object keeps the callbacks alive
+    fmu.instantiate(callbacks=fmi2_callbacks(log_message))   # the FMU keeps them alive
     return fmu
 
 
