@@ -302,7 +302,10 @@ def test_the_command_line_refuses_what_is_not_built_yet(capsys):
     for args, word in ((["--measure", "resistance"], "allowed: length"),
                        (["--measure", "temperature"], "allowed: length"),
                        (["--sensor-delay", "0.2"], "allowed: 0"),
-                       (["--dt", "0.5"], "dt = 0.5 s is out of range")):
+                       (["--dt", "0.5"], "dt = 0.5 s is out of range"),
+                       (["--load", "1e9"], "beyond the muscle's capacity"),
+                       (["--controller", "mpc", "--load", "1e9"],
+                        "beyond the muscle's capacity")):
         assert main(["build-controller-fmu", *args]) == 2
         err = capsys.readouterr().err
         assert word in err and len(err.strip().splitlines()) == 1, err

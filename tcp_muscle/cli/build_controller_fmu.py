@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from .common import input_file, output_file, params_from
+from .common import check_load, input_file, output_file, params_from
 
 
 def _controller(args: argparse.Namespace):
@@ -46,6 +46,7 @@ def _controller(args: argparse.Namespace):
     if args.voltage_max is not None and args.drive != "voltage":
         raise ValueError(f"--voltage-max {args.voltage_max!r} needs --drive voltage")
     p = params_from(args)
+    check_load(p, args.load)   # a told load the muscle cannot carry: named as an overload
     T_amb = 298.15
     if not (T_amb < args.t_max <= 453.15):
         raise ValueError(f"--t-max {args.t_max!r}: allowed: ({T_amb}, 453.15] K")
